@@ -1,0 +1,197 @@
+//! The scenario file: one TOML file that configures all three processes.
+//!
+//! ```toml
+//! name = "paper-payload"
+//! duration_s = 8.0
+//! seed = 1
+//! [trajectory]  # common::trajectory::TrajectoryConfig
+//! [plant]       # plant::config::PlantConfig
+//! [controller]  # controller::config::ControllerConfig
+//! [rt.plant]    # RtConfig, likewise rt.controller and rt.monitor
+//! [[timeline]]  # { t = 2.0, set = { ZZ1R = 8.0 } }
+//! ```
+//!
+//! [`ScenarioFile`] is generic over the `plant` and `controller` sections so that each process
+//! parses the whole file (unknown top-level keys rejected, line numbers in errors) while reading
+//! only the section it owns in full; the launcher parses every section.
+
+use crate::rt::RtConfig;
+use crate::trajectory::TrajectoryConfig;
+use serde::de::DeserializeOwned;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A config problem, naming the file and, where known, the key and line.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {message}", file.display())]
+pub struct ConfigError {
+    pub file: PathBuf,
+    pub message: String,
+}
+
+impl ConfigError {
+    pub fn new(file: &Path, message: impl Into<String>) -> Self {
+        Self { file: file.to_path_buf(), message: message.into() }
+    }
+}
+
+/// One timed parameter change: at `t` (s from the start) set these plant parameters.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TimelineEntry {
+    pub t: f64,
+    pub set: BTreeMap<String, f64>,
+}
+
+/// Real-time settings per process (`[rt.plant]`, `[rt.controller]`, `[rt.monitor]`).
+#[derive(Debug, Clone, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RtSection {
+    #[serde(default = "RtConfig::plant_default")]
+    pub plant: RtConfig,
+    #[serde(default = "RtConfig::controller_default")]
+    pub controller: RtConfig,
+    #[serde(default)]
+    pub monitor: RtConfig,
+}
+
+/// The whole scenario file; `P` and `C` are the plant and controller sections (or `toml::Table`
+/// for a process that does not own them).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile<P, C> {
+    /// Scenario name (default: the file stem).
+    #[serde(default)]
+    pub name: Option<String>,
+    #[serde(default)]
+    pub description: Option<String>,
+    /// How long the run lasts, s.
+    pub duration_s: f64,
+    /// Seed of every random stream (noise, phases).
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Tracking error is judged after this time, s (SPEC §7: 0.5, initial condition 1.0).
+    #[serde(default = "default_judge_after")]
+    pub judge_after_s: f64,
+    /// iceoryx2 deployment name (default `ramp`).
+    #[serde(default)]
+    pub deployment: Option<String>,
+    #[serde(default)]
+    pub trajectory: TrajectoryConfig,
+    pub plant: P,
+    pub controller: C,
+    #[serde(default)]
+    pub rt: Option<RtSection>,
+    #[serde(default)]
+    pub timeline: Vec<TimelineEntry>,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+fn default_judge_after() -> f64 {
+    0.5
+}
+
+impl<P: DeserializeOwned, C: DeserializeOwned> ScenarioFile<P, C> {
+    /// Reads and parses `path`; checks the envelope (duration, timeline times).
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses `text` as if read from `path`.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let s: Self = toml::from_str(text).map_err(|e| ConfigError::new(path, one_line(&e.to_string())))?;
+        s.check(path)?;
+        Ok(s)
+    }
+
+    fn check(&self, path: &Path) -> Result<(), ConfigError> {
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 86_400.0) {
+            return Err(ConfigError::new(path, format!("duration_s: must be in (0, 86400] s, got {}", self.duration_s)));
+        }
+        if !(self.judge_after_s.is_finite() && self.judge_after_s >= 0.0 && self.judge_after_s < self.duration_s) {
+            return Err(ConfigError::new(
+                path,
+                format!("judge_after_s: must be in [0, duration_s), got {}", self.judge_after_s),
+            ));
+        }
+        if let Some(d) = &self.deployment {
+            let ok = !d.is_empty() && d.len() <= 32 && d.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+            if !ok {
+                return Err(ConfigError::new(path, format!("deployment: {d:?} must be 1-32 of A-Z a-z 0-9 _ -")));
+            }
+        }
+        let mut last = f64::NEG_INFINITY;
+        for (i, e) in self.timeline.iter().enumerate() {
+            if !(e.t.is_finite() && e.t >= 0.0 && e.t < self.duration_s) {
+                return Err(ConfigError::new(
+                    path,
+                    format!("timeline[{i}].t: {} is outside the run [0, duration_s = {})", e.t, self.duration_s),
+                ));
+            }
+            if e.t < last {
+                return Err(ConfigError::new(path, format!("timeline[{i}].t: entries must be in time order")));
+            }
+            last = e.t;
+            if e.set.is_empty() {
+                return Err(ConfigError::new(path, format!("timeline[{i}].set: names no parameter")));
+            }
+        }
+        Ok(())
+    }
+
+    /// The scenario name: `name`, or the file stem.
+    pub fn display_name(&self, path: &Path) -> String {
+        self.name
+            .clone()
+            .unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into()))
+    }
+
+    /// Real-time settings, defaults where the file has none.
+    pub fn rt(&self) -> RtSection {
+        self.rt.clone().unwrap_or(RtSection {
+            plant: RtConfig::plant_default(),
+            controller: RtConfig::controller_default(),
+            monitor: RtConfig::default(),
+        })
+    }
+}
+
+/// toml's errors span several lines with a source excerpt; keep them but make them one block.
+fn one_line(s: &str) -> String {
+    s.trim_end().to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    type Envelope = ScenarioFile<toml::Table, toml::Table>;
+
+    #[test]
+    fn unknown_top_level_key_names_key_and_line() {
+        let text = "duration_s = 1.0\nplant = {}\ncontroller = {}\nbogus = 3\n";
+        let err = Envelope::parse(text, Path::new("x.toml")).unwrap_err().to_string();
+        assert!(err.contains("x.toml"), "{err}");
+        assert!(err.contains("bogus"), "{err}");
+        assert!(err.contains("line 4"), "{err}");
+    }
+
+    #[test]
+    fn timeline_beyond_duration_is_rejected() {
+        let text = "duration_s = 1.0\nplant = {}\ncontroller = {}\n[[timeline]]\nt = 2.0\nset = { ZZ1R = 8.0 }\n";
+        let err = Envelope::parse(text, Path::new("x.toml")).unwrap_err().to_string();
+        assert!(err.contains("timeline[0].t"), "{err}");
+    }
+
+    #[test]
+    fn a_minimal_file_parses_with_defaults() {
+        let s = Envelope::parse("duration_s = 2.0\nplant = {}\ncontroller = {}\n", Path::new("a/b/minimal.toml")).unwrap();
+        assert_eq!(s.seed, 1);
+        assert_eq!(s.display_name(Path::new("a/b/minimal.toml")), "minimal");
+        assert_eq!(s.trajectory, TrajectoryConfig::default());
+    }
+}

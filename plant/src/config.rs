@@ -1,0 +1,139 @@
+//! The `[plant]` section of a scenario file, parsed with unknown keys rejected, then validated
+//! into a [`crate::sim::PlantSetup`].
+//!
+//! ```toml
+//! [plant]
+//! model = "planar2"                    # the only model so far
+//! params = { ZZ1R = 3.9, L = 1.0 }     # overrides of the paper's values
+//! q0 = [0.0, 0.0]                      # default: where the reference starts
+//! qd0 = [0.0, 0.0]
+//! substeps = 4                         # RK4 substeps per 1 ms
+//! [plant.noise.q]                      # likewise noise.qd, noise.tau
+//! kind = "hp"                          # none | hp | white (hp30 / w30: with snr_db = 30)
+//! snr_db = 30.0                        # or rms = [σ1, σ2] (absolute)
+//! [plant.safety]
+//! budget_us = 1000                     # command k must arrive before t_k + budget
+//! max_misses = 20                      # consecutive misses before the safe torque
+//! safe_damping = 5.0                   # safe torque τ = −D q̇, Nm·s/rad
+//! ```
+
+use serde::Deserialize;
+use std::collections::BTreeMap;
+
+/// `[plant]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlantConfig {
+    #[serde(default = "default_model")]
+    pub model: String,
+    #[serde(default)]
+    pub params: BTreeMap<String, f64>,
+    #[serde(default)]
+    pub q0: Option<Vec<f64>>,
+    #[serde(default)]
+    pub qd0: Option<Vec<f64>>,
+    #[serde(default = "default_substeps")]
+    pub substeps: u32,
+    #[serde(default)]
+    pub noise: NoiseSection,
+    #[serde(default)]
+    pub safety: SafetyConfig,
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        Self {
+            model: default_model(),
+            params: BTreeMap::new(),
+            q0: None,
+            qd0: None,
+            substeps: default_substeps(),
+            noise: NoiseSection::default(),
+            safety: SafetyConfig::default(),
+        }
+    }
+}
+
+fn default_model() -> String {
+    "planar2".into()
+}
+fn default_substeps() -> u32 {
+    4
+}
+
+/// `[plant.noise]`: one entry per measured signal.
+#[derive(Debug, Clone, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSection {
+    #[serde(default)]
+    pub q: NoiseConfig,
+    #[serde(default)]
+    pub qd: NoiseConfig,
+    #[serde(default)]
+    pub tau: NoiseConfig,
+}
+
+/// Noise of one signal.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseConfig {
+    /// `none`, `hp`, `white`, or the presets `hp30` / `w30` (SNR 30 dB unless given).
+    #[serde(default = "default_kind")]
+    pub kind: String,
+    /// SNR against the clean reference signal, dB.
+    #[serde(default)]
+    pub snr_db: Option<f64>,
+    /// Absolute RMS per joint (instead of snr_db).
+    #[serde(default)]
+    pub rms: Option<Vec<f64>>,
+    /// Sinusoid frequency of `hp` noise, Hz (default 173 on q and q̇, 211 on τ).
+    #[serde(default)]
+    pub sin_hz: Option<f64>,
+    /// High-pass corner of `hp` noise, Hz.
+    #[serde(default = "default_hp")]
+    pub hp_hz: f64,
+    /// Quantization step (encoder resolution), in the signal's unit; 0: none.
+    #[serde(default)]
+    pub quantum: f64,
+}
+
+impl Default for NoiseConfig {
+    fn default() -> Self {
+        Self { kind: default_kind(), snr_db: None, rms: None, sin_hz: None, hp_hz: default_hp(), quantum: 0.0 }
+    }
+}
+
+fn default_kind() -> String {
+    "none".into()
+}
+fn default_hp() -> f64 {
+    150.0
+}
+
+/// `[plant.safety]`, SPEC §2.3.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyConfig {
+    #[serde(default = "default_budget")]
+    pub budget_us: u64,
+    #[serde(default = "default_max_misses")]
+    pub max_misses: u32,
+    #[serde(default = "default_damping")]
+    pub safe_damping: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self { budget_us: default_budget(), max_misses: default_max_misses(), safe_damping: default_damping() }
+    }
+}
+
+fn default_budget() -> u64 {
+    1000
+}
+fn default_max_misses() -> u32 {
+    20
+}
+fn default_damping() -> f64 {
+    5.0
+}

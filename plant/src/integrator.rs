@@ -1,0 +1,95 @@
+//! Classical RK4 over one sample period with the torque held (zero-order hold), split into
+//! `substeps` equal steps. State x = (q, q̇), ẋ = (q̇, M⁻¹(τ − N)).
+
+use crate::model::{Manipulator, Vector};
+
+/// Integrates `model` from (q, q̇) over `dt` seconds with constant `tau`, in `substeps` RK4 steps.
+pub fn rk4<M: Manipulator<N>, const N: usize>(
+    model: &M,
+    q: &mut Vector<N>,
+    qd: &mut Vector<N>,
+    tau: &Vector<N>,
+    dt: f64,
+    substeps: u32,
+) {
+    let n = substeps.max(1);
+    let h = dt / n as f64;
+    for _ in 0..n {
+        let (q0, v0) = (*q, *qd);
+        let a1 = model.forward(&q0, &v0, tau);
+        let (q2, v2) = (q0 + v0 * (h / 2.0), v0 + a1 * (h / 2.0));
+        let a2 = model.forward(&q2, &v2, tau);
+        let (q3, v3) = (q0 + v2 * (h / 2.0), v0 + a2 * (h / 2.0));
+        let a3 = model.forward(&q3, &v3, tau);
+        let (q4, v4) = (q0 + v3 * h, v0 + a3 * h);
+        let a4 = model.forward(&q4, &v4, tau);
+        *q = q0 + (v0 + v2 * 2.0 + v3 * 2.0 + v4) * (h / 6.0);
+        *qd = v0 + (a1 + a2 * 2.0 + a3 * 2.0 + a4) * (h / 6.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Manipulator;
+    use crate::planar2::Planar2;
+
+    #[test]
+    fn constant_inertia_gives_the_hand_computed_parabola() {
+        // MX2 = MY2 = 0 and no friction: M = [[ZZ1R+ZZ2, ZZ2], [ZZ2, ZZ2]] constant, C = 0, so
+        // q̈ = M⁻¹τ is constant and q(t) = q0 + q̇0 t + ½ q̈ t², which RK4 reproduces exactly.
+        let m = Planar2 { x: [3.9, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], l: 1.0 };
+        // det M = 4.15·0.25 − 0.25² = 0.975; M⁻¹ = [[0.25, −0.25], [−0.25, 4.15]] / 0.975
+        // τ = (1, 0.5): q̈ = (0.25 − 0.125, −0.25 + 2.075) / 0.975 = (0.128205…, 1.871794…)
+        let qdd = [0.125 / 0.975, 1.825 / 0.975];
+        let mut q = Vector::<2>::new(0.1, -0.2);
+        let mut qd = Vector::<2>::new(0.5, 0.25);
+        rk4(&m, &mut q, &mut qd, &Vector::<2>::new(1.0, 0.5), 0.001, 1);
+        let t = 0.001;
+        for j in 0..2 {
+            let q0 = [0.1, -0.2][j];
+            let v0 = [0.5, 0.25][j];
+            assert!((q[j] - (q0 + v0 * t + 0.5 * qdd[j] * t * t)).abs() < 1e-15);
+            assert!((qd[j] - (v0 + qdd[j] * t)).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn one_step_agrees_with_a_second_method() {
+        // Second method: explicit midpoint (RK2) with 20 000 substeps, error O(h²) ≈ 1e-15.
+        let m = Planar2::default();
+        let tau = Vector::<2>::new(3.0, -1.0);
+        let (mut q, mut qd) = (Vector::<2>::new(0.4, 1.3), Vector::<2>::new(1.2, -2.0));
+        let (mut qm, mut qdm) = (q, qd);
+        rk4(&m, &mut q, &mut qd, &tau, 0.001, 4);
+        let n = 20_000;
+        let h = 0.001 / n as f64;
+        for _ in 0..n {
+            let a = m.forward(&qm, &qdm, &tau);
+            let (qh, vh) = (qm + qdm * (h / 2.0), qdm + a * (h / 2.0));
+            let ah = m.forward(&qh, &vh, &tau);
+            qm += vh * h;
+            qdm += ah * h;
+        }
+        assert!((q - qm).norm() < 1e-12, "{} vs {}", q, qm);
+        assert!((qd - qdm).norm() < 1e-9, "{} vs {}", qd, qdm);
+    }
+
+    #[test]
+    fn without_friction_kinetic_energy_changes_by_the_work_of_tau() {
+        // τ constant over the step, so the work ∫τ·q̇ dt = τ·(q1 − q0) exactly.
+        let mut m = Planar2::default();
+        for i in 4..8 {
+            m.x[i] = 0.0;
+        }
+        let tau = Vector::<2>::new(2.0, -0.7);
+        let (mut q, mut qd) = (Vector::<2>::new(0.2, 0.9), Vector::<2>::new(-0.5, 1.5));
+        for _ in 0..1000 {
+            let (q0, e0) = (q, m.kinetic_energy(&q, &qd));
+            rk4(&m, &mut q, &mut qd, &tau, 0.001, 4);
+            let work = tau.dot(&(q - q0));
+            let de = m.kinetic_energy(&q, &qd) - e0;
+            assert!((de - work).abs() < 1e-10, "ΔE {de} vs W {work}");
+        }
+    }
+}

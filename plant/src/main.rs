@@ -1,0 +1,518 @@
+//! The plant process: owns the 1 kHz clock, publishes samples, applies commands, serves
+//! parameter requests. The physics is `plant::PlantSim`; this file is wiring.
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Parser, Subcommand};
+use common::rt::{self, RtConfig, WaitMode};
+use common::scenario::ScenarioFile;
+use common::trajectory::Trajectory;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use plant::config::PlantConfig;
+use plant::sim::{ParamSet, PlantSetup, PlantSim, TS, TS_NS};
+use plant::{Manipulator, Planar2};
+use protocol::deployment::{self, Role};
+use protocol::{flags, read_str, write_str, Command, ParamOp, ParamRequest, ParamResponse, Sample, Truth, MAX_JOINTS, MAX_PARAMS};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc;
+use std::sync::Arc;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(name = "plant", about = "The simulated robot: a real-time 1 kHz process, its parameters, and an offline model check")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run the plant in real time at 1 kHz.
+    Run {
+        /// Scenario file (its [plant], [trajectory] and [rt.plant] sections are used).
+        #[arg(long)]
+        config: PathBuf,
+        /// iceoryx2 deployment (default: the scenario's, else "ramp").
+        #[arg(long)]
+        deployment: Option<String>,
+        /// Run this long instead of the scenario's duration_s (0: until SIGINT/SIGTERM).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Before starting the clock, wait up to this many seconds for a controller to connect.
+        #[arg(long, default_value_t = 0.0)]
+        wait_controller: f64,
+        /// How to wait for each command.
+        #[arg(long, default_value = "event")]
+        wait: WaitMode,
+        /// Sleep between looks in sleep-poll mode, µs.
+        #[arg(long, default_value_t = 20)]
+        poll_sleep_us: u64,
+        /// Override SCHED_FIFO priority of the scenario (0: SCHED_OTHER).
+        #[arg(long)]
+        fifo_priority: Option<i32>,
+        /// Pin to this CPU.
+        #[arg(long)]
+        cpu: Option<usize>,
+    },
+    /// Set parameters of the running plant: `plant set ZZ1R=8 FV1=0.3`.
+    Set {
+        /// NAME=VALUE pairs, applied all or none.
+        #[arg(required = true)]
+        pairs: Vec<String>,
+        #[arg(long, default_value = deployment::DEFAULT_DEPLOYMENT)]
+        deployment: String,
+        /// How long to wait for the plant's answer, s.
+        #[arg(long, default_value_t = 3.0)]
+        timeout: f64,
+    },
+    /// Read parameters of the running plant (all when none is named).
+    Get {
+        names: Vec<String>,
+        #[arg(long, default_value = deployment::DEFAULT_DEPLOYMENT)]
+        deployment: String,
+        #[arg(long, default_value_t = 3.0)]
+        timeout: f64,
+    },
+    /// Offline model check: integrate a torque file (rows t,tau1,tau2, one per 1 ms period) and
+    /// print t,q1,q2,qd1,qd2 (initial state, then after each period). No noise, no IPC.
+    Simulate {
+        #[arg(long)]
+        torque: PathBuf,
+        #[arg(long, value_delimiter = ',', num_args = 2, allow_negative_numbers = true)]
+        q0: Option<Vec<f64>>,
+        #[arg(long, value_delimiter = ',', num_args = 2, allow_negative_numbers = true)]
+        qd0: Option<Vec<f64>>,
+        #[arg(long, default_value_t = 4)]
+        substeps: u32,
+        /// NAME=VALUE parameter overrides.
+        #[arg(long = "set")]
+        set: Vec<String>,
+    },
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Run { config, deployment, duration, wait_controller, wait, poll_sleep_us, fifo_priority, cpu } => {
+            run(RunArgs { config, deployment, duration, wait_controller, wait, poll_sleep_us, fifo_priority, cpu })
+        }
+        Cmd::Set { pairs, deployment, timeout } => param_cli(&deployment, ParamOp::Set, &pairs, timeout),
+        Cmd::Get { names, deployment, timeout } => param_cli(&deployment, ParamOp::Get, &names, timeout),
+        Cmd::Simulate { torque, q0, qd0, substeps, set } => simulate(&torque, q0, qd0, substeps, &set),
+    };
+    if let Err(e) = r {
+        eprintln!("plant: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+type Scenario = ScenarioFile<PlantConfig, toml::Table>;
+
+struct RunArgs {
+    config: PathBuf,
+    deployment: Option<String>,
+    duration: Option<f64>,
+    wait_controller: f64,
+    wait: WaitMode,
+    poll_sleep_us: u64,
+    fifo_priority: Option<i32>,
+    cpu: Option<usize>,
+}
+
+/// A validated change for the real-time loop, and its acknowledgement (epoch, effective k).
+type Change = ParamSet<Planar2, 2>;
+
+fn run(a: RunArgs) -> Result<()> {
+    let sc = Scenario::load(&a.config)?;
+    let traj = Trajectory::new(&sc.trajectory).map_err(|e| anyhow!("{}: trajectory: {e}", a.config.display()))?;
+    let setup = PlantSetup::planar2(&sc.plant, &traj, sc.duration_s, sc.seed).map_err(|e| anyhow!("{}: {e}", a.config.display()))?;
+    let dep = a.deployment.or(sc.deployment.clone()).unwrap_or_else(|| deployment::DEFAULT_DEPLOYMENT.into());
+    let mut rtc: RtConfig = sc.rt().plant;
+    if let Some(p) = a.fifo_priority {
+        rtc.fifo_priority = (p > 0).then_some(p);
+    }
+    if a.cpu.is_some() {
+        rtc.cpu = a.cpu;
+    }
+    rtc.validate().map_err(|e| anyhow!("{}: rt.plant.{e}", a.config.display()))?;
+    let duration = a.duration.unwrap_or(sc.duration_s);
+    if !(duration.is_finite() && duration >= 0.0) {
+        bail!("--duration must be >= 0");
+    }
+    let cycles: u64 = if duration == 0.0 { u64::MAX } else { (duration / TS).round() as u64 };
+
+    rt::install_stop_handler();
+    let node = deployment::node(&dep, "plant")?;
+    let samples = node
+        .service_builder(&deployment::service_name(&dep, Role::Samples)?)
+        .publish_subscribe::<Sample>()
+        .subscriber_max_buffer_size(1024)
+        .enable_safe_overflow(true)
+        .max_subscribers(8)
+        .open_or_create()
+        .map_err(|e| anyhow!("samples service: {e:?}"))?;
+    let truth_svc = node
+        .service_builder(&deployment::service_name(&dep, Role::Truth)?)
+        .publish_subscribe::<Truth>()
+        .subscriber_max_buffer_size(1024)
+        .enable_safe_overflow(true)
+        .max_subscribers(8)
+        .open_or_create()
+        .map_err(|e| anyhow!("truth service: {e:?}"))?;
+    let commands = node
+        .service_builder(&deployment::service_name(&dep, Role::Commands)?)
+        .publish_subscribe::<Command>()
+        .subscriber_max_buffer_size(1024)
+        .enable_safe_overflow(true)
+        .max_subscribers(8)
+        .open_or_create()
+        .map_err(|e| anyhow!("commands service: {e:?}"))?;
+    let sample_ready = node
+        .service_builder(&deployment::service_name(&dep, Role::SampleReady)?)
+        .event()
+        .open_or_create()
+        .map_err(|e| anyhow!("sample event: {e:?}"))?;
+    let command_ready = node
+        .service_builder(&deployment::service_name(&dep, Role::CommandReady)?)
+        .event()
+        .open_or_create()
+        .map_err(|e| anyhow!("command event: {e:?}"))?;
+    let sample_pub = samples.publisher_builder().create().map_err(|e| anyhow!("sample publisher: {e:?}"))?;
+    let truth_pub = truth_svc.publisher_builder().create().map_err(|e| anyhow!("truth publisher: {e:?}"))?;
+    let cmd_sub = commands.subscriber_builder().buffer_size(16).create().map_err(|e| anyhow!("command subscriber: {e:?}"))?;
+    let notifier = sample_ready.notifier_builder().create().map_err(|e| anyhow!("sample notifier: {e:?}"))?;
+    let listener = command_ready.listener_builder().create().map_err(|e| anyhow!("command listener: {e:?}"))?;
+
+    // Parameter service in its own thread: validation allocates and formats, the loop must not.
+    let (change_tx, change_rx) = mpsc::sync_channel::<Change>(4);
+    let (ack_tx, ack_rx) = mpsc::sync_channel::<(u64, u64)>(4);
+    let current_k = Arc::new(AtomicU64::new(0));
+    let running = Arc::new(AtomicBool::new(true));
+    let param_thread = {
+        let (dep, params, current_k, running) = (dep.clone(), setup.params, current_k.clone(), running.clone());
+        std::thread::Builder::new()
+            .name("plant-params".into())
+            .spawn(move || param_server(&dep, params, change_tx, ack_rx, current_k, running))
+            .context("spawning the parameter thread")?
+    };
+
+    if a.wait_controller > 0.0 {
+        let until = rt::now_ns() + (a.wait_controller * 1e9) as u64;
+        while commands.dynamic_config().number_of_publishers() == 0 && rt::now_ns() < until && !rt::stop_requested() {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if commands.dynamic_config().number_of_publishers() == 0 {
+            eprintln!("plant: no controller connected within {} s; starting anyway", a.wait_controller);
+        }
+    }
+
+    let rep = rt::apply(&rtc);
+    for r in &rep.refused {
+        eprintln!("plant: real-time setting refused, going on without it: {r}");
+    }
+    eprintln!(
+        "plant: deployment {dep}, scenario {}, {} cycles, wait={:?}, {}",
+        sc.display_name(&a.config),
+        if cycles == u64::MAX { "unbounded".to_string() } else { cycles.to_string() },
+        a.wait,
+        rep.summary()
+    );
+
+    let mut sim = PlantSim::new(&setup);
+    let budget_ns = setup.budget_ns;
+    let poll_sleep_ns = a.poll_sleep_us.max(1) * 1000;
+    let t0 = rt::now_ns() + 2 * TS_NS;
+    let mut stats = LoopStats::default();
+    let mut k: u64 = 0;
+    while k < cycles && !rt::stop_requested() {
+        let t_k = t0 + k * TS_NS;
+        rt::sleep_until_ns(t_k);
+        let wake = rt::now_ns();
+        stats.max_wake_ns = stats.max_wake_ns.max(wake.saturating_sub(t_k));
+        if let Ok(change) = change_rx.try_recv() {
+            let ack = sim.install(change);
+            let _ = ack_tx.try_send(ack);
+        }
+        current_k.store(k, Ordering::Relaxed);
+        let (m, fl) = sim.measure();
+        let truth = sim.truth();
+        if let Ok(s) = sample_pub.loan_uninit() {
+            let mut out = Sample { k, t_k_ns: t_k, publish_ns: 0, n: 2, flags: fl, ..Sample::default() };
+            out.q[..2].copy_from_slice(&m.q);
+            out.qd[..2].copy_from_slice(&m.qd);
+            out.tau[..2].copy_from_slice(&m.tau);
+            out.publish_ns = rt::now_ns();
+            let _ = s.write_payload(out).send();
+        }
+        let _ = notifier.notify();
+        let publish_ns = rt::now_ns();
+
+        let deadline = t_k + budget_ns;
+        let got = wait_command(&cmd_sub, &listener, k, deadline, a.wait, poll_sleep_ns);
+        let arrival = if got.is_some() { rt::now_ns() } else { 0 };
+        let applied_flags = sim.advance(got.as_ref());
+        if applied_flags & flags::MISSED != 0 {
+            stats.misses += 1;
+        }
+
+        if let Ok(s) = truth_pub.loan_uninit() {
+            let mut t = Truth {
+                k,
+                t_k_ns: t_k,
+                wake_ns: wake,
+                publish_ns,
+                cmd_arrival_ns: arrival,
+                epoch: sim.epoch(),
+                misses: sim.total_misses(),
+                n: 2,
+                flags: applied_flags | (fl & flags::PARAM_CHANGE),
+                ..Truth::default()
+            };
+            for j in 0..2 {
+                t.q[j] = truth.q[j];
+                t.qd[j] = truth.qd[j];
+                t.n_vec[j] = truth.n[j];
+                for l in 0..2 {
+                    t.m[j * MAX_JOINTS + l] = truth.m[(j, l)];
+                }
+            }
+            let applied = sim.truth().tau;
+            t.tau[0] = applied[0];
+            t.tau[1] = applied[1];
+            t.applied_ns = rt::now_ns();
+            let _ = s.write_payload(t).send();
+        }
+        k += 1;
+    }
+    running.store(false, Ordering::Relaxed);
+    let _ = param_thread.join();
+    eprintln!(
+        "plant: stopped after {k} cycles: {} deadline misses, worst wake-up {:.1} µs",
+        stats.misses,
+        stats.max_wake_ns as f64 / 1e3
+    );
+    Ok(())
+}
+
+#[derive(Default)]
+struct LoopStats {
+    misses: u64,
+    max_wake_ns: u64,
+}
+
+/// Waits until command k is in or the deadline passes. Older commands (late answers to earlier
+/// samples) are drained and dropped; a command for a future k cannot exist.
+fn wait_command(
+    sub: &Subscriber<ipc::Service, Command, ()>,
+    listener: &Listener<ipc::Service>,
+    k: u64,
+    deadline: u64,
+    mode: WaitMode,
+    poll_sleep_ns: u64,
+) -> Option<[f64; 2]> {
+    loop {
+        while let Ok(Some(c)) = sub.receive() {
+            if c.k == k {
+                return Some([c.tau[0], c.tau[1]]);
+            }
+        }
+        let now = rt::now_ns();
+        if now >= deadline {
+            return None;
+        }
+        match mode {
+            WaitMode::Event => {
+                let _ = listener.timed_wait(|_| {}, Duration::from_nanos(deadline - now));
+            }
+            WaitMode::Poll => std::hint::spin_loop(),
+            WaitMode::SleepPoll => rt::sleep_until_ns((now + poll_sleep_ns).min(deadline)),
+        }
+    }
+}
+
+fn param_server(
+    dep: &str,
+    mut current: Change,
+    change_tx: mpsc::SyncSender<Change>,
+    ack_rx: mpsc::Receiver<(u64, u64)>,
+    current_k: Arc<AtomicU64>,
+    running: Arc<AtomicBool>,
+) {
+    let result = (|| -> Result<()> {
+        let node = deployment::node(dep, "plant-params")?;
+        let svc = node
+            .service_builder(&deployment::service_name(dep, Role::Params)?)
+            .request_response::<ParamRequest, ParamResponse>()
+            .open_or_create()
+            .map_err(|e| anyhow!("params service: {e:?}"))?;
+        let server = svc.server_builder().create().map_err(|e| anyhow!("params server: {e:?}"))?;
+        let mut epoch = 0u64;
+        while running.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(2));
+            while let Ok(Some(req)) = server.receive() {
+                let r = *req.payload();
+                let mut resp = ParamResponse { epoch, effective_k: current_k.load(Ordering::Relaxed), ..ParamResponse::default() };
+                let n = (r.count as usize).min(MAX_PARAMS);
+                let names: Vec<String> = (0..n).map(|i| read_str(&r.names[i]).to_string()).collect();
+                match r.op {
+                    ParamOp::Get => {
+                        let list = if names.is_empty() { current.names() } else { names };
+                        let mut unknown = Vec::new();
+                        for (i, name) in list.iter().take(MAX_PARAMS).enumerate() {
+                            write_str(&mut resp.names[i], name);
+                            match current.get(name) {
+                                Some(v) => resp.values[i] = v,
+                                None => {
+                                    resp.values[i] = f64::NAN;
+                                    unknown.push(name.clone());
+                                }
+                            }
+                        }
+                        resp.count = list.len().min(MAX_PARAMS) as u32;
+                        resp.accepted = unknown.is_empty() as u32;
+                        if !unknown.is_empty() {
+                            write_str(&mut resp.reason, &format!("unknown parameter(s) {}; known: {}", unknown.join(", "), current.names().join(", ")));
+                        }
+                    }
+                    ParamOp::Set => {
+                        let pairs: Vec<(&str, f64)> = names.iter().map(String::as_str).zip(r.values[..n].iter().copied()).collect();
+                        match current.with(&pairs) {
+                            Err(e) => {
+                                write_str(&mut resp.reason, &e.to_string());
+                            }
+                            Ok(new) => {
+                                while ack_rx.try_recv().is_ok() {}
+                                if change_tx.send(new).is_err() {
+                                    write_str(&mut resp.reason, "the plant loop has stopped");
+                                } else {
+                                    match ack_rx.recv_timeout(Duration::from_secs(2)) {
+                                        Ok((ep, k)) => {
+                                            current = new;
+                                            epoch = ep;
+                                            resp.accepted = 1;
+                                            resp.epoch = ep;
+                                            resp.effective_k = k;
+                                            resp.count = n as u32;
+                                            for (i, name) in names.iter().enumerate() {
+                                                write_str(&mut resp.names[i], name);
+                                                resp.values[i] = current.get(name).unwrap_or(f64::NAN);
+                                            }
+                                        }
+                                        Err(_) => {
+                                            write_str(&mut resp.reason, "the plant loop did not take the change within 2 s");
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+                if let Ok(out) = req.loan_uninit() {
+                    let _ = out.write_payload(resp).send();
+                }
+            }
+        }
+        Ok(())
+    })();
+    if let Err(e) = result {
+        eprintln!("plant: parameter service unavailable: {e:#}");
+    }
+}
+
+/// `plant set` / `plant get`.
+fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Result<()> {
+    let mut req = ParamRequest { op, ..ParamRequest::default() };
+    if args.len() > MAX_PARAMS {
+        bail!("at most {MAX_PARAMS} parameters per request");
+    }
+    for (i, a) in args.iter().enumerate() {
+        let name = match op {
+            ParamOp::Set => {
+                let (n, v) = a.split_once('=').ok_or_else(|| anyhow!("{a:?}: expected NAME=VALUE"))?;
+                req.values[i] = v.trim().parse::<f64>().map_err(|_| anyhow!("{a:?}: {v:?} is not a number"))?;
+                n.trim()
+            }
+            ParamOp::Get => a.as_str(),
+        };
+        if name.is_empty() || name.len() >= protocol::PARAM_NAME_LEN {
+            bail!("{name:?}: parameter names are 1 to {} characters", protocol::PARAM_NAME_LEN - 1);
+        }
+        write_str(&mut req.names[i], name);
+    }
+    req.count = args.len() as u32;
+    let resp = request(dep, &req, timeout)?;
+    if resp.accepted == 0 {
+        bail!("rejected: {}", read_str(&resp.reason));
+    }
+    match op {
+        ParamOp::Set => println!("accepted: holds from k = {} (epoch {})", resp.effective_k, resp.epoch),
+        ParamOp::Get => println!("# k = {}, epoch {}", resp.effective_k, resp.epoch),
+    }
+    for i in 0..resp.count as usize {
+        println!("{}={}", read_str(&resp.names[i]), resp.values[i]);
+    }
+    Ok(())
+}
+
+/// Sends one request to the plant of deployment `dep` and waits for the answer.
+fn request(dep: &str, req: &ParamRequest, timeout: f64) -> Result<ParamResponse> {
+    let node = deployment::node(dep, "plant-cli")?;
+    let svc = node
+        .service_builder(&deployment::service_name(dep, Role::Params)?)
+        .request_response::<ParamRequest, ParamResponse>()
+        .open()
+        .map_err(|e| anyhow!("no running plant in deployment {dep:?} ({e:?}); start one with `plant run` or `monitor run`"))?;
+    let client = svc.client_builder().create().map_err(|e| anyhow!("params client: {e:?}"))?;
+    let pending = client.send_copy(*req).map_err(|e| anyhow!("sending the request: {e:?}"))?;
+    let until = rt::now_ns() + (timeout * 1e9) as u64;
+    loop {
+        if let Some(r) = pending.receive().map_err(|e| anyhow!("receiving the answer: {e:?}"))? {
+            return Ok(*r.payload());
+        }
+        if rt::now_ns() > until {
+            bail!("the plant of deployment {dep:?} did not answer within {timeout} s");
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+fn simulate(path: &PathBuf, q0: Option<Vec<f64>>, qd0: Option<Vec<f64>>, substeps: u32, set: &[String]) -> Result<()> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut cfg = PlantConfig { substeps, q0: Some(q0.unwrap_or(vec![0.0, 0.0])), qd0: Some(qd0.unwrap_or(vec![0.0, 0.0])), ..PlantConfig::default() };
+    for s in set {
+        let (n, v) = s.split_once('=').ok_or_else(|| anyhow!("--set {s:?}: expected NAME=VALUE"))?;
+        let v: f64 = v.parse().map_err(|_| anyhow!("--set {s:?}: {v:?} is not a number"))?;
+        cfg.params.insert(n.to_string(), v);
+    }
+    let traj = Trajectory::new(&Default::default()).map_err(|e| anyhow!("{e}"))?;
+    let setup = PlantSetup::planar2(&cfg, &traj, 1.0, 0).map_err(|e| anyhow!("{e}"))?;
+    let mut sim = PlantSim::new(&setup);
+    let mut out = String::from("t,q1,q2,qd1,qd2\n");
+    let push = |out: &mut String, t: f64, s: &plant::TruthState<2>| {
+        out.push_str(&format!("{t:.6},{:.15e},{:.15e},{:.15e},{:.15e}\n", s.q[0], s.q[1], s.qd[0], s.qd[1]));
+    };
+    push(&mut out, 0.0, &sim.truth());
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines.next().ok_or_else(|| anyhow!("{}: empty file", path.display()))?;
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    if cols != ["t", "tau1", "tau2"] {
+        bail!("{}: header must be t,tau1,tau2, got {header:?}", path.display());
+    }
+    for (i, (lineno, l)) in lines.enumerate() {
+        let v: Vec<f64> = l
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| anyhow!("{}:{}: not three numbers: {l:?}", path.display(), lineno + 1))?;
+        if v.len() != 3 || !v.iter().all(|x| x.is_finite()) {
+            bail!("{}:{}: expected three finite numbers t,tau1,tau2", path.display(), lineno + 1);
+        }
+        sim.advance(Some(&[v[1], v[2]]));
+        push(&mut out, (i + 1) as f64 * TS, &sim.truth());
+    }
+    print!("{out}");
+    let _ = sim.params().model.param_names();
+    Ok(())
+}

@@ -1,0 +1,502 @@
+//! The plant as a pure state machine: true state, sensors, actuation rules and parameters.
+//!
+//! One cycle k (SPEC §2), driven by the caller:
+//! 1. [`PlantSim::install`] any accepted parameter change (it holds from sample k on);
+//! 2. [`PlantSim::measure`] sample k at t_k (q, q̇ now; τ of [t_{k−1}, t_k));
+//! 3. [`PlantSim::advance`] with command k if it arrived within its budget, or `None`: the
+//!    [`Actuator`] holds command k−1, and after K consecutive misses applies τ = −D q̇; then RK4
+//!    over [t_k, t_{k+1}) with that torque held.
+//!
+//! The real-time process and the lockstep simulation both drive exactly this, so a real-time run
+//! without misses follows the same trajectory as the lockstep run of the same seed.
+
+use crate::config::{NoiseConfig, PlantConfig};
+use crate::integrator::rk4;
+use crate::model::{Manipulator, Matrix, ParamError, Vector};
+use crate::noise::{NoiseKind, NoiseSpec, SignalNoise};
+use crate::planar2::Planar2;
+use common::trajectory::Trajectory;
+use protocol::flags;
+
+/// The sample period, s. Fixed at 1 ms: the protocol, the estimator's weights and every report
+/// assume it.
+pub const TS: f64 = 1e-3;
+/// The sample period, ns.
+pub const TS_NS: u64 = 1_000_000;
+
+/// Measured signals, in the order of [`ParamSet::noise_rms`].
+pub const SIGNALS: [&str; 3] = ["Q", "QD", "TAU"];
+
+/// Everything that can be hot-swapped: the model's parameters, each signal's noise RMS per
+/// joint, and the safe-torque damping.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParamSet<M, const N: usize> {
+    pub model: M,
+    /// σ of q, q̇, τ per joint.
+    pub noise_rms: [[f64; N]; 3],
+    /// Which signals have a noise kind other than none (setting an RMS there is refused).
+    pub noisy: [bool; 3],
+    /// D of the safe torque τ = −D q̇, Nm·s/rad.
+    pub safe_damping: f64,
+}
+
+impl<M: Manipulator<N>, const N: usize> ParamSet<M, N> {
+    /// Every parameter name, model first (start-up and CLI use only: allocates).
+    pub fn names(&self) -> Vec<String> {
+        let mut v: Vec<String> = self.model.param_names().iter().map(|s| s.to_string()).collect();
+        for s in SIGNALS {
+            for j in 0..N {
+                v.push(format!("{s}_NOISE_RMS{}", j + 1));
+            }
+        }
+        v.push("SAFE_D".into());
+        v
+    }
+
+    /// The value of a named parameter (names are case-insensitive).
+    pub fn get(&self, name: &str) -> Option<f64> {
+        if let Some(i) = self.model.param_index(name) {
+            return Some(self.model.param(i));
+        }
+        if name.eq_ignore_ascii_case("SAFE_D") {
+            return Some(self.safe_damping);
+        }
+        let (s, j) = parse_noise_name::<N>(name)?;
+        Some(self.noise_rms[s][j])
+    }
+
+    /// A copy with all `pairs` applied, or the reason none can be: an unknown name, a non-finite
+    /// or out-of-range value, or a model that fails its physical check.
+    pub fn with(&self, pairs: &[(&str, f64)]) -> Result<Self, ParamError> {
+        let mut out = *self;
+        for &(name, value) in pairs {
+            if !value.is_finite() {
+                return Err(ParamError::NonFinite { name: name.to_string(), value });
+            }
+            if let Some(i) = out.model.param_index(name) {
+                out.model.set_param_unchecked(i, value);
+            } else if name.eq_ignore_ascii_case("SAFE_D") {
+                if value < 0.0 {
+                    return Err(ParamError::OutOfRange { name: name.into(), value, why: "damping must be >= 0".into() });
+                }
+                out.safe_damping = value;
+            } else if let Some((s, j)) = parse_noise_name::<N>(name) {
+                if value < 0.0 {
+                    return Err(ParamError::OutOfRange { name: name.into(), value, why: "an RMS must be >= 0".into() });
+                }
+                if !out.noisy[s] && value > 0.0 {
+                    return Err(ParamError::OutOfRange {
+                        name: name.into(),
+                        value,
+                        why: format!("noise kind of {} is none; choose hp or white in the config", SIGNALS[s].to_lowercase()),
+                    });
+                }
+                out.noise_rms[s][j] = value;
+            } else {
+                return Err(ParamError::Unknown(name.to_string(), self.names().join(", ")));
+            }
+        }
+        out.model.validate()?;
+        Ok(out)
+    }
+}
+
+fn parse_noise_name<const N: usize>(name: &str) -> Option<(usize, usize)> {
+    let upper = name.to_ascii_uppercase();
+    for (s, sig) in SIGNALS.iter().enumerate() {
+        if let Some(rest) = upper.strip_prefix(sig).and_then(|r| r.strip_prefix("_NOISE_RMS")) {
+            let j: usize = rest.parse().ok()?;
+            if (1..=N).contains(&j) {
+                return Some((s, j - 1));
+            }
+        }
+    }
+    None
+}
+
+/// What the sensors report at t_k.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement<const N: usize> {
+    pub q: [f64; N],
+    pub qd: [f64; N],
+    /// Torque of [t_{k−1}, t_k).
+    pub tau: [f64; N],
+}
+
+/// What is true at t_k.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthState<const N: usize> {
+    pub q: Vector<N>,
+    pub qd: Vector<N>,
+    /// Torque applied over [t_{k−1}, t_k).
+    pub tau: Vector<N>,
+    pub m: Matrix<N>,
+    pub n: Vector<N>,
+}
+
+/// The SPEC §2.3 rules for a command that is late or bad.
+#[derive(Debug, Clone, Copy)]
+pub struct Actuator<const N: usize> {
+    held: [f64; N],
+    consecutive: u32,
+    max_misses: u32,
+    total_misses: u64,
+}
+
+impl<const N: usize> Actuator<N> {
+    pub fn new(max_misses: u32) -> Self {
+        Self { held: [0.0; N], consecutive: 0, max_misses, total_misses: 0 }
+    }
+
+    /// The torque to apply given command k (None: missed its budget) and the measured q̇.
+    pub fn decide(&mut self, cmd: Option<&[f64; N]>, qd_meas: &[f64; N], safe_damping: f64) -> ([f64; N], u32) {
+        let mut fl = 0;
+        match cmd {
+            Some(c) if c.iter().all(|v| v.is_finite()) => {
+                self.held = *c;
+                self.consecutive = 0;
+                return (self.held, 0);
+            }
+            Some(_) => fl |= flags::BAD_COMMAND | flags::MISSED,
+            None => fl |= flags::MISSED,
+        }
+        self.consecutive = self.consecutive.saturating_add(1);
+        self.total_misses += 1;
+        if self.consecutive >= self.max_misses {
+            let mut tau = [0.0; N];
+            for j in 0..N {
+                let v = if qd_meas[j].is_finite() { qd_meas[j] } else { 0.0 };
+                tau[j] = -safe_damping * v;
+            }
+            (tau, fl | flags::SAFE_TORQUE)
+        } else {
+            (self.held, fl)
+        }
+    }
+
+    pub fn total_misses(&self) -> u64 {
+        self.total_misses
+    }
+}
+
+/// A validated plant, ready to run: what [`PlantSim::new`] takes.
+#[derive(Debug, Clone)]
+pub struct PlantSetup<M, const N: usize> {
+    pub params: ParamSet<M, N>,
+    pub noise: [NoiseSpec; 3],
+    pub q0: [f64; N],
+    pub qd0: [f64; N],
+    pub substeps: u32,
+    pub max_misses: u32,
+    pub budget_ns: u64,
+    pub seed: u64,
+}
+
+/// Why a `[plant]` section cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    #[error("plant.model: unknown model {0:?} (known: planar2)")]
+    UnknownModel(String),
+    #[error("plant.params: {0}")]
+    Param(#[from] ParamError),
+    #[error("plant.{key}: {why}")]
+    Invalid { key: String, why: String },
+}
+
+fn invalid(key: &str, why: impl Into<String>) -> SetupError {
+    SetupError::Invalid { key: key.into(), why: why.into() }
+}
+
+impl PlantSetup<Planar2, 2> {
+    /// Validates a `[plant]` section for the 2-joint planar arm. The SNR of noise is taken
+    /// against the reference over `duration_s` (q_ref for positions and velocities, the
+    /// inverse-dynamics torque along q_ref for torques).
+    pub fn planar2(cfg: &PlantConfig, traj: &Trajectory, duration_s: f64, seed: u64) -> Result<Self, SetupError> {
+        if cfg.model != "planar2" {
+            return Err(SetupError::UnknownModel(cfg.model.clone()));
+        }
+        if traj.joints() != 2 {
+            return Err(invalid("model", format!("planar2 has 2 joints, the trajectory {}", traj.joints())));
+        }
+        let base = ParamSet { model: Planar2::default(), noise_rms: [[0.0; 2]; 3], noisy: [false; 3], safe_damping: cfg.safety.safe_damping };
+        if !(cfg.safety.safe_damping.is_finite() && cfg.safety.safe_damping >= 0.0) {
+            return Err(invalid("safety.safe_damping", "must be finite and >= 0"));
+        }
+        if cfg.safety.max_misses == 0 {
+            return Err(invalid("safety.max_misses", "must be >= 1"));
+        }
+        if !(1..=100_000).contains(&cfg.safety.budget_us) {
+            return Err(invalid("safety.budget_us", "must be 1..=100000 µs"));
+        }
+        if !(1..=1000).contains(&cfg.substeps) {
+            return Err(invalid("substeps", "must be 1..=1000"));
+        }
+        let pairs: Vec<(&str, f64)> = cfg.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+        let mut params = base.with(&pairs)?;
+
+        let vec2 = |key: &str, v: &Option<Vec<f64>>, dflt: [f64; 2]| -> Result<[f64; 2], SetupError> {
+            match v {
+                None => Ok(dflt),
+                Some(v) if v.len() == 2 && v.iter().all(|x| x.is_finite()) => Ok([v[0], v[1]]),
+                Some(v) => Err(invalid(key, format!("needs 2 finite values, got {v:?}"))),
+            }
+        };
+        let r0 = traj.eval::<2>(0.0);
+        let q0 = vec2("q0", &cfg.q0, r0.q)?;
+        let qd0 = vec2("qd0", &cfg.qd0, r0.qd)?;
+
+        // Clean reference signals for the SNR.
+        let steps = (duration_s / TS).round().max(1.0) as usize;
+        let mut acc = [[0.0f64; 2]; 3];
+        for i in 0..steps {
+            let r = traj.eval::<2>(i as f64 * TS);
+            let tau = params.model.inverse(&Vector::<2>::from(r.q), &Vector::<2>::from(r.qd), &Vector::<2>::from(r.qdd));
+            for j in 0..2 {
+                acc[0][j] += r.q[j] * r.q[j];
+                acc[1][j] += r.qd[j] * r.qd[j];
+                acc[2][j] += tau[j] * tau[j];
+            }
+        }
+        let clean_rms = acc.map(|a| a.map(|s| (s / steps as f64).sqrt()));
+        let sections = [&cfg.noise.q, &cfg.noise.qd, &cfg.noise.tau];
+        let default_sin = [173.0, 173.0, 211.0];
+        let mut noise = [NoiseSpec { kind: NoiseKind::None, sin_hz: 0.0, hp_hz: 150.0, quantum: 0.0 }; 3];
+        for s in 0..3 {
+            let key = format!("noise.{}", SIGNALS[s].to_lowercase());
+            let (spec, rms) = noise_spec(&key, sections[s], clean_rms[s], default_sin[s])?;
+            noise[s] = spec;
+            params.noise_rms[s] = rms;
+            params.noisy[s] = spec.kind != NoiseKind::None;
+        }
+        Ok(Self {
+            params,
+            noise,
+            q0,
+            qd0,
+            substeps: cfg.substeps,
+            max_misses: cfg.safety.max_misses,
+            budget_ns: cfg.safety.budget_us * 1000,
+            seed,
+        })
+    }
+}
+
+fn noise_spec(key: &str, c: &NoiseConfig, clean_rms: [f64; 2], default_sin: f64) -> Result<(NoiseSpec, [f64; 2]), SetupError> {
+    let (kind, preset_snr) = match c.kind.as_str() {
+        "none" => (NoiseKind::None, None),
+        "hp" => (NoiseKind::HighPass, None),
+        "white" => (NoiseKind::White, None),
+        "hp30" => (NoiseKind::HighPass, Some(30.0)),
+        "w30" => (NoiseKind::White, Some(30.0)),
+        other => return Err(invalid(&format!("{key}.kind"), format!("unknown kind {other:?} (none, hp, white, hp30, w30)"))),
+    };
+    let sin_hz = c.sin_hz.unwrap_or(default_sin);
+    if !(sin_hz.is_finite() && sin_hz > 0.0 && sin_hz < 500.0) {
+        return Err(invalid(&format!("{key}.sin_hz"), "must be in (0, 500) Hz"));
+    }
+    if !(c.hp_hz.is_finite() && c.hp_hz > 0.0 && c.hp_hz < 500.0) {
+        return Err(invalid(&format!("{key}.hp_hz"), "must be in (0, 500) Hz"));
+    }
+    if !(c.quantum.is_finite() && c.quantum >= 0.0) {
+        return Err(invalid(&format!("{key}.quantum"), "must be finite and >= 0"));
+    }
+    let spec = NoiseSpec { kind, sin_hz, hp_hz: c.hp_hz, quantum: c.quantum };
+    if kind == NoiseKind::None {
+        if c.snr_db.is_some() || c.rms.is_some() {
+            return Err(invalid(key, "kind = \"none\" takes neither snr_db nor rms"));
+        }
+        return Ok((spec, [0.0; 2]));
+    }
+    let rms = match (c.snr_db.or(preset_snr), &c.rms) {
+        (Some(_), Some(_)) if c.snr_db.is_some() => return Err(invalid(key, "give snr_db or rms, not both")),
+        (_, Some(r)) => {
+            if r.len() != 2 || !r.iter().all(|x| x.is_finite() && *x >= 0.0) {
+                return Err(invalid(&format!("{key}.rms"), format!("needs 2 finite values >= 0, got {r:?}")));
+            }
+            [r[0], r[1]]
+        }
+        (Some(snr), None) => {
+            if !(snr.is_finite() && (-20.0..=200.0).contains(&snr)) {
+                return Err(invalid(&format!("{key}.snr_db"), format!("must be in [-20, 200] dB, got {snr}")));
+            }
+            clean_rms.map(|r| r * 10f64.powf(-snr / 20.0))
+        }
+        (None, None) => return Err(invalid(key, "noise needs snr_db or rms")),
+    };
+    Ok((spec, rms))
+}
+
+/// The simulated robot with its sensors.
+#[derive(Debug, Clone)]
+pub struct PlantSim<M, const N: usize> {
+    params: ParamSet<M, N>,
+    q: Vector<N>,
+    qd: Vector<N>,
+    tau_applied: Vector<N>,
+    k: u64,
+    epoch: u64,
+    substeps: u32,
+    sensors: [[SignalNoise; N]; 3],
+    actuator: Actuator<N>,
+    last_qd_meas: [f64; N],
+    pending_flags: u32,
+}
+
+impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
+    pub fn new(setup: &PlantSetup<M, N>) -> Self {
+        let sensors = std::array::from_fn(|s| {
+            std::array::from_fn(|j| {
+                SignalNoise::new(setup.noise[s], setup.params.noise_rms[s][j], setup.seed, (s * 16 + j) as u64 + 1, 1.0 / TS)
+            })
+        });
+        Self {
+            params: setup.params,
+            q: Vector::<N>::from(setup.q0),
+            qd: Vector::<N>::from(setup.qd0),
+            tau_applied: Vector::<N>::zeros(),
+            k: 0,
+            epoch: 0,
+            substeps: setup.substeps,
+            sensors,
+            actuator: Actuator::new(setup.max_misses),
+            last_qd_meas: setup.qd0,
+            pending_flags: 0,
+        }
+    }
+
+    /// The sequence number of the next sample.
+    pub fn k(&self) -> u64 {
+        self.k
+    }
+    pub fn epoch(&self) -> u64 {
+        self.epoch
+    }
+    pub fn params(&self) -> &ParamSet<M, N> {
+        &self.params
+    }
+    pub fn total_misses(&self) -> u64 {
+        self.actuator.total_misses()
+    }
+
+    /// Installs an accepted parameter set; it holds from sample k on. Returns (epoch, k).
+    pub fn install(&mut self, p: ParamSet<M, N>) -> (u64, u64) {
+        self.params = p;
+        for s in 0..3 {
+            for j in 0..N {
+                self.sensors[s][j].set_rms(p.noise_rms[s][j]);
+            }
+        }
+        self.epoch += 1;
+        self.pending_flags |= flags::PARAM_CHANGE;
+        (self.epoch, self.k)
+    }
+
+    /// Sample k: what the sensors read at t_k (advances the noise streams by one).
+    pub fn measure(&mut self) -> (Measurement<N>, u32) {
+        let t = self.k as f64 * TS;
+        let mut m = Measurement { q: [0.0; N], qd: [0.0; N], tau: [0.0; N] };
+        for j in 0..N {
+            m.q[j] = self.sensors[0][j].apply(self.q[j], t);
+            m.qd[j] = self.sensors[1][j].apply(self.qd[j], t);
+            m.tau[j] = self.sensors[2][j].apply(self.tau_applied[j], t);
+        }
+        self.last_qd_meas = m.qd;
+        (m, std::mem::take(&mut self.pending_flags))
+    }
+
+    /// The truth at t_k.
+    pub fn truth(&self) -> TruthState<N> {
+        TruthState {
+            q: self.q,
+            qd: self.qd,
+            tau: self.tau_applied,
+            m: self.params.model.mass(&self.q),
+            n: self.params.model.n_vec(&self.q, &self.qd),
+        }
+    }
+
+    /// Applies command k (None: it missed its budget) over [t_k, t_{k+1}); k ← k + 1.
+    /// Returns the flags of what was applied (carried by sample k + 1).
+    pub fn advance(&mut self, cmd: Option<&[f64; N]>) -> u32 {
+        let (tau, fl) = self.actuator.decide(cmd, &self.last_qd_meas, self.params.safe_damping);
+        self.tau_applied = Vector::<N>::from(tau);
+        rk4(&self.params.model, &mut self.q, &mut self.qd, &self.tau_applied, TS, self.substeps);
+        // A state that blew up cannot be simulated on; freeze the robot rather than emit NaN.
+        if !(self.q.iter().all(|v| v.is_finite()) && self.qd.iter().all(|v| v.is_finite())) {
+            self.q = self.q.map(|v| if v.is_finite() { v } else { 0.0 });
+            self.qd = Vector::<N>::zeros();
+        }
+        self.k += 1;
+        self.pending_flags |= fl;
+        fl
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::PlantConfig;
+    use common::trajectory::TrajectoryConfig;
+
+    fn setup(cfg: &PlantConfig) -> PlantSetup<Planar2, 2> {
+        let tr = Trajectory::new(&TrajectoryConfig::default()).unwrap();
+        PlantSetup::planar2(cfg, &tr, 8.0, 1).unwrap()
+    }
+
+    #[test]
+    fn snr_30db_gives_the_spec_noise_levels() {
+        let mut cfg = PlantConfig::default();
+        cfg.noise.q.kind = "hp30".into();
+        cfg.noise.tau.kind = "hp30".into();
+        let s = setup(&cfg);
+        let [q, _, tau] = s.params.noise_rms;
+        // SPEC §4: about 0.033 / 0.043 rad and 0.69 / 0.10 Nm for the default 8 s trajectory.
+        assert!((q[0] - 0.033).abs() < 0.002 && (q[1] - 0.043).abs() < 0.002, "{q:?}");
+        assert!((tau[0] - 0.69).abs() < 0.04 && (tau[1] - 0.10).abs() < 0.01, "{tau:?}");
+    }
+
+    #[test]
+    fn rejected_changes_change_nothing_and_accepted_ones_hold_from_k() {
+        let s = setup(&PlantConfig::default());
+        let mut p = PlantSim::new(&s);
+        assert!(s.params.with(&[("ZZ1R", f64::NAN)]).is_err());
+        assert!(s.params.with(&[("ZZ1R", -1.0)]).is_err());
+        assert!(matches!(s.params.with(&[("NOPE", 1.0)]), Err(ParamError::Unknown(..))));
+        assert!(s.params.with(&[("Q_NOISE_RMS1", 0.1)]).is_err(), "noise kind none");
+        // all or nothing: the valid first pair is not applied either
+        assert!(s.params.with(&[("ZZ1R", 8.0), ("FV1", -1.0)]).is_err());
+        for _ in 0..5 {
+            p.measure();
+            p.advance(Some(&[0.0, 0.0]));
+        }
+        let new = s.params.with(&[("zz1r", 8.0)]).unwrap();
+        assert_eq!(new.get("ZZ1R"), Some(8.0));
+        assert_eq!(p.install(new), (1, 5));
+        let (_, fl) = p.measure();
+        assert_ne!(fl & flags::PARAM_CHANGE, 0);
+        assert_eq!(p.truth().m[(0, 0)] - s.params.model.mass(&p.truth().q)[(0, 0)], 8.0 - 3.9);
+    }
+
+    #[test]
+    fn misses_hold_then_fall_back_to_safe_torque_then_resume() {
+        let mut a = Actuator::<2>::new(3);
+        let qd = [1.0, -2.0];
+        assert_eq!(a.decide(Some(&[5.0, 6.0]), &qd, 2.0), ([5.0, 6.0], 0));
+        assert_eq!(a.decide(None, &qd, 2.0), ([5.0, 6.0], flags::MISSED));
+        assert_eq!(a.decide(Some(&[f64::NAN, 0.0]), &qd, 2.0), ([5.0, 6.0], flags::MISSED | flags::BAD_COMMAND));
+        assert_eq!(a.decide(None, &qd, 2.0), ([-2.0, 4.0], flags::MISSED | flags::SAFE_TORQUE));
+        assert_eq!(a.decide(Some(&[1.0, 1.0]), &qd, 2.0), ([1.0, 1.0], 0));
+        assert_eq!(a.total_misses(), 3);
+    }
+
+    #[test]
+    fn measured_torque_is_the_one_of_the_previous_interval() {
+        let s = setup(&PlantConfig::default());
+        let mut p = PlantSim::new(&s);
+        let (m0, _) = p.measure();
+        assert_eq!(m0.tau, [0.0, 0.0]);
+        p.advance(Some(&[1.5, -0.5]));
+        let (m1, _) = p.measure();
+        assert_eq!(m1.tau, [1.5, -0.5]);
+    }
+}

@@ -1,0 +1,326 @@
+//! The contract between the plant, controller and monitor processes.
+//!
+//! Every message is `#[repr(C)]`, fixed size and self-contained (no heap, no pointers), so iceoryx2
+//! can move it zero-copy between processes. Arrays are sized for [`MAX_JOINTS`] joints with a
+//! joint-count field `n`, so a 7-joint arm needs no protocol change. Matrices are row-major
+//! `[f64; MAX_JOINTS * MAX_JOINTS]` with row stride [`MAX_JOINTS`].
+//!
+//! Times are nanoseconds on `CLOCK_MONOTONIC`, which all processes of one machine share. Every
+//! latency is measured from the scheduled tick time `t_k_ns` (SPEC §2), never from when a process
+//! happened to wake, so a stall can never hide.
+//!
+//! The only logic here is naming: the service names and the iceoryx2 deployment (root path and
+//! prefix) that all processes must agree on, set in one place ([`deployment`]).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+pub mod deployment;
+
+/// Largest number of joints a message can carry.
+pub const MAX_JOINTS: usize = 8;
+/// Entries of a row-major `MAX_JOINTS × MAX_JOINTS` matrix.
+pub const MAT: usize = MAX_JOINTS * MAX_JOINTS;
+
+/// Longest parameter name in a request, bytes (ASCII, zero padded).
+pub const PARAM_NAME_LEN: usize = 24;
+/// Most parameters one request can set or get.
+pub const MAX_PARAMS: usize = 32;
+/// Longest reason text in a response, bytes (UTF-8, zero padded).
+pub const REASON_LEN: usize = 512;
+
+/// Bits of [`Sample::flags`], [`Truth::flags`] and [`Command::flags`].
+pub mod flags {
+    /// Plant: command k−1 did not arrive within its budget; the plant held the previous command.
+    pub const MISSED: u32 = 1 << 0;
+    /// Plant: K consecutive misses; the safe torque τ = −D q̇ was applied.
+    pub const SAFE_TORQUE: u32 = 1 << 1;
+    /// Plant: a parameter change took effect at this sample.
+    pub const PARAM_CHANGE: u32 = 1 << 2;
+    /// Plant: a command carried a non-finite torque and was replaced by the held command.
+    pub const BAD_COMMAND: u32 = 1 << 3;
+    /// Controller: the sample had a non-finite value; the previous measurement was reused.
+    pub const NON_FINITE_SAMPLE: u32 = 1 << 8;
+    /// Controller: a gap in sequence numbers (lost samples) before this one.
+    pub const SEQ_GAP: u32 = 1 << 9;
+    /// Controller: the least-squares problem was ill-conditioned; previous estimate kept.
+    pub const ILL_CONDITIONED: u32 = 1 << 10;
+    /// Controller: the raw solve was non-finite; previous estimate kept.
+    pub const NON_FINITE_SOLVE: u32 = 1 << 11;
+    /// Controller: the bounded increase step clipped at least one parameter this cycle.
+    pub const STEP_CLIPPED: u32 = 1 << 12;
+    /// Controller: M̄ was lifted to the eigenvalue floor to stay positive definite.
+    pub const EIG_FLOOR: u32 = 1 << 13;
+    /// Controller: the window is not full yet (M̄ = I, N̄ = 0).
+    pub const WARMING_UP: u32 = 1 << 14;
+    /// Controller: at least one torque hit its limit.
+    pub const TORQUE_LIMIT: u32 = 1 << 15;
+    /// Controller: the torque came out non-finite and was replaced by zero (never expected).
+    pub const NON_FINITE_TORQUE: u32 = 1 << 16;
+}
+
+/// What the plant's sensors measured at t_k (plant → controller, monitor).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+pub struct Sample {
+    /// Sequence number k.
+    pub k: u64,
+    /// Scheduled time t_k = t_0 + k·Ts.
+    pub t_k_ns: u64,
+    /// When the plant published the sample.
+    pub publish_ns: u64,
+    /// Number of joints in use.
+    pub n: u32,
+    /// [`flags`] bits.
+    pub flags: u32,
+    /// Measured joint positions at t_k, rad.
+    pub q: [f64; MAX_JOINTS],
+    /// Measured joint velocities at t_k, rad/s.
+    pub qd: [f64; MAX_JOINTS],
+    /// Measured joint torques, Nm, of the interval [t_{k−1}, t_k) (zero-order held).
+    pub tau: [f64; MAX_JOINTS],
+}
+
+/// The torque to apply over [t_k, t_{k+1}) (controller → plant).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+pub struct Command {
+    /// The sample k this command answers.
+    pub k: u64,
+    /// When the controller received sample k.
+    pub recv_ns: u64,
+    /// When its computation was done.
+    pub compute_ns: u64,
+    /// When the command was handed to iceoryx2.
+    pub send_ns: u64,
+    pub n: u32,
+    pub flags: u32,
+    /// Joint torques, Nm.
+    pub tau: [f64; MAX_JOINTS],
+}
+
+/// What the controller thought in cycle k (controller → monitor).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+pub struct Telemetry {
+    pub k: u64,
+    pub t_k_ns: u64,
+    /// When sample k arrived at the controller.
+    pub recv_ns: u64,
+    /// Time since the previous sample arrived, ns (0 for the first).
+    pub interarrival_ns: u64,
+    /// Estimate + QR solve time, ns.
+    pub estimate_ns: u64,
+    /// Whole cycle, sample received → command sent, ns.
+    pub cycle_ns: u64,
+    pub n: u32,
+    pub flags: u32,
+    /// Samples lost before this one (gap in k).
+    pub lost: u32,
+    pub _pad: u32,
+    pub q_ref: [f64; MAX_JOINTS],
+    pub qd_ref: [f64; MAX_JOINTS],
+    pub qdd_ref: [f64; MAX_JOINTS],
+    /// e = q_measured − q_ref.
+    pub e: [f64; MAX_JOINTS],
+    pub tau: [f64; MAX_JOINTS],
+    /// Estimated M̄, row-major, stride MAX_JOINTS.
+    pub m_bar: [f64; MAT],
+    /// Estimated N̄ at the current sample (N̄0 + N̄1·T).
+    pub n_bar: [f64; MAX_JOINTS],
+    /// Condition number estimate of the column-scaled LS matrix.
+    pub cond: f64,
+    /// Relative residual ‖A x − b‖ / ‖b‖ of the raw solve.
+    pub residual: f64,
+}
+
+/// Ground truth of cycle k (plant → monitor only; the controller never sees it), published once
+/// the plant has applied cycle k's torque. `flags` says what happened to command k
+/// ([`flags::MISSED`], [`flags::SAFE_TORQUE`], ...).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+pub struct Truth {
+    pub k: u64,
+    pub t_k_ns: u64,
+    /// When the plant woke for tick k.
+    pub wake_ns: u64,
+    /// When sample k was published.
+    pub publish_ns: u64,
+    /// Arrival at the plant of command k (0: it missed its budget).
+    pub cmd_arrival_ns: u64,
+    /// When the plant had applied the torque of cycle k (after integrating its interval).
+    pub applied_ns: u64,
+    /// Parameter epoch: increments at every accepted parameter change.
+    pub epoch: u64,
+    /// Deadline misses so far.
+    pub misses: u64,
+    pub n: u32,
+    pub flags: u32,
+    /// True joint positions and velocities at t_k.
+    pub q: [f64; MAX_JOINTS],
+    pub qd: [f64; MAX_JOINTS],
+    /// True torque applied over [t_k, t_{k+1}) (command k, the held one, or the safe torque).
+    pub tau: [f64; MAX_JOINTS],
+    /// True M(q) at t_k, row-major.
+    pub m: [f64; MAT],
+    /// True N(q, q̇) = C q̇ + Q + τf at t_k.
+    pub n_vec: [f64; MAX_JOINTS],
+}
+
+/// What a parameter request asks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub enum ParamOp {
+    /// Read the named parameters (all when `count == 0`).
+    Get = 0,
+    /// Validate and apply all named values, or none.
+    Set = 1,
+}
+
+/// A parameter request to the running plant (CLI / launcher → plant).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+pub struct ParamRequest {
+    pub op: ParamOp,
+    pub count: u32,
+    pub names: [[u8; PARAM_NAME_LEN]; MAX_PARAMS],
+    pub values: [f64; MAX_PARAMS],
+}
+
+/// The plant's answer.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+pub struct ParamResponse {
+    /// 1 when accepted (for a get: when every name was known).
+    pub accepted: u32,
+    pub count: u32,
+    /// The sequence number k from which the change holds (for a get: the current k).
+    pub effective_k: u64,
+    /// The parameter epoch after the request.
+    pub epoch: u64,
+    pub names: [[u8; PARAM_NAME_LEN]; MAX_PARAMS],
+    pub values: [f64; MAX_PARAMS],
+    /// Why the request was rejected (empty when accepted).
+    pub reason: [u8; REASON_LEN],
+}
+
+impl Default for Sample {
+    fn default() -> Self {
+        Self { k: 0, t_k_ns: 0, publish_ns: 0, n: 0, flags: 0, q: [0.0; MAX_JOINTS], qd: [0.0; MAX_JOINTS], tau: [0.0; MAX_JOINTS] }
+    }
+}
+
+impl Default for Command {
+    fn default() -> Self {
+        Self { k: 0, recv_ns: 0, compute_ns: 0, send_ns: 0, n: 0, flags: 0, tau: [0.0; MAX_JOINTS] }
+    }
+}
+
+impl Default for Telemetry {
+    fn default() -> Self {
+        Self {
+            k: 0,
+            t_k_ns: 0,
+            recv_ns: 0,
+            interarrival_ns: 0,
+            estimate_ns: 0,
+            cycle_ns: 0,
+            n: 0,
+            flags: 0,
+            lost: 0,
+            _pad: 0,
+            q_ref: [0.0; MAX_JOINTS],
+            qd_ref: [0.0; MAX_JOINTS],
+            qdd_ref: [0.0; MAX_JOINTS],
+            e: [0.0; MAX_JOINTS],
+            tau: [0.0; MAX_JOINTS],
+            m_bar: [0.0; MAT],
+            n_bar: [0.0; MAX_JOINTS],
+            cond: 0.0,
+            residual: 0.0,
+        }
+    }
+}
+
+impl Default for Truth {
+    fn default() -> Self {
+        Self {
+            k: 0,
+            t_k_ns: 0,
+            wake_ns: 0,
+            publish_ns: 0,
+            cmd_arrival_ns: 0,
+            applied_ns: 0,
+            epoch: 0,
+            misses: 0,
+            n: 0,
+            flags: 0,
+            q: [0.0; MAX_JOINTS],
+            qd: [0.0; MAX_JOINTS],
+            tau: [0.0; MAX_JOINTS],
+            m: [0.0; MAT],
+            n_vec: [0.0; MAX_JOINTS],
+        }
+    }
+}
+
+impl Default for ParamRequest {
+    fn default() -> Self {
+        Self { op: ParamOp::Get, count: 0, names: [[0; PARAM_NAME_LEN]; MAX_PARAMS], values: [0.0; MAX_PARAMS] }
+    }
+}
+
+impl Default for ParamResponse {
+    fn default() -> Self {
+        Self {
+            accepted: 0,
+            count: 0,
+            effective_k: 0,
+            epoch: 0,
+            names: [[0; PARAM_NAME_LEN]; MAX_PARAMS],
+            values: [0.0; MAX_PARAMS],
+            reason: [0; REASON_LEN],
+        }
+    }
+}
+
+/// Writes `s` into a fixed zero-padded buffer, truncated at a char boundary; returns bytes written.
+pub fn write_str<const L: usize>(buf: &mut [u8; L], s: &str) -> usize {
+    *buf = [0; L];
+    let mut end = s.len().min(L);
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    buf[..end].copy_from_slice(&s.as_bytes()[..end]);
+    end
+}
+
+/// Reads a zero-padded buffer back as text (invalid UTF-8 is cut at the first bad byte).
+pub fn read_str(buf: &[u8]) -> &str {
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    match std::str::from_utf8(&buf[..end]) {
+        Ok(s) => s,
+        Err(e) => std::str::from_utf8(&buf[..e.valid_up_to()]).unwrap_or(""),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn strings_round_trip_and_truncate_on_char_boundary() {
+        let mut b = [0u8; 6];
+        assert_eq!(write_str(&mut b, "ZZ1R"), 4);
+        assert_eq!(read_str(&b), "ZZ1R");
+        // "aaaaé" is 6 bytes (é = 2 bytes); "aaaaaé" is 7 and must cut before é.
+        write_str(&mut b, "aaaaaé");
+        assert_eq!(read_str(&b), "aaaaa");
+    }
+
+    #[test]
+    fn messages_are_fixed_size_and_8_byte_aligned() {
+        assert_eq!(std::mem::align_of::<Sample>(), 8);
+        assert_eq!(std::mem::size_of::<Sample>(), 8 * 3 + 8 + 3 * 8 * MAX_JOINTS);
+        assert_eq!(std::mem::align_of::<Truth>(), 8);
+    }
+}
