@@ -26,11 +26,21 @@ pub struct RtConfig {
 impl RtConfig {
     /// The plant owns the clock: FIFO 80, locked memory, 1 ns slack.
     pub fn plant_default() -> Self {
-        Self { cpu: None, fifo_priority: Some(80), mlockall: true, timer_slack_ns: Some(1) }
+        Self {
+            cpu: None,
+            fifo_priority: Some(80),
+            mlockall: true,
+            timer_slack_ns: Some(1),
+        }
     }
     /// The controller answers within the plant's cycle: FIFO 70, locked memory, 1 ns slack.
     pub fn controller_default() -> Self {
-        Self { cpu: None, fifo_priority: Some(70), mlockall: true, timer_slack_ns: Some(1) }
+        Self {
+            cpu: None,
+            fifo_priority: Some(70),
+            mlockall: true,
+            timer_slack_ns: Some(1),
+        }
     }
 
     /// Checks ranges (not whether the machine permits them).
@@ -68,9 +78,13 @@ impl RtReport {
             "policy={} prio={} cpu={} mlockall={} slack={}",
             self.policy,
             self.priority,
-            self.cpu.map(|c| c.to_string()).unwrap_or_else(|| "any".into()),
+            self.cpu
+                .map(|c| c.to_string())
+                .unwrap_or_else(|| "any".into()),
             if self.mlockall { "yes" } else { "no" },
-            self.timer_slack_ns.map(|s| format!("{s}ns")).unwrap_or_else(|| "default".into())
+            self.timer_slack_ns
+                .map(|s| format!("{s}ns"))
+                .unwrap_or_else(|| "default".into())
         )
     }
 }
@@ -82,8 +96,13 @@ pub fn apply(cfg: &RtConfig) -> RtReport {
         let ids = core_affinity::get_core_ids().unwrap_or_default();
         match ids.iter().find(|c| c.id == cpu) {
             Some(id) if core_affinity::set_for_current(*id) => rep.cpu = Some(cpu),
-            Some(_) => rep.refused.push(format!("cpu {cpu}: the kernel refused the affinity")),
-            None => rep.refused.push(format!("cpu {cpu}: no such CPU (this machine has {})", ids.len())),
+            Some(_) => rep
+                .refused
+                .push(format!("cpu {cpu}: the kernel refused the affinity")),
+            None => rep.refused.push(format!(
+                "cpu {cpu}: no such CPU (this machine has {})",
+                ids.len()
+            )),
         }
     }
     if let Some(slack) = cfg.timer_slack_ns {
@@ -92,15 +111,23 @@ pub fn apply(cfg: &RtConfig) -> RtReport {
         if r == 0 {
             rep.timer_slack_ns = Some(slack);
         } else {
-            rep.refused.push(format!("timer slack {slack} ns: {}", std::io::Error::last_os_error()));
+            rep.refused.push(format!(
+                "timer slack {slack} ns: {}",
+                std::io::Error::last_os_error()
+            ));
         }
     }
     if let Some(prio) = cfg.fifo_priority {
-        let param = libc::sched_param { sched_priority: prio };
+        let param = libc::sched_param {
+            sched_priority: prio,
+        };
         // SAFETY: param is a valid sched_param that outlives the call; pid 0 is this thread.
         let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
         if r != 0 {
-            rep.refused.push(format!("SCHED_FIFO priority {prio}: {}", std::io::Error::last_os_error()));
+            rep.refused.push(format!(
+                "SCHED_FIFO priority {prio}: {}",
+                std::io::Error::last_os_error()
+            ));
         }
     }
     if cfg.mlockall {
@@ -109,7 +136,8 @@ pub fn apply(cfg: &RtConfig) -> RtReport {
         if r == 0 {
             rep.mlockall = true;
         } else {
-            rep.refused.push(format!("mlockall: {}", std::io::Error::last_os_error()));
+            rep.refused
+                .push(format!("mlockall: {}", std::io::Error::last_os_error()));
         }
     }
     let (policy, priority) = current_policy();
@@ -138,7 +166,10 @@ pub fn current_policy() -> (String, i32) {
 /// CLOCK_MONOTONIC in ns.
 #[inline]
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: ts is a valid timespec; CLOCK_MONOTONIC always exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -147,10 +178,20 @@ pub fn now_ns() -> u64 {
 /// Sleeps until the absolute CLOCK_MONOTONIC time `t_ns` (returns at once if it has passed).
 #[inline]
 pub fn sleep_until_ns(t_ns: u64) {
-    let ts = libc::timespec { tv_sec: (t_ns / 1_000_000_000) as libc::time_t, tv_nsec: (t_ns % 1_000_000_000) as libc::c_long };
+    let ts = libc::timespec {
+        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
+    };
     loop {
         // SAFETY: ts is valid; a null remainder is allowed with TIMER_ABSTIME.
-        let r = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        let r = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
         if r != libc::EINTR {
             break;
         }
@@ -161,11 +202,21 @@ pub fn sleep_until_ns(t_ns: u64) {
 pub fn machine_summary() -> Vec<(String, String)> {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown".into());
-    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease").map(|s| s.trim().to_string()).unwrap_or_default();
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0);
-    let rt_runtime = std::fs::read_to_string("/proc/sys/kernel/sched_rt_runtime_us").map(|s| s.trim().to_string()).unwrap_or_default();
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default();
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(0);
+    let rt_runtime = std::fs::read_to_string("/proc/sys/kernel/sched_rt_runtime_us")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default();
     vec![
         ("cpu".into(), cpu),
         ("cores".into(), cores.to_string()),
@@ -180,7 +231,10 @@ mod tests {
 
     #[test]
     fn out_of_range_priority_is_a_config_error() {
-        let cfg = RtConfig { fifo_priority: Some(120), ..Default::default() };
+        let cfg = RtConfig {
+            fifo_priority: Some(120),
+            ..Default::default()
+        };
         assert!(cfg.validate().unwrap_err().contains("fifo_priority"));
     }
 
@@ -203,8 +257,14 @@ extern "C" fn on_stop_signal(_sig: libc::c_int) {
 pub fn install_stop_handler() {
     // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
     unsafe {
-        libc::signal(libc::SIGINT, on_stop_signal as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_stop_signal as *const () as libc::sighandler_t);
+        libc::signal(
+            libc::SIGINT,
+            on_stop_signal as *const () as libc::sighandler_t,
+        );
+        libc::signal(
+            libc::SIGTERM,
+            on_stop_signal as *const () as libc::sighandler_t,
+        );
     }
 }
 

@@ -32,7 +32,10 @@ pub struct ConfigError {
 
 impl ConfigError {
     pub fn new(file: &Path, message: impl Into<String>) -> Self {
-        Self { file: file.to_path_buf(), message: message.into() }
+        Self {
+            file: file.to_path_buf(),
+            message: message.into(),
+        }
     }
 }
 
@@ -97,31 +100,51 @@ fn default_judge_after() -> f64 {
 impl<P: DeserializeOwned, C: DeserializeOwned> ScenarioFile<P, C> {
     /// Reads and parses `path`; checks the envelope (duration, timeline times).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
         Self::parse(&text, path)
     }
 
     /// Parses `text` as if read from `path`.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let s: Self = toml::from_str(text).map_err(|e| ConfigError::new(path, one_line(&e.to_string())))?;
+        let s: Self =
+            toml::from_str(text).map_err(|e| ConfigError::new(path, one_line(&e.to_string())))?;
         s.check(path)?;
         Ok(s)
     }
 
     fn check(&self, path: &Path) -> Result<(), ConfigError> {
         if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 86_400.0) {
-            return Err(ConfigError::new(path, format!("duration_s: must be in (0, 86400] s, got {}", self.duration_s)));
-        }
-        if !(self.judge_after_s.is_finite() && self.judge_after_s >= 0.0 && self.judge_after_s < self.duration_s) {
             return Err(ConfigError::new(
                 path,
-                format!("judge_after_s: must be in [0, duration_s), got {}", self.judge_after_s),
+                format!(
+                    "duration_s: must be in (0, 86400] s, got {}",
+                    self.duration_s
+                ),
+            ));
+        }
+        if !(self.judge_after_s.is_finite()
+            && self.judge_after_s >= 0.0
+            && self.judge_after_s < self.duration_s)
+        {
+            return Err(ConfigError::new(
+                path,
+                format!(
+                    "judge_after_s: must be in [0, duration_s), got {}",
+                    self.judge_after_s
+                ),
             ));
         }
         if let Some(d) = &self.deployment {
-            let ok = !d.is_empty() && d.len() <= 32 && d.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+            let ok = !d.is_empty()
+                && d.len() <= 32
+                && d.bytes()
+                    .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
             if !ok {
-                return Err(ConfigError::new(path, format!("deployment: {d:?} must be 1-32 of A-Z a-z 0-9 _ -")));
+                return Err(ConfigError::new(
+                    path,
+                    format!("deployment: {d:?} must be 1-32 of A-Z a-z 0-9 _ -"),
+                ));
             }
         }
         let mut last = f64::NEG_INFINITY;
@@ -129,15 +152,24 @@ impl<P: DeserializeOwned, C: DeserializeOwned> ScenarioFile<P, C> {
             if !(e.t.is_finite() && e.t >= 0.0 && e.t < self.duration_s) {
                 return Err(ConfigError::new(
                     path,
-                    format!("timeline[{i}].t: {} is outside the run [0, duration_s = {})", e.t, self.duration_s),
+                    format!(
+                        "timeline[{i}].t: {} is outside the run [0, duration_s = {})",
+                        e.t, self.duration_s
+                    ),
                 ));
             }
             if e.t < last {
-                return Err(ConfigError::new(path, format!("timeline[{i}].t: entries must be in time order")));
+                return Err(ConfigError::new(
+                    path,
+                    format!("timeline[{i}].t: entries must be in time order"),
+                ));
             }
             last = e.t;
             if e.set.is_empty() {
-                return Err(ConfigError::new(path, format!("timeline[{i}].set: names no parameter")));
+                return Err(ConfigError::new(
+                    path,
+                    format!("timeline[{i}].set: names no parameter"),
+                ));
             }
         }
         Ok(())
@@ -145,9 +177,11 @@ impl<P: DeserializeOwned, C: DeserializeOwned> ScenarioFile<P, C> {
 
     /// The scenario name: `name`, or the file stem.
     pub fn display_name(&self, path: &Path) -> String {
-        self.name
-            .clone()
-            .unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into()))
+        self.name.clone().unwrap_or_else(|| {
+            path.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "scenario".into())
+        })
     }
 
     /// Real-time settings, defaults where the file has none.
@@ -174,7 +208,9 @@ mod tests {
     #[test]
     fn unknown_top_level_key_names_key_and_line() {
         let text = "duration_s = 1.0\nplant = {}\ncontroller = {}\nbogus = 3\n";
-        let err = Envelope::parse(text, Path::new("x.toml")).unwrap_err().to_string();
+        let err = Envelope::parse(text, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("x.toml"), "{err}");
         assert!(err.contains("bogus"), "{err}");
         assert!(err.contains("line 4"), "{err}");
@@ -183,13 +219,19 @@ mod tests {
     #[test]
     fn timeline_beyond_duration_is_rejected() {
         let text = "duration_s = 1.0\nplant = {}\ncontroller = {}\n[[timeline]]\nt = 2.0\nset = { ZZ1R = 8.0 }\n";
-        let err = Envelope::parse(text, Path::new("x.toml")).unwrap_err().to_string();
+        let err = Envelope::parse(text, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("timeline[0].t"), "{err}");
     }
 
     #[test]
     fn a_minimal_file_parses_with_defaults() {
-        let s = Envelope::parse("duration_s = 2.0\nplant = {}\ncontroller = {}\n", Path::new("a/b/minimal.toml")).unwrap();
+        let s = Envelope::parse(
+            "duration_s = 2.0\nplant = {}\ncontroller = {}\n",
+            Path::new("a/b/minimal.toml"),
+        )
+        .unwrap();
         assert_eq!(s.seed, 1);
         assert_eq!(s.display_name(Path::new("a/b/minimal.toml")), "minimal");
         assert_eq!(s.trajectory, TrajectoryConfig::default());

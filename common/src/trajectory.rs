@@ -67,11 +67,19 @@ pub enum TrajectoryError {
     #[error("joint {joint}: needs at least one via point")]
     NoVias { joint: usize },
     #[error("joint {joint}: {vias} via points need {} durations, got {durations}", vias - 1)]
-    DurationCount { joint: usize, vias: usize, durations: usize },
+    DurationCount {
+        joint: usize,
+        vias: usize,
+        durations: usize,
+    },
     #[error("joint {joint}: via {index} is not finite")]
     NonFiniteVia { joint: usize, index: usize },
     #[error("joint {joint}: duration {index} must be finite and > 0, got {value}")]
-    BadDuration { joint: usize, index: usize, value: f64 },
+    BadDuration {
+        joint: usize,
+        index: usize,
+        value: f64,
+    },
 }
 
 /// Reference position, velocity and acceleration of every joint at one instant.
@@ -108,7 +116,10 @@ impl Trajectory {
             return Err(TrajectoryError::NoJoints);
         }
         if cfg.joints.len() > MAX_TRAJECTORY_JOINTS {
-            return Err(TrajectoryError::TooManyJoints(cfg.joints.len(), MAX_TRAJECTORY_JOINTS));
+            return Err(TrajectoryError::TooManyJoints(
+                cfg.joints.len(),
+                MAX_TRAJECTORY_JOINTS,
+            ));
         }
         let mut joints = Vec::new();
         let mut rest = Vec::new();
@@ -125,22 +136,39 @@ impl Trajectory {
                 });
             }
             if let Some(i) = p.vias.iter().position(|v| !v.is_finite()) {
-                return Err(TrajectoryError::NonFiniteVia { joint: j + 1, index: i + 1 });
+                return Err(TrajectoryError::NonFiniteVia {
+                    joint: j + 1,
+                    index: i + 1,
+                });
             }
             let mut t = 0.0;
             let mut segs = Vec::new();
             for (i, &d) in p.durations.iter().enumerate() {
                 if !(d.is_finite() && d > 0.0) {
-                    return Err(TrajectoryError::BadDuration { joint: j + 1, index: i + 1, value: d });
+                    return Err(TrajectoryError::BadDuration {
+                        joint: j + 1,
+                        index: i + 1,
+                        value: d,
+                    });
                 }
-                segs.push(Segment { t0: t, duration: d, from: p.vias[i], to: p.vias[i + 1] });
+                segs.push(Segment {
+                    t0: t,
+                    duration: d,
+                    from: p.vias[i],
+                    to: p.vias[i + 1],
+                });
                 t += d;
             }
             end_time = end_time.max(t);
             joints.push(segs);
             rest.push(p.vias[0]);
         }
-        Ok(Self { blend: cfg.blend, joints, rest, end_time })
+        Ok(Self {
+            blend: cfg.blend,
+            joints,
+            rest,
+            end_time,
+        })
     }
 
     /// Number of joints.
@@ -168,7 +196,11 @@ impl Trajectory {
             if tau <= 1.0 {
                 let (p, dp, ddp) = blend(self.blend, tau);
                 let delta = s.to - s.from;
-                return (s.from + delta * p, delta * dp / s.duration, delta * ddp / (s.duration * s.duration));
+                return (
+                    s.from + delta * p,
+                    delta * dp / s.duration,
+                    delta * ddp / (s.duration * s.duration),
+                );
             }
         }
         (segs[segs.len() - 1].to, 0.0, 0.0)
@@ -176,7 +208,11 @@ impl Trajectory {
 
     /// Evaluates the first `N` joints at time `t` (joints beyond the trajectory rest at 0).
     pub fn eval<const N: usize>(&self, t: f64) -> Reference<N> {
-        let mut r = Reference { q: [0.0; N], qd: [0.0; N], qdd: [0.0; N] };
+        let mut r = Reference {
+            q: [0.0; N],
+            qd: [0.0; N],
+            qdd: [0.0; N],
+        };
         for j in 0..N.min(self.joints()) {
             let (q, qd, qdd) = self.eval_joint(j, t);
             r.q[j] = q;
@@ -240,7 +276,10 @@ mod tests {
     #[test]
     fn derivatives_match_finite_differences() {
         for blend in [Blend::Quintic, Blend::Septic] {
-            let cfg = TrajectoryConfig { blend, ..TrajectoryConfig::default() };
+            let cfg = TrajectoryConfig {
+                blend,
+                ..TrajectoryConfig::default()
+            };
             let tr = Trajectory::new(&cfg).unwrap();
             let h = 1e-5;
             for &t in &[0.3, 1.7, 2.45, 5.01, 7.9] {
@@ -249,8 +288,14 @@ mod tests {
                     let (qm, qdm, _) = tr.eval_joint(j, t - h);
                     let (qp, qdp, _) = tr.eval_joint(j, t + h);
                     // central differences: error O(h²)
-                    assert!(((qp - qm) / (2.0 * h) - qd).abs() < 1e-6, "qd {blend:?} t={t}");
-                    assert!(((qdp - qdm) / (2.0 * h) - qdd).abs() < 1e-4, "qdd {blend:?} t={t}");
+                    assert!(
+                        ((qp - qm) / (2.0 * h) - qd).abs() < 1e-6,
+                        "qd {blend:?} t={t}"
+                    );
+                    assert!(
+                        ((qdp - qdm) / (2.0 * h) - qdd).abs() < 1e-4,
+                        "qdd {blend:?} t={t}"
+                    );
                     assert!(q0.is_finite());
                 }
             }
@@ -263,13 +308,27 @@ mod tests {
         cfg.joints[1].durations.pop();
         assert_eq!(
             Trajectory::new(&cfg).unwrap_err(),
-            TrajectoryError::DurationCount { joint: 2, vias: 8, durations: 6 }
+            TrajectoryError::DurationCount {
+                joint: 2,
+                vias: 8,
+                durations: 6
+            }
         );
         let mut cfg = TrajectoryConfig::default();
         cfg.joints[0].durations[2] = -1.0;
-        assert!(matches!(Trajectory::new(&cfg), Err(TrajectoryError::BadDuration { joint: 1, index: 3, .. })));
+        assert!(matches!(
+            Trajectory::new(&cfg),
+            Err(TrajectoryError::BadDuration {
+                joint: 1,
+                index: 3,
+                ..
+            })
+        ));
         let mut cfg = TrajectoryConfig::default();
         cfg.joints[0].vias[0] = f64::NAN;
-        assert!(matches!(Trajectory::new(&cfg), Err(TrajectoryError::NonFiniteVia { .. })));
+        assert!(matches!(
+            Trajectory::new(&cfg),
+            Err(TrajectoryError::NonFiniteVia { .. })
+        ));
     }
 }

@@ -1,1 +1,12 @@
-//! controller
+//! The controller: modulating functions, the real-time estimator, the adaptive PID law of eq. (3),
+//! and the per-cycle controller that combines them. Pure: no IPC, no clock.
+
+pub mod config;
+pub mod cycle;
+pub mod estimator;
+pub mod law;
+pub mod mf;
+pub mod velocity;
+
+pub use config::{ControllerConfig, Scheme};
+pub use cycle::{Controller, Observation, Output};

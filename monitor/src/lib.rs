@@ -1,1 +1,8 @@
-//! monitor
+//! The monitor: scenario validation, the lockstep simulation, tracking and timing metrics,
+//! report writers and plots. Pure apart from file output; the process shell in `main.rs` does
+//! the IPC and the live view.
+
+pub mod lockstep;
+pub mod metrics;
+pub mod scenario;
+pub mod signals;

@@ -99,7 +99,14 @@ pub struct NoiseConfig {
 
 impl Default for NoiseConfig {
     fn default() -> Self {
-        Self { kind: default_kind(), snr_db: None, rms: None, sin_hz: None, hp_hz: default_hp(), quantum: 0.0 }
+        Self {
+            kind: default_kind(),
+            snr_db: None,
+            rms: None,
+            sin_hz: None,
+            hp_hz: default_hp(),
+            quantum: 0.0,
+        }
     }
 }
 
@@ -124,7 +131,11 @@ pub struct SafetyConfig {
 
 impl Default for SafetyConfig {
     fn default() -> Self {
-        Self { budget_us: default_budget(), max_misses: default_max_misses(), safe_damping: default_damping() }
+        Self {
+            budget_us: default_budget(),
+            max_misses: default_max_misses(),
+            safe_damping: default_damping(),
+        }
     }
 }
 

@@ -38,7 +38,10 @@ mod tests {
     fn constant_inertia_gives_the_hand_computed_parabola() {
         // MX2 = MY2 = 0 and no friction: M = [[ZZ1R+ZZ2, ZZ2], [ZZ2, ZZ2]] constant, C = 0, so
         // q̈ = M⁻¹τ is constant and q(t) = q0 + q̇0 t + ½ q̈ t², which RK4 reproduces exactly.
-        let m = Planar2 { x: [3.9, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], l: 1.0 };
+        let m = Planar2 {
+            x: [3.9, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            l: 1.0,
+        };
         // det M = 4.15·0.25 − 0.25² = 0.975; M⁻¹ = [[0.25, −0.25], [−0.25, 4.15]] / 0.975
         // τ = (1, 0.5): q̈ = (0.25 − 0.125, −0.25 + 2.075) / 0.975 = (0.128205…, 1.871794…)
         let qdd = [0.125 / 0.975, 1.825 / 0.975];

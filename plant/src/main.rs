@@ -13,7 +13,10 @@ use plant::config::PlantConfig;
 use plant::sim::{ParamSet, PlantSetup, PlantSim, TS, TS_NS};
 use plant::{Manipulator, Planar2};
 use protocol::deployment::{self, Role};
-use protocol::{flags, read_str, write_str, Command, ParamOp, ParamRequest, ParamResponse, Sample, Truth, MAX_JOINTS, MAX_PARAMS};
+use protocol::{
+    flags, read_str, write_str, Command, ParamOp, ParamRequest, ParamResponse, Sample, Truth,
+    MAX_JOINTS, MAX_PARAMS,
+};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
@@ -21,7 +24,10 @@ use std::sync::Arc;
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(name = "plant", about = "The simulated robot: a real-time 1 kHz process, its parameters, and an offline model check")]
+#[command(
+    name = "plant",
+    about = "The simulated robot: a real-time 1 kHz process, its parameters, and an offline model check"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -80,9 +86,19 @@ enum Cmd {
     Simulate {
         #[arg(long)]
         torque: PathBuf,
-        #[arg(long, value_delimiter = ',', num_args = 2, allow_negative_numbers = true)]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            num_args = 2,
+            allow_negative_numbers = true
+        )]
         q0: Option<Vec<f64>>,
-        #[arg(long, value_delimiter = ',', num_args = 2, allow_negative_numbers = true)]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            num_args = 2,
+            allow_negative_numbers = true
+        )]
         qd0: Option<Vec<f64>>,
         #[arg(long, default_value_t = 4)]
         substeps: u32,
@@ -95,12 +111,42 @@ enum Cmd {
 fn main() {
     let cli = Cli::parse();
     let r = match cli.cmd {
-        Cmd::Run { config, deployment, duration, wait_controller, wait, poll_sleep_us, fifo_priority, cpu } => {
-            run(RunArgs { config, deployment, duration, wait_controller, wait, poll_sleep_us, fifo_priority, cpu })
-        }
-        Cmd::Set { pairs, deployment, timeout } => param_cli(&deployment, ParamOp::Set, &pairs, timeout),
-        Cmd::Get { names, deployment, timeout } => param_cli(&deployment, ParamOp::Get, &names, timeout),
-        Cmd::Simulate { torque, q0, qd0, substeps, set } => simulate(&torque, q0, qd0, substeps, &set),
+        Cmd::Run {
+            config,
+            deployment,
+            duration,
+            wait_controller,
+            wait,
+            poll_sleep_us,
+            fifo_priority,
+            cpu,
+        } => run(RunArgs {
+            config,
+            deployment,
+            duration,
+            wait_controller,
+            wait,
+            poll_sleep_us,
+            fifo_priority,
+            cpu,
+        }),
+        Cmd::Set {
+            pairs,
+            deployment,
+            timeout,
+        } => param_cli(&deployment, ParamOp::Set, &pairs, timeout),
+        Cmd::Get {
+            names,
+            deployment,
+            timeout,
+        } => param_cli(&deployment, ParamOp::Get, &names, timeout),
+        Cmd::Simulate {
+            torque,
+            q0,
+            qd0,
+            substeps,
+            set,
+        } => simulate(&torque, q0, qd0, substeps, &set),
     };
     if let Err(e) = r {
         eprintln!("plant: error: {e:#}");
@@ -126,9 +172,14 @@ type Change = ParamSet<Planar2, 2>;
 
 fn run(a: RunArgs) -> Result<()> {
     let sc = Scenario::load(&a.config)?;
-    let traj = Trajectory::new(&sc.trajectory).map_err(|e| anyhow!("{}: trajectory: {e}", a.config.display()))?;
-    let setup = PlantSetup::planar2(&sc.plant, &traj, sc.duration_s, sc.seed).map_err(|e| anyhow!("{}: {e}", a.config.display()))?;
-    let dep = a.deployment.or(sc.deployment.clone()).unwrap_or_else(|| deployment::DEFAULT_DEPLOYMENT.into());
+    let traj = Trajectory::new(&sc.trajectory)
+        .map_err(|e| anyhow!("{}: trajectory: {e}", a.config.display()))?;
+    let setup = PlantSetup::planar2(&sc.plant, &traj, sc.duration_s, sc.seed)
+        .map_err(|e| anyhow!("{}: {e}", a.config.display()))?;
+    let dep = a
+        .deployment
+        .or(sc.deployment.clone())
+        .unwrap_or_else(|| deployment::DEFAULT_DEPLOYMENT.into());
     let mut rtc: RtConfig = sc.rt().plant;
     if let Some(p) = a.fifo_priority {
         rtc.fifo_priority = (p > 0).then_some(p);
@@ -136,12 +187,17 @@ fn run(a: RunArgs) -> Result<()> {
     if a.cpu.is_some() {
         rtc.cpu = a.cpu;
     }
-    rtc.validate().map_err(|e| anyhow!("{}: rt.plant.{e}", a.config.display()))?;
+    rtc.validate()
+        .map_err(|e| anyhow!("{}: rt.plant.{e}", a.config.display()))?;
     let duration = a.duration.unwrap_or(sc.duration_s);
     if !(duration.is_finite() && duration >= 0.0) {
         bail!("--duration must be >= 0");
     }
-    let cycles: u64 = if duration == 0.0 { u64::MAX } else { (duration / TS).round() as u64 };
+    let cycles: u64 = if duration == 0.0 {
+        u64::MAX
+    } else {
+        (duration / TS).round() as u64
+    };
 
     rt::install_stop_handler();
     let node = deployment::node(&dep, "plant")?;
@@ -179,11 +235,27 @@ fn run(a: RunArgs) -> Result<()> {
         .event()
         .open_or_create()
         .map_err(|e| anyhow!("command event: {e:?}"))?;
-    let sample_pub = samples.publisher_builder().create().map_err(|e| anyhow!("sample publisher: {e:?}"))?;
-    let truth_pub = truth_svc.publisher_builder().create().map_err(|e| anyhow!("truth publisher: {e:?}"))?;
-    let cmd_sub = commands.subscriber_builder().buffer_size(16).create().map_err(|e| anyhow!("command subscriber: {e:?}"))?;
-    let notifier = sample_ready.notifier_builder().create().map_err(|e| anyhow!("sample notifier: {e:?}"))?;
-    let listener = command_ready.listener_builder().create().map_err(|e| anyhow!("command listener: {e:?}"))?;
+    let sample_pub = samples
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow!("sample publisher: {e:?}"))?;
+    let truth_pub = truth_svc
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow!("truth publisher: {e:?}"))?;
+    let cmd_sub = commands
+        .subscriber_builder()
+        .buffer_size(16)
+        .create()
+        .map_err(|e| anyhow!("command subscriber: {e:?}"))?;
+    let notifier = sample_ready
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow!("sample notifier: {e:?}"))?;
+    let listener = command_ready
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow!("command listener: {e:?}"))?;
 
     // Parameter service in its own thread: validation allocates and formats, the loop must not.
     let (change_tx, change_rx) = mpsc::sync_channel::<Change>(4);
@@ -191,7 +263,12 @@ fn run(a: RunArgs) -> Result<()> {
     let current_k = Arc::new(AtomicU64::new(0));
     let running = Arc::new(AtomicBool::new(true));
     let param_thread = {
-        let (dep, params, current_k, running) = (dep.clone(), setup.params, current_k.clone(), running.clone());
+        let (dep, params, current_k, running) = (
+            dep.clone(),
+            setup.params,
+            current_k.clone(),
+            running.clone(),
+        );
         std::thread::Builder::new()
             .name("plant-params".into())
             .spawn(move || param_server(&dep, params, change_tx, ack_rx, current_k, running))
@@ -200,11 +277,17 @@ fn run(a: RunArgs) -> Result<()> {
 
     if a.wait_controller > 0.0 {
         let until = rt::now_ns() + (a.wait_controller * 1e9) as u64;
-        while commands.dynamic_config().number_of_publishers() == 0 && rt::now_ns() < until && !rt::stop_requested() {
+        while commands.dynamic_config().number_of_publishers() == 0
+            && rt::now_ns() < until
+            && !rt::stop_requested()
+        {
             std::thread::sleep(Duration::from_millis(5));
         }
         if commands.dynamic_config().number_of_publishers() == 0 {
-            eprintln!("plant: no controller connected within {} s; starting anyway", a.wait_controller);
+            eprintln!(
+                "plant: no controller connected within {} s; starting anyway",
+                a.wait_controller
+            );
         }
     }
 
@@ -215,7 +298,11 @@ fn run(a: RunArgs) -> Result<()> {
     eprintln!(
         "plant: deployment {dep}, scenario {}, {} cycles, wait={:?}, {}",
         sc.display_name(&a.config),
-        if cycles == u64::MAX { "unbounded".to_string() } else { cycles.to_string() },
+        if cycles == u64::MAX {
+            "unbounded".to_string()
+        } else {
+            cycles.to_string()
+        },
         a.wait,
         rep.summary()
     );
@@ -239,7 +326,14 @@ fn run(a: RunArgs) -> Result<()> {
         let (m, fl) = sim.measure();
         let truth = sim.truth();
         if let Ok(s) = sample_pub.loan_uninit() {
-            let mut out = Sample { k, t_k_ns: t_k, publish_ns: 0, n: 2, flags: fl, ..Sample::default() };
+            let mut out = Sample {
+                k,
+                t_k_ns: t_k,
+                publish_ns: 0,
+                n: 2,
+                flags: fl,
+                ..Sample::default()
+            };
             out.q[..2].copy_from_slice(&m.q);
             out.qd[..2].copy_from_slice(&m.qd);
             out.tau[..2].copy_from_slice(&m.tau);
@@ -347,18 +441,30 @@ fn param_server(
             .request_response::<ParamRequest, ParamResponse>()
             .open_or_create()
             .map_err(|e| anyhow!("params service: {e:?}"))?;
-        let server = svc.server_builder().create().map_err(|e| anyhow!("params server: {e:?}"))?;
+        let server = svc
+            .server_builder()
+            .create()
+            .map_err(|e| anyhow!("params server: {e:?}"))?;
         let mut epoch = 0u64;
         while running.load(Ordering::Relaxed) {
             std::thread::sleep(Duration::from_millis(2));
             while let Ok(Some(req)) = server.receive() {
                 let r = *req.payload();
-                let mut resp = ParamResponse { epoch, effective_k: current_k.load(Ordering::Relaxed), ..ParamResponse::default() };
+                let mut resp = ParamResponse {
+                    epoch,
+                    effective_k: current_k.load(Ordering::Relaxed),
+                    ..ParamResponse::default()
+                };
                 let n = (r.count as usize).min(MAX_PARAMS);
-                let names: Vec<String> = (0..n).map(|i| read_str(&r.names[i]).to_string()).collect();
+                let names: Vec<String> =
+                    (0..n).map(|i| read_str(&r.names[i]).to_string()).collect();
                 match r.op {
                     ParamOp::Get => {
-                        let list = if names.is_empty() { current.names() } else { names };
+                        let list = if names.is_empty() {
+                            current.names()
+                        } else {
+                            names
+                        };
                         let mut unknown = Vec::new();
                         for (i, name) in list.iter().take(MAX_PARAMS).enumerate() {
                             write_str(&mut resp.names[i], name);
@@ -373,11 +479,22 @@ fn param_server(
                         resp.count = list.len().min(MAX_PARAMS) as u32;
                         resp.accepted = unknown.is_empty() as u32;
                         if !unknown.is_empty() {
-                            write_str(&mut resp.reason, &format!("unknown parameter(s) {}; known: {}", unknown.join(", "), current.names().join(", ")));
+                            write_str(
+                                &mut resp.reason,
+                                &format!(
+                                    "unknown parameter(s) {}; known: {}",
+                                    unknown.join(", "),
+                                    current.names().join(", ")
+                                ),
+                            );
                         }
                     }
                     ParamOp::Set => {
-                        let pairs: Vec<(&str, f64)> = names.iter().map(String::as_str).zip(r.values[..n].iter().copied()).collect();
+                        let pairs: Vec<(&str, f64)> = names
+                            .iter()
+                            .map(String::as_str)
+                            .zip(r.values[..n].iter().copied())
+                            .collect();
                         match current.with(&pairs) {
                             Err(e) => {
                                 write_str(&mut resp.reason, &e.to_string());
@@ -397,11 +514,15 @@ fn param_server(
                                             resp.count = n as u32;
                                             for (i, name) in names.iter().enumerate() {
                                                 write_str(&mut resp.names[i], name);
-                                                resp.values[i] = current.get(name).unwrap_or(f64::NAN);
+                                                resp.values[i] =
+                                                    current.get(name).unwrap_or(f64::NAN);
                                             }
                                         }
                                         Err(_) => {
-                                            write_str(&mut resp.reason, "the plant loop did not take the change within 2 s");
+                                            write_str(
+                                                &mut resp.reason,
+                                                "the plant loop did not take the change within 2 s",
+                                            );
                                         }
                                     }
                                 }
@@ -423,21 +544,32 @@ fn param_server(
 
 /// `plant set` / `plant get`.
 fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Result<()> {
-    let mut req = ParamRequest { op, ..ParamRequest::default() };
+    let mut req = ParamRequest {
+        op,
+        ..ParamRequest::default()
+    };
     if args.len() > MAX_PARAMS {
         bail!("at most {MAX_PARAMS} parameters per request");
     }
     for (i, a) in args.iter().enumerate() {
         let name = match op {
             ParamOp::Set => {
-                let (n, v) = a.split_once('=').ok_or_else(|| anyhow!("{a:?}: expected NAME=VALUE"))?;
-                req.values[i] = v.trim().parse::<f64>().map_err(|_| anyhow!("{a:?}: {v:?} is not a number"))?;
+                let (n, v) = a
+                    .split_once('=')
+                    .ok_or_else(|| anyhow!("{a:?}: expected NAME=VALUE"))?;
+                req.values[i] = v
+                    .trim()
+                    .parse::<f64>()
+                    .map_err(|_| anyhow!("{a:?}: {v:?} is not a number"))?;
                 n.trim()
             }
             ParamOp::Get => a.as_str(),
         };
         if name.is_empty() || name.len() >= protocol::PARAM_NAME_LEN {
-            bail!("{name:?}: parameter names are 1 to {} characters", protocol::PARAM_NAME_LEN - 1);
+            bail!(
+                "{name:?}: parameter names are 1 to {} characters",
+                protocol::PARAM_NAME_LEN - 1
+            );
         }
         write_str(&mut req.names[i], name);
     }
@@ -447,7 +579,10 @@ fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Result<()
         bail!("rejected: {}", read_str(&resp.reason));
     }
     match op {
-        ParamOp::Set => println!("accepted: holds from k = {} (epoch {})", resp.effective_k, resp.epoch),
+        ParamOp::Set => println!(
+            "accepted: holds from k = {} (epoch {})",
+            resp.effective_k, resp.epoch
+        ),
         ParamOp::Get => println!("# k = {}, epoch {}", resp.effective_k, resp.epoch),
     }
     for i in 0..resp.count as usize {
@@ -464,11 +599,19 @@ fn request(dep: &str, req: &ParamRequest, timeout: f64) -> Result<ParamResponse>
         .request_response::<ParamRequest, ParamResponse>()
         .open()
         .map_err(|e| anyhow!("no running plant in deployment {dep:?} ({e:?}); start one with `plant run` or `monitor run`"))?;
-    let client = svc.client_builder().create().map_err(|e| anyhow!("params client: {e:?}"))?;
-    let pending = client.send_copy(*req).map_err(|e| anyhow!("sending the request: {e:?}"))?;
+    let client = svc
+        .client_builder()
+        .create()
+        .map_err(|e| anyhow!("params client: {e:?}"))?;
+    let pending = client
+        .send_copy(*req)
+        .map_err(|e| anyhow!("sending the request: {e:?}"))?;
     let until = rt::now_ns() + (timeout * 1e9) as u64;
     loop {
-        if let Some(r) = pending.receive().map_err(|e| anyhow!("receiving the answer: {e:?}"))? {
+        if let Some(r) = pending
+            .receive()
+            .map_err(|e| anyhow!("receiving the answer: {e:?}"))?
+        {
             return Ok(*r.payload());
         }
         if rt::now_ns() > until {
@@ -478,12 +621,28 @@ fn request(dep: &str, req: &ParamRequest, timeout: f64) -> Result<ParamResponse>
     }
 }
 
-fn simulate(path: &PathBuf, q0: Option<Vec<f64>>, qd0: Option<Vec<f64>>, substeps: u32, set: &[String]) -> Result<()> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut cfg = PlantConfig { substeps, q0: Some(q0.unwrap_or(vec![0.0, 0.0])), qd0: Some(qd0.unwrap_or(vec![0.0, 0.0])), ..PlantConfig::default() };
+fn simulate(
+    path: &PathBuf,
+    q0: Option<Vec<f64>>,
+    qd0: Option<Vec<f64>>,
+    substeps: u32,
+    set: &[String],
+) -> Result<()> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut cfg = PlantConfig {
+        substeps,
+        q0: Some(q0.unwrap_or(vec![0.0, 0.0])),
+        qd0: Some(qd0.unwrap_or(vec![0.0, 0.0])),
+        ..PlantConfig::default()
+    };
     for s in set {
-        let (n, v) = s.split_once('=').ok_or_else(|| anyhow!("--set {s:?}: expected NAME=VALUE"))?;
-        let v: f64 = v.parse().map_err(|_| anyhow!("--set {s:?}: {v:?} is not a number"))?;
+        let (n, v) = s
+            .split_once('=')
+            .ok_or_else(|| anyhow!("--set {s:?}: expected NAME=VALUE"))?;
+        let v: f64 = v
+            .parse()
+            .map_err(|_| anyhow!("--set {s:?}: {v:?} is not a number"))?;
         cfg.params.insert(n.to_string(), v);
     }
     let traj = Trajectory::new(&Default::default()).map_err(|e| anyhow!("{e}"))?;
@@ -491,23 +650,44 @@ fn simulate(path: &PathBuf, q0: Option<Vec<f64>>, qd0: Option<Vec<f64>>, substep
     let mut sim = PlantSim::new(&setup);
     let mut out = String::from("t,q1,q2,qd1,qd2\n");
     let push = |out: &mut String, t: f64, s: &plant::TruthState<2>| {
-        out.push_str(&format!("{t:.6},{:.15e},{:.15e},{:.15e},{:.15e}\n", s.q[0], s.q[1], s.qd[0], s.qd[1]));
+        out.push_str(&format!(
+            "{t:.6},{:.15e},{:.15e},{:.15e},{:.15e}\n",
+            s.q[0], s.q[1], s.qd[0], s.qd[1]
+        ));
     };
     push(&mut out, 0.0, &sim.truth());
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let (_, header) = lines.next().ok_or_else(|| anyhow!("{}: empty file", path.display()))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines
+        .next()
+        .ok_or_else(|| anyhow!("{}: empty file", path.display()))?;
     let cols: Vec<&str> = header.split(',').map(str::trim).collect();
     if cols != ["t", "tau1", "tau2"] {
-        bail!("{}: header must be t,tau1,tau2, got {header:?}", path.display());
+        bail!(
+            "{}: header must be t,tau1,tau2, got {header:?}",
+            path.display()
+        );
     }
     for (i, (lineno, l)) in lines.enumerate() {
         let v: Vec<f64> = l
             .split(',')
             .map(|x| x.trim().parse::<f64>())
             .collect::<Result<_, _>>()
-            .map_err(|_| anyhow!("{}:{}: not three numbers: {l:?}", path.display(), lineno + 1))?;
+            .map_err(|_| {
+                anyhow!(
+                    "{}:{}: not three numbers: {l:?}",
+                    path.display(),
+                    lineno + 1
+                )
+            })?;
         if v.len() != 3 || !v.iter().all(|x| x.is_finite()) {
-            bail!("{}:{}: expected three finite numbers t,tau1,tau2", path.display(), lineno + 1);
+            bail!(
+                "{}:{}: expected three finite numbers t,tau1,tau2",
+                path.display(),
+                lineno + 1
+            );
         }
         sim.advance(Some(&[v[1], v[2]]));
         push(&mut out, (i + 1) as f64 * TS, &sim.truth());

@@ -19,7 +19,11 @@ pub enum ParamError {
     #[error("{name} = {value}: not a finite number")]
     NonFinite { name: String, value: f64 },
     #[error("{name} = {value}: {why}")]
-    OutOfRange { name: String, value: f64, why: String },
+    OutOfRange {
+        name: String,
+        value: f64,
+        why: String,
+    },
     #[error("inertia matrix not positive definite for every q: {0}")]
     NotPositiveDefinite(String),
 }
@@ -71,7 +75,9 @@ pub trait Manipulator<const N: usize>: Copy + Send + std::fmt::Debug {
 
     /// Index of a named parameter.
     fn param_index(&self, name: &str) -> Option<usize> {
-        self.param_names().iter().position(|n| n.eq_ignore_ascii_case(name))
+        self.param_names()
+            .iter()
+            .position(|n| n.eq_ignore_ascii_case(name))
     }
 }
 

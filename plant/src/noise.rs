@@ -73,7 +73,12 @@ pub struct Butterworth4Hp {
 impl Butterworth4Hp {
     pub fn new(f0: f64, fs: f64) -> Self {
         let pi = std::f64::consts::PI;
-        Self { s: [Biquad::highpass(f0, 1.0 / (2.0 * (pi / 8.0).cos()), fs), Biquad::highpass(f0, 1.0 / (2.0 * (3.0 * pi / 8.0).cos()), fs)] }
+        Self {
+            s: [
+                Biquad::highpass(f0, 1.0 / (2.0 * (pi / 8.0).cos()), fs),
+                Biquad::highpass(f0, 1.0 / (2.0 * (3.0 * pi / 8.0).cos()), fs),
+            ],
+        }
     }
 
     #[inline]
@@ -182,7 +187,10 @@ mod tests {
     #[test]
     fn butterworth_is_minus_3db_at_the_corner_and_flat_at_nyquist() {
         let at_corner = Butterworth4Hp::magnitude(150.0, 1000.0, 150.0);
-        assert!((20.0 * at_corner.log10() + 3.0103).abs() < 0.01, "{at_corner}");
+        assert!(
+            (20.0 * at_corner.log10() + 3.0103).abs() < 0.01,
+            "{at_corner}"
+        );
         assert!((Butterworth4Hp::magnitude(150.0, 1000.0, 499.9) - 1.0).abs() < 1e-3);
         // 4th order: 75 Hz is an octave below the (prewarped) corner: about −24 dB or lower.
         assert!(20.0 * Butterworth4Hp::magnitude(150.0, 1000.0, 75.0).log10() < -20.0);
@@ -190,7 +198,12 @@ mod tests {
 
     #[test]
     fn hp_noise_has_the_requested_rms_and_half_in_the_sinusoid() {
-        let spec = NoiseSpec { kind: NoiseKind::HighPass, sin_hz: 173.0, hp_hz: 150.0, quantum: 0.0 };
+        let spec = NoiseSpec {
+            kind: NoiseKind::HighPass,
+            sin_hz: 173.0,
+            hp_hz: 150.0,
+            quantum: 0.0,
+        };
         let mut n = SignalNoise::new(spec, 0.05, 7, 1, 1000.0);
         let k = 200_000;
         let mut acc = 0.0;
@@ -204,7 +217,12 @@ mod tests {
 
     #[test]
     fn same_seed_same_stream_same_noise_other_stream_other_noise() {
-        let spec = NoiseSpec { kind: NoiseKind::White, sin_hz: 0.0, hp_hz: 150.0, quantum: 0.0 };
+        let spec = NoiseSpec {
+            kind: NoiseKind::White,
+            sin_hz: 0.0,
+            hp_hz: 150.0,
+            quantum: 0.0,
+        };
         let mut a = SignalNoise::new(spec, 1.0, 3, 1, 1000.0);
         let mut b = SignalNoise::new(spec, 1.0, 3, 1, 1000.0);
         let mut c = SignalNoise::new(spec, 1.0, 3, 2, 1000.0);
@@ -217,7 +235,12 @@ mod tests {
 
     #[test]
     fn quantization_rounds_to_the_step() {
-        let spec = NoiseSpec { kind: NoiseKind::None, sin_hz: 0.0, hp_hz: 150.0, quantum: 0.01 };
+        let spec = NoiseSpec {
+            kind: NoiseKind::None,
+            sin_hz: 0.0,
+            hp_hz: 150.0,
+            quantum: 0.01,
+        };
         let mut n = SignalNoise::new(spec, 0.0, 1, 1, 1000.0);
         assert!((n.apply(0.12345, 0.0) - 0.12).abs() < 1e-12);
     }

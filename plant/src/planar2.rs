@@ -27,7 +27,10 @@ pub struct Planar2 {
 impl Default for Planar2 {
     /// The paper's values, L = 1 m (the paper does not give L; SPEC §3).
     fn default() -> Self {
-        Self { x: [3.9, 0.25, 0.45, 0.1, 0.3, 0.4, 0.15, 0.25], l: 1.0 }
+        Self {
+            x: [3.9, 0.25, 0.45, 0.1, 0.3, 0.4, 0.15, 0.25],
+            l: 1.0,
+        }
     }
 }
 
@@ -71,10 +74,17 @@ impl Manipulator<2> for Planar2 {
         for (i, name) in PARAM_NAMES.iter().enumerate() {
             let v = self.param(i);
             if !v.is_finite() {
-                return Err(ParamError::NonFinite { name: name.to_string(), value: v });
+                return Err(ParamError::NonFinite {
+                    name: name.to_string(),
+                    value: v,
+                });
             }
         }
-        let range = |i: usize, why: &str| ParamError::OutOfRange { name: PARAM_NAMES[i].into(), value: self.param(i), why: why.into() };
+        let range = |i: usize, why: &str| ParamError::OutOfRange {
+            name: PARAM_NAMES[i].into(),
+            value: self.param(i),
+            why: why.into(),
+        };
         if self.zz1r() <= 0.0 {
             return Err(range(0, "an inertia must be > 0"));
         }
@@ -105,7 +115,12 @@ impl Manipulator<2> for Planar2 {
         let (s2, c2) = q[1].sin_cos();
         let c = c2 * self.mx2() - s2 * self.my2();
         let h12 = self.zz2() + self.l * c;
-        Matrix::<2>::new(self.zz1r() + self.zz2() + 2.0 * self.l * c, h12, h12, self.zz2())
+        Matrix::<2>::new(
+            self.zz1r() + self.zz2() + 2.0 * self.l * c,
+            h12,
+            h12,
+            self.zz2(),
+        )
     }
 
     fn coriolis(&self, q: &Vector<2>, qd: &Vector<2>) -> Matrix<2> {
@@ -173,7 +188,10 @@ mod tests {
         m.x[0] = f64::NAN;
         assert!(matches!(m.validate(), Err(ParamError::NonFinite { .. })));
         m.x[0] = 0.1; // 0.1·0.25 = 0.025 < 1·(0.45² + 0.1²) = 0.2125
-        assert!(matches!(m.validate(), Err(ParamError::NotPositiveDefinite(_))));
+        assert!(matches!(
+            m.validate(),
+            Err(ParamError::NotPositiveDefinite(_))
+        ));
         let mut m = Planar2::default();
         m.x[5] = -0.1;
         assert!(matches!(m.validate(), Err(ParamError::OutOfRange { .. })));
@@ -191,7 +209,10 @@ mod tests {
         // N2 = h q̇1² + FV2 q̇2 + FC2 sign(q̇2)
         let n2 = h * 0.7 * 0.7 + 0.15 * -0.4 - 0.25;
         let n = m.n_vec(&q, &qd);
-        assert!((n[0] - n1).abs() < 1e-14 && (n[1] - n2).abs() < 1e-14, "{n}");
+        assert!(
+            (n[0] - n1).abs() < 1e-14 && (n[1] - n2).abs() < 1e-14,
+            "{n}"
+        );
         let _ = frictionless();
     }
 }

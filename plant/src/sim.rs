@@ -43,7 +43,12 @@ pub struct ParamSet<M, const N: usize> {
 impl<M: Manipulator<N>, const N: usize> ParamSet<M, N> {
     /// Every parameter name, model first (start-up and CLI use only: allocates).
     pub fn names(&self) -> Vec<String> {
-        let mut v: Vec<String> = self.model.param_names().iter().map(|s| s.to_string()).collect();
+        let mut v: Vec<String> = self
+            .model
+            .param_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
         for s in SIGNALS {
             for j in 0..N {
                 v.push(format!("{s}_NOISE_RMS{}", j + 1));
@@ -71,29 +76,46 @@ impl<M: Manipulator<N>, const N: usize> ParamSet<M, N> {
         let mut out = *self;
         for &(name, value) in pairs {
             if !value.is_finite() {
-                return Err(ParamError::NonFinite { name: name.to_string(), value });
+                return Err(ParamError::NonFinite {
+                    name: name.to_string(),
+                    value,
+                });
             }
             if let Some(i) = out.model.param_index(name) {
                 out.model.set_param_unchecked(i, value);
             } else if name.eq_ignore_ascii_case("SAFE_D") {
                 if value < 0.0 {
-                    return Err(ParamError::OutOfRange { name: name.into(), value, why: "damping must be >= 0".into() });
+                    return Err(ParamError::OutOfRange {
+                        name: name.into(),
+                        value,
+                        why: "damping must be >= 0".into(),
+                    });
                 }
                 out.safe_damping = value;
             } else if let Some((s, j)) = parse_noise_name::<N>(name) {
                 if value < 0.0 {
-                    return Err(ParamError::OutOfRange { name: name.into(), value, why: "an RMS must be >= 0".into() });
+                    return Err(ParamError::OutOfRange {
+                        name: name.into(),
+                        value,
+                        why: "an RMS must be >= 0".into(),
+                    });
                 }
                 if !out.noisy[s] && value > 0.0 {
                     return Err(ParamError::OutOfRange {
                         name: name.into(),
                         value,
-                        why: format!("noise kind of {} is none; choose hp or white in the config", SIGNALS[s].to_lowercase()),
+                        why: format!(
+                            "noise kind of {} is none; choose hp or white in the config",
+                            SIGNALS[s].to_lowercase()
+                        ),
                     });
                 }
                 out.noise_rms[s][j] = value;
             } else {
-                return Err(ParamError::Unknown(name.to_string(), self.names().join(", ")));
+                return Err(ParamError::Unknown(
+                    name.to_string(),
+                    self.names().join(", "),
+                ));
             }
         }
         out.model.validate()?;
@@ -104,7 +126,10 @@ impl<M: Manipulator<N>, const N: usize> ParamSet<M, N> {
 fn parse_noise_name<const N: usize>(name: &str) -> Option<(usize, usize)> {
     let upper = name.to_ascii_uppercase();
     for (s, sig) in SIGNALS.iter().enumerate() {
-        if let Some(rest) = upper.strip_prefix(sig).and_then(|r| r.strip_prefix("_NOISE_RMS")) {
+        if let Some(rest) = upper
+            .strip_prefix(sig)
+            .and_then(|r| r.strip_prefix("_NOISE_RMS"))
+        {
             let j: usize = rest.parse().ok()?;
             if (1..=N).contains(&j) {
                 return Some((s, j - 1));
@@ -145,11 +170,21 @@ pub struct Actuator<const N: usize> {
 
 impl<const N: usize> Actuator<N> {
     pub fn new(max_misses: u32) -> Self {
-        Self { held: [0.0; N], consecutive: 0, max_misses, total_misses: 0 }
+        Self {
+            held: [0.0; N],
+            consecutive: 0,
+            max_misses,
+            total_misses: 0,
+        }
     }
 
     /// The torque to apply given command k (None: missed its budget) and the measured q̇.
-    pub fn decide(&mut self, cmd: Option<&[f64; N]>, qd_meas: &[f64; N], safe_damping: f64) -> ([f64; N], u32) {
+    pub fn decide(
+        &mut self,
+        cmd: Option<&[f64; N]>,
+        qd_meas: &[f64; N],
+        safe_damping: f64,
+    ) -> ([f64; N], u32) {
         let mut fl = 0;
         match cmd {
             Some(c) if c.iter().all(|v| v.is_finite()) => {
@@ -165,7 +200,11 @@ impl<const N: usize> Actuator<N> {
         if self.consecutive >= self.max_misses {
             let mut tau = [0.0; N];
             for j in 0..N {
-                let v = if qd_meas[j].is_finite() { qd_meas[j] } else { 0.0 };
+                let v = if qd_meas[j].is_finite() {
+                    qd_meas[j]
+                } else {
+                    0.0
+                };
                 tau[j] = -safe_damping * v;
             }
             (tau, fl | flags::SAFE_TORQUE)
@@ -204,21 +243,37 @@ pub enum SetupError {
 }
 
 fn invalid(key: &str, why: impl Into<String>) -> SetupError {
-    SetupError::Invalid { key: key.into(), why: why.into() }
+    SetupError::Invalid {
+        key: key.into(),
+        why: why.into(),
+    }
 }
 
 impl PlantSetup<Planar2, 2> {
     /// Validates a `[plant]` section for the 2-joint planar arm. The SNR of noise is taken
     /// against the reference over `duration_s` (q_ref for positions and velocities, the
     /// inverse-dynamics torque along q_ref for torques).
-    pub fn planar2(cfg: &PlantConfig, traj: &Trajectory, duration_s: f64, seed: u64) -> Result<Self, SetupError> {
+    pub fn planar2(
+        cfg: &PlantConfig,
+        traj: &Trajectory,
+        duration_s: f64,
+        seed: u64,
+    ) -> Result<Self, SetupError> {
         if cfg.model != "planar2" {
             return Err(SetupError::UnknownModel(cfg.model.clone()));
         }
         if traj.joints() != 2 {
-            return Err(invalid("model", format!("planar2 has 2 joints, the trajectory {}", traj.joints())));
+            return Err(invalid(
+                "model",
+                format!("planar2 has 2 joints, the trajectory {}", traj.joints()),
+            ));
         }
-        let base = ParamSet { model: Planar2::default(), noise_rms: [[0.0; 2]; 3], noisy: [false; 3], safe_damping: cfg.safety.safe_damping };
+        let base = ParamSet {
+            model: Planar2::default(),
+            noise_rms: [[0.0; 2]; 3],
+            noisy: [false; 3],
+            safe_damping: cfg.safety.safe_damping,
+        };
         if !(cfg.safety.safe_damping.is_finite() && cfg.safety.safe_damping >= 0.0) {
             return Err(invalid("safety.safe_damping", "must be finite and >= 0"));
         }
@@ -234,13 +289,14 @@ impl PlantSetup<Planar2, 2> {
         let pairs: Vec<(&str, f64)> = cfg.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
         let mut params = base.with(&pairs)?;
 
-        let vec2 = |key: &str, v: &Option<Vec<f64>>, dflt: [f64; 2]| -> Result<[f64; 2], SetupError> {
-            match v {
-                None => Ok(dflt),
-                Some(v) if v.len() == 2 && v.iter().all(|x| x.is_finite()) => Ok([v[0], v[1]]),
-                Some(v) => Err(invalid(key, format!("needs 2 finite values, got {v:?}"))),
-            }
-        };
+        let vec2 =
+            |key: &str, v: &Option<Vec<f64>>, dflt: [f64; 2]| -> Result<[f64; 2], SetupError> {
+                match v {
+                    None => Ok(dflt),
+                    Some(v) if v.len() == 2 && v.iter().all(|x| x.is_finite()) => Ok([v[0], v[1]]),
+                    Some(v) => Err(invalid(key, format!("needs 2 finite values, got {v:?}"))),
+                }
+            };
         let r0 = traj.eval::<2>(0.0);
         let q0 = vec2("q0", &cfg.q0, r0.q)?;
         let qd0 = vec2("qd0", &cfg.qd0, r0.qd)?;
@@ -250,7 +306,11 @@ impl PlantSetup<Planar2, 2> {
         let mut acc = [[0.0f64; 2]; 3];
         for i in 0..steps {
             let r = traj.eval::<2>(i as f64 * TS);
-            let tau = params.model.inverse(&Vector::<2>::from(r.q), &Vector::<2>::from(r.qd), &Vector::<2>::from(r.qdd));
+            let tau = params.model.inverse(
+                &Vector::<2>::from(r.q),
+                &Vector::<2>::from(r.qd),
+                &Vector::<2>::from(r.qdd),
+            );
             for j in 0..2 {
                 acc[0][j] += r.q[j] * r.q[j];
                 acc[1][j] += r.qd[j] * r.qd[j];
@@ -260,7 +320,12 @@ impl PlantSetup<Planar2, 2> {
         let clean_rms = acc.map(|a| a.map(|s| (s / steps as f64).sqrt()));
         let sections = [&cfg.noise.q, &cfg.noise.qd, &cfg.noise.tau];
         let default_sin = [173.0, 173.0, 211.0];
-        let mut noise = [NoiseSpec { kind: NoiseKind::None, sin_hz: 0.0, hp_hz: 150.0, quantum: 0.0 }; 3];
+        let mut noise = [NoiseSpec {
+            kind: NoiseKind::None,
+            sin_hz: 0.0,
+            hp_hz: 150.0,
+            quantum: 0.0,
+        }; 3];
         for s in 0..3 {
             let key = format!("noise.{}", SIGNALS[s].to_lowercase());
             let (spec, rms) = noise_spec(&key, sections[s], clean_rms[s], default_sin[s])?;
@@ -281,14 +346,24 @@ impl PlantSetup<Planar2, 2> {
     }
 }
 
-fn noise_spec(key: &str, c: &NoiseConfig, clean_rms: [f64; 2], default_sin: f64) -> Result<(NoiseSpec, [f64; 2]), SetupError> {
+fn noise_spec(
+    key: &str,
+    c: &NoiseConfig,
+    clean_rms: [f64; 2],
+    default_sin: f64,
+) -> Result<(NoiseSpec, [f64; 2]), SetupError> {
     let (kind, preset_snr) = match c.kind.as_str() {
         "none" => (NoiseKind::None, None),
         "hp" => (NoiseKind::HighPass, None),
         "white" => (NoiseKind::White, None),
         "hp30" => (NoiseKind::HighPass, Some(30.0)),
         "w30" => (NoiseKind::White, Some(30.0)),
-        other => return Err(invalid(&format!("{key}.kind"), format!("unknown kind {other:?} (none, hp, white, hp30, w30)"))),
+        other => {
+            return Err(invalid(
+                &format!("{key}.kind"),
+                format!("unknown kind {other:?} (none, hp, white, hp30, w30)"),
+            ))
+        }
     };
     let sin_hz = c.sin_hz.unwrap_or(default_sin);
     if !(sin_hz.is_finite() && sin_hz > 0.0 && sin_hz < 500.0) {
@@ -298,9 +373,17 @@ fn noise_spec(key: &str, c: &NoiseConfig, clean_rms: [f64; 2], default_sin: f64)
         return Err(invalid(&format!("{key}.hp_hz"), "must be in (0, 500) Hz"));
     }
     if !(c.quantum.is_finite() && c.quantum >= 0.0) {
-        return Err(invalid(&format!("{key}.quantum"), "must be finite and >= 0"));
+        return Err(invalid(
+            &format!("{key}.quantum"),
+            "must be finite and >= 0",
+        ));
     }
-    let spec = NoiseSpec { kind, sin_hz, hp_hz: c.hp_hz, quantum: c.quantum };
+    let spec = NoiseSpec {
+        kind,
+        sin_hz,
+        hp_hz: c.hp_hz,
+        quantum: c.quantum,
+    };
     if kind == NoiseKind::None {
         if c.snr_db.is_some() || c.rms.is_some() {
             return Err(invalid(key, "kind = \"none\" takes neither snr_db nor rms"));
@@ -308,16 +391,24 @@ fn noise_spec(key: &str, c: &NoiseConfig, clean_rms: [f64; 2], default_sin: f64)
         return Ok((spec, [0.0; 2]));
     }
     let rms = match (c.snr_db.or(preset_snr), &c.rms) {
-        (Some(_), Some(_)) if c.snr_db.is_some() => return Err(invalid(key, "give snr_db or rms, not both")),
+        (Some(_), Some(_)) if c.snr_db.is_some() => {
+            return Err(invalid(key, "give snr_db or rms, not both"))
+        }
         (_, Some(r)) => {
             if r.len() != 2 || !r.iter().all(|x| x.is_finite() && *x >= 0.0) {
-                return Err(invalid(&format!("{key}.rms"), format!("needs 2 finite values >= 0, got {r:?}")));
+                return Err(invalid(
+                    &format!("{key}.rms"),
+                    format!("needs 2 finite values >= 0, got {r:?}"),
+                ));
             }
             [r[0], r[1]]
         }
         (Some(snr), None) => {
             if !(snr.is_finite() && (-20.0..=200.0).contains(&snr)) {
-                return Err(invalid(&format!("{key}.snr_db"), format!("must be in [-20, 200] dB, got {snr}")));
+                return Err(invalid(
+                    &format!("{key}.snr_db"),
+                    format!("must be in [-20, 200] dB, got {snr}"),
+                ));
             }
             clean_rms.map(|r| r * 10f64.powf(-snr / 20.0))
         }
@@ -346,7 +437,13 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
     pub fn new(setup: &PlantSetup<M, N>) -> Self {
         let sensors = std::array::from_fn(|s| {
             std::array::from_fn(|j| {
-                SignalNoise::new(setup.noise[s], setup.params.noise_rms[s][j], setup.seed, (s * 16 + j) as u64 + 1, 1.0 / TS)
+                SignalNoise::new(
+                    setup.noise[s],
+                    setup.params.noise_rms[s][j],
+                    setup.seed,
+                    (s * 16 + j) as u64 + 1,
+                    1.0 / TS,
+                )
             })
         });
         Self {
@@ -394,7 +491,11 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
     /// Sample k: what the sensors read at t_k (advances the noise streams by one).
     pub fn measure(&mut self) -> (Measurement<N>, u32) {
         let t = self.k as f64 * TS;
-        let mut m = Measurement { q: [0.0; N], qd: [0.0; N], tau: [0.0; N] };
+        let mut m = Measurement {
+            q: [0.0; N],
+            qd: [0.0; N],
+            tau: [0.0; N],
+        };
         for j in 0..N {
             m.q[j] = self.sensors[0][j].apply(self.q[j], t);
             m.qd[j] = self.sensors[1][j].apply(self.qd[j], t);
@@ -418,9 +519,18 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
     /// Applies command k (None: it missed its budget) over [t_k, t_{k+1}); k ← k + 1.
     /// Returns the flags of what was applied (carried by sample k + 1).
     pub fn advance(&mut self, cmd: Option<&[f64; N]>) -> u32 {
-        let (tau, fl) = self.actuator.decide(cmd, &self.last_qd_meas, self.params.safe_damping);
+        let (tau, fl) = self
+            .actuator
+            .decide(cmd, &self.last_qd_meas, self.params.safe_damping);
         self.tau_applied = Vector::<N>::from(tau);
-        rk4(&self.params.model, &mut self.q, &mut self.qd, &self.tau_applied, TS, self.substeps);
+        rk4(
+            &self.params.model,
+            &mut self.q,
+            &mut self.qd,
+            &self.tau_applied,
+            TS,
+            self.substeps,
+        );
         // A state that blew up cannot be simulated on; freeze the robot rather than emit NaN.
         if !(self.q.iter().all(|v| v.is_finite()) && self.qd.iter().all(|v| v.is_finite())) {
             self.q = self.q.map(|v| if v.is_finite() { v } else { 0.0 });
@@ -451,8 +561,14 @@ mod tests {
         let s = setup(&cfg);
         let [q, _, tau] = s.params.noise_rms;
         // SPEC §4: about 0.033 / 0.043 rad and 0.69 / 0.10 Nm for the default 8 s trajectory.
-        assert!((q[0] - 0.033).abs() < 0.002 && (q[1] - 0.043).abs() < 0.002, "{q:?}");
-        assert!((tau[0] - 0.69).abs() < 0.04 && (tau[1] - 0.10).abs() < 0.01, "{tau:?}");
+        assert!(
+            (q[0] - 0.033).abs() < 0.002 && (q[1] - 0.043).abs() < 0.002,
+            "{q:?}"
+        );
+        assert!(
+            (tau[0] - 0.69).abs() < 0.04 && (tau[1] - 0.10).abs() < 0.01,
+            "{tau:?}"
+        );
     }
 
     #[test]
@@ -461,8 +577,14 @@ mod tests {
         let mut p = PlantSim::new(&s);
         assert!(s.params.with(&[("ZZ1R", f64::NAN)]).is_err());
         assert!(s.params.with(&[("ZZ1R", -1.0)]).is_err());
-        assert!(matches!(s.params.with(&[("NOPE", 1.0)]), Err(ParamError::Unknown(..))));
-        assert!(s.params.with(&[("Q_NOISE_RMS1", 0.1)]).is_err(), "noise kind none");
+        assert!(matches!(
+            s.params.with(&[("NOPE", 1.0)]),
+            Err(ParamError::Unknown(..))
+        ));
+        assert!(
+            s.params.with(&[("Q_NOISE_RMS1", 0.1)]).is_err(),
+            "noise kind none"
+        );
         // all or nothing: the valid first pair is not applied either
         assert!(s.params.with(&[("ZZ1R", 8.0), ("FV1", -1.0)]).is_err());
         for _ in 0..5 {
@@ -474,7 +596,10 @@ mod tests {
         assert_eq!(p.install(new), (1, 5));
         let (_, fl) = p.measure();
         assert_ne!(fl & flags::PARAM_CHANGE, 0);
-        assert_eq!(p.truth().m[(0, 0)] - s.params.model.mass(&p.truth().q)[(0, 0)], 8.0 - 3.9);
+        assert_eq!(
+            p.truth().m[(0, 0)] - s.params.model.mass(&p.truth().q)[(0, 0)],
+            8.0 - 3.9
+        );
     }
 
     #[test]
@@ -483,8 +608,14 @@ mod tests {
         let qd = [1.0, -2.0];
         assert_eq!(a.decide(Some(&[5.0, 6.0]), &qd, 2.0), ([5.0, 6.0], 0));
         assert_eq!(a.decide(None, &qd, 2.0), ([5.0, 6.0], flags::MISSED));
-        assert_eq!(a.decide(Some(&[f64::NAN, 0.0]), &qd, 2.0), ([5.0, 6.0], flags::MISSED | flags::BAD_COMMAND));
-        assert_eq!(a.decide(None, &qd, 2.0), ([-2.0, 4.0], flags::MISSED | flags::SAFE_TORQUE));
+        assert_eq!(
+            a.decide(Some(&[f64::NAN, 0.0]), &qd, 2.0),
+            ([5.0, 6.0], flags::MISSED | flags::BAD_COMMAND)
+        );
+        assert_eq!(
+            a.decide(None, &qd, 2.0),
+            ([-2.0, 4.0], flags::MISSED | flags::SAFE_TORQUE)
+        );
         assert_eq!(a.decide(Some(&[1.0, 1.0]), &qd, 2.0), ([1.0, 1.0], 0));
         assert_eq!(a.total_misses(), 3);
     }

@@ -63,7 +63,9 @@ impl std::error::Error for DeploymentError {}
 pub fn validate_name(name: &str) -> Result<(), DeploymentError> {
     let ok = !name.is_empty()
         && name.len() <= 32
-        && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
     if ok {
         Ok(())
     } else {
@@ -105,16 +107,20 @@ pub fn config(name: &str) -> Result<Config, DeploymentError> {
         // An existing directory may have been made by someone else with looser bits.
         let meta = std::fs::metadata(dir).map_err(|e| DeploymentError(format!("{dir}: {e}")))?;
         if meta.permissions().mode() & 0o022 != 0 {
-            std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700))
-                .map_err(|e| DeploymentError(format!("{dir} is group/world writable and cannot be fixed: {e}")))?;
+            std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).map_err(|e| {
+                DeploymentError(format!(
+                    "{dir} is group/world writable and cannot be fixed: {e}"
+                ))
+            })?;
         }
     }
     let mut cfg = Config::default();
-    let path = Path::new(root.as_bytes()).map_err(|e| DeploymentError(format!("root path {root}: {e:?}")))?;
+    let path = Path::new(root.as_bytes())
+        .map_err(|e| DeploymentError(format!("root path {root}: {e:?}")))?;
     cfg.global.set_root_path(&path);
     let pre = prefix(name);
-    cfg.global.prefix =
-        FileName::new(pre.as_bytes()).map_err(|e| DeploymentError(format!("prefix {pre}: {e:?}")))?;
+    cfg.global.prefix = FileName::new(pre.as_bytes())
+        .map_err(|e| DeploymentError(format!("prefix {pre}: {e:?}")))?;
     Ok(cfg)
 }
 
@@ -129,7 +135,12 @@ pub fn node(name: &str, node_name: &str) -> Result<Node<ipc::Service>, Deploymen
         .name(&nn)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| DeploymentError(format!("cannot create iceoryx2 node in {}: {e:?}", root_path(name))))
+        .map_err(|e| {
+            DeploymentError(format!(
+                "cannot create iceoryx2 node in {}: {e:?}",
+                root_path(name)
+            ))
+        })
 }
 
 /// Counts the live and dead nodes of deployment `name`; dead ones are cleaned when `clean` is set.
@@ -186,7 +197,10 @@ pub fn leftover_files(name: &str) -> Vec<std::path::PathBuf> {
             }
         }
     }
-    walk(std::path::Path::new(root_path(name).trim_end_matches('/')), &mut out);
+    walk(
+        std::path::Path::new(root_path(name).trim_end_matches('/')),
+        &mut out,
+    );
     let pre = prefix(name);
     if let Ok(rd) = std::fs::read_dir("/dev/shm") {
         for e in rd.flatten() {

@@ -205,13 +205,30 @@ pub struct ParamResponse {
 
 impl Default for Sample {
     fn default() -> Self {
-        Self { k: 0, t_k_ns: 0, publish_ns: 0, n: 0, flags: 0, q: [0.0; MAX_JOINTS], qd: [0.0; MAX_JOINTS], tau: [0.0; MAX_JOINTS] }
+        Self {
+            k: 0,
+            t_k_ns: 0,
+            publish_ns: 0,
+            n: 0,
+            flags: 0,
+            q: [0.0; MAX_JOINTS],
+            qd: [0.0; MAX_JOINTS],
+            tau: [0.0; MAX_JOINTS],
+        }
     }
 }
 
 impl Default for Command {
     fn default() -> Self {
-        Self { k: 0, recv_ns: 0, compute_ns: 0, send_ns: 0, n: 0, flags: 0, tau: [0.0; MAX_JOINTS] }
+        Self {
+            k: 0,
+            recv_ns: 0,
+            compute_ns: 0,
+            send_ns: 0,
+            n: 0,
+            flags: 0,
+            tau: [0.0; MAX_JOINTS],
+        }
     }
 }
 
@@ -265,7 +282,12 @@ impl Default for Truth {
 
 impl Default for ParamRequest {
     fn default() -> Self {
-        Self { op: ParamOp::Get, count: 0, names: [[0; PARAM_NAME_LEN]; MAX_PARAMS], values: [0.0; MAX_PARAMS] }
+        Self {
+            op: ParamOp::Get,
+            count: 0,
+            names: [[0; PARAM_NAME_LEN]; MAX_PARAMS],
+            values: [0.0; MAX_PARAMS],
+        }
     }
 }
 
@@ -320,7 +342,10 @@ mod tests {
     #[test]
     fn messages_are_fixed_size_and_8_byte_aligned() {
         assert_eq!(std::mem::align_of::<Sample>(), 8);
-        assert_eq!(std::mem::size_of::<Sample>(), 8 * 3 + 8 + 3 * 8 * MAX_JOINTS);
+        assert_eq!(
+            std::mem::size_of::<Sample>(),
+            8 * 3 + 8 + 3 * 8 * MAX_JOINTS
+        );
         assert_eq!(std::mem::align_of::<Truth>(), 8);
     }
 }

@@ -1,0 +1,152 @@
+//! The `[controller]` section of a scenario file.
+//!
+//! ```toml
+//! [controller]
+//! scheme = "mf"              # mf (the paper) | pid (M̄ = I, N̄ = 0) | computed-torque (true model)
+//! window_s = 0.1             # T; the window has T/Ts intervals
+//! bank = [ { family = "sin", l = [4, 5, 6, 7, 8, 9, 10, 11, 12] },
+//!          { family = "poly", ab = [[4, 4], [4, 6], [6, 4], [4, 8], [8, 4], [6, 6]] } ]
+//! step_bound = { m = 0.02, n0 = 0.5, n1 = 10.0 }   # per 1 ms cycle
+//! eig_floor = 0.05
+//! max_cond = 1e8
+//! gains = { pole = 20.0 }    # or { lambda_d = 60, lambda_p = 1200, lambda_i = 8000 }
+//! torque_limit_nm = 1000.0
+//! integral_limit = 1.0       # rad·s
+//! velocity = { source = "measured" }   # or { source = "differentiator", cutoff_hz = 30, zeta = 0.8 }
+//! wait = "event"             # event | poll | sleep-poll (the real-time process only)
+//! ```
+
+use crate::mf::{default_bank, BankEntry};
+use common::rt::WaitMode;
+use serde::Deserialize;
+
+/// Which controller runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scheme {
+    /// The paper: modulating-function estimation of M̄, N̄ every cycle.
+    #[default]
+    Mf,
+    /// PID with M̄ = I, N̄ = 0: the model-free bound.
+    Pid,
+    /// Computed torque with the true model: the upper bound (lockstep or a known plant only).
+    ComputedTorque,
+}
+
+/// `[controller]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    #[serde(default)]
+    pub scheme: Scheme,
+    #[serde(default = "default_window")]
+    pub window_s: f64,
+    #[serde(default = "default_bank")]
+    pub bank: Vec<BankEntry>,
+    #[serde(default)]
+    pub step_bound: StepBound,
+    #[serde(default = "default_eig_floor")]
+    pub eig_floor: f64,
+    #[serde(default = "default_max_cond")]
+    pub max_cond: f64,
+    #[serde(default)]
+    pub gains: GainsConfig,
+    #[serde(default = "default_torque_limit")]
+    pub torque_limit_nm: f64,
+    #[serde(default = "default_integral_limit")]
+    pub integral_limit: f64,
+    #[serde(default)]
+    pub velocity: VelocityConfig,
+    #[serde(default)]
+    pub wait: WaitMode,
+    #[serde(default = "default_poll_sleep")]
+    pub poll_sleep_us: u64,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        toml::from_str("").expect("defaults parse")
+    }
+}
+
+/// Bounds of the estimation increase step per 1 ms cycle.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StepBound {
+    #[serde(default = "d_m")]
+    pub m: f64,
+    #[serde(default = "d_n0")]
+    pub n0: f64,
+    #[serde(default = "d_n1")]
+    pub n1: f64,
+}
+
+impl Default for StepBound {
+    fn default() -> Self {
+        Self {
+            m: d_m(),
+            n0: d_n0(),
+            n1: d_n1(),
+        }
+    }
+}
+
+/// Gains by pole placement or given directly.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct GainsConfig {
+    pub pole: Option<f64>,
+    pub lambda_d: Option<f64>,
+    pub lambda_p: Option<f64>,
+    pub lambda_i: Option<f64>,
+}
+
+/// Source of ė.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, tag = "source", rename_all = "kebab-case")]
+pub enum VelocityConfig {
+    /// The plant's measured q̇.
+    #[default]
+    Measured,
+    /// A causal differentiator of the measured q.
+    Differentiator {
+        #[serde(default = "d_cut")]
+        cutoff_hz: f64,
+        #[serde(default = "d_zeta")]
+        zeta: f64,
+    },
+}
+
+fn default_window() -> f64 {
+    0.1
+}
+fn default_eig_floor() -> f64 {
+    0.05
+}
+fn default_max_cond() -> f64 {
+    1e8
+}
+fn default_torque_limit() -> f64 {
+    1000.0
+}
+fn default_integral_limit() -> f64 {
+    1.0
+}
+fn default_poll_sleep() -> u64 {
+    20
+}
+fn d_m() -> f64 {
+    0.02
+}
+fn d_n0() -> f64 {
+    0.5
+}
+fn d_n1() -> f64 {
+    10.0
+}
+fn d_cut() -> f64 {
+    30.0
+}
+fn d_zeta() -> f64 {
+    0.8
+}

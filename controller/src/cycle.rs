@@ -1,0 +1,304 @@
+//! One controller cycle: sample k in, command k out (SPEC §2, §5–6).
+//!
+//! [`Controller::observe`] takes sample k (sanitizes it, fills gaps, feeds the window and
+//! re-estimates); [`Controller::control`] evaluates eq. (3) at t_k. They are two calls so the
+//! process shell can time the estimate + QR solve apart from the whole cycle; neither reads a
+//! clock, allocates, or can panic on any input.
+
+use crate::config::{ControllerConfig, Scheme, VelocityConfig};
+use crate::estimator::{Estimate, EstimateReport, Estimator, EstimatorSettings};
+use crate::law::{AdaptivePid, Gains, LawInput};
+use crate::mf::expand;
+use crate::velocity::Differentiator;
+use common::trajectory::Trajectory;
+use nalgebra::{SMatrix, SVector};
+use plant::{Manipulator, Planar2, Vector};
+use protocol::flags;
+
+/// Joints of the controller build.
+pub const N: usize = 2;
+/// Unknowns for N joints: (N² + 5N)/2.
+pub const P: usize = 7;
+/// Capacity of the least-squares system: 32 functions × 2 joints.
+pub const R: usize = 64;
+
+/// The estimator of this build.
+pub type Estimator2 = Estimator<N, P, R>;
+
+/// One sample as the controller sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    pub k: u64,
+    pub q: [f64; N],
+    pub qd: [f64; N],
+    pub tau: [f64; N],
+}
+
+/// Command k and everything telemetry reports about it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    pub k: u64,
+    pub tau: [f64; N],
+    pub flags: u32,
+    pub lost: u32,
+    pub q_ref: [f64; N],
+    pub qd_ref: [f64; N],
+    pub qdd_ref: [f64; N],
+    pub e: [f64; N],
+    pub m_bar: SMatrix<f64, N, N>,
+    pub n_bar: SVector<f64, N>,
+    pub cond: f64,
+    pub residual: f64,
+}
+
+/// Why a `[controller]` section cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ControllerError {
+    #[error("controller.{key}: {why}")]
+    Invalid { key: &'static str, why: String },
+}
+
+fn invalid(key: &'static str, why: impl Into<String>) -> ControllerError {
+    ControllerError::Invalid {
+        key,
+        why: why.into(),
+    }
+}
+
+/// The controller state machine.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    scheme: Scheme,
+    ts: f64,
+    traj: Trajectory,
+    est: Estimator2,
+    law: AdaptivePid<N>,
+    diff: Option<Differentiator<N>>,
+    true_model: Planar2,
+    last: Option<Observation>,
+    pending_flags: u32,
+    pending_lost: u32,
+    report: EstimateReport,
+}
+
+impl Controller {
+    /// Builds a controller; `true_model` is used only by the computed-torque scheme.
+    pub fn new(
+        cfg: &ControllerConfig,
+        traj: &Trajectory,
+        ts: f64,
+        true_model: Planar2,
+    ) -> Result<Self, ControllerError> {
+        if traj.joints() != N {
+            return Err(invalid(
+                "trajectory",
+                format!(
+                    "this controller drives {N} joints, the trajectory has {}",
+                    traj.joints()
+                ),
+            ));
+        }
+        if !(cfg.window_s.is_finite() && cfg.window_s > 0.0) {
+            return Err(invalid("window_s", "must be finite and > 0"));
+        }
+        let window = (cfg.window_s / ts).round() as usize;
+        if (window as f64 * ts - cfg.window_s).abs() > 1e-9 {
+            return Err(invalid(
+                "window_s",
+                format!(
+                    "{} s is not a whole number of {} ms periods",
+                    cfg.window_s,
+                    ts * 1e3
+                ),
+            ));
+        }
+        if window > 5000 {
+            return Err(invalid("window_s", "at most 5 s"));
+        }
+        let bank = expand(&cfg.bank).map_err(|e| invalid("bank", e))?;
+        let est = Estimator2::new(EstimatorSettings {
+            window,
+            ts,
+            bank,
+            step_m: cfg.step_bound.m,
+            step_n0: cfg.step_bound.n0,
+            step_n1: cfg.step_bound.n1,
+            eig_floor: cfg.eig_floor,
+            max_cond: cfg.max_cond,
+        })
+        .map_err(|e| invalid("estimator", e.to_string()))?;
+        let g = &cfg.gains;
+        let gains = match (g.pole, g.lambda_d, g.lambda_p, g.lambda_i) {
+            (None, None, None, None) => Gains::triple_pole(20.0),
+            (Some(p), None, None, None) => Gains::triple_pole(p),
+            (None, Some(d), Some(p), Some(i)) => Gains::new(d, p, i),
+            _ => {
+                return Err(invalid(
+                    "gains",
+                    "give either pole, or all of lambda_d, lambda_p, lambda_i",
+                ))
+            }
+        }
+        .map_err(|e| invalid("gains", e.to_string()))?;
+        if !(cfg.torque_limit_nm.is_finite() && cfg.torque_limit_nm > 0.0) {
+            return Err(invalid("torque_limit_nm", "must be finite and > 0"));
+        }
+        if !(cfg.integral_limit.is_finite() && cfg.integral_limit >= 0.0) {
+            return Err(invalid("integral_limit", "must be finite and >= 0"));
+        }
+        let diff = match cfg.velocity {
+            VelocityConfig::Measured => None,
+            VelocityConfig::Differentiator { cutoff_hz, zeta } => {
+                Some(Differentiator::new(cutoff_hz, zeta, ts).map_err(|e| invalid("velocity", e))?)
+            }
+        };
+        Ok(Self {
+            scheme: cfg.scheme,
+            ts,
+            traj: traj.clone(),
+            est,
+            law: AdaptivePid::new(gains, ts, cfg.torque_limit_nm, cfg.integral_limit),
+            diff,
+            true_model,
+            last: None,
+            pending_flags: 0,
+            pending_lost: 0,
+            report: EstimateReport::default(),
+        })
+    }
+
+    pub fn scheme(&self) -> Scheme {
+        self.scheme
+    }
+
+    pub fn estimator(&self) -> &Estimator2 {
+        &self.est
+    }
+
+    /// For the computed-torque bound in a lockstep run: the plant's current true parameters.
+    pub fn set_true_model(&mut self, m: Planar2) {
+        self.true_model = m;
+    }
+
+    /// Takes sample k. A sample with k not after the last one is stale and ignored (returns
+    /// false). Non-finite entries are replaced by the last good value; missing samples are
+    /// filled by holding the last one, so the window stays evenly spaced in time.
+    pub fn observe(&mut self, obs: &Observation) -> bool {
+        let mut o = *obs;
+        let mut fl = 0;
+        let mut lost = 0u32;
+        if let Some(last) = self.last {
+            if o.k <= last.k {
+                return false;
+            }
+            let gap = o.k - last.k - 1;
+            if gap > 0 {
+                fl |= flags::SEQ_GAP;
+                lost = gap.min(u32::MAX as u64) as u32;
+                let fill = gap.min(self.est.settings().window as u64 + 1);
+                for _ in 0..fill {
+                    self.est.push(&last.q, &last.tau);
+                    if let Some(d) = self.diff.as_mut() {
+                        d.step(&last.q);
+                    }
+                }
+            }
+        }
+        let fallback = self.last.unwrap_or(Observation {
+            k: o.k,
+            q: self.traj.eval::<N>(0.0).q,
+            qd: [0.0; N],
+            tau: [0.0; N],
+        });
+        for j in 0..N {
+            for (v, fb) in [
+                (&mut o.q[j], fallback.q[j]),
+                (&mut o.qd[j], fallback.qd[j]),
+                (&mut o.tau[j], fallback.tau[j]),
+            ] {
+                if !v.is_finite() {
+                    *v = fb;
+                    fl |= flags::NON_FINITE_SAMPLE;
+                }
+            }
+        }
+        if let Some(d) = self.diff.as_mut() {
+            o.qd = d.step(&o.q);
+        }
+        self.last = Some(o);
+        self.pending_flags = fl;
+        self.pending_lost = lost;
+        self.report = match self.scheme {
+            Scheme::Mf => {
+                self.est.push(&o.q, &o.tau);
+                self.est.update()
+            }
+            Scheme::Pid => EstimateReport::default(),
+            Scheme::ComputedTorque => {
+                let (q, qd) = (Vector::<N>::from(o.q), Vector::<N>::from(o.qd));
+                let m = self.true_model.mass(&q);
+                let n = self.true_model.n_vec(&q, &qd);
+                // N̄0 = N, N̄1 = 0, so N̄ at the current sample is N.
+                self.est.set_estimate(Estimate {
+                    m,
+                    n0: n,
+                    n1: SVector::zeros(),
+                });
+                EstimateReport::default()
+            }
+        };
+        true
+    }
+
+    /// Command for the last observed sample.
+    pub fn control(&mut self) -> Output {
+        let o = self.last.unwrap_or(Observation {
+            k: 0,
+            q: [0.0; N],
+            qd: [0.0; N],
+            tau: [0.0; N],
+        });
+        let t = o.k as f64 * self.ts;
+        let r = self.traj.eval::<N>(t);
+        let mut e = [0.0; N];
+        let mut ed = [0.0; N];
+        for j in 0..N {
+            e[j] = o.q[j] - r.q[j];
+            ed[j] = o.qd[j] - r.qd[j];
+        }
+        let (m_bar, n_bar) = match self.scheme {
+            Scheme::Pid => (SMatrix::identity(), SVector::zeros()),
+            Scheme::Mf => (self.est.estimate().m, self.est.n_now()),
+            Scheme::ComputedTorque => (self.est.estimate().m, self.est.estimate().n0),
+        };
+        let (mut tau, sat) = self.law.torque(&LawInput {
+            e,
+            ed,
+            qdd_ref: r.qdd,
+            m_bar,
+            n_bar,
+        });
+        let mut fl = self.pending_flags | self.report.flags;
+        if sat {
+            fl |= flags::TORQUE_LIMIT;
+        }
+        if !tau.iter().all(|v| v.is_finite()) {
+            tau = [0.0; N];
+            fl |= flags::NON_FINITE_TORQUE;
+        }
+        Output {
+            k: o.k,
+            tau,
+            flags: fl,
+            lost: self.pending_lost,
+            q_ref: r.q,
+            qd_ref: r.qd,
+            qdd_ref: r.qdd,
+            e,
+            m_bar,
+            n_bar,
+            cond: self.report.cond,
+            residual: self.report.residual,
+        }
+    }
+}

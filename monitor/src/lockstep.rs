@@ -1,0 +1,74 @@
+//! The lockstep simulation: plant and controller library code in one process, cycle by cycle
+//! per SPEC §2, with no IPC and no waiting. Deterministic for a seed. It drives exactly the
+//! `PlantSim` and `Controller` that the real-time processes drive.
+
+use crate::scenario::Prepared;
+use crate::signals::SignalRow;
+use controller::{Observation, Scheme};
+
+/// What a lockstep run produced.
+#[derive(Debug, Clone)]
+pub struct LockstepRun {
+    pub rows: Vec<SignalRow>,
+    /// (k at which the change held, the entry's index) for each timeline entry.
+    pub changes: Vec<(u64, usize)>,
+    /// Wall time of the run, s (filled by the caller if it measures it).
+    pub cycles: u64,
+}
+
+/// Runs a prepared scenario to its end.
+pub fn run(p: &Prepared) -> LockstepRun {
+    let mut plant = plant::PlantSim::new(&p.plant);
+    let mut ctrl = p.controller.clone();
+    let mut rows = Vec::with_capacity(p.cycles as usize);
+    let mut changes = Vec::new();
+    let mut next = 0;
+    for k in 0..p.cycles {
+        while next < p.timeline.len() && p.timeline[next].0 <= k {
+            let pairs: Vec<(&str, f64)> = p.timeline[next]
+                .1
+                .set
+                .iter()
+                .map(|(n, v)| (n.as_str(), *v))
+                .collect();
+            // validated by prepare(): cannot fail here, but never panic on it either
+            if let Ok(params) = plant.params().with(&pairs) {
+                let (_, at) = plant.install(params);
+                changes.push((at, next));
+                if ctrl.scheme() == Scheme::ComputedTorque {
+                    ctrl.set_true_model(params.model);
+                }
+            }
+            next += 1;
+        }
+        let (m, pflags) = plant.measure();
+        let truth = plant.truth();
+        ctrl.observe(&Observation {
+            k,
+            q: m.q,
+            qd: m.qd,
+            tau: m.tau,
+        });
+        let out = ctrl.control();
+        let applied = plant.advance(Some(&out.tau));
+        rows.push(SignalRow {
+            k,
+            t: k as f64 * plant::TS,
+            q: [truth.q[0], truth.q[1]],
+            q_ref: out.q_ref,
+            tau: out.tau,
+            m_hat: [out.m_bar[(0, 0)], out.m_bar[(0, 1)], out.m_bar[(1, 1)]],
+            m: [truth.m[(0, 0)], truth.m[(0, 1)], truth.m[(1, 1)]],
+            n_hat: [out.n_bar[0], out.n_bar[1]],
+            n: [truth.n[0], truth.n[1]],
+            cond: out.cond,
+            flags: out.flags | pflags | applied,
+            epoch: plant.epoch(),
+        });
+    }
+    LockstepRun {
+        rows,
+        changes,
+        cycles: p.cycles,
+    }
+}

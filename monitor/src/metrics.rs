@@ -1,0 +1,275 @@
+//! Tracking quality from ground truth: e = true q − q_ref per joint, max and RMS after the
+//! transient, per phase between parameter changes, settling after each change, and the
+//! estimates against the truth (M̄ vs M(q), N̄ vs N).
+
+use crate::signals::SignalRow;
+use serde::Serialize;
+
+/// Max and RMS of |e| per joint over some rows.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ErrorStats {
+    pub max: [f64; 2],
+    pub rms: [f64; 2],
+    pub samples: usize,
+}
+
+impl ErrorStats {
+    pub fn of<'a>(rows: impl Iterator<Item = &'a SignalRow>) -> Self {
+        let mut s = ErrorStats::default();
+        let mut sq = [0.0; 2];
+        for r in rows {
+            let e = r.e();
+            for j in 0..2 {
+                let a = if e[j].is_finite() {
+                    e[j].abs()
+                } else {
+                    f64::INFINITY
+                };
+                s.max[j] = s.max[j].max(a);
+                sq[j] += a * a;
+            }
+            s.samples += 1;
+        }
+        if s.samples > 0 {
+            s.rms = sq.map(|v| (v / s.samples as f64).sqrt());
+        }
+        s
+    }
+
+    /// The larger joint's max.
+    pub fn worst_max(&self) -> f64 {
+        self.max[0].max(self.max[1])
+    }
+    pub fn worst_rms(&self) -> f64 {
+        self.rms[0].max(self.rms[1])
+    }
+}
+
+/// Tracking between two parameter changes (or the run's ends).
+#[derive(Debug, Clone, Serialize)]
+pub struct Phase {
+    pub from_s: f64,
+    pub to_s: f64,
+    /// Judged part only (after judge_after_s).
+    pub error: ErrorStats,
+}
+
+/// How the loop answered one parameter change.
+#[derive(Debug, Clone, Serialize)]
+pub struct ChangeResponse {
+    pub k: u64,
+    pub t_s: f64,
+    /// Time after the change until |e| stays below the tolerance on both joints for the rest of
+    /// the phase (None: it never does).
+    pub settle_s: Option<f64>,
+    /// Jump of the true M11 at the change.
+    pub m11_jump: f64,
+    /// Time for M̄11 to cover 50 % / 90 % of that jump.
+    pub m11_t50_s: Option<f64>,
+    pub m11_t90_s: Option<f64>,
+    /// Max |e| in the 1 s after the change.
+    pub max_e_after: f64,
+}
+
+/// The tracking summary of a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrackingSummary {
+    pub judge_after_s: f64,
+    pub settle_tol_rad: f64,
+    pub overall: ErrorStats,
+    pub phases: Vec<Phase>,
+    pub changes: Vec<ChangeResponse>,
+    /// RMS over judged samples of ‖M̄ − M‖_F / ‖M‖_F.
+    pub m_rel_err_rms: f64,
+    pub m_rel_err_max: f64,
+    /// RMS over judged samples of |N̄_j − N_j|, Nm.
+    pub n_err_rms: [f64; 2],
+    /// Non-finite, or |e| above 1 rad after the transient.
+    pub diverged: bool,
+}
+
+fn m_rel_err(r: &SignalRow) -> f64 {
+    let d = [
+        r.m_hat[0] - r.m[0],
+        r.m_hat[1] - r.m[1],
+        r.m_hat[2] - r.m[2],
+    ];
+    let num = d[0] * d[0] + 2.0 * d[1] * d[1] + d[2] * d[2];
+    let den = r.m[0] * r.m[0] + 2.0 * r.m[1] * r.m[1] + r.m[2] * r.m[2];
+    (num / den).sqrt()
+}
+
+/// Computes the summary. `change_ks` are the sequence numbers at which parameter changes held.
+pub fn tracking(
+    rows: &[SignalRow],
+    judge_after_s: f64,
+    change_ks: &[u64],
+    settle_tol_rad: f64,
+) -> TrackingSummary {
+    let judged = || rows.iter().filter(|r| r.t >= judge_after_s - 1e-12);
+    let overall = ErrorStats::of(judged());
+    let mut bounds: Vec<u64> = vec![rows.first().map(|r| r.k).unwrap_or(0)];
+    bounds.extend(change_ks.iter().copied());
+    let end_k = rows.last().map(|r| r.k + 1).unwrap_or(0);
+    bounds.push(end_k);
+    let ts = 1e-3;
+    let mut phases = Vec::new();
+    for w in bounds.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let err = ErrorStats::of(
+            rows.iter()
+                .filter(|r| r.k >= a && r.k < b && r.t >= judge_after_s - 1e-12),
+        );
+        phases.push(Phase {
+            from_s: a as f64 * ts,
+            to_s: b as f64 * ts,
+            error: err,
+        });
+    }
+    let mut changes = Vec::new();
+    for (i, &kc) in change_ks.iter().enumerate() {
+        let phase_end = change_ks.get(i + 1).copied().unwrap_or(end_k);
+        let idx = rows.iter().position(|r| r.k >= kc);
+        let Some(ic) = idx else { continue };
+        let before = if ic > 0 { rows[ic - 1] } else { rows[ic] };
+        let jump = rows[ic].m[0] - before.m[0];
+        let in_phase: Vec<&SignalRow> = rows[ic..].iter().take_while(|r| r.k < phase_end).collect();
+        let last_bad = in_phase
+            .iter()
+            .rposition(|r| r.e().iter().any(|e| !(e.abs() < settle_tol_rad)));
+        let settle_s = match last_bad {
+            None => Some(0.0),
+            Some(j) if j + 1 < in_phase.len() => Some((in_phase[j + 1].k - kc) as f64 * ts),
+            Some(_) => None,
+        };
+        let frac_time = |frac: f64| -> Option<f64> {
+            if jump.abs() < 1e-9 {
+                return None;
+            }
+            in_phase
+                .iter()
+                .find(|r| (r.m_hat[0] - before.m_hat[0]) / jump >= frac)
+                .map(|r| (r.k - kc) as f64 * ts)
+        };
+        let max_e_after = in_phase
+            .iter()
+            .take(1000)
+            .map(|r| r.e().iter().map(|e| e.abs()).fold(0.0, f64::max))
+            .fold(0.0, f64::max);
+        changes.push(ChangeResponse {
+            k: kc,
+            t_s: kc as f64 * ts,
+            settle_s,
+            m11_jump: jump,
+            m11_t50_s: frac_time(0.5),
+            m11_t90_s: frac_time(0.9),
+            max_e_after,
+        });
+    }
+    let (mut msq, mut mmax, mut nsq, mut count) = (0.0, 0.0f64, [0.0; 2], 0usize);
+    for r in judged() {
+        let m = m_rel_err(r);
+        msq += m * m;
+        mmax = mmax.max(m);
+        for j in 0..2 {
+            let d = r.n_hat[j] - r.n[j];
+            nsq[j] += d * d;
+        }
+        count += 1;
+    }
+    let c = count.max(1) as f64;
+    let diverged = !overall.worst_max().is_finite() || overall.worst_max() > 1.0;
+    TrackingSummary {
+        judge_after_s,
+        settle_tol_rad,
+        overall,
+        phases,
+        changes,
+        m_rel_err_rms: (msq / c).sqrt(),
+        m_rel_err_max: mmax,
+        n_err_rms: nsq.map(|v| (v / c).sqrt()),
+        diverged,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(k: u64, e: [f64; 2], m11_hat: f64, m11: f64) -> SignalRow {
+        SignalRow {
+            k,
+            t: k as f64 * 1e-3,
+            q: [1.0 + e[0], 2.0 + e[1]],
+            q_ref: [1.0, 2.0],
+            m_hat: [m11_hat, 0.5, 0.25],
+            m: [m11, 0.5, 0.25],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn max_and_rms_are_computed_after_the_transient_only() {
+        // e1 = 0.5 for k < 500 (transient), then ±0.003 alternating; e2 = 0.001
+        let rows: Vec<SignalRow> = (0..1000)
+            .map(|k| {
+                row(
+                    k,
+                    [
+                        if k < 500 {
+                            0.5
+                        } else if k % 2 == 0 {
+                            0.003
+                        } else {
+                            -0.003
+                        },
+                        0.001,
+                    ],
+                    4.0,
+                    4.0,
+                )
+            })
+            .collect();
+        let s = tracking(&rows, 0.5, &[], 0.004);
+        assert_eq!(s.overall.samples, 500);
+        assert!((s.overall.max[0] - 0.003).abs() < 1e-12);
+        assert!((s.overall.rms[0] - 0.003).abs() < 1e-12);
+        assert!((s.overall.rms[1] - 0.001).abs() < 1e-12);
+        assert!(!s.diverged);
+    }
+
+    #[test]
+    fn settling_and_m11_rise_times_after_a_step() {
+        // change at k = 1000: true M11 4 → 8; M̄11 ramps by 0.01 per cycle (400 cycles to 8);
+        // |e| = 0.01 for 300 cycles after the change, then 0.001.
+        let rows: Vec<SignalRow> = (0..3000)
+            .map(|k| {
+                let (m, mh, e) = if k < 1000 {
+                    (4.0, 4.0, 0.001)
+                } else {
+                    let d = (k - 1000) as f64;
+                    (
+                        8.0,
+                        (4.0 + 0.01 * d).min(8.0),
+                        if d < 300.0 { 0.01 } else { 0.001 },
+                    )
+                };
+                row(k, [e, 0.0], mh, m)
+            })
+            .collect();
+        let s = tracking(&rows, 0.5, &[1000], 0.004);
+        let c = &s.changes[0];
+        assert_eq!(c.settle_s, Some(0.3));
+        assert_eq!(c.m11_t50_s, Some(0.2)); // 0.01·200 = 2 = 50 % of 4
+        assert_eq!(c.m11_t90_s, Some(0.36)); // 0.01·360 = 3.6
+        assert_eq!(s.phases.len(), 2);
+        assert!((s.phases[1].error.max[0] - 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_nan_error_is_divergence() {
+        let mut rows: Vec<SignalRow> = (0..1000).map(|k| row(k, [0.0, 0.0], 4.0, 4.0)).collect();
+        rows[800].q[0] = f64::NAN;
+        assert!(tracking(&rows, 0.5, &[], 0.004).diverged);
+    }
+}
