@@ -1,0 +1,71 @@
+//! The 1 ms cycle allocates nothing: a counting global allocator over 10 000 cycles of
+//! estimator + law (observe + control), with the plant library stepping the robot.
+
+use common::trajectory::{Trajectory, TrajectoryConfig};
+use controller::{Controller, ControllerConfig, Observation};
+use plant::config::PlantConfig;
+use plant::{PlantSetup, PlantSim, TS};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+static COUNTING: AtomicBool = AtomicBool::new(false);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: p came from System.alloc with layout l.
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn ten_thousand_cycles_allocate_nothing() {
+    let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
+    let mut pc = PlantConfig::default();
+    pc.noise.q.kind = "hp30".into();
+    pc.noise.tau.kind = "hp30".into();
+    let setup = PlantSetup::planar2(&pc, &traj, 10.0, 3).unwrap();
+    let mut plant = PlantSim::new(&setup);
+    let cfg: ControllerConfig = toml::from_str("window_s = 0.2\nvelocity = { source = \"differentiator\" }").unwrap();
+    let mut ctrl = Controller::new(&cfg, &traj, TS, setup.params.model).unwrap();
+    let new_params = setup.params.with(&[("ZZ1R", 8.0)]).unwrap();
+    COUNTING.store(true, Ordering::SeqCst);
+    let mut finite = true;
+    for k in 0..10_000u64 {
+        if k == 5000 {
+            plant.install(new_params);
+        }
+        let (m, _) = plant.measure();
+        // every 997th sample is lost and every 1009th is corrupt: the fallbacks must not allocate either
+        if k % 997 == 3 {
+            plant.advance(None);
+            continue;
+        }
+        let q = if k % 1009 == 7 { [f64::NAN, m.q[1]] } else { m.q };
+        ctrl.observe(&Observation { k, q, qd: m.qd, tau: m.tau });
+        let out = ctrl.control();
+        finite &= out.tau.iter().all(|v| v.is_finite());
+        plant.advance(Some(&out.tau));
+    }
+    COUNTING.store(false, Ordering::SeqCst);
+    assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "heap allocations inside the cycle");
+    assert!(finite);
+}
