@@ -4,5 +4,8 @@
 
 pub mod lockstep;
 pub mod metrics;
+pub mod plots;
+pub mod report;
 pub mod scenario;
 pub mod signals;
+pub mod timing;

@@ -1,0 +1,172 @@
+//! PNG plots of a run: tracking error per joint, M̄ against M(q), N̄ against N, applied torque
+//! (the paper's Fig. 3–5), latency percentile curves, and per-second maxima over time with
+//! parameter changes marked.
+
+use crate::signals::SignalRow;
+use crate::timing::Timing;
+use plotters::prelude::*;
+use std::path::Path;
+
+type Res = Result<(), String>;
+
+fn e<E: std::fmt::Debug>(x: E) -> String {
+    format!("{x:?}")
+}
+
+const COLORS: [RGBColor; 6] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(255, 127, 14), RGBColor(148, 103, 189), RGBColor(140, 86, 75)];
+
+/// One line of a chart.
+pub struct Series<'a> {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    pub color: RGBColor,
+    pub dashed: bool,
+    pub _p: std::marker::PhantomData<&'a ()>,
+}
+
+fn series(label: impl Into<String>, points: Vec<(f64, f64)>, color: RGBColor, dashed: bool) -> Series<'static> {
+    Series { label: label.into(), points, color, dashed, _p: std::marker::PhantomData }
+}
+
+/// Draws stacked panels sharing an x axis; each panel is (y label, series). `marks` are vertical
+/// lines (parameter changes).
+fn panels(path: &Path, title: &str, x_label: &str, rows: &[(String, Vec<Series>)], marks: &[f64], log_y: bool) -> Res {
+    let height = 320 * rows.len() as u32 + 60;
+    let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let root = root.titled(title, ("sans-serif", 26)).map_err(e)?;
+    let areas = root.split_evenly((rows.len(), 1));
+    for (area, (ylab, ser)) in areas.iter().zip(rows) {
+        let all: Vec<(f64, f64)> = ser.iter().flat_map(|s| s.points.iter().copied()).filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
+        if all.is_empty() {
+            continue;
+        }
+        let (x0, x1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| (a.0.min(p.0), a.1.max(p.0)));
+        let (mut y0, mut y1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+        if log_y {
+            y0 = y0.max(1e-3);
+            y1 = y1.max(y0 * 10.0);
+        } else if (y1 - y0).abs() < 1e-12 {
+            y0 -= 1.0;
+            y1 += 1.0;
+        } else {
+            let pad = 0.05 * (y1 - y0);
+            y0 -= pad;
+            y1 += pad;
+        }
+        let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
+        let mut b = ChartBuilder::on(area);
+        b.margin(12).x_label_area_size(40).y_label_area_size(80);
+        macro_rules! draw {
+            ($chart:expr) => {{
+                let mut chart = $chart;
+                chart.configure_mesh().x_desc(x_label).y_desc(ylab.as_str()).label_style(("sans-serif", 15)).axis_desc_style(("sans-serif", 17)).draw().map_err(e)?;
+                for m in marks {
+                    chart.draw_series(LineSeries::new(vec![(*m, y0), (*m, y1)], BLACK.mix(0.35).stroke_width(1))).map_err(e)?;
+                }
+                for s in ser {
+                    let style = s.color.stroke_width(if s.dashed { 1 } else { 2 });
+                    let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).map(|(x, y)| (x, if log_y { y.max(y0) } else { y })).collect();
+                    let c = s.color;
+                    if s.dashed {
+                        chart.draw_series(DashedLineSeries::new(pts, 6, 4, style)).map_err(e)?.label(s.label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                    } else {
+                        chart.draw_series(LineSeries::new(pts, style)).map_err(e)?.label(s.label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                    }
+                }
+                chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 15)).position(SeriesLabelPosition::UpperRight).draw().map_err(e)?;
+            }};
+        }
+        if log_y {
+            draw!(b.build_cartesian_2d(x0..x1, (y0..y1).log_scale()).map_err(e)?);
+        } else {
+            draw!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
+        }
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// Every `step`-th row, to keep the PNGs light.
+fn thin(rows: &[SignalRow]) -> impl Iterator<Item = &SignalRow> {
+    let step = (rows.len() / 4000).max(1);
+    rows.iter().step_by(step)
+}
+
+/// Fig. 3–5 of the paper from a run's signals.
+pub fn signal_plots(dir: &Path, name: &str, rows: &[SignalRow], marks: &[f64]) -> Res {
+    let col = |f: &dyn Fn(&SignalRow) -> f64| thin(rows).map(|r| (r.t, f(r))).collect::<Vec<_>>();
+    panels(
+        &dir.join("tracking_error.png"),
+        &format!("{name}: tracking error e = q − q_ref (true q)"),
+        "t (s)",
+        &[
+            ("e1 (rad)".into(), vec![series("joint 1", col(&|r| r.e()[0]), COLORS[0], false)]),
+            ("e2 (rad)".into(), vec![series("joint 2", col(&|r| r.e()[1]), COLORS[1], false)]),
+        ],
+        marks,
+        false,
+    )?;
+    let names = ["M11", "M12", "M22"];
+    let m_rows: Vec<(String, Vec<Series>)> = (0..3)
+        .map(|i| {
+            (
+                format!("{} (kg·m²)", names[i]),
+                vec![series(format!("{} estimated (M̄)", names[i]), col(&|r| r.m_hat[i]), COLORS[i], false), series(format!("{} true M(q)", names[i]), col(&|r| r.m[i]), BLACK, true)],
+            )
+        })
+        .collect();
+    panels(&dir.join("m_estimate.png"), &format!("{name}: M̄ against the true M(q)"), "t (s)", &m_rows, marks, false)?;
+    let n_rows: Vec<(String, Vec<Series>)> = (0..2)
+        .map(|j| {
+            (
+                format!("N{} (Nm)", j + 1),
+                vec![series(format!("N{} estimated (N̄)", j + 1), col(&|r| r.n_hat[j]), COLORS[j], false), series(format!("N{} true", j + 1), col(&|r| r.n[j]), BLACK, true)],
+            )
+        })
+        .collect();
+    panels(&dir.join("n_estimate.png"), &format!("{name}: N̄ against the true N"), "t (s)", &n_rows, marks, false)?;
+    panels(
+        &dir.join("torque.png"),
+        &format!("{name}: applied joint torque"),
+        "t (s)",
+        &[
+            ("τ1 (Nm)".into(), vec![series("joint 1", col(&|r| r.tau[0]), COLORS[0], false)]),
+            ("τ2 (Nm)".into(), vec![series("joint 2", col(&|r| r.tau[1]), COLORS[1], false)]),
+        ],
+        marks,
+        false,
+    )
+}
+
+/// Latency percentile curves (x: 1/(1−percentile), log) and per-second maxima over time.
+pub fn timing_plots(dir: &Path, name: &str, t: &Timing, marks: &[f64]) -> Res {
+    let mut ser = Vec::new();
+    for (i, m) in t.metrics.iter().enumerate() {
+        if m.hist.is_empty() {
+            continue;
+        }
+        let pts: Vec<(f64, f64)> = m
+            .hist
+            .iter_quantiles(4)
+            .map(|v| (v.quantile_iterated_to(), v.value_iterated_to() as f64 / 1e3))
+            .filter(|(q, _)| *q < 1.0)
+            .map(|(q, v)| ((1.0 / (1.0 - q)).log10(), v))
+            .collect();
+        ser.push(series(m.name, pts, COLORS[i % COLORS.len()], false));
+    }
+    if !ser.is_empty() {
+        panels(&dir.join("latency_percentiles.png"), &format!("{name}: latency percentiles (from t_k)"), "percentile: log10(1/(1−p))  (1 = p90, 2 = p99, 3 = p99.9, 4 = p99.99)", &[("latency (µs, log)".into(), ser)], &[], true)?;
+    }
+    let mut ser = Vec::new();
+    for (i, m) in t.metrics.iter().enumerate() {
+        if m.intervals.is_empty() {
+            continue;
+        }
+        ser.push(series(m.name, m.intervals.iter().map(|(s, h)| (*s as f64, h.max() as f64 / 1e3)).collect(), COLORS[i % COLORS.len()], false));
+    }
+    if !ser.is_empty() {
+        panels(&dir.join("per_second_max.png"), &format!("{name}: per-second maxima (vertical lines: parameter changes)"), "t (s)", &[("max latency in the second (µs, log)".into(), ser)], marks, true)?;
+    }
+    Ok(())
+}
