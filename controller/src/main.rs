@@ -18,7 +18,10 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(name = "controller", about = "Model-free adaptive controller: modulating-function estimation + adaptive PID, every 1 ms")]
+#[command(
+    name = "controller",
+    about = "Model-free adaptive controller: modulating-function estimation + adaptive PID, every 1 ms"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -66,8 +69,27 @@ enum Cmd {
 fn main() {
     let cli = Cli::parse();
     let r = match cli.cmd {
-        Cmd::Run { config, deployment, wait, fifo_priority, cpu, connect_timeout } => run(config, deployment, wait, fifo_priority, cpu, connect_timeout),
-        Cmd::Bode { family, l, window, step } => bode(&family, l, window, step),
+        Cmd::Run {
+            config,
+            deployment,
+            wait,
+            fifo_priority,
+            cpu,
+            connect_timeout,
+        } => run(
+            config,
+            deployment,
+            wait,
+            fifo_priority,
+            cpu,
+            connect_timeout,
+        ),
+        Cmd::Bode {
+            family,
+            l,
+            window,
+            step,
+        } => bode(&family, l, window, step),
     };
     if let Err(e) = r {
         eprintln!("controller: error: {e:#}");
@@ -80,17 +102,33 @@ pub fn bode_families(name: &str, l: f64) -> Result<Vec<(&'static str, Family)>> 
     let all = [
         ("sin", Family::Sin { l }),
         ("poly", Family::Poly { a: l, b: l }),
-        ("fourier", Family::Fourier { l, k: 2, alpha: 0.1 }),
-        ("hartley", Family::Hartley { l: l.round() as i32, k: 2 }),
+        (
+            "fourier",
+            Family::Fourier {
+                l,
+                k: 2,
+                alpha: 0.1,
+            },
+        ),
+        (
+            "hartley",
+            Family::Hartley {
+                l: l.round() as i32,
+                k: 2,
+            },
+        ),
     ];
     if name == "all" {
         return Ok(all.to_vec());
     }
-    all.iter().find(|(n, _)| *n == name).map(|f| vec![*f]).ok_or_else(|| anyhow!("unknown family {name:?} (sin, poly, fourier, hartley, all)"))
+    all.iter()
+        .find(|(n, _)| *n == name)
+        .map(|f| vec![*f])
+        .ok_or_else(|| anyhow!("unknown family {name:?} (sin, poly, fourier, hartley, all)"))
 }
 
 fn bode(family: &str, l: f64, window: f64, step: f64) -> Result<()> {
-    if !(window.is_finite() && window >= 0.008 && window <= 5.0) {
+    if !(window.is_finite() && (0.008..=5.0).contains(&window)) {
         bail!("--window must be in [0.008, 5] s");
     }
     if !(step.is_finite() && step > 0.0 && step <= 100.0) {
@@ -98,7 +136,10 @@ fn bode(family: &str, l: f64, window: f64, step: f64) -> Result<()> {
     }
     let w = (window / TS).round() as usize;
     let fams = bode_families(family, l)?;
-    let weights: Vec<(&str, Weights)> = fams.iter().map(|(n, f)| (*n, Weights::new(*f, w, TS))).collect();
+    let weights: Vec<(&str, Weights)> = fams
+        .iter()
+        .map(|(n, f)| (*n, Weights::new(*f, w, TS)))
+        .collect();
     let mut out = String::from("freq_hz");
     for (n, _) in &weights {
         out.push_str(&format!(",{n}_db"));
@@ -124,13 +165,25 @@ fn hist() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 10_000_000_000, 3).expect("static bounds")
 }
 
-fn run(config: PathBuf, dep: Option<String>, wait: Option<WaitMode>, fifo: Option<i32>, cpu: Option<usize>, connect_timeout: f64) -> Result<()> {
+fn run(
+    config: PathBuf,
+    dep: Option<String>,
+    wait: Option<WaitMode>,
+    fifo: Option<i32>,
+    cpu: Option<usize>,
+    connect_timeout: f64,
+) -> Result<()> {
     let sc = Scenario::load(&config)?;
-    let traj = Trajectory::new(&sc.trajectory).map_err(|e| anyhow!("{}: trajectory: {e}", config.display()))?;
+    let traj = Trajectory::new(&sc.trajectory)
+        .map_err(|e| anyhow!("{}: trajectory: {e}", config.display()))?;
     // The true model is only used by the computed-torque bound; the paper's scheme never reads it.
-    let plant_setup = PlantSetup::planar2(&sc.plant, &traj, sc.duration_s, sc.seed).map_err(|e| anyhow!("{}: {e}", config.display()))?;
-    let mut ctrl = Controller::new(&sc.controller, &traj, TS, plant_setup.params.model).map_err(|e| anyhow!("{}: {e}", config.display()))?;
-    let dep = dep.or(sc.deployment.clone()).unwrap_or_else(|| deployment::DEFAULT_DEPLOYMENT.into());
+    let plant_setup = PlantSetup::planar2(&sc.plant, &traj, sc.duration_s, sc.seed)
+        .map_err(|e| anyhow!("{}: {e}", config.display()))?;
+    let mut ctrl = Controller::new(&sc.controller, &traj, TS, plant_setup.params.model)
+        .map_err(|e| anyhow!("{}: {e}", config.display()))?;
+    let dep = dep
+        .or(sc.deployment.clone())
+        .unwrap_or_else(|| deployment::DEFAULT_DEPLOYMENT.into());
     let wait = wait.unwrap_or(sc.controller.wait);
     let mut rtc = sc.rt().controller;
     if let Some(p) = fifo {
@@ -139,7 +192,8 @@ fn run(config: PathBuf, dep: Option<String>, wait: Option<WaitMode>, fifo: Optio
     if cpu.is_some() {
         rtc.cpu = cpu;
     }
-    rtc.validate().map_err(|e| anyhow!("{}: rt.controller.{e}", config.display()))?;
+    rtc.validate()
+        .map_err(|e| anyhow!("{}: rt.controller.{e}", config.display()))?;
 
     rt::install_stop_handler();
     let node = deployment::node(&dep, "controller")?;
@@ -177,17 +231,38 @@ fn run(config: PathBuf, dep: Option<String>, wait: Option<WaitMode>, fifo: Optio
         .event()
         .open_or_create()
         .map_err(|e| anyhow!("command event: {e:?}"))?;
-    let sub = samples.subscriber_builder().buffer_size(64).create().map_err(|e| anyhow!("sample subscriber: {e:?}"))?;
-    let cmd_pub = commands.publisher_builder().create().map_err(|e| anyhow!("command publisher: {e:?}"))?;
-    let tel_pub = telemetry.publisher_builder().create().map_err(|e| anyhow!("telemetry publisher: {e:?}"))?;
-    let listener = sample_ready.listener_builder().create().map_err(|e| anyhow!("sample listener: {e:?}"))?;
-    let notifier = command_ready.notifier_builder().create().map_err(|e| anyhow!("command notifier: {e:?}"))?;
+    let sub = samples
+        .subscriber_builder()
+        .buffer_size(64)
+        .create()
+        .map_err(|e| anyhow!("sample subscriber: {e:?}"))?;
+    let cmd_pub = commands
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow!("command publisher: {e:?}"))?;
+    let tel_pub = telemetry
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow!("telemetry publisher: {e:?}"))?;
+    let listener = sample_ready
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow!("sample listener: {e:?}"))?;
+    let notifier = command_ready
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow!("command notifier: {e:?}"))?;
 
     let rep = rt::apply(&rtc);
     for r in &rep.refused {
         eprintln!("controller: real-time setting refused, going on without it: {r}");
     }
-    eprintln!("controller: deployment {dep}, scheme {:?}, window {} s, wait={wait:?}, {}", sc.controller.scheme, ctrl.estimator().window_s(), rep.summary());
+    eprintln!(
+        "controller: deployment {dep}, scheme {:?}, window {} s, wait={wait:?}, {}",
+        sc.controller.scheme,
+        ctrl.estimator().window_s(),
+        rep.summary()
+    );
 
     let (mut h_est, mut h_cycle) = (hist(), hist());
     let start = rt::now_ns();
@@ -209,7 +284,12 @@ fn run(config: PathBuf, dep: Option<String>, wait: Option<WaitMode>, fifo: Optio
                 if n >= 2 {
                     let t1 = rt::now_ns();
                     recv = t1;
-                    ctrl.observe(&Observation { k: s.k, q: [s.q[0], s.q[1]], qd: [s.qd[0], s.qd[1]], tau: [s.tau[0], s.tau[1]] });
+                    ctrl.observe(&Observation {
+                        k: s.k,
+                        q: [s.q[0], s.q[1]],
+                        qd: [s.qd[0], s.qd[1]],
+                        tau: [s.tau[0], s.tau[1]],
+                    });
                     est_ns = rt::now_ns() - t1;
                     newest = Some(s);
                 }
@@ -243,7 +323,15 @@ fn run(config: PathBuf, dep: Option<String>, wait: Option<WaitMode>, fifo: Optio
         let out = ctrl.control();
         let compute_ns = rt::now_ns();
         if let Ok(c) = cmd_pub.loan_uninit() {
-            let mut cmd = Command { k: s.k, recv_ns: recv, compute_ns, send_ns: 0, n: 2, flags: out.flags, ..Command::default() };
+            let mut cmd = Command {
+                k: s.k,
+                recv_ns: recv,
+                compute_ns,
+                send_ns: 0,
+                n: 2,
+                flags: out.flags,
+                ..Command::default()
+            };
             cmd.tau[0] = out.tau[0];
             cmd.tau[1] = out.tau[1];
             cmd.send_ns = rt::now_ns();
@@ -259,7 +347,11 @@ fn run(config: PathBuf, dep: Option<String>, wait: Option<WaitMode>, fifo: Optio
                 k: s.k,
                 t_k_ns: s.t_k_ns,
                 recv_ns: recv,
-                interarrival_ns: if last_recv == 0 { 0 } else { recv.saturating_sub(last_recv) },
+                interarrival_ns: if last_recv == 0 {
+                    0
+                } else {
+                    recv.saturating_sub(last_recv)
+                },
                 estimate_ns: est_ns,
                 cycle_ns,
                 n: 2,
@@ -290,7 +382,7 @@ fn run(config: PathBuf, dep: Option<String>, wait: Option<WaitMode>, fifo: Optio
     let pct = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1e3;
     eprintln!("controller: {cycles} cycles");
     for (name, h) in [("estimate_solve", &h_est), ("controller_cycle", &h_cycle)] {
-        if h.len() > 0 {
+        if !h.is_empty() {
             eprintln!(
                 "controller: {name:16} µs  p50 {:8.2}  p99 {:8.2}  p99.9 {:8.2}  max {:8.2}",
                 pct(h, 0.5),

@@ -44,7 +44,8 @@ fn ten_thousand_cycles_allocate_nothing() {
     pc.noise.tau.kind = "hp30".into();
     let setup = PlantSetup::planar2(&pc, &traj, 10.0, 3).unwrap();
     let mut plant = PlantSim::new(&setup);
-    let cfg: ControllerConfig = toml::from_str("window_s = 0.2\nvelocity = { source = \"differentiator\" }").unwrap();
+    let cfg: ControllerConfig =
+        toml::from_str("window_s = 0.2\nvelocity = { source = \"differentiator\" }").unwrap();
     let mut ctrl = Controller::new(&cfg, &traj, TS, setup.params.model).unwrap();
     let new_params = setup.params.with(&[("ZZ1R", 8.0)]).unwrap();
     COUNTING.store(true, Ordering::SeqCst);
@@ -59,13 +60,26 @@ fn ten_thousand_cycles_allocate_nothing() {
             plant.advance(None);
             continue;
         }
-        let q = if k % 1009 == 7 { [f64::NAN, m.q[1]] } else { m.q };
-        ctrl.observe(&Observation { k, q, qd: m.qd, tau: m.tau });
+        let q = if k % 1009 == 7 {
+            [f64::NAN, m.q[1]]
+        } else {
+            m.q
+        };
+        ctrl.observe(&Observation {
+            k,
+            q,
+            qd: m.qd,
+            tau: m.tau,
+        });
         let out = ctrl.control();
         finite &= out.tau.iter().all(|v| v.is_finite());
         plant.advance(Some(&out.tau));
     }
     COUNTING.store(false, Ordering::SeqCst);
-    assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "heap allocations inside the cycle");
+    assert_eq!(
+        ALLOCS.load(Ordering::SeqCst),
+        0,
+        "heap allocations inside the cycle"
+    );
     assert!(finite);
 }

@@ -1,14 +1,31 @@
-//! The monitor process: the operator's tool. `sim` runs a scenario in lockstep.
+//! The monitor process: the operator's tool. It observes and never controls.
+//!
+//! - `sim`: a scenario in lockstep (one process, deterministic);
+//! - `attach`: join a running loop, live view, report;
+//! - `run`: launch plant, controller and monitor as three processes for a scenario.
 
-use anyhow::{Context, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use clap::{Parser, Subcommand};
-use monitor::{lockstep, metrics, scenario, signals};
-use std::path::PathBuf;
+use common::rt::{self, RtConfig};
+use iceoryx2::prelude::*;
+use monitor::report::{self, Summary};
+use monitor::signals::SignalRow;
+use monitor::timing::{Metric, Timing, FLOOR};
+use monitor::{lockstep, metrics, plots, scenario, signals};
+use protocol::deployment::{self, Role};
+use protocol::{read_str, Command, ParamOp, Sample, Telemetry, Truth, MAX_JOINTS};
+use std::collections::{BTreeMap, HashMap};
+use std::io::IsTerminal;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
 
 #[derive(Parser)]
 #[command(
     name = "monitor",
-    about = "Observe, simulate and launch the adaptive control loop"
+    about = "Observe, simulate and launch the adaptive control loop (plant, controller, monitor over iceoryx2)"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -23,13 +40,82 @@ enum Cmd {
         /// Output folder (default: runs/<scenario>-sim).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Skip the PNG plots.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Attach to a running plant and controller: live view, then a report.
+    Attach {
+        #[arg(long, default_value = deployment::DEFAULT_DEPLOYMENT)]
+        deployment: String,
+        /// Output folder (default: runs/attach-<time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Stop after this many seconds of cycles (default: when the plant stops, or SIGINT).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// SCHED_FIFO priority of the timer-floor thread (0: SCHED_OTHER).
+        #[arg(long, default_value_t = 80)]
+        floor_priority: i32,
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Launch plant, controller and monitor as three processes for a scenario, apply its
+    /// timeline, and leave the report in DIR.
+    Run {
+        scenario: PathBuf,
+        /// Output folder (default: runs/<scenario>-<time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        no_plots: bool,
     },
 }
 
 fn main() {
     let cli = Cli::parse();
     let r = match cli.cmd {
-        Cmd::Sim { scenario, out } => sim(&scenario, out),
+        Cmd::Sim {
+            scenario,
+            out,
+            no_plots,
+        } => sim(&scenario, out, no_plots),
+        Cmd::Attach {
+            deployment,
+            out,
+            duration,
+            floor_priority,
+            no_plots,
+        } => {
+            let out =
+                out.unwrap_or_else(|| PathBuf::from("runs").join(format!("attach-{}", stamp())));
+            let floor = RtConfig {
+                fifo_priority: (floor_priority > 0).then_some(floor_priority),
+                timer_slack_ns: Some(1),
+                ..Default::default()
+            };
+            rt::install_stop_handler();
+            attach(
+                &AttachArgs {
+                    dep: deployment,
+                    out,
+                    duration,
+                    floor,
+                    no_plots,
+                    scenario: "attached run".into(),
+                    judge_after_s: 0.5,
+                    extra_setup: vec![],
+                },
+                None,
+                None,
+            )
+            .map(|_| ())
+        }
+        Cmd::Run {
+            scenario,
+            out,
+            no_plots,
+        } => launch(&scenario, out, no_plots),
     };
     if let Err(e) = r {
         eprintln!("monitor: error: {e:#}");
@@ -37,53 +123,609 @@ fn main() {
     }
 }
 
-fn sim(path: &PathBuf, out: Option<PathBuf>) -> Result<()> {
+fn stamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    // UTC yyyymmdd-hhmmss without a date crate: days from the civil calendar algorithm.
+    let (d, s) = ((secs / 86400) as i64, secs % 86400);
+    let z = d + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + if month <= 2 { 1 } else { 0 };
+    format!(
+        "{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
+        s / 3600,
+        s / 60 % 60,
+        s % 60
+    )
+}
+
+fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     let p = scenario::prepare(path)?;
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-sim", p.name)));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let t0 = std::time::Instant::now();
     let run = lockstep::run(&p);
     let wall = t0.elapsed().as_secs_f64();
-    let f = std::fs::File::create(out.join("signals.csv")).context("signals.csv")?;
-    let mut w = std::io::BufWriter::new(f);
-    signals::write_csv(&mut w, &run.rows)?;
+    write_signals(&out, &run.rows)?;
     let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
     let s = metrics::tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
     println!(
-        "scenario {} ({} cycles, {:.0}x real time)",
+        "scenario {} ({} cycles, lockstep {:.0}x real time)",
         p.name,
         run.cycles,
         run.cycles as f64 * 1e-3 / wall
     );
-    println!(
-        "tracking after t = {} s: max |e| = {:.5} / {:.5} rad, RMS = {:.6} / {:.6} rad (joint 1 / 2){}",
-        s.judge_after_s,
-        s.overall.max[0],
-        s.overall.max[1],
-        s.overall.rms[0],
-        s.overall.rms[1],
-        if s.diverged { "  DIVERGED" } else { "" }
-    );
-    println!(
-        "M̄ relative error: RMS {:.3}, max {:.3}; N̄ error RMS {:.3} / {:.3} Nm",
-        s.m_rel_err_rms, s.m_rel_err_max, s.n_err_rms[0], s.n_err_rms[1]
-    );
-    for c in &s.changes {
-        println!(
-            "change at t = {:.3} s: M11 jump {:+.2}, M̄11 50 % in {}, 90 % in {}, settled (|e| < {} rad) after {}",
-            c.t_s,
-            c.m11_jump,
-            fmt_opt(c.m11_t50_s),
-            fmt_opt(c.m11_t90_s),
-            s.settle_tol_rad,
-            fmt_opt(c.settle_s)
-        );
+    print!("{}", report::tracking_txt(&s));
+    let changes: Vec<(u64, f64, String)> = run
+        .changes
+        .iter()
+        .map(|(k, i)| (*k, *k as f64 * 1e-3, format!("{:?}", p.timeline[*i].1.set)))
+        .collect();
+    let timing = Timing::default();
+    let mut summary = report::summarize(&p.name, setup_block(&[]), &timing, changes, Some(s));
+    summary.cycles = run.cycles;
+    summary.duration_s = run.cycles as f64 * 1e-3;
+    summary.metrics.clear();
+    write_reports(&out, &summary)?;
+    if !no_plots {
+        let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * 1e-3).collect();
+        plots::signal_plots(&out, &p.name, &run.rows, &marks).map_err(|e| anyhow!("plots: {e}"))?;
     }
-    println!("wrote {}", out.join("signals.csv").display());
+    println!("wrote {}", out.display());
     Ok(())
 }
 
-fn fmt_opt(v: Option<f64>) -> String {
-    v.map(|x| format!("{x:.3} s"))
-        .unwrap_or_else(|| "never".into())
+fn write_signals(out: &Path, rows: &[SignalRow]) -> Result<()> {
+    let f = std::fs::File::create(out.join("signals.csv")).context("signals.csv")?;
+    let mut w = std::io::BufWriter::new(f);
+    signals::write_csv(&mut w, rows)?;
+    Ok(())
+}
+
+fn write_reports(out: &Path, s: &Summary) -> Result<()> {
+    std::fs::write(out.join("report.txt"), report::report_txt(s)).context("report.txt")?;
+    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(s)?)
+        .context("summary.json")?;
+    Ok(())
+}
+
+/// Machine facts plus the scheduling of each process of the loop as the kernel reports it.
+fn setup_block(extra: &[(String, String)]) -> Vec<(String, String)> {
+    let mut v = rt::machine_summary();
+    v.extend(extra.iter().cloned());
+    v
+}
+
+/// Scheduling of a live process, read back from the kernel: policy, priority, affinity, locked memory.
+fn proc_sched(pid: i32) -> String {
+    // SAFETY: the calls take a pid and write only into locals.
+    let pol = unsafe { libc::sched_getscheduler(pid) };
+    let mut p = libc::sched_param { sched_priority: 0 };
+    unsafe { libc::sched_getparam(pid, &mut p) };
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let ok =
+        unsafe { libc::sched_getaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &mut set) }
+            == 0;
+    let cpus: Vec<String> = if ok {
+        (0..64)
+            .filter(|c| unsafe { libc::CPU_ISSET(*c, &set) })
+            .map(|c| c.to_string())
+            .collect()
+    } else {
+        vec![]
+    };
+    let vmlck = std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmLck:"))
+                .map(|l| l[6..].trim().to_string())
+        })
+        .unwrap_or_else(|| "?".into());
+    let name = match pol {
+        libc::SCHED_FIFO => "SCHED_FIFO",
+        libc::SCHED_RR => "SCHED_RR",
+        libc::SCHED_OTHER => "SCHED_OTHER",
+        -1 => "gone",
+        _ => "other",
+    };
+    format!(
+        "pid {pid}: {name} prio {} cpus [{}] locked {vmlck}",
+        p.sched_priority,
+        cpus.join(",")
+    )
+}
+
+/// Pids of `plant run` / `controller run` processes (by executable name and first argument).
+fn find_pids(exe: &str) -> Vec<i32> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir("/proc") {
+        for e in rd.flatten() {
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+                continue;
+            };
+            let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+                continue;
+            };
+            let args: Vec<String> = cmd
+                .split(|b| *b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            if args.len() >= 2
+                && Path::new(&args[0])
+                    .file_name()
+                    .map(|n| n == exe)
+                    .unwrap_or(false)
+                && args[1] == "run"
+            {
+                out.push(pid);
+            }
+        }
+    }
+    out
+}
+
+struct AttachArgs {
+    dep: String,
+    out: PathBuf,
+    duration: Option<f64>,
+    floor: RtConfig,
+    no_plots: bool,
+    scenario: String,
+    judge_after_s: f64,
+    extra_setup: Vec<(String, String)>,
+}
+
+/// The cyclictest-like timer floor: absolute clock_nanosleep at 1 ms, wake-up latency recorded.
+fn timer_floor(cfg: RtConfig, stop: Arc<AtomicBool>) -> (Metric, String) {
+    let rep = rt::apply(&cfg);
+    let mut t = Timing::default();
+    let t0 = rt::now_ns() + 1_000_000;
+    let mut k = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        let target = t0 + k * 1_000_000;
+        rt::sleep_until_ns(target);
+        let lat = rt::now_ns().saturating_sub(target);
+        t.metrics[FLOOR].record(k as f64 * 1e-3, lat);
+        k += 1;
+    }
+    (t.metrics.swap_remove(FLOOR), rep.summary())
+}
+
+/// Joins samples, commands, telemetry and truth by k until the run ends; writes the report.
+fn attach(
+    a: &AttachArgs,
+    current_k: Option<Arc<AtomicU64>>,
+    on_ready: Option<Box<dyn FnOnce() -> Result<()> + '_>>,
+) -> Result<Timing> {
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let dep = &a.dep;
+    let node = deployment::node(dep, "monitor")?;
+    let open_ps = |role: Role| deployment::service_name(dep, role);
+    let samples = node
+        .service_builder(&open_ps(Role::Samples)?)
+        .publish_subscribe::<Sample>()
+        .subscriber_max_buffer_size(1024)
+        .enable_safe_overflow(true)
+        .max_subscribers(8)
+        .open_or_create()
+        .map_err(|e| anyhow!("samples: {e:?}"))?;
+    let commands = node
+        .service_builder(&open_ps(Role::Commands)?)
+        .publish_subscribe::<Command>()
+        .subscriber_max_buffer_size(1024)
+        .enable_safe_overflow(true)
+        .max_subscribers(8)
+        .open_or_create()
+        .map_err(|e| anyhow!("commands: {e:?}"))?;
+    let telemetry = node
+        .service_builder(&open_ps(Role::Telemetry)?)
+        .publish_subscribe::<Telemetry>()
+        .subscriber_max_buffer_size(1024)
+        .enable_safe_overflow(true)
+        .max_subscribers(8)
+        .open_or_create()
+        .map_err(|e| anyhow!("telemetry: {e:?}"))?;
+    let truth = node
+        .service_builder(&open_ps(Role::Truth)?)
+        .publish_subscribe::<Truth>()
+        .subscriber_max_buffer_size(1024)
+        .enable_safe_overflow(true)
+        .max_subscribers(8)
+        .open_or_create()
+        .map_err(|e| anyhow!("truth: {e:?}"))?;
+    let s_sub = samples
+        .subscriber_builder()
+        .buffer_size(1024)
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let c_sub = commands
+        .subscriber_builder()
+        .buffer_size(1024)
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let t_sub = telemetry
+        .subscriber_builder()
+        .buffer_size(1024)
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let g_sub = truth
+        .subscriber_builder()
+        .buffer_size(1024)
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+
+    // Subscribers exist: now the loop may start (launcher), so not one cycle goes unseen.
+    if let Some(f) = on_ready {
+        f()?;
+    }
+    let stop_floor = Arc::new(AtomicBool::new(false));
+    let floor = {
+        let (cfg, stop) = (a.floor.clone(), stop_floor.clone());
+        std::thread::Builder::new()
+            .name("timer-floor".into())
+            .spawn(move || timer_floor(cfg, stop))?
+    };
+
+    let start_wall = std::time::SystemTime::now();
+    let start = rt::now_ns();
+    let tty = std::io::stderr().is_terminal();
+    let mut timing = Timing::default();
+    let mut pending_truth: BTreeMap<u64, Truth> = BTreeMap::new();
+    let mut tels: HashMap<u64, Telemetry> = HashMap::new();
+    let mut sends: HashMap<u64, u64> = HashMap::new();
+    let mut rows: Vec<SignalRow> = Vec::new();
+    let mut changes: Vec<(u64, f64, String)> = Vec::new();
+    let mut last_epoch = 0u64;
+    let mut seen_plant = false;
+    let mut newest_truth_k = 0u64;
+    let mut last_live = start;
+    let mut first_t: Option<f64> = None;
+    let mut missing_tel = 0u64;
+    let mut done = false;
+    let mut sched: Vec<(String, String)> = Vec::new();
+    let mut grace = 0u32;
+    while !done {
+        std::thread::sleep(Duration::from_millis(5));
+        while let Ok(Some(s)) = s_sub.receive() {
+            timing.seq[0].see(s.k);
+        }
+        while let Ok(Some(c)) = c_sub.receive() {
+            timing.seq[1].see(c.k);
+            sends.insert(c.k, c.send_ns);
+        }
+        while let Ok(Some(t)) = t_sub.receive() {
+            timing.seq[2].see(t.k);
+            tels.insert(t.k, *t);
+        }
+        while let Ok(Some(g)) = g_sub.receive() {
+            timing.seq[3].see(g.k);
+            newest_truth_k = newest_truth_k.max(g.k);
+            pending_truth.insert(g.k, *g);
+            if let Some(ck) = &current_k {
+                ck.store(g.k, Ordering::Relaxed);
+            }
+        }
+        let plant_alive = samples.dynamic_config().number_of_publishers() > 0;
+        seen_plant |= plant_alive;
+        let ending = rt::stop_requested()
+            || (seen_plant && !plant_alive)
+            || (!seen_plant && rt::now_ns() - start > 30_000_000_000);
+        // Finalize cycles whose telemetry arrived, or that are old enough that it never will.
+        let ready: Vec<u64> = pending_truth
+            .keys()
+            .copied()
+            .filter(|k| ending || tels.contains_key(k) || *k + 300 < newest_truth_k)
+            .collect();
+        for k in ready {
+            let g = pending_truth.remove(&k).expect("key from the map");
+            let tel = tels.remove(&k);
+            timing.add_cycle(&g, tel.as_ref(), sends.remove(&k));
+            let t = timing.t_of(g.t_k_ns, g.k);
+            if first_t.is_none() {
+                first_t = Some(t);
+                // Scheduling as applied, read from the kernel while the processes run.
+                for exe in ["plant", "controller"] {
+                    for pid in find_pids(exe) {
+                        sched.push((format!("{exe} scheduling"), proc_sched(pid)));
+                    }
+                }
+            }
+            if g.epoch != last_epoch {
+                changes.push((
+                    g.k,
+                    t,
+                    format!("parameter epoch {} → {}", last_epoch, g.epoch),
+                ));
+                last_epoch = g.epoch;
+            }
+            match tel {
+                Some(tel) => rows.push(SignalRow {
+                    k: g.k,
+                    t,
+                    q: [g.q[0], g.q[1]],
+                    q_ref: [tel.q_ref[0], tel.q_ref[1]],
+                    tau: [g.tau[0], g.tau[1]],
+                    m_hat: [tel.m_bar[0], tel.m_bar[1], tel.m_bar[MAX_JOINTS + 1]],
+                    m: [g.m[0], g.m[1], g.m[MAX_JOINTS + 1]],
+                    n_hat: [tel.n_bar[0], tel.n_bar[1]],
+                    n: [g.n_vec[0], g.n_vec[1]],
+                    cond: tel.cond,
+                    flags: g.flags | tel.flags,
+                    epoch: g.epoch,
+                }),
+                None => missing_tel += 1,
+            }
+            if let (Some(d), Some(f)) = (a.duration, first_t) {
+                if t - f >= d {
+                    done = true;
+                }
+            }
+        }
+        sends.retain(|k, _| *k + 2000 > newest_truth_k);
+        tels.retain(|k, _| *k + 2000 > newest_truth_k);
+        // After the end, keep draining 50 ms so the last commands and telemetry are counted.
+        if ending && pending_truth.is_empty() {
+            grace += 1;
+            if grace > 10 {
+                done = true;
+            }
+        }
+        let now = rt::now_ns();
+        if now - last_live > 500_000_000 {
+            last_live = now;
+            live_line(&timing, rows.last(), tty);
+        }
+    }
+    stop_floor.store(true, Ordering::Relaxed);
+    let (floor_metric, floor_sched) = floor
+        .join()
+        .map_err(|_| anyhow!("timer-floor thread panicked"))?;
+    timing.metrics[FLOOR] = floor_metric;
+    if tty {
+        eprintln!();
+    }
+
+    // Report.
+    let mut setup = setup_block(&a.extra_setup);
+    setup.extend(sched);
+    setup.push(("monitor timer floor".into(), floor_sched));
+    setup.push(("deployment".into(), dep.clone()));
+    if missing_tel > 0 {
+        setup.push(("cycles without telemetry".into(), missing_tel.to_string()));
+    }
+    let ks: Vec<u64> = changes.iter().map(|c| c.0).collect();
+    let tracking =
+        (!rows.is_empty()).then(|| metrics::tracking(&rows, a.judge_after_s, &ks, 0.004));
+    let summary = report::summarize(&a.scenario, setup, &timing, changes, tracking);
+    write_reports(&a.out, &summary)?;
+    report::write_histograms(&a.out, &timing, start_wall)?;
+    write_signals(&a.out, &rows)?;
+    if !a.no_plots {
+        let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * 1e-3).collect();
+        plots::signal_plots(&a.out, &a.scenario, &rows, &marks)
+            .map_err(|e| anyhow!("plots: {e}"))?;
+        plots::timing_plots(&a.out, &a.scenario, &timing, &marks)
+            .map_err(|e| anyhow!("plots: {e}"))?;
+    }
+    print!("{}", report::report_txt(&summary));
+    println!("report in {}", a.out.display());
+    Ok(timing)
+}
+
+fn live_line(t: &Timing, row: Option<&SignalRow>, tty: bool) {
+    let m = |i: usize| {
+        let x = &t.metrics[i];
+        if x.hist.is_empty() {
+            "-".to_string()
+        } else {
+            format!(
+                "{:.0}/{:.0}/{:.0}/{:.0}",
+                x.us(0.5),
+                x.us(0.99),
+                x.us(0.999),
+                x.hist.max() as f64 / 1e3
+            )
+        }
+    };
+    let track = row
+        .map(|r| {
+            format!(
+                "e=[{:+.4},{:+.4}] M̄11={:.2} (M11 {:.2})",
+                r.e()[0],
+                r.e()[1],
+                r.m_hat[0],
+                r.m[0]
+            )
+        })
+        .unwrap_or_default();
+    let line = format!(
+        "t={:6.2}s cycles={} misses={} | p50/p99/p99.9/max µs: s2a {} wake {} est {} cycle {} floor {} | {}",
+        t.cycles as f64 * 1e-3,
+        t.cycles,
+        t.misses.count,
+        m(1),
+        m(0),
+        m(2),
+        m(3),
+        m(5),
+        track
+    );
+    if tty {
+        eprint!("\r\x1b[2K{line}");
+    } else {
+        eprintln!("{line}");
+    }
+}
+
+/// `monitor run`: validate, clean stale resources, refuse a live deployment, start plant and
+/// controller in their own process groups, attach, apply the timeline, stop, clean up.
+fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
+    let p = scenario::prepare(path)?;
+    let dep = p
+        .file
+        .deployment
+        .clone()
+        .unwrap_or_else(|| deployment::DEFAULT_DEPLOYMENT.into());
+    let census = deployment::scan_nodes(&dep, true)?;
+    if !census.alive.is_empty() {
+        bail!("deployment {dep:?} is in use by a live run (nodes: {}); stop it first or set `deployment = \"...\"` in the scenario", census.alive.join(", "));
+    }
+    if census.cleaned > 0 {
+        eprintln!(
+            "monitor: removed stale resources of {} dead node(s) of deployment {dep:?}",
+            census.cleaned
+        );
+    }
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", p.name, stamp())));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let bin = std::env::current_exe()?
+        .parent()
+        .map(Path::to_path_buf)
+        .ok_or_else(|| anyhow!("no binary folder"))?;
+    let spawn = |exe: &str, args: &[&str]| -> Result<std::process::Child> {
+        let log = std::fs::File::create(out.join(format!("{exe}.log")))?;
+        std::process::Command::new(bin.join(exe))
+            .args(args)
+            .stdin(std::process::Stdio::null())
+            .stdout(log.try_clone()?)
+            .stderr(log)
+            // Own process group: a monitor that dies (or a Ctrl-C to it) does not take the loop down.
+            .process_group(0)
+            .spawn()
+            .with_context(|| format!("starting {}", bin.join(exe).display()))
+    };
+    let cfg = path.to_string_lossy().to_string();
+    let children: std::cell::RefCell<Vec<(&str, std::process::Child)>> =
+        std::cell::RefCell::new(Vec::new());
+    rt::install_stop_handler();
+
+    // The timeline goes through the plant's own parameter service, like `plant set`.
+    let current_k = Arc::new(AtomicU64::new(0));
+    let timeline = p.timeline.clone();
+    let acks = Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let tl_thread = {
+        let (dep, ck, acks) = (dep.clone(), current_k.clone(), acks.clone());
+        std::thread::spawn(move || {
+            for (k_target, e) in timeline {
+                // The parameter thread polls every 2 ms: send 3 cycles ahead so it holds near t.
+                while ck.load(Ordering::Relaxed) + 3 < k_target {
+                    if rt::stop_requested() {
+                        return;
+                    }
+                    std::thread::sleep(Duration::from_micros(500));
+                }
+                let pairs: Vec<(&str, f64)> = e.set.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+                let msg = match protocol::client::build(ParamOp::Set, &pairs)
+                    .and_then(|r| protocol::client::request(&dep, &r, Duration::from_secs(3)))
+                {
+                    Ok(r) if r.accepted == 1 => format!(
+                        "t = {:.3} s: {:?} accepted, holds from k = {}",
+                        e.t, e.set, r.effective_k
+                    ),
+                    Ok(r) => format!(
+                        "t = {:.3} s: {:?} REJECTED: {}",
+                        e.t,
+                        e.set,
+                        read_str(&r.reason)
+                    ),
+                    Err(x) => format!("t = {:.3} s: {:?} not delivered: {x}", e.t, e.set),
+                };
+                eprintln!("monitor: timeline {msg}");
+                acks.lock().map(|mut a| a.push(msg)).ok();
+            }
+        })
+    };
+
+    let a = AttachArgs {
+        dep: dep.clone(),
+        out: out.clone(),
+        duration: None,
+        floor: RtConfig {
+            fifo_priority: p.file.rt().plant.fifo_priority,
+            timer_slack_ns: Some(1),
+            ..Default::default()
+        },
+        no_plots,
+        scenario: p.name.clone(),
+        judge_after_s: p.file.judge_after_s,
+        extra_setup: vec![("scenario file".into(), cfg.clone())],
+    };
+    let start_loop = || -> Result<()> {
+        let plant = spawn(
+            "plant",
+            &[
+                "run",
+                "--config",
+                &cfg,
+                "--deployment",
+                &dep,
+                "--wait-controller",
+                "10",
+            ],
+        )?;
+        children.borrow_mut().push(("plant", plant));
+        std::thread::sleep(Duration::from_millis(200));
+        let ctrl = spawn(
+            "controller",
+            &["run", "--config", &cfg, "--deployment", &dep],
+        )?;
+        children.borrow_mut().push(("controller", ctrl));
+        Ok(())
+    };
+    let res = attach(&a, Some(current_k), Some(Box::new(start_loop)));
+    let _ = tl_thread.join();
+    // The plant ends at the scenario's duration and the controller when the plant is gone; give
+    // them a moment, then make sure.
+    for (name, child) in children.borrow_mut().iter_mut() {
+        let until = std::time::Instant::now() + Duration::from_secs(5);
+        loop {
+            match child.try_wait()? {
+                Some(st) => {
+                    if !st.success() {
+                        eprintln!(
+                            "monitor: {name} exited with {st}; see {}",
+                            out.join(format!("{name}.log")).display()
+                        );
+                    }
+                    break;
+                }
+                None if std::time::Instant::now() > until => {
+                    // SAFETY: signalling our own child's pid.
+                    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+                    std::thread::sleep(Duration::from_millis(500));
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    break;
+                }
+                None => std::thread::sleep(Duration::from_millis(20)),
+            }
+        }
+    }
+    let acks = acks.lock().map(|a| a.clone()).unwrap_or_default();
+    if !acks.is_empty() {
+        let mut txt = std::fs::read_to_string(out.join("report.txt")).unwrap_or_default();
+        txt.push_str("\ntimeline as sent by the launcher\n");
+        for a in &acks {
+            txt.push_str(&format!("  {a}\n"));
+        }
+        std::fs::write(out.join("report.txt"), txt)?;
+    }
+    match deployment::remove_if_idle(&dep) {
+        Ok(_) => {}
+        Err(e) => eprintln!("monitor: cleaning deployment {dep:?}: {e}"),
+    }
+    let left = deployment::leftover_files(&dep);
+    if !left.is_empty() {
+        eprintln!("monitor: iceoryx2 files of deployment {dep:?} still present: {left:?}");
+    }
+    res.map(|_| ())
 }

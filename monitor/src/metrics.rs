@@ -261,8 +261,12 @@ mod tests {
         let c = &s.changes[0];
         assert_eq!(c.settle_s, Some(0.3));
         assert_eq!(c.m11_t50_s, Some(0.2)); // 0.01·200 = 2 = 50 % of 4
-        // 0.01·360 = 3.6 (rounding may put it one cycle later)
-        assert!((c.m11_t90_s.unwrap() - 0.36).abs() <= 0.0011, "{:?}", c.m11_t90_s);
+                                            // 0.01·360 = 3.6 (rounding may put it one cycle later)
+        assert!(
+            (c.m11_t90_s.unwrap() - 0.36).abs() <= 0.0011,
+            "{:?}",
+            c.m11_t90_s
+        );
         assert_eq!(s.phases.len(), 2);
         assert!((s.phases[1].error.max[0] - 0.01).abs() < 1e-12);
     }

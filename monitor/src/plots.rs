@@ -13,7 +13,14 @@ fn e<E: std::fmt::Debug>(x: E) -> String {
     format!("{x:?}")
 }
 
-const COLORS: [RGBColor; 6] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(255, 127, 14), RGBColor(148, 103, 189), RGBColor(140, 86, 75)];
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
 
 /// One line of a chart.
 pub struct Series<'a> {
@@ -24,25 +31,51 @@ pub struct Series<'a> {
     pub _p: std::marker::PhantomData<&'a ()>,
 }
 
-fn series(label: impl Into<String>, points: Vec<(f64, f64)>, color: RGBColor, dashed: bool) -> Series<'static> {
-    Series { label: label.into(), points, color, dashed, _p: std::marker::PhantomData }
+fn series(
+    label: impl Into<String>,
+    points: Vec<(f64, f64)>,
+    color: RGBColor,
+    dashed: bool,
+) -> Series<'static> {
+    Series {
+        label: label.into(),
+        points,
+        color,
+        dashed,
+        _p: std::marker::PhantomData,
+    }
 }
 
 /// Draws stacked panels sharing an x axis; each panel is (y label, series). `marks` are vertical
 /// lines (parameter changes).
-fn panels(path: &Path, title: &str, x_label: &str, rows: &[(String, Vec<Series>)], marks: &[f64], log_y: bool) -> Res {
+fn panels(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    rows: &[(String, Vec<Series>)],
+    marks: &[f64],
+    log_y: bool,
+) -> Res {
     let height = 320 * rows.len() as u32 + 60;
     let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
     let root = root.titled(title, ("sans-serif", 26)).map_err(e)?;
     let areas = root.split_evenly((rows.len(), 1));
     for (area, (ylab, ser)) in areas.iter().zip(rows) {
-        let all: Vec<(f64, f64)> = ser.iter().flat_map(|s| s.points.iter().copied()).filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
+        let all: Vec<(f64, f64)> = ser
+            .iter()
+            .flat_map(|s| s.points.iter().copied())
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .collect();
         if all.is_empty() {
             continue;
         }
-        let (x0, x1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| (a.0.min(p.0), a.1.max(p.0)));
-        let (mut y0, mut y1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+        let (x0, x1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+            (a.0.min(p.0), a.1.max(p.0))
+        });
+        let (mut y0, mut y1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+            (a.0.min(p.1), a.1.max(p.1))
+        });
         if log_y {
             y0 = y0.max(1e-3);
             y1 = y1.max(y0 * 10.0);
@@ -60,25 +93,64 @@ fn panels(path: &Path, title: &str, x_label: &str, rows: &[(String, Vec<Series>)
         macro_rules! draw {
             ($chart:expr) => {{
                 let mut chart = $chart;
-                chart.configure_mesh().x_desc(x_label).y_desc(ylab.as_str()).label_style(("sans-serif", 15)).axis_desc_style(("sans-serif", 17)).draw().map_err(e)?;
+                chart
+                    .configure_mesh()
+                    .x_desc(x_label)
+                    .y_desc(ylab.as_str())
+                    .label_style(("sans-serif", 15))
+                    .axis_desc_style(("sans-serif", 17))
+                    .draw()
+                    .map_err(e)?;
                 for m in marks {
-                    chart.draw_series(LineSeries::new(vec![(*m, y0), (*m, y1)], BLACK.mix(0.35).stroke_width(1))).map_err(e)?;
+                    chart
+                        .draw_series(LineSeries::new(
+                            vec![(*m, y0), (*m, y1)],
+                            BLACK.mix(0.35).stroke_width(1),
+                        ))
+                        .map_err(e)?;
                 }
                 for s in ser {
                     let style = s.color.stroke_width(if s.dashed { 1 } else { 2 });
-                    let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).map(|(x, y)| (x, if log_y { y.max(y0) } else { y })).collect();
+                    let pts: Vec<(f64, f64)> = s
+                        .points
+                        .iter()
+                        .copied()
+                        .filter(|p| p.0.is_finite() && p.1.is_finite())
+                        .map(|(x, y)| (x, if log_y { y.max(y0) } else { y }))
+                        .collect();
                     let c = s.color;
                     if s.dashed {
-                        chart.draw_series(DashedLineSeries::new(pts, 6, 4, style)).map_err(e)?.label(s.label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                        chart
+                            .draw_series(DashedLineSeries::new(pts, 6, 4, style))
+                            .map_err(e)?
+                            .label(s.label.as_str())
+                            .legend(move |(x, y)| {
+                                PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                            });
                     } else {
-                        chart.draw_series(LineSeries::new(pts, style)).map_err(e)?.label(s.label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                        chart
+                            .draw_series(LineSeries::new(pts, style))
+                            .map_err(e)?
+                            .label(s.label.as_str())
+                            .legend(move |(x, y)| {
+                                PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                            });
                     }
                 }
-                chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 15)).position(SeriesLabelPosition::UpperRight).draw().map_err(e)?;
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .label_font(("sans-serif", 15))
+                    .position(SeriesLabelPosition::UpperRight)
+                    .draw()
+                    .map_err(e)?;
             }};
         }
         if log_y {
-            draw!(b.build_cartesian_2d(x0..x1, (y0..y1).log_scale()).map_err(e)?);
+            draw!(b
+                .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+                .map_err(e)?);
         } else {
             draw!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
         }
@@ -101,8 +173,14 @@ pub fn signal_plots(dir: &Path, name: &str, rows: &[SignalRow], marks: &[f64]) -
         &format!("{name}: tracking error e = q − q_ref (true q)"),
         "t (s)",
         &[
-            ("e1 (rad)".into(), vec![series("joint 1", col(&|r| r.e()[0]), COLORS[0], false)]),
-            ("e2 (rad)".into(), vec![series("joint 2", col(&|r| r.e()[1]), COLORS[1], false)]),
+            (
+                "e1 (rad)".into(),
+                vec![series("joint 1", col(&|r| r.e()[0]), COLORS[0], false)],
+            ),
+            (
+                "e2 (rad)".into(),
+                vec![series("joint 2", col(&|r| r.e()[1]), COLORS[1], false)],
+            ),
         ],
         marks,
         false,
@@ -112,27 +190,68 @@ pub fn signal_plots(dir: &Path, name: &str, rows: &[SignalRow], marks: &[f64]) -
         .map(|i| {
             (
                 format!("{} (kg·m²)", names[i]),
-                vec![series(format!("{} estimated (M̄)", names[i]), col(&|r| r.m_hat[i]), COLORS[i], false), series(format!("{} true M(q)", names[i]), col(&|r| r.m[i]), BLACK, true)],
+                vec![
+                    series(
+                        format!("{} estimated (Mbar)", names[i]),
+                        col(&|r| r.m_hat[i]),
+                        COLORS[i],
+                        false,
+                    ),
+                    series(
+                        format!("{} true M(q)", names[i]),
+                        col(&|r| r.m[i]),
+                        BLACK,
+                        true,
+                    ),
+                ],
             )
         })
         .collect();
-    panels(&dir.join("m_estimate.png"), &format!("{name}: M̄ against the true M(q)"), "t (s)", &m_rows, marks, false)?;
+    panels(
+        &dir.join("m_estimate.png"),
+        &format!("{name}: estimate Mbar against the true M(q)"),
+        "t (s)",
+        &m_rows,
+        marks,
+        false,
+    )?;
     let n_rows: Vec<(String, Vec<Series>)> = (0..2)
         .map(|j| {
             (
                 format!("N{} (Nm)", j + 1),
-                vec![series(format!("N{} estimated (N̄)", j + 1), col(&|r| r.n_hat[j]), COLORS[j], false), series(format!("N{} true", j + 1), col(&|r| r.n[j]), BLACK, true)],
+                vec![
+                    series(
+                        format!("N{} estimated (Nbar)", j + 1),
+                        col(&|r| r.n_hat[j]),
+                        COLORS[j],
+                        false,
+                    ),
+                    series(format!("N{} true", j + 1), col(&|r| r.n[j]), BLACK, true),
+                ],
             )
         })
         .collect();
-    panels(&dir.join("n_estimate.png"), &format!("{name}: N̄ against the true N"), "t (s)", &n_rows, marks, false)?;
+    panels(
+        &dir.join("n_estimate.png"),
+        &format!("{name}: estimate Nbar against the true N(q, qd)"),
+        "t (s)",
+        &n_rows,
+        marks,
+        false,
+    )?;
     panels(
         &dir.join("torque.png"),
         &format!("{name}: applied joint torque"),
         "t (s)",
         &[
-            ("τ1 (Nm)".into(), vec![series("joint 1", col(&|r| r.tau[0]), COLORS[0], false)]),
-            ("τ2 (Nm)".into(), vec![series("joint 2", col(&|r| r.tau[1]), COLORS[1], false)]),
+            (
+                "τ1 (Nm)".into(),
+                vec![series("joint 1", col(&|r| r.tau[0]), COLORS[0], false)],
+            ),
+            (
+                "τ2 (Nm)".into(),
+                vec![series("joint 2", col(&|r| r.tau[1]), COLORS[1], false)],
+            ),
         ],
         marks,
         false,
@@ -156,17 +275,39 @@ pub fn timing_plots(dir: &Path, name: &str, t: &Timing, marks: &[f64]) -> Res {
         ser.push(series(m.name, pts, COLORS[i % COLORS.len()], false));
     }
     if !ser.is_empty() {
-        panels(&dir.join("latency_percentiles.png"), &format!("{name}: latency percentiles (from t_k)"), "percentile: log10(1/(1−p))  (1 = p90, 2 = p99, 3 = p99.9, 4 = p99.99)", &[("latency (µs, log)".into(), ser)], &[], true)?;
+        panels(
+            &dir.join("latency_percentiles.png"),
+            &format!("{name}: latency percentiles (from t_k)"),
+            "percentile: log10(1/(1−p))  (1 = p90, 2 = p99, 3 = p99.9, 4 = p99.99)",
+            &[("latency (µs, log)".into(), ser)],
+            &[],
+            true,
+        )?;
     }
     let mut ser = Vec::new();
     for (i, m) in t.metrics.iter().enumerate() {
         if m.intervals.is_empty() {
             continue;
         }
-        ser.push(series(m.name, m.intervals.iter().map(|(s, h)| (*s as f64, h.max() as f64 / 1e3)).collect(), COLORS[i % COLORS.len()], false));
+        ser.push(series(
+            m.name,
+            m.intervals
+                .iter()
+                .map(|(s, h)| (*s as f64, h.max() as f64 / 1e3))
+                .collect(),
+            COLORS[i % COLORS.len()],
+            false,
+        ));
     }
     if !ser.is_empty() {
-        panels(&dir.join("per_second_max.png"), &format!("{name}: per-second maxima (vertical lines: parameter changes)"), "t (s)", &[("max latency in the second (µs, log)".into(), ser)], marks, true)?;
+        panels(
+            &dir.join("per_second_max.png"),
+            &format!("{name}: per-second maxima (vertical lines: parameter changes)"),
+            "t (s)",
+            &[("max latency in the second (µs, log)".into(), ser)],
+            marks,
+            true,
+        )?;
     }
     Ok(())
 }

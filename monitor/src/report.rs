@@ -36,7 +36,11 @@ impl MetricSummary {
         Self {
             name: m.name.to_string(),
             count: h.len(),
-            min_us: if h.is_empty() { 0.0 } else { h.min() as f64 / 1e3 },
+            min_us: if h.is_empty() {
+                0.0
+            } else {
+                h.min() as f64 / 1e3
+            },
             p50_us: us(0.5),
             p90_us: us(0.9),
             p99_us: us(0.99),
@@ -69,7 +73,11 @@ pub struct Summary {
 /// The percentile-distribution text of HdrHistogram (`outputPercentileDistribution`), µs.
 pub fn hgrm(h: &Histogram<u64>) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
+    let _ = writeln!(
+        s,
+        "{:>12} {:>14} {:>10} {:>14}\n",
+        "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
+    );
     if !h.is_empty() {
         let mut total: u64 = 0;
         for v in h.iter_quantiles(5) {
@@ -77,15 +85,37 @@ pub fn hgrm(h: &Histogram<u64>) -> String {
             let q = v.quantile_iterated_to();
             let val = v.value_iterated_to() as f64 / 1e3;
             if q < 1.0 {
-                let _ = writeln!(s, "{:>12.3} {:>2.12} {:>10} {:>14.2}", val, q, total, 1.0 / (1.0 - q));
+                let _ = writeln!(
+                    s,
+                    "{:>12.3} {:>2.12} {:>10} {:>14.2}",
+                    val,
+                    q,
+                    total,
+                    1.0 / (1.0 - q)
+                );
             } else {
                 let _ = writeln!(s, "{:>12.3} {:>2.12} {:>10}", val, q, total);
             }
         }
     }
-    let _ = writeln!(s, "#[Mean    = {:>12.3}, StdDeviation   = {:>12.3}]", h.mean() / 1e3, h.stdev() / 1e3);
-    let _ = writeln!(s, "#[Max     = {:>12.3}, Total count    = {:>12}]", h.max() as f64 / 1e3, h.len());
-    let _ = writeln!(s, "#[Buckets = {:>12}, SubBuckets     = {:>12}]", h.buckets(), h.distinct_values());
+    let _ = writeln!(
+        s,
+        "#[Mean    = {:>12.3}, StdDeviation   = {:>12.3}]",
+        h.mean() / 1e3,
+        h.stdev() / 1e3
+    );
+    let _ = writeln!(
+        s,
+        "#[Max     = {:>12.3}, Total count    = {:>12}]",
+        h.max() as f64 / 1e3,
+        h.len()
+    );
+    let _ = writeln!(
+        s,
+        "#[Buckets = {:>12}, SubBuckets     = {:>12}]",
+        h.buckets(),
+        h.distinct_values()
+    );
     s
 }
 
@@ -95,19 +125,31 @@ pub fn hlog(m: &Metric, start: std::time::SystemTime) -> Result<Vec<u8>, String>
     let mut ser = V2DeflateSerializer::new();
     {
         let mut b = IntervalLogWriterBuilder::new();
-        b.add_comment(&format!("ramp monitor: {} (values in ns; MaxValueDivisor 1000 gives µs)", m.name));
-        b.with_start_time(start).with_base_time(start).with_max_value_divisor(1000.0);
-        let mut w = b.begin_log_with(&mut out, &mut ser).map_err(|e| e.to_string())?;
+        b.add_comment(&format!(
+            "ramp monitor: {} (values in ns; MaxValueDivisor 1000 gives µs)",
+            m.name
+        ));
+        b.with_start_time(start)
+            .with_base_time(start)
+            .with_max_value_divisor(1000.0);
+        let mut w = b
+            .begin_log_with(&mut out, &mut ser)
+            .map_err(|e| e.to_string())?;
         let tag = Tag::new(m.name);
         for (sec, h) in &m.intervals {
-            w.write_histogram(h, Duration::from_secs(*sec), Duration::from_secs(1), tag).map_err(|e| format!("{e:?}"))?;
+            w.write_histogram(h, Duration::from_secs(*sec), Duration::from_secs(1), tag)
+                .map_err(|e| format!("{e:?}"))?;
         }
     }
     Ok(out)
 }
 
 /// Writes `.hgrm` and `.hlog` of every metric with samples.
-pub fn write_histograms(dir: &Path, t: &Timing, start: std::time::SystemTime) -> std::io::Result<()> {
+pub fn write_histograms(
+    dir: &Path,
+    t: &Timing,
+    start: std::time::SystemTime,
+) -> std::io::Result<()> {
     for m in &t.metrics {
         if m.hist.is_empty() {
             continue;
@@ -127,11 +169,26 @@ pub fn report_txt(s: &Summary) -> String {
     for (k, v) in &s.setup {
         let _ = writeln!(o, "  {k:<22} {v}");
     }
-    let _ = writeln!(o, "  {:<22} {:.3} s, {} cycles\n", "duration", s.duration_s, s.cycles);
-    let _ = writeln!(o, "timing (µs; budget {} µs per cycle; every latency from the scheduled tick t_k)", s.budget_us);
-    let _ = writeln!(o, "  {:<20} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}  {}", "metric", "count", "min", "p50", "p90", "p99", "p99.9", "p99.99", "max", ">budget", "verdict");
+    let _ = writeln!(
+        o,
+        "  {:<22} {:.3} s, {} cycles\n",
+        "duration", s.duration_s, s.cycles
+    );
+    let _ = writeln!(
+        o,
+        "timing (µs; budget {} µs per cycle; every latency from the scheduled tick t_k)",
+        s.budget_us
+    );
+    let _ = writeln!(
+        o,
+        "  {:<20} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}  verdict",
+        "metric", "count", "min", "p50", "p90", "p99", "p99.9", "p99.99", "max", ">budget"
+    );
     for m in &s.metrics {
-        let budget_metric = matches!(m.name.as_str(), "sensor_to_actuator" | "estimate_solve" | "controller_cycle");
+        let budget_metric = matches!(
+            m.name.as_str(),
+            "sensor_to_actuator" | "estimate_solve" | "controller_cycle"
+        );
         let verdict = if !budget_metric || m.count == 0 {
             "-".to_string()
         } else if m.p999_us < s.budget_us {
@@ -142,10 +199,29 @@ pub fn report_txt(s: &Summary) -> String {
         let _ = writeln!(
             o,
             "  {:<20} {:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8}  {}",
-            m.name, m.count, m.min_us, m.p50_us, m.p90_us, m.p99_us, m.p999_us, m.p9999_us, m.max_us, m.over_budget, verdict
+            m.name,
+            m.count,
+            m.min_us,
+            m.p50_us,
+            m.p90_us,
+            m.p99_us,
+            m.p999_us,
+            m.p9999_us,
+            m.max_us,
+            if m.name == "sample_interarrival" {
+                "-".to_string()
+            } else {
+                m.over_budget.to_string()
+            },
+            verdict
         );
     }
-    let floor_over = s.metrics.iter().find(|m| m.name == "timer_floor").map(|m| m.over_budget).unwrap_or(0);
+    let floor_over = s
+        .metrics
+        .iter()
+        .find(|m| m.name == "timer_floor")
+        .map(|m| m.over_budget)
+        .unwrap_or(0);
     let dm = &s.deadline_misses;
     let _ = writeln!(
         o,
@@ -153,14 +229,25 @@ pub fn report_txt(s: &Summary) -> String {
         dm.count, s.cycles, dm.safe_torque_cycles, dm.longest_run, dm.longest_run_start_k, floor_over
     );
     if let Some((k, t, us)) = s.worst_sensor_to_actuator {
-        let _ = writeln!(o, "worst sensor-to-actuator: {us:.1} µs at k = {k} (t = {t:.3} s)");
+        let _ = writeln!(
+            o,
+            "worst sensor-to-actuator: {us:.1} µs at k = {k} (t = {t:.3} s)"
+        );
     }
     if s.never_answered > 0 {
-        let _ = writeln!(o, "cycles whose command the monitor never saw: {}", s.never_answered);
+        let _ = writeln!(
+            o,
+            "cycles whose command the monitor never saw: {}",
+            s.never_answered
+        );
     }
     let _ = writeln!(o, "\nsequence numbers as received by the monitor");
     for (name, c) in &s.sequence {
-        let _ = writeln!(o, "  {name:<10} received {:>8}  lost {:>6}  duplicated {:>4}  reordered {:>4}", c.received, c.lost, c.duplicated, c.reordered);
+        let _ = writeln!(
+            o,
+            "  {name:<10} received {:>8}  lost {:>6}  duplicated {:>4}  reordered {:>4}",
+            c.received, c.lost, c.duplicated, c.reordered
+        );
     }
     if !s.parameter_changes.is_empty() {
         let _ = writeln!(o, "\nparameter changes (k as acknowledged by the plant)");
@@ -177,17 +264,29 @@ pub fn report_txt(s: &Summary) -> String {
 /// The tracking block of a report.
 pub fn tracking_txt(tr: &TrackingSummary) -> String {
     let mut o = String::new();
-    let _ = writeln!(o, "tracking (e = true q − q_ref, after t = {} s){}", tr.judge_after_s, if tr.diverged { "  DIVERGED" } else { "" });
+    let _ = writeln!(
+        o,
+        "tracking (e = true q − q_ref, after t = {} s){}",
+        tr.judge_after_s,
+        if tr.diverged { "  DIVERGED" } else { "" }
+    );
     let _ = writeln!(
         o,
         "  overall  max |e| {:.5} / {:.5} rad   RMS {:.6} / {:.6} rad   (joint 1 / 2)",
         tr.overall.max[0], tr.overall.max[1], tr.overall.rms[0], tr.overall.rms[1]
     );
     for p in &tr.phases {
-        let _ = writeln!(o, "  phase {:>6.3}–{:<6.3} s  max {:.5} / {:.5}  RMS {:.6} / {:.6}", p.from_s, p.to_s, p.error.max[0], p.error.max[1], p.error.rms[0], p.error.rms[1]);
+        let _ = writeln!(
+            o,
+            "  phase {:>6.3}–{:<6.3} s  max {:.5} / {:.5}  RMS {:.6} / {:.6}",
+            p.from_s, p.to_s, p.error.max[0], p.error.max[1], p.error.rms[0], p.error.rms[1]
+        );
     }
     for c in &tr.changes {
-        let f = |v: Option<f64>| v.map(|x| format!("{x:.3} s")).unwrap_or_else(|| "never".into());
+        let f = |v: Option<f64>| {
+            v.map(|x| format!("{x:.3} s"))
+                .unwrap_or_else(|| "never".into())
+        };
         let _ = writeln!(
             o,
             "  change at {:.3} s: M11 jump {:+.3}; M̄11 50 % in {}, 90 % in {}; settled below {} rad after {}; max |e| in the next 1 s {:.5}",
@@ -200,12 +299,22 @@ pub fn tracking_txt(tr: &TrackingSummary) -> String {
             c.max_e_after
         );
     }
-    let _ = writeln!(o, "  M̄ vs M(q): relative error RMS {:.3}, max {:.3};  N̄ vs N: RMS error {:.3} / {:.3} Nm", tr.m_rel_err_rms, tr.m_rel_err_max, tr.n_err_rms[0], tr.n_err_rms[1]);
+    let _ = writeln!(
+        o,
+        "  M̄ vs M(q): relative error RMS {:.3}, max {:.3};  N̄ vs N: RMS error {:.3} / {:.3} Nm",
+        tr.m_rel_err_rms, tr.m_rel_err_max, tr.n_err_rms[0], tr.n_err_rms[1]
+    );
     o
 }
 
 /// The summary of a timing run.
-pub fn summarize(scenario: &str, setup: Vec<(String, String)>, t: &Timing, changes: Vec<(u64, f64, String)>, tracking: Option<TrackingSummary>) -> Summary {
+pub fn summarize(
+    scenario: &str,
+    setup: Vec<(String, String)>,
+    t: &Timing,
+    changes: Vec<(u64, f64, String)>,
+    tracking: Option<TrackingSummary>,
+) -> Summary {
     Summary {
         scenario: scenario.to_string(),
         setup,
@@ -216,7 +325,11 @@ pub fn summarize(scenario: &str, setup: Vec<(String, String)>, t: &Timing, chang
         deadline_misses: t.misses,
         never_answered: t.never_answered,
         worst_sensor_to_actuator: t.worst_s2a.map(|(k, s, ns)| (k, s, ns as f64 / 1e3)),
-        sequence: ["samples", "commands", "telemetry", "truth"].iter().zip(t.seq.iter()).map(|(n, c)| (n.to_string(), *c)).collect(),
+        sequence: ["samples", "commands", "telemetry", "truth"]
+            .iter()
+            .zip(t.seq.iter())
+            .map(|(n, c)| (n.to_string(), *c))
+            .collect(),
         parameter_changes: changes,
         tracking,
     }
@@ -239,9 +352,17 @@ mod tests {
             t.metrics[0].record(i as f64 * 1e-3, 10_000 + (i % 100) * 1000);
         }
         let text = hgrm(&t.metrics[0].hist);
-        assert!(text.contains("#[Max     =") && text.contains("Total count    =         3000"), "{text}");
+        assert!(
+            text.contains("#[Max     =") && text.contains("Total count    =         3000"),
+            "{text}"
+        );
         let log = hlog(&t.metrics[0], std::time::SystemTime::now()).unwrap();
-        let hists: Vec<_> = IntervalLogIterator::new(&log).filter_map(|e| match e { Ok(LogEntry::Interval(h)) => Some(h.duration()), _ => None }).collect();
+        let hists: Vec<_> = IntervalLogIterator::new(&log)
+            .filter_map(|e| match e {
+                Ok(LogEntry::Interval(h)) => Some(h.duration()),
+                _ => None,
+            })
+            .collect();
         assert_eq!(hists.len(), 3, "three one-second intervals");
     }
 }

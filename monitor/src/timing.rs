@@ -12,7 +12,14 @@ use protocol::{flags, Telemetry, Truth};
 use serde::Serialize;
 
 /// The metrics, in report order.
-pub const METRICS: [&str; 6] = ["wakeup", "sensor_to_actuator", "estimate_solve", "controller_cycle", "sample_interarrival", "timer_floor"];
+pub const METRICS: [&str; 6] = [
+    "wakeup",
+    "sensor_to_actuator",
+    "estimate_solve",
+    "controller_cycle",
+    "sample_interarrival",
+    "timer_floor",
+];
 pub const WAKEUP: usize = 0;
 pub const S2A: usize = 1;
 pub const ESTIMATE: usize = 2;
@@ -35,7 +42,11 @@ pub struct Metric {
 
 impl Metric {
     fn new(name: &'static str) -> Self {
-        Self { name, hist: new_hist(), intervals: Vec::new() }
+        Self {
+            name,
+            hist: new_hist(),
+            intervals: Vec::new(),
+        }
     }
 
     /// Records `ns` at run time `t_s` (values clamp into the histogram's range).
@@ -182,9 +193,14 @@ impl Timing {
         let t = self.t_of(truth.t_k_ns, k);
         self.metrics[WAKEUP].record(t, truth.wake_ns.saturating_sub(truth.t_k_ns));
         let missed = truth.flags & flags::MISSED != 0;
-        self.misses.see(k, missed, truth.flags & flags::SAFE_TORQUE != 0);
+        self.misses
+            .see(k, missed, truth.flags & flags::SAFE_TORQUE != 0);
         // A command that missed its budget still has a latency: when it was sent, if known.
-        let arrival = if truth.cmd_arrival_ns != 0 { Some(truth.cmd_arrival_ns) } else { cmd_send_ns };
+        let arrival = if truth.cmd_arrival_ns != 0 {
+            Some(truth.cmd_arrival_ns)
+        } else {
+            cmd_send_ns
+        };
         match arrival {
             Some(a) => {
                 let ns = a.saturating_sub(truth.t_k_ns);
@@ -215,7 +231,10 @@ mod tests {
         for k in [0, 1, 2, 5, 5, 4, 6] {
             s.see(k);
         }
-        assert_eq!((s.received, s.lost, s.duplicated, s.reordered), (7, 2, 1, 1));
+        assert_eq!(
+            (s.received, s.lost, s.duplicated, s.reordered),
+            (7, 2, 1, 1)
+        );
     }
 
     #[test]
@@ -235,7 +254,14 @@ mod tests {
         for k in 0..1000u64 {
             let t_k = 1_000_000_000 + k * 1_000_000;
             let late = if k == 500 { 5_000_000 } else { 40_000 };
-            let tr = Truth { k, t_k_ns: t_k, wake_ns: t_k + 20_000, cmd_arrival_ns: if k == 500 { 0 } else { t_k + late }, flags: if k == 500 { flags::MISSED } else { 0 }, ..Truth::default() };
+            let tr = Truth {
+                k,
+                t_k_ns: t_k,
+                wake_ns: t_k + 20_000,
+                cmd_arrival_ns: if k == 500 { 0 } else { t_k + late },
+                flags: if k == 500 { flags::MISSED } else { 0 },
+                ..Truth::default()
+            };
             t.add_cycle(&tr, None, if k == 500 { Some(t_k + late) } else { None });
         }
         let s2a = &t.metrics[S2A];

@@ -86,19 +86,11 @@ enum Cmd {
     Simulate {
         #[arg(long)]
         torque: PathBuf,
-        #[arg(
-            long,
-            value_delimiter = ',',
-            num_args = 2,
-            allow_negative_numbers = true
-        )]
+        /// Initial joint positions "q1,q2", rad (default 0,0).
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
         q0: Option<Vec<f64>>,
-        #[arg(
-            long,
-            value_delimiter = ',',
-            num_args = 2,
-            allow_negative_numbers = true
-        )]
+        /// Initial joint velocities "qd1,qd2", rad/s (default 0,0).
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
         qd0: Option<Vec<f64>>,
         #[arg(long, default_value_t = 4)]
         substeps: u32,
@@ -544,37 +536,27 @@ fn param_server(
 
 /// `plant set` / `plant get`.
 fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Result<()> {
-    let mut req = ParamRequest {
-        op,
-        ..ParamRequest::default()
-    };
-    if args.len() > MAX_PARAMS {
-        bail!("at most {MAX_PARAMS} parameters per request");
-    }
-    for (i, a) in args.iter().enumerate() {
-        let name = match op {
+    let mut pairs: Vec<(&str, f64)> = Vec::new();
+    for a in args {
+        match op {
             ParamOp::Set => {
                 let (n, v) = a
                     .split_once('=')
                     .ok_or_else(|| anyhow!("{a:?}: expected NAME=VALUE"))?;
-                req.values[i] = v
+                let v = v
                     .trim()
                     .parse::<f64>()
                     .map_err(|_| anyhow!("{a:?}: {v:?} is not a number"))?;
-                n.trim()
+                pairs.push((n.trim(), v));
             }
-            ParamOp::Get => a.as_str(),
-        };
-        if name.is_empty() || name.len() >= protocol::PARAM_NAME_LEN {
-            bail!(
-                "{name:?}: parameter names are 1 to {} characters",
-                protocol::PARAM_NAME_LEN - 1
-            );
+            ParamOp::Get => pairs.push((a.as_str(), 0.0)),
         }
-        write_str(&mut req.names[i], name);
     }
-    req.count = args.len() as u32;
-    let resp = request(dep, &req, timeout)?;
+    let req = protocol::client::build(op, &pairs)?;
+    if !(timeout.is_finite() && timeout > 0.0) {
+        bail!("--timeout must be > 0");
+    }
+    let resp = protocol::client::request(dep, &req, Duration::from_secs_f64(timeout))?;
     if resp.accepted == 0 {
         bail!("rejected: {}", read_str(&resp.reason));
     }
@@ -589,36 +571,6 @@ fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Result<()
         println!("{}={}", read_str(&resp.names[i]), resp.values[i]);
     }
     Ok(())
-}
-
-/// Sends one request to the plant of deployment `dep` and waits for the answer.
-fn request(dep: &str, req: &ParamRequest, timeout: f64) -> Result<ParamResponse> {
-    let node = deployment::node(dep, "plant-cli")?;
-    let svc = node
-        .service_builder(&deployment::service_name(dep, Role::Params)?)
-        .request_response::<ParamRequest, ParamResponse>()
-        .open()
-        .map_err(|e| anyhow!("no running plant in deployment {dep:?} ({e:?}); start one with `plant run` or `monitor run`"))?;
-    let client = svc
-        .client_builder()
-        .create()
-        .map_err(|e| anyhow!("params client: {e:?}"))?;
-    let pending = client
-        .send_copy(*req)
-        .map_err(|e| anyhow!("sending the request: {e:?}"))?;
-    let until = rt::now_ns() + (timeout * 1e9) as u64;
-    loop {
-        if let Some(r) = pending
-            .receive()
-            .map_err(|e| anyhow!("receiving the answer: {e:?}"))?
-        {
-            return Ok(*r.payload());
-        }
-        if rt::now_ns() > until {
-            bail!("the plant of deployment {dep:?} did not answer within {timeout} s");
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
 }
 
 fn simulate(

@@ -211,3 +211,25 @@ pub fn leftover_files(name: &str) -> Vec<std::path::PathBuf> {
     }
     out
 }
+
+/// Removes the deployment's leftover files once no node of it is alive: the per-deployment
+/// management segment iceoryx2 keeps in /dev/shm, and the (empty) root directories. Returns what
+/// was removed; does nothing while any node lives.
+pub fn remove_if_idle(name: &str) -> Result<Vec<std::path::PathBuf>, DeploymentError> {
+    let census = scan_nodes(name, true)?;
+    if !census.alive.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut removed = Vec::new();
+    for f in leftover_files(name) {
+        if std::fs::remove_file(&f).is_ok() {
+            removed.push(f);
+        }
+    }
+    let root = root_path(name);
+    for sub in ["nodes", "services"] {
+        let _ = std::fs::remove_dir(format!("{root}{sub}"));
+    }
+    let _ = std::fs::remove_dir(root.trim_end_matches('/'));
+    Ok(removed)
+}

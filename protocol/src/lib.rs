@@ -14,6 +14,7 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+pub mod client;
 pub mod deployment;
 
 /// Largest number of joints a message can carry.

@@ -1,0 +1,292 @@
+//! End-to-end tests: the real binaries, real iceoryx2 shared memory, a real 1 kHz clock.
+//! Nothing here asserts wall-clock maxima: misses are counted, never required to be zero.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Once;
+
+/// target/<profile>, from this test binary's path (target/<profile>/deps/e2e-…).
+fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    exe.parent().and_then(Path::parent).unwrap().to_path_buf()
+}
+
+static BUILD: Once = Once::new();
+
+/// Builds the three binaries in this profile if needed (cargo test does not build other
+/// packages' binaries for an integration test).
+fn bin(name: &str) -> PathBuf {
+    BUILD.call_once(|| {
+        let release = bin_dir()
+            .file_name()
+            .map(|n| n == "release")
+            .unwrap_or(false);
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut c = Command::new(cargo);
+        c.args([
+            "build",
+            "--bins",
+            "-p",
+            "plant",
+            "-p",
+            "controller",
+            "-p",
+            "monitor",
+        ]);
+        if release {
+            c.arg("--release");
+        }
+        assert!(c.status().unwrap().success(), "building the binaries");
+    });
+    bin_dir().join(name)
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ramp-e2e-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn three_processes_run_a_scenario_with_a_payload_change() {
+    let dir = tmp("payload");
+    let dep = format!("e2e{}", std::process::id());
+    let scen = dir.join("short-payload.toml");
+    std::fs::write(
+        &scen,
+        format!(
+            r#"name = "short-payload"
+duration_s = 3.0
+deployment = "{dep}"
+[plant]
+[controller]
+window_s = 0.1
+[[timeline]]
+t = 1.0
+set = {{ ZZ1R = 8.0 }}
+"#
+        ),
+    )
+    .unwrap();
+    let out = dir.join("report");
+    let o = Command::new(bin("monitor"))
+        .args(["run"])
+        .arg(&scen)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success(),
+        "monitor run failed:\n{stderr}\n{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+
+    for f in [
+        "report.txt",
+        "summary.json",
+        "signals.csv",
+        "sensor_to_actuator.hgrm",
+        "sensor_to_actuator.hlog",
+        "wakeup.hlog",
+        "timer_floor.hgrm",
+        "estimate_solve.hgrm",
+        "controller_cycle.hgrm",
+        "tracking_error.png",
+        "m_estimate.png",
+        "latency_percentiles.png",
+        "per_second_max.png",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let cycles = s["cycles"].as_u64().unwrap();
+    assert!((2990..=3000).contains(&cycles), "cycles {cycles}");
+    // Every sample got a command: each cycle's latency was measured or counted as never answered.
+    let s2a = s["metrics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["name"] == "sensor_to_actuator")
+        .unwrap();
+    assert_eq!(
+        s2a["count"].as_u64().unwrap() + s["never_answered"].as_u64().unwrap(),
+        cycles
+    );
+    let misses = s["deadline_misses"]["count"].as_u64().unwrap();
+    eprintln!("deadline misses: {misses} of {cycles}");
+    let seq = s["sequence"].as_array().unwrap();
+    let received = |name: &str| {
+        seq.iter().find(|x| x[0] == name).unwrap()[1]["received"]
+            .as_u64()
+            .unwrap()
+    };
+    assert_eq!(
+        received("samples"),
+        received("commands"),
+        "a command for every sample"
+    );
+
+    // The change held at the k the plant acknowledged, and the truth shows it there.
+    let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
+    let acked: u64 = report
+        .lines()
+        .find_map(|l| l.split("holds from k = ").nth(1))
+        .and_then(|r| r.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no acknowledgement in the report:\n{report}"));
+    let changes = s["parameter_changes"].as_array().unwrap();
+    assert_eq!(changes.len(), 1);
+    assert_eq!(changes[0][0].as_u64().unwrap(), acked);
+    assert!((990..=1010).contains(&acked), "acknowledged at k = {acked}");
+    let csv = std::fs::read_to_string(out.join("signals.csv")).unwrap();
+    let rows: Vec<Vec<String>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    let at = rows
+        .iter()
+        .position(|r| r[18].parse::<u64>().unwrap() == acked)
+        .unwrap();
+    let m11 = |i: usize| rows[i][10].parse::<f64>().unwrap();
+    assert!(
+        (m11(at) - m11(at - 1) - 4.1).abs() < 0.05,
+        "true M11 jumps by 8 − 3.9 at k = {acked}"
+    );
+    assert_eq!(rows[at - 1][20], "0");
+    assert_eq!(rows[at][20], "1");
+
+    // The interval log is readable by HdrHistogram tooling.
+    let log = std::fs::read(out.join("sensor_to_actuator.hlog")).unwrap();
+    let n = hdrhistogram::serialization::interval_log::IntervalLogIterator::new(&log)
+        .filter(|e| {
+            matches!(
+                e,
+                Ok(hdrhistogram::serialization::interval_log::LogEntry::Interval(_))
+            )
+        })
+        .count();
+    assert!(n >= 3, "{n} intervals");
+
+    // Nothing of the run is left behind.
+    let root = PathBuf::from(format!("/tmp/ramp-iox2/{dep}"));
+    let left: Vec<_> = walk(&root)
+        .into_iter()
+        .chain(
+            std::fs::read_dir("/dev/shm")
+                .unwrap()
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| p.to_string_lossy().contains(&format!("ramp_{dep}_"))),
+        )
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+fn walk(d: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(d) {
+        for e in rd.flatten() {
+            if e.path().is_dir() {
+                out.extend(walk(&e.path()));
+            } else {
+                out.push(e.path());
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn a_bad_config_is_refused_naming_file_key_and_line() {
+    let dir = tmp("badcfg");
+    let f = dir.join("bad.toml");
+    std::fs::write(
+        &f,
+        "duration_s = 1.0\n[plant]\nsubsteps = 4\nbogus_key = 1\n[controller]\n",
+    )
+    .unwrap();
+    let o = Command::new(bin("plant"))
+        .args(["run", "--config"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("bad.toml") && err.contains("bogus_key") && err.contains("line 4"),
+        "{err}"
+    );
+    std::fs::write(
+        &f,
+        "duration_s = 1.0\n[plant]\nparams = { ZZ1R = -1.0 }\n[controller]\n",
+    )
+    .unwrap();
+    let o = Command::new(bin("monitor"))
+        .args(["sim"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("ZZ1R") && err.contains("inertia"),
+        "{err}"
+    );
+}
+
+#[test]
+fn plant_simulate_prints_the_initial_state_then_one_row_per_period() {
+    let dir = tmp("simulate");
+    let f = dir.join("tau.csv");
+    let mut text = String::from("t,tau1,tau2\n");
+    for i in 0..100 {
+        text.push_str(&format!("{},{},{}\n", i as f64 * 1e-3, 2.0, -0.5));
+    }
+    std::fs::write(&f, text).unwrap();
+    let o = Command::new(bin("plant"))
+        .args(["simulate", "--torque"])
+        .arg(&f)
+        .args(["--q0", "0.1,0.2", "--set", "FC1=0"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines[0], "t,q1,q2,qd1,qd2");
+    assert_eq!(lines.len(), 1 + 101);
+    assert!(lines[1].starts_with("0.000000,1.0000"), "{}", lines[1]);
+    let last: Vec<f64> = lines[101].split(',').map(|x| x.parse().unwrap()).collect();
+    assert!((last[0] - 0.1).abs() < 1e-12 && last[3] > 0.0, "{last:?}");
+}
+
+#[test]
+fn controller_bode_prints_all_four_families() {
+    let o = Command::new(bin("controller"))
+        .args(["bode", "--l", "10", "--window", "0.1"])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let out = String::from_utf8_lossy(&o.stdout);
+    let mut lines = out.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "freq_hz,sin_db,poly_db,fourier_db,hartley_db"
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 1001);
+    // SMF: the peak (near 21–23 Hz, SPEC §9) is more than 100 dB above anything past 150 Hz.
+    let peak = rows.iter().map(|r| r[1]).fold(f64::NEG_INFINITY, f64::max);
+    let f_peak = rows.iter().find(|r| r[1] == peak).unwrap()[0];
+    let above = rows
+        .iter()
+        .filter(|r| r[0] > 150.0)
+        .map(|r| r[1])
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!((15.0..30.0).contains(&f_peak), "SMF peak at {f_peak} Hz");
+    assert!(peak - above > 100.0, "SMF attenuation {}", peak - above);
+}
