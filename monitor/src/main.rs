@@ -601,7 +601,12 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
             // Own process group: a monitor that dies (or a Ctrl-C to it) does not take the loop down.
             .process_group(0)
             .spawn()
-            .with_context(|| format!("starting {}", bin.join(exe).display()))
+            .with_context(|| {
+                format!(
+                    "starting {} (build all three binaries with `cargo build --release`)",
+                    bin.join(exe).display()
+                )
+            })
     };
     let cfg = path.to_string_lossy().to_string();
     let children: std::cell::RefCell<Vec<(&str, std::process::Child)>> =
@@ -615,9 +620,19 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     let tl_thread = {
         let (dep, ck, acks) = (dep.clone(), current_k.clone(), acks.clone());
         std::thread::spawn(move || {
+            // Connect once the plant's parameter service exists, ahead of the first entry.
+            let mut client = None;
             for (k_target, e) in timeline {
-                // The parameter thread polls every 2 ms: send 3 cycles ahead so it holds near t.
-                while ck.load(Ordering::Relaxed) + 3 < k_target {
+                while client.is_none() && !rt::stop_requested() {
+                    client = protocol::client::ParamClient::connect(&dep).ok();
+                    if client.is_none() {
+                        std::thread::sleep(Duration::from_millis(20));
+                    }
+                }
+                let Some(cl) = client.as_ref() else { return };
+                // The monitor sees k about 5 ms late and the parameter thread polls every 2 ms:
+                // send 6 cycles ahead so the change holds near t.
+                while ck.load(Ordering::Relaxed) + 6 < k_target {
                     if rt::stop_requested() {
                         return;
                     }
@@ -625,7 +640,7 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
                 }
                 let pairs: Vec<(&str, f64)> = e.set.iter().map(|(n, v)| (n.as_str(), *v)).collect();
                 let msg = match protocol::client::build(ParamOp::Set, &pairs)
-                    .and_then(|r| protocol::client::request(&dep, &r, Duration::from_secs(3)))
+                    .and_then(|r| cl.request(&r, Duration::from_secs(3)))
                 {
                     Ok(r) if r.accepted == 1 => format!(
                         "t = {:.3} s: {:?} accepted, holds from k = {}",
@@ -719,11 +734,18 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         }
         std::fs::write(out.join("report.txt"), txt)?;
     }
-    match deployment::remove_if_idle(&dep) {
-        Ok(_) => {}
-        Err(e) => eprintln!("monitor: cleaning deployment {dep:?}: {e}"),
+    // Processes release their nodes as they exit; retry briefly before reporting leftovers.
+    let mut left = Vec::new();
+    for _ in 0..20 {
+        if let Err(e) = deployment::remove_if_idle(&dep) {
+            eprintln!("monitor: cleaning deployment {dep:?}: {e}");
+        }
+        left = deployment::leftover_files(&dep);
+        if left.is_empty() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
     }
-    let left = deployment::leftover_files(&dep);
     if !left.is_empty() {
         eprintln!("monitor: iceoryx2 files of deployment {dep:?} still present: {left:?}");
     }

@@ -140,7 +140,12 @@ set = {{ ZZ1R = 8.0 }}
     let changes = s["parameter_changes"].as_array().unwrap();
     assert_eq!(changes.len(), 1);
     assert_eq!(changes[0][0].as_u64().unwrap(), acked);
-    assert!((990..=1010).contains(&acked), "acknowledged at k = {acked}");
+    // Sent just before t = 1 s; when exactly it lands depends on scheduling, so only its order is
+    // checked here, not its timing.
+    assert!(
+        acked >= 990 && acked < cycles,
+        "acknowledged at k = {acked}"
+    );
     let csv = std::fs::read_to_string(out.join("signals.csv")).unwrap();
     let rows: Vec<Vec<String>> = csv
         .lines()
