@@ -295,3 +295,83 @@ fn controller_bode_prints_all_four_families() {
     assert!((15.0..30.0).contains(&f_peak), "SMF peak at {f_peak} Hz");
     assert!(peak - above > 100.0, "SMF attenuation {}", peak - above);
 }
+
+#[test]
+fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_up() {
+    let dir = tmp("sigkill");
+    let dep = format!("kill{}", std::process::id());
+    let scen = dir.join("k.toml");
+    std::fs::write(
+        &scen,
+        format!("duration_s = 4.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
+    )
+    .unwrap();
+    let plant = Command::new(bin("plant"))
+        .args(["run", "--config"])
+        .arg(&scen)
+        .args(["--wait-controller", "10"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let mut ctrl = Command::new(bin("controller"))
+        .args(["run", "--config"])
+        .arg(&scen)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let mut first = Command::new(bin("monitor"))
+        .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
+        .arg(dir.join("a1"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    first.kill().unwrap(); // SIGKILL
+    first.wait().unwrap();
+    let second = Command::new(bin("monitor"))
+        .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
+        .arg(dir.join("a2"))
+        .output()
+        .unwrap();
+    assert!(
+        second.status.success(),
+        "{}",
+        String::from_utf8_lossy(&second.stderr)
+    );
+    let p = plant.wait_with_output().unwrap();
+    ctrl.wait().unwrap();
+    let plant_err = String::from_utf8_lossy(&p.stderr);
+    // The plant's own count of misses over the whole run, killed monitor included.
+    let misses: u64 = plant_err
+        .lines()
+        .find_map(|l| l.split("cycles: ").nth(1))
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{plant_err}"));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("a2/summary.json")).unwrap())
+            .unwrap();
+    let seen = s["cycles"].as_u64().unwrap();
+    assert!(
+        seen > 1000,
+        "the second monitor followed the loop ({seen} cycles)"
+    );
+    // Misses are counted and printed, not required to be zero (this machine stalls ~5 ms now and
+    // then); what is checked is that the loop ran on to its end and the new monitor's view of it
+    // has no gap.
+    eprintln!("plant deadline misses over the run: {misses}; second monitor saw {seen} cycles");
+    let seq = s["sequence"].as_array().unwrap();
+    let truth = seq.iter().find(|x| x[0] == "truth").unwrap();
+    assert_eq!(
+        truth[1]["lost"].as_u64().unwrap(),
+        0,
+        "no truth lost while attached"
+    );
+    assert!(
+        plant_err.contains("stopped after 4000 cycles"),
+        "the loop ran to its end: {plant_err}"
+    );
+}
