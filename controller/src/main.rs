@@ -197,40 +197,11 @@ fn run(
 
     rt::install_stop_handler();
     let node = deployment::node(&dep, "controller")?;
-    let samples = node
-        .service_builder(&deployment::service_name(&dep, Role::Samples)?)
-        .publish_subscribe::<Sample>()
-        .subscriber_max_buffer_size(1024)
-        .enable_safe_overflow(true)
-        .max_subscribers(8)
-        .open_or_create()
-        .map_err(|e| anyhow!("samples service: {e:?}"))?;
-    let commands = node
-        .service_builder(&deployment::service_name(&dep, Role::Commands)?)
-        .publish_subscribe::<Command>()
-        .subscriber_max_buffer_size(1024)
-        .enable_safe_overflow(true)
-        .max_subscribers(8)
-        .open_or_create()
-        .map_err(|e| anyhow!("commands service: {e:?}"))?;
-    let telemetry = node
-        .service_builder(&deployment::service_name(&dep, Role::Telemetry)?)
-        .publish_subscribe::<Telemetry>()
-        .subscriber_max_buffer_size(1024)
-        .enable_safe_overflow(true)
-        .max_subscribers(8)
-        .open_or_create()
-        .map_err(|e| anyhow!("telemetry service: {e:?}"))?;
-    let sample_ready = node
-        .service_builder(&deployment::service_name(&dep, Role::SampleReady)?)
-        .event()
-        .open_or_create()
-        .map_err(|e| anyhow!("sample event: {e:?}"))?;
-    let command_ready = node
-        .service_builder(&deployment::service_name(&dep, Role::CommandReady)?)
-        .event()
-        .open_or_create()
-        .map_err(|e| anyhow!("command event: {e:?}"))?;
+    let samples = deployment::pubsub::<Sample>(&node, &dep, Role::Samples)?;
+    let commands = deployment::pubsub::<Command>(&node, &dep, Role::Commands)?;
+    let telemetry = deployment::pubsub::<Telemetry>(&node, &dep, Role::Telemetry)?;
+    let sample_ready = deployment::event(&node, &dep, Role::SampleReady)?;
+    let command_ready = deployment::event(&node, &dep, Role::CommandReady)?;
     let sub = samples
         .subscriber_builder()
         .buffer_size(64)

@@ -309,39 +309,10 @@ fn attach(
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let dep = &a.dep;
     let node = deployment::node(dep, "monitor")?;
-    let open_ps = |role: Role| deployment::service_name(dep, role);
-    let samples = node
-        .service_builder(&open_ps(Role::Samples)?)
-        .publish_subscribe::<Sample>()
-        .subscriber_max_buffer_size(1024)
-        .enable_safe_overflow(true)
-        .max_subscribers(8)
-        .open_or_create()
-        .map_err(|e| anyhow!("samples: {e:?}"))?;
-    let commands = node
-        .service_builder(&open_ps(Role::Commands)?)
-        .publish_subscribe::<Command>()
-        .subscriber_max_buffer_size(1024)
-        .enable_safe_overflow(true)
-        .max_subscribers(8)
-        .open_or_create()
-        .map_err(|e| anyhow!("commands: {e:?}"))?;
-    let telemetry = node
-        .service_builder(&open_ps(Role::Telemetry)?)
-        .publish_subscribe::<Telemetry>()
-        .subscriber_max_buffer_size(1024)
-        .enable_safe_overflow(true)
-        .max_subscribers(8)
-        .open_or_create()
-        .map_err(|e| anyhow!("telemetry: {e:?}"))?;
-    let truth = node
-        .service_builder(&open_ps(Role::Truth)?)
-        .publish_subscribe::<Truth>()
-        .subscriber_max_buffer_size(1024)
-        .enable_safe_overflow(true)
-        .max_subscribers(8)
-        .open_or_create()
-        .map_err(|e| anyhow!("truth: {e:?}"))?;
+    let samples = deployment::pubsub::<Sample>(&node, dep, Role::Samples)?;
+    let commands = deployment::pubsub::<Command>(&node, dep, Role::Commands)?;
+    let telemetry = deployment::pubsub::<Telemetry>(&node, dep, Role::Telemetry)?;
+    let truth = deployment::pubsub::<Truth>(&node, dep, Role::Truth)?;
     let s_sub = samples
         .subscriber_builder()
         .buffer_size(1024)

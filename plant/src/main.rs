@@ -193,40 +193,11 @@ fn run(a: RunArgs) -> Result<()> {
 
     rt::install_stop_handler();
     let node = deployment::node(&dep, "plant")?;
-    let samples = node
-        .service_builder(&deployment::service_name(&dep, Role::Samples)?)
-        .publish_subscribe::<Sample>()
-        .subscriber_max_buffer_size(1024)
-        .enable_safe_overflow(true)
-        .max_subscribers(8)
-        .open_or_create()
-        .map_err(|e| anyhow!("samples service: {e:?}"))?;
-    let truth_svc = node
-        .service_builder(&deployment::service_name(&dep, Role::Truth)?)
-        .publish_subscribe::<Truth>()
-        .subscriber_max_buffer_size(1024)
-        .enable_safe_overflow(true)
-        .max_subscribers(8)
-        .open_or_create()
-        .map_err(|e| anyhow!("truth service: {e:?}"))?;
-    let commands = node
-        .service_builder(&deployment::service_name(&dep, Role::Commands)?)
-        .publish_subscribe::<Command>()
-        .subscriber_max_buffer_size(1024)
-        .enable_safe_overflow(true)
-        .max_subscribers(8)
-        .open_or_create()
-        .map_err(|e| anyhow!("commands service: {e:?}"))?;
-    let sample_ready = node
-        .service_builder(&deployment::service_name(&dep, Role::SampleReady)?)
-        .event()
-        .open_or_create()
-        .map_err(|e| anyhow!("sample event: {e:?}"))?;
-    let command_ready = node
-        .service_builder(&deployment::service_name(&dep, Role::CommandReady)?)
-        .event()
-        .open_or_create()
-        .map_err(|e| anyhow!("command event: {e:?}"))?;
+    let samples = deployment::pubsub::<Sample>(&node, &dep, Role::Samples)?;
+    let truth_svc = deployment::pubsub::<Truth>(&node, &dep, Role::Truth)?;
+    let commands = deployment::pubsub::<Command>(&node, &dep, Role::Commands)?;
+    let sample_ready = deployment::event(&node, &dep, Role::SampleReady)?;
+    let command_ready = deployment::event(&node, &dep, Role::CommandReady)?;
     let sample_pub = samples
         .publisher_builder()
         .create()

@@ -233,3 +233,44 @@ pub fn remove_if_idle(name: &str) -> Result<Vec<std::path::PathBuf>, DeploymentE
     let _ = std::fs::remove_dir(root.trim_end_matches('/'));
     Ok(removed)
 }
+
+/// A publish-subscribe service of a deployment.
+pub type PubSub<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+/// An event service of a deployment.
+pub type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+/// Opens (or creates) the publish-subscribe service of `role` with the one QoS every process
+/// uses: a second of subscriber buffer, and safe overflow so that a slow or dead subscriber (the
+/// monitor) can never block a publisher (the loop).
+pub fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    dep: &str,
+    role: Role,
+) -> Result<PubSub<T>, DeploymentError> {
+    node.service_builder(&service_name(dep, role)?)
+        .publish_subscribe::<T>()
+        .subscriber_max_buffer_size(1024)
+        .enable_safe_overflow(true)
+        .max_subscribers(8)
+        .open_or_create()
+        .map_err(|e| {
+            DeploymentError(format!(
+                "{} service of deployment {dep:?}: {e:?}",
+                role.suffix()
+            ))
+        })
+}
+
+/// Opens (or creates) the event service of `role`.
+pub fn event(node: &Node<ipc::Service>, dep: &str, role: Role) -> Result<Event, DeploymentError> {
+    node.service_builder(&service_name(dep, role)?)
+        .event()
+        .open_or_create()
+        .map_err(|e| {
+            DeploymentError(format!(
+                "{} event of deployment {dep:?}: {e:?}",
+                role.suffix()
+            ))
+        })
+}

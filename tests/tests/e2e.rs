@@ -124,9 +124,10 @@ set = {{ ZZ1R = 8.0 }}
             .as_u64()
             .unwrap()
     };
-    assert_eq!(
-        received("samples"),
-        received("commands"),
+    // As the monitor saw them: the controller's answer to the very last sample may race the
+    // shutdown, so one fewer command is allowed there; the truth-based count above is exact.
+    assert!(
+        received("commands") + 1 >= received("samples"),
         "a command for every sample"
     );
 
