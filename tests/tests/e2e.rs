@@ -124,11 +124,14 @@ set = {{ ZZ1R = 8.0 }}
             .as_u64()
             .unwrap()
     };
-    // As the monitor saw them: the controller's answer to the very last sample may race the
-    // shutdown, so one fewer command is allowed there; the truth-based count above is exact.
+    // As the monitor saw them, every sample got a command or is a counted deadline miss (a
+    // controller that falls behind answers only the newest of its queued samples; the answer to
+    // the very last sample may race the shutdown).
+    let (samples, commands) = (received("samples"), received("commands"));
+    eprintln!("samples {samples}, commands {commands}, misses {misses}");
     assert!(
-        received("commands") + 1 >= received("samples"),
-        "a command for every sample"
+        commands + misses + 1 >= samples,
+        "samples {samples}, commands {commands}, misses {misses}"
     );
 
     // The change held at the k the plant acknowledged, and the truth shows it there.
