@@ -19,8 +19,9 @@ use protocol::flags;
 pub const N: usize = 2;
 /// Unknowns for N joints: (N² + 5N)/2.
 pub const P: usize = 7;
-/// Capacity of the least-squares system: 32 functions × 2 joints.
-pub const R: usize = 64;
+/// Capacity of the least-squares system: 16 functions × 2 joints (the default bank has 15).
+/// Unused rows are zero and cost QR time, so the capacity is kept close to the bank.
+pub const R: usize = 32;
 
 /// The estimator of this build.
 pub type Estimator2 = Estimator<N, P, R>;

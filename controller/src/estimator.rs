@@ -311,52 +311,11 @@ where
                 residual: 0.0,
             };
         }
-        let mut rep = EstimateReport::default();
-        let (a, mut b) = self.assemble();
-        let b_norm = b.norm();
-        // Column scaling: unit-norm columns, so the condition number speaks of the data, not units.
-        let mut scale = SVector::<f64, P>::zeros();
-        let mut a_s = a;
-        for p in 0..P {
-            let c = a.column(p).norm();
-            scale[p] = if c > 0.0 && c.is_finite() { c } else { 1.0 };
-            a_s.column_mut(p).unscale_mut(scale[p]);
+        let (a, b) = self.assemble();
+        let (x, mut rep) = solve_scaled(a, b, self.s.max_cond);
+        if let Some(x) = x {
+            rep.flags |= self.bounded_step(&x);
         }
-        if !(a_s.iter().all(|v| v.is_finite()) && b_norm.is_finite()) {
-            rep.flags |= flags::NON_FINITE_SOLVE;
-            return rep;
-        }
-        let qr = a_s.qr();
-        let r = qr.r();
-        let (mut dmax, mut dmin) = (0.0f64, f64::INFINITY);
-        for p in 0..P {
-            let d = r[(p, p)].abs();
-            dmax = dmax.max(d);
-            dmin = dmin.min(d);
-        }
-        rep.cond = if dmin > 0.0 {
-            dmax / dmin
-        } else {
-            f64::INFINITY
-        };
-        if !(rep.cond <= self.s.max_cond) {
-            rep.flags |= flags::ILL_CONDITIONED;
-            return rep;
-        }
-        qr.q_tr_mul(&mut b);
-        let y: SVector<f64, P> = b.fixed_rows::<P>(0).into_owned();
-        let tail = if R > P { b.rows(P, R - P).norm() } else { 0.0 };
-        rep.residual = if b_norm > 0.0 { tail / b_norm } else { 0.0 };
-        let Some(xs) = r.solve_upper_triangular(&y) else {
-            rep.flags |= flags::ILL_CONDITIONED;
-            return rep;
-        };
-        let x = xs.component_div(&scale);
-        if !x.iter().all(|v| v.is_finite()) {
-            rep.flags |= flags::NON_FINITE_SOLVE;
-            return rep;
-        }
-        rep.flags |= self.bounded_step(&x);
         rep
     }
 
@@ -392,6 +351,63 @@ where
     pub fn set_estimate(&mut self, e: Estimate<N>) {
         self.est = e;
     }
+}
+
+/// Least squares min ‖A x − b‖ by Householder QR after scaling every column of A to unit norm
+/// (so the condition number speaks of the data, not of units). Returns the solution, or None with
+/// ILL_CONDITIONED / NON_FINITE_SOLVE set when it must not be used; the report carries the
+/// condition-number estimate max|r_ii| / min|r_ii| and the relative residual.
+pub fn solve_scaled<const P: usize, const R: usize>(
+    mut a: SMatrix<f64, R, P>,
+    mut b: SVector<f64, R>,
+    max_cond: f64,
+) -> (Option<SVector<f64, P>>, EstimateReport)
+where
+    Const<R>: DimMin<Const<P>, Output = Const<P>>,
+{
+    let mut rep = EstimateReport::default();
+    let b_norm = b.norm();
+    let mut scale = SVector::<f64, P>::zeros();
+    for p in 0..P {
+        let c = a.column(p).norm();
+        scale[p] = if c > 0.0 && c.is_finite() { c } else { 1.0 };
+        a.column_mut(p).unscale_mut(scale[p]);
+    }
+    if !(a.iter().all(|v| v.is_finite()) && b_norm.is_finite()) {
+        rep.flags |= flags::NON_FINITE_SOLVE;
+        return (None, rep);
+    }
+    let qr = a.qr();
+    let r = qr.r();
+    let (mut dmax, mut dmin) = (0.0f64, f64::INFINITY);
+    for p in 0..P {
+        let d = r[(p, p)].abs();
+        dmax = dmax.max(d);
+        dmin = dmin.min(d);
+    }
+    rep.cond = if dmin > 0.0 {
+        dmax / dmin
+    } else {
+        f64::INFINITY
+    };
+    if !(rep.cond <= max_cond) {
+        rep.flags |= flags::ILL_CONDITIONED;
+        return (None, rep);
+    }
+    qr.q_tr_mul(&mut b);
+    let y: SVector<f64, P> = b.fixed_rows::<P>(0).into_owned();
+    let tail = if R > P { b.rows(P, R - P).norm() } else { 0.0 };
+    rep.residual = if b_norm > 0.0 { tail / b_norm } else { 0.0 };
+    let Some(xs) = r.solve_upper_triangular(&y) else {
+        rep.flags |= flags::ILL_CONDITIONED;
+        return (None, rep);
+    };
+    let x = xs.component_div(&scale);
+    if !x.iter().all(|v| v.is_finite()) {
+        rep.flags |= flags::NON_FINITE_SOLVE;
+        return (None, rep);
+    }
+    (Some(x), rep)
 }
 
 /// Keeps the symmetric `m` positive definite with smallest eigenvalue at least `floor`; true if

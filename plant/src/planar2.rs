@@ -133,6 +133,28 @@ impl Manipulator<2> for Planar2 {
         Vector::<2>::zeros()
     }
 
+    /// q̈ = H⁻¹(τ − C q̇ − τf) in closed form with one sin/cos (the integrator calls this 4× per
+    /// substep); equal to the trait's Cholesky version to rounding.
+    fn forward(&self, q: &Vector<2>, qd: &Vector<2>, tau: &Vector<2>) -> Vector<2> {
+        let (s2, c2) = q[1].sin_cos();
+        let c = c2 * self.mx2() - s2 * self.my2();
+        let h = self.l * (c2 * self.my2() + s2 * self.mx2());
+        let (h11, h12, h22) = (
+            self.zz1r() + self.zz2() + 2.0 * self.l * c,
+            self.zz2() + self.l * c,
+            self.zz2(),
+        );
+        let f = self.friction(qd);
+        // C q̇: (−h q̇2 q̇1 − h (q̇1 + q̇2) q̇2, h q̇1²)
+        let r1 = tau[0] - (-h * qd[1] * qd[0] - h * (qd[0] + qd[1]) * qd[1]) - f[0];
+        let r2 = tau[1] - h * qd[0] * qd[0] - f[1];
+        let det = h11 * h22 - h12 * h12;
+        if !(det > 0.0) {
+            return Vector::<2>::zeros();
+        }
+        Vector::<2>::new((h22 * r1 - h12 * r2) / det, (h11 * r2 - h12 * r1) / det)
+    }
+
     fn friction(&self, qd: &Vector<2>) -> Vector<2> {
         Vector::<2>::new(
             self.x[4] * qd[0] + self.x[5] * sign0(qd[0]),
@@ -176,6 +198,27 @@ mod tests {
             prop_assert!((s + s.transpose()).norm() < 1e-6, "S + Sᵀ = {}", s + s.transpose());
             let x = Vector::<2>::new(x1, x2);
             prop_assert!(x.dot(&(s * x)).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn closed_form_forward_dynamics_equals_the_generic_cholesky_solve() {
+        let m = Planar2::default();
+        for (q, qd, tau) in [
+            ([0.3, 1.1], [0.7, -0.4], [2.0, -1.0]),
+            ([-2.0, 2.9], [-1.5, 3.0], [0.0, 0.5]),
+        ] {
+            let (q, qd, tau) = (
+                Vector::<2>::from(q),
+                Vector::<2>::from(qd),
+                Vector::<2>::from(tau),
+            );
+            let generic = m
+                .mass(&q)
+                .cholesky()
+                .unwrap()
+                .solve(&(tau - m.n_vec(&q, &qd)));
+            assert!((m.forward(&q, &qd, &tau) - generic).norm() < 1e-12);
         }
     }
 
