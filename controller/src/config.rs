@@ -2,7 +2,7 @@
 //!
 //! ```toml
 //! [controller]
-//! scheme = "mf"              # mf (the paper) | pid (M̄ = I, N̄ = 0) | computed-torque (true model)
+//! scheme = "mf"              # mf (the paper) | fd (finite differences) | pid (M̄ = I, N̄ = 0) | computed-torque
 //! window_s = 0.1             # T; the window has T/Ts intervals
 //! bank = [ { family = "sin", l = [4, 5, 6, 7, 8, 9, 10, 11, 12] },
 //!          { family = "poly", ab = [[4, 4], [4, 6], [6, 4], [4, 8], [8, 4], [6, 6]] } ]
@@ -27,6 +27,8 @@ pub enum Scheme {
     /// The paper: modulating-function estimation of M̄, N̄ every cycle.
     #[default]
     Mf,
+    /// The same estimator fed finite-difference accelerations instead of modulating functions.
+    Fd,
     /// PID with M̄ = I, N̄ = 0: the model-free bound.
     Pid,
     /// Computed torque with the true model: the upper bound (lockstep or a known plant only).

@@ -234,6 +234,10 @@ impl Controller {
                 self.est.push(&o.q, &o.tau);
                 self.est.update()
             }
+            Scheme::Fd => {
+                self.est.push(&o.q, &o.tau);
+                self.est.update_fd()
+            }
             Scheme::Pid => EstimateReport::default(),
             Scheme::ComputedTorque => {
                 let (q, qd) = (Vector::<N>::from(o.q), Vector::<N>::from(o.qd));
@@ -269,7 +273,7 @@ impl Controller {
         }
         let (m_bar, n_bar) = match self.scheme {
             Scheme::Pid => (SMatrix::identity(), SVector::zeros()),
-            Scheme::Mf => (self.est.estimate().m, self.est.n_now()),
+            Scheme::Mf | Scheme::Fd => (self.est.estimate().m, self.est.n_now()),
             Scheme::ComputedTorque => (self.est.estimate().m, self.est.estimate().n0),
         };
         let (mut tau, sat) = self.law.torque(&LawInput {

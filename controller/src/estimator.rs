@@ -319,6 +319,45 @@ where
         rep
     }
 
+    /// The finite-difference variant (what modulating functions buy, issue 6): the same model and
+    /// solver, but one equation per joint at R/N samples spread evenly through the window,
+    /// τ(s_i) = M̄ q̈_i + N̄0 + N̄1 s_i, with q̈_i = (q_{i+1} − 2q_i + q_{i−1}) / Ts² from the
+    /// measured q and τ(s_i) the mean of the two held torques either side of s_i.
+    pub fn update_fd(&mut self) -> EstimateReport {
+        if !self.ready() {
+            return EstimateReport {
+                flags: flags::WARMING_UP,
+                cond: 0.0,
+                residual: 0.0,
+            };
+        }
+        let w = self.s.window;
+        let ts = self.s.ts;
+        let nm = N * (N + 1) / 2;
+        let points = (R / N).max(1);
+        let mut a = SMatrix::<f64, R, P>::zeros();
+        let mut b = SVector::<f64, R>::zeros();
+        for p in 0..points {
+            let i = 1 + p * (w - 2) / (points - 1).max(1);
+            for j in 0..N {
+                let row = p * N + j;
+                for l in 0..N {
+                    let q = self.q[l].window();
+                    a[(row, sym_index(N, j, l))] += (q[i + 1] - 2.0 * q[i] + q[i - 1]) / (ts * ts);
+                }
+                a[(row, nm + j)] = 1.0;
+                a[(row, nm + N + j)] = i as f64 * ts;
+                let t = self.tau[j].window();
+                b[row] = 0.5 * (t[i - 1] + t[i]);
+            }
+        }
+        let (x, mut rep) = solve_scaled(a, b, self.s.max_cond);
+        if let Some(x) = x {
+            rep.flags |= self.bounded_step(&x);
+        }
+        rep
+    }
+
     /// X ← X + clamp(X_raw − X, ±δ), then the eigenvalue floor on M̄.
     fn bounded_step(&mut self, x: &SVector<f64, P>) -> u32 {
         let mut fl = 0;

@@ -6,6 +6,7 @@ pub mod lockstep;
 pub mod metrics;
 pub mod plots;
 pub mod report;
+pub mod results;
 pub mod scenario;
 pub mod signals;
 pub mod timing;

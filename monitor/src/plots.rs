@@ -311,3 +311,20 @@ pub fn timing_plots(dir: &Path, name: &str, t: &Timing, marks: &[f64]) -> Res {
     }
     Ok(())
 }
+
+/// The paper's Fig. 2 redone: magnitude (dB) of each family's second-derivative weights.
+pub fn bode_plot(path: &Path, title: &str, curves: &[(String, Vec<(f64, f64)>)]) -> Res {
+    let ser: Vec<Series> = curves
+        .iter()
+        .enumerate()
+        .map(|(i, (n, p))| series(n.clone(), p.clone(), COLORS[i % COLORS.len()], false))
+        .collect();
+    panels(
+        path,
+        title,
+        "frequency (Hz)",
+        &[("|Σ w_i e^(−jωiTs)| (dB)".into(), ser)],
+        &[150.0],
+        false,
+    )
+}

@@ -1,0 +1,313 @@
+//! `monitor results`: the paper's three scenarios × noise × controllers × seeds in lockstep, and
+//! the table of RESULTS.md with the paper's claims beside each row.
+
+use crate::metrics::{tracking, TrackingSummary};
+use crate::scenario::{prepare_parsed, Scenario};
+use crate::{lockstep, signals::SignalRow};
+use controller::Scheme;
+use plant::config::NoiseConfig;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Noise settings of the study.
+pub const NOISES: [&str; 3] = ["none", "hp30", "w30"];
+
+/// One controller variant of the study.
+#[derive(Debug, Clone, Copy)]
+pub struct Variant {
+    pub name: &'static str,
+    pub scheme: Scheme,
+    /// Window T, s; None: the preset's (0.1 s without noise, 0.2 s with).
+    pub window_s: Option<f64>,
+    pub what: &'static str,
+}
+
+/// The controllers compared.
+pub const VARIANTS: [Variant; 5] = [
+    Variant {
+        name: "mf",
+        scheme: Scheme::Mf,
+        window_s: None,
+        what: "the paper's scheme, SPEC bank, T = 0.1 s (no noise) / 0.2 s (noise)",
+    },
+    Variant {
+        name: "mf-T0.1",
+        scheme: Scheme::Mf,
+        window_s: Some(0.1),
+        what: "the paper's scheme with the paper's own T = 0.1 s under noise too",
+    },
+    Variant {
+        name: "fd",
+        scheme: Scheme::Fd,
+        window_s: None,
+        what: "same estimator, finite-difference accelerations instead of modulating functions",
+    },
+    Variant {
+        name: "computed-torque",
+        scheme: Scheme::ComputedTorque,
+        window_s: None,
+        what: "true model (upper bound)",
+    },
+    Variant {
+        name: "pid",
+        scheme: Scheme::Pid,
+        window_s: None,
+        what: "M̄ = I, N̄ = 0 (model-free bound)",
+    },
+];
+
+/// One run's figures.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    pub scenario: String,
+    pub noise: &'static str,
+    pub variant: &'static str,
+    pub seed: u64,
+    pub summary: TrackingSummary,
+    pub cond_median: f64,
+    pub cond_max: f64,
+    pub us_per_cycle: f64,
+}
+
+/// Builds the scenario variant: base file, noise on q and τ, controller scheme and window.
+pub fn variant_scenario(
+    base: &Scenario,
+    noise: &str,
+    v: &Variant,
+    seed: u64,
+    duration_s: Option<f64>,
+) -> Scenario {
+    let mut s = base.clone();
+    s.seed = seed;
+    if let Some(d) = duration_s {
+        s.duration_s = d;
+        s.timeline.retain(|e| e.t < d);
+    }
+    let n = NoiseConfig {
+        kind: noise.to_string(),
+        ..NoiseConfig::default()
+    };
+    s.plant.noise.q = n.clone();
+    s.plant.noise.tau = n;
+    s.controller.scheme = v.scheme;
+    s.controller.window_s = v
+        .window_s
+        .unwrap_or(if noise == "none" { 0.1 } else { 0.2 });
+    s
+}
+
+/// Runs one case.
+pub fn run_case(
+    path: &Path,
+    base: &Scenario,
+    noise: &'static str,
+    v: &Variant,
+    seed: u64,
+    duration_s: Option<f64>,
+) -> Result<RunResult, String> {
+    let file = variant_scenario(base, noise, v, seed, duration_s);
+    let p = prepare_parsed(path, file).map_err(|e| e.to_string())?;
+    let t0 = std::time::Instant::now();
+    let run = lockstep::run(&p);
+    let us = t0.elapsed().as_secs_f64() * 1e6 / run.cycles.max(1) as f64;
+    let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
+    let summary = tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
+    let (cond_median, cond_max) = cond_stats(&run.rows);
+    let name = p.name.trim_end_matches("-noisefree").to_string();
+    Ok(RunResult {
+        scenario: name,
+        noise,
+        variant: v.name,
+        seed,
+        summary,
+        cond_median,
+        cond_max,
+        us_per_cycle: us,
+    })
+}
+
+fn cond_stats(rows: &[SignalRow]) -> (f64, f64) {
+    let mut c: Vec<f64> = rows
+        .iter()
+        .map(|r| r.cond)
+        .filter(|c| *c > 0.0 && c.is_finite())
+        .collect();
+    if c.is_empty() {
+        return (0.0, 0.0);
+    }
+    c.sort_by(|a, b| a.total_cmp(b));
+    (c[c.len() / 2], c[c.len() - 1])
+}
+
+/// The paper's claim for a scenario, for the table.
+pub fn paper_claim(scenario: &str, noise: &str) -> &'static str {
+    match (
+        scenario.contains("payload"),
+        scenario.contains("initial"),
+        noise,
+    ) {
+        (true, _, "hp30") => "< 0.003 rad, ≈0.3 s to re-estimate (30 dB noise)",
+        (false, false, "hp30") => "< 0.004 rad (30 dB noise)",
+        (_, true, "hp30") => "\"robust, fast convergence\" (Fig. 5)",
+        _ => "— (the paper shows noisy runs only)",
+    }
+}
+
+/// Mean and worst of a figure over seeds (worst = max; NaN/∞ count as worst).
+fn mean_worst(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    let v: Vec<f64> = v.collect();
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let worst = v.iter().copied().fold(0.0f64, |a, b| {
+        if b.is_finite() {
+            a.max(b)
+        } else {
+            f64::INFINITY
+        }
+    });
+    (v.iter().sum::<f64>() / v.len() as f64, worst)
+}
+
+fn f(x: f64) -> String {
+    if !x.is_finite() {
+        "∞".into()
+    } else if x >= 100.0 {
+        format!("{x:.0}")
+    } else if x >= 0.1 {
+        format!("{x:.3}")
+    } else {
+        format!("{x:.4}")
+    }
+}
+
+fn opt_s(v: &[Option<f64>]) -> String {
+    let got: Vec<f64> = v.iter().flatten().copied().collect();
+    if got.is_empty() {
+        return "—".into();
+    }
+    let misses = v.len() - got.len();
+    let mean = got.iter().sum::<f64>() / got.len() as f64;
+    if misses > 0 {
+        format!("{mean:.2} s ({misses} never)")
+    } else {
+        format!("{mean:.2} s")
+    }
+}
+
+/// The markdown table of all runs, grouped by scenario × noise × variant.
+pub fn table(results: &[RunResult]) -> String {
+    let mut o = String::new();
+    let _ = writeln!(o, "| scenario | noise | controller | max \\|e\\| mean / worst (rad) | RMS e mean / worst (rad) | M̄ rel. err (RMS) | M̄11 50 % / 90 % after each step | cond median / max | µs per lockstep cycle | diverged | paper |");
+    let _ = writeln!(o, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut keys: Vec<(String, &str, &str)> = Vec::new();
+    for r in results {
+        let k = (r.scenario.clone(), r.noise, r.variant);
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    for (sc, noise, var) in keys {
+        let rs: Vec<&RunResult> = results
+            .iter()
+            .filter(|r| r.scenario == sc && r.noise == noise && r.variant == var)
+            .collect();
+        let (mx, mxw) = mean_worst(rs.iter().map(|r| r.summary.overall.worst_max()));
+        let (rms, rmsw) = mean_worst(rs.iter().map(|r| r.summary.overall.worst_rms()));
+        let (me, _) = mean_worst(rs.iter().map(|r| r.summary.m_rel_err_rms));
+        let steps = rs.first().map(|r| r.summary.changes.len()).unwrap_or(0);
+        let rise: Vec<String> = (0..steps)
+            .map(|i| {
+                let t50: Vec<Option<f64>> = rs
+                    .iter()
+                    .map(|r| r.summary.changes.get(i).and_then(|c| c.m11_t50_s))
+                    .collect();
+                let t90: Vec<Option<f64>> = rs
+                    .iter()
+                    .map(|r| r.summary.changes.get(i).and_then(|c| c.m11_t90_s))
+                    .collect();
+                format!("{} / {}", opt_s(&t50), opt_s(&t90))
+            })
+            .collect();
+        let (cm, _) = mean_worst(rs.iter().map(|r| r.cond_median));
+        let (_, cw) = mean_worst(rs.iter().map(|r| r.cond_max));
+        let (us, _) = mean_worst(rs.iter().map(|r| r.us_per_cycle));
+        let div = rs.iter().filter(|r| r.summary.diverged).count();
+        let diverged = if div > 0 {
+            format!("**{div} of {}**", rs.len())
+        } else {
+            format!("0 of {}", rs.len())
+        };
+        let cond = if var == "pid" || var == "computed-torque" {
+            "—".into()
+        } else {
+            format!("{:.1e} / {:.1e}", cm, cw)
+        };
+        let _ = writeln!(
+            o,
+            "| {sc} | {noise} | {var} | {} / {} | {} / {} | {} | {} | {cond} | {us:.1} | {diverged} | {} |",
+            f(mx),
+            f(mxw),
+            f(rms),
+            f(rmsw),
+            if var == "pid" { "—".into() } else { f(me) },
+            if rise.is_empty() { "—".into() } else { rise.join("; ") },
+            paper_claim(&sc, noise)
+        );
+    }
+    o
+}
+
+/// −3 dB band and attenuation above 150 Hz of the second-derivative weights (Fig. 2), from the
+/// magnitude sampled every 0.25 Hz.
+pub fn fig2_table(ts: f64, window: usize, l: f64) -> Vec<(String, f64, f64, f64, f64)> {
+    use controller::mf::{Family, Weights};
+    let fams = [
+        ("SMF sin^10", Family::Sin { l }),
+        ("PMF t^10 (T−t)^10", Family::Poly { a: l, b: l }),
+        (
+            "FMF (K = 2, α = 0.1, ℓ = 10)",
+            Family::Fourier {
+                l,
+                k: 2,
+                alpha: 0.1,
+            },
+        ),
+        ("HMF (K = 2, ℓ = 10)", Family::Hartley { l: l as i32, k: 2 }),
+    ];
+    let mut out = Vec::new();
+    for (name, fam) in fams {
+        let w = Weights::new(fam, window, ts);
+        let pts: Vec<(f64, f64)> = (0..=2000)
+            .map(|i| {
+                (
+                    i as f64 * 0.25,
+                    20.0 * w.magnitude(i as f64 * 0.25, ts).max(1e-300).log10(),
+                )
+            })
+            .collect();
+        let (f_peak, peak) =
+            pts.iter().copied().fold(
+                (0.0, f64::NEG_INFINITY),
+                |a, p| if p.1 > a.1 { p } else { a },
+            );
+        let lo = pts
+            .iter()
+            .find(|p| p.1 >= peak - 3.0)
+            .map(|p| p.0)
+            .unwrap_or(0.0);
+        let hi = pts
+            .iter()
+            .rev()
+            .find(|p| p.1 >= peak - 3.0)
+            .map(|p| p.0)
+            .unwrap_or(0.0);
+        let above = pts
+            .iter()
+            .filter(|p| p.0 > 150.0)
+            .map(|p| p.1)
+            .fold(f64::NEG_INFINITY, f64::max);
+        out.push((name.to_string(), f_peak, lo, hi, peak - above));
+    }
+    out
+}
