@@ -20,40 +20,60 @@ pub struct Variant {
     /// Window T, s; None: the preset's (0.1 s without noise, 0.2 s with).
     pub window_s: Option<f64>,
     pub what: &'static str,
+    /// Velocity from a causal differentiator of the measured q (cutoff Hz) instead of the plant's q̇.
+    pub differentiator_hz: Option<f64>,
+    /// Bank other than the SPEC default.
+    pub bank: Option<fn() -> Vec<controller::mf::BankEntry>>,
+    /// Bound of the M̄ step per cycle other than 0.02.
+    pub step_m: Option<f64>,
+    /// Condition-number limit other than 1e8 (above it the previous estimate is kept).
+    pub max_cond: Option<f64>,
 }
 
+fn smooth_bank() -> Vec<controller::mf::BankEntry> {
+    use controller::mf::BankEntry;
+    vec![
+        BankEntry::Sin {
+            l: (8..=16).map(f64::from).collect(),
+        },
+        BankEntry::Poly {
+            ab: vec![
+                [6.0, 6.0],
+                [6.0, 8.0],
+                [8.0, 6.0],
+                [6.0, 10.0],
+                [10.0, 6.0],
+                [8.0, 8.0],
+            ],
+        },
+    ]
+}
+
+const BASE: Variant = Variant {
+    name: "",
+    scheme: Scheme::Mf,
+    window_s: None,
+    what: "",
+    differentiator_hz: None,
+    bank: None,
+    step_m: None,
+    max_cond: None,
+};
+
 /// The controllers compared.
-pub const VARIANTS: [Variant; 5] = [
-    Variant {
-        name: "mf",
-        scheme: Scheme::Mf,
-        window_s: None,
-        what: "the paper's scheme, SPEC bank, T = 0.1 s (no noise) / 0.2 s (noise)",
-    },
-    Variant {
-        name: "mf-T0.1",
-        scheme: Scheme::Mf,
-        window_s: Some(0.1),
-        what: "the paper's scheme with the paper's own T = 0.1 s under noise too",
-    },
-    Variant {
-        name: "fd",
-        scheme: Scheme::Fd,
-        window_s: None,
-        what: "same estimator, finite-difference accelerations instead of modulating functions",
-    },
-    Variant {
-        name: "computed-torque",
-        scheme: Scheme::ComputedTorque,
-        window_s: None,
-        what: "true model (upper bound)",
-    },
-    Variant {
-        name: "pid",
-        scheme: Scheme::Pid,
-        window_s: None,
-        what: "M̄ = I, N̄ = 0 (model-free bound)",
-    },
+pub const VARIANTS: [Variant; 12] = [
+    Variant { name: "mf", what: "the paper's scheme, SPEC bank, T = 0.1 s (no noise) / 0.2 s (noise)", ..BASE },
+    Variant { name: "mf-T0.1", window_s: Some(0.1), what: "the paper's scheme with the paper's own T = 0.1 s under noise too", ..BASE },
+    Variant { name: "mf-diff", differentiator_hz: Some(30.0), what: "mf, but ė from a causal 30 Hz differentiator of the noisy q (the velocity a controller without a velocity sensor has)", ..BASE },
+    Variant { name: "mf-T0.3", window_s: Some(0.3), what: "tried: mf with a longer window T = 0.3 s under noise", ..BASE },
+    Variant { name: "mf-smooth", bank: Some(smooth_bank), what: "tried: mf with higher-order functions (sin^8..16, poly 6–10), stronger low-pass", ..BASE },
+    Variant { name: "mf-slow", step_m: Some(0.005), what: "tried: mf with a 4× tighter M̄ step bound (0.005 per cycle)", ..BASE },
+    Variant { name: "mf-smooth-T0.3", window_s: Some(0.3), bank: Some(smooth_bank), what: "tried: both of the above: higher-order functions and T = 0.3 s", ..BASE },
+    Variant { name: "mf-cond", max_cond: Some(1e3), what: "tried: mf that keeps its previous estimate whenever cond > 1e3 (poorly excited windows)", ..BASE },
+    Variant { name: "mf-diff-cond", differentiator_hz: Some(30.0), max_cond: Some(1e3), what: "tried: mf-diff and mf-cond together", ..BASE },
+    Variant { name: "fd", scheme: Scheme::Fd, what: "same estimator, finite-difference accelerations instead of modulating functions", ..BASE },
+    Variant { name: "computed-torque", scheme: Scheme::ComputedTorque, what: "true model (upper bound)", ..BASE },
+    Variant { name: "pid", scheme: Scheme::Pid, what: "M̄ = I, N̄ = 0 (model-free bound)", ..BASE },
 ];
 
 /// One run's figures.
@@ -93,6 +113,21 @@ pub fn variant_scenario(
     s.controller.window_s = v
         .window_s
         .unwrap_or(if noise == "none" { 0.1 } else { 0.2 });
+    if let Some(hz) = v.differentiator_hz {
+        s.controller.velocity = controller::config::VelocityConfig::Differentiator {
+            cutoff_hz: hz,
+            zeta: 0.8,
+        };
+    }
+    if let Some(b) = v.bank {
+        s.controller.bank = b();
+    }
+    if let Some(m) = v.step_m {
+        s.controller.step_bound.m = m;
+    }
+    if let Some(c) = v.max_cond {
+        s.controller.max_cond = c;
+    }
     s
 }
 
@@ -310,4 +345,42 @@ pub fn fig2_table(ts: f64, window: usize, l: f64) -> Vec<(String, f64, f64, f64,
         out.push((name.to_string(), f_peak, lo, hi, peak - above));
     }
     out
+}
+
+/// The findings paragraph: for each scenario under hp30, the paper's scheme, its best variant
+/// (by mean max |e|), and whether the paper's bound is met.
+pub fn findings(results: &[RunResult]) -> String {
+    let mut o = String::new();
+    let mut scen: Vec<String> = Vec::new();
+    for r in results {
+        if !scen.contains(&r.scenario) {
+            scen.push(r.scenario.clone());
+        }
+    }
+    for sc in scen {
+        let mean = |var: &str| {
+            let v: Vec<f64> = results
+                .iter()
+                .filter(|r| r.scenario == sc && r.noise == "hp30" && r.variant == var)
+                .map(|r| r.summary.overall.worst_max())
+                .collect();
+            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+        };
+        let Some(mf) = mean("mf") else { continue };
+        let best = VARIANTS
+            .iter()
+            .filter(|v| v.name.starts_with("mf"))
+            .filter_map(|v| mean(v.name).map(|m| (v.name, m)))
+            .fold(("mf", mf), |a, b| if b.1 < a.1 { b } else { a });
+        let bound = if sc.contains("payload") { 0.003 } else { 0.004 };
+        let _ = writeln!(
+            o,
+            "- {sc}, hp30: the paper's scheme reaches a mean max |e| of {} rad; the best variant tried, `{}`, {} rad; the bound {bound} rad is {}.",
+            f(mf),
+            best.0,
+            f(best.1),
+            if best.1 < bound { "met" } else { "**not met**" }
+        );
+    }
+    o
 }

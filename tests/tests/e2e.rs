@@ -379,3 +379,80 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
         "the loop ran to its end: {plant_err}"
     );
 }
+
+#[test]
+fn monitor_results_writes_a_table_whose_numbers_come_from_the_runs() {
+    let dir = tmp("results");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let out = dir.join("RESULTS.md");
+    let o = Command::new(bin("monitor"))
+        .args([
+            "results",
+            "--seeds",
+            "1",
+            "--duration",
+            "1.5",
+            "--scenarios",
+        ])
+        .arg(root.join("scenarios"))
+        .arg("--out")
+        .arg(&out)
+        .arg("--figures")
+        .arg(dir.join("figs"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        dir.join("figs/fig2-bode.png").exists()
+            && dir.join("figs/paper-payload-hp30/m_estimate.png").exists()
+    );
+    // The table's "paper-nominal | none | mf" row must equal an independent `monitor sim` of the same case.
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| paper-nominal | none | mf |"))
+        .unwrap_or_else(|| panic!("{md}"));
+    let cell: f64 = row
+        .split('|')
+        .nth(4)
+        .unwrap()
+        .split('/')
+        .next()
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let scen = dir.join("nominal.toml");
+    let text = std::fs::read_to_string(root.join("scenarios/paper-nominal-noisefree.toml"))
+        .unwrap()
+        .replace("duration_s = 8.0", "duration_s = 1.5");
+    std::fs::write(&scen, text).unwrap();
+    let sim = Command::new(bin("monitor"))
+        .arg("sim")
+        .arg(&scen)
+        .arg("--out")
+        .arg(dir.join("sim"))
+        .arg("--no-plots")
+        .output()
+        .unwrap();
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("sim/summary.json")).unwrap())
+            .unwrap();
+    let max = s["tracking"]["overall"]["max"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .fold(0.0, f64::max);
+    assert!(sim.status.success());
+    assert!(
+        (cell - max).abs() <= 0.00005 + 1e-3 * max,
+        "table {cell} vs sim {max}"
+    );
+    // Diverged runs are shown as such (fd under noise).
+    let fd = md
+        .lines()
+        .find(|l| l.starts_with("| paper-nominal | hp30 | fd |"))
+        .unwrap();
+    assert!(fd.contains("**1 of 1**"), "{fd}");
+}
