@@ -22,6 +22,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
+mod bench;
+
 #[derive(Parser)]
 #[command(
     name = "monitor",
@@ -79,6 +81,30 @@ enum Cmd {
         #[arg(long)]
         duration: Option<f64>,
     },
+    /// The loop against the machine's floor, side by side in one run: transport ping-pong
+    /// (iceoryx2 poll and event, Unix datagram), timer floor, and the full loop per wait mode.
+    Bench {
+        /// Cycles per measurement.
+        #[arg(long, default_value_t = 5000)]
+        cycles: u64,
+        #[arg(long, default_value = "scenarios/paper-payload-hp30.toml")]
+        scenario: PathBuf,
+        /// Also write the tables to this markdown file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// (internal) the echoing peer of `monitor bench`.
+    #[command(hide = true)]
+    BenchPeer {
+        #[arg(long)]
+        mode: String,
+        #[arg(long, default_value = "bench")]
+        deployment: String,
+        #[arg(long)]
+        sock: Option<PathBuf>,
+        #[arg(long)]
+        cycles: u64,
+    },
     /// Launch plant, controller and monitor as three processes for a scenario, apply its
     /// timeline, and leave the report in DIR.
     Run {
@@ -116,6 +142,7 @@ fn main() {
             rt::install_stop_handler();
             attach(
                 &AttachArgs {
+                    print: true,
                     dep: deployment,
                     out,
                     duration,
@@ -142,6 +169,17 @@ fn main() {
             scenarios,
             duration,
         } => results(seeds, &out, &figures, &scenarios, duration),
+        Cmd::Bench {
+            cycles,
+            scenario,
+            out,
+        } => bench_cmd(cycles, &scenario, out.as_deref()),
+        Cmd::BenchPeer {
+            mode,
+            deployment,
+            sock,
+            cycles,
+        } => bench::peer(&mode, &deployment, sock, cycles),
     };
     if let Err(e) = r {
         eprintln!("monitor: error: {e:#}");
@@ -300,6 +338,8 @@ fn find_pids(exe: &str) -> Vec<i32> {
 }
 
 struct AttachArgs {
+    /// Print the report to stdout at the end.
+    print: bool,
     dep: String,
     out: PathBuf,
     duration: Option<f64>,
@@ -513,8 +553,10 @@ fn attach(
         plots::timing_plots(&a.out, &a.scenario, &timing, &marks)
             .map_err(|e| anyhow!("plots: {e}"))?;
     }
-    print!("{}", report::report_txt(&summary));
-    println!("report in {}", a.out.display());
+    if a.print {
+        print!("{}", report::report_txt(&summary));
+        println!("report in {}", a.out.display());
+    }
     Ok(timing)
 }
 
@@ -658,6 +700,7 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     };
 
     let a = AttachArgs {
+        print: true,
         dep: dep.clone(),
         out: out.clone(),
         duration: None,
@@ -979,4 +1022,48 @@ fn pathdiff(p: &Path, base: &Path) -> String {
         out.push(c);
     }
     out.to_string_lossy().into_owned()
+}
+
+fn bench_cmd(cycles: u64, scenario: &Path, out: Option<&Path>) -> Result<()> {
+    if !(100..=1_000_000).contains(&cycles) {
+        bail!("--cycles must be 100..=1000000");
+    }
+    let plant_fifo = scenario::prepare(scenario)?.file.rt().plant.fifo_priority;
+    let tmp = std::env::temp_dir().join(format!("ramp-bench-attach-{}", std::process::id()));
+    let attach_fn = |dep: &str, secs: f64| -> Result<Timing> {
+        let a = AttachArgs {
+            print: false,
+            dep: dep.to_string(),
+            out: tmp.clone(),
+            duration: Some(secs),
+            floor: RtConfig {
+                fifo_priority: plant_fifo,
+                timer_slack_ns: Some(1),
+                ..Default::default()
+            },
+            no_plots: true,
+            scenario: "bench".into(),
+            judge_after_s: 0.5,
+            extra_setup: vec![],
+        };
+        attach(&a, None, None)
+    };
+    let t0 = std::time::Instant::now();
+    let md = bench::run(cycles, scenario, &attach_fn)?;
+    let _ = std::fs::remove_dir_all(&tmp);
+    let header = format!(
+        "`monitor bench --cycles {cycles} --scenario {}` on {} ({} s)\n\n",
+        scenario.display(),
+        rt::machine_summary()
+            .iter()
+            .map(|(k, v)| format!("{k}: {v}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        t0.elapsed().as_secs()
+    );
+    print!("{header}{md}");
+    if let Some(o) = out {
+        std::fs::write(o, format!("{header}{md}"))?;
+    }
+    Ok(())
 }

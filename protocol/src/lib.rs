@@ -350,3 +350,12 @@ mod tests {
         assert_eq!(std::mem::align_of::<Truth>(), 8);
     }
 }
+
+/// The 64-byte message of `monitor bench`'s transport ping-pong.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct BenchPing {
+    pub seq: u64,
+    pub t_ns: u64,
+    pub pad: [u64; 6],
+}

@@ -456,3 +456,38 @@ fn monitor_results_writes_a_table_whose_numbers_come_from_the_runs() {
         .unwrap();
     assert!(fd.contains("**1 of 1**"), "{fd}");
 }
+
+#[test]
+fn monitor_bench_measures_floors_and_loop_in_one_run() {
+    let dir = tmp("bench");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let out = dir.join("bench.md");
+    let o = Command::new(bin("monitor"))
+        .args(["bench", "--cycles", "300", "--scenario"])
+        .arg(root.join("scenarios/paper-payload-noisefree.toml"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(&out).unwrap();
+    for row in [
+        "ping-pong iox-poll",
+        "ping-pong iox-event",
+        "ping-pong uds",
+        "timer floor",
+        "loop wait=event: sensor-to-actuator",
+        "loop wait=poll: controller cycle",
+        "Lockstep speed",
+    ] {
+        assert!(md.contains(row), "{row} missing:\n{md}");
+    }
+    // Every measurement counted samples (figures are reported, never asserted).
+    let counts: Vec<u64> = md
+        .lines()
+        .filter(|l| l.starts_with("| ping-pong") || l.starts_with("| timer floor"))
+        .map(|l| l.split('|').nth(2).unwrap().trim().parse().unwrap())
+        .collect();
+    assert_eq!(counts.len(), 4);
+    assert!(counts.iter().all(|c| *c > 250), "{counts:?}");
+}

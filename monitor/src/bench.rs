@@ -1,0 +1,482 @@
+//! `monitor bench`: the loop against the machine's floor, measured side by side in one run.
+//!
+//! (a) the bare transport floor: a 64-byte ping-pong between two processes at 1 ms, over
+//!     iceoryx2 (busy-poll and blocking events) and over a Unix datagram socket;
+//! (b) the timer floor (cyclictest-like, SCHED_FIFO as the plant);
+//! (c) the full three-process loop of a scenario, once per wait mode of plant and controller,
+//!     with CPU time and peak memory of each process (wait4 / getrusage).
+
+use anyhow::{anyhow, bail, Context, Result};
+use common::rt::{self, RtConfig};
+use hdrhistogram::Histogram;
+use iceoryx2::prelude::*;
+use protocol::deployment::{self, Role};
+use protocol::BenchPing;
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+fn hist() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds")
+}
+
+/// One row of the table.
+pub struct Row {
+    pub name: String,
+    pub h: Histogram<u64>,
+    pub note: String,
+}
+
+fn us(h: &Histogram<u64>, q: f64) -> f64 {
+    h.value_at_quantile(q) as f64 / 1e3
+}
+
+/// The peer of the ping-pong (a separate process): echoes every ping.
+pub fn peer(mode: &str, dep: &str, sock: Option<PathBuf>, cycles: u64) -> Result<()> {
+    let _ = rt::apply(&RtConfig {
+        fifo_priority: Some(70),
+        timer_slack_ns: Some(1),
+        ..Default::default()
+    });
+    match mode {
+        "uds" => {
+            let (me, them) = socks(&sock.ok_or_else(|| anyhow!("--sock needed"))?);
+            let s = UnixDatagram::bind(&them)?;
+            s.set_read_timeout(Some(Duration::from_secs(5)))?;
+            let mut buf = [0u8; 64];
+            for _ in 0..cycles {
+                let n = s.recv(&mut buf)?;
+                s.send_to(&buf[..n], &me)?;
+            }
+            Ok(())
+        }
+        "iox-poll" | "iox-event" => {
+            let node = deployment::node(dep, "bench-peer")?;
+            let ping = deployment::pubsub::<BenchPing>(&node, dep, Role::Samples)?;
+            let pong = deployment::pubsub::<BenchPing>(&node, dep, Role::Commands)?;
+            let ev_in = deployment::event(&node, dep, Role::SampleReady)?;
+            let ev_out = deployment::event(&node, dep, Role::CommandReady)?;
+            let sub = ping
+                .subscriber_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let publ = pong
+                .publisher_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let listener = ev_in
+                .listener_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let notifier = ev_out
+                .notifier_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let until = rt::now_ns() + cycles * 1_000_000 + 10_000_000_000;
+            let mut done = 0;
+            while done < cycles && rt::now_ns() < until {
+                if let Ok(Some(p)) = sub.receive() {
+                    let _ = publ.send_copy(*p);
+                    let _ = notifier.notify();
+                    done += 1;
+                    continue;
+                }
+                if mode == "iox-event" {
+                    let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
+                } else {
+                    std::hint::spin_loop();
+                }
+            }
+            Ok(())
+        }
+        _ => bail!("unknown mode {mode}"),
+    }
+}
+
+fn socks(base: &Path) -> (PathBuf, PathBuf) {
+    (base.with_extension("a"), base.with_extension("b"))
+}
+
+/// Runs one ping-pong: this process pings at 1 ms absolute ticks, records round trips.
+fn ping_pong(mode: &str, cycles: u64) -> Result<Histogram<u64>> {
+    let exe = std::env::current_exe()?;
+    let dep = format!("bench{}", std::process::id());
+    let sock = std::env::temp_dir().join(format!("ramp-bench-{}", std::process::id()));
+    let mut h = hist();
+    let _ = rt::apply(&RtConfig {
+        fifo_priority: Some(80),
+        timer_slack_ns: Some(1),
+        ..Default::default()
+    });
+    match mode {
+        "uds" => {
+            let (me, them) = socks(&sock);
+            let _ = std::fs::remove_file(&me);
+            let _ = std::fs::remove_file(&them);
+            let s = UnixDatagram::bind(&me)?;
+            s.set_read_timeout(Some(Duration::from_millis(500)))?;
+            let mut child = std::process::Command::new(&exe)
+                .args([
+                    "bench-peer",
+                    "--mode",
+                    mode,
+                    "--cycles",
+                    &cycles.to_string(),
+                    "--sock",
+                ])
+                .arg(&sock)
+                .spawn()?;
+            let t_wait = rt::now_ns() + 5_000_000_000;
+            while !them.exists() && rt::now_ns() < t_wait {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            let t0 = rt::now_ns() + 5_000_000;
+            let mut buf = [0u8; 64];
+            for k in 0..cycles {
+                let t = t0 + k * 1_000_000;
+                rt::sleep_until_ns(t);
+                s.send_to(&[7u8; 64], &them)?;
+                if s.recv(&mut buf).is_ok() {
+                    let _ = h.record(rt::now_ns().saturating_sub(t).max(1));
+                }
+            }
+            let _ = child.wait();
+            let _ = std::fs::remove_file(&me);
+            let _ = std::fs::remove_file(&them);
+        }
+        _ => {
+            let node = deployment::node(&dep, "bench")?;
+            let ping = deployment::pubsub::<BenchPing>(&node, &dep, Role::Samples)?;
+            let pong = deployment::pubsub::<BenchPing>(&node, &dep, Role::Commands)?;
+            let ev_out = deployment::event(&node, &dep, Role::SampleReady)?;
+            let ev_in = deployment::event(&node, &dep, Role::CommandReady)?;
+            let publ = ping
+                .publisher_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let sub = pong
+                .subscriber_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let notifier = ev_out
+                .notifier_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let listener = ev_in
+                .listener_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let mut child = std::process::Command::new(&exe)
+                .args([
+                    "bench-peer",
+                    "--mode",
+                    mode,
+                    "--cycles",
+                    &cycles.to_string(),
+                    "--deployment",
+                    &dep,
+                ])
+                .spawn()?;
+            let t_wait = rt::now_ns() + 5_000_000_000;
+            while (ping.dynamic_config().number_of_subscribers() < 1
+                || pong.dynamic_config().number_of_publishers() < 1)
+                && rt::now_ns() < t_wait
+            {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            std::thread::sleep(Duration::from_millis(50));
+            let t0 = rt::now_ns() + 5_000_000;
+            for k in 0..cycles {
+                let t = t0 + k * 1_000_000;
+                rt::sleep_until_ns(t);
+                let _ = publ.send_copy(BenchPing {
+                    seq: k,
+                    t_ns: t,
+                    pad: [0; 6],
+                });
+                let _ = notifier.notify();
+                let deadline = t + 500_000_000;
+                loop {
+                    if let Ok(Some(p)) = sub.receive() {
+                        if p.seq == k {
+                            let _ = h.record(rt::now_ns().saturating_sub(t).max(1));
+                            break;
+                        }
+                        continue;
+                    }
+                    let now = rt::now_ns();
+                    if now > deadline {
+                        break;
+                    }
+                    if mode == "iox-event" {
+                        let _ = listener.timed_wait(|_| {}, Duration::from_nanos(deadline - now));
+                    } else {
+                        std::hint::spin_loop();
+                    }
+                }
+            }
+            let _ = child.wait();
+            drop((
+                publ, sub, notifier, listener, ping, pong, ev_in, ev_out, node,
+            ));
+            let _ = deployment::remove_if_idle(&dep);
+        }
+    }
+    // Back to SCHED_OTHER for the rest of the run.
+    let _ = rt::apply(&RtConfig {
+        fifo_priority: None,
+        ..Default::default()
+    });
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: param is valid for the call.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+    Ok(h)
+}
+
+fn timer_floor(cycles: u64) -> Histogram<u64> {
+    let mut h = hist();
+    let _ = rt::apply(&RtConfig {
+        fifo_priority: Some(80),
+        timer_slack_ns: Some(1),
+        ..Default::default()
+    });
+    let t0 = rt::now_ns() + 1_000_000;
+    for k in 0..cycles {
+        let t = t0 + k * 1_000_000;
+        rt::sleep_until_ns(t);
+        let _ = h.record(rt::now_ns().saturating_sub(t).max(1));
+    }
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: param is valid for the call.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+    h
+}
+
+/// Resource use of a finished child.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Usage {
+    pub cpu_s: f64,
+    pub max_rss_kb: i64,
+}
+
+fn wait_usage(child: &mut std::process::Child) -> Usage {
+    let mut status = 0;
+    // SAFETY: rusage is plain data written by the kernel; the pid is our own child.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    let r = unsafe { libc::wait4(child.id() as i32, &mut status, 0, &mut ru) };
+    if r <= 0 {
+        return Usage::default();
+    }
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    Usage {
+        cpu_s: tv(ru.ru_utime) + tv(ru.ru_stime),
+        max_rss_kb: ru.ru_maxrss,
+    }
+}
+
+/// What one full-loop run gave.
+pub struct LoopRun {
+    pub mode: String,
+    pub s2a: Histogram<u64>,
+    pub cycle: Histogram<u64>,
+    pub misses: u64,
+    pub floor_overruns: u64,
+    pub plant: Usage,
+    pub controller: Usage,
+    pub monitor_cpu_s: f64,
+    pub monitor_rss_kb: i64,
+    pub seconds: f64,
+}
+
+fn self_usage() -> (f64, i64) {
+    // SAFETY: rusage is plain data written by the kernel.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    (tv(ru.ru_utime) + tv(ru.ru_stime), ru.ru_maxrss)
+}
+
+/// (c): plant + controller with `mode`, attached by this process (in a thread) for `cycles`.
+pub fn full_loop(
+    scenario: &Path,
+    mode: &str,
+    cycles: u64,
+    attach: &dyn Fn(&str, f64) -> Result<monitor::timing::Timing>,
+) -> Result<LoopRun> {
+    let bin = std::env::current_exe()?
+        .parent()
+        .map(Path::to_path_buf)
+        .ok_or_else(|| anyhow!("no bin dir"))?;
+    let dep = format!("benchloop{}", std::process::id());
+    let secs = cycles as f64 * 1e-3;
+    let cfg = scenario.to_string_lossy().to_string();
+    let dur = format!("{secs}");
+    let (cpu0, _) = self_usage();
+    let mut plant = std::process::Command::new(bin.join("plant"))
+        .args([
+            "run",
+            "--config",
+            &cfg,
+            "--deployment",
+            &dep,
+            "--wait-controller",
+            "10",
+            "--duration",
+            &dur,
+            "--wait",
+            mode,
+        ])
+        .stderr(std::process::Stdio::null())
+        .process_group(0)
+        .spawn()
+        .context("plant")?;
+    std::thread::sleep(Duration::from_millis(200));
+    let mut ctrl = std::process::Command::new(bin.join("controller"))
+        .args([
+            "run",
+            "--config",
+            &cfg,
+            "--deployment",
+            &dep,
+            "--wait",
+            mode,
+        ])
+        .stderr(std::process::Stdio::null())
+        .process_group(0)
+        .spawn()
+        .context("controller")?;
+    let t = attach(&dep, secs);
+    let plant_u = wait_usage(&mut plant);
+    let ctrl_u = wait_usage(&mut ctrl);
+    let (cpu1, rss) = self_usage();
+    let _ = deployment::remove_if_idle(&dep);
+    let t = t?;
+    let floor = &t.metrics[monitor::timing::FLOOR].hist;
+    Ok(LoopRun {
+        mode: mode.to_string(),
+        s2a: t.metrics[monitor::timing::S2A].hist.clone(),
+        cycle: t.metrics[monitor::timing::CYCLE].hist.clone(),
+        misses: t.misses.count,
+        floor_overruns: floor.count_between(1_000_001, floor.high()),
+        plant: plant_u,
+        controller: ctrl_u,
+        monitor_cpu_s: cpu1 - cpu0,
+        monitor_rss_kb: rss,
+        seconds: secs,
+    })
+}
+
+use std::os::unix::process::CommandExt;
+
+/// The whole benchmark; returns the markdown report.
+pub fn run(
+    cycles: u64,
+    scenario: &Path,
+    attach: &dyn Fn(&str, f64) -> Result<monitor::timing::Timing>,
+) -> Result<String> {
+    let mut rows: Vec<Row> = Vec::new();
+    for mode in ["iox-poll", "iox-event", "uds"] {
+        eprintln!("monitor bench: ping-pong {mode}, {cycles} cycles");
+        let h = ping_pong(mode, cycles)?;
+        rows.push(Row {
+            name: format!("ping-pong {mode} (round trip)"),
+            h,
+            note: String::new(),
+        });
+    }
+    eprintln!("monitor bench: timer floor, {cycles} cycles");
+    rows.push(Row {
+        name: "timer floor (wake-up, FIFO 80)".into(),
+        h: timer_floor(cycles),
+        note: String::new(),
+    });
+    let mut loops = Vec::new();
+    for mode in ["event", "sleep-poll", "poll"] {
+        eprintln!("monitor bench: full loop, wait = {mode}, {cycles} cycles");
+        loops.push(full_loop(scenario, mode, cycles, attach)?);
+    }
+    // Lockstep speed and allocations are measured elsewhere; the lockstep speed here too.
+    let p = monitor::scenario::prepare(scenario)?;
+    let t0 = std::time::Instant::now();
+    let run = monitor::lockstep::run(&p);
+    let lockstep_x = run.cycles as f64 * 1e-3 / t0.elapsed().as_secs_f64();
+
+    let mut md = String::new();
+    use std::fmt::Write as _;
+    let _ = writeln!(
+        md,
+        "| measurement | count | p50 µs | p99 µs | p99.9 µs | max µs |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    for r in &rows {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} |{}",
+            r.name,
+            r.h.len(),
+            us(&r.h, 0.5),
+            us(&r.h, 0.99),
+            us(&r.h, 0.999),
+            r.h.max() as f64 / 1e3,
+            r.note
+        );
+    }
+    for l in &loops {
+        let _ = writeln!(
+            md,
+            "| loop wait={}: sensor-to-actuator | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            l.mode,
+            l.s2a.len(),
+            us(&l.s2a, 0.5),
+            us(&l.s2a, 0.99),
+            us(&l.s2a, 0.999),
+            l.s2a.max() as f64 / 1e3
+        );
+        let _ = writeln!(
+            md,
+            "| loop wait={}: controller cycle | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            l.mode,
+            l.cycle.len(),
+            us(&l.cycle, 0.5),
+            us(&l.cycle, 0.99),
+            us(&l.cycle, 0.999),
+            l.cycle.max() as f64 / 1e3
+        );
+    }
+    let pp = |name: &str| {
+        rows.iter()
+            .find(|r| r.name.contains(name))
+            .map(|r| &r.h)
+            .expect("row")
+    };
+    let (ev, uds) = (pp("iox-event"), pp("uds"));
+    let _ = writeln!(md, "\n| loop wait mode | s2a p50 / iox-event ping-pong p50 (target ≤ 2) | s2a p99 / uds ping-pong p99 (target ≤ 1) | deadline misses | timer-floor overruns > 1 ms (same run) | CPU % of one core: plant / controller / monitor | total (target ≤ 15 %) | peak RSS MiB: plant / controller / monitor |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    for l in &loops {
+        let cpu = |u: f64| 100.0 * u / l.seconds;
+        let total = cpu(l.plant.cpu_s) + cpu(l.controller.cpu_s);
+        let _ = writeln!(
+            md,
+            "| {} | {:.2} | {:.2} | {} | {} | {:.1} / {:.1} / {:.1} | {:.1} (plant + controller) | {:.1} / {:.1} / {:.1} |",
+            l.mode,
+            us(&l.s2a, 0.5) / us(ev, 0.5),
+            us(&l.s2a, 0.99) / us(uds, 0.99),
+            l.misses,
+            l.floor_overruns,
+            cpu(l.plant.cpu_s),
+            cpu(l.controller.cpu_s),
+            cpu(l.monitor_cpu_s),
+            total,
+            l.plant.max_rss_kb as f64 / 1024.0,
+            l.controller.max_rss_kb as f64 / 1024.0,
+            l.monitor_rss_kb as f64 / 1024.0
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nLockstep speed of `{}`: {:.0}× real time (target ≥ 500×).",
+        scenario.display(),
+        lockstep_x
+    );
+    Ok(md)
+}
