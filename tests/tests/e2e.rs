@@ -491,3 +491,60 @@ fn monitor_bench_measures_floors_and_loop_in_one_run() {
     assert_eq!(counts.len(), 4);
     assert!(counts.iter().all(|c| *c > 250), "{counts:?}");
 }
+
+#[test]
+fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
+    // SPEC §2.4: with the timing contract the physics does not depend on scheduling luck.
+    let dir = tmp("equiv");
+    let dep = format!("eq{}", std::process::id());
+    let scen = dir.join("eq.toml");
+    std::fs::write(&scen, format!("name = \"eq\"\nduration_s = 2.0\nseed = 7\ndeployment = \"{dep}\"\n[plant]\n[plant.noise.q]\nkind = \"hp30\"\n[plant.noise.tau]\nkind = \"hp30\"\n[controller]\nwindow_s = 0.2\n")).unwrap();
+    let live = Command::new(bin("monitor"))
+        .args(["run", "--no-plots"])
+        .arg(&scen)
+        .arg("--out")
+        .arg(dir.join("live"))
+        .output()
+        .unwrap();
+    assert!(
+        live.status.success(),
+        "{}",
+        String::from_utf8_lossy(&live.stderr)
+    );
+    let sim = Command::new(bin("monitor"))
+        .args(["sim", "--no-plots"])
+        .arg(&scen)
+        .arg("--out")
+        .arg(dir.join("sim"))
+        .output()
+        .unwrap();
+    assert!(sim.status.success());
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("live/summary.json")).unwrap())
+            .unwrap();
+    let misses = s["deadline_misses"]["count"].as_u64().unwrap();
+    let read = |p: &str| -> Vec<Vec<String>> {
+        std::fs::read_to_string(dir.join(p))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(String::from).collect())
+            .collect()
+    };
+    let (a, b) = (read("live/signals.csv"), read("sim/signals.csv"));
+    if misses > 0 {
+        // A miss changes the applied torque, so the trajectories part; that is the contract too.
+        eprintln!(
+            "{misses} deadline misses in the live run: trajectories may differ, not compared"
+        );
+        return;
+    }
+    assert_eq!(a.len(), b.len());
+    // Same seed, same code, same commands: true q, applied torque and M̄ agree to the digit
+    // (columns t, q1, q2, tau1, tau2, m11_hat).
+    for (ra, rb) in a.iter().zip(&b) {
+        for c in [0, 1, 2, 5, 6, 7] {
+            assert_eq!(ra[c], rb[c], "column {c} at t = {}", ra[0]);
+        }
+    }
+}
