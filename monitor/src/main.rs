@@ -10,7 +10,7 @@ use common::rt::{self, RtConfig};
 use iceoryx2::prelude::*;
 use monitor::report::{self, Summary};
 use monitor::signals::SignalRow;
-use monitor::timing::{Metric, Timing, FLOOR};
+use monitor::timing::{Timing, FLOOR};
 use monitor::{lockstep, metrics, plots, scenario, signals};
 use protocol::deployment::{self, Role};
 use protocol::{read_str, Command, ParamOp, Sample, Telemetry, Truth, MAX_JOINTS};
@@ -23,6 +23,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 mod bench;
+mod dashboard;
 
 #[derive(Parser)]
 #[command(
@@ -351,19 +352,27 @@ struct AttachArgs {
 }
 
 /// The cyclictest-like timer floor: absolute clock_nanosleep at 1 ms, wake-up latency recorded.
-fn timer_floor(cfg: RtConfig, stop: Arc<AtomicBool>) -> (Metric, String) {
+/// Latencies go to the main loop through a bounded channel (a full channel drops the value and
+/// counts it rather than block the timer thread).
+fn timer_floor(
+    cfg: RtConfig,
+    stop: Arc<AtomicBool>,
+    tx: std::sync::mpsc::SyncSender<(u64, u64)>,
+) -> (u64, String) {
     let rep = rt::apply(&cfg);
-    let mut t = Timing::default();
     let t0 = rt::now_ns() + 1_000_000;
     let mut k = 0u64;
+    let mut dropped = 0u64;
     while !stop.load(Ordering::Relaxed) {
         let target = t0 + k * 1_000_000;
         rt::sleep_until_ns(target);
         let lat = rt::now_ns().saturating_sub(target);
-        t.metrics[FLOOR].record(k as f64 * 1e-3, lat);
+        if tx.try_send((k, lat)).is_err() {
+            dropped += 1;
+        }
         k += 1;
     }
-    (t.metrics.swap_remove(FLOOR), rep.summary())
+    (dropped, rep.summary())
 }
 
 /// Joins samples, commands, telemetry and truth by k until the run ends; writes the report.
@@ -405,16 +414,25 @@ fn attach(
         f()?;
     }
     let stop_floor = Arc::new(AtomicBool::new(false));
+    let (floor_tx, floor_rx) = std::sync::mpsc::sync_channel::<(u64, u64)>(65_536);
     let floor = {
         let (cfg, stop) = (a.floor.clone(), stop_floor.clone());
         std::thread::Builder::new()
             .name("timer-floor".into())
-            .spawn(move || timer_floor(cfg, stop))?
+            .spawn(move || timer_floor(cfg, stop, floor_tx))?
     };
 
     let start_wall = std::time::SystemTime::now();
     let start = rt::now_ns();
-    let tty = std::io::stderr().is_terminal();
+    let tty = std::io::stdout().is_terminal() && std::env::var_os("RAMP_PLAIN").is_none();
+    let mut dash = if tty && a.print {
+        dashboard::Dashboard::new(&format!(
+            "ramp monitor: {} (deployment {})",
+            a.scenario, dep
+        ))
+    } else {
+        None
+    };
     let mut timing = Timing::default();
     let mut pending_truth: BTreeMap<u64, Truth> = BTreeMap::new();
     let mut tels: HashMap<u64, Telemetry> = HashMap::new();
@@ -425,6 +443,7 @@ fn attach(
     let mut seen_plant = false;
     let mut newest_truth_k = 0u64;
     let mut last_live = start;
+    let mut last_plain = start;
     let mut first_t: Option<f64> = None;
     let mut missing_tel = 0u64;
     let mut done = false;
@@ -432,6 +451,9 @@ fn attach(
     let mut grace = 0u32;
     while !done {
         std::thread::sleep(Duration::from_millis(5));
+        while let Ok((k, lat)) = floor_rx.try_recv() {
+            timing.metrics[FLOOR].record(k as f64 * 1e-3, lat);
+        }
         while let Ok(Some(s)) = s_sub.receive() {
             timing.seq[0].see(s.k);
         }
@@ -517,24 +539,38 @@ fn attach(
             }
         }
         let now = rt::now_ns();
-        if now - last_live > 500_000_000 {
+        if now - last_live > 250_000_000 {
             last_live = now;
-            live_line(&timing, rows.last(), tty);
+            match dash.as_mut() {
+                Some(d) => d.draw(&timing, rows.last(), (now - start) as f64 * 1e-9),
+                None if now - last_plain > 500_000_000 => {
+                    last_plain = now;
+                    live_line(&timing, rows.last());
+                }
+                None => {}
+            }
         }
     }
     stop_floor.store(true, Ordering::Relaxed);
-    let (floor_metric, floor_sched) = floor
+    let (floor_dropped, floor_sched) = floor
         .join()
         .map_err(|_| anyhow!("timer-floor thread panicked"))?;
-    timing.metrics[FLOOR] = floor_metric;
-    if tty {
-        eprintln!();
+    while let Ok((k, lat)) = floor_rx.try_recv() {
+        timing.metrics[FLOOR].record(k as f64 * 1e-3, lat);
     }
+    drop(dash);
 
     // Report.
     let mut setup = setup_block(&a.extra_setup);
     setup.extend(sched);
-    setup.push(("monitor timer floor".into(), floor_sched));
+    setup.push((
+        "monitor timer floor".into(),
+        if floor_dropped > 0 {
+            format!("{floor_sched} ({floor_dropped} samples dropped)")
+        } else {
+            floor_sched
+        },
+    ));
     setup.push(("deployment".into(), dep.clone()));
     if missing_tel > 0 {
         setup.push(("cycles without telemetry".into(), missing_tel.to_string()));
@@ -560,7 +596,7 @@ fn attach(
     Ok(timing)
 }
 
-fn live_line(t: &Timing, row: Option<&SignalRow>, tty: bool) {
+fn live_line(t: &Timing, row: Option<&SignalRow>) {
     let m = |i: usize| {
         let x = &t.metrics[i];
         if x.hist.is_empty() {
@@ -598,11 +634,7 @@ fn live_line(t: &Timing, row: Option<&SignalRow>, tty: bool) {
         m(5),
         track
     );
-    if tty {
-        eprint!("\r\x1b[2K{line}");
-    } else {
-        eprintln!("{line}");
-    }
+    eprintln!("{line}");
 }
 
 /// `monitor run`: validate, clean stale resources, refuse a live deployment, start plant and
@@ -670,8 +702,8 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
                 }
                 let Some(cl) = client.as_ref() else { return };
                 // The monitor sees k about 5 ms late and the parameter thread polls every 2 ms:
-                // send 6 cycles ahead so the change holds near t.
-                while ck.load(Ordering::Relaxed) + 6 < k_target {
+                // send 4 cycles ahead so the change holds near t.
+                while ck.load(Ordering::Relaxed) + 4 < k_target {
                     if rt::stop_requested() {
                         return;
                     }
@@ -693,7 +725,10 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
                     ),
                     Err(x) => format!("t = {:.3} s: {:?} not delivered: {x}", e.t, e.set),
                 };
-                eprintln!("monitor: timeline {msg}");
+                // On a terminal the live view owns the screen; the report lists every change.
+                if !std::io::stdout().is_terminal() {
+                    eprintln!("monitor: timeline {msg}");
+                }
                 acks.lock().map(|mut a| a.push(msg)).ok();
             }
         })
