@@ -99,25 +99,7 @@ fn main() {
 
 /// The families of `bode`, at ℓ.
 pub fn bode_families(name: &str, l: f64) -> Result<Vec<(&'static str, Family)>> {
-    let all = [
-        ("sin", Family::Sin { l }),
-        ("poly", Family::Poly { a: l, b: l }),
-        (
-            "fourier",
-            Family::Fourier {
-                l,
-                k: 2,
-                alpha: 0.1,
-            },
-        ),
-        (
-            "hartley",
-            Family::Hartley {
-                l: l.round() as i32,
-                k: 2,
-            },
-        ),
-    ];
+    let all = controller::mf::fig2_families(l);
     if name == "all" {
         return Ok(all.to_vec());
     }

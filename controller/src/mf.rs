@@ -239,6 +239,30 @@ pub fn default_bank() -> Vec<BankEntry> {
     ]
 }
 
+/// The four families as the paper's Fig. 2 compares them, at ℓ: sin^ℓ, t^ℓ (T − t)^ℓ, Fourier and
+/// Hartley of order K = 2 (α = 0.1 for Fourier), with short names.
+pub fn fig2_families(l: f64) -> [(&'static str, Family); 4] {
+    [
+        ("sin", Family::Sin { l }),
+        ("poly", Family::Poly { a: l, b: l }),
+        (
+            "fourier",
+            Family::Fourier {
+                l,
+                k: 2,
+                alpha: 0.1,
+            },
+        ),
+        (
+            "hartley",
+            Family::Hartley {
+                l: l.round() as i32,
+                k: 2,
+            },
+        ),
+    ]
+}
+
 /// Expands config entries into functions, checking each one's order (≥ 2, so that g and g′
 /// vanish at both ends).
 pub fn expand(entries: &[BankEntry]) -> Result<Vec<Family>, String> {

@@ -913,20 +913,13 @@ fn results(seeds: u64, out: &Path, figs: &Path, dir: &Path, duration: Option<f64
     std::fs::create_dir_all(figs)?;
     let fig2 = res::fig2_table(plant::TS, 100, 10.0);
     {
-        use controller::mf::{Family, Weights};
-        let fams = [
-            ("SMF sin^10", Family::Sin { l: 10.0 }),
-            ("PMF t^10(T-t)^10", Family::Poly { a: 10.0, b: 10.0 }),
-            (
-                "FMF K=2",
-                Family::Fourier {
-                    l: 10.0,
-                    k: 2,
-                    alpha: 0.1,
-                },
-            ),
-            ("HMF K=2", Family::Hartley { l: 10, k: 2 }),
-        ];
+        use controller::mf::Weights;
+        let labels = ["SMF sin^10", "PMF t^10(T-t)^10", "FMF K=2", "HMF K=2"];
+        let fams: Vec<(&str, controller::mf::Family)> = labels
+            .iter()
+            .copied()
+            .zip(controller::mf::fig2_families(10.0).map(|f| f.1))
+            .collect();
         let curves: Vec<(String, Vec<(f64, f64)>)> = fams
             .iter()
             .map(|(n, f)| {

@@ -296,22 +296,16 @@ pub fn table(results: &[RunResult]) -> String {
 /// −3 dB band and attenuation above 150 Hz of the second-derivative weights (Fig. 2), from the
 /// magnitude sampled every 0.25 Hz.
 pub fn fig2_table(ts: f64, window: usize, l: f64) -> Vec<(String, f64, f64, f64, f64)> {
-    use controller::mf::{Family, Weights};
-    let fams = [
-        ("SMF sin^10", Family::Sin { l }),
-        ("PMF t^10 (T−t)^10", Family::Poly { a: l, b: l }),
-        (
-            "FMF (K = 2, α = 0.1, ℓ = 10)",
-            Family::Fourier {
-                l,
-                k: 2,
-                alpha: 0.1,
-            },
-        ),
-        ("HMF (K = 2, ℓ = 10)", Family::Hartley { l: l as i32, k: 2 }),
+    use controller::mf::Weights;
+    let labels = [
+        "SMF sin^ℓ",
+        "PMF t^ℓ (T−t)^ℓ",
+        "FMF (K = 2, α = 0.1)",
+        "HMF (K = 2)",
     ];
+    let fams = controller::mf::fig2_families(l);
     let mut out = Vec::new();
-    for (name, fam) in fams {
+    for ((_, fam), name) in fams.into_iter().zip(labels) {
         let w = Weights::new(fam, window, ts);
         let pts: Vec<(f64, f64)> = (0..=2000)
             .map(|i| {
