@@ -345,5 +345,16 @@ fn run(
             );
         }
     }
+    // Release our iceoryx2 resources, then remove the deployment's files if we were the last.
+    drop((sub, cmd_pub, tel_pub, listener, notifier));
+    drop((
+        samples,
+        commands,
+        telemetry,
+        sample_ready,
+        command_ready,
+        node,
+    ));
+    let _ = deployment::remove_if_idle(&dep);
     Ok(())
 }

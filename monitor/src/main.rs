@@ -141,7 +141,8 @@ fn main() {
                 ..Default::default()
             };
             rt::install_stop_handler();
-            attach(
+            let dep = deployment.clone();
+            let r = attach(
                 &AttachArgs {
                     print: true,
                     dep: deployment,
@@ -156,7 +157,10 @@ fn main() {
                 None,
                 None,
             )
-            .map(|_| ())
+            .map(|_| ());
+            // The last one out removes the deployment's files (a no-op while a node lives).
+            let _ = deployment::remove_if_idle(&dep);
+            r
         }
         Cmd::Run {
             scenario,

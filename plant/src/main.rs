@@ -350,6 +350,17 @@ fn run(a: RunArgs) -> Result<()> {
         stats.misses,
         stats.max_wake_ns as f64 / 1e3
     );
+    // Release our iceoryx2 resources, then remove the deployment's files if we were the last.
+    drop((sample_pub, truth_pub, cmd_sub, notifier, listener));
+    drop((
+        samples,
+        truth_svc,
+        commands,
+        sample_ready,
+        command_ready,
+        node,
+    ));
+    let _ = deployment::remove_if_idle(&dep);
     Ok(())
 }
 
