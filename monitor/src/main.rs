@@ -67,7 +67,7 @@ enum Cmd {
     /// written as a markdown table with figures (RESULTS.md).
     Results {
         /// Seeds per case.
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, default_value_t = 10)]
         seeds: u64,
         /// Where the table goes.
         #[arg(long, default_value = "RESULTS.md")]
