@@ -24,7 +24,6 @@ fn hist() -> Histogram<u64> {
 pub struct Row {
     pub name: String,
     pub h: Histogram<u64>,
-    pub note: String,
 }
 
 fn us(h: &Histogram<u64>, q: f64) -> f64 {
@@ -381,14 +380,12 @@ pub fn run(
         rows.push(Row {
             name: format!("ping-pong {mode} (round trip)"),
             h,
-            note: String::new(),
         });
     }
     eprintln!("monitor bench: timer floor, {cycles} cycles");
     rows.push(Row {
         name: "timer floor (wake-up, FIFO 80)".into(),
         h: timer_floor(cycles),
-        note: String::new(),
     });
     let mut loops = Vec::new();
     for mode in ["event", "sleep-poll", "poll"] {
@@ -408,39 +405,21 @@ pub fn run(
         "| measurement | count | p50 µs | p99 µs | p99.9 µs | max µs |"
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|");
-    for r in &rows {
+    let loop_rows = loops.iter().flat_map(|l| {
+        [
+            (format!("loop wait={}: sensor-to-actuator", l.mode), &l.s2a),
+            (format!("loop wait={}: controller cycle", l.mode), &l.cycle),
+        ]
+    });
+    for (name, h) in rows.iter().map(|r| (r.name.clone(), &r.h)).chain(loop_rows) {
         let _ = writeln!(
             md,
-            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.1} |{}",
-            r.name,
-            r.h.len(),
-            us(&r.h, 0.5),
-            us(&r.h, 0.99),
-            us(&r.h, 0.999),
-            r.h.max() as f64 / 1e3,
-            r.note
-        );
-    }
-    for l in &loops {
-        let _ = writeln!(
-            md,
-            "| loop wait={}: sensor-to-actuator | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
-            l.mode,
-            l.s2a.len(),
-            us(&l.s2a, 0.5),
-            us(&l.s2a, 0.99),
-            us(&l.s2a, 0.999),
-            l.s2a.max() as f64 / 1e3
-        );
-        let _ = writeln!(
-            md,
-            "| loop wait={}: controller cycle | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
-            l.mode,
-            l.cycle.len(),
-            us(&l.cycle, 0.5),
-            us(&l.cycle, 0.99),
-            us(&l.cycle, 0.999),
-            l.cycle.max() as f64 / 1e3
+            "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            h.len(),
+            us(h, 0.5),
+            us(h, 0.99),
+            us(h, 0.999),
+            h.max() as f64 / 1e3
         );
     }
     let pp = |name: &str| {

@@ -23,16 +23,9 @@ fn bin(name: &str) -> PathBuf {
             .unwrap_or(false);
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut c = Command::new(cargo);
-        c.args([
-            "build",
-            "--bins",
-            "-p",
-            "plant",
-            "-p",
-            "controller",
-            "-p",
-            "monitor",
-        ]);
+        // The same packages and feature unification as `cargo test --workspace`, so after the
+        // test build this is a cache hit, not a rebuild with other features.
+        c.args(["build", "--workspace", "--tests"]);
         if release {
             c.arg("--release");
         }
