@@ -25,7 +25,7 @@ fn bin(name: &str) -> PathBuf {
         let mut c = Command::new(cargo);
         // The same packages and feature unification as `cargo test --workspace`, so after the
         // test build this is a cache hit, not a rebuild with other features.
-        c.args(["build", "--workspace", "--tests"]);
+        c.args(["build", "--workspace", "--bins", "--tests"]);
         if release {
             c.arg("--release");
         }
