@@ -152,15 +152,27 @@ pub fn current_policy() -> (String, i32) {
     let pol = unsafe { libc::sched_getscheduler(0) };
     let mut p = libc::sched_param { sched_priority: 0 };
     unsafe { libc::sched_getparam(0, &mut p) };
-    let name = match pol {
+    (policy_name(pol).to_string(), p.sched_priority)
+}
+
+/// The name of a scheduling policy as `sched_getscheduler` returns it (-1: the process is gone).
+pub fn policy_name(pol: i32) -> &'static str {
+    match pol {
         libc::SCHED_FIFO => "SCHED_FIFO",
         libc::SCHED_RR => "SCHED_RR",
         libc::SCHED_OTHER => "SCHED_OTHER",
         libc::SCHED_BATCH => "SCHED_BATCH",
         libc::SCHED_IDLE => "SCHED_IDLE",
+        -1 => "gone",
         _ => "unknown",
-    };
-    (name.to_string(), p.sched_priority)
+    }
+}
+
+/// Puts the calling thread back on SCHED_OTHER (after a measurement that ran at SCHED_FIFO).
+pub fn back_to_sched_other() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: param is a valid sched_param for the call; pid 0 is this thread.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
 }
 
 /// CLOCK_MONOTONIC in ns.

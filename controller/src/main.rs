@@ -220,7 +220,6 @@ fn run(
     let (mut h_est, mut h_cycle) = (hist(), hist());
     let start = rt::now_ns();
     let mut seen_plant = false;
-    let mut last_sample_ns = start;
     let mut last_recv: u64 = 0;
     let mut cycles: u64 = 0;
     let poll_sleep_ns = sc.controller.poll_sleep_us.max(1) * 1000;
@@ -253,7 +252,6 @@ fn run(
             let now = rt::now_ns();
             if samples.dynamic_config().number_of_publishers() > 0 {
                 seen_plant = true;
-                last_sample_ns = last_sample_ns.max(start);
             } else if seen_plant {
                 eprintln!("controller: the plant is gone; stopping");
                 break 'outer;
@@ -328,10 +326,8 @@ fn run(
             let _ = t.write_payload(tel).send();
         }
         last_recv = recv;
-        last_sample_ns = sent;
         cycles += 1;
     }
-    let _ = last_sample_ns;
     let pct = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1e3;
     eprintln!("controller: {cycles} cycles");
     for (name, h) in [("estimate_solve", &h_est), ("controller_cycle", &h_cycle)] {

@@ -222,13 +222,7 @@ fn ping_pong(mode: &str, cycles: u64) -> Result<Histogram<u64>> {
         }
     }
     // Back to SCHED_OTHER for the rest of the run.
-    let _ = rt::apply(&RtConfig {
-        fifo_priority: None,
-        ..Default::default()
-    });
-    let param = libc::sched_param { sched_priority: 0 };
-    // SAFETY: param is valid for the call.
-    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+    rt::back_to_sched_other();
     Ok(h)
 }
 
@@ -245,9 +239,7 @@ fn timer_floor(cycles: u64) -> Histogram<u64> {
         rt::sleep_until_ns(t);
         let _ = h.record(rt::now_ns().saturating_sub(t).max(1));
     }
-    let param = libc::sched_param { sched_priority: 0 };
-    // SAFETY: param is valid for the call.
-    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+    rt::back_to_sched_other();
     h
 }
 

@@ -12,7 +12,7 @@ pub struct LockstepRun {
     pub rows: Vec<SignalRow>,
     /// (k at which the change held, the entry's index) for each timeline entry.
     pub changes: Vec<(u64, usize)>,
-    /// Wall time of the run, s (filled by the caller if it measures it).
+    /// Cycles simulated.
     pub cycles: u64,
 }
 

@@ -299,13 +299,7 @@ fn proc_sched(pid: i32) -> String {
                 .map(|l| l[6..].trim().to_string())
         })
         .unwrap_or_else(|| "?".into());
-    let name = match pol {
-        libc::SCHED_FIFO => "SCHED_FIFO",
-        libc::SCHED_RR => "SCHED_RR",
-        libc::SCHED_OTHER => "SCHED_OTHER",
-        -1 => "gone",
-        _ => "other",
-    };
+    let name = rt::policy_name(pol);
     format!(
         "pid {pid}: {name} prio {} cpus [{}] locked {vmlck}",
         p.sched_priority,

@@ -11,7 +11,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use plant::config::PlantConfig;
 use plant::sim::{ParamSet, PlantSetup, PlantSim, TS, TS_NS};
-use plant::{Manipulator, Planar2};
+use plant::Planar2;
 use protocol::deployment::{self, Role};
 use protocol::{
     flags, read_str, write_str, Command, ParamOp, ParamRequest, ParamResponse, Sample, Truth,
@@ -335,7 +335,7 @@ fn run(a: RunArgs) -> Result<()> {
                     t.m[j * MAX_JOINTS + l] = truth.m[(j, l)];
                 }
             }
-            let applied = sim.truth().tau;
+            let applied = sim.applied_tau();
             t.tau[0] = applied[0];
             t.tau[1] = applied[1];
             t.applied_ns = rt::now_ns();
@@ -627,6 +627,5 @@ fn simulate(
         push(&mut out, (i + 1) as f64 * TS, &sim.truth());
     }
     print!("{out}");
-    let _ = sim.params().model.param_names();
     Ok(())
 }

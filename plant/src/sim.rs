@@ -505,6 +505,11 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
         (m, std::mem::take(&mut self.pending_flags))
     }
 
+    /// The torque applied over the last interval integrated (command, held, or safe).
+    pub fn applied_tau(&self) -> Vector<N> {
+        self.tau_applied
+    }
+
     /// The truth at t_k.
     pub fn truth(&self) -> TruthState<N> {
         TruthState {
