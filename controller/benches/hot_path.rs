@@ -3,13 +3,13 @@
 //!
 //! `cargo bench -p controller` — figures are recorded in BENCHMARKS.md.
 
-use common::trajectory::{Trajectory, TrajectoryConfig};
 use controller::estimator::{solve_scaled, Estimator, EstimatorSettings};
 use controller::mf::{default_bank, expand, BankEntry};
 use controller::{Controller, ControllerConfig, Observation};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use plant::config::PlantConfig;
 use plant::{PlantSetup, PlantSim, TS};
+use scenario::trajectory::{Trajectory, TrajectoryConfig};
 use std::time::Duration;
 
 fn settings(window: usize, bank: Vec<BankEntry>) -> EstimatorSettings {
@@ -42,7 +42,7 @@ where
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("floor");
-    g.bench_function("clock_gettime", |b| b.iter(common::rt::now_ns));
+    g.bench_function("clock_gettime", |b| b.iter(rt::now_ns));
     let (x, y): (Vec<f64>, Vec<f64>) = (0..100).map(|i| (i as f64 * 0.1, (i as f64).sin())).unzip();
     g.bench_function("dot_100", |b| {
         b.iter(|| {
@@ -105,7 +105,7 @@ fn bench(c: &mut Criterion) {
     let cfg: ControllerConfig = toml::from_str("window_s = 0.2").unwrap();
     // Record the sample stream of a closed-loop lockstep run, then replay it to a fresh
     // controller (k keeps increasing; the window wraps through the stream).
-    let mut ctrl = Controller::new(&cfg, &traj, TS, setup.params.model).unwrap();
+    let mut ctrl = Controller::new(&cfg, &traj, TS, Some(setup.params.model)).unwrap();
     let mut plant = PlantSim::new(&setup);
     let mut stream = Vec::new();
     for k in 0..7000u64 {
@@ -121,7 +121,7 @@ fn bench(c: &mut Criterion) {
         let out = ctrl.control();
         plant.advance(Some(&out.tau));
     }
-    let mut ctrl = Controller::new(&cfg, &traj, TS, setup.params.model).unwrap();
+    let mut ctrl = Controller::new(&cfg, &traj, TS, Some(setup.params.model)).unwrap();
     for o in &stream[..1000] {
         ctrl.observe(o);
     }

@@ -13,11 +13,9 @@
 //! torque_limit_nm = 1000.0
 //! integral_limit = 1.0       # rad·s
 //! velocity = { source = "measured" }   # or { source = "differentiator", cutoff_hz = 30, zeta = 0.8 }
-//! wait = "event"             # event | poll | sleep-poll (the real-time process only)
 //! ```
 
 use crate::mf::{default_bank, BankEntry};
-use common::rt::WaitMode;
 use serde::Deserialize;
 
 /// Which controller runs.
@@ -31,7 +29,8 @@ pub enum Scheme {
     Fd,
     /// PID with M̄ = I, N̄ = 0: the model-free bound.
     Pid,
-    /// Computed torque with the true model: the upper bound (lockstep or a known plant only).
+    /// Computed torque with a nominal model (the scenario's `[plant]` model): the upper bound.
+    /// Not model-free: the only scheme that reads a model, and only as its configured input.
     ComputedTorque,
 }
 
@@ -59,10 +58,6 @@ pub struct ControllerConfig {
     pub integral_limit: f64,
     #[serde(default)]
     pub velocity: VelocityConfig,
-    #[serde(default)]
-    pub wait: WaitMode,
-    #[serde(default = "default_poll_sleep")]
-    pub poll_sleep_us: u64,
 }
 
 impl Default for ControllerConfig {
@@ -133,9 +128,6 @@ fn default_torque_limit() -> f64 {
 }
 fn default_integral_limit() -> f64 {
     1.0
-}
-fn default_poll_sleep() -> u64 {
-    20
 }
 fn d_m() -> f64 {
     0.02

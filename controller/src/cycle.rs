@@ -10,10 +10,10 @@ use crate::estimator::{Estimate, EstimateReport, Estimator, EstimatorSettings};
 use crate::law::{AdaptivePid, Gains, LawInput};
 use crate::mf::expand;
 use crate::velocity::Differentiator;
-use common::trajectory::Trajectory;
+use dynamics::{Manipulator, Planar2, Vector};
 use nalgebra::{SMatrix, SVector};
-use plant::{Manipulator, Planar2, Vector};
 use protocol::flags;
+use scenario::trajectory::Trajectory;
 
 /// Joints of the controller build.
 pub const N: usize = 2;
@@ -75,7 +75,8 @@ pub struct Controller {
     est: Estimator2,
     law: AdaptivePid<N>,
     diff: Option<Differentiator<N>>,
-    true_model: Planar2,
+    /// The computed-torque baseline's model (None for every model-free scheme).
+    nominal: Option<Planar2>,
     last: Option<Observation>,
     pending_flags: u32,
     pending_lost: u32,
@@ -83,13 +84,20 @@ pub struct Controller {
 }
 
 impl Controller {
-    /// Builds a controller; `true_model` is used only by the computed-torque scheme.
+    /// Builds a controller. `nominal` is the model of the computed-torque baseline and is
+    /// required by it alone; the model-free schemes ignore it.
     pub fn new(
         cfg: &ControllerConfig,
         traj: &Trajectory,
         ts: f64,
-        true_model: Planar2,
+        nominal: Option<Planar2>,
     ) -> Result<Self, ControllerError> {
+        if cfg.scheme == Scheme::ComputedTorque && nominal.is_none() {
+            return Err(invalid(
+                "scheme",
+                "computed-torque needs a nominal model (the scenario's [plant] model)",
+            ));
+        }
         if traj.joints() != N {
             return Err(invalid(
                 "trajectory",
@@ -160,7 +168,7 @@ impl Controller {
             est,
             law: AdaptivePid::new(gains, ts, cfg.torque_limit_nm, cfg.integral_limit),
             diff,
-            true_model,
+            nominal,
             last: None,
             pending_flags: 0,
             pending_lost: 0,
@@ -176,9 +184,12 @@ impl Controller {
         &self.est
     }
 
-    /// For the computed-torque bound in a lockstep run: the plant's current true parameters.
-    pub fn set_true_model(&mut self, m: Planar2) {
-        self.true_model = m;
+    /// The computed-torque baseline follows a parameter change (lockstep: the plant's new
+    /// parameters; live: the scenario's timeline entry, at the k the plant flags the change).
+    pub fn set_nominal_model(&mut self, m: Planar2) {
+        if self.nominal.is_some() {
+            self.nominal = Some(m);
+        }
     }
 
     /// Takes sample k. A sample with k not after the last one is stale and ignored (returns
@@ -241,8 +252,10 @@ impl Controller {
             Scheme::Pid => EstimateReport::default(),
             Scheme::ComputedTorque => {
                 let (q, qd) = (Vector::<N>::from(o.q), Vector::<N>::from(o.qd));
-                let m = self.true_model.mass(&q);
-                let n = self.true_model.n_vec(&q, &qd);
+                // new() refuses computed-torque without a model; the default is never used.
+                let model = self.nominal.unwrap_or_default();
+                let m = model.mass(&q);
+                let n = model.n_vec(&q, &qd);
                 // N̄0 = N, N̄1 = 0, so N̄ at the current sample is N.
                 self.est.set_estimate(Estimate {
                     m,

@@ -1,12 +1,15 @@
 //! The controller: modulating functions, the real-time estimator, the adaptive PID law of eq. (3),
 //! and the per-cycle controller that combines them. Pure: no IPC, no clock.
 
+pub mod baseline;
 pub mod config;
 pub mod cycle;
 pub mod estimator;
 pub mod law;
 pub mod mf;
 pub mod velocity;
+pub mod wire;
 
+pub use baseline::NominalSchedule;
 pub use config::{ControllerConfig, Scheme};
 pub use cycle::{Controller, Observation, Output};

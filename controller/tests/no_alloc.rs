@@ -1,10 +1,10 @@
 //! The 1 ms cycle allocates nothing: a counting global allocator over 10 000 cycles of
 //! estimator + law (observe + control), with the plant library stepping the robot.
 
-use common::trajectory::{Trajectory, TrajectoryConfig};
 use controller::{Controller, ControllerConfig, Observation};
 use plant::config::PlantConfig;
 use plant::{PlantSetup, PlantSim, TS};
+use scenario::trajectory::{Trajectory, TrajectoryConfig};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
@@ -46,7 +46,7 @@ fn ten_thousand_cycles_allocate_nothing() {
     let mut plant = PlantSim::new(&setup);
     let cfg: ControllerConfig =
         toml::from_str("window_s = 0.2\nvelocity = { source = \"differentiator\" }").unwrap();
-    let mut ctrl = Controller::new(&cfg, &traj, TS, setup.params.model).unwrap();
+    let mut ctrl = Controller::new(&cfg, &traj, TS, Some(setup.params.model)).unwrap();
     let new_params = setup.params.with(&[("ZZ1R", 8.0)]).unwrap();
     COUNTING.store(true, Ordering::SeqCst);
     let mut finite = true;

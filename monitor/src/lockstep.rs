@@ -4,7 +4,7 @@
 
 use crate::scenario::Prepared;
 use crate::signals::SignalRow;
-use controller::{Observation, Scheme};
+use controller::Observation;
 
 /// What a lockstep run produced.
 #[derive(Debug, Clone)]
@@ -35,9 +35,7 @@ pub fn run(p: &Prepared) -> LockstepRun {
             if let Ok(params) = plant.params().with(&pairs) {
                 let (_, at) = plant.install(params);
                 changes.push((at, next));
-                if ctrl.scheme() == Scheme::ComputedTorque {
-                    ctrl.set_true_model(params.model);
-                }
+                ctrl.set_nominal_model(params.model);
             }
             next += 1;
         }

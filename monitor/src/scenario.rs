@@ -2,12 +2,12 @@
 //! rejected), the plant and controller built from it, the timeline checked against the plant's
 //! parameter names and physical limits.
 
-use common::scenario::{ConfigError, ScenarioFile, TimelineEntry};
-use common::trajectory::Trajectory;
 use controller::{Controller, ControllerConfig};
 use plant::config::PlantConfig;
 use plant::sim::TS;
 use plant::{Planar2, PlantSetup};
+use scenario::trajectory::Trajectory;
+use scenario::{ConfigError, ScenarioFile, TimelineEntry};
 use std::path::{Path, PathBuf};
 
 pub type Scenario = ScenarioFile<PlantConfig, ControllerConfig>;
@@ -38,7 +38,7 @@ pub fn prepare_parsed(path: &Path, file: Scenario) -> Result<Prepared, ConfigErr
     let traj = Trajectory::new(&file.trajectory).map_err(|e| err(format!("trajectory: {e}")))?;
     let plant = PlantSetup::planar2(&file.plant, &traj, file.duration_s, file.seed)
         .map_err(|e| err(e.to_string()))?;
-    let controller = Controller::new(&file.controller, &traj, TS, plant.params.model)
+    let controller = Controller::new(&file.controller, &traj, TS, Some(plant.params.model))
         .map_err(|e| err(e.to_string()))?;
     let rt = file.rt();
     for (who, c) in [

@@ -1,7 +1,7 @@
 //! Classical RK4 over one sample period with the torque held (zero-order hold), split into
 //! `substeps` equal steps. State x = (q, q̇), ẋ = (q̇, M⁻¹(τ − N)).
 
-use crate::model::{Manipulator, Vector};
+use dynamics::{Manipulator, Vector};
 
 /// Integrates `model` from (q, q̇) over `dt` seconds with constant `tau`, in `substeps` RK4 steps.
 pub fn rk4<M: Manipulator<N>, const N: usize>(
@@ -31,8 +31,7 @@ pub fn rk4<M: Manipulator<N>, const N: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::Manipulator;
-    use crate::planar2::Planar2;
+    use dynamics::{Manipulator, Planar2};
 
     #[test]
     fn constant_inertia_gives_the_hand_computed_parabola() {

@@ -3,11 +3,10 @@
 
 pub mod config;
 pub mod integrator;
-pub mod model;
 pub mod noise;
-pub mod planar2;
+pub mod params;
 pub mod sim;
+pub mod wire;
 
-pub use model::{Manipulator, Matrix, ParamError, Vector};
-pub use planar2::Planar2;
+pub use dynamics::{Manipulator, Matrix, ParamError, Planar2, Vector};
 pub use sim::{Measurement, ParamSet, PlantSetup, PlantSim, TruthState, TS, TS_NS};

@@ -12,17 +12,16 @@
 
 use crate::config::{NoiseConfig, PlantConfig};
 use crate::integrator::rk4;
-use crate::model::{Manipulator, Matrix, ParamError, Vector};
 use crate::noise::{NoiseKind, NoiseSpec, SignalNoise};
-use crate::planar2::Planar2;
-use common::trajectory::Trajectory;
+use dynamics::{Manipulator, Matrix, ParamError, Planar2, Vector};
 use protocol::flags;
+use scenario::trajectory::Trajectory;
 
 /// The sample period, s. Fixed at 1 ms: the protocol, the estimator's weights and every report
 /// assume it.
-pub const TS: f64 = 1e-3;
+pub const TS: f64 = protocol::PERIOD_S;
 /// The sample period, ns.
-pub const TS_NS: u64 = 1_000_000;
+pub const TS_NS: u64 = protocol::PERIOD_NS;
 
 /// Measured signals, in the order of [`ParamSet::noise_rms`].
 pub const SIGNALS: [&str; 3] = ["Q", "QD", "TAU"];
@@ -551,7 +550,7 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
 mod tests {
     use super::*;
     use crate::config::PlantConfig;
-    use common::trajectory::TrajectoryConfig;
+    use scenario::trajectory::TrajectoryConfig;
 
     fn setup(cfg: &PlantConfig) -> PlantSetup<Planar2, 2> {
         let tr = Trajectory::new(&TrajectoryConfig::default()).unwrap();

@@ -9,13 +9,15 @@
 //! latency is measured from the scheduled tick time `t_k_ns` (SPEC §2), never from when a process
 //! happened to wake, so a stall can never hide.
 //!
-//! The only logic here is naming: the service names and the iceoryx2 deployment (root path and
-//! prefix) that all processes must agree on, set in one place ([`deployment`]).
+//! No IPC happens here: service names, deployment paths and QoS live in the `transport` crate.
 
 use iceoryx2::prelude::ZeroCopySend;
 
-pub mod client;
-pub mod deployment;
+/// The sample period Ts, ns. Fixed: the estimator's weights, the timing contract and every
+/// report assume 1 ms (SPEC §2).
+pub const PERIOD_NS: u64 = 1_000_000;
+/// The sample period Ts, s.
+pub const PERIOD_S: f64 = 1e-3;
 
 /// Largest number of joints a message can carry.
 pub const MAX_JOINTS: usize = 8;
@@ -28,6 +30,38 @@ pub const PARAM_NAME_LEN: usize = 24;
 pub const MAX_PARAMS: usize = 32;
 /// Longest reason text in a response, bytes (UTF-8, zero padded).
 pub const REASON_LEN: usize = 512;
+
+/// A message that does not fit the process that received it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WireError {
+    /// The message carries `got` joints; this process was started for `expected`.
+    JointCount { expected: u32, got: u32 },
+}
+
+impl std::fmt::Display for WireError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            WireError::JointCount { expected, got } => write!(
+                f,
+                "message for {got} joints, this process drives {expected}"
+            ),
+        }
+    }
+}
+impl std::error::Error for WireError {}
+
+/// Checks a message's joint count against the process's.
+#[inline]
+pub fn check_joints(expected: usize, got: u32) -> Result<(), WireError> {
+    if got as usize == expected {
+        Ok(())
+    } else {
+        Err(WireError::JointCount {
+            expected: expected as u32,
+            got,
+        })
+    }
+}
 
 /// Bits of [`Sample::flags`], [`Truth::flags`] and [`Command::flags`].
 pub mod flags {
@@ -57,6 +91,9 @@ pub mod flags {
     pub const TORQUE_LIMIT: u32 = 1 << 15;
     /// Controller: the torque came out non-finite and was replaced by zero (never expected).
     pub const NON_FINITE_TORQUE: u32 = 1 << 16;
+    /// Monitor (signals only): the controller's telemetry of this cycle never arrived; the
+    /// controller columns of the row are empty (NaN).
+    pub const NO_TELEMETRY: u32 = 1 << 24;
 }
 
 /// What the plant's sensors measured at t_k (plant → controller, monitor).
@@ -175,6 +212,9 @@ pub enum ParamOp {
     Get = 0,
     /// Validate and apply all named values, or none.
     Set = 1,
+    /// What became of the earlier request `id` (a client whose wait ran out asks this before
+    /// it reports anything, so it never reports a failure for a change that was applied).
+    Outcome = 2,
 }
 
 /// A parameter request to the running plant (CLI / launcher → plant).
@@ -183,17 +223,26 @@ pub enum ParamOp {
 pub struct ParamRequest {
     pub op: ParamOp,
     pub count: u32,
+    /// Chosen by the client, unique per request; the plant answers each id at most once and
+    /// remembers recent outcomes by it.
+    pub id: u64,
     pub names: [[u8; PARAM_NAME_LEN]; MAX_PARAMS],
     pub values: [f64; MAX_PARAMS],
 }
 
 /// The plant's answer.
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct ParamResponse {
     /// 1 when accepted (for a get: when every name was known).
     pub accepted: u32,
     pub count: u32,
+    /// The id of the request this answers (for an outcome query: the id asked about).
+    pub id: u64,
+    /// For an outcome query: 1 when the plant has handled that id (then `accepted`, `epoch`,
+    /// `effective_k` are its outcome), 0 when it never saw it. 1 for every other answer.
+    pub known: u32,
+    pub _pad: u32,
     /// The sequence number k from which the change holds (for a get: the current k).
     pub effective_k: u64,
     /// The parameter epoch after the request.
@@ -286,6 +335,7 @@ impl Default for ParamRequest {
         Self {
             op: ParamOp::Get,
             count: 0,
+            id: 0,
             names: [[0; PARAM_NAME_LEN]; MAX_PARAMS],
             values: [0.0; MAX_PARAMS],
         }
@@ -297,6 +347,9 @@ impl Default for ParamResponse {
         Self {
             accepted: 0,
             count: 0,
+            id: 0,
+            known: 1,
+            _pad: 0,
             effective_k: 0,
             epoch: 0,
             names: [[0; PARAM_NAME_LEN]; MAX_PARAMS],

@@ -274,3 +274,54 @@ pub fn event(node: &Node<ipc::Service>, dep: &str, role: Role) -> Result<Event, 
             ))
         })
 }
+
+/// What iceoryx2 knows of a peer process, by node name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PeerState {
+    /// A node of that name holds its lock: the process lives (it may be stopped or slow).
+    Alive,
+    /// A node of that name exists but its lock is free: the process died without cleaning up
+    /// (SIGKILL, crash).
+    Dead,
+    /// No node of that name: never started, or exited cleanly.
+    Absent,
+}
+
+/// The state of the peer whose node is named `node_name` in deployment `dep`. Lists the
+/// deployment's nodes (file-system work): call it when a stream has gone silent, not per cycle.
+pub fn peer_state(dep: &str, node_name: &str) -> Result<PeerState, DeploymentError> {
+    let cfg = config(dep)?;
+    let mut state = PeerState::Absent;
+    Node::<ipc::Service>::list(&cfg, |s| {
+        let (is, alive) = match &s {
+            NodeState::Alive(v) => (
+                v.details()
+                    .as_ref()
+                    .map(|d| d.name().as_str() == node_name)
+                    .unwrap_or(false),
+                true,
+            ),
+            NodeState::Dead(v) => (
+                v.details()
+                    .as_ref()
+                    .map(|d| d.name().as_str() == node_name)
+                    .unwrap_or(false),
+                false,
+            ),
+            _ => (false, false),
+        };
+        if is {
+            state = if alive {
+                PeerState::Alive
+            } else {
+                PeerState::Dead
+            };
+            if alive {
+                return CallbackProgression::Stop;
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| DeploymentError(format!("cannot list nodes of deployment {dep}: {e:?}")))?;
+    Ok(state)
+}

@@ -4,7 +4,7 @@
 //! name = "paper-payload"
 //! duration_s = 8.0
 //! seed = 1
-//! [trajectory]  # common::trajectory::TrajectoryConfig
+//! [trajectory]  # scenario::trajectory::TrajectoryConfig
 //! [plant]       # plant::config::PlantConfig
 //! [controller]  # controller::config::ControllerConfig
 //! [rt.plant]    # RtConfig, likewise rt.controller and rt.monitor
@@ -15,12 +15,14 @@
 //! parses the whole file (unknown top-level keys rejected, line numbers in errors) while reading
 //! only the section it owns in full; the launcher parses every section.
 
-use crate::rt::RtConfig;
-use crate::trajectory::TrajectoryConfig;
+pub mod trajectory;
+
+use rt::RtConfig;
 use serde::de::DeserializeOwned;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+pub use trajectory::{Reference, Trajectory, TrajectoryConfig};
 
 /// A config problem, naming the file and, where known, the key and line.
 #[derive(Debug, thiserror::Error)]
@@ -45,6 +47,30 @@ impl ConfigError {
 pub struct TimelineEntry {
     pub t: f64,
     pub set: BTreeMap<String, f64>,
+}
+
+/// The `[plant]` section as a process other than the plant reads it: which model, with which
+/// parameter overrides. Everything else in the section is the plant's and is not looked at
+/// (the plant itself rejects unknown keys).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+pub struct ModelSpec {
+    #[serde(default = "default_model")]
+    pub model: String,
+    #[serde(default)]
+    pub params: BTreeMap<String, f64>,
+    #[serde(flatten)]
+    pub rest: toml::Table,
+}
+
+fn default_model() -> String {
+    "planar2".into()
+}
+
+impl TimelineEntry {
+    /// The entry's parameter set as (name, value) pairs.
+    pub fn pairs(&self) -> Vec<(String, f64)> {
+        self.set.iter().map(|(n, v)| (n.clone(), *v)).collect()
+    }
 }
 
 /// Real-time settings per process (`[rt.plant]`, `[rt.controller]`, `[rt.monitor]`).

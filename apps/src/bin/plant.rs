@@ -2,26 +2,25 @@
 //! parameter requests. The physics is `plant::PlantSim`; this file is wiring.
 
 use anyhow::{anyhow, bail, Context, Result};
+use apps::RtArgs;
 use clap::{Parser, Subcommand};
-use common::rt::{self, RtConfig, WaitMode};
-use common::scenario::ScenarioFile;
-use common::trajectory::Trajectory;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use plant::config::PlantConfig;
+use plant::params::{Decision, ParamDesk};
 use plant::sim::{ParamSet, PlantSetup, PlantSim, TS, TS_NS};
-use plant::Planar2;
-use protocol::deployment::{self, Role};
-use protocol::{
-    flags, read_str, write_str, Command, ParamOp, ParamRequest, ParamResponse, Sample, Truth,
-    MAX_JOINTS, MAX_PARAMS,
-};
+use plant::{wire, Planar2};
+use protocol::{flags, read_str, Command, ParamOp, ParamRequest, ParamResponse, Sample, Truth};
+use rt::{self, WaitMode};
+use scenario::{ScenarioFile, Trajectory};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::sync::Arc;
 use std::time::Duration;
+use transport::client::Outcome;
+use transport::deployment::{self, Role};
 
 #[derive(Parser)]
 #[command(
@@ -49,18 +48,8 @@ enum Cmd {
         /// Before starting the clock, wait up to this many seconds for a controller to connect.
         #[arg(long, default_value_t = 0.0)]
         wait_controller: f64,
-        /// How to wait for each command.
-        #[arg(long, default_value = "event")]
-        wait: WaitMode,
-        /// Sleep between looks in sleep-poll mode, µs.
-        #[arg(long, default_value_t = 20)]
-        poll_sleep_us: u64,
-        /// Override SCHED_FIFO priority of the scenario (0: SCHED_OTHER).
-        #[arg(long)]
-        fifo_priority: Option<i32>,
-        /// Pin to this CPU.
-        #[arg(long)]
-        cpu: Option<usize>,
+        #[command(flatten)]
+        rt: RtArgs,
     },
     /// Set parameters of the running plant: `plant set ZZ1R=8 FV1=0.3`.
     Set {
@@ -108,20 +97,15 @@ fn main() {
             deployment,
             duration,
             wait_controller,
-            wait,
-            poll_sleep_us,
-            fifo_priority,
-            cpu,
+            rt,
         } => run(RunArgs {
             config,
             deployment,
             duration,
             wait_controller,
-            wait,
-            poll_sleep_us,
-            fifo_priority,
-            cpu,
-        }),
+            rt,
+        })
+        .map(|_| 0),
         Cmd::Set {
             pairs,
             deployment,
@@ -138,13 +122,21 @@ fn main() {
             qd0,
             substeps,
             set,
-        } => simulate(&torque, q0, qd0, substeps, &set),
+        } => simulate(&torque, q0, qd0, substeps, &set).map(|_| 0),
     };
-    if let Err(e) = r {
-        eprintln!("plant: error: {e:#}");
-        std::process::exit(1);
+    match r {
+        Ok(0) => {}
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("plant: error: {e:#}");
+            std::process::exit(1);
+        }
     }
 }
+
+/// Exit status of `plant set` / `plant get` when the plant answered neither the request nor
+/// the question about its outcome (1 is "rejected").
+const EXIT_UNKNOWN: i32 = 3;
 
 type Scenario = ScenarioFile<PlantConfig, toml::Table>;
 
@@ -153,10 +145,7 @@ struct RunArgs {
     deployment: Option<String>,
     duration: Option<f64>,
     wait_controller: f64,
-    wait: WaitMode,
-    poll_sleep_us: u64,
-    fifo_priority: Option<i32>,
-    cpu: Option<usize>,
+    rt: RtArgs,
 }
 
 /// A validated change for the real-time loop, and its acknowledgement (epoch, effective k).
@@ -172,14 +161,10 @@ fn run(a: RunArgs) -> Result<()> {
         .deployment
         .or(sc.deployment.clone())
         .unwrap_or_else(|| deployment::DEFAULT_DEPLOYMENT.into());
-    let mut rtc: RtConfig = sc.rt().plant;
-    if let Some(p) = a.fifo_priority {
-        rtc.fifo_priority = (p > 0).then_some(p);
-    }
-    if a.cpu.is_some() {
-        rtc.cpu = a.cpu;
-    }
-    rtc.validate()
+    let rtc = sc
+        .rt()
+        .plant
+        .with_overrides(&a.rt.overrides())
         .map_err(|e| anyhow!("{}: rt.plant.{e}", a.config.display()))?;
     let duration = a.duration.unwrap_or(sc.duration_s);
     if !(duration.is_finite() && duration >= 0.0) {
@@ -219,6 +204,8 @@ fn run(a: RunArgs) -> Result<()> {
         .listener_builder()
         .create()
         .map_err(|e| anyhow!("command listener: {e:?}"))?;
+    // SAFETY: the descriptor stays owned by the listener, which outlives every use below.
+    let listener_fd = unsafe { listener.file_descriptor().native_handle() };
 
     // Parameter service in its own thread: validation allocates and formats, the loop must not.
     let (change_tx, change_rx) = mpsc::sync_channel::<Change>(4);
@@ -266,13 +253,13 @@ fn run(a: RunArgs) -> Result<()> {
         } else {
             cycles.to_string()
         },
-        a.wait,
+        rtc.wait,
         rep.summary()
     );
 
     let mut sim = PlantSim::new(&setup);
     let budget_ns = setup.budget_ns;
-    let poll_sleep_ns = a.poll_sleep_us.max(1) * 1000;
+    let poll_sleep_ns = rtc.poll_sleep_us * 1000;
     let t0 = rt::now_ns() + 2 * TS_NS;
     let mut stats = LoopStats::default();
     let mut k: u64 = 0;
@@ -289,17 +276,7 @@ fn run(a: RunArgs) -> Result<()> {
         let (m, fl) = sim.measure();
         let truth = sim.truth();
         if let Ok(s) = sample_pub.loan_uninit() {
-            let mut out = Sample {
-                k,
-                t_k_ns: t_k,
-                publish_ns: 0,
-                n: 2,
-                flags: fl,
-                ..Sample::default()
-            };
-            out.q[..2].copy_from_slice(&m.q);
-            out.qd[..2].copy_from_slice(&m.qd);
-            out.tau[..2].copy_from_slice(&m.tau);
+            let mut out = wire::sample(k, t_k, &m, fl);
             out.publish_ns = rt::now_ns();
             let _ = s.write_payload(out).send();
         }
@@ -307,7 +284,15 @@ fn run(a: RunArgs) -> Result<()> {
         let publish_ns = rt::now_ns();
 
         let deadline = t_k + budget_ns;
-        let got = wait_command(&cmd_sub, &listener, k, deadline, a.wait, poll_sleep_ns);
+        let got = wait_command(
+            &cmd_sub,
+            &listener,
+            listener_fd,
+            k,
+            deadline,
+            rtc.wait,
+            poll_sleep_ns,
+        );
         let arrival = if got.is_some() { rt::now_ns() } else { 0 };
         let applied_flags = sim.advance(got.as_ref());
         if applied_flags & flags::MISSED != 0 {
@@ -323,21 +308,11 @@ fn run(a: RunArgs) -> Result<()> {
                 cmd_arrival_ns: arrival,
                 epoch: sim.epoch(),
                 misses: sim.total_misses(),
-                n: 2,
                 flags: applied_flags | (fl & flags::PARAM_CHANGE),
                 ..Truth::default()
             };
-            for j in 0..2 {
-                t.q[j] = truth.q[j];
-                t.qd[j] = truth.qd[j];
-                t.n_vec[j] = truth.n[j];
-                for l in 0..2 {
-                    t.m[j * MAX_JOINTS + l] = truth.m[(j, l)];
-                }
-            }
             let applied = sim.applied_tau();
-            t.tau[0] = applied[0];
-            t.tau[1] = applied[1];
+            wire::truth(&mut t, &truth, &[applied[0], applied[1]]);
             t.applied_ns = rt::now_ns();
             let _ = s.write_payload(t).send();
         }
@@ -370,11 +345,14 @@ struct LoopStats {
     max_wake_ns: u64,
 }
 
-/// Waits until command k is in or the deadline passes. Older commands (late answers to earlier
-/// samples) are drained and dropped; a command for a future k cannot exist.
+/// Waits until command k is in or the deadline passes, whatever the controller does: every
+/// wait is bounded by the deadline itself ([`rt::wait_readable_until`], a high-resolution
+/// timeout), never by a peer's message. Older commands (late answers to earlier samples) are
+/// drained and dropped; a command for another joint count counts as no command.
 fn wait_command(
     sub: &Subscriber<ipc::Service, Command, ()>,
     listener: &Listener<ipc::Service>,
+    listener_fd: i32,
     k: u64,
     deadline: u64,
     mode: WaitMode,
@@ -383,7 +361,7 @@ fn wait_command(
     loop {
         while let Ok(Some(c)) = sub.receive() {
             if c.k == k {
-                return Some([c.tau[0], c.tau[1]]);
+                return wire::command_torque::<2>(&c).ok();
             }
         }
         let now = rt::now_ns();
@@ -392,7 +370,10 @@ fn wait_command(
         }
         match mode {
             WaitMode::Event => {
-                let _ = listener.timed_wait(|_| {}, Duration::from_nanos(deadline - now));
+                if rt::wait_readable_until(listener_fd, deadline) == rt::Woke::Readable {
+                    // Drain the event's notifications; the payload is in the subscriber.
+                    let _ = listener.try_wait(|_| {});
+                }
             }
             WaitMode::Poll => std::hint::spin_loop(),
             WaitMode::SleepPoll => rt::sleep_until_ns((now + poll_sleep_ns).min(deadline)),
@@ -400,9 +381,14 @@ fn wait_command(
     }
 }
 
+/// The parameter thread: requests are decided by [`ParamDesk`] (library code); a valid change
+/// goes to the 1 ms loop through a bounded channel and is answered only once the loop has taken
+/// it (its epoch and the k from which it holds). There is no time-out on that: a change handed
+/// to the loop is either installed at its next tick or, if the loop stops first, reported as not
+/// applied, so an answer is never contradicted by what the plant does.
 fn param_server(
     dep: &str,
-    mut current: Change,
+    current: Change,
     change_tx: mpsc::SyncSender<Change>,
     ack_rx: mpsc::Receiver<(u64, u64)>,
     current_k: Arc<AtomicU64>,
@@ -419,91 +405,33 @@ fn param_server(
             .server_builder()
             .create()
             .map_err(|e| anyhow!("params server: {e:?}"))?;
-        let mut epoch = 0u64;
+        let mut desk = ParamDesk::new(current);
         while running.load(Ordering::Relaxed) {
             std::thread::sleep(Duration::from_millis(2));
             while let Ok(Some(req)) = server.receive() {
-                let r = *req.payload();
-                let mut resp = ParamResponse {
-                    epoch,
-                    effective_k: current_k.load(Ordering::Relaxed),
-                    ..ParamResponse::default()
-                };
-                let n = (r.count as usize).min(MAX_PARAMS);
-                let names: Vec<String> =
-                    (0..n).map(|i| read_str(&r.names[i]).to_string()).collect();
-                match r.op {
-                    ParamOp::Get => {
-                        let list = if names.is_empty() {
-                            current.names()
+                let resp = match desk.decide(req.payload(), current_k.load(Ordering::Relaxed)) {
+                    Decision::Reply(r) => r,
+                    Decision::Apply(new) => {
+                        while ack_rx.try_recv().is_ok() {}
+                        if change_tx.send(new).is_err() {
+                            desk.not_applied("the plant loop has stopped")
                         } else {
-                            names
-                        };
-                        let mut unknown = Vec::new();
-                        for (i, name) in list.iter().take(MAX_PARAMS).enumerate() {
-                            write_str(&mut resp.names[i], name);
-                            match current.get(name) {
-                                Some(v) => resp.values[i] = v,
-                                None => {
-                                    resp.values[i] = f64::NAN;
-                                    unknown.push(name.clone());
-                                }
-                            }
-                        }
-                        resp.count = list.len().min(MAX_PARAMS) as u32;
-                        resp.accepted = unknown.is_empty() as u32;
-                        if !unknown.is_empty() {
-                            write_str(
-                                &mut resp.reason,
-                                &format!(
-                                    "unknown parameter(s) {}; known: {}",
-                                    unknown.join(", "),
-                                    current.names().join(", ")
-                                ),
-                            );
-                        }
-                    }
-                    ParamOp::Set => {
-                        let pairs: Vec<(&str, f64)> = names
-                            .iter()
-                            .map(String::as_str)
-                            .zip(r.values[..n].iter().copied())
-                            .collect();
-                        match current.with(&pairs) {
-                            Err(e) => {
-                                write_str(&mut resp.reason, &e.to_string());
-                            }
-                            Ok(new) => {
-                                while ack_rx.try_recv().is_ok() {}
-                                if change_tx.send(new).is_err() {
-                                    write_str(&mut resp.reason, "the plant loop has stopped");
-                                } else {
-                                    match ack_rx.recv_timeout(Duration::from_secs(2)) {
-                                        Ok((ep, k)) => {
-                                            current = new;
-                                            epoch = ep;
-                                            resp.accepted = 1;
-                                            resp.epoch = ep;
-                                            resp.effective_k = k;
-                                            resp.count = n as u32;
-                                            for (i, name) in names.iter().enumerate() {
-                                                write_str(&mut resp.names[i], name);
-                                                resp.values[i] =
-                                                    current.get(name).unwrap_or(f64::NAN);
-                                            }
-                                        }
+                            loop {
+                                match ack_rx.recv_timeout(Duration::from_millis(100)) {
+                                    Ok((ep, k)) => break desk.applied(new, ep, k),
+                                    Err(_) if running.load(Ordering::Relaxed) => continue,
+                                    // The loop has ended; it may have taken the change last.
+                                    Err(_) => match ack_rx.try_recv() {
+                                        Ok((ep, k)) => break desk.applied(new, ep, k),
                                         Err(_) => {
-                                            write_str(
-                                                &mut resp.reason,
-                                                "the plant loop did not take the change within 2 s",
-                                            );
+                                            break desk.not_applied("the plant loop has stopped")
                                         }
-                                    }
+                                    },
                                 }
                             }
                         }
                     }
-                }
+                };
                 if let Ok(out) = req.loan_uninit() {
                     let _ = out.write_payload(resp).send();
                 }
@@ -516,8 +444,8 @@ fn param_server(
     }
 }
 
-/// `plant set` / `plant get`.
-fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Result<()> {
+/// `plant set` / `plant get`: exit 0 accepted, 1 rejected, 3 unknown (plant unreachable).
+fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Result<i32> {
     let mut pairs: Vec<(&str, f64)> = Vec::new();
     for a in args {
         match op {
@@ -531,14 +459,24 @@ fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Result<()
                     .map_err(|_| anyhow!("{a:?}: {v:?} is not a number"))?;
                 pairs.push((n.trim(), v));
             }
-            ParamOp::Get => pairs.push((a.as_str(), 0.0)),
+            _ => pairs.push((a.as_str(), 0.0)),
         }
     }
-    let req = protocol::client::build(op, &pairs)?;
+    let req = transport::client::build(op, &pairs)?;
     if !(timeout.is_finite() && timeout > 0.0) {
         bail!("--timeout must be > 0");
     }
-    let resp = protocol::client::request(dep, &req, Duration::from_secs_f64(timeout))?;
+    let client = transport::client::ParamClient::connect(dep)?;
+    let resp = match client.request_exact(&req, Duration::from_secs_f64(timeout))? {
+        Outcome::Answered(r) => r,
+        Outcome::Unreachable => {
+            eprintln!(
+                "plant: unknown: plant unreachable (no answer to the request nor to the question \
+                 about it within {timeout} s); check with `plant get`"
+            );
+            return Ok(EXIT_UNKNOWN);
+        }
+    };
     if resp.accepted == 0 {
         bail!("rejected: {}", read_str(&resp.reason));
     }
@@ -547,12 +485,12 @@ fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Result<()
             "accepted: holds from k = {} (epoch {})",
             resp.effective_k, resp.epoch
         ),
-        ParamOp::Get => println!("# k = {}, epoch {}", resp.effective_k, resp.epoch),
+        _ => println!("# k = {}, epoch {}", resp.effective_k, resp.epoch),
     }
     for i in 0..resp.count as usize {
         println!("{}={}", read_str(&resp.names[i]), resp.values[i]);
     }
-    Ok(())
+    Ok(0)
 }
 
 fn simulate(

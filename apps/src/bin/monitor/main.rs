@@ -6,14 +6,13 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Parser, Subcommand};
-use common::rt::{self, RtConfig};
 use iceoryx2::prelude::*;
 use monitor::report::{self, Summary};
 use monitor::signals::SignalRow;
 use monitor::timing::{Timing, FLOOR};
 use monitor::{lockstep, metrics, plots, scenario, signals};
-use protocol::deployment::{self, Role};
 use protocol::{read_str, Command, ParamOp, Sample, Telemetry, Truth, MAX_JOINTS};
+use rt::{self, RtConfig};
 use std::collections::{BTreeMap, HashMap};
 use std::io::IsTerminal;
 use std::os::unix::process::CommandExt;
@@ -21,6 +20,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
+use transport::deployment::{self, Role};
 
 mod bench;
 mod dashboard;
@@ -693,7 +693,7 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
             let mut client = None;
             for (k_target, e) in timeline {
                 while client.is_none() && !rt::stop_requested() {
-                    client = protocol::client::ParamClient::connect(&dep).ok();
+                    client = transport::client::ParamClient::connect(&dep).ok();
                     if client.is_none() {
                         std::thread::sleep(Duration::from_millis(20));
                     }
@@ -708,7 +708,7 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
                     std::thread::sleep(Duration::from_micros(500));
                 }
                 let pairs: Vec<(&str, f64)> = e.set.iter().map(|(n, v)| (n.as_str(), *v)).collect();
-                let msg = match protocol::client::build(ParamOp::Set, &pairs)
+                let msg = match transport::client::build(ParamOp::Set, &pairs)
                     .and_then(|r| cl.request(&r, Duration::from_secs(3)))
                 {
                     Ok(r) if r.accepted == 1 => format!(

@@ -7,14 +7,14 @@
 //!     with CPU time and peak memory of each process (wait4 / getrusage).
 
 use anyhow::{anyhow, bail, Context, Result};
-use common::rt::{self, RtConfig};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
-use protocol::deployment::{self, Role};
 use protocol::BenchPing;
+use rt::{self, RtConfig};
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+use transport::deployment::{self, Role};
 
 fn hist() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds")
@@ -81,7 +81,11 @@ pub fn peer(mode: &str, dep: &str, sock: Option<PathBuf>, cycles: u64) -> Result
                     continue;
                 }
                 if mode == "iox-event" {
-                    let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
+                    // SAFETY: the listener owns the descriptor and outlives this call.
+                    let fd = unsafe { listener.file_descriptor().native_handle() };
+                    if rt::wait_readable_until(fd, rt::now_ns() + 1_000_000) == rt::Woke::Readable {
+                        let _ = listener.try_wait(|_| {});
+                    }
                 } else {
                     std::hint::spin_loop();
                 }
@@ -208,7 +212,12 @@ fn ping_pong(mode: &str, cycles: u64) -> Result<Histogram<u64>> {
                         break;
                     }
                     if mode == "iox-event" {
-                        let _ = listener.timed_wait(|_| {}, Duration::from_nanos(deadline - now));
+                        // High-resolution bounded wait (never iceoryx2's tick-rounded timed_wait).
+                        // SAFETY: the listener owns the descriptor and outlives this call.
+                        let fd = unsafe { listener.file_descriptor().native_handle() };
+                        if rt::wait_readable_until(fd, deadline) == rt::Woke::Readable {
+                            let _ = listener.try_wait(|_| {});
+                        }
                     } else {
                         std::hint::spin_loop();
                     }

@@ -1,4 +1,5 @@
-//! Real-time process settings and the monotonic clock (the only OS-facing module of `common`).
+//! Real-time process settings, the monotonic clock, stop signals and waiting: the OS shell of
+//! every process. The math crates never call it; time reaches them as an argument.
 //!
 //! Each setting the machine refuses is reported, and the process goes on without it: a run on a
 //! machine without SCHED_FIFO is still a run, and its report says so.
@@ -6,7 +7,7 @@
 use serde::Deserialize;
 
 /// Per-process real-time settings.
-#[derive(Debug, Clone, Deserialize, PartialEq, Default)]
+#[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct RtConfig {
     /// Pin to this CPU (core_affinity index).
@@ -21,39 +22,104 @@ pub struct RtConfig {
     /// Timer slack, ns (Linux default 50 000; SCHED_FIFO threads have none).
     #[serde(default)]
     pub timer_slack_ns: Option<u64>,
+    /// How the process waits for the message that ends its wait (plant: command k; controller:
+    /// sample k). The monitor ignores it.
+    #[serde(default)]
+    pub wait: WaitMode,
+    /// Sleep between looks in `sleep-poll` mode, µs.
+    #[serde(default = "default_poll_sleep_us")]
+    pub poll_sleep_us: u64,
+}
+
+fn default_poll_sleep_us() -> u64 {
+    20
+}
+
+/// Command-line overrides of a process's `[rt.<process>]` section, merged by
+/// [`RtConfig::with_overrides`] (one rule for every process).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RtOverrides {
+    /// SCHED_FIFO priority; 0 means SCHED_OTHER.
+    pub fifo_priority: Option<i32>,
+    pub cpu: Option<usize>,
+    pub wait: Option<WaitMode>,
+}
+
+impl Default for RtConfig {
+    /// SCHED_OTHER, no pinning, no locking, default slack, event wait.
+    fn default() -> Self {
+        Self {
+            cpu: None,
+            fifo_priority: None,
+            mlockall: false,
+            timer_slack_ns: None,
+            wait: WaitMode::default(),
+            poll_sleep_us: default_poll_sleep_us(),
+        }
+    }
+}
+
+/// A `[rt.<process>]` value out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RtConfigError {
+    #[error("fifo_priority: must be 1..=99, got {0}")]
+    Priority(i32),
+    #[error("cpu: {0} is not a CPU index")]
+    Cpu(usize),
+    #[error("poll_sleep_us: must be 1..=1000, got {0}")]
+    PollSleep(u64),
 }
 
 impl RtConfig {
     /// The plant owns the clock: FIFO 80, locked memory, 1 ns slack.
     pub fn plant_default() -> Self {
         Self {
-            cpu: None,
             fifo_priority: Some(80),
             mlockall: true,
             timer_slack_ns: Some(1),
+            ..Self::default()
         }
     }
     /// The controller answers within the plant's cycle: FIFO 70, locked memory, 1 ns slack.
     pub fn controller_default() -> Self {
         Self {
-            cpu: None,
             fifo_priority: Some(70),
             mlockall: true,
             timer_slack_ns: Some(1),
+            ..Self::default()
         }
     }
 
+    /// This config with command-line overrides applied (priority 0: SCHED_OTHER), validated.
+    pub fn with_overrides(&self, o: &RtOverrides) -> Result<Self, RtConfigError> {
+        let mut c = self.clone();
+        if let Some(p) = o.fifo_priority {
+            c.fifo_priority = (p > 0).then_some(p);
+        }
+        if o.cpu.is_some() {
+            c.cpu = o.cpu;
+        }
+        if let Some(w) = o.wait {
+            c.wait = w;
+        }
+        c.validate()?;
+        Ok(c)
+    }
+
     /// Checks ranges (not whether the machine permits them).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), RtConfigError> {
         if let Some(p) = self.fifo_priority {
             if !(1..=99).contains(&p) {
-                return Err(format!("fifo_priority: must be 1..=99, got {p}"));
+                return Err(RtConfigError::Priority(p));
             }
         }
         if let Some(c) = self.cpu {
             if c >= 1024 {
-                return Err(format!("cpu: {c} is not a CPU index"));
+                return Err(RtConfigError::Cpu(c));
             }
+        }
+        if !(1..=1000).contains(&self.poll_sleep_us) {
+            return Err(RtConfigError::PollSleep(self.poll_sleep_us));
         }
         Ok(())
     }
@@ -204,7 +270,8 @@ pub fn sleep_until_ns(t_ns: u64) {
                 std::ptr::null_mut(),
             )
         };
-        if r != libc::EINTR {
+        // EINTR: a stop signal; the caller looks at the flag, a period at most later.
+        if r != libc::EINTR || stop_requested() {
             break;
         }
     }
@@ -247,14 +314,37 @@ mod tests {
             fifo_priority: Some(120),
             ..Default::default()
         };
-        assert!(cfg.validate().unwrap_err().contains("fifo_priority"));
+        assert_eq!(cfg.validate(), Err(RtConfigError::Priority(120)));
     }
 
     #[test]
-    fn sleeping_to_a_past_deadline_returns() {
+    fn overrides_replace_the_file_and_zero_priority_means_sched_other() {
+        let base = RtConfig::plant_default();
+        let o = RtOverrides {
+            fifo_priority: Some(0),
+            cpu: Some(1),
+            wait: Some(WaitMode::Poll),
+        };
+        let c = base.with_overrides(&o).unwrap();
+        assert_eq!(
+            (c.fifo_priority, c.cpu, c.wait),
+            (None, Some(1), WaitMode::Poll)
+        );
+        assert!(c.mlockall, "what is not overridden stays");
+        let bad = RtOverrides {
+            fifo_priority: Some(200),
+            ..Default::default()
+        };
+        assert_eq!(base.with_overrides(&bad), Err(RtConfigError::Priority(200)));
+    }
+
+    #[test]
+    fn sleeping_to_a_past_deadline_returns_at_once() {
+        // A deadline 1 s in the past must not sleep at all: well under the 1 s it would take
+        // if the time were taken as relative.
         let t = now_ns();
-        sleep_until_ns(t.saturating_sub(1_000_000));
-        assert!(now_ns() >= t);
+        sleep_until_ns(t.saturating_sub(1_000_000_000));
+        assert!(now_ns() - t < 500_000_000);
     }
 }
 
@@ -266,17 +356,22 @@ extern "C" fn on_stop_signal(_sig: libc::c_int) {
 
 /// Makes SIGINT and SIGTERM set a flag ([`stop_requested`]) instead of killing the process, so a
 /// loop can end its run cleanly (reports written, iceoryx2 resources released).
+///
+/// The handler is installed with `sigaction` and without `SA_RESTART`: a blocking call of the
+/// receiving thread returns `EINTR` instead of being restarted (with `libc::signal`'s implied
+/// `SA_RESTART` a blocked `recvfrom` never came back to look at the flag). Every wait of this
+/// crate is also bounded ([`wait_readable_until`]), so a signal delivered to another thread is
+/// seen within one wait.
 pub fn install_stop_handler() {
-    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    // SAFETY: `act` is fully initialised (zeroed, then handler, empty mask, no flags) and
+    // outlives the calls; the handler only stores to an atomic, which is async-signal-safe.
     unsafe {
-        libc::signal(
-            libc::SIGINT,
-            on_stop_signal as *const () as libc::sighandler_t,
-        );
-        libc::signal(
-            libc::SIGTERM,
-            on_stop_signal as *const () as libc::sighandler_t,
-        );
+        let mut act: libc::sigaction = std::mem::zeroed();
+        act.sa_sigaction = on_stop_signal as *const () as libc::sighandler_t;
+        libc::sigemptyset(&mut act.sa_mask);
+        act.sa_flags = 0;
+        libc::sigaction(libc::SIGINT, &act, std::ptr::null_mut());
+        libc::sigaction(libc::SIGTERM, &act, std::ptr::null_mut());
     }
 }
 
@@ -284,6 +379,50 @@ pub fn install_stop_handler() {
 #[inline]
 pub fn stop_requested() -> bool {
     STOP.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Why [`wait_readable_until`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Woke {
+    /// The descriptor is readable.
+    Readable,
+    /// The absolute deadline passed.
+    Deadline,
+    /// A signal interrupted the wait (look at [`stop_requested`]).
+    Interrupted,
+}
+
+/// Blocks until `fd` is readable or CLOCK_MONOTONIC reaches `deadline_ns`, whichever is first.
+///
+/// The timeout goes to `ppoll` as a `timespec`, which the kernel runs on a high-resolution timer:
+/// it is neither rounded up to the scheduler tick (as a socket's `SO_RCVTIMEO`, which iceoryx2's
+/// `Listener::timed_wait` uses, is: 4 ms on a 250 Hz kernel) nor turned into "forever" when it
+/// is below a microsecond. A deadline in the past returns [`Woke::Deadline`] without blocking.
+/// Allocation-free; the caller drains the descriptor.
+pub fn wait_readable_until(fd: i32, deadline_ns: u64) -> Woke {
+    let now = now_ns();
+    if now >= deadline_ns {
+        return Woke::Deadline;
+    }
+    let left = deadline_ns - now;
+    let ts = libc::timespec {
+        tv_sec: (left / 1_000_000_000) as libc::time_t,
+        tv_nsec: (left % 1_000_000_000) as libc::c_long,
+    };
+    let mut pfd = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask change (null).
+    let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    if r > 0 {
+        Woke::Readable
+    } else if r == 0 {
+        Woke::Deadline
+    } else {
+        Woke::Interrupted
+    }
 }
 
 /// How a process waits for the message that ends its wait (a command at the plant, a sample at

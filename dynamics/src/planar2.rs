@@ -259,3 +259,27 @@ mod tests {
         let _ = frictionless();
     }
 }
+
+#[cfg(test)]
+mod with_params_tests {
+    use super::*;
+    use crate::model::with_model_params;
+
+    #[test]
+    fn model_params_are_set_others_skipped_and_bad_values_refused() {
+        let base = Planar2::default();
+        let (m, skipped) =
+            with_model_params(&base, &[("ZZ1R", 8.0), ("Q_NOISE_RMS1", 0.1)]).unwrap();
+        assert_eq!(m.param(m.param_index("ZZ1R").unwrap()), 8.0);
+        assert_eq!(skipped, vec!["Q_NOISE_RMS1"]);
+        assert!(matches!(
+            with_model_params(&base, &[("ZZ1R", f64::NAN)]),
+            Err(ParamError::NonFinite { .. })
+        ));
+        // ZZ1R·ZZ2 = 0.1·0.25 = 0.025 < L²(MX2² + MY2²) = 0.2125: M(q) not PD for every q.
+        assert!(matches!(
+            with_model_params(&base, &[("ZZ1R", 0.1)]),
+            Err(ParamError::NotPositiveDefinite(_))
+        ));
+    }
+}

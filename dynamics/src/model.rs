@@ -81,6 +81,31 @@ pub trait Manipulator<const N: usize>: Copy + Send + std::fmt::Debug {
     }
 }
 
+/// A copy of `model` with the named model parameters set and checked as a whole. Names the
+/// model does not have are skipped and returned, so a caller holding a wider parameter set (a
+/// plant's noise levels, say) can pass it unfiltered and decide what an unknown name means.
+pub fn with_model_params<'a, M: Manipulator<N>, const N: usize>(
+    model: &M,
+    pairs: &[(&'a str, f64)],
+) -> Result<(M, Vec<&'a str>), ParamError> {
+    let mut out = *model;
+    let mut skipped = Vec::new();
+    for &(name, value) in pairs {
+        match out.param_index(name) {
+            Some(i) if value.is_finite() => out.set_param_unchecked(i, value),
+            Some(_) => {
+                return Err(ParamError::NonFinite {
+                    name: name.to_string(),
+                    value,
+                })
+            }
+            None => skipped.push(name),
+        }
+    }
+    out.validate()?;
+    Ok((out, skipped))
+}
+
 /// sign(x) with sign(0) = 0 (SPEC §3).
 #[inline]
 pub fn sign0(x: f64) -> f64 {

@@ -1,0 +1,10 @@
+//! Rigid-body manipulator models, paper eq. (1): τ = M(q) q̈ + C(q, q̇) q̇ + Q(q) + τf(q̇).
+//!
+//! Pure math, no clock, no IPC. The plant simulates a [`Manipulator`]; the controller's
+//! computed-torque baseline takes one as its (nominal) model. The paper's arm is [`Planar2`].
+
+pub mod model;
+pub mod planar2;
+
+pub use model::{sign0, with_model_params, Manipulator, Matrix, ParamError, Vector};
+pub use planar2::Planar2;
