@@ -2,6 +2,8 @@
 //! report writers and plots. Pure apart from file output; the process shell in `main.rs` does
 //! the IPC and the live view.
 
+pub mod events;
+pub mod join;
 pub mod lockstep;
 pub mod metrics;
 pub mod plots;

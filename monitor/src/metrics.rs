@@ -99,6 +99,15 @@ fn m_rel_err(r: &SignalRow) -> f64 {
     (num / den).sqrt()
 }
 
+/// The rows tracking can be judged on: those with the controller's telemetry (a row without it
+/// has no q_ref, see [`crate::signals::row_of`]).
+pub fn judgeable(rows: &[SignalRow]) -> Vec<SignalRow> {
+    rows.iter()
+        .filter(|r| r.flags & protocol::flags::NO_TELEMETRY == 0)
+        .copied()
+        .collect()
+}
+
 /// Computes the summary. `change_ks` are the sequence numbers at which parameter changes held.
 pub fn tracking(
     rows: &[SignalRow],

@@ -68,6 +68,10 @@ pub struct Summary {
     pub sequence: Vec<(String, crate::timing::SeqCheck)>,
     pub parameter_changes: Vec<(u64, f64, String)>,
     pub tracking: Option<TrackingSummary>,
+    /// Safe-torque periods, controller silences, restarts and deaths, at their k.
+    pub events: Option<crate::events::EventLog>,
+    /// Why the run failed (a peer died, a child failed), if it did.
+    pub failure: Option<String>,
 }
 
 /// The percentile-distribution text of HdrHistogram (`outputPercentileDistribution`), µs.
@@ -255,6 +259,27 @@ pub fn report_txt(s: &Summary) -> String {
             let _ = writeln!(o, "  k = {k:<8} t = {t:>7.3} s  {what}");
         }
     }
+    if let Some(ev) = &s.events {
+        let _ = writeln!(o, "\nevents (k of the plant's cycles)");
+        for p in &ev.safe_torque {
+            let _ = writeln!(o, "  safe torque        k = {} .. {} ({} cycles)", p.start_k, p.end_k, p.cycles);
+        }
+        for p in &ev.controller_silent {
+            let _ = writeln!(o, "  no controller      k = {} .. {} ({} cycles without command or telemetry)", p.start_k, p.end_k, p.cycles);
+        }
+        for k in &ev.restarts {
+            let _ = writeln!(o, "  plant restarted    at its k = {k}");
+        }
+        for d in &ev.deaths {
+            let _ = writeln!(o, "  {} gone     after k = {}: {}", d.who, d.k, d.how);
+        }
+        if ev.safe_torque.is_empty() && ev.controller_silent.is_empty() && ev.deaths.is_empty() && ev.restarts.is_empty() {
+            let _ = writeln!(o, "  none");
+        }
+    }
+    if let Some(f) = &s.failure {
+        let _ = writeln!(o, "\nRUN FAILED: {f}");
+    }
     if let Some(tr) = &s.tracking {
         let _ = writeln!(o, "\n{}", tracking_txt(tr));
     }
@@ -332,6 +357,8 @@ pub fn summarize(
             .collect(),
         parameter_changes: changes,
         tracking,
+        events: None,
+        failure: None,
     }
 }
 

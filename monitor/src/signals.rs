@@ -1,6 +1,8 @@
 //! One row per cycle of what happened, TRUE values beside the controller's estimates, and its
 //! CSV form (`signals.csv`). Lockstep and live runs write the same columns with the same meaning.
 
+use crate::join::Cycle;
+use protocol::{flags, MAX_JOINTS};
 use std::io::Write;
 
 /// One cycle.
@@ -34,6 +36,36 @@ impl SignalRow {
     pub fn e(&self) -> [f64; 2] {
         [self.q[0] - self.q_ref[0], self.q[1] - self.q_ref[1]]
     }
+}
+
+/// The row of a joined cycle at run time `t`. A cycle without the controller's telemetry keeps
+/// its truth (q, the applied torque, M, N) and has NaN in the controller's columns (q_ref, M̄, N̄,
+/// cond) and the [`flags::NO_TELEMETRY`] bit, so `signals.csv` has one row per cycle.
+pub fn row_of(c: &Cycle, t: f64) -> SignalRow {
+    let g = &c.truth;
+    let nan = f64::NAN;
+    let mut r = SignalRow {
+        k: g.k,
+        t,
+        q: [g.q[0], g.q[1]],
+        q_ref: [nan; 2],
+        tau: [g.tau[0], g.tau[1]],
+        m_hat: [nan; 3],
+        m: [g.m[0], g.m[1], g.m[MAX_JOINTS + 1]],
+        n_hat: [nan; 2],
+        n: [g.n_vec[0], g.n_vec[1]],
+        cond: nan,
+        flags: g.flags | flags::NO_TELEMETRY,
+        epoch: g.epoch,
+    };
+    if let Some(tel) = &c.telemetry {
+        r.q_ref = [tel.q_ref[0], tel.q_ref[1]];
+        r.m_hat = [tel.m_bar[0], tel.m_bar[1], tel.m_bar[MAX_JOINTS + 1]];
+        r.n_hat = [tel.n_bar[0], tel.n_bar[1]];
+        r.cond = tel.cond;
+        r.flags = g.flags | tel.flags;
+    }
+    r
 }
 
 pub const HEADER: &str = "t,q1,q2,q1_ref,q2_ref,tau1,tau2,m11_hat,m12_hat,m22_hat,m11,m12,m22,n1_hat,n2_hat,n1,n2,cond,k,flags,epoch";

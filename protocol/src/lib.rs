@@ -97,7 +97,7 @@ pub mod flags {
 }
 
 /// What the plant's sensors measured at t_k (plant → controller, monitor).
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct Sample {
     /// Sequence number k.
@@ -119,7 +119,7 @@ pub struct Sample {
 }
 
 /// The torque to apply over [t_k, t_{k+1}) (controller → plant).
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct Command {
     /// The sample k this command answers.
@@ -137,7 +137,7 @@ pub struct Command {
 }
 
 /// What the controller thought in cycle k (controller → monitor).
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct Telemetry {
     pub k: u64,
@@ -174,7 +174,7 @@ pub struct Telemetry {
 /// Ground truth of cycle k (plant → monitor only; the controller never sees it), published once
 /// the plant has applied cycle k's torque. `flags` says what happened to command k
 /// ([`flags::MISSED`], [`flags::SAFE_TORQUE`], ...).
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct Truth {
     pub k: u64,
@@ -218,7 +218,7 @@ pub enum ParamOp {
 }
 
 /// A parameter request to the running plant (CLI / launcher → plant).
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct ParamRequest {
     pub op: ParamOp,

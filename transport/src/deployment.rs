@@ -143,6 +143,26 @@ pub fn node(name: &str, node_name: &str) -> Result<Node<ipc::Service>, Deploymen
         })
 }
 
+/// Where process `who` of deployment `name` writes its pid while it runs (inside the deployment's
+/// private directory), so the monitor reports the scheduling of exactly this deployment's
+/// processes.
+pub fn pid_file(name: &str, who: &str) -> std::path::PathBuf {
+    std::path::PathBuf::from(format!("{}{who}.pid", root_path(name)))
+}
+
+/// Writes this process's pid file (see [`pid_file`]); removed by [`remove_pid_file`].
+pub fn write_pid_file(name: &str, who: &str) {
+    let _ = std::fs::write(pid_file(name, who), std::process::id().to_string());
+}
+
+/// Removes this process's pid file, if it is still ours.
+pub fn remove_pid_file(name: &str, who: &str) {
+    let p = pid_file(name, who);
+    if std::fs::read_to_string(&p).ok().as_deref() == Some(std::process::id().to_string().as_str()) {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
 /// Counts the live and dead nodes of deployment `name`; dead ones are cleaned when `clean` is set.
 pub fn scan_nodes(name: &str, clean: bool) -> Result<NodeCensus, DeploymentError> {
     let cfg = config(name)?;

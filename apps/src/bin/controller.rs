@@ -205,6 +205,7 @@ fn run(
 
     rt::install_stop_handler();
     let node = deployment::node(&dep, "controller")?;
+    deployment::write_pid_file(&dep, "controller");
     let samples = deployment::pubsub::<Sample>(&node, &dep, Role::Samples)?;
     let commands = deployment::pubsub::<Command>(&node, &dep, Role::Commands)?;
     let telemetry = deployment::pubsub::<Telemetry>(&node, &dep, Role::Telemetry)?;
@@ -394,6 +395,7 @@ fn run(
         command_ready,
         node,
     ));
+    deployment::remove_pid_file(&dep, "controller");
     let _ = deployment::remove_if_idle(&dep);
     Ok(ended)
 }

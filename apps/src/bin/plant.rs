@@ -178,6 +178,7 @@ fn run(a: RunArgs) -> Result<()> {
 
     rt::install_stop_handler();
     let node = deployment::node(&dep, "plant")?;
+    deployment::write_pid_file(&dep, "plant");
     let samples = deployment::pubsub::<Sample>(&node, &dep, Role::Samples)?;
     let truth_svc = deployment::pubsub::<Truth>(&node, &dep, Role::Truth)?;
     let commands = deployment::pubsub::<Command>(&node, &dep, Role::Commands)?;
@@ -335,6 +336,7 @@ fn run(a: RunArgs) -> Result<()> {
         command_ready,
         node,
     ));
+    deployment::remove_pid_file(&dep, "plant");
     let _ = deployment::remove_if_idle(&dep);
     Ok(())
 }

@@ -6,21 +6,21 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Parser, Subcommand};
-use iceoryx2::prelude::*;
 use monitor::report::{self, Summary};
 use monitor::signals::SignalRow;
+use monitor::events::EventLog;
+use monitor::join::{Cycle, CycleJoiner};
 use monitor::timing::{Timing, FLOOR};
 use monitor::{lockstep, metrics, plots, scenario, signals};
-use protocol::{read_str, Command, ParamOp, Sample, Telemetry, Truth, MAX_JOINTS};
+use protocol::{read_str, Command, ParamOp, Sample, Telemetry, Truth};
 use rt::{self, RtConfig};
-use std::collections::{BTreeMap, HashMap};
 use std::io::IsTerminal;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-use transport::deployment::{self, Role};
+use transport::deployment::{self, PeerState, Role};
 
 mod bench;
 mod dashboard;
@@ -152,15 +152,22 @@ fn main() {
                     no_plots,
                     scenario: "attached run".into(),
                     judge_after_s: 0.5,
-                    extra_setup: vec![],
+                    budget_us: 1000.0,
+                    extra_setup: vec![("note".into(), "attached: the budget shown is the default 1000 µs".into())],
                 },
                 None,
                 None,
-            )
-            .map(|_| ());
+                None,
+            );
             // The last one out removes the deployment's files (a no-op while a node lives).
             let _ = deployment::remove_if_idle(&dep);
-            r
+            match r {
+                Ok(Attached { failed: Some(f), .. }) => {
+                    eprintln!("monitor: {f}");
+                    std::process::exit(2);
+                }
+                r => r.map(|_| ()),
+            }
         }
         Cmd::Run {
             scenario,
@@ -307,35 +314,6 @@ fn proc_sched(pid: i32) -> String {
     )
 }
 
-/// Pids of `plant run` / `controller run` processes (by executable name and first argument).
-fn find_pids(exe: &str) -> Vec<i32> {
-    let mut out = Vec::new();
-    if let Ok(rd) = std::fs::read_dir("/proc") {
-        for e in rd.flatten() {
-            let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
-                continue;
-            };
-            let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
-                continue;
-            };
-            let args: Vec<String> = cmd
-                .split(|b| *b == 0)
-                .map(|a| String::from_utf8_lossy(a).into_owned())
-                .collect();
-            if args.len() >= 2
-                && Path::new(&args[0])
-                    .file_name()
-                    .map(|n| n == exe)
-                    .unwrap_or(false)
-                && args[1] == "run"
-            {
-                out.push(pid);
-            }
-        }
-    }
-    out
-}
-
 struct AttachArgs {
     /// Print the report to stdout at the end.
     print: bool,
@@ -346,6 +324,8 @@ struct AttachArgs {
     no_plots: bool,
     scenario: String,
     judge_after_s: f64,
+    /// The plant's command budget, µs (the report's verdicts use it).
+    budget_us: f64,
     extra_setup: Vec<(String, String)>,
 }
 
@@ -373,12 +353,29 @@ fn timer_floor(
     (dropped, rep.summary())
 }
 
-/// Joins samples, commands, telemetry and truth by k until the run ends; writes the report.
+/// How an attached run ended.
+pub struct Attached {
+    pub timing: Timing,
+    pub events: EventLog,
+    /// A peer died (or a launched child failed): the run is reported, and the command fails.
+    pub failed: Option<String>,
+}
+
+/// A check the launcher runs every loop: a child that failed, as (who, how).
+type Watch<'a> = Box<dyn FnMut() -> Option<(String, String)> + 'a>;
+
+/// How long a stream may be silent before the monitor asks whether its publisher lives.
+const SILENCE_NS: u64 = 100 * protocol::PERIOD_NS;
+
+/// Joins samples, commands, telemetry and truth into cycles in k order ([`CycleJoiner`]) until
+/// the run ends; writes the report. Ends when the plant stops, dies (noticed within about
+/// 100 ms by its node), on SIGINT/SIGTERM, after `duration`, or when `watch` reports a failure.
 fn attach(
     a: &AttachArgs,
     current_k: Option<Arc<AtomicU64>>,
     on_ready: Option<Box<dyn FnOnce() -> Result<()> + '_>>,
-) -> Result<Timing> {
+    mut watch: Option<Watch<'_>>,
+) -> Result<Attached> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let dep = &a.dep;
     let node = deployment::node(dep, "monitor")?;
@@ -386,26 +383,11 @@ fn attach(
     let commands = deployment::pubsub::<Command>(&node, dep, Role::Commands)?;
     let telemetry = deployment::pubsub::<Telemetry>(&node, dep, Role::Telemetry)?;
     let truth = deployment::pubsub::<Truth>(&node, dep, Role::Truth)?;
-    let s_sub = samples
-        .subscriber_builder()
-        .buffer_size(1024)
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let c_sub = commands
-        .subscriber_builder()
-        .buffer_size(1024)
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let t_sub = telemetry
-        .subscriber_builder()
-        .buffer_size(1024)
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let g_sub = truth
-        .subscriber_builder()
-        .buffer_size(1024)
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
+    let sub = |e: String| anyhow!(e);
+    let s_sub = samples.subscriber_builder().buffer_size(1024).create().map_err(|e| sub(format!("{e:?}")))?;
+    let c_sub = commands.subscriber_builder().buffer_size(1024).create().map_err(|e| sub(format!("{e:?}")))?;
+    let t_sub = telemetry.subscriber_builder().buffer_size(1024).create().map_err(|e| sub(format!("{e:?}")))?;
+    let g_sub = truth.subscriber_builder().buffer_size(1024).create().map_err(|e| sub(format!("{e:?}")))?;
 
     // Subscribers exist: now the loop may start (launcher), so not one cycle goes unseen.
     if let Some(f) = on_ready {
@@ -424,124 +406,133 @@ fn attach(
     let start = rt::now_ns();
     let tty = std::io::stdout().is_terminal() && std::env::var_os("RAMP_PLAIN").is_none();
     let mut dash = if tty && a.print {
-        dashboard::Dashboard::new(&format!(
-            "ramp monitor: {} (deployment {})",
-            a.scenario, dep
-        ))
+        dashboard::Dashboard::new(&format!("ramp monitor: {} (deployment {})", a.scenario, dep))
     } else {
         None
     };
     let mut timing = Timing::default();
-    let mut pending_truth: BTreeMap<u64, Truth> = BTreeMap::new();
-    let mut tels: HashMap<u64, Telemetry> = HashMap::new();
-    let mut sends: HashMap<u64, u64> = HashMap::new();
+    let mut joiner = CycleJoiner::default();
+    let mut events = EventLog::default();
     let mut rows: Vec<SignalRow> = Vec::new();
-    let mut changes: Vec<(u64, f64, String)> = Vec::new();
-    let mut last_epoch = 0u64;
     let mut seen_plant = false;
-    let mut newest_truth_k = 0u64;
+    let mut last_truth_ns = start;
+    let mut last_tel_ns = start;
+    let mut seen_tel = false;
+    let mut controller_said = false;
+    let mut last_check_ns = start;
     let mut last_live = start;
     let mut last_plain = start;
     let mut first_t: Option<f64> = None;
-    let mut missing_tel = 0u64;
-    let mut done = false;
+    let mut failed: Option<String> = None;
     let mut sched: Vec<(String, String)> = Vec::new();
+    let mut ending = false;
+    let mut done = false;
     let mut grace = 0u32;
+    let take = |c: Cycle,
+                    timing: &mut Timing,
+                    events: &mut EventLog,
+                    rows: &mut Vec<SignalRow>,
+                    sched: &mut Vec<(String, String)>,
+                    first_t: &mut Option<f64>| {
+        let g = &c.truth;
+        timing.add_cycle(g, c.telemetry.as_ref(), c.command.map(|x| x.send_ns));
+        let t = timing.t_of(g.t_k_ns, g.k);
+        if first_t.is_none() {
+            *first_t = Some(t);
+            // Scheduling as applied, read from the kernel while the processes run.
+            for (who, pid) in deployment_pids(dep) {
+                sched.push((format!("{who} scheduling"), proc_sched(pid)));
+            }
+        }
+        events.see(&c, t);
+        rows.push(signals::row_of(&c, t));
+    };
     while !done {
         std::thread::sleep(Duration::from_millis(5));
         while let Ok((k, lat)) = floor_rx.try_recv() {
             timing.metrics[FLOOR].record(k as f64 * 1e-3, lat);
         }
+        // Samples and commands first: each precedes its cycle's truth and telemetry.
         while let Ok(Some(s)) = s_sub.receive() {
             timing.seq[0].see(s.k);
+            joiner.push_sample(&s);
         }
         while let Ok(Some(c)) = c_sub.receive() {
             timing.seq[1].see(c.k);
-            sends.insert(c.k, c.send_ns);
+            joiner.push_command(&c);
         }
+        let now = rt::now_ns();
         while let Ok(Some(t)) = t_sub.receive() {
             timing.seq[2].see(t.k);
-            tels.insert(t.k, *t);
+            joiner.push_telemetry(&t);
+            (seen_tel, last_tel_ns, controller_said) = (true, now, false);
         }
         while let Ok(Some(g)) = g_sub.receive() {
             timing.seq[3].see(g.k);
-            newest_truth_k = newest_truth_k.max(g.k);
-            pending_truth.insert(g.k, *g);
+            joiner.push_truth(&g);
+            (seen_plant, last_truth_ns) = (true, now);
             if let Some(ck) = &current_k {
                 ck.store(g.k, Ordering::Relaxed);
             }
         }
-        let plant_alive = samples.dynamic_config().number_of_publishers() > 0;
-        seen_plant |= plant_alive;
-        let ending = rt::stop_requested()
-            || (seen_plant && !plant_alive)
-            || (!seen_plant && rt::now_ns() - start > 30_000_000_000);
-        // Finalize cycles whose telemetry arrived, or that are old enough that it never will.
-        let ready: Vec<u64> = pending_truth
-            .keys()
-            .copied()
-            .filter(|k| ending || tels.contains_key(k) || *k + 300 < newest_truth_k)
-            .collect();
-        for k in ready {
-            let g = pending_truth.remove(&k).expect("key from the map");
-            let tel = tels.remove(&k);
-            timing.add_cycle(&g, tel.as_ref(), sends.remove(&k));
-            let t = timing.t_of(g.t_k_ns, g.k);
-            if first_t.is_none() {
-                first_t = Some(t);
-                // Scheduling as applied, read from the kernel while the processes run.
-                for exe in ["plant", "controller"] {
-                    for pid in find_pids(exe) {
-                        sched.push((format!("{exe} scheduling"), proc_sched(pid)));
-                    }
-                }
-            }
-            if g.epoch != last_epoch {
-                changes.push((
-                    g.k,
-                    t,
-                    format!("parameter epoch {} → {}", last_epoch, g.epoch),
-                ));
-                last_epoch = g.epoch;
-            }
-            match tel {
-                Some(tel) => rows.push(SignalRow {
-                    k: g.k,
-                    t,
-                    q: [g.q[0], g.q[1]],
-                    q_ref: [tel.q_ref[0], tel.q_ref[1]],
-                    tau: [g.tau[0], g.tau[1]],
-                    m_hat: [tel.m_bar[0], tel.m_bar[1], tel.m_bar[MAX_JOINTS + 1]],
-                    m: [g.m[0], g.m[1], g.m[MAX_JOINTS + 1]],
-                    n_hat: [tel.n_bar[0], tel.n_bar[1]],
-                    n: [g.n_vec[0], g.n_vec[1]],
-                    cond: tel.cond,
-                    flags: g.flags | tel.flags,
-                    epoch: g.epoch,
-                }),
-                None => missing_tel += 1,
-            }
+        while let Some(c) = joiner.pop() {
+            take(c, &mut timing, &mut events, &mut rows, &mut sched, &mut first_t);
             if let (Some(d), Some(f)) = (a.duration, first_t) {
-                if t - f >= d {
-                    done = true;
+                if timing.last_k as f64 * protocol::PERIOD_S - f >= d {
+                    ending = true;
                 }
             }
         }
-        sends.retain(|k, _| *k + 2000 > newest_truth_k);
-        tels.retain(|k, _| *k + 2000 > newest_truth_k);
+        // Liveness, asked only after 100 ms of silence (it lists the deployment's nodes).
+        if !ending && now - last_check_ns >= SILENCE_NS {
+            if seen_plant && now - last_truth_ns >= SILENCE_NS {
+                last_check_ns = now;
+                match deployment::peer_state(dep, "plant")? {
+                    PeerState::Alive => {}
+                    PeerState::Dead => {
+                        events.death("plant", "its node is dead (killed or crashed)");
+                        failed = Some(format!("the plant died (last cycle k = {})", timing.last_k));
+                        ending = true;
+                    }
+                    PeerState::Absent => ending = true,
+                }
+            } else if seen_tel && !controller_said && now - last_tel_ns >= SILENCE_NS {
+                last_check_ns = now;
+                let st = deployment::peer_state(dep, "controller")?;
+                if st != PeerState::Alive {
+                    controller_said = true;
+                    let how = if st == PeerState::Dead {
+                        "its node is dead (killed or crashed)"
+                    } else {
+                        "it exited"
+                    };
+                    events.death("controller", how);
+                    if a.print && dash.is_none() {
+                        eprintln!("monitor: the controller is gone ({how}) after k = {}", timing.last_k);
+                    }
+                }
+            }
+        }
+        if !ending {
+            if let Some((who, how)) = watch.as_mut().and_then(|w| w()) {
+                events.death(&who, &how);
+                failed = Some(format!("{who} {how}"));
+                ending = true;
+            }
+        }
+        ending |= rt::stop_requested() || (!seen_plant && now - start > 30_000_000_000);
         // After the end, keep draining 50 ms so the last commands and telemetry are counted.
-        if ending && pending_truth.is_empty() {
+        if ending {
             grace += 1;
             if grace > 10 {
                 done = true;
             }
         }
-        let now = rt::now_ns();
         if now - last_live > 250_000_000 {
             last_live = now;
             match dash.as_mut() {
                 Some(d) => d.draw(&timing, rows.last(), (now - start) as f64 * 1e-9),
-                None if now - last_plain > 500_000_000 => {
+                None if a.print && now - last_plain > 500_000_000 => {
                     last_plain = now;
                     live_line(&timing, rows.last());
                 }
@@ -549,6 +540,10 @@ fn attach(
             }
         }
     }
+    for c in joiner.flush() {
+        take(c, &mut timing, &mut events, &mut rows, &mut sched, &mut first_t);
+    }
+    events.close();
     stop_floor.store(true, Ordering::Relaxed);
     let (floor_dropped, floor_sched) = floor
         .join()
@@ -570,28 +565,59 @@ fn attach(
         },
     ));
     setup.push(("deployment".into(), dep.clone()));
-    if missing_tel > 0 {
-        setup.push(("cycles without telemetry".into(), missing_tel.to_string()));
-    }
+    let st = joiner.stats;
+    setup.push((
+        "join".into(),
+        format!(
+            "{} cycles without telemetry, {} without command, {} late messages, {} duplicates, {} plant restarts",
+            st.without_telemetry, st.without_command, st.late, st.duplicates, st.restarts
+        ),
+    ));
+    let changes: Vec<(u64, f64, String)> = events
+        .changes
+        .iter()
+        .map(|c| (c.k, c.t, format!("parameter epoch {} → {}", c.from_epoch, c.to_epoch)))
+        .collect();
     let ks: Vec<u64> = changes.iter().map(|c| c.0).collect();
+    // Tracking is judged on the cycles with telemetry (the others have no q_ref); how many were
+    // left out is in the join line of the setup block.
+    let judged = metrics::judgeable(&rows);
     let tracking =
-        (!rows.is_empty()).then(|| metrics::tracking(&rows, a.judge_after_s, &ks, 0.004));
-    let summary = report::summarize(&a.scenario, setup, &timing, changes, tracking);
+        (!judged.is_empty()).then(|| metrics::tracking(&judged, a.judge_after_s, &ks, 0.004));
+    let mut summary = report::summarize(&a.scenario, setup, &timing, changes, tracking);
+    summary.budget_us = a.budget_us;
+    summary.events = Some(events.clone());
+    summary.failure = failed.clone();
     write_reports(&a.out, &summary)?;
     report::write_histograms(&a.out, &timing, start_wall)?;
     write_signals(&a.out, &rows)?;
     if !a.no_plots {
         let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * 1e-3).collect();
-        plots::signal_plots(&a.out, &a.scenario, &rows, &marks)
-            .map_err(|e| anyhow!("plots: {e}"))?;
-        plots::timing_plots(&a.out, &a.scenario, &timing, &marks)
-            .map_err(|e| anyhow!("plots: {e}"))?;
+        plots::signal_plots(&a.out, &a.scenario, &rows, &marks).map_err(|e| anyhow!("plots: {e}"))?;
+        plots::timing_plots(&a.out, &a.scenario, &timing, &marks).map_err(|e| anyhow!("plots: {e}"))?;
     }
     if a.print {
         print!("{}", report::report_txt(&summary));
         println!("report in {}", a.out.display());
     }
-    Ok(timing)
+    Ok(Attached {
+        timing,
+        events,
+        failed,
+    })
+}
+
+/// Pids of this deployment's plant and controller, from the pid files they write into the
+/// deployment's directory (never a scan of every process on the machine).
+fn deployment_pids(dep: &str) -> Vec<(String, i32)> {
+    ["plant", "controller"]
+        .iter()
+        .filter_map(|who| {
+            let p = deployment::pid_file(dep, who);
+            let pid = std::fs::read_to_string(p).ok()?.trim().parse().ok()?;
+            Some((who.to_string(), pid))
+        })
+        .collect()
 }
 
 fn live_line(t: &Timing, row: Option<&SignalRow>) {
@@ -686,13 +712,14 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     let current_k = Arc::new(AtomicU64::new(0));
     let timeline = p.timeline.clone();
     let acks = Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let over = Arc::new(AtomicBool::new(false));
     let tl_thread = {
-        let (dep, ck, acks) = (dep.clone(), current_k.clone(), acks.clone());
+        let (dep, ck, acks, over) = (dep.clone(), current_k.clone(), acks.clone(), over.clone());
         std::thread::spawn(move || {
             // Connect once the plant's parameter service exists, ahead of the first entry.
             let mut client = None;
             for (k_target, e) in timeline {
-                while client.is_none() && !rt::stop_requested() {
+                while client.is_none() && !rt::stop_requested() && !over.load(Ordering::Relaxed) {
                     client = transport::client::ParamClient::connect(&dep).ok();
                     if client.is_none() {
                         std::thread::sleep(Duration::from_millis(20));
@@ -702,20 +729,24 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
                 // The monitor sees k about 5 ms late and the parameter thread polls every 2 ms:
                 // send 4 cycles ahead so the change holds near t.
                 while ck.load(Ordering::Relaxed) + 4 < k_target {
-                    if rt::stop_requested() {
+                    if rt::stop_requested() || over.load(Ordering::Relaxed) {
                         return;
                     }
                     std::thread::sleep(Duration::from_micros(500));
                 }
                 let pairs: Vec<(&str, f64)> = e.set.iter().map(|(n, v)| (n.as_str(), *v)).collect();
                 let msg = match transport::client::build(ParamOp::Set, &pairs)
-                    .and_then(|r| cl.request(&r, Duration::from_secs(3)))
+                    .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)))
                 {
-                    Ok(r) if r.accepted == 1 => format!(
+                    Ok(transport::client::Outcome::Unreachable) => format!(
+                        "t = {:.3} s: {:?} unknown: plant unreachable",
+                        e.t, e.set
+                    ),
+                    Ok(transport::client::Outcome::Answered(r)) if r.accepted == 1 => format!(
                         "t = {:.3} s: {:?} accepted, holds from k = {}",
                         e.t, e.set, r.effective_k
                     ),
-                    Ok(r) => format!(
+                    Ok(transport::client::Outcome::Answered(r)) => format!(
                         "t = {:.3} s: {:?} REJECTED: {}",
                         e.t,
                         e.set,
@@ -745,6 +776,7 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         no_plots,
         scenario: p.name.clone(),
         judge_after_s: p.file.judge_after_s,
+        budget_us: p.plant.budget_ns as f64 / 1e3,
         extra_setup: vec![("scenario file".into(), cfg.clone())],
     };
     let start_loop = || -> Result<()> {
@@ -769,32 +801,52 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         children.borrow_mut().push(("controller", ctrl));
         Ok(())
     };
-    let res = attach(&a, Some(current_k), Some(Box::new(start_loop)));
+    // A child that exits with a failure (killed, crashed, an error) ends the run: the report
+    // names it, the others are stopped, and `monitor run` fails.
+    let watch: Watch<'_> = Box::new(|| {
+        for (name, child) in children.borrow_mut().iter_mut() {
+            if let Ok(Some(st)) = child.try_wait() {
+                if !st.success() {
+                    return Some((name.to_string(), format!("exited with {st}")));
+                }
+            }
+        }
+        None
+    });
+    let res = attach(&a, Some(current_k), Some(Box::new(start_loop)), Some(watch));
+    over.store(true, Ordering::Relaxed);
     let _ = tl_thread.join();
+    let failing = res.as_ref().map(|x| x.failed.is_some()).unwrap_or(true);
     // The plant ends at the scenario's duration and the controller when the plant is gone; give
-    // them a moment, then make sure.
+    // them a moment, then make sure. After a failure the others are stopped at once.
+    let mut child_failure: Option<String> = None;
     for (name, child) in children.borrow_mut().iter_mut() {
-        let until = std::time::Instant::now() + Duration::from_secs(5);
+        let grace = if failing { Duration::from_millis(0) } else { Duration::from_secs(5) };
+        let until = std::time::Instant::now() + grace;
+        let mut termed = false;
         loop {
             match child.try_wait()? {
                 Some(st) => {
-                    if !st.success() {
+                    if !st.success() && !termed {
                         eprintln!(
                             "monitor: {name} exited with {st}; see {}",
                             out.join(format!("{name}.log")).display()
                         );
+                        child_failure.get_or_insert(format!("{name} exited with {st}"));
                     }
                     break;
                 }
-                None if std::time::Instant::now() > until => {
+                None if !termed && std::time::Instant::now() >= until => {
                     // SAFETY: signalling our own child's pid.
                     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-                    std::thread::sleep(Duration::from_millis(500));
+                    termed = true;
+                }
+                None if termed && std::time::Instant::now() >= until + Duration::from_millis(1000) => {
                     let _ = child.kill();
                     let _ = child.wait();
                     break;
                 }
-                None => std::thread::sleep(Duration::from_millis(20)),
+                None => std::thread::sleep(Duration::from_millis(10)),
             }
         }
     }
@@ -822,7 +874,11 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     if !left.is_empty() {
         eprintln!("monitor: iceoryx2 files of deployment {dep:?} still present: {left:?}");
     }
-    res.map(|_| ())
+    let attached = res?;
+    if let Some(f) = child_failure.or(attached.failed) {
+        bail!("{f}; report in {}", out.display());
+    }
+    Ok(())
 }
 
 fn results(seeds: u64, out: &Path, figs: &Path, dir: &Path, duration: Option<f64>) -> Result<()> {
@@ -1070,9 +1126,10 @@ fn bench_cmd(cycles: u64, scenario: &Path, out: Option<&Path>) -> Result<()> {
             no_plots: true,
             scenario: "bench".into(),
             judge_after_s: 0.5,
+            budget_us: 1000.0,
             extra_setup: vec![],
         };
-        attach(&a, None, None)
+        attach(&a, None, None, None).map(|x| x.timing)
     };
     let t0 = std::time::Instant::now();
     let md = bench::run(cycles, scenario, &attach_fn)?;

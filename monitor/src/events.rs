@@ -1,0 +1,207 @@
+//! What happened in a run, at the k it happened, derived from the joined cycles in k order:
+//! parameter changes (epoch steps), safe-torque periods, periods without the controller's answer,
+//! plant restarts, and peer deaths (reported by the process shell, which watches the nodes).
+//! The report, `summary.json` and the recording list these; their counts agree with the
+//! timing histograms because both consume the same ordered cycles.
+
+use crate::join::Cycle;
+use protocol::flags;
+use serde::Serialize;
+
+/// A stretch of consecutive cycles [start_k, end_k].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Period {
+    pub start_k: u64,
+    pub end_k: u64,
+    pub cycles: u64,
+}
+
+/// A parameter change as the plant's truth shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Change {
+    pub k: u64,
+    pub t: f64,
+    pub from_epoch: u64,
+    pub to_epoch: u64,
+}
+
+/// A peer that died, noticed by the shell.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Death {
+    /// "plant" or "controller".
+    pub who: String,
+    /// The last cycle the monitor saw of the run when the death was noticed.
+    pub k: u64,
+    pub how: String,
+}
+
+/// The log of a run.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct EventLog {
+    pub changes: Vec<Change>,
+    pub safe_torque: Vec<Period>,
+    /// Cycles without the controller's telemetry and command (stalled, dead, or not started).
+    pub controller_silent: Vec<Period>,
+    /// k of the first cycle of each restarted plant.
+    pub restarts: Vec<u64>,
+    pub deaths: Vec<Death>,
+    #[serde(skip)]
+    epoch: Option<u64>,
+    #[serde(skip)]
+    open_safe: Option<(u64, u64)>,
+    #[serde(skip)]
+    open_silent: Option<(u64, u64)>,
+    #[serde(skip)]
+    last_k: Option<u64>,
+}
+
+fn extend(open: &mut Option<(u64, u64)>, closed: &mut Vec<Period>, k: u64, on: bool) {
+    match (open.as_mut(), on) {
+        (Some((_, end)), true) if k == *end + 1 => *end = k,
+        (Some(_), true) => {
+            // A gap in k (lost truths) ends the stretch.
+            let (s, e) = open.take().expect("checked");
+            closed.push(Period { start_k: s, end_k: e, cycles: e - s + 1 });
+            *open = Some((k, k));
+        }
+        (None, true) => *open = Some((k, k)),
+        (Some(_), false) => {
+            let (s, e) = open.take().expect("checked");
+            closed.push(Period { start_k: s, end_k: e, cycles: e - s + 1 });
+        }
+        (None, false) => {}
+    }
+}
+
+impl EventLog {
+    /// Sees the next cycle (in k order), at run time `t` s.
+    pub fn see(&mut self, c: &Cycle, t: f64) {
+        let k = c.k();
+        if c.restart {
+            self.close();
+            self.restarts.push(k);
+            self.epoch = None;
+        }
+        let epoch = c.truth.epoch;
+        if let Some(e) = self.epoch {
+            if epoch != e {
+                self.changes.push(Change {
+                    k,
+                    t,
+                    from_epoch: e,
+                    to_epoch: epoch,
+                });
+            }
+        }
+        self.epoch = Some(epoch);
+        extend(
+            &mut self.open_safe,
+            &mut self.safe_torque,
+            k,
+            c.truth.flags & flags::SAFE_TORQUE != 0,
+        );
+        extend(
+            &mut self.open_silent,
+            &mut self.controller_silent,
+            k,
+            c.telemetry.is_none() && c.command.is_none(),
+        );
+        self.last_k = Some(k);
+    }
+
+    /// The shell noticed a dead peer.
+    pub fn death(&mut self, who: &str, how: &str) {
+        self.deaths.push(Death {
+            who: who.to_string(),
+            k: self.last_k.unwrap_or(0),
+            how: how.to_string(),
+        });
+    }
+
+    /// The run ended: closes open periods.
+    pub fn close(&mut self) {
+        for (open, closed) in [
+            (&mut self.open_safe, &mut self.safe_torque),
+            (&mut self.open_silent, &mut self.controller_silent),
+        ] {
+            if let Some((s, e)) = open.take() {
+                closed.push(Period { start_k: s, end_k: e, cycles: e - s + 1 });
+            }
+        }
+    }
+
+    /// Safe-torque cycles in all periods.
+    pub fn safe_torque_cycles(&self) -> u64 {
+        self.safe_torque.iter().map(|p| p.cycles).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::{Telemetry, Truth};
+
+    fn cycle(k: u64, epoch: u64, fl: u32, answered: bool) -> Cycle {
+        Cycle {
+            truth: Truth {
+                k,
+                epoch,
+                flags: fl,
+                ..Truth::default()
+            },
+            sample: None,
+            command: answered.then(|| protocol::Command {
+                k,
+                ..Default::default()
+            }),
+            telemetry: answered.then(|| Telemetry {
+                k,
+                ..Default::default()
+            }),
+            lost_before: 0,
+            restart: false,
+        }
+    }
+
+    #[test]
+    fn a_stall_gives_one_silent_period_and_a_safe_torque_period_inside_it() {
+        // Controller silent k = 100..=599 (500 cycles); with K = 20 the plant holds for the
+        // first 19 misses and applies the safe torque from the 20th: k = 119..=599, 481 cycles
+        // = gap − K + 1.
+        let mut log = EventLog::default();
+        for k in 0..1000u64 {
+            let silent = (100..600).contains(&k);
+            let mut fl = 0;
+            if silent {
+                fl |= flags::MISSED;
+                if k >= 119 {
+                    fl |= flags::SAFE_TORQUE;
+                }
+            }
+            log.see(&cycle(k, u64::from(k >= 800), fl, !silent), k as f64 * 1e-3);
+        }
+        log.close();
+        assert_eq!(
+            log.controller_silent,
+            vec![Period { start_k: 100, end_k: 599, cycles: 500 }]
+        );
+        assert_eq!(
+            log.safe_torque,
+            vec![Period { start_k: 119, end_k: 599, cycles: 481 }]
+        );
+        assert_eq!(log.changes.len(), 1);
+        assert_eq!((log.changes[0].k, log.changes[0].from_epoch, log.changes[0].to_epoch), (800, 0, 1));
+    }
+
+    #[test]
+    fn an_open_period_is_closed_at_the_end_and_deaths_carry_the_last_k() {
+        let mut log = EventLog::default();
+        for k in 0..50 {
+            log.see(&cycle(k, 0, 0, k < 30), 0.0);
+        }
+        log.death("controller", "SIGKILL");
+        log.close();
+        assert_eq!(log.controller_silent, vec![Period { start_k: 30, end_k: 49, cycles: 20 }]);
+        assert_eq!(log.deaths[0].k, 49);
+    }
+}
