@@ -61,13 +61,21 @@ fn extend(open: &mut Option<(u64, u64)>, closed: &mut Vec<Period>, k: u64, on: b
         (Some(_), true) => {
             // A gap in k (lost truths) ends the stretch.
             let (s, e) = open.take().expect("checked");
-            closed.push(Period { start_k: s, end_k: e, cycles: e - s + 1 });
+            closed.push(Period {
+                start_k: s,
+                end_k: e,
+                cycles: e - s + 1,
+            });
             *open = Some((k, k));
         }
         (None, true) => *open = Some((k, k)),
         (Some(_), false) => {
             let (s, e) = open.take().expect("checked");
-            closed.push(Period { start_k: s, end_k: e, cycles: e - s + 1 });
+            closed.push(Period {
+                start_k: s,
+                end_k: e,
+                cycles: e - s + 1,
+            });
         }
         (None, false) => {}
     }
@@ -125,7 +133,11 @@ impl EventLog {
             (&mut self.open_silent, &mut self.controller_silent),
         ] {
             if let Some((s, e)) = open.take() {
-                closed.push(Period { start_k: s, end_k: e, cycles: e - s + 1 });
+                closed.push(Period {
+                    start_k: s,
+                    end_k: e,
+                    cycles: e - s + 1,
+                });
             }
         }
     }
@@ -183,14 +195,29 @@ mod tests {
         log.close();
         assert_eq!(
             log.controller_silent,
-            vec![Period { start_k: 100, end_k: 599, cycles: 500 }]
+            vec![Period {
+                start_k: 100,
+                end_k: 599,
+                cycles: 500
+            }]
         );
         assert_eq!(
             log.safe_torque,
-            vec![Period { start_k: 119, end_k: 599, cycles: 481 }]
+            vec![Period {
+                start_k: 119,
+                end_k: 599,
+                cycles: 481
+            }]
         );
         assert_eq!(log.changes.len(), 1);
-        assert_eq!((log.changes[0].k, log.changes[0].from_epoch, log.changes[0].to_epoch), (800, 0, 1));
+        assert_eq!(
+            (
+                log.changes[0].k,
+                log.changes[0].from_epoch,
+                log.changes[0].to_epoch
+            ),
+            (800, 0, 1)
+        );
     }
 
     #[test]
@@ -201,7 +228,14 @@ mod tests {
         }
         log.death("controller", "SIGKILL");
         log.close();
-        assert_eq!(log.controller_silent, vec![Period { start_k: 30, end_k: 49, cycles: 20 }]);
+        assert_eq!(
+            log.controller_silent,
+            vec![Period {
+                start_k: 30,
+                end_k: 49,
+                cycles: 20
+            }]
+        );
         assert_eq!(log.deaths[0].k, 49);
     }
 }

@@ -243,7 +243,8 @@ impl CycleJoiner {
                     return None;
                 }
             }
-            let done = |have: bool, newest_of: Option<u64>| have || newest_of.is_some_and(|n| n > k);
+            let done =
+                |have: bool, newest_of: Option<u64>| have || newest_of.is_some_and(|n| n > k);
             let complete = done(p.sample.is_some(), self.newest_sample)
                 && done(p.command.is_some(), self.newest_command)
                 && done(p.telemetry.is_some(), self.newest_telemetry);
@@ -328,7 +329,11 @@ mod tests {
         }
         out.extend(j.flush());
         let ks: Vec<u64> = out.iter().map(Cycle::k).collect();
-        assert_eq!(ks, (0..3000).collect::<Vec<_>>(), "every cycle once, in order");
+        assert_eq!(
+            ks,
+            (0..3000).collect::<Vec<_>>(),
+            "every cycle once, in order"
+        );
         let changes: Vec<u64> = out
             .windows(2)
             .filter(|w| w[0].truth.epoch != w[1].truth.epoch)
@@ -347,15 +352,23 @@ mod tests {
         for k in 0..5 {
             j.push_truth(&truth(k, 0));
         }
-        assert!(j.pop().is_none(), "nothing is final while its streams may still come");
+        assert!(
+            j.pop().is_none(),
+            "nothing is final while its streams may still come"
+        );
         for k in (0..5).rev() {
             j.push_telemetry(&tel(k));
             j.push_command(&cmd(k));
             j.push_sample(&sample(k));
         }
         let out = drain(&mut j);
-        assert_eq!(out.iter().map(Cycle::k).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
-        assert!(out.iter().all(|c| c.telemetry.is_some() && c.command.is_some()));
+        assert_eq!(
+            out.iter().map(Cycle::k).collect::<Vec<_>>(),
+            vec![0, 1, 2, 3, 4]
+        );
+        assert!(out
+            .iter()
+            .all(|c| c.telemetry.is_some() && c.command.is_some()));
     }
 
     #[test]
@@ -395,7 +408,11 @@ mod tests {
             healthy(&mut j, k, 0);
         }
         let out = drain(&mut j);
-        assert_eq!(out.len(), 40, "a cycle with all four messages is final at once");
+        assert_eq!(
+            out.len(),
+            40,
+            "a cycle with all four messages is final at once"
+        );
         j.push_telemetry(&tel(3));
         assert_eq!(j.stats.late, 1);
         assert!(j.flush().is_empty());

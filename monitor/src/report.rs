@@ -262,10 +262,18 @@ pub fn report_txt(s: &Summary) -> String {
     if let Some(ev) = &s.events {
         let _ = writeln!(o, "\nevents (k of the plant's cycles)");
         for p in &ev.safe_torque {
-            let _ = writeln!(o, "  safe torque        k = {} .. {} ({} cycles)", p.start_k, p.end_k, p.cycles);
+            let _ = writeln!(
+                o,
+                "  safe torque        k = {} .. {} ({} cycles)",
+                p.start_k, p.end_k, p.cycles
+            );
         }
         for p in &ev.controller_silent {
-            let _ = writeln!(o, "  no controller      k = {} .. {} ({} cycles without command or telemetry)", p.start_k, p.end_k, p.cycles);
+            let _ = writeln!(
+                o,
+                "  no controller      k = {} .. {} ({} cycles without command or telemetry)",
+                p.start_k, p.end_k, p.cycles
+            );
         }
         for k in &ev.restarts {
             let _ = writeln!(o, "  plant restarted    at its k = {k}");
@@ -273,7 +281,11 @@ pub fn report_txt(s: &Summary) -> String {
         for d in &ev.deaths {
             let _ = writeln!(o, "  {} gone     after k = {}: {}", d.who, d.k, d.how);
         }
-        if ev.safe_torque.is_empty() && ev.controller_silent.is_empty() && ev.deaths.is_empty() && ev.restarts.is_empty() {
+        if ev.safe_torque.is_empty()
+            && ev.controller_silent.is_empty()
+            && ev.deaths.is_empty()
+            && ev.restarts.is_empty()
+        {
             let _ = writeln!(o, "  none");
         }
     }

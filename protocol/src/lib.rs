@@ -73,6 +73,9 @@ pub mod flags {
     pub const PARAM_CHANGE: u32 = 1 << 2;
     /// Plant: a command carried a non-finite torque and was replaced by the held command.
     pub const BAD_COMMAND: u32 = 1 << 3;
+    /// Plant: the last cycle of this run (its scenario's end, or a stop signal). A plant whose
+    /// streams stop without it died.
+    pub const END_OF_RUN: u32 = 1 << 4;
     /// Controller: the sample had a non-finite value; the previous measurement was reused.
     pub const NON_FINITE_SAMPLE: u32 = 1 << 8;
     /// Controller: a gap in sequence numbers (lost samples) before this one.

@@ -1,1 +1,203 @@
-//! End-to-end tests live in tests/tests/.
+//! Helpers of the end-to-end tests: the real binaries, children with deadlines, readiness by
+//! asking the running plant (never a fixed sleep standing in for "it is up").
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::Once;
+use std::time::{Duration, Instant};
+
+/// target/<profile>, from the running test binary's path (target/<profile>/deps/…).
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    exe.parent().and_then(Path::parent).unwrap().to_path_buf()
+}
+
+static BUILD: Once = Once::new();
+
+/// The path of binary `name`, built in this profile if needed (cargo test does not build other
+/// packages' binaries for an integration test).
+pub fn bin(name: &str) -> PathBuf {
+    BUILD.call_once(|| {
+        let release = bin_dir()
+            .file_name()
+            .map(|n| n == "release")
+            .unwrap_or(false);
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut c = Command::new(cargo);
+        // The same packages and feature unification as `cargo test --workspace`, so after the
+        // test build this is a cache hit, not a rebuild with other features.
+        c.args(["build", "--workspace", "--bins", "--tests"]);
+        if release {
+            c.arg("--release");
+        }
+        assert!(c.status().unwrap().success(), "building the binaries");
+    });
+    bin_dir().join(name)
+}
+
+/// A fresh scratch folder for one test.
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ramp-e2e-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A deployment name unique to this test process and `tag`.
+pub fn deployment(tag: &str) -> String {
+    format!("{tag}{}", std::process::id())
+}
+
+/// A child that is killed (SIGKILL) if it outlives its deadline or the test, so a hang fails
+/// the test instead of hanging CI.
+pub struct Guarded {
+    pub child: Option<Child>,
+    pub name: String,
+    deadline: Instant,
+}
+
+impl Guarded {
+    pub fn spawn(name: &str, cmd: &mut Command, limit: Duration) -> Self {
+        let child = cmd
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {name}: {e}"));
+        Self {
+            child: Some(child),
+            name: name.to_string(),
+            deadline: Instant::now() + limit,
+        }
+    }
+
+    pub fn pid(&self) -> i32 {
+        self.child.as_ref().unwrap().id() as i32
+    }
+
+    /// Waits for the exit, up to the deadline; panics (after killing it) past it.
+    pub fn wait(&mut self) -> Output {
+        let mut child = self.child.take().expect("waited once");
+        loop {
+            if child.try_wait().unwrap().is_some() {
+                return child.wait_with_output().unwrap();
+            }
+            if Instant::now() > self.deadline {
+                let _ = child.kill();
+                let o = child.wait_with_output().unwrap();
+                panic!(
+                    "{} did not end within its deadline; stderr:\n{}",
+                    self.name,
+                    String::from_utf8_lossy(&o.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    pub fn signal(&self, sig: i32) {
+        // SAFETY: signals our own live child.
+        unsafe { libc::kill(self.pid(), sig) };
+    }
+}
+
+impl Drop for Guarded {
+    fn drop(&mut self) {
+        if let Some(c) = self.child.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Runs `cmd` to its end within `limit` (killed and failed past it).
+pub fn run(name: &str, cmd: &mut Command, limit: Duration) -> Output {
+    cmd.stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .stdin(Stdio::null());
+    Guarded::spawn(name, cmd, limit).wait()
+}
+
+/// The running plant's current sample k, asked through its parameter service (`plant get`).
+pub fn plant_k(dep: &str) -> Option<u64> {
+    let o = Command::new(bin("plant"))
+        .args(["get", "ZZ1R", "--timeout", "1", "--deployment", dep])
+        .stderr(Stdio::null())
+        .output()
+        .ok()?;
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .find_map(|l| l.strip_prefix("# k = "))
+        .and_then(|r| r.split(',').next())
+        .and_then(|n| n.trim().parse().ok())
+}
+
+/// Waits until the plant of `dep` is at k ≥ `k_min`; panics after `limit`.
+pub fn wait_for_k(dep: &str, k_min: u64, limit: Duration) -> u64 {
+    let until = Instant::now() + limit;
+    loop {
+        if let Some(k) = plant_k(dep) {
+            if k >= k_min {
+                return k;
+            }
+        }
+        assert!(
+            Instant::now() < until,
+            "plant of {dep} never reached k = {k_min}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The pid process `who` of deployment `dep` wrote, once it exists.
+pub fn pid_of(dep: &str, who: &str, limit: Duration) -> i32 {
+    let until = Instant::now() + limit;
+    let p = pid_path(dep, who);
+    loop {
+        if let Some(pid) = std::fs::read_to_string(&p)
+            .ok()
+            .and_then(|s| s.trim().parse().ok())
+        {
+            return pid;
+        }
+        assert!(Instant::now() < until, "{} never appeared", p.display());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Where the deployment keeps its pid files (as `monitor paths` prints it).
+pub fn pid_path(dep: &str, who: &str) -> PathBuf {
+    let o = Command::new(bin("monitor"))
+        .args(["paths", "--deployment", dep])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    let root = out
+        .lines()
+        .find_map(|l| l.strip_prefix("root "))
+        .unwrap_or_else(|| panic!("monitor paths printed {out}"));
+    PathBuf::from(root).join(format!("{who}.pid"))
+}
+
+/// summary.json of a report folder.
+pub fn summary(dir: &Path) -> serde_json::Value {
+    let p = dir.join("summary.json");
+    serde_json::from_str(
+        &std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
+    )
+    .unwrap()
+}
+
+/// signals.csv of a report folder as rows of cells (header dropped).
+pub fn signal_rows(dir: &Path) -> Vec<Vec<String>> {
+    std::fs::read_to_string(dir.join("signals.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect()
+}
+
+/// Writes a scenario file.
+pub fn scenario(dir: &Path, name: &str, body: &str) -> PathBuf {
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, body).unwrap();
+    p
+}

@@ -1,45 +1,9 @@
 //! End-to-end tests: the real binaries, real iceoryx2 shared memory, a real 1 kHz clock.
 //! Nothing here asserts wall-clock maxima: misses are counted, never required to be zero.
 
+use e2e::{bin, tmp};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::Once;
-
-/// target/<profile>, from this test binary's path (target/<profile>/deps/e2e-…).
-fn bin_dir() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    exe.parent().and_then(Path::parent).unwrap().to_path_buf()
-}
-
-static BUILD: Once = Once::new();
-
-/// Builds the three binaries in this profile if needed (cargo test does not build other
-/// packages' binaries for an integration test).
-fn bin(name: &str) -> PathBuf {
-    BUILD.call_once(|| {
-        let release = bin_dir()
-            .file_name()
-            .map(|n| n == "release")
-            .unwrap_or(false);
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let mut c = Command::new(cargo);
-        // The same packages and feature unification as `cargo test --workspace`, so after the
-        // test build this is a cache hit, not a rebuild with other features.
-        c.args(["build", "--workspace", "--bins", "--tests"]);
-        if release {
-            c.arg("--release");
-        }
-        assert!(c.status().unwrap().success(), "building the binaries");
-    });
-    bin_dir().join(name)
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ramp-e2e-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 #[test]
 fn three_processes_run_a_scenario_with_a_payload_change() {

@@ -158,7 +158,8 @@ pub fn write_pid_file(name: &str, who: &str) {
 /// Removes this process's pid file, if it is still ours.
 pub fn remove_pid_file(name: &str, who: &str) {
     let p = pid_file(name, who);
-    if std::fs::read_to_string(&p).ok().as_deref() == Some(std::process::id().to_string().as_str()) {
+    if std::fs::read_to_string(&p).ok().as_deref() == Some(std::process::id().to_string().as_str())
+    {
         let _ = std::fs::remove_file(p);
     }
 }

@@ -258,6 +258,9 @@ fn run(
     let mut last_recv: u64 = 0;
     let mut last_k: Option<u64> = None;
     let mut cycles: u64 = 0;
+    // The plant's last sample says so; streams that stop without it mean the plant died (its
+    // node may already have been cleaned up by another process, so Absent alone proves nothing).
+    let mut plant_ended = false;
     let poll_sleep_ns = rtc.poll_sleep_us * 1000;
     let ended = 'outer: loop {
         if rt::stop_requested() {
@@ -272,6 +275,7 @@ fn run(
                 Ok(o) => o,
                 Err(e) => bail!("sample k = {}: {e}; refusing to drive it", s.k),
             };
+            plant_ended |= s.flags & flags::END_OF_RUN != 0;
             if s.flags & flags::PARAM_CHANGE != 0 {
                 if let (Some(sch), true) =
                     (schedule.as_mut(), ctrl.scheme() == Scheme::ComputedTorque)
@@ -297,7 +301,7 @@ fn run(
                 last_check_ns = now;
                 let state = deployment::peer_state(&dep, "plant")?;
                 if seen_plant && state != PeerState::Alive {
-                    let died = state == PeerState::Dead;
+                    let died = state == PeerState::Dead || !plant_ended;
                     eprintln!(
                         "controller: the plant {} (last sample k = {}, {:.0} ms ago){}",
                         if died { "died" } else { "stopped" },
@@ -319,7 +323,8 @@ fn run(
                     // A new plant starts at k = 0 with a new trajectory clock: start afresh.
                     ctrl = fresh.clone();
                     schedule = fresh_schedule.clone();
-                    (seen_plant, last_k, last_recv, said_silent) = (false, None, 0, false);
+                    (seen_plant, last_k, last_recv, said_silent, plant_ended) =
+                        (false, None, 0, false, false);
                 } else if seen_plant && !said_silent {
                     said_silent = true;
                     eprintln!(

@@ -267,6 +267,9 @@ fn run(a: RunArgs) -> Result<()> {
     while k < cycles && !rt::stop_requested() {
         let t_k = t0 + k * TS_NS;
         rt::sleep_until_ns(t_k);
+        // Decided before anything of cycle k is published, so sample and truth both carry it.
+        let last = k + 1 >= cycles || rt::stop_requested();
+        let end_flag = if last { flags::END_OF_RUN } else { 0 };
         let wake = rt::now_ns();
         stats.max_wake_ns = stats.max_wake_ns.max(wake.saturating_sub(t_k));
         if let Ok(change) = change_rx.try_recv() {
@@ -277,7 +280,7 @@ fn run(a: RunArgs) -> Result<()> {
         let (m, fl) = sim.measure();
         let truth = sim.truth();
         if let Ok(s) = sample_pub.loan_uninit() {
-            let mut out = wire::sample(k, t_k, &m, fl);
+            let mut out = wire::sample(k, t_k, &m, fl | end_flag);
             out.publish_ns = rt::now_ns();
             let _ = s.write_payload(out).send();
         }
@@ -309,7 +312,7 @@ fn run(a: RunArgs) -> Result<()> {
                 cmd_arrival_ns: arrival,
                 epoch: sim.epoch(),
                 misses: sim.total_misses(),
-                flags: applied_flags | (fl & flags::PARAM_CHANGE),
+                flags: applied_flags | (fl & flags::PARAM_CHANGE) | end_flag,
                 ..Truth::default()
             };
             let applied = sim.applied_tau();
@@ -318,6 +321,9 @@ fn run(a: RunArgs) -> Result<()> {
             let _ = s.write_payload(t).send();
         }
         k += 1;
+        if last {
+            break;
+        }
     }
     running.store(false, Ordering::Relaxed);
     let _ = param_thread.join();

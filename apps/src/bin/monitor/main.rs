@@ -6,10 +6,10 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Parser, Subcommand};
-use monitor::report::{self, Summary};
-use monitor::signals::SignalRow;
 use monitor::events::EventLog;
 use monitor::join::{Cycle, CycleJoiner};
+use monitor::report::{self, Summary};
+use monitor::signals::SignalRow;
 use monitor::timing::{Timing, FLOOR};
 use monitor::{lockstep, metrics, plots, scenario, signals};
 use protocol::{read_str, Command, ParamOp, Sample, Telemetry, Truth};
@@ -94,6 +94,11 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Where a deployment's files live: its private root directory and shared-memory prefix.
+    Paths {
+        #[arg(long, default_value = deployment::DEFAULT_DEPLOYMENT)]
+        deployment: String,
+    },
     /// (internal) the echoing peer of `monitor bench`.
     #[command(hide = true)]
     BenchPeer {
@@ -153,7 +158,10 @@ fn main() {
                     scenario: "attached run".into(),
                     judge_after_s: 0.5,
                     budget_us: 1000.0,
-                    extra_setup: vec![("note".into(), "attached: the budget shown is the default 1000 µs".into())],
+                    extra_setup: vec![(
+                        "note".into(),
+                        "attached: the budget shown is the default 1000 µs".into(),
+                    )],
                 },
                 None,
                 None,
@@ -162,7 +170,9 @@ fn main() {
             // The last one out removes the deployment's files (a no-op while a node lives).
             let _ = deployment::remove_if_idle(&dep);
             match r {
-                Ok(Attached { failed: Some(f), .. }) => {
+                Ok(Attached {
+                    failed: Some(f), ..
+                }) => {
                     eprintln!("monitor: {f}");
                     std::process::exit(2);
                 }
@@ -174,6 +184,12 @@ fn main() {
             out,
             no_plots,
         } => launch(&scenario, out, no_plots),
+        Cmd::Paths { deployment } => deployment::validate_name(&deployment)
+            .map(|_| {
+                println!("root {}", deployment::root_path(&deployment));
+                println!("prefix {}", deployment::prefix(&deployment));
+            })
+            .map_err(Into::into),
         Cmd::Results {
             seeds,
             out,
@@ -384,10 +400,26 @@ fn attach(
     let telemetry = deployment::pubsub::<Telemetry>(&node, dep, Role::Telemetry)?;
     let truth = deployment::pubsub::<Truth>(&node, dep, Role::Truth)?;
     let sub = |e: String| anyhow!(e);
-    let s_sub = samples.subscriber_builder().buffer_size(1024).create().map_err(|e| sub(format!("{e:?}")))?;
-    let c_sub = commands.subscriber_builder().buffer_size(1024).create().map_err(|e| sub(format!("{e:?}")))?;
-    let t_sub = telemetry.subscriber_builder().buffer_size(1024).create().map_err(|e| sub(format!("{e:?}")))?;
-    let g_sub = truth.subscriber_builder().buffer_size(1024).create().map_err(|e| sub(format!("{e:?}")))?;
+    let s_sub = samples
+        .subscriber_builder()
+        .buffer_size(1024)
+        .create()
+        .map_err(|e| sub(format!("{e:?}")))?;
+    let c_sub = commands
+        .subscriber_builder()
+        .buffer_size(1024)
+        .create()
+        .map_err(|e| sub(format!("{e:?}")))?;
+    let t_sub = telemetry
+        .subscriber_builder()
+        .buffer_size(1024)
+        .create()
+        .map_err(|e| sub(format!("{e:?}")))?;
+    let g_sub = truth
+        .subscriber_builder()
+        .buffer_size(1024)
+        .create()
+        .map_err(|e| sub(format!("{e:?}")))?;
 
     // Subscribers exist: now the loop may start (launcher), so not one cycle goes unseen.
     if let Some(f) = on_ready {
@@ -406,7 +438,10 @@ fn attach(
     let start = rt::now_ns();
     let tty = std::io::stdout().is_terminal() && std::env::var_os("RAMP_PLAIN").is_none();
     let mut dash = if tty && a.print {
-        dashboard::Dashboard::new(&format!("ramp monitor: {} (deployment {})", a.scenario, dep))
+        dashboard::Dashboard::new(&format!(
+            "ramp monitor: {} (deployment {})",
+            a.scenario, dep
+        ))
     } else {
         None
     };
@@ -426,14 +461,15 @@ fn attach(
     let mut failed: Option<String> = None;
     let mut sched: Vec<(String, String)> = Vec::new();
     let mut ending = false;
+    let mut plant_ended = false;
     let mut done = false;
     let mut grace = 0u32;
     let take = |c: Cycle,
-                    timing: &mut Timing,
-                    events: &mut EventLog,
-                    rows: &mut Vec<SignalRow>,
-                    sched: &mut Vec<(String, String)>,
-                    first_t: &mut Option<f64>| {
+                timing: &mut Timing,
+                events: &mut EventLog,
+                rows: &mut Vec<SignalRow>,
+                sched: &mut Vec<(String, String)>,
+                first_t: &mut Option<f64>| {
         let g = &c.truth;
         timing.add_cycle(g, c.telemetry.as_ref(), c.command.map(|x| x.send_ns));
         let t = timing.t_of(g.t_k_ns, g.k);
@@ -471,12 +507,20 @@ fn attach(
             timing.seq[3].see(g.k);
             joiner.push_truth(&g);
             (seen_plant, last_truth_ns) = (true, now);
+            plant_ended |= g.flags & protocol::flags::END_OF_RUN != 0;
             if let Some(ck) = &current_k {
                 ck.store(g.k, Ordering::Relaxed);
             }
         }
         while let Some(c) = joiner.pop() {
-            take(c, &mut timing, &mut events, &mut rows, &mut sched, &mut first_t);
+            take(
+                c,
+                &mut timing,
+                &mut events,
+                &mut rows,
+                &mut sched,
+                &mut first_t,
+            );
             if let (Some(d), Some(f)) = (a.duration, first_t) {
                 if timing.last_k as f64 * protocol::PERIOD_S - f >= d {
                     ending = true;
@@ -487,14 +531,24 @@ fn attach(
         if !ending && now - last_check_ns >= SILENCE_NS {
             if seen_plant && now - last_truth_ns >= SILENCE_NS {
                 last_check_ns = now;
-                match deployment::peer_state(dep, "plant")? {
-                    PeerState::Alive => {}
-                    PeerState::Dead => {
-                        events.death("plant", "its node is dead (killed or crashed)");
-                        failed = Some(format!("the plant died (last cycle k = {})", timing.last_k));
+                // Gone with its END_OF_RUN cycle seen: it ended its run. Gone without: it died
+                // (its dead node may already have been cleaned up by another process).
+                match (deployment::peer_state(dep, "plant")?, plant_ended) {
+                    (PeerState::Alive, _) => {}
+                    (_, true) => ending = true,
+                    (st, false) => {
+                        let how = if st == PeerState::Dead {
+                            "its node is dead (killed or crashed)"
+                        } else {
+                            "its streams stopped without the end of its run"
+                        };
+                        events.death("plant", how);
+                        failed = Some(format!(
+                            "the plant died (last cycle k = {}): {how}",
+                            timing.last_k
+                        ));
                         ending = true;
                     }
-                    PeerState::Absent => ending = true,
                 }
             } else if seen_tel && !controller_said && now - last_tel_ns >= SILENCE_NS {
                 last_check_ns = now;
@@ -508,7 +562,10 @@ fn attach(
                     };
                     events.death("controller", how);
                     if a.print && dash.is_none() {
-                        eprintln!("monitor: the controller is gone ({how}) after k = {}", timing.last_k);
+                        eprintln!(
+                            "monitor: the controller is gone ({how}) after k = {}",
+                            timing.last_k
+                        );
                     }
                 }
             }
@@ -541,7 +598,14 @@ fn attach(
         }
     }
     for c in joiner.flush() {
-        take(c, &mut timing, &mut events, &mut rows, &mut sched, &mut first_t);
+        take(
+            c,
+            &mut timing,
+            &mut events,
+            &mut rows,
+            &mut sched,
+            &mut first_t,
+        );
     }
     events.close();
     stop_floor.store(true, Ordering::Relaxed);
@@ -576,7 +640,13 @@ fn attach(
     let changes: Vec<(u64, f64, String)> = events
         .changes
         .iter()
-        .map(|c| (c.k, c.t, format!("parameter epoch {} → {}", c.from_epoch, c.to_epoch)))
+        .map(|c| {
+            (
+                c.k,
+                c.t,
+                format!("parameter epoch {} → {}", c.from_epoch, c.to_epoch),
+            )
+        })
         .collect();
     let ks: Vec<u64> = changes.iter().map(|c| c.0).collect();
     // Tracking is judged on the cycles with telemetry (the others have no q_ref); how many were
@@ -593,8 +663,10 @@ fn attach(
     write_signals(&a.out, &rows)?;
     if !a.no_plots {
         let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * 1e-3).collect();
-        plots::signal_plots(&a.out, &a.scenario, &rows, &marks).map_err(|e| anyhow!("plots: {e}"))?;
-        plots::timing_plots(&a.out, &a.scenario, &timing, &marks).map_err(|e| anyhow!("plots: {e}"))?;
+        plots::signal_plots(&a.out, &a.scenario, &rows, &marks)
+            .map_err(|e| anyhow!("plots: {e}"))?;
+        plots::timing_plots(&a.out, &a.scenario, &timing, &marks)
+            .map_err(|e| anyhow!("plots: {e}"))?;
     }
     if a.print {
         print!("{}", report::report_txt(&summary));
@@ -738,10 +810,9 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
                 let msg = match transport::client::build(ParamOp::Set, &pairs)
                     .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)))
                 {
-                    Ok(transport::client::Outcome::Unreachable) => format!(
-                        "t = {:.3} s: {:?} unknown: plant unreachable",
-                        e.t, e.set
-                    ),
+                    Ok(transport::client::Outcome::Unreachable) => {
+                        format!("t = {:.3} s: {:?} unknown: plant unreachable", e.t, e.set)
+                    }
                     Ok(transport::client::Outcome::Answered(r)) if r.accepted == 1 => format!(
                         "t = {:.3} s: {:?} accepted, holds from k = {}",
                         e.t, e.set, r.effective_k
@@ -821,7 +892,11 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     // them a moment, then make sure. After a failure the others are stopped at once.
     let mut child_failure: Option<String> = None;
     for (name, child) in children.borrow_mut().iter_mut() {
-        let grace = if failing { Duration::from_millis(0) } else { Duration::from_secs(5) };
+        let grace = if failing {
+            Duration::from_millis(0)
+        } else {
+            Duration::from_secs(5)
+        };
         let until = std::time::Instant::now() + grace;
         let mut termed = false;
         loop {
@@ -841,7 +916,9 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
                     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
                     termed = true;
                 }
-                None if termed && std::time::Instant::now() >= until + Duration::from_millis(1000) => {
+                None if termed
+                    && std::time::Instant::now() >= until + Duration::from_millis(1000) =>
+                {
                     let _ = child.kill();
                     let _ = child.wait();
                     break;

@@ -1,0 +1,558 @@
+//! Faults injected into real runs (real binaries, real iceoryx2, a real 1 kHz clock): a stalled
+//! controller (SIGSTOP/SIGCONT), a killed controller and its replacement, a killed plant, a
+//! plant alone, stop signals, and parameter requests that time out. Every test asserts counts
+//! and orderings (rows, misses, safe-torque cycles, changes, exit statuses), never a wall-clock
+//! maximum; every child has a deadline.
+
+use e2e::*;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+const SECS: fn(u64) -> Duration = Duration::from_secs;
+
+fn events(s: &serde_json::Value) -> &serde_json::Value {
+    &s["events"]
+}
+
+fn periods(s: &serde_json::Value, key: &str) -> Vec<(u64, u64, u64)> {
+    events(s)[key]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            (
+                p["start_k"].as_u64().unwrap(),
+                p["end_k"].as_u64().unwrap(),
+                p["cycles"].as_u64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+/// SPEC §2.3 with K = 20: a silence of g ≥ K cycles gives g − K + 1 safe-torque cycles.
+const K: u64 = 20;
+
+#[test]
+fn a_stalled_controller_leaves_a_report_in_k_order_with_exactly_the_scenarios_changes() {
+    let dir = tmp("stall");
+    let dep = deployment("stall");
+    let scen = scenario(
+        &dir,
+        "stall",
+        &format!(
+            r#"name = "stall"
+duration_s = 6.0
+deployment = "{dep}"
+[plant]
+[controller]
+window_s = 0.1
+[[timeline]]
+t = 2.0
+set = {{ ZZ1R = 8.0 }}
+[[timeline]]
+t = 5.0
+set = {{ ZZ1R = 5.0 }}
+"#
+        ),
+    );
+    let out = dir.join("report");
+    let mut mon = Guarded::spawn(
+        "monitor run",
+        Command::new(bin("monitor"))
+            .args(["run", "--no-plots"])
+            .arg(&scen)
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped()),
+        SECS(60),
+    );
+    let ctrl = pid_of(&dep, "controller", SECS(20));
+    let stop = |ms: u64| {
+        // SAFETY: signals the controller process of this test's own run.
+        unsafe { libc::kill(ctrl, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(ms));
+        unsafe { libc::kill(ctrl, libc::SIGCONT) };
+    };
+    // 60 ms just before the first change, then 1.5 s between the changes.
+    wait_for_k(&dep, 1900, SECS(20));
+    stop(60);
+    wait_for_k(&dep, 3000, SECS(20));
+    stop(1500);
+    let o = mon.wait();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "monitor run failed: {stderr}");
+
+    let s = summary(&out);
+    // Exactly the two changes, in k order.
+    let ch: Vec<u64> = s["parameter_changes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c[0].as_u64().unwrap())
+        .collect();
+    assert_eq!(ch.len(), 2, "changes {ch:?}");
+    assert!(
+        ch[0] >= 1990 && ch[0] < ch[1] && ch[1] >= 4990,
+        "changes {ch:?}"
+    );
+    // One signals row per cycle, in k order.
+    let rows = signal_rows(&out);
+    let cycles = s["cycles"].as_u64().unwrap();
+    assert_eq!(cycles, 6000);
+    assert_eq!(rows.len() as u64, cycles);
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(
+            r[18].parse::<u64>().unwrap(),
+            i as u64,
+            "row {i} out of order"
+        );
+    }
+    // The epoch column changes exactly at the two changes.
+    let steps: Vec<u64> = rows
+        .windows(2)
+        .filter(|w| w[0][20] != w[1][20])
+        .map(|w| w[1][18].parse().unwrap())
+        .collect();
+    assert_eq!(steps, ch);
+    // Interval logs go forward in time.
+    for m in ["sensor_to_actuator", "wakeup", "controller_cycle"] {
+        let log = std::fs::read(out.join(format!("{m}.hlog"))).unwrap();
+        let starts: Vec<f64> =
+            hdrhistogram::serialization::interval_log::IntervalLogIterator::new(&log)
+                .filter_map(|e| match e {
+                    Ok(hdrhistogram::serialization::interval_log::LogEntry::Interval(i)) => {
+                        Some(i.start_timestamp().as_secs_f64())
+                    }
+                    _ => None,
+                })
+                .collect();
+        assert!(starts.len() >= 5, "{m}: {} intervals", starts.len());
+        assert!(starts.windows(2).all(|w| w[1] >= w[0]), "{m}: {starts:?}");
+    }
+    // The longest miss run covers the 1.5 s stall, and the accounting agrees with itself.
+    let dm = &s["deadline_misses"];
+    let longest = dm["longest_run"].as_u64().unwrap();
+    let from = dm["longest_run_start_k"].as_u64().unwrap();
+    assert!(longest >= 1400, "longest run {longest}");
+    assert!((3000..3300).contains(&from), "longest run from k = {from}");
+    let silent = periods(&s, "controller_silent");
+    let safe = periods(&s, "safe_torque");
+    let big = silent.iter().max_by_key(|p| p.2).copied().unwrap();
+    assert!(
+        big.2 >= longest,
+        "silent {big:?} vs longest miss run {longest}"
+    );
+    let safe_in_big: Vec<_> = safe
+        .iter()
+        .filter(|p| p.0 >= big.0 && p.1 <= big.1)
+        .collect();
+    assert_eq!(safe_in_big.len(), 1, "{safe:?} in {big:?}");
+    assert_eq!(
+        safe_in_big[0].2,
+        longest - K + 1,
+        "safe torque = run − K + 1"
+    );
+    let safe_total: u64 = safe.iter().map(|p| p.2).sum();
+    assert_eq!(dm["safe_torque_cycles"].as_u64().unwrap(), safe_total);
+    // Rows without telemetry are there, flagged, with the truth kept.
+    let no_tel = rows
+        .iter()
+        .filter(|r| r[19].parse::<u32>().unwrap() & (1 << 24) != 0)
+        .count() as u64;
+    assert!(no_tel >= big.2, "{no_tel} rows without telemetry");
+}
+
+#[test]
+fn a_plant_alone_ticks_to_its_end_in_every_wait_mode() {
+    let dir = tmp("alone");
+    for wait in ["event", "sleep-poll", "poll"] {
+        let dep = deployment(&format!("alone{}", wait.len()));
+        let scen = scenario(
+            &dir,
+            wait,
+            &format!("duration_s = 2.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
+        );
+        let mut attach = Guarded::spawn(
+            "monitor attach",
+            Command::new(bin("monitor"))
+                .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
+                .arg(dir.join(format!("a-{wait}")))
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped()),
+            SECS(60),
+        );
+        std::thread::sleep(Duration::from_millis(300));
+        let o = run(
+            "plant",
+            Command::new(bin("plant"))
+                .args(["run", "--wait", wait, "--config"])
+                .arg(&scen),
+            SECS(30),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{wait}: {err}");
+        assert!(
+            err.contains("stopped after 2000 cycles: 2000 deadline misses"),
+            "{wait}: {err}"
+        );
+        let a = attach.wait();
+        assert!(
+            a.status.success(),
+            "{wait}: attach {}",
+            String::from_utf8_lossy(&a.stderr)
+        );
+        let s = summary(&dir.join(format!("a-{wait}")));
+        let truth = s["sequence"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x[0] == "truth")
+            .unwrap()[1]
+            .clone();
+        // Every tick was published: the attach saw a gap-free truth stream to the end.
+        assert_eq!(truth["lost"].as_u64().unwrap(), 0, "{wait}");
+        assert_eq!(
+            s["cycles"].as_u64().unwrap(),
+            truth["received"].as_u64().unwrap()
+        );
+        assert!(s["cycles"].as_u64().unwrap() >= 1500, "{wait}: {s}");
+        // No controller at all: everything after the first K − 1 misses is safe torque.
+        let safe = periods(&s, "safe_torque");
+        assert_eq!(safe.len(), 1, "{wait}: {safe:?}");
+    }
+}
+
+#[test]
+fn sigterm_ends_each_process_cleanly_with_and_without_peers() {
+    let dir = tmp("term");
+    let dep = deployment("term");
+    let scen = scenario(
+        &dir,
+        "t",
+        &format!("duration_s = 60.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
+    );
+    let mut plant = Guarded::spawn(
+        "plant",
+        Command::new(bin("plant"))
+            .args(["run", "--wait-controller", "10", "--config"])
+            .arg(&scen)
+            .stderr(Stdio::piped()),
+        SECS(30),
+    );
+    let mut ctrl = Guarded::spawn(
+        "controller",
+        Command::new(bin("controller"))
+            .args(["run", "--config"])
+            .arg(&scen)
+            .stderr(Stdio::piped()),
+        SECS(30),
+    );
+    let out = dir.join("attach");
+    let mut mon = Guarded::spawn(
+        "monitor attach",
+        Command::new(bin("monitor"))
+            .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+        SECS(30),
+    );
+    wait_for_k(&dep, 1000, SECS(20));
+    // The monitor first: it writes its report and exits 0; the loop goes on.
+    mon.signal(libc::SIGTERM);
+    let m = mon.wait();
+    assert!(m.status.success(), "{}", String::from_utf8_lossy(&m.stderr));
+    assert!(out.join("report.txt").exists() && out.join("signals.csv").exists());
+    let k1 = wait_for_k(&dep, 0, SECS(5));
+    // Then the controller: it exits 0; the plant holds, goes to safe torque and ticks on.
+    ctrl.signal(libc::SIGINT);
+    let c = ctrl.wait();
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+    let k2 = wait_for_k(&dep, k1 + 200, SECS(10));
+    assert!(k2 > k1);
+    // Then the plant, alone: it ends and cleans up.
+    plant.signal(libc::SIGTERM);
+    let p = plant.wait();
+    let err = String::from_utf8_lossy(&p.stderr);
+    assert!(p.status.success(), "{err}");
+    assert!(err.contains("plant: stopped after"), "{err}");
+    let root = pid_path(&dep, "plant");
+    let left: Vec<_> = std::fs::read_dir(root.parent().unwrap())
+        .map(|rd| rd.flatten().map(|e| e.path()).collect())
+        .unwrap_or_default();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+#[test]
+fn a_killed_controller_costs_exactly_its_gap_and_a_new_one_takes_over() {
+    let dir = tmp("ckill");
+    let dep = deployment("ckill");
+    let scen = scenario(
+        &dir,
+        "c",
+        &format!(
+            "duration_s = 5.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\nwindow_s = 0.1\n"
+        ),
+    );
+    let out = dir.join("attach");
+    let mut mon = Guarded::spawn(
+        "monitor attach",
+        Command::new(bin("monitor"))
+            .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+        SECS(60),
+    );
+    let mut plant = Guarded::spawn(
+        "plant",
+        Command::new(bin("plant"))
+            .args(["run", "--wait-controller", "10", "--config"])
+            .arg(&scen)
+            .stderr(Stdio::piped()),
+        SECS(60),
+    );
+    let mut first = Guarded::spawn(
+        "controller 1",
+        Command::new(bin("controller"))
+            .args(["run", "--config"])
+            .arg(&scen)
+            .stderr(Stdio::piped()),
+        SECS(60),
+    );
+    wait_for_k(&dep, 1500, SECS(20));
+    first.signal(libc::SIGKILL);
+    let f = first.wait();
+    assert_eq!(
+        std::os::unix::process::ExitStatusExt::signal(&f.status),
+        Some(libc::SIGKILL)
+    );
+    wait_for_k(&dep, 2500, SECS(20));
+    let mut second = Guarded::spawn(
+        "controller 2",
+        Command::new(bin("controller"))
+            .args(["run", "--config"])
+            .arg(&scen)
+            .stderr(Stdio::piped()),
+        SECS(60),
+    );
+    let p = plant.wait();
+    assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+    let c2 = second.wait();
+    let c2err = String::from_utf8_lossy(&c2.stderr);
+    assert!(c2.status.success(), "controller 2: {c2err}");
+    assert!(c2err.contains("the plant stopped"), "{c2err}");
+    let m = mon.wait();
+    assert!(m.status.success(), "{}", String::from_utf8_lossy(&m.stderr));
+    let s = summary(&out);
+    let silent = periods(&s, "controller_silent");
+    let gap = silent.iter().max_by_key(|p| p.2).copied().unwrap();
+    assert!(gap.2 >= 900, "gap {gap:?}");
+    assert!(gap.0 >= 1400 && gap.1 >= 2400, "gap {gap:?}");
+    let safe = periods(&s, "safe_torque");
+    let in_gap: Vec<_> = safe
+        .iter()
+        .filter(|p| p.0 >= gap.0 && p.1 <= gap.1)
+        .collect();
+    assert_eq!(in_gap.len(), 1, "{safe:?}");
+    assert_eq!(in_gap[0].2, gap.2 - K + 1, "safe torque = gap − K + 1");
+    assert_eq!(
+        in_gap[0].1, gap.1,
+        "control resumes when the new controller answers"
+    );
+    let dm = &s["deadline_misses"];
+    assert!(dm["count"].as_u64().unwrap() >= gap.2);
+    assert!(dm["longest_run"].as_u64().unwrap() >= gap.2);
+    let deaths = events(&s)["deaths"].as_array().unwrap();
+    assert!(
+        deaths.iter().any(|d| d["who"] == "controller"),
+        "the report names the dead controller: {deaths:?}"
+    );
+    // The new controller drives to the end: the last second has commands.
+    let rows = signal_rows(&out);
+    let tail_without = rows[rows.len() - 1000..]
+        .iter()
+        .filter(|r| r[19].parse::<u32>().unwrap() & (1 << 24) != 0)
+        .count();
+    assert!(
+        tail_without < 100,
+        "{tail_without} of the last 1000 cycles without telemetry"
+    );
+}
+
+#[test]
+fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
+    let dir = tmp("pkill");
+    let dep = deployment("pkill");
+    let scen = scenario(
+        &dir,
+        "p",
+        &format!("duration_s = 30.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
+    );
+    let out = dir.join("run");
+    let mut mon = Guarded::spawn(
+        "monitor run",
+        Command::new(bin("monitor"))
+            .args(["run", "--no-plots"])
+            .arg(&scen)
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped()),
+        SECS(40),
+    );
+    wait_for_k(&dep, 1000, SECS(20));
+    let plant = pid_of(&dep, "plant", SECS(5));
+    // SAFETY: signals the plant process of this test's own run.
+    unsafe { libc::kill(plant, libc::SIGKILL) };
+    let o = mon.wait();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "monitor run must fail: {err}");
+    let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
+    assert!(report.contains("RUN FAILED"), "{report}");
+    let s = summary(&out);
+    let deaths = events(&s)["deaths"].as_array().unwrap();
+    assert!(deaths.iter().any(|d| d["who"] == "plant"), "{deaths:?}");
+    let cycles = s["cycles"].as_u64().unwrap();
+    assert!((1000..30_000).contains(&cycles), "{cycles}");
+    assert_eq!(signal_rows(&out).len() as u64, cycles);
+    // The launcher stopped the controller it started: nothing of the run is left running.
+    let ctrl_log = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(ctrl_log.contains("controller: "), "{ctrl_log}");
+    assert_eq!(plant_k(&dep), None, "no plant answers any more");
+}
+
+#[test]
+fn a_killed_plant_ends_monitor_attach_with_a_report_and_a_failure() {
+    let dir = tmp("pkilla");
+    let dep = deployment("pkilla");
+    let scen = scenario(
+        &dir,
+        "p",
+        &format!("duration_s = 30.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
+    );
+    let mut plant = Guarded::spawn(
+        "plant",
+        Command::new(bin("plant"))
+            .args(["run", "--config"])
+            .arg(&scen)
+            .stderr(Stdio::null()),
+        SECS(40),
+    );
+    let mut ctrl = Guarded::spawn(
+        "controller",
+        Command::new(bin("controller"))
+            .args(["run", "--config"])
+            .arg(&scen)
+            .stderr(Stdio::piped()),
+        SECS(40),
+    );
+    let out = dir.join("attach");
+    let mut mon = Guarded::spawn(
+        "monitor attach",
+        Command::new(bin("monitor"))
+            .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+        SECS(40),
+    );
+    wait_for_k(&dep, 1000, SECS(20));
+    plant.signal(libc::SIGKILL);
+    let _ = plant.wait();
+    // The controller notices by itself (the plant's node is dead) and fails.
+    let c = ctrl.wait();
+    let cerr = String::from_utf8_lossy(&c.stderr);
+    assert_eq!(c.status.code(), Some(2), "{cerr}");
+    assert!(cerr.contains("the plant died"), "{cerr}");
+    let o = mon.wait();
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the plant died"));
+    let s = summary(&out);
+    assert!(events(&s)["deaths"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|d| d["who"] == "plant"));
+}
+
+#[test]
+fn a_parameter_request_that_times_out_reports_the_plants_true_state() {
+    let dir = tmp("ptimeout");
+    let dep = deployment("ptime");
+    let scen = scenario(
+        &dir,
+        "p",
+        &format!("duration_s = 60.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
+    );
+    let mut plant = Guarded::spawn(
+        "plant",
+        Command::new(bin("plant"))
+            .args(["run", "--config"])
+            .arg(&scen)
+            .stderr(Stdio::null()),
+        SECS(90),
+    );
+    wait_for_k(&dep, 10, SECS(20));
+    let get = || -> f64 {
+        let o = run(
+            "plant get",
+            Command::new(bin("plant")).args(["get", "FV1", "--deployment", &dep]),
+            SECS(10),
+        );
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .find_map(|l| l.strip_prefix("FV1="))
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (mut accepted, mut rejected, mut unknown) = (0, 0, 0);
+    for i in 0..15 {
+        // Valid values alternate with invalid ones (friction must be >= 0).
+        let v = if i % 3 == 2 {
+            -1.0
+        } else {
+            0.3 + 0.01 * i as f64
+        };
+        let before = get();
+        // 0.2 ms: shorter than the plant's answer (its parameter thread looks every 2 ms).
+        let o = run(
+            "plant set",
+            Command::new(bin("plant")).args([
+                "set",
+                &format!("FV1={v}"),
+                "--timeout",
+                "0.0002",
+                "--deployment",
+                &dep,
+            ]),
+            SECS(10),
+        );
+        let after = get();
+        match o.status.code() {
+            Some(0) => {
+                accepted += 1;
+                assert_eq!(after, v, "printed accepted, the plant must hold {v}");
+            }
+            Some(1) => {
+                rejected += 1;
+                assert_eq!(after, before, "printed rejected, nothing may have changed");
+                assert!(String::from_utf8_lossy(&o.stderr).contains("rejected"));
+            }
+            Some(3) => unknown += 1,
+            c => panic!("exit {c:?}: {}", String::from_utf8_lossy(&o.stderr)),
+        }
+    }
+    eprintln!("accepted {accepted}, rejected {rejected}, unknown {unknown}");
+    assert_eq!(accepted, 10, "every valid request was applied and said so");
+    assert_eq!(rejected, 5);
+    plant.signal(libc::SIGTERM);
+    assert!(plant.wait().status.success());
+}
