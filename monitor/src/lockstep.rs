@@ -3,7 +3,7 @@
 //! `PlantSim` and `Controller` that the real-time processes drive.
 
 use crate::scenario::Prepared;
-use crate::signals::SignalRow;
+use crate::signals::{tri, SignalRow};
 use controller::Observation;
 
 /// What a lockstep run produced.
@@ -49,20 +49,28 @@ pub fn run(p: &Prepared) -> LockstepRun {
         });
         let out = ctrl.control();
         let applied = plant.advance(Some(&out.tau));
-        rows.push(SignalRow {
+        let n = out.tau.len();
+        let mut r = SignalRow {
             k,
             t: k as f64 * plant::TS,
-            q: [truth.q[0], truth.q[1]],
-            q_ref: out.q_ref,
-            tau: out.tau,
-            m_hat: [out.m_bar[(0, 0)], out.m_bar[(0, 1)], out.m_bar[(1, 1)]],
-            m: [truth.m[(0, 0)], truth.m[(0, 1)], truth.m[(1, 1)]],
-            n_hat: [out.n_bar[0], out.n_bar[1]],
-            n: [truth.n[0], truth.n[1]],
+            joints: n,
             cond: out.cond,
             flags: out.flags | pflags | applied,
             epoch: plant.epoch(),
-        });
+            ..SignalRow::default()
+        };
+        for i in 0..n {
+            r.q[i] = truth.q[i];
+            r.q_ref[i] = out.q_ref[i];
+            r.tau[i] = out.tau[i];
+            r.n_hat[i] = out.n_bar[i];
+            r.n[i] = truth.n[i];
+            for j in i..n {
+                r.m_hat[tri(n, i, j)] = out.m_bar[(i, j)];
+                r.m[tri(n, i, j)] = truth.m[(i, j)];
+            }
+        }
+        rows.push(r);
     }
     LockstepRun {
         rows,

@@ -6,20 +6,25 @@ use crate::signals::SignalRow;
 use serde::Serialize;
 
 /// Max and RMS of |e| per joint over some rows.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ErrorStats {
-    pub max: [f64; 2],
-    pub rms: [f64; 2],
+    /// Per joint.
+    pub max: Vec<f64>,
+    pub rms: Vec<f64>,
     pub samples: usize,
 }
 
 impl ErrorStats {
     pub fn of<'a>(rows: impl Iterator<Item = &'a SignalRow>) -> Self {
         let mut s = ErrorStats::default();
-        let mut sq = [0.0; 2];
+        let mut sq: Vec<f64> = Vec::new();
         for r in rows {
             let e = r.e();
-            for j in 0..2 {
+            if s.max.len() < r.joints {
+                s.max.resize(r.joints, 0.0);
+                sq.resize(r.joints, 0.0);
+            }
+            for j in 0..r.joints {
                 let a = if e[j].is_finite() {
                     e[j].abs()
                 } else {
@@ -31,17 +36,17 @@ impl ErrorStats {
             s.samples += 1;
         }
         if s.samples > 0 {
-            s.rms = sq.map(|v| (v / s.samples as f64).sqrt());
+            s.rms = sq.iter().map(|v| (v / s.samples as f64).sqrt()).collect();
         }
         s
     }
 
-    /// The larger joint's max.
+    /// The worst joint's max.
     pub fn worst_max(&self) -> f64 {
-        self.max[0].max(self.max[1])
+        self.max.iter().copied().fold(0.0, f64::max)
     }
     pub fn worst_rms(&self) -> f64 {
-        self.rms[0].max(self.rms[1])
+        self.rms.iter().copied().fold(0.0, f64::max)
     }
 }
 
@@ -82,20 +87,24 @@ pub struct TrackingSummary {
     /// RMS over judged samples of ‖M̄ − M‖_F / ‖M‖_F.
     pub m_rel_err_rms: f64,
     pub m_rel_err_max: f64,
-    /// RMS over judged samples of |N̄_j − N_j|, Nm.
-    pub n_err_rms: [f64; 2],
+    /// RMS over judged samples of |N̄_j − N_j| per joint, Nm.
+    pub n_err_rms: Vec<f64>,
     /// Non-finite, or |e| above 1 rad after the transient.
     pub diverged: bool,
 }
 
+/// ‖M̄ − M‖_F / ‖M‖_F from the upper triangles (off-diagonal entries count twice).
 fn m_rel_err(r: &SignalRow) -> f64 {
-    let d = [
-        r.m_hat[0] - r.m[0],
-        r.m_hat[1] - r.m[1],
-        r.m_hat[2] - r.m[2],
-    ];
-    let num = d[0] * d[0] + 2.0 * d[1] * d[1] + d[2] * d[2];
-    let den = r.m[0] * r.m[0] + 2.0 * r.m[1] * r.m[1] + r.m[2] * r.m[2];
+    let n = r.joints;
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..n {
+        for j in i..n {
+            let w = if i == j { 1.0 } else { 2.0 };
+            let x = crate::signals::tri(n, i, j);
+            num += w * (r.m_hat[x] - r.m[x]).powi(2);
+            den += w * r.m[x].powi(2);
+        }
+    }
     (num / den).sqrt()
 }
 
@@ -175,12 +184,13 @@ pub fn tracking(
             max_e_after,
         });
     }
-    let (mut msq, mut mmax, mut nsq, mut count) = (0.0, 0.0f64, [0.0; 2], 0usize);
+    let joints = rows.first().map(|r| r.joints).unwrap_or(0);
+    let (mut msq, mut mmax, mut nsq, mut count) = (0.0, 0.0f64, vec![0.0; joints], 0usize);
     for r in judged() {
         let m = m_rel_err(r);
         msq += m * m;
         mmax = mmax.max(m);
-        for j in 0..2 {
+        for j in 0..joints.min(r.joints) {
             let d = r.n_hat[j] - r.n[j];
             nsq[j] += d * d;
         }
@@ -196,7 +206,7 @@ pub fn tracking(
         changes,
         m_rel_err_rms: (msq / c).sqrt(),
         m_rel_err_max: mmax,
-        n_err_rms: nsq.map(|v| (v / c).sqrt()),
+        n_err_rms: nsq.iter().map(|v| (v / c).sqrt()).collect(),
         diverged,
     }
 }
@@ -206,15 +216,16 @@ mod tests {
     use super::*;
 
     fn row(k: u64, e: [f64; 2], m11_hat: f64, m11: f64) -> SignalRow {
-        SignalRow {
+        let mut r = SignalRow {
             k,
             t: k as f64 * 1e-3,
-            q: [1.0 + e[0], 2.0 + e[1]],
-            q_ref: [1.0, 2.0],
-            m_hat: [m11_hat, 0.5, 0.25],
-            m: [m11, 0.5, 0.25],
             ..Default::default()
-        }
+        };
+        r.q[..2].copy_from_slice(&[1.0 + e[0], 2.0 + e[1]]);
+        r.q_ref[..2].copy_from_slice(&[1.0, 2.0]);
+        r.m_hat[..3].copy_from_slice(&[m11_hat, 0.5, 0.25]);
+        r.m[..3].copy_from_slice(&[m11, 0.5, 0.25]);
+        r
     }
 
     #[test]

@@ -168,41 +168,50 @@ fn thin(rows: &[SignalRow]) -> impl Iterator<Item = &SignalRow> {
 /// Fig. 3–5 of the paper from a run's signals.
 pub fn signal_plots(dir: &Path, name: &str, rows: &[SignalRow], marks: &[f64]) -> Res {
     let col = |f: &dyn Fn(&SignalRow) -> f64| thin(rows).map(|r| (r.t, f(r))).collect::<Vec<_>>();
+    let n = rows.first().map(|r| r.joints).unwrap_or(2);
+    let color = |j: usize| COLORS[j % COLORS.len()];
+    let e_rows: Vec<(String, Vec<Series>)> = (0..n)
+        .map(|j| {
+            (
+                format!("e{} (rad)", j + 1),
+                vec![series(
+                    format!("joint {}", j + 1),
+                    col(&|r| r.e()[j]),
+                    color(j),
+                    false,
+                )],
+            )
+        })
+        .collect();
     panels(
         &dir.join("tracking_error.png"),
         &format!("{name}: tracking error e = q − q_ref (true q)"),
         "t (s)",
-        &[
-            (
-                "e1 (rad)".into(),
-                vec![series("joint 1", col(&|r| r.e()[0]), COLORS[0], false)],
-            ),
-            (
-                "e2 (rad)".into(),
-                vec![series("joint 2", col(&|r| r.e()[1]), COLORS[1], false)],
-            ),
-        ],
+        &e_rows,
         marks,
         false,
     )?;
-    let names = ["M11", "M12", "M22"];
-    let m_rows: Vec<(String, Vec<Series>)> = (0..3)
-        .map(|i| {
+    // One panel per diagonal entry, plus M12 for the paper's two joints (Fig. 4).
+    let mut entries: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect();
+    if n == 2 {
+        entries.insert(1, (0, 1));
+    }
+    let m_rows: Vec<(String, Vec<Series>)> = entries
+        .iter()
+        .enumerate()
+        .map(|(p, &(i, j))| {
+            let name = format!("M{}{}", i + 1, j + 1);
+            let x = crate::signals::tri(n, i, j);
             (
-                format!("{} (kg·m²)", names[i]),
+                format!("{name} (kg·m²)"),
                 vec![
                     series(
-                        format!("{} estimated (Mbar)", names[i]),
-                        col(&|r| r.m_hat[i]),
-                        COLORS[i],
+                        format!("{name} estimated (Mbar)"),
+                        col(&|r| r.m_hat[x]),
+                        color(p),
                         false,
                     ),
-                    series(
-                        format!("{} true M(q)", names[i]),
-                        col(&|r| r.m[i]),
-                        BLACK,
-                        true,
-                    ),
+                    series(format!("{name} true M(q)"), col(&|r| r.m[x]), BLACK, true),
                 ],
             )
         })
@@ -215,7 +224,7 @@ pub fn signal_plots(dir: &Path, name: &str, rows: &[SignalRow], marks: &[f64]) -
         marks,
         false,
     )?;
-    let n_rows: Vec<(String, Vec<Series>)> = (0..2)
+    let n_rows: Vec<(String, Vec<Series>)> = (0..n)
         .map(|j| {
             (
                 format!("N{} (Nm)", j + 1),
@@ -223,7 +232,7 @@ pub fn signal_plots(dir: &Path, name: &str, rows: &[SignalRow], marks: &[f64]) -
                     series(
                         format!("N{} estimated (Nbar)", j + 1),
                         col(&|r| r.n_hat[j]),
-                        COLORS[j],
+                        color(j),
                         false,
                     ),
                     series(format!("N{} true", j + 1), col(&|r| r.n[j]), BLACK, true),
@@ -243,16 +252,19 @@ pub fn signal_plots(dir: &Path, name: &str, rows: &[SignalRow], marks: &[f64]) -
         &dir.join("torque.png"),
         &format!("{name}: applied joint torque"),
         "t (s)",
-        &[
-            (
-                "τ1 (Nm)".into(),
-                vec![series("joint 1", col(&|r| r.tau[0]), COLORS[0], false)],
-            ),
-            (
-                "τ2 (Nm)".into(),
-                vec![series("joint 2", col(&|r| r.tau[1]), COLORS[1], false)],
-            ),
-        ],
+        &(0..n)
+            .map(|j| {
+                (
+                    format!("τ{} (Nm)", j + 1),
+                    vec![series(
+                        format!("joint {}", j + 1),
+                        col(&|r| r.tau[j]),
+                        color(j),
+                        false,
+                    )],
+                )
+            })
+            .collect::<Vec<_>>(),
         marks,
         false,
     )

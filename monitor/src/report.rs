@@ -307,16 +307,30 @@ pub fn tracking_txt(tr: &TrackingSummary) -> String {
         tr.judge_after_s,
         if tr.diverged { "  DIVERGED" } else { "" }
     );
+    let per = |v: &[f64], d: usize| {
+        v.iter()
+            .map(|x| format!("{x:.d$}"))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    let joints = (1..=tr.overall.max.len().max(1))
+        .map(|j| j.to_string())
+        .collect::<Vec<_>>()
+        .join(" / ");
     let _ = writeln!(
         o,
-        "  overall  max |e| {:.5} / {:.5} rad   RMS {:.6} / {:.6} rad   (joint 1 / 2)",
-        tr.overall.max[0], tr.overall.max[1], tr.overall.rms[0], tr.overall.rms[1]
+        "  overall  max |e| {} rad   RMS {} rad   (joint {joints})",
+        per(&tr.overall.max, 5),
+        per(&tr.overall.rms, 6)
     );
     for p in &tr.phases {
         let _ = writeln!(
             o,
-            "  phase {:>6.3}–{:<6.3} s  max {:.5} / {:.5}  RMS {:.6} / {:.6}",
-            p.from_s, p.to_s, p.error.max[0], p.error.max[1], p.error.rms[0], p.error.rms[1]
+            "  phase {:>6.3}–{:<6.3} s  max {}  RMS {}",
+            p.from_s,
+            p.to_s,
+            per(&p.error.max, 5),
+            per(&p.error.rms, 6)
         );
     }
     for c in &tr.changes {
@@ -338,8 +352,10 @@ pub fn tracking_txt(tr: &TrackingSummary) -> String {
     }
     let _ = writeln!(
         o,
-        "  M̄ vs M(q): relative error RMS {:.3}, max {:.3};  N̄ vs N: RMS error {:.3} / {:.3} Nm",
-        tr.m_rel_err_rms, tr.m_rel_err_max, tr.n_err_rms[0], tr.n_err_rms[1]
+        "  M̄ vs M(q): relative error RMS {:.3}, max {:.3};  N̄ vs N: RMS error {} Nm",
+        tr.m_rel_err_rms,
+        tr.m_rel_err_max,
+        per(&tr.n_err_rms, 3)
     );
     o
 }

@@ -1,29 +1,45 @@
 //! One row per cycle of what happened, TRUE values beside the controller's estimates, and its
 //! CSV form (`signals.csv`). Lockstep and live runs write the same columns with the same meaning.
+//!
+//! The joint count n is a run-time value (≤ `MAX_JOINTS`): the columns are generated per joint,
+//! `t, q1..qn, q1_ref..qn_ref, tau1..taun, m11_hat, m12_hat, … mnn_hat (upper triangle),
+//! m11 … mnn, n1_hat..nn_hat, n1..nn, cond, k, flags, epoch`.
 
 use crate::join::Cycle;
 use protocol::{flags, MAX_JOINTS};
 use std::io::Write;
 
+/// Entries of the upper triangle of a `MAX_JOINTS × MAX_JOINTS` matrix.
+pub const TRI: usize = MAX_JOINTS * (MAX_JOINTS + 1) / 2;
+
+/// Index of (i, j), i ≤ j, in the row-wise upper triangle of an n × n matrix:
+/// (0,0), (0,1), … (0,n−1), (1,1), … For n = 2: M11 → 0, M12 → 1, M22 → 2.
+pub fn tri(n: usize, i: usize, j: usize) -> usize {
+    let (i, j) = if i <= j { (i, j) } else { (j, i) };
+    i * n - i * (i + 1) / 2 + j
+}
+
 /// One cycle.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SignalRow {
     pub k: u64,
     /// t_k − t_0, s.
     pub t: f64,
+    /// Joints in use.
+    pub joints: usize,
     /// True joint positions at t_k.
-    pub q: [f64; 2],
-    pub q_ref: [f64; 2],
+    pub q: [f64; MAX_JOINTS],
+    pub q_ref: [f64; MAX_JOINTS],
     /// Torque applied over [t_k, t_{k+1}).
-    pub tau: [f64; 2],
-    /// M̄11, M̄12, M̄22 the controller used.
-    pub m_hat: [f64; 3],
-    /// True M11, M12, M22 at t_k.
-    pub m: [f64; 3],
+    pub tau: [f64; MAX_JOINTS],
+    /// Upper triangle of the M̄ the controller used ([`tri`]).
+    pub m_hat: [f64; TRI],
+    /// Upper triangle of the true M(q) at t_k.
+    pub m: [f64; TRI],
     /// N̄ at the current sample.
-    pub n_hat: [f64; 2],
+    pub n_hat: [f64; MAX_JOINTS],
     /// True N at t_k.
-    pub n: [f64; 2],
+    pub n: [f64; MAX_JOINTS],
     pub cond: f64,
     /// Controller flags | plant flags.
     pub flags: u32,
@@ -31,10 +47,48 @@ pub struct SignalRow {
     pub epoch: u64,
 }
 
+impl Default for SignalRow {
+    fn default() -> Self {
+        Self {
+            k: 0,
+            t: 0.0,
+            joints: 2,
+            q: [0.0; MAX_JOINTS],
+            q_ref: [0.0; MAX_JOINTS],
+            tau: [0.0; MAX_JOINTS],
+            m_hat: [0.0; TRI],
+            m: [0.0; TRI],
+            n_hat: [0.0; MAX_JOINTS],
+            n: [0.0; MAX_JOINTS],
+            cond: 0.0,
+            flags: 0,
+            epoch: 0,
+        }
+    }
+}
+
 impl SignalRow {
-    /// e = true q − q_ref.
-    pub fn e(&self) -> [f64; 2] {
-        [self.q[0] - self.q_ref[0], self.q[1] - self.q_ref[1]]
+    /// e = true q − q_ref, for joints 0..n (0 beyond).
+    pub fn e(&self) -> [f64; MAX_JOINTS] {
+        let mut e = [0.0; MAX_JOINTS];
+        for j in 0..self.joints {
+            e[j] = self.q[j] - self.q_ref[j];
+        }
+        e
+    }
+
+    /// Upper-triangle entries in use.
+    pub fn tri_len(&self) -> usize {
+        self.joints * (self.joints + 1) / 2
+    }
+
+    /// Sets M̄ and M from row-major `MAX_JOINTS`-stride matrices (wire layout).
+    pub fn set_m_from_wire(tri_out: &mut [f64; TRI], n: usize, wire: &[f64]) {
+        for i in 0..n {
+            for j in i..n {
+                tri_out[tri(n, i, j)] = wire[i * MAX_JOINTS + j];
+            }
+        }
     }
 }
 
@@ -43,78 +97,201 @@ impl SignalRow {
 /// cond) and the [`flags::NO_TELEMETRY`] bit, so `signals.csv` has one row per cycle.
 pub fn row_of(c: &Cycle, t: f64) -> SignalRow {
     let g = &c.truth;
+    let n = (g.n as usize).clamp(1, MAX_JOINTS);
     let nan = f64::NAN;
     let mut r = SignalRow {
         k: g.k,
         t,
-        q: [g.q[0], g.q[1]],
-        q_ref: [nan; 2],
-        tau: [g.tau[0], g.tau[1]],
-        m_hat: [nan; 3],
-        m: [g.m[0], g.m[1], g.m[MAX_JOINTS + 1]],
-        n_hat: [nan; 2],
-        n: [g.n_vec[0], g.n_vec[1]],
+        joints: n,
+        q_ref: [nan; MAX_JOINTS],
+        m_hat: [nan; TRI],
+        n_hat: [nan; MAX_JOINTS],
         cond: nan,
         flags: g.flags | flags::NO_TELEMETRY,
         epoch: g.epoch,
+        ..SignalRow::default()
     };
+    r.q[..n].copy_from_slice(&g.q[..n]);
+    r.tau[..n].copy_from_slice(&g.tau[..n]);
+    r.n[..n].copy_from_slice(&g.n_vec[..n]);
+    SignalRow::set_m_from_wire(&mut r.m, n, &g.m);
     if let Some(tel) = &c.telemetry {
-        r.q_ref = [tel.q_ref[0], tel.q_ref[1]];
-        r.m_hat = [tel.m_bar[0], tel.m_bar[1], tel.m_bar[MAX_JOINTS + 1]];
-        r.n_hat = [tel.n_bar[0], tel.n_bar[1]];
+        r.q_ref[..n].copy_from_slice(&tel.q_ref[..n]);
+        r.n_hat[..n].copy_from_slice(&tel.n_bar[..n]);
+        SignalRow::set_m_from_wire(&mut r.m_hat, n, &tel.m_bar);
         r.cond = tel.cond;
         r.flags = g.flags | tel.flags;
     }
     r
 }
 
-pub const HEADER: &str = "t,q1,q2,q1_ref,q2_ref,tau1,tau2,m11_hat,m12_hat,m22_hat,m11,m12,m22,n1_hat,n2_hat,n1,n2,cond,k,flags,epoch";
+/// The CSV header for n joints.
+pub fn header(n: usize) -> String {
+    let mut h = vec!["t".to_string()];
+    h.extend((1..=n).map(|j| format!("q{j}")));
+    h.extend((1..=n).map(|j| format!("q{j}_ref")));
+    h.extend((1..=n).map(|j| format!("tau{j}")));
+    for suffix in ["_hat", ""] {
+        for i in 1..=n {
+            for j in i..=n {
+                h.push(format!("m{i}{j}{suffix}"));
+            }
+        }
+    }
+    h.extend((1..=n).map(|j| format!("n{j}_hat")));
+    h.extend((1..=n).map(|j| format!("n{j}")));
+    h.extend(["cond", "k", "flags", "epoch"].map(String::from));
+    h.join(",")
+}
 
-/// Writes rows as CSV.
+/// Writes one row.
+pub fn write_row(w: &mut impl Write, r: &SignalRow) -> std::io::Result<()> {
+    let n = r.joints;
+    write!(w, "{:.3}", r.t)?;
+    for v in r.q[..n].iter().chain(&r.q_ref[..n]) {
+        write!(w, ",{v:.9}")?;
+    }
+    let tl = r.tri_len();
+    for v in r.tau[..n]
+        .iter()
+        .chain(&r.m_hat[..tl])
+        .chain(&r.m[..tl])
+        .chain(&r.n_hat[..n])
+        .chain(&r.n[..n])
+    {
+        write!(w, ",{v:.6}")?;
+    }
+    writeln!(w, ",{:.4e},{},{},{}", r.cond, r.k, r.flags, r.epoch)
+}
+
+/// Writes rows as CSV (the joint count of the first row; 2 for an empty run).
 pub fn write_csv(w: &mut impl Write, rows: &[SignalRow]) -> std::io::Result<()> {
-    writeln!(w, "{HEADER}")?;
+    let n = rows.first().map(|r| r.joints).unwrap_or(2);
+    writeln!(w, "{}", header(n))?;
     for r in rows {
-        writeln!(
-            w,
-            "{:.3},{:.9},{:.9},{:.9},{:.9},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4e},{},{},{}",
-            r.t, r.q[0], r.q[1], r.q_ref[0], r.q_ref[1], r.tau[0], r.tau[1], r.m_hat[0], r.m_hat[1], r.m_hat[2], r.m[0], r.m[1], r.m[2],
-            r.n_hat[0], r.n_hat[1], r.n[0], r.n[1], r.cond, r.k, r.flags, r.epoch
-        )?;
+        if r.joints != n {
+            return Err(std::io::Error::other(format!(
+                "row k = {} has {} joints, the file {n}",
+                r.k, r.joints
+            )));
+        }
+        write_row(w, r)?;
     }
     Ok(())
 }
 
-/// Reads `signals.csv` back (for tests and reports).
+/// Reads `signals.csv` back (for tests and reports); the joint count comes from the header.
 pub fn read_csv(text: &str) -> Result<Vec<SignalRow>, String> {
     let mut lines = text.lines();
-    let header = lines.next().ok_or("empty file")?;
-    if header != HEADER {
-        return Err(format!("unexpected header {header:?}"));
-    }
+    let head = lines.next().ok_or("empty file")?;
+    let n = (1..=MAX_JOINTS)
+        .find(|&n| header(n) == head)
+        .ok_or_else(|| format!("unexpected header {head:?}"))?;
+    let tl = n * (n + 1) / 2;
+    let cols = 1 + 3 * n + 2 * tl + 2 * n + 4;
     let mut out = Vec::new();
     for (i, l) in lines.enumerate() {
         let v: Vec<&str> = l.split(',').collect();
-        if v.len() != 21 {
-            return Err(format!("row {}: {} columns", i + 1, v.len()));
+        if v.len() != cols {
+            return Err(format!(
+                "row {}: {} columns, expected {cols}",
+                i + 1,
+                v.len()
+            ));
         }
         let f = |j: usize| {
             v[j].parse::<f64>()
                 .map_err(|_| format!("row {}: column {j} {:?}", i + 1, v[j]))
         };
-        out.push(SignalRow {
+        let mut r = SignalRow {
+            joints: n,
             t: f(0)?,
-            q: [f(1)?, f(2)?],
-            q_ref: [f(3)?, f(4)?],
-            tau: [f(5)?, f(6)?],
-            m_hat: [f(7)?, f(8)?, f(9)?],
-            m: [f(10)?, f(11)?, f(12)?],
-            n_hat: [f(13)?, f(14)?],
-            n: [f(15)?, f(16)?],
-            cond: f(17)?,
-            k: v[18].parse().map_err(|_| format!("row {}: k", i + 1))?,
-            flags: v[19].parse().map_err(|_| format!("row {}: flags", i + 1))?,
-            epoch: v[20].parse().map_err(|_| format!("row {}: epoch", i + 1))?,
-        });
+            ..SignalRow::default()
+        };
+        let mut c = 1;
+        for arr in [&mut r.q, &mut r.q_ref, &mut r.tau] {
+            for a in arr.iter_mut().take(n) {
+                *a = f(c)?;
+                c += 1;
+            }
+        }
+        for arr in [&mut r.m_hat, &mut r.m] {
+            for a in arr.iter_mut().take(tl) {
+                *a = f(c)?;
+                c += 1;
+            }
+        }
+        for arr in [&mut r.n_hat, &mut r.n] {
+            for a in arr.iter_mut().take(n) {
+                *a = f(c)?;
+                c += 1;
+            }
+        }
+        r.cond = f(c)?;
+        r.k = v[c + 1].parse().map_err(|_| format!("row {}: k", i + 1))?;
+        r.flags = v[c + 2]
+            .parse()
+            .map_err(|_| format!("row {}: flags", i + 1))?;
+        r.epoch = v[c + 3]
+            .parse()
+            .map_err(|_| format!("row {}: epoch", i + 1))?;
+        out.push(r);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_two_joint_header_is_the_documented_one() {
+        assert_eq!(
+            header(2),
+            "t,q1,q2,q1_ref,q2_ref,tau1,tau2,m11_hat,m12_hat,m22_hat,m11,m12,m22,n1_hat,n2_hat,n1,n2,cond,k,flags,epoch"
+        );
+        // 7 joints: 1 + 3·7 + 2·28 + 2·7 + 4 = 96 columns.
+        assert_eq!(header(7).split(',').count(), 96);
+    }
+
+    #[test]
+    fn upper_triangle_indices_run_row_wise() {
+        assert_eq!([tri(2, 0, 0), tri(2, 0, 1), tri(2, 1, 1)], [0, 1, 2]);
+        assert_eq!(tri(2, 1, 0), 1, "symmetric");
+        // n = 3: (0,0) (0,1) (0,2) (1,1) (1,2) (2,2)
+        assert_eq!([tri(3, 1, 1), tri(3, 1, 2), tri(3, 2, 2)], [3, 4, 5]);
+        assert_eq!(tri(7, 6, 6), 27);
+    }
+
+    #[test]
+    fn rows_round_trip_through_csv_for_2_and_7_joints() {
+        for n in [2usize, 7] {
+            let mut r = SignalRow {
+                k: 12,
+                t: 0.012,
+                joints: n,
+                cond: 1234.5,
+                flags: 5,
+                epoch: 1,
+                ..SignalRow::default()
+            };
+            for j in 0..n {
+                r.q[j] = 0.125 * j as f64;
+                r.q_ref[j] = -0.25 * j as f64;
+                r.tau[j] = j as f64;
+                r.n_hat[j] = 2.0 * j as f64;
+                r.n[j] = 3.0;
+            }
+            for i in 0..n * (n + 1) / 2 {
+                r.m_hat[i] = i as f64 * 0.5;
+                r.m[i] = i as f64;
+            }
+            let mut buf = Vec::new();
+            write_csv(&mut buf, &[r, SignalRow { k: 13, ..r }]).unwrap();
+            let back = read_csv(std::str::from_utf8(&buf).unwrap()).unwrap();
+            assert_eq!(back.len(), 2);
+            assert_eq!(back[0], r, "n = {n}");
+            assert_eq!(back[1].k, 13);
+        }
+    }
 }

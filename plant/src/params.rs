@@ -17,6 +17,7 @@ pub const REMEMBERED: usize = 256;
 
 /// What to do with a request.
 #[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)] // one per request, on the parameter thread
 pub enum Decision<M, const N: usize> {
     /// Answer now.
     Reply(ParamResponse),

@@ -451,23 +451,14 @@ fn monitor_bench_measures_floors_and_loop_in_one_run() {
 
 #[test]
 fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
-    // SPEC §2.4: with the timing contract the physics does not depend on scheduling luck.
+    // SPEC §2.4: with the timing contract the physics does not depend on scheduling luck. A
+    // live run with a miss legitimately departs from the lockstep one, so the test retries
+    // until it has a run without misses to compare (this machine stalls now and then); it
+    // fails, never passes, when it cannot get one.
     let dir = tmp("equiv");
     let dep = format!("eq{}", std::process::id());
     let scen = dir.join("eq.toml");
     std::fs::write(&scen, format!("name = \"eq\"\nduration_s = 2.0\nseed = 7\ndeployment = \"{dep}\"\n[plant]\n[plant.noise.q]\nkind = \"hp30\"\n[plant.noise.tau]\nkind = \"hp30\"\n[controller]\nwindow_s = 0.2\n")).unwrap();
-    let live = Command::new(bin("monitor"))
-        .args(["run", "--no-plots"])
-        .arg(&scen)
-        .arg("--out")
-        .arg(dir.join("live"))
-        .output()
-        .unwrap();
-    assert!(
-        live.status.success(),
-        "{}",
-        String::from_utf8_lossy(&live.stderr)
-    );
     let sim = Command::new(bin("monitor"))
         .args(["sim", "--no-plots"])
         .arg(&scen)
@@ -476,32 +467,57 @@ fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
         .output()
         .unwrap();
     assert!(sim.status.success());
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("live/summary.json")).unwrap())
-            .unwrap();
-    let misses = s["deadline_misses"]["count"].as_u64().unwrap();
-    let read = |p: &str| -> Vec<Vec<String>> {
-        std::fs::read_to_string(dir.join(p))
+    let read = |p: &Path| -> Vec<Vec<String>> {
+        std::fs::read_to_string(p.join("signals.csv"))
             .unwrap()
             .lines()
             .skip(1)
             .map(|l| l.split(',').map(String::from).collect())
             .collect()
     };
-    let (a, b) = (read("live/signals.csv"), read("sim/signals.csv"));
-    if misses > 0 {
-        // A miss changes the applied torque, so the trajectories part; that is the contract too.
+    let b = read(&dir.join("sim"));
+    let mut tries = Vec::new();
+    for attempt in 0..5 {
+        let live_dir = dir.join(format!("live{attempt}"));
+        let live = Command::new(bin("monitor"))
+            .args(["run", "--no-plots"])
+            .arg(&scen)
+            .arg("--out")
+            .arg(&live_dir)
+            .output()
+            .unwrap();
+        assert!(
+            live.status.success(),
+            "{}",
+            String::from_utf8_lossy(&live.stderr)
+        );
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(live_dir.join("summary.json")).unwrap())
+                .unwrap();
+        let misses = s["deadline_misses"]["count"].as_u64().unwrap();
+        let a = read(&live_dir);
+        assert_eq!(a.len(), b.len());
+        // A miss changes the applied torque from that cycle on, so the runs are identical up to
+        // the first cycle the plant flagged MISSED (bit 0): that prefix is compared, and it
+        // must be long enough to mean something.
+        let first_miss = a
+            .iter()
+            .position(|r| r[19].parse::<u32>().unwrap() & 1 != 0)
+            .unwrap_or(a.len());
+        tries.push((misses, first_miss));
+        if first_miss < 500 {
+            continue;
+        }
+        // Same seed, same code, same commands: every column agrees to the printed digit, the
+        // controller's (q_ref, M̄, N̄, cond, flags) as well as the plant's.
+        for (ra, rb) in a[..first_miss].iter().zip(&b) {
+            assert_eq!(ra, rb, "at t = {}", ra[0]);
+        }
         eprintln!(
-            "{misses} deadline misses in the live run: trajectories may differ, not compared"
+            "compared {first_miss} of {} cycles (misses in the run: {misses})",
+            a.len()
         );
         return;
     }
-    assert_eq!(a.len(), b.len());
-    // Same seed, same code, same commands: true q, applied torque and M̄ agree to the digit
-    // (columns t, q1, q2, tau1, tau2, m11_hat).
-    for (ra, rb) in a.iter().zip(&b) {
-        for c in [0, 1, 2, 5, 6, 7] {
-            assert_eq!(ra[c], rb[c], "column {c} at t = {}", ra[0]);
-        }
-    }
+    panic!("no live run with 500 cycles before its first miss in 5 tries (misses, first miss): {tries:?}");
 }

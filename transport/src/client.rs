@@ -50,6 +50,7 @@ pub fn new_request_id() -> u64 {
 
 /// What a parameter request came to, as far as the client can know it.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(clippy::large_enum_variant)] // one per request, never in a loop
 pub enum Outcome {
     /// The plant's own answer (accepted or rejected).
     Answered(ParamResponse),

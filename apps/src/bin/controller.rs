@@ -216,10 +216,6 @@ fn run(
         .buffer_size(64)
         .create()
         .map_err(|e| anyhow!("sample subscriber: {e:?}"))?;
-    let cmd_pub = commands
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow!("command publisher: {e:?}"))?;
     let tel_pub = telemetry
         .publisher_builder()
         .create()
@@ -239,6 +235,12 @@ fn run(
     for r in &rep.refused {
         eprintln!("controller: real-time setting refused, going on without it: {r}");
     }
+    // The command publisher comes last: the plant starts its clock when it sees one, so by then
+    // memory is locked and the scheduling applied (mlockall alone can take tens of ms).
+    let cmd_pub = commands
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow!("command publisher: {e:?}"))?;
     eprintln!(
         "controller: deployment {dep}, scheme {:?}, window {} s, wait={:?}, {}",
         sc.controller.scheme,
