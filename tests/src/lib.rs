@@ -162,18 +162,56 @@ pub fn pid_of(dep: &str, who: &str, limit: Duration) -> i32 {
     }
 }
 
-/// Where the deployment keeps its pid files (as `monitor paths` prints it).
-pub fn pid_path(dep: &str, who: &str) -> PathBuf {
+/// The deployment's root directory and shared-memory prefix, as `monitor paths` prints them.
+pub fn paths(dep: &str) -> (PathBuf, String) {
     let o = Command::new(bin("monitor"))
         .args(["paths", "--deployment", dep])
         .output()
         .unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
-    let root = out
-        .lines()
-        .find_map(|l| l.strip_prefix("root "))
-        .unwrap_or_else(|| panic!("monitor paths printed {out}"));
-    PathBuf::from(root).join(format!("{who}.pid"))
+    let get = |key: &str| {
+        out.lines()
+            .find_map(|l| l.strip_prefix(key))
+            .unwrap_or_else(|| panic!("monitor paths printed {out}"))
+            .to_string()
+    };
+    (PathBuf::from(get("root ")), get("prefix "))
+}
+
+/// Where the deployment keeps its pid files.
+pub fn pid_path(dep: &str, who: &str) -> PathBuf {
+    paths(dep).0.join(format!("{who}.pid"))
+}
+
+/// Files of the deployment still on disk: under its root (the token excepted, it stays by
+/// design) and in /dev/shm with its prefix.
+pub fn leftovers(dep: &str) -> Vec<PathBuf> {
+    fn walk(d: &Path, out: &mut Vec<PathBuf>) {
+        if let Ok(rd) = std::fs::read_dir(d) {
+            for e in rd.flatten() {
+                if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+                    walk(&e.path(), out);
+                } else if e.file_name() != "token" {
+                    out.push(e.path());
+                }
+            }
+        }
+    }
+    let (root, prefix) = paths(dep);
+    let mut out = Vec::new();
+    walk(&root, &mut out);
+    out.extend(
+        std::fs::read_dir("/dev/shm")
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| {
+                p.file_name()
+                    .map(|n| n.to_string_lossy().starts_with(&prefix))
+                    .unwrap_or(false)
+            }),
+    );
+    out
 }
 
 /// summary.json of a report folder.

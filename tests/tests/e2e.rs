@@ -2,7 +2,7 @@
 //! Nothing here asserts wall-clock maxima: misses are counted, never required to be zero.
 
 use e2e::{bin, tmp};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 #[test]
@@ -138,32 +138,8 @@ set = {{ ZZ1R = 8.0 }}
     assert!(n >= 3, "{n} intervals");
 
     // Nothing of the run is left behind.
-    let root = PathBuf::from(format!("/tmp/ramp-iox2/{dep}"));
-    let left: Vec<_> = walk(&root)
-        .into_iter()
-        .chain(
-            std::fs::read_dir("/dev/shm")
-                .unwrap()
-                .flatten()
-                .map(|e| e.path())
-                .filter(|p| p.to_string_lossy().contains(&format!("ramp_{dep}_"))),
-        )
-        .collect();
+    let left = e2e::leftovers(&dep);
     assert!(left.is_empty(), "left behind: {left:?}");
-}
-
-fn walk(d: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    if let Ok(rd) = std::fs::read_dir(d) {
-        for e in rd.flatten() {
-            if e.path().is_dir() {
-                out.extend(walk(&e.path()));
-            } else {
-                out.push(e.path());
-            }
-        }
-    }
-    out
 }
 
 #[test]
@@ -424,10 +400,37 @@ fn monitor_bench_measures_floors_and_loop_in_one_run() {
         .arg(root.join("scenarios/paper-payload-noisefree.toml"))
         .arg("--out")
         .arg(&out)
+        .arg("--json")
+        .arg(dir.join("bench.json"))
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(&out).unwrap();
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("bench.json")).unwrap()).unwrap();
+    let transports: Vec<&str> = j["pingpong"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["transport"].as_str().unwrap())
+        .collect();
+    assert_eq!(transports, ["iox-poll", "iox-event", "uds"]);
+    let waits: Vec<&str> = j["loops"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["wait"].as_str().unwrap())
+        .collect();
+    assert_eq!(waits, ["event", "sleep-poll", "poll"]);
+    for l in j["loops"].as_array().unwrap() {
+        assert!(l["s2a_p99_us"].as_f64().unwrap() > 0.0 && l["cycles"].as_u64().unwrap() > 250);
+        assert!(l["deadline_misses"].is_u64() && l["timer_floor_overruns"].is_u64());
+    }
+    assert!(j["timer_floor"]["p99_us"].as_f64().unwrap() > 0.0);
+    // The plant alone missed every command and still woke for (nearly) every tick.
+    let alone = &j["plant_alone"];
+    assert!(alone["cycles"].as_u64().unwrap() > 250, "{alone}");
+    assert_eq!(alone["deadline_misses"].as_u64(), alone["cycles"].as_u64());
     for row in [
         "ping-pong iox-poll",
         "ping-pong iox-event",
@@ -435,6 +438,7 @@ fn monitor_bench_measures_floors_and_loop_in_one_run() {
         "timer floor",
         "loop wait=event: sensor-to-actuator",
         "loop wait=poll: controller cycle",
+        "plant alone",
         "Lockstep speed",
     ] {
         assert!(md.contains(row), "{row} missing:\n{md}");

@@ -277,10 +277,7 @@ fn sigterm_ends_each_process_cleanly_with_and_without_peers() {
     let err = String::from_utf8_lossy(&p.stderr);
     assert!(p.status.success(), "{err}");
     assert!(err.contains("plant: stopped after"), "{err}");
-    let root = pid_path(&dep, "plant");
-    let left: Vec<_> = std::fs::read_dir(root.parent().unwrap())
-        .map(|rd| rd.flatten().map(|e| e.path()).collect())
-        .unwrap_or_default();
+    let left = leftovers(&dep);
     assert!(left.is_empty(), "left behind: {left:?}");
 }
 

@@ -71,7 +71,6 @@ type PendingResponse = iceoryx2::pending_response::PendingResponse<
 /// can send requests without setting up a node each time.
 pub struct ParamClient {
     dep: String,
-    _node: iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
     client: iceoryx2::port::client::Client<
         iceoryx2::prelude::ipc::Service,
         ParamRequest,
@@ -79,6 +78,8 @@ pub struct ParamClient {
         ParamResponse,
         (),
     >,
+    // Declared after the port: fields drop in order, the node last.
+    _node: iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
 }
 
 impl ParamClient {
@@ -192,5 +193,8 @@ pub fn request(
     req: &ParamRequest,
     timeout: Duration,
 ) -> Result<ParamResponse, DeploymentError> {
-    ParamClient::connect(dep)?.request(req, timeout)
+    let r = ParamClient::connect(dep)?.request(req, timeout);
+    // The client's node is gone: if the plant is gone too, leave nothing behind.
+    let _ = deployment::remove_if_idle(dep);
+    r
 }

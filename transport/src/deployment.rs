@@ -1,19 +1,123 @@
-//! Where a deployment's iceoryx2 resources live, set in one place.
+//! Where a deployment's iceoryx2 resources live, and why no other user can touch them.
 //!
-//! A deployment is a name (default `ramp`). All its processes use the iceoryx2 root path
-//! `/tmp/ramp-iox2/<name>/` (created mode 0700, never world-writable) and the shared-memory prefix
-//! `ramp_<name>_`, so two deployments, or this project and another iceoryx2 user, cannot collide,
-//! and a launcher can find and remove exactly the resources of one deployment.
+//! Threat model (SPEC §11): other local users of the machine, not root and not the network.
+//! They must not read a deployment's streams, drive its plant, block it (squatting, pre-creating
+//! or corrupting its files), or make its processes touch files outside it (symlinks).
+//!
+//! - **A per-user home** ([`home`]): `$RAMP_RUNTIME_DIR` if set, else `$XDG_RUNTIME_DIR/ramp`,
+//!   else `/tmp/ramp-<uid>`. Created mode 0700; an existing one is checked with `lstat` (never
+//!   followed): a real directory, owned by us, no group or other bits. Anything else is refused
+//!   with its path, owner and mode, never repaired. In a sticky `/tmp` nobody else can rename or
+//!   replace a directory we own, so what we checked stays ours.
+//! - **A deployment** is a directory `<home>/<name>/` (0700, checked the same way), the iceoryx2
+//!   root path. Only its user can create, list or replace anything in it.
+//! - **Unguessable shared-memory names**: segments live in the world-listable `/dev/shm`, so
+//!   their prefix is `ramp_<uid>_<token>_` with a 64-bit random token kept in the deployment
+//!   directory (`token`, 0600, created exclusively, never followed). Nobody can pre-create or
+//!   squat names they cannot predict. After a node is created every `/dev/shm` file with the
+//!   prefix is verified: ours, or an error; iceoryx2's 0666 management file is tightened to 0600
+//!   (it is ours: tightening our own file is not repairing foreign state).
+//! - **Clean-up** removes only entries of our own deployment directory and our own prefix that
+//!   we own, by name, without following links (directory walks use the entry's own type); the
+//!   token stays so that every process of the deployment keeps agreeing on the prefix.
 
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
-use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
+use std::os::unix::fs::{DirBuilderExt, MetadataExt, OpenOptionsExt, PermissionsExt};
+use std::path::PathBuf;
 
 /// The deployment used when none is named.
 pub const DEFAULT_DEPLOYMENT: &str = "ramp";
-/// Parent of every deployment's root path.
-pub const ROOT_PARENT: &str = "/tmp/ramp-iox2";
+/// Overrides the per-user home of deployments.
+pub const RUNTIME_DIR_ENV: &str = "RAMP_RUNTIME_DIR";
+/// Name of the token file in a deployment directory.
+pub const TOKEN_FILE: &str = "token";
+
+fn uid() -> u32 {
+    // SAFETY: getuid has no failure mode and touches no memory.
+    unsafe { libc::getuid() }
+}
+
+/// Where this user's deployments live (not created; see [`home`]).
+pub fn home_path() -> PathBuf {
+    if let Some(d) = std::env::var_os(RUNTIME_DIR_ENV).filter(|d| !d.is_empty()) {
+        return PathBuf::from(d);
+    }
+    if let Some(d) = std::env::var_os("XDG_RUNTIME_DIR").filter(|d| !d.is_empty()) {
+        return PathBuf::from(d).join("ramp");
+    }
+    PathBuf::from(format!("/tmp/ramp-{}", uid()))
+}
+
+fn owner_name(uid: u32) -> String {
+    // SAFETY: getpwuid returns a pointer to static storage or null; read at once.
+    let pw = unsafe { libc::getpwuid(uid) };
+    if pw.is_null() {
+        return format!("uid {uid}");
+    }
+    // SAFETY: pw_name of a non-null passwd entry is a valid C string.
+    let name = unsafe { std::ffi::CStr::from_ptr((*pw).pw_name) };
+    format!("{} (uid {uid})", name.to_string_lossy())
+}
+
+/// Checks that `dir` is a real directory (not a link), owned by us, with no group or other
+/// permission bits.
+pub fn check_private_dir(dir: &std::path::Path) -> Result<(), DeploymentError> {
+    let m = std::fs::symlink_metadata(dir)
+        .map_err(|e| DeploymentError(format!("{}: {e}", dir.display())))?;
+    let what = if m.file_type().is_symlink() {
+        Some("is a symbolic link")
+    } else if !m.is_dir() {
+        Some("is not a directory")
+    } else if m.uid() != uid() {
+        Some("belongs to another user")
+    } else if m.mode() & 0o077 != 0 {
+        Some("is open to group or other users")
+    } else {
+        None
+    };
+    match what {
+        None => Ok(()),
+        Some(w) => Err(DeploymentError(format!(
+            "{} {w} (owner {}, mode {:o}); refusing to use it. Remove it if it is yours, or set \
+             {RUNTIME_DIR_ENV} to a private directory",
+            dir.display(),
+            owner_name(m.uid()),
+            m.mode() & 0o7777
+        ))),
+    }
+}
+
+/// Creates `dir` (0700) unless it exists, then checks it ([`check_private_dir`]).
+fn private_dir(dir: &std::path::Path) -> Result<(), DeploymentError> {
+    match std::fs::DirBuilder::new().mode(0o700).create(dir) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => {
+            return Err(DeploymentError(format!(
+                "cannot create {}: {e}",
+                dir.display()
+            )))
+        }
+    }
+    check_private_dir(dir)
+}
+
+/// The per-user home, created and checked.
+pub fn home() -> Result<PathBuf, DeploymentError> {
+    let h = home_path();
+    if let Some(parent) = h.parent() {
+        if std::env::var_os(RUNTIME_DIR_ENV).is_none()
+            && std::env::var_os("XDG_RUNTIME_DIR").is_some()
+        {
+            // $XDG_RUNTIME_DIR itself must be ours and private too.
+            check_private_dir(parent)?;
+        }
+    }
+    private_dir(&h)?;
+    Ok(h)
+}
 
 /// The services of one deployment, by role.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -75,14 +179,73 @@ pub fn validate_name(name: &str) -> Result<(), DeploymentError> {
     }
 }
 
-/// The deployment's root directory.
+/// The deployment's root directory (not created; see [`config`]).
 pub fn root_path(name: &str) -> String {
-    format!("{ROOT_PARENT}/{name}/")
+    format!("{}/{name}/", home_path().display())
 }
 
-/// The deployment's shared-memory prefix (files under /dev/shm start with it).
-pub fn prefix(name: &str) -> String {
-    format!("ramp_{}_", name.replace('-', "_"))
+/// The deployment's token: read from its directory, or created there (exclusively, 0600,
+/// never through a link) by the first process of the deployment.
+fn token(dir: &std::path::Path) -> Result<String, DeploymentError> {
+    let p = dir.join(TOKEN_FILE);
+    let err = |e: std::io::Error| DeploymentError(format!("{}: {e}", p.display()));
+    let mut raw = [0u8; 8];
+    // SAFETY: getrandom writes at most raw.len() bytes into raw.
+    let got = unsafe { libc::getrandom(raw.as_mut_ptr().cast(), raw.len(), 0) };
+    if got == raw.len() as isize {
+        let fresh: String = raw.iter().map(|b| format!("{b:02x}")).collect();
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(0o600)
+            .custom_flags(libc::O_NOFOLLOW)
+            .open(&p)
+        {
+            Ok(mut f) => {
+                use std::io::Write;
+                f.write_all(fresh.as_bytes()).map_err(err)?;
+                return Ok(fresh);
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+            Err(e) => return Err(err(e)),
+        }
+    }
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(&p)
+        .map_err(err)?;
+    let m = f.metadata().map_err(err)?;
+    if !m.is_file() || m.uid() != uid() || m.mode() & 0o077 != 0 {
+        return Err(DeploymentError(format!(
+            "{} is not a private file of ours (owner {}, mode {:o}); refusing to use it",
+            p.display(),
+            owner_name(m.uid()),
+            m.mode() & 0o7777
+        )));
+    }
+    let mut t = String::new();
+    use std::io::Read;
+    (&f).take(64).read_to_string(&mut t).map_err(err)?;
+    let t = t.trim().to_string();
+    if t.len() != 16 || !t.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(DeploymentError(format!(
+            "{}: not a deployment token",
+            p.display()
+        )));
+    }
+    Ok(t)
+}
+
+/// The deployment's shared-memory prefix (its files in /dev/shm start with it): our uid and
+/// the deployment's random token, so no other user can predict it. Creates the deployment's
+/// directory and token if needed.
+pub fn prefix(name: &str) -> Result<String, DeploymentError> {
+    validate_name(name)?;
+    home()?;
+    let dir = PathBuf::from(root_path(name).trim_end_matches('/'));
+    private_dir(&dir)?;
+    Ok(format!("ramp_{}_{}_", uid(), token(&dir)?))
 }
 
 /// The service name of `role` in deployment `name`.
@@ -91,37 +254,112 @@ pub fn service_name(name: &str, role: Role) -> Result<ServiceName, DeploymentErr
     ServiceName::new(&s).map_err(|e| DeploymentError(format!("service name {s:?}: {e:?}")))
 }
 
-/// The iceoryx2 config of deployment `name`; creates its root directory (0700) if needed.
+/// The iceoryx2 config of deployment `name`: its private root directory and unguessable
+/// prefix, created and checked if needed.
 pub fn config(name: &str) -> Result<Config, DeploymentError> {
-    validate_name(name)?;
     // Every file iceoryx2 creates for us (sockets, segments, locks) is then private to the user.
     // SAFETY: umask only sets the process's file mode mask.
     unsafe { libc::umask(0o077) };
+    let pre = prefix(name)?;
     let root = root_path(name);
-    for dir in [ROOT_PARENT, root.trim_end_matches('/')] {
-        match std::fs::DirBuilder::new().mode(0o700).create(dir) {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
-            Err(e) => return Err(DeploymentError(format!("cannot create {dir}: {e}"))),
-        }
-        // An existing directory may have been made by someone else with looser bits.
-        let meta = std::fs::metadata(dir).map_err(|e| DeploymentError(format!("{dir}: {e}")))?;
-        if meta.permissions().mode() & 0o022 != 0 {
-            std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).map_err(|e| {
-                DeploymentError(format!(
-                    "{dir} is group/world writable and cannot be fixed: {e}"
-                ))
-            })?;
-        }
-    }
     let mut cfg = Config::default();
     let path = Path::new(root.as_bytes())
         .map_err(|e| DeploymentError(format!("root path {root}: {e:?}")))?;
     cfg.global.set_root_path(&path);
-    let pre = prefix(name);
     cfg.global.prefix = FileName::new(pre.as_bytes())
         .map_err(|e| DeploymentError(format!("prefix {pre}: {e:?}")))?;
     Ok(cfg)
+}
+
+/// Removes group and other bits from what iceoryx2 made in the deployment's directory (it makes
+/// `nodes/` and `services/` 0750), walking without following links and touching only our own
+/// entries, through descriptors opened with `O_NOFOLLOW`.
+fn secure_root(name: &str, tightened: &mut Vec<PathBuf>) {
+    fn walk(dir: &std::path::Path, tightened: &mut Vec<PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in rd.flatten() {
+            let (Ok(ft), Ok(m)) = (e.file_type(), e.metadata()) else {
+                continue;
+            };
+            if ft.is_symlink() || m.uid() != uid() {
+                continue;
+            }
+            let p = e.path();
+            if m.mode() & 0o077 != 0 {
+                let want = if ft.is_dir() { 0o700 } else { m.mode() & 0o700 };
+                let opened = std::fs::OpenOptions::new()
+                    .read(true)
+                    .custom_flags(
+                        libc::O_NOFOLLOW | if ft.is_dir() { libc::O_DIRECTORY } else { 0 },
+                    )
+                    .open(&p);
+                // Sockets cannot be opened; their bits come from our umask (077) anyway.
+                if let Ok(f) = opened {
+                    if f.set_permissions(std::fs::Permissions::from_mode(want))
+                        .is_ok()
+                    {
+                        tightened.push(p.clone());
+                    }
+                }
+            }
+            if ft.is_dir() {
+                walk(&p, tightened);
+            }
+        }
+    }
+    let root = PathBuf::from(root_path(name).trim_end_matches('/'));
+    if check_private_dir(&root).is_ok() {
+        walk(&root, tightened);
+    }
+}
+
+/// Makes the deployment's files private and checks that nothing foreign is among them: in its
+/// directory, group and other bits are removed from our own entries; in /dev/shm every file
+/// with its prefix must be ours (else an error naming it), and group or other bits on ours
+/// (iceoryx2 makes its management file 0666) are removed. Called after a node and after the
+/// ports are created. Returns what was tightened.
+pub fn secure(name: &str) -> Result<Vec<PathBuf>, DeploymentError> {
+    let pre = prefix(name)?;
+    let mut tightened = Vec::new();
+    secure_root(name, &mut tightened);
+    let rd = match std::fs::read_dir("/dev/shm") {
+        Ok(rd) => rd,
+        Err(_) => return Ok(tightened),
+    };
+    for e in rd.flatten() {
+        if !e.file_name().to_string_lossy().starts_with(&pre) {
+            continue;
+        }
+        let p = e.path();
+        let Ok(m) = std::fs::symlink_metadata(&p) else {
+            continue;
+        };
+        if m.uid() != uid() || !m.is_file() {
+            return Err(DeploymentError(format!(
+                "{} is not ours (owner {}, mode {:o}); refusing to run beside it",
+                p.display(),
+                owner_name(m.uid()),
+                m.mode() & 0o7777
+            )));
+        }
+        if m.mode() & 0o077 != 0 {
+            // Through a descriptor opened without following links: the file we checked.
+            if let Ok(f) = std::fs::OpenOptions::new()
+                .read(true)
+                .custom_flags(libc::O_NOFOLLOW)
+                .open(&p)
+            {
+                if f.set_permissions(std::fs::Permissions::from_mode(0o600))
+                    .is_ok()
+                {
+                    tightened.push(p);
+                }
+            }
+        }
+    }
+    Ok(tightened)
 }
 
 /// Creates a node of deployment `name` with a readable node name.
@@ -140,6 +378,10 @@ pub fn node(name: &str, node_name: &str) -> Result<Node<ipc::Service>, Deploymen
                 "cannot create iceoryx2 node in {}: {e:?}",
                 root_path(name)
             ))
+        })
+        .and_then(|node| {
+            secure(name)?;
+            Ok(node)
         })
 }
 
@@ -203,40 +445,50 @@ pub struct NodeCensus {
     pub other: usize,
 }
 
-/// Files of deployment `name` left on disk: under its root path and in /dev/shm with its prefix.
-pub fn leftover_files(name: &str) -> Vec<std::path::PathBuf> {
+/// Files of deployment `name` left on disk that are ours: under its root path (walked without
+/// following links; the token excluded) and in /dev/shm with its prefix.
+pub fn leftover_files(name: &str) -> Vec<PathBuf> {
     let mut out = Vec::new();
-    fn walk(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
-        if let Ok(rd) = std::fs::read_dir(dir) {
-            for e in rd.flatten() {
-                let p = e.path();
-                if p.is_dir() {
-                    walk(&p, out);
-                } else {
-                    out.push(p);
-                }
+    fn walk(dir: &std::path::Path, top: bool, out: &mut Vec<PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in rd.flatten() {
+            // The entry's own type: a link to a directory is a link, not a directory.
+            let Ok(ft) = e.file_type() else { continue };
+            if top && e.file_name() == TOKEN_FILE {
+                continue;
+            }
+            let owned = e.metadata().map(|m| m.uid() == uid()).unwrap_or(false);
+            if ft.is_dir() && owned {
+                walk(&e.path(), false, out);
+            } else if owned {
+                out.push(e.path());
             }
         }
     }
-    walk(
-        std::path::Path::new(root_path(name).trim_end_matches('/')),
-        &mut out,
-    );
-    let pre = prefix(name);
-    if let Ok(rd) = std::fs::read_dir("/dev/shm") {
-        for e in rd.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&pre) {
-                out.push(e.path());
+    let root = PathBuf::from(root_path(name).trim_end_matches('/'));
+    if check_private_dir(&root).is_ok() {
+        walk(&root, true, &mut out);
+    }
+    if let Ok(pre) = prefix(name) {
+        if let Ok(rd) = std::fs::read_dir("/dev/shm") {
+            for e in rd.flatten() {
+                let ours = e.metadata().map(|m| m.uid() == uid()).unwrap_or(false);
+                if ours && e.file_name().to_string_lossy().starts_with(&pre) {
+                    out.push(e.path());
+                }
             }
         }
     }
     out
 }
 
-/// Removes the deployment's leftover files once no node of it is alive: the per-deployment
-/// management segment iceoryx2 keeps in /dev/shm, and the (empty) root directories. Returns what
+/// Removes the deployment's leftover files once no node of it is alive: what
+/// [`leftover_files`] lists (ours only, by name, links removed as links), then the empty
+/// `nodes` and `services` directories. The deployment directory and its token stay. Returns what
 /// was removed; does nothing while any node lives.
-pub fn remove_if_idle(name: &str) -> Result<Vec<std::path::PathBuf>, DeploymentError> {
+pub fn remove_if_idle(name: &str) -> Result<Vec<PathBuf>, DeploymentError> {
     let census = scan_nodes(name, true)?;
     if !census.alive.is_empty() {
         return Ok(Vec::new());
@@ -251,7 +503,6 @@ pub fn remove_if_idle(name: &str) -> Result<Vec<std::path::PathBuf>, DeploymentE
     for sub in ["nodes", "services"] {
         let _ = std::fs::remove_dir(format!("{root}{sub}"));
     }
-    let _ = std::fs::remove_dir(root.trim_end_matches('/'));
     Ok(removed)
 }
 

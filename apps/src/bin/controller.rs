@@ -231,6 +231,7 @@ fn run(
         .create()
         .map_err(|e| anyhow!("command notifier: {e:?}"))?;
 
+    deployment::secure(&dep)?;
     let rep = rt::apply(&rtc);
     for r in &rep.refused {
         eprintln!("controller: real-time setting refused, going on without it: {r}");

@@ -207,6 +207,7 @@ fn run(a: RunArgs) -> Result<()> {
         .map_err(|e| anyhow!("command listener: {e:?}"))?;
     // SAFETY: the descriptor stays owned by the listener, which outlives every use below.
     let listener_fd = unsafe { listener.file_descriptor().native_handle() };
+    deployment::secure(&dep)?;
 
     // Parameter service in its own thread: validation allocates and formats, the loop must not.
     let (change_tx, change_rx) = mpsc::sync_channel::<Change>(4);
@@ -413,6 +414,7 @@ fn param_server(
             .server_builder()
             .create()
             .map_err(|e| anyhow!("params server: {e:?}"))?;
+        deployment::secure(dep)?;
         let mut desk = ParamDesk::new(current);
         while running.load(Ordering::Relaxed) {
             std::thread::sleep(Duration::from_millis(2));
@@ -475,7 +477,11 @@ fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Result<i3
         bail!("--timeout must be > 0");
     }
     let client = transport::client::ParamClient::connect(dep)?;
-    let resp = match client.request_exact(&req, Duration::from_secs_f64(timeout))? {
+    let outcome = client.request_exact(&req, Duration::from_secs_f64(timeout));
+    drop(client);
+    // If the plant is gone too, this short-lived client leaves nothing behind.
+    let _ = deployment::remove_if_idle(dep);
+    let resp = match outcome? {
         Outcome::Answered(r) => r,
         Outcome::Unreachable => {
             eprintln!(

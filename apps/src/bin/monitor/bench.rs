@@ -278,6 +278,8 @@ fn wait_usage(child: &mut std::process::Child) -> Usage {
 pub struct LoopRun {
     pub mode: String,
     pub s2a: Histogram<u64>,
+    pub wake: Histogram<u64>,
+    pub floor: Histogram<u64>,
     pub cycle: Histogram<u64>,
     pub misses: u64,
     pub floor_overruns: u64,
@@ -301,6 +303,7 @@ pub fn full_loop(
     scenario: &Path,
     mode: &str,
     cycles: u64,
+    with_controller: bool,
     attach: &dyn Fn(&str, f64) -> Result<monitor::timing::Timing>,
 ) -> Result<LoopRun> {
     let bin = std::env::current_exe()?
@@ -320,7 +323,9 @@ pub fn full_loop(
             "--deployment",
             &dep,
             "--wait-controller",
-            "10",
+            // Alone: the plant waits 0.4 s for a controller that never comes, so the
+            // attach (started 0.2 s in) sees it from its first tick.
+            if with_controller { "10" } else { "0.4" },
             "--duration",
             &dur,
             "--wait",
@@ -331,23 +336,27 @@ pub fn full_loop(
         .spawn()
         .context("plant")?;
     std::thread::sleep(Duration::from_millis(200));
-    let mut ctrl = std::process::Command::new(bin.join("controller"))
-        .args([
-            "run",
-            "--config",
-            &cfg,
-            "--deployment",
-            &dep,
-            "--wait",
-            mode,
-        ])
-        .stderr(std::process::Stdio::null())
-        .process_group(0)
-        .spawn()
-        .context("controller")?;
+    let mut ctrl = with_controller
+        .then(|| {
+            std::process::Command::new(bin.join("controller"))
+                .args([
+                    "run",
+                    "--config",
+                    &cfg,
+                    "--deployment",
+                    &dep,
+                    "--wait",
+                    mode,
+                ])
+                .stderr(std::process::Stdio::null())
+                .process_group(0)
+                .spawn()
+                .context("controller")
+        })
+        .transpose()?;
     let t = attach(&dep, secs);
     let plant_u = wait_usage(&mut plant);
-    let ctrl_u = wait_usage(&mut ctrl);
+    let ctrl_u = ctrl.as_mut().map(wait_usage).unwrap_or_default();
     let (cpu1, rss) = self_usage();
     let _ = deployment::remove_if_idle(&dep);
     let t = t?;
@@ -355,6 +364,8 @@ pub fn full_loop(
     Ok(LoopRun {
         mode: mode.to_string(),
         s2a: t.metrics[monitor::timing::S2A].hist.clone(),
+        wake: t.metrics[monitor::timing::WAKEUP].hist.clone(),
+        floor: floor.clone(),
         cycle: t.metrics[monitor::timing::CYCLE].hist.clone(),
         misses: t.misses.count,
         floor_overruns: floor.count_between(1_000_001, floor.high()),
@@ -368,12 +379,12 @@ pub fn full_loop(
 
 use std::os::unix::process::CommandExt;
 
-/// The whole benchmark; returns the markdown report.
+/// The whole benchmark; returns the markdown report and the same figures as JSON.
 pub fn run(
     cycles: u64,
     scenario: &Path,
     attach: &dyn Fn(&str, f64) -> Result<monitor::timing::Timing>,
-) -> Result<String> {
+) -> Result<(String, serde_json::Value)> {
     let mut rows: Vec<Row> = Vec::new();
     for mode in ["iox-poll", "iox-event", "uds"] {
         eprintln!("monitor bench: ping-pong {mode}, {cycles} cycles");
@@ -391,8 +402,10 @@ pub fn run(
     let mut loops = Vec::new();
     for mode in ["event", "sleep-poll", "poll"] {
         eprintln!("monitor bench: full loop, wait = {mode}, {cycles} cycles");
-        loops.push(full_loop(scenario, mode, cycles, attach)?);
+        loops.push(full_loop(scenario, mode, cycles, true, attach)?);
     }
+    eprintln!("monitor bench: plant alone (no controller), wait = event, {cycles} cycles");
+    let alone = full_loop(scenario, "event", cycles, false, attach)?;
     // Lockstep speed and allocations are measured elsewhere; the lockstep speed here too.
     let p = monitor::scenario::prepare(scenario)?;
     let t0 = std::time::Instant::now();
@@ -454,9 +467,79 @@ pub fn run(
     }
     let _ = writeln!(
         md,
+        "\n| plant alone (no controller, wait = event) | wake-up p50 µs | wake-up p99 µs | timer-floor p99 µs (same run) | target: p99 ≤ 2 × floor p99 or floor p99 + 200 µs |\n|---|---|---|---|---|\n| {} cycles | {:.1} | {:.1} | {:.1} | {} |",
+        alone.wake.len(),
+        us(&alone.wake, 0.5),
+        us(&alone.wake, 0.99),
+        us(&alone.floor, 0.99),
+        if us(&alone.wake, 0.99) <= (2.0 * us(&alone.floor, 0.99)).max(us(&alone.floor, 0.99) + 200.0) { "met" } else { "missed" }
+    );
+    let _ = writeln!(
+        md,
         "\nLockstep speed of `{}`: {:.0}× real time (target ≥ 500×).",
         scenario.display(),
         lockstep_x
     );
-    Ok(md)
+    let fig = |h: &Histogram<u64>| serde_json::json!({"p50_us": us(h, 0.5), "p99_us": us(h, 0.99), "p999_us": us(h, 0.999), "max_us": h.max() as f64 / 1e3, "count": h.len()});
+    let transports = [
+        ("iox-poll", "iox-poll"),
+        ("iox-event", "iox-event"),
+        ("uds", "uds"),
+    ];
+    let pingpong: Vec<serde_json::Value> = transports
+        .iter()
+        .map(|(t, key)| {
+            let mut v = fig(pp(key));
+            v["transport"] = serde_json::json!(t);
+            v
+        })
+        .collect();
+    let floor_row = rows
+        .iter()
+        .find(|r| r.name.starts_with("timer floor"))
+        .map(|r| &r.h)
+        .expect("row");
+    let loops_json: Vec<serde_json::Value> = loops
+        .iter()
+        .map(|l| {
+            let cpu = |u: f64| 100.0 * u / l.seconds;
+            serde_json::json!({
+                "wait": l.mode,
+                "s2a_p50_us": us(&l.s2a, 0.5),
+                "s2a_p99_us": us(&l.s2a, 0.99),
+                "s2a_p999_us": us(&l.s2a, 0.999),
+                "s2a_max_us": l.s2a.max() as f64 / 1e3,
+                "wakeup_p99_us": us(&l.wake, 0.99),
+                "deadline_misses": l.misses,
+                "timer_floor_overruns": l.floor_overruns,
+                "timer_floor_p99_us": us(&l.floor, 0.99),
+                "cpu_percent": cpu(l.plant.cpu_s) + cpu(l.controller.cpu_s),
+                "cpu_percent_plant": cpu(l.plant.cpu_s),
+                "cpu_percent_controller": cpu(l.controller.cpu_s),
+                "cycles": l.s2a.len(),
+            })
+        })
+        .collect();
+    let json = serde_json::json!({
+        "cycles": cycles,
+        "pingpong": pingpong,
+        "timer_floor": {
+            "p50_us": us(floor_row, 0.5),
+            "p99_us": us(floor_row, 0.99),
+            "p999_us": us(floor_row, 0.999),
+            "max_us": floor_row.max() as f64 / 1e3,
+            "overruns_1ms": floor_row.count_between(1_000_001, floor_row.high()),
+        },
+        "loops": loops_json,
+        "plant_alone": {
+            "wakeup_p50_us": us(&alone.wake, 0.5),
+            "wakeup_p99_us": us(&alone.wake, 0.99),
+            "timer_floor_p99_us": us(&alone.floor, 0.99),
+            "deadline_misses": alone.misses,
+            "timer_floor_overruns": alone.floor_overruns,
+            "cycles": alone.wake.len(),
+        },
+        "lockstep_x_real_time": lockstep_x,
+    });
+    Ok((md, json))
 }

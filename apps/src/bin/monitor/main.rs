@@ -60,6 +60,9 @@ enum Cmd {
         /// SCHED_FIFO priority of the timer-floor thread (0: SCHED_OTHER).
         #[arg(long, default_value_t = 80)]
         floor_priority: i32,
+        /// Give up (exit 2) if no plant publishes within this many seconds.
+        #[arg(long, default_value_t = 30.0)]
+        wait_plant: f64,
         #[arg(long)]
         no_plots: bool,
     },
@@ -93,6 +96,9 @@ enum Cmd {
         /// Also write the tables to this markdown file.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Also write the figures as JSON to this file.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Where a deployment's files live: its private root directory and shared-memory prefix.
     Paths {
@@ -136,6 +142,7 @@ fn main() {
             out,
             duration,
             floor_priority,
+            wait_plant,
             no_plots,
         } => {
             let out =
@@ -158,6 +165,7 @@ fn main() {
                     scenario: "attached run".into(),
                     judge_after_s: 0.5,
                     budget_us: 1000.0,
+                    wait_plant_s: wait_plant,
                     extra_setup: vec![(
                         "note".into(),
                         "attached: the budget shown is the default 1000 µs".into(),
@@ -184,10 +192,11 @@ fn main() {
             out,
             no_plots,
         } => launch(&scenario, out, no_plots),
-        Cmd::Paths { deployment } => deployment::validate_name(&deployment)
-            .map(|_| {
+        Cmd::Paths { deployment } => deployment::prefix(&deployment)
+            .map(|prefix| {
+                println!("home {}", deployment::home_path().display());
                 println!("root {}", deployment::root_path(&deployment));
-                println!("prefix {}", deployment::prefix(&deployment));
+                println!("prefix {prefix}");
             })
             .map_err(Into::into),
         Cmd::Results {
@@ -201,7 +210,8 @@ fn main() {
             cycles,
             scenario,
             out,
-        } => bench_cmd(cycles, &scenario, out.as_deref()),
+            json,
+        } => bench_cmd(cycles, &scenario, out.as_deref(), json.as_deref()),
         Cmd::BenchPeer {
             mode,
             deployment,
@@ -342,6 +352,8 @@ struct AttachArgs {
     judge_after_s: f64,
     /// The plant's command budget, µs (the report's verdicts use it).
     budget_us: f64,
+    /// How long to wait for a plant before giving up.
+    wait_plant_s: f64,
     extra_setup: Vec<(String, String)>,
 }
 
@@ -421,6 +433,7 @@ fn attach(
         .create()
         .map_err(|e| sub(format!("{e:?}")))?;
 
+    deployment::secure(dep)?;
     // Subscribers exist: now the loop may start (launcher), so not one cycle goes unseen.
     if let Some(f) = on_ready {
         f()?;
@@ -577,7 +590,14 @@ fn attach(
                 ending = true;
             }
         }
-        ending |= rt::stop_requested() || (!seen_plant && now - start > 30_000_000_000);
+        if !seen_plant && !ending && now - start > (a.wait_plant_s * 1e9) as u64 {
+            failed = Some(format!(
+                "no plant in deployment {dep:?} within {} s",
+                a.wait_plant_s
+            ));
+            ending = true;
+        }
+        ending |= rt::stop_requested();
         // After the end, keep draining 50 ms so the last commands and telemetry are counted.
         if ending {
             grace += 1;
@@ -848,6 +868,7 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         scenario: p.name.clone(),
         judge_after_s: p.file.judge_after_s,
         budget_us: p.plant.budget_ns as f64 / 1e3,
+        wait_plant_s: 30.0,
         extra_setup: vec![("scenario file".into(), cfg.clone())],
     };
     let start_loop = || -> Result<()> {
@@ -1183,7 +1204,7 @@ fn pathdiff(p: &Path, base: &Path) -> String {
     out.to_string_lossy().into_owned()
 }
 
-fn bench_cmd(cycles: u64, scenario: &Path, out: Option<&Path>) -> Result<()> {
+fn bench_cmd(cycles: u64, scenario: &Path, out: Option<&Path>, json: Option<&Path>) -> Result<()> {
     if !(100..=1_000_000).contains(&cycles) {
         bail!("--cycles must be 100..=1000000");
     }
@@ -1204,12 +1225,17 @@ fn bench_cmd(cycles: u64, scenario: &Path, out: Option<&Path>) -> Result<()> {
             scenario: "bench".into(),
             judge_after_s: 0.5,
             budget_us: 1000.0,
+            wait_plant_s: 30.0,
             extra_setup: vec![],
         };
         attach(&a, None, None, None).map(|x| x.timing)
     };
     let t0 = std::time::Instant::now();
-    let md = bench::run(cycles, scenario, &attach_fn)?;
+    let (md, figures) = bench::run(cycles, scenario, &attach_fn)?;
+    if let Some(j) = json {
+        std::fs::write(j, serde_json::to_string_pretty(&figures)?)
+            .with_context(|| format!("writing {}", j.display()))?;
+    }
     let _ = std::fs::remove_dir_all(&tmp);
     let header = format!(
         "`monitor bench --cycles {cycles} --scenario {}` on {} ({} s)\n\n",
