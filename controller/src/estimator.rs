@@ -492,6 +492,81 @@ mod tests {
     use crate::mf::{default_bank, expand};
     use nalgebra::DMatrix;
 
+    /// Pushes one window of q (two distinct multi-sine joints) and the minimum-norm torque that
+    /// makes the discretized eq. (10) hold exactly for M̄ = `m_true`, N̄0, N̄1.
+    fn feed_consistent(
+        est: &mut Estimator<2, 7, 64>,
+        w: usize,
+        m_true: &SMatrix<f64, 2, 2>,
+        n0: [f64; 2],
+        n1: [f64; 2],
+    ) {
+        let q: Vec<[f64; 2]> = (0..=w)
+            .map(|i| {
+                let t = i as f64 * 1e-3;
+                [
+                    1.0 + 0.8 * (9.0 * t).sin() + 0.3 * (23.0 * t).cos(),
+                    2.0 - 0.5 * (13.0 * t).sin() + 0.2 * (31.0 * t).sin(),
+                ]
+            })
+            .collect();
+        let fcount = est.funcs;
+        let wt = DMatrix::from_fn(fcount, w, |f, i| est.wt[f * w + i]);
+        let gq = |f: usize, l: usize| {
+            (0..=w)
+                .map(|i| est.w2[f * (w + 1) + i] * q[i][l])
+                .sum::<f64>()
+        };
+        let mut taus = [vec![0.0; w], vec![0.0; w]];
+        for j in 0..2 {
+            let rhs = nalgebra::DVector::from_fn(fcount, |f, _| {
+                m_true[(j, 0)] * gq(f, 0)
+                    + m_true[(j, 1)] * gq(f, 1)
+                    + n0[j] * est.i0[f]
+                    + n1[j] * est.i1[f]
+            });
+            // minimum-norm τ with WT·τ = rhs, via QR of WTᵀ = QR: τ = Q R⁻ᵀ rhs (better conditioned
+            // than the normal equations).
+            let qr = wt.transpose().qr();
+            let y = qr.r().transpose().solve_lower_triangular(&rhs).unwrap();
+            let t = qr.q() * y;
+            assert!(
+                (&wt * &t - &rhs).norm() < 1e-12 * rhs.norm(),
+                "consistent torque"
+            );
+            taus[j] = t.iter().copied().collect();
+        }
+        // push q_0 with an unused torque, then q_i with τ of [t_{i−1}, t_i)
+        est.push(&q[0], &[0.0, 0.0]);
+        for i in 1..=w {
+            est.push(&q[i], &[taus[0][i - 1], taus[1][i - 1]]);
+        }
+    }
+
+    #[test]
+    fn the_step_bound_clips_each_entry_to_delta_per_cycle_and_says_so() {
+        // Excited, consistent data for M̄ = [4.4 0.6; 0.6 0.25]: the raw solve is that M̄, but
+        // from M̄ = I each entry may move by δ = 0.02 only: M11 1 → 1.02, M12 0 → 0.02,
+        // M22 1 → 0.98; N̄0 by 0.5 at most (1.3 → 0.5, −0.4 stays −0.4).
+        let w = 100;
+        let mut s = settings(w);
+        (s.step_m, s.step_n0, s.step_n1) = (0.02, 0.5, 10.0);
+        let mut est = Estimator::<2, 7, 64>::new(s).unwrap();
+        let m_true = SMatrix::<f64, 2, 2>::new(4.4, 0.6, 0.6, 0.25);
+        feed_consistent(&mut est, w, &m_true, [1.3, -0.4], [-7.0, 2.5]);
+        let rep = est.update();
+        assert_ne!(rep.flags & flags::STEP_CLIPPED, 0, "{rep:?}");
+        assert_eq!(rep.flags & (flags::ILL_CONDITIONED | flags::NON_FINITE_SOLVE), 0);
+        let e = est.estimate();
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+        assert!(close(e.m[(0, 0)], 1.02) && close(e.m[(0, 1)], 0.02), "{}", e.m);
+        assert!(close(e.m[(1, 0)], 0.02) && close(e.m[(1, 1)], 0.98), "{}", e.m);
+        assert!(close(e.n0[0], 0.5) && close(e.n0[1], -0.4), "{:?}", e.n0);
+        // Within δ = 10 from 0, so not clipped: the raw solve (exact to the solver's rounding).
+        let near = |a: f64, b: f64| (a - b).abs() < 1e-6;
+        assert!(near(e.n1[0], -7.0) && near(e.n1[1], 2.5), "{:?}", e.n1);
+    }
+
     fn settings(window: usize) -> EstimatorSettings {
         EstimatorSettings {
             window,
@@ -534,46 +609,7 @@ mod tests {
         let m_true = SMatrix::<f64, 2, 2>::new(4.4, 0.6, 0.6, 0.25);
         let n0 = [1.3, -0.4];
         let n1 = [-7.0, 2.5];
-        let q: Vec<[f64; 2]> = (0..=w)
-            .map(|i| {
-                let t = i as f64 * 1e-3;
-                [
-                    1.0 + 0.8 * (9.0 * t).sin() + 0.3 * (23.0 * t).cos(),
-                    2.0 - 0.5 * (13.0 * t).sin() + 0.2 * (31.0 * t).sin(),
-                ]
-            })
-            .collect();
-        let fcount = est.funcs;
-        let wt = DMatrix::from_fn(fcount, w, |f, i| est.wt[f * w + i]);
-        let gq = |f: usize, l: usize| {
-            (0..=w)
-                .map(|i| est.w2[f * (w + 1) + i] * q[i][l])
-                .sum::<f64>()
-        };
-        let mut taus = [vec![0.0; w], vec![0.0; w]];
-        for j in 0..2 {
-            let rhs = nalgebra::DVector::from_fn(fcount, |f, _| {
-                m_true[(j, 0)] * gq(f, 0)
-                    + m_true[(j, 1)] * gq(f, 1)
-                    + n0[j] * est.i0[f]
-                    + n1[j] * est.i1[f]
-            });
-            // minimum-norm τ with WT·τ = rhs, via QR of WTᵀ = QR: τ = Q R⁻ᵀ rhs (better conditioned
-            // than the normal equations).
-            let qr = wt.transpose().qr();
-            let y = qr.r().transpose().solve_lower_triangular(&rhs).unwrap();
-            let t = qr.q() * y;
-            assert!(
-                (&wt * &t - &rhs).norm() < 1e-12 * rhs.norm(),
-                "consistent torque"
-            );
-            taus[j] = t.iter().copied().collect();
-        }
-        // push q_0 with an unused torque, then q_i with τ of [t_{i−1}, t_i)
-        est.push(&q[0], &[0.0, 0.0]);
-        for i in 1..=w {
-            est.push(&q[i], &[taus[0][i - 1], taus[1][i - 1]]);
-        }
+        feed_consistent(&mut est, w, &m_true, n0, n1);
         assert!(est.ready());
         let rep = est.update();
         assert_eq!(

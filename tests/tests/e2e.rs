@@ -199,7 +199,9 @@ fn plant_simulate_prints_the_initial_state_then_one_row_per_period() {
     let lines: Vec<&str> = out.lines().collect();
     assert_eq!(lines[0], "t,q1,q2,qd1,qd2");
     assert_eq!(lines.len(), 1 + 101);
-    assert!(lines[1].starts_with("0.000000,1.0000"), "{}", lines[1]);
+    // The initial state exactly: t = 0, q = (0.1, 0.2), q̇ = 0 (parsed, exponent and all).
+    let first: Vec<f64> = lines[1].split(',').map(|x| x.parse().unwrap()).collect();
+    assert_eq!(first, vec![0.0, 0.1, 0.2, 0.0, 0.0], "{}", lines[1]);
     let last: Vec<f64> = lines[101].split(',').map(|x| x.parse().unwrap()).collect();
     assert!((last[0] - 0.1).abs() < 1e-12 && last[3] > 0.0, "{last:?}");
 }
