@@ -556,11 +556,22 @@ mod tests {
         feed_consistent(&mut est, w, &m_true, [1.3, -0.4], [-7.0, 2.5]);
         let rep = est.update();
         assert_ne!(rep.flags & flags::STEP_CLIPPED, 0, "{rep:?}");
-        assert_eq!(rep.flags & (flags::ILL_CONDITIONED | flags::NON_FINITE_SOLVE), 0);
+        assert_eq!(
+            rep.flags & (flags::ILL_CONDITIONED | flags::NON_FINITE_SOLVE),
+            0
+        );
         let e = est.estimate();
         let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
-        assert!(close(e.m[(0, 0)], 1.02) && close(e.m[(0, 1)], 0.02), "{}", e.m);
-        assert!(close(e.m[(1, 0)], 0.02) && close(e.m[(1, 1)], 0.98), "{}", e.m);
+        assert!(
+            close(e.m[(0, 0)], 1.02) && close(e.m[(0, 1)], 0.02),
+            "{}",
+            e.m
+        );
+        assert!(
+            close(e.m[(1, 0)], 0.02) && close(e.m[(1, 1)], 0.98),
+            "{}",
+            e.m
+        );
         assert!(close(e.n0[0], 0.5) && close(e.n0[1], -0.4), "{:?}", e.n0);
         // Within δ = 10 from 0, so not clipped: the raw solve (exact to the solver's rounding).
         let near = |a: f64, b: f64| (a - b).abs() < 1e-6;

@@ -341,9 +341,182 @@ pub fn fig2_table(ts: f64, window: usize, l: f64) -> Vec<(String, f64, f64, f64,
     out
 }
 
-/// The findings paragraph: for each scenario under hp30, the paper's scheme, its best variant
-/// (by mean max |e|), and whether the paper's bound is met.
+/// Runs of one (scenario prefix, noise, variant) cell.
+fn cell<'a>(
+    results: &'a [RunResult],
+    sc: &'a str,
+    noise: &'a str,
+    var: &'a str,
+) -> impl Iterator<Item = &'a RunResult> {
+    results
+        .iter()
+        .filter(move |r| r.scenario.starts_with(sc) && r.noise == noise && r.variant == var)
+}
+
+/// Mean of the worst joint's max |e| over a cell's runs (None: no runs).
+fn cell_mean(results: &[RunResult], sc: &str, noise: &str, var: &str) -> Option<f64> {
+    let v: Vec<f64> = cell(results, sc, noise, var)
+        .map(|r| r.summary.overall.worst_max())
+        .collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// (diverged, runs) of a cell.
+fn cell_diverged(results: &[RunResult], sc: &str, noise: &str, var: &str) -> (usize, usize) {
+    let v: Vec<bool> = cell(results, sc, noise, var)
+        .map(|r| r.summary.diverged)
+        .collect();
+    (v.iter().filter(|d| **d).count(), v.len())
+}
+
+/// Every finding of RESULTS.md, derived from the runs (no sentence here states a figure or a
+/// verdict that the runs did not produce): per scenario under hp30 the paper's scheme, its best
+/// variant and the paper's bound; without noise; the paper's own T = 0.1 s under hp30; white
+/// noise; finite differences; and which controllers fall outside the computed-torque / PID
+/// bracket.
 pub fn findings(results: &[RunResult]) -> String {
+    let mut o = findings_hp30(results);
+    let mut scen: Vec<String> = Vec::new();
+    for r in results {
+        if !scen.contains(&r.scenario) {
+            scen.push(r.scenario.clone());
+        }
+    }
+    // Without noise.
+    let nf: Vec<String> = scen
+        .iter()
+        .filter_map(|sc| cell_mean(results, sc, "none", "mf").map(|m| format!("{sc} {}", f(m))))
+        .collect();
+    if !nf.is_empty() {
+        let _ = writeln!(
+            o,
+            "- Without noise the paper's scheme reaches a mean max |e| of {} rad.",
+            nf.join(", ")
+        );
+    }
+    // The paper's T = 0.1 s under hp30.
+    let t01: Vec<String> = scen
+        .iter()
+        .filter_map(|sc| {
+            let a = cell_mean(results, sc, "hp30", "mf-T0.1")?;
+            let b = cell_mean(results, sc, "hp30", "mf")?;
+            Some(format!(
+                "{sc} {}× ({} against {} rad)",
+                f(a / b),
+                f(a),
+                f(b)
+            ))
+        })
+        .collect();
+    if !t01.is_empty() {
+        let _ = writeln!(o, "- Under hp30 the paper's own window T = 0.1 s (`mf-T0.1`) is worse than T = 0.2 s by {}.", t01.join("; "));
+    }
+    // White noise, and finite differences, per variant: diverged runs of all.
+    for (noise, what) in [("w30", "Under white noise (w30)"), ("hp30", "Under hp30")] {
+        let mut parts = Vec::new();
+        for v in VARIANTS
+            .iter()
+            .filter(|v| v.scheme == Scheme::Mf || v.scheme == Scheme::Fd)
+        {
+            let (d, n) = scen.iter().fold((0, 0), |acc, sc| {
+                let (d, n) = cell_diverged(results, sc, noise, v.name);
+                (acc.0 + d, acc.1 + n)
+            });
+            if n > 0 && (noise == "w30" || d > 0) {
+                parts.push(format!("`{}` {d} of {n}", v.name));
+            }
+        }
+        if !parts.is_empty() {
+            let _ = writeln!(
+                o,
+                "- {what}, estimating controllers diverged in: {}.",
+                parts.join(", ")
+            );
+        }
+    }
+    // The bracket: which controllers are worse than PID without a model, or better than
+    // computed torque with the true model, on the same case (means), grouped by case.
+    let mut worse = Vec::new();
+    let mut better = Vec::new();
+    for sc in &scen {
+        for noise in NOISES {
+            let (Some(pid), Some(ct)) = (
+                cell_mean(results, sc, noise, "pid"),
+                cell_mean(results, sc, noise, "computed-torque"),
+            ) else {
+                continue;
+            };
+            let (mut w, mut b) = (Vec::new(), Vec::new());
+            for v in VARIANTS
+                .iter()
+                .filter(|v| v.scheme == Scheme::Mf || v.scheme == Scheme::Fd)
+            {
+                if let Some(m) = cell_mean(results, sc, noise, v.name) {
+                    if !(m <= pid) {
+                        w.push(format!("`{}`", v.name));
+                    }
+                    if m < ct {
+                        b.push(format!("`{}`", v.name));
+                    }
+                }
+            }
+            if !w.is_empty() {
+                worse.push(format!("{sc} {noise}: {}", w.join(", ")));
+            }
+            if !b.is_empty() {
+                better.push(format!("{sc} {noise}: {}", b.join(", ")));
+            }
+        }
+    }
+    let list = |v: &[String]| {
+        if v.is_empty() {
+            "none".to_string()
+        } else {
+            v.join("; ")
+        }
+    };
+    let _ = writeln!(
+        o,
+        "- Worse than PID without a model (mean max |e|) — {}. Better than computed torque with the true model — {}.",
+        list(&worse),
+        list(&better)
+    );
+    o
+}
+
+/// The Fig. 2 paragraph from the measured responses (`fig2_table`'s rows: name, peak Hz,
+/// −3 dB band, attenuation above 150 Hz from the peak, dB), in the order SMF, PMF, FMF, HMF.
+pub fn fig2_text(rows: &[(String, f64, f64, f64, f64)]) -> String {
+    if rows.len() < 4 {
+        return String::new();
+    }
+    let (smf, pmf, fmf, hmf) = (&rows[0], &rows[1], &rows[2], &rows[3]);
+    let cut = |r: &(String, f64, f64, f64, f64)| r.4;
+    let lowpass = cut(smf).min(cut(pmf));
+    let leaky = cut(fmf).max(cut(hmf));
+    format!(
+        "The paper says that for SMF and PMF \"frequency higher than 150 Hz is considered to be cut off\". With the weights of SPEC §5 the \
+second-derivative responses of SMF and PMF peak at {:.1} and {:.1} Hz (≈ {:.0} and {:.0} rad/s, which fits SPEC §9's reading that the axis was rad/s) \
+and are {:.0} and {:.0} dB below their peak everywhere above 150 Hz, so 150 Hz is not a corner of these filters. FMF and HMF (order K = 2) are only \
+{:.0} and {:.0} dB down above 150 Hz (HMF peaks at {:.1} Hz){}.\n",
+        smf.1,
+        pmf.1,
+        smf.1 * std::f64::consts::TAU,
+        pmf.1 * std::f64::consts::TAU,
+        cut(smf),
+        cut(pmf),
+        cut(fmf),
+        cut(hmf),
+        hmf.1,
+        if leaky < lowpass {
+            ": they let far more high frequency through, the paper's reason to drop them"
+        } else {
+            ""
+        }
+    )
+}
+
+fn findings_hp30(results: &[RunResult]) -> String {
     let mut o = String::new();
     let mut scen: Vec<String> = Vec::new();
     for r in results {
@@ -377,4 +550,97 @@ pub fn findings(results: &[RunResult]) -> String {
         );
     }
     o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::ErrorStats;
+
+    fn run(sc: &str, noise: &'static str, variant: &'static str, max: f64) -> RunResult {
+        RunResult {
+            scenario: sc.into(),
+            noise,
+            variant,
+            seed: 1,
+            summary: TrackingSummary {
+                judge_after_s: 0.5,
+                settle_tol_rad: 0.004,
+                overall: ErrorStats {
+                    max: vec![max, max / 2.0],
+                    rms: vec![max / 4.0, max / 8.0],
+                    samples: 100,
+                },
+                phases: vec![],
+                changes: vec![],
+                m_rel_err_rms: 0.1,
+                m_rel_err_max: 0.2,
+                n_err_rms: vec![0.0, 0.0],
+                diverged: !(max < 1.0),
+            },
+            cond_median: 1.0,
+            cond_max: 1.0,
+            us_per_cycle: 1.0,
+        }
+    }
+
+    #[test]
+    fn findings_state_what_the_runs_gave_not_a_fixed_text() {
+        let rs = vec![
+            run("paper-nominal", "none", "mf", 0.002),
+            run("paper-nominal", "hp30", "mf", 0.01),
+            run("paper-nominal", "hp30", "mf-T0.1", 0.05),
+            run("paper-nominal", "hp30", "pid", 0.03),
+            run("paper-nominal", "hp30", "computed-torque", 0.001),
+            run("paper-nominal", "hp30", "fd", f64::INFINITY),
+            run("paper-nominal", "w30", "mf", 5.0),
+            run("paper-nominal", "w30", "mf-T0.1", 0.02),
+        ];
+        let t = findings(&rs);
+        assert!(t.contains("paper-nominal 0.0020 rad"), "{t}");
+        assert!(
+            t.contains("by paper-nominal 5.000× (0.0500 against 0.0100 rad)"),
+            "{t}"
+        );
+        // w30: one of the two estimating variants diverged, and the text says exactly that.
+        assert!(t.contains("`mf` 1 of 1, `mf-T0.1` 0 of 1"), "{t}");
+        assert!(
+            t.contains("Under hp30, estimating controllers diverged in: `fd` 1 of 1"),
+            "{t}"
+        );
+        // mf-T0.1 (0.05) and fd (∞) are worse than PID (0.03) on hp30.
+        assert!(t.contains("paper-nominal hp30: `mf-T0.1`, `fd`"), "{t}");
+        assert!(
+            t.contains("Better than computed torque with the true model — none"),
+            "{t}"
+        );
+        // A different outcome gives a different text.
+        let mut rs2 = rs.clone();
+        rs2[6] = run("paper-nominal", "w30", "mf", 0.01);
+        assert!(findings(&rs2).contains("`mf` 0 of 1"));
+    }
+
+    #[test]
+    fn the_fig2_text_uses_the_measured_responses() {
+        let rows = vec![
+            ("SMF".to_string(), 21.0, 10.0, 30.0, 130.0),
+            ("PMF".to_string(), 22.0, 10.0, 30.0, 140.0),
+            ("FMF".to_string(), 60.0, 10.0, 90.0, 40.0),
+            ("HMF".to_string(), 111.0, 50.0, 150.0, 35.0),
+        ];
+        let t = fig2_text(&rows);
+        assert!(
+            t.contains("peak at 21.0 and 22.0 Hz") && t.contains("130 and 140 dB"),
+            "{t}"
+        );
+        assert!(
+            t.contains("only 40 and 35 dB") && t.contains("HMF peaks at 111.0 Hz"),
+            "{t}"
+        );
+        assert!(t.contains("the paper's reason to drop them"));
+        let mut same = rows.clone();
+        same[2].4 = 150.0;
+        same[3].4 = 150.0;
+        assert!(!fig2_text(&same).contains("reason to drop"));
+    }
 }

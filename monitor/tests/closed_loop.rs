@@ -45,7 +45,10 @@ fn check(name: &str, bound: f64, vs_pid: f64) -> TrackingSummary {
     );
     assert!(!mf.diverged, "{name} diverged");
     assert!(e < bound, "{name}: max |e| {e} ≥ {bound}");
-    assert!(e < vs_pid * e_pid, "{name}: {e} is not below {vs_pid} × PID's {e_pid}");
+    assert!(
+        e < vs_pid * e_pid,
+        "{name}: {e} is not below {vs_pid} × PID's {e_pid}"
+    );
     mf
 }
 
@@ -64,7 +67,11 @@ fn noise_free_scenarios_track_well_below_pid() {
     for c in &payload.changes {
         let t50 = c.m11_t50_s.expect("M̄11 reached half the jump");
         let t90 = c.m11_t90_s.expect("M̄11 reached 90 % of the jump");
-        assert!(t50 < 0.35 && t90 < 0.6, "change at {}: {t50} / {t90} s", c.t_s);
+        assert!(
+            t50 < 0.35 && t90 < 0.6,
+            "change at {}: {t50} / {t90} s",
+            c.t_s
+        );
     }
 }
 

@@ -1145,10 +1145,6 @@ Noise is on q and τ. \"worst\" is the largest over seeds; a run is diverged whe
     }
     md.push_str("\n## Findings\n\n");
     md.push_str(&res::findings(&results));
-    md.push_str("- Without noise the paper's scheme stays below 0.004 rad on the nominal and initial-condition tasks; with the payload change it reaches about 0.006 rad (SPEC §8's reference: 0.0047).\n");
-    md.push_str("- Under hp30 the paper's own window T = 0.1 s fails by an order of magnitude (`mf-T0.1`), as SPEC §8 found; T = 0.2 s is the preset. White noise (w30) makes every estimating controller diverge, as SPEC §8 found (it attributes this to errors-in-variables bias: white noise on q is not filtered away by the modulating functions the way high-passed noise is).\n");
-    md.push_str("- Finite-difference accelerations (`fd`) work without noise and diverge with any noise: what the modulating functions buy is exactly the noise rejection.\n");
-    md.push_str("- Computed torque with the true model and PID without a model bracket every result, and agree with SPEC §8 (≈0.0009 rad and ≈0.034 / 0.14 rad).\n");
     md.push_str("\n## Tracking and estimation\n\n");
     md.push_str(&res::table(&results));
     md.push_str("\nM̄ rel. err is the RMS over the judged samples of ‖M̄ − M(q)‖_F / ‖M(q)‖_F. M̄11 rise times are from the step of the true M11 at each payload change (ZZ1R 3.9 → 8 at 2 s, 8 → 5 at 5 s) to 50 % / 90 % of that jump. \
@@ -1164,9 +1160,8 @@ The condition number is max|r_ii| / min|r_ii| of the column-scaled QR (a lower b
             "| {n} | {fp:.2} | {lo:.2} – {hi:.2} | {att:.1} |\n"
         ));
     }
-    md.push_str("\nThe paper says that for SMF and PMF \"frequency higher than 150 Hz is considered to be cut off\". With the weights of SPEC §5 the second-derivative \
-responses of SMF and PMF are band-pass, peaking near 20 Hz, and are already far down at 150 Hz: 150 Hz is not a corner of these filters (SPEC §9 suspects the axis was rad/s; \
-the peak near 21 Hz is ≈ 135–145 rad/s, which fits that reading). FMF and HMF (with the parameters chosen here: order K = 2) let far more high frequency through (only about 40 dB below their peak above 150 Hz, against 120–145 dB for SMF and PMF; HMF peaks at 111 Hz), which is the paper's reason to drop them.\n");
+    md.push('\n');
+    md.push_str(&res::fig2_text(&fig2));
     md.push_str("\n## Fig. 3–5 redone (lockstep, hp30, mf, seed 1)\n\n");
     for (n, d) in &fig_links {
         md.push_str(&format!(

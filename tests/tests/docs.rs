@@ -1,0 +1,128 @@
+//! The documents cannot drift from the code: RESULTS.md is regenerated and compared with the
+//! committed one (every figure but the wall-clock ones), and the README's results table is
+//! checked against RESULTS.md.
+
+use e2e::{bin, tmp};
+use std::path::Path;
+use std::process::Command;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap()
+}
+
+/// RESULTS.md without what depends on the machine's speed: the run time in the header and the
+/// "µs per lockstep cycle" column of the table.
+fn comparable(md: &str) -> Vec<String> {
+    let head: Vec<String> = md
+        .lines()
+        .find(|l| l.starts_with("| scenario | noise | controller |"))
+        // `max \|e\|` is an escaped pipe inside a cell, not a column.
+        .map(|h| {
+            h.replace("\\|", "¦")
+                .split('|')
+                .map(String::from)
+                .collect::<Vec<_>>()
+        })
+        .unwrap_or_default();
+    let us_col = head
+        .iter()
+        .position(|c| c.contains("µs per lockstep cycle"));
+    md.lines()
+        .map(|l| {
+            if l.starts_with("Produced by `monitor results") {
+                return l.split(" lockstep runs").next().unwrap_or(l).to_string();
+            }
+            match (us_col, l.starts_with("| paper-")) {
+                (Some(c), true) => {
+                    let mut cells: Vec<&str> = l.split('|').collect();
+                    if c < cells.len() {
+                        cells[c] = " (time) ";
+                    }
+                    cells.join("|")
+                }
+                _ => l.to_string(),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn results_md_is_what_monitor_results_produces_now() {
+    let dir = tmp("docs");
+    let out = dir.join("RESULTS.md");
+    let o = Command::new(bin("monitor"))
+        .args(["results", "--scenarios"])
+        .arg(root().join("scenarios"))
+        .arg("--out")
+        .arg(&out)
+        .arg("--figures")
+        .arg(dir.join("figs"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let fresh = std::fs::read_to_string(&out).unwrap();
+    let committed = std::fs::read_to_string(root().join("RESULTS.md")).unwrap();
+    let (a, b) = (comparable(&fresh), comparable(&committed));
+    // Figure links are relative to the output file: compare the rest line by line.
+    let strip = |v: &[String]| -> Vec<String> {
+        v.iter()
+            .filter(|l| {
+                !l.contains("](") && !l.starts_with("- paper-") || l.contains("hp30: the paper")
+            })
+            .cloned()
+            .collect()
+    };
+    let (a, b) = (strip(&a), strip(&b));
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(
+            x, y,
+            "RESULTS.md line {i} is stale: re-run `./target/release/monitor results`"
+        );
+    }
+    assert_eq!(
+        a.len(),
+        b.len(),
+        "RESULTS.md has a different number of lines"
+    );
+}
+
+#[test]
+fn the_readme_table_agrees_with_results_md() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let results = std::fs::read_to_string(root().join("RESULTS.md")).unwrap();
+    let cell = |sc: &str, noise: &str, var: &str| -> String {
+        let key = format!("| {sc} | {noise} | {var} |");
+        let l = results
+            .lines()
+            .find(|l| l.starts_with(&key))
+            .unwrap_or_else(|| panic!("{key} not in RESULTS.md"));
+        l.split('|').nth(4).unwrap().trim().to_string()
+    };
+    let mut rows = 0;
+    for l in readme.lines() {
+        let c: Vec<&str> = l.split('|').map(str::trim).collect();
+        if c.len() < 7 || !["nominal", "payload", "initial condition"].contains(&c[1]) {
+            continue;
+        }
+        let sc = format!("paper-{}", c[1].replace(' ', "-"));
+        let noise = c[2].split(' ').next().unwrap();
+        let mf = cell(&sc, noise, "mf");
+        let (mean, worst) = mf.split_once(" / ").unwrap();
+        if noise == "none" {
+            assert_eq!(c[3], mean, "README {sc} {noise} mf");
+        } else {
+            assert_eq!(c[3], format!("{mean} / {worst}"), "README {sc} {noise} mf");
+        }
+        let num = |s: &str| s.split(" / ").next().unwrap().parse::<f64>().unwrap();
+        for (col, var) in [(4, "computed-torque"), (5, "pid")] {
+            let want = num(&cell(&sc, noise, var));
+            let got: f64 = c[col].parse().unwrap();
+            assert!(
+                (got - want).abs() <= 0.0005 + 0.005 * want,
+                "README {sc} {noise} {var}: {got} vs {want}"
+            );
+        }
+        rows += 1;
+    }
+    assert_eq!(rows, 6, "the README's results table has six rows");
+}
