@@ -1,10 +1,15 @@
 //! Rigid-body manipulator models, paper eq. (1): τ = M(q) q̈ + C(q, q̇) q̇ + Q(q) + τf(q̇).
 //!
 //! Pure math, no clock, no IPC. The plant simulates a [`Manipulator`]; the controller's
-//! computed-torque baseline takes one as its (nominal) model. The paper's arm is [`Planar2`].
+//! computed-torque baseline takes one as its (nominal) model. The paper's arm is [`Planar2`];
+//! any serial arm of revolute joints is a [`SerialChain`] read from a URDF ([`ChainSpec`]).
 
+pub mod chain;
 pub mod model;
 pub mod planar2;
+pub mod urdf;
 
+pub use chain::{SerialChain, PAYLOAD_PARAMS};
 pub use model::{sign0, with_model_params, Manipulator, Matrix, ParamError, Vector};
 pub use planar2::Planar2;
+pub use urdf::{ChainSpec, UrdfError, DEFAULT_GRAVITY};

@@ -1,0 +1,313 @@
+//! The serial-chain dynamics against identities and against the analytic planar arm.
+
+use dynamics::{ChainSpec, Manipulator, Matrix, Planar2, SerialChain, UrdfError, Vector};
+use proptest::prelude::*;
+
+/// The paper's arm as a URDF: joint axes along z, gravity along −z (so, as in the paper, no
+/// gravity torque). ZZ1R = ZZ1 + m2 L² (the paper's regrouped parameter), so link 1 carries
+/// izz = ZZ1R − m2 L²; link 2's first moments MX2, MY2 are m2 · com.
+fn planar_urdf(p: &Planar2, m2: f64) -> String {
+    let [zz1r, zz2, mx2, my2, fv1, fc1, fv2, fc2] = p.x;
+    let l = p.l;
+    let (cx, cy) = (mx2 / m2, my2 / m2);
+    let izz2 = zz2 - m2 * (cx * cx + cy * cy);
+    let izz1 = zz1r - m2 * l * l;
+    // Disk-like links (ixx = iyy = 0.6 izz): physical, and irrelevant about z-axes.
+    let (ix1, ix2) = (0.6 * izz1, 0.6 * izz2);
+    format!(
+        r#"<robot name="planar2">
+  <link name="base"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="100" velocity="10"/>
+    <dynamics damping="{fv1}" friction="{fc1}"/></joint>
+  <link name="l1"><inertial><mass value="1.5"/><origin xyz="0 0 0"/>
+    <inertia ixx="{ix1}" ixy="0" ixz="0" iyy="{ix1}" iyz="0" izz="{izz1}"/></inertial></link>
+  <joint name="j2" type="continuous"><parent link="l1"/><child link="l2"/>
+    <origin xyz="{l} 0 0"/><axis xyz="0 0 1"/>
+    <dynamics damping="{fv2}" friction="{fc2}"/></joint>
+  <link name="l2"><inertial><mass value="{m2}"/><origin xyz="{cx} {cy} 0"/>
+    <inertia ixx="{ix2}" ixy="0" ixz="0" iyy="{ix2}" iyz="0" izz="{izz2}"/></inertial></link>
+</robot>"#
+    )
+}
+
+/// A spatial 3-joint arm with tilted joints, offsets, off-diagonal inertias, a fixed flange and
+/// friction: nothing lines up, so every term of the algorithms is exercised.
+const ARM3: &str = r#"<robot name="arm3">
+  <link name="world"/>
+  <joint name="mount" type="fixed"><parent link="world"/><child link="base"/><origin xyz="0 0 0.1" rpy="0 0 0.3"/></joint>
+  <link name="base"><inertial><mass value="9"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>
+    <dynamics damping="0.2" friction="0.1"/></joint>
+  <link name="a"><inertial><origin xyz="0.01 0.02 0.1" rpy="0.1 0 0"/><mass value="3.2"/>
+    <inertia ixx="0.05" ixy="0.001" ixz="0.002" iyy="0.06" iyz="0.003" izz="0.03"/></inertial></link>
+  <joint name="j2" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0.05 0 0.2" rpy="1.5707963 0 0.2"/><axis xyz="0 0.6 0.8"/>
+    <dynamics damping="0.1"/></joint>
+  <link name="b"><inertial><origin xyz="0.2 0.01 0"/><mass value="2.1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0.001" iyy="0.04" iyz="0" izz="0.04"/></inertial></link>
+  <joint name="j3" type="continuous"><parent link="b"/><child link="c"/><origin xyz="0.4 0 0.02" rpy="0 0.3 0"/><axis xyz="1 0 0"/></joint>
+  <link name="c"><inertial><origin xyz="0.15 0 0.01"/><mass value="1.3"/>
+    <inertia ixx="0.004" ixy="0" ixz="0" iyy="0.012" iyz="0" izz="0.012"/></inertial></link>
+  <joint name="flange" type="fixed"><parent link="c"/><child link="tool"/><origin xyz="0.3 0 0" rpy="0 0.5 0"/></joint>
+  <link name="tool"><inertial><origin xyz="0.02 0 0"/><mass value="0.4"/>
+    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.002"/></inertial></link>
+</robot>"#;
+
+fn arm3() -> SerialChain<3> {
+    ChainSpec::from_str(ARM3)
+        .unwrap()
+        .build::<3>([0.0, 0.0, -9.81])
+        .unwrap()
+}
+
+fn v3(a: f64, b: f64, c: f64) -> Vector<3> {
+    Vector::<3>::new(a, b, c)
+}
+
+#[test]
+fn the_paper_arm_as_a_urdf_is_planar2_to_1e_12() {
+    let p = Planar2::default();
+    let chain = ChainSpec::from_str(&planar_urdf(&p, 1.0))
+        .unwrap()
+        .build::<2>([0.0, 0.0, -9.81])
+        .unwrap();
+    for k in 0..50 {
+        let t = k as f64 * 0.37;
+        let q = Vector::<2>::new(1.3 * t.sin() + 0.2, 2.0 * (0.7 * t).cos());
+        let qd = Vector::<2>::new(1.5 * (1.1 * t).cos(), -0.8 * t.sin());
+        let tau = Vector::<2>::new(3.0 * t.cos(), -1.0);
+        let dm = (chain.mass(&q) - p.mass(&q)).abs().max();
+        let dn = (chain.n_vec(&q, &qd) - p.n_vec(&q, &qd)).abs().max();
+        let df = (chain.forward(&q, &qd, &tau) - p.forward(&q, &qd, &tau))
+            .abs()
+            .max();
+        assert!(
+            dm < 1e-12 && dn < 1e-12 && df < 1e-11,
+            "q {q:?}: ΔM {dm:e} ΔN {dn:e} Δq̈ {df:e}"
+        );
+    }
+}
+
+#[test]
+fn crba_equals_rnea_with_unit_accelerations() {
+    let c = arm3();
+    let q = v3(0.3, -1.1, 2.0);
+    let m = c.crba(&q);
+    let z = Vector::<3>::zeros();
+    let g = c.rnea(&q, &z, &z);
+    for j in 0..3 {
+        let mut e = z;
+        e[j] = 1.0;
+        let col = c.rnea(&q, &z, &e) - g;
+        let d = (col - m.column(j)).abs().max();
+        assert!(d < 1e-12, "column {j}: {d:e}\n{m}\n{col}");
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn m_is_spd_and_mdot_minus_2c_is_skew(
+        q1 in -3.0..3.0f64, q2 in -3.0..3.0f64, q3 in -3.0..3.0f64,
+        v1 in -2.0..2.0f64, v2 in -2.0..2.0f64, v3_ in -2.0..2.0f64,
+    ) {
+        let c = arm3();
+        let (q, qd) = (v3(q1, q2, q3), v3(v1, v2, v3_));
+        let m = c.crba(&q);
+        prop_assert!((m - m.transpose()).abs().max() < 1e-12);
+        prop_assert!(m.symmetric_eigenvalues().min() > 0.0);
+        // C from Christoffel symbols of M (finite differences) must reproduce the RNEA's
+        // velocity terms: an independent check of both algorithms.
+        let cm = c.christoffel_c(&q, &qd);
+        let z = Vector::<3>::zeros();
+        let bias = c.rnea(&q, &qd, &z) - c.rnea(&q, &z, &z);
+        prop_assert!((cm * qd - bias).abs().max() < 1e-6, "{} vs {}", cm * qd, bias);
+        // Ṁ along q̇ by central differences; Ṁ − 2C is skew.
+        let h = 1e-6;
+        let mdot: Matrix<3> = (c.crba(&(q + qd * h)) - c.crba(&(q - qd * h))) / (2.0 * h);
+        let s = mdot - cm * 2.0;
+        prop_assert!((s + s.transpose()).abs().max() < 1e-6, "{s}");
+    }
+}
+
+#[test]
+fn energy_is_conserved_without_friction_and_torque_over_a_second() {
+    let mut c = arm3();
+    for l in c.links.iter_mut() {
+        (l.damping, l.friction) = (0.0, 0.0);
+    }
+    let (mut q, mut qd) = (v3(0.4, -0.7, 1.2), v3(0.5, -0.3, 0.8));
+    let energy = |q: &Vector<3>, qd: &Vector<3>| c.kinetic_energy(q, qd) + c.potential_energy(q);
+    let e0 = energy(&q, &qd);
+    let (dt, z) = (1e-4, Vector::<3>::zeros());
+    for _ in 0..10_000 {
+        let f = |q: &Vector<3>, v: &Vector<3>| c.forward(q, v, &z);
+        let (a1,) = (f(&q, &qd),);
+        let a2 = f(&(q + qd * (dt / 2.0)), &(qd + a1 * (dt / 2.0)));
+        let a3 = f(
+            &(q + (qd + a1 * (dt / 2.0)) * (dt / 2.0)),
+            &(qd + a2 * (dt / 2.0)),
+        );
+        let a4 = f(&(q + (qd + a2 * (dt / 2.0)) * dt), &(qd + a3 * dt));
+        let v2 = qd + a1 * (dt / 2.0);
+        let v3_ = qd + a2 * (dt / 2.0);
+        let v4 = qd + a3 * dt;
+        q += (qd + v2 * 2.0 + v3_ * 2.0 + v4) * (dt / 6.0);
+        qd += (a1 + a2 * 2.0 + a3 * 2.0 + a4) * (dt / 6.0);
+    }
+    let e1 = energy(&q, &qd);
+    assert!((e1 - e0).abs() < 1e-8 * e0.abs().max(1.0), "E {e0} → {e1}");
+}
+
+#[test]
+fn with_friction_the_energy_lost_is_the_work_of_friction() {
+    let c = arm3();
+    let (mut q, mut qd) = (v3(0.4, -0.7, 1.2), v3(0.5, -0.3, 0.8));
+    let energy = |q: &Vector<3>, qd: &Vector<3>| c.kinetic_energy(q, qd) + c.potential_energy(q);
+    let e0 = energy(&q, &qd);
+    let (dt, z) = (1e-4, Vector::<3>::zeros());
+    let mut work = 0.0;
+    for _ in 0..10_000 {
+        // Dissipated power −q̇ᵀτf, by the trapezoid rule over each step.
+        let p0 = -qd.dot(&c.friction(&qd));
+        let a1 = c.forward(&q, &qd, &z);
+        let a2 = c.forward(&(q + qd * (dt / 2.0)), &(qd + a1 * (dt / 2.0)), &z);
+        let a3 = c.forward(
+            &(q + (qd + a1 * (dt / 2.0)) * (dt / 2.0)),
+            &(qd + a2 * (dt / 2.0)),
+            &z,
+        );
+        let a4 = c.forward(&(q + (qd + a2 * (dt / 2.0)) * dt), &(qd + a3 * dt), &z);
+        let (v2, v3_, v4) = (qd + a1 * (dt / 2.0), qd + a2 * (dt / 2.0), qd + a3 * dt);
+        q += (qd + v2 * 2.0 + v3_ * 2.0 + v4) * (dt / 6.0);
+        qd += (a1 + a2 * 2.0 + a3 * 2.0 + a4) * (dt / 6.0);
+        work += 0.5 * (p0 - qd.dot(&c.friction(&qd))) * dt;
+    }
+    let e1 = energy(&q, &qd);
+    assert!(work < -1e-3, "friction did work {work}");
+    // Coulomb friction switches sign at q̇ = 0, where the trapezoid rule is first order.
+    assert!(
+        (e1 - e0 - work).abs() < 2e-3 * work.abs(),
+        "ΔE {} vs W {work}",
+        e1 - e0
+    );
+}
+
+#[test]
+fn a_fixed_flange_is_the_same_as_its_mass_merged_into_the_last_link() {
+    // Without the tool link, the payload parameters carry the same mass at the same place.
+    let no_tool = ARM3.replace(
+        r#"<joint name="flange" type="fixed"><parent link="c"/><child link="tool"/><origin xyz="0.3 0 0" rpy="0 0.5 0"/></joint>"#,
+        "",
+    );
+    let no_tool = no_tool.replace(
+        r#"<link name="tool"><inertial><origin xyz="0.02 0 0"/><mass value="0.4"/>
+    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.002"/></inertial></link>"#,
+        "",
+    );
+    let mut c = ChainSpec::from_str(&no_tool)
+        .unwrap()
+        .build::<3>([0.0, 0.0, -9.81])
+        .unwrap();
+    // The tool's COM: 0.3 m along x, then 0.02 m along the x of a frame pitched 0.5 rad.
+    let (s, co) = (0.5f64.sin(), 0.5f64.cos());
+    let com = [0.3 + 0.02 * co, 0.0, -0.02 * s];
+    // Its inertia diag(0.001, 0.002, 0.002) turned by the pitch: R diag Rᵀ.
+    let (a, b) = (0.001, 0.002);
+    let ixx = a * co * co + b * s * s;
+    let izz = a * s * s + b * co * co;
+    // R_y = [c 0 s; 0 1 0; −s 0 c]: (R D Rᵀ)_xz = c·a·(−s) + s·b·c.
+    let ixz = (b - a) * s * co;
+    let params = [0.4, com[0], com[1], com[2], ixx, b, izz, 0.0, ixz, 0.0];
+    for (i, v) in params.iter().enumerate() {
+        c.set_param_unchecked(i, *v);
+    }
+    c.validate().unwrap();
+    let with_tool = arm3();
+    let q = v3(0.2, 0.9, -1.4);
+    let qd = v3(-0.3, 0.4, 1.0);
+    assert!((c.mass(&q) - with_tool.mass(&q)).abs().max() < 1e-12);
+    assert!((c.n_vec(&q, &qd) - with_tool.n_vec(&q, &qd)).abs().max() < 1e-12);
+}
+
+#[test]
+fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
+    // A prismatic joint, by name.
+    let e = ChainSpec::from_str(&ARM3.replace(
+        r#"name="j2" type="revolute""#,
+        r#"name="j2" type="prismatic""#,
+    ))
+    .unwrap_err();
+    assert!(
+        matches!(&e, UrdfError::JointType { joint, kind } if joint == "j2" && kind == "prismatic"),
+        "{e}"
+    );
+    // A branch: a second child joint on link b.
+    let branch = ARM3.replace(
+        "</robot>",
+        r#"<joint name="side" type="revolute"><parent link="b"/><child link="s"/><axis xyz="0 0 1"/></joint>
+  <link name="s"><inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link></robot>"#,
+    );
+    let e = ChainSpec::from_str(&branch).unwrap_err();
+    assert!(
+        matches!(&e, UrdfError::Branch { link, count: 2, .. } if link == "b"),
+        "{e}"
+    );
+    // NaN in a file, named.
+    let e = ChainSpec::from_str(&ARM3.replace(r#"<mass value="2.1"/>"#, r#"<mass value="NaN"/>"#))
+        .unwrap_err();
+    assert!(
+        e.to_string().contains("\"b\"") && e.to_string().contains("NaN"),
+        "{e}"
+    );
+    // An inertia that violates the triangle inequality (izz > ixx + iyy).
+    let e = ChainSpec::from_str(&ARM3.replace(
+        r#"iyy="0.012" iyz="0" izz="0.012""#,
+        r#"iyy="0.012" iyz="0" izz="0.5""#,
+    ))
+    .unwrap_err();
+    assert!(e.to_string().contains("triangle"), "{e}");
+    // A missing <inertial> is zero mass: the link moves nothing, the chain still works if its
+    // joint moves something further out.
+    let bare = ARM3.replace(
+        r#"<link name="b"><inertial><origin xyz="0.2 0.01 0"/><mass value="2.1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0.001" iyy="0.04" iyz="0" izz="0.04"/></inertial></link>"#,
+        r#"<link name="b"/>"#,
+    );
+    let spec = ChainSpec::from_str(&bare).unwrap();
+    assert_eq!(spec.links[1].body.mass, 0.0);
+    assert_eq!(spec.joint_names, ["j1", "j2", "j3"]);
+    let c = spec.build::<3>([0.0, 0.0, -9.81]).unwrap();
+    assert!(c.crba(&v3(0.1, 0.2, 0.3)).symmetric_eigenvalues().min() > 0.0);
+    // The wrong joint count for the build.
+    assert!(matches!(
+        spec.build::<2>([0.0; 3]),
+        Err(UrdfError::JointCount {
+            expected: 2,
+            got: 3
+        })
+    ));
+    // Continuous joints are joints: arm3's j3 is one.
+    assert_eq!(ChainSpec::from_str(ARM3).unwrap().joints(), 3);
+}
+
+#[test]
+fn payload_parameters_are_validated_as_physical() {
+    let c = arm3();
+    let idx = |n: &str| c.param_index(n).unwrap();
+    let mut p = c;
+    p.set_param_unchecked(idx("payload.mass"), -1.0);
+    assert!(p.validate().unwrap_err().to_string().contains("mass"));
+    let mut p = c;
+    p.set_param_unchecked(idx("payload.mass"), 2.0);
+    p.set_param_unchecked(idx("payload.ixx"), 0.01);
+    p.set_param_unchecked(idx("payload.iyy"), 0.01);
+    p.set_param_unchecked(idx("payload.izz"), 0.05);
+    assert!(p.validate().unwrap_err().to_string().contains("triangle"));
+    p.set_param_unchecked(idx("payload.izz"), 0.015);
+    p.validate().unwrap();
+    // The payload changes M.
+    let q = v3(0.0, 0.5, 0.5);
+    assert!(p.mass(&q)[(0, 0)] > c.mass(&q)[(0, 0)] + 0.1);
+}
