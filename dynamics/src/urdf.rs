@@ -107,7 +107,7 @@ impl ChainSpec {
     }
 
     /// Parses URDF text.
-    pub fn from_str(text: &str) -> Result<Self, UrdfError> {
+    pub fn parse(text: &str) -> Result<Self, UrdfError> {
         let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Read {
             path: "<text>".into(),
             why: e.to_string(),
@@ -178,11 +178,10 @@ impl ChainSpec {
             let (jr, jp) = (acc_rot * r, acc_rot * p + acc_pos);
             match j.joint_type {
                 urdf_rs::JointType::Fixed => {
-                    match spec.links.last_mut() {
-                        // Merged into the current moving body.
-                        Some(last) => last.body = last.body.merged(&body, &jr, &jp),
-                        // Still the base: its mass does not move.
-                        None => {}
+                    // Merged into the current moving body; before the first one it is still the
+                    // base, whose mass does not move.
+                    if let Some(last) = spec.links.last_mut() {
+                        last.body = last.body.merged(&body, &jr, &jp);
                     }
                     (acc_rot, acc_pos) = (jr, jp);
                 }

@@ -54,7 +54,7 @@ const ARM3: &str = r#"<robot name="arm3">
 </robot>"#;
 
 fn arm3() -> SerialChain<3> {
-    ChainSpec::from_str(ARM3)
+    ChainSpec::parse(ARM3)
         .unwrap()
         .build::<3>([0.0, 0.0, -9.81])
         .unwrap()
@@ -67,7 +67,7 @@ fn v3(a: f64, b: f64, c: f64) -> Vector<3> {
 #[test]
 fn the_paper_arm_as_a_urdf_is_planar2_to_1e_12() {
     let p = Planar2::default();
-    let chain = ChainSpec::from_str(&planar_urdf(&p, 1.0))
+    let chain = ChainSpec::parse(&planar_urdf(&p, 1.0))
         .unwrap()
         .build::<2>([0.0, 0.0, -9.81])
         .unwrap();
@@ -206,7 +206,7 @@ fn a_fixed_flange_is_the_same_as_its_mass_merged_into_the_last_link() {
     <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.002"/></inertial></link>"#,
         "",
     );
-    let mut c = ChainSpec::from_str(&no_tool)
+    let mut c = ChainSpec::parse(&no_tool)
         .unwrap()
         .build::<3>([0.0, 0.0, -9.81])
         .unwrap();
@@ -234,7 +234,7 @@ fn a_fixed_flange_is_the_same_as_its_mass_merged_into_the_last_link() {
 #[test]
 fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
     // A prismatic joint, by name.
-    let e = ChainSpec::from_str(&ARM3.replace(
+    let e = ChainSpec::parse(&ARM3.replace(
         r#"name="j2" type="revolute""#,
         r#"name="j2" type="prismatic""#,
     ))
@@ -249,20 +249,20 @@ fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
         r#"<joint name="side" type="revolute"><parent link="b"/><child link="s"/><axis xyz="0 0 1"/></joint>
   <link name="s"><inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link></robot>"#,
     );
-    let e = ChainSpec::from_str(&branch).unwrap_err();
+    let e = ChainSpec::parse(&branch).unwrap_err();
     assert!(
         matches!(&e, UrdfError::Branch { link, count: 2, .. } if link == "b"),
         "{e}"
     );
     // NaN in a file, named.
-    let e = ChainSpec::from_str(&ARM3.replace(r#"<mass value="2.1"/>"#, r#"<mass value="NaN"/>"#))
+    let e = ChainSpec::parse(&ARM3.replace(r#"<mass value="2.1"/>"#, r#"<mass value="NaN"/>"#))
         .unwrap_err();
     assert!(
         e.to_string().contains("\"b\"") && e.to_string().contains("NaN"),
         "{e}"
     );
     // An inertia that violates the triangle inequality (izz > ixx + iyy).
-    let e = ChainSpec::from_str(&ARM3.replace(
+    let e = ChainSpec::parse(&ARM3.replace(
         r#"iyy="0.012" iyz="0" izz="0.012""#,
         r#"iyy="0.012" iyz="0" izz="0.5""#,
     ))
@@ -275,7 +275,7 @@ fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
     <inertia ixx="0.01" ixy="0" ixz="0.001" iyy="0.04" iyz="0" izz="0.04"/></inertial></link>"#,
         r#"<link name="b"/>"#,
     );
-    let spec = ChainSpec::from_str(&bare).unwrap();
+    let spec = ChainSpec::parse(&bare).unwrap();
     assert_eq!(spec.links[1].body.mass, 0.0);
     assert_eq!(spec.joint_names, ["j1", "j2", "j3"]);
     let c = spec.build::<3>([0.0, 0.0, -9.81]).unwrap();
@@ -289,7 +289,7 @@ fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
         })
     ));
     // Continuous joints are joints: arm3's j3 is one.
-    assert_eq!(ChainSpec::from_str(ARM3).unwrap().joints(), 3);
+    assert_eq!(ChainSpec::parse(ARM3).unwrap().joints(), 3);
 }
 
 #[test]
@@ -310,4 +310,33 @@ fn payload_parameters_are_validated_as_physical() {
     // The payload changes M.
     let q = v3(0.0, 0.5, 0.5);
     assert!(p.mass(&q)[(0, 0)] > c.mass(&q)[(0, 0)] + 0.1);
+}
+
+#[test]
+fn the_shipped_models_load_validate_and_hang_under_gravity() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .join("models");
+    let load = |f: &str| ChainSpec::from_file(&dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+    let (a3, ur5, panda) = (load("arm3.urdf"), load("ur5.urdf"), load("panda.urdf"));
+    assert_eq!((a3.joints(), ur5.joints(), panda.joints()), (3, 6, 7));
+    let g = [0.0, 0.0, -9.81];
+    let (a3, ur5, panda) = (
+        a3.build::<3>(g).unwrap(),
+        ur5.build::<6>(g).unwrap(),
+        panda.build::<7>(g).unwrap(),
+    );
+    // Gravity torques at a bent posture are of the size such arms need (tens of N·m at the
+    // UR5's shoulder, a few at the Panda's), and M is SPD.
+    let q6 = Vector::<6>::new(0.0, -1.0, 1.0, 0.0, 0.5, 0.0);
+    let g6 = ur5.gravity(&q6);
+    assert!(g6[1].abs() > 10.0 && g6[1].abs() < 200.0, "{g6}");
+    assert!(ur5.crba(&q6).symmetric_eigenvalues().min() > 0.0);
+    let q7 = Vector::<7>::from_column_slice(&[0.0, 0.5, 0.0, -1.5, 0.0, 1.8, 0.7]);
+    let g7 = panda.gravity(&q7);
+    assert!(g7[1].abs() > 1.0 && g7[1].abs() < 100.0, "{g7}");
+    assert!(panda.crba(&q7).symmetric_eigenvalues().min() > 0.0);
+    let q3 = Vector::<3>::new(0.0, -1.0, 1.0);
+    assert!(a3.gravity(&q3)[1].abs() > 10.0);
 }

@@ -207,6 +207,63 @@ fn plant_simulate_prints_the_initial_state_then_one_row_per_period() {
 }
 
 #[test]
+fn plant_simulate_integrates_a_urdf_arm_and_takes_negative_initial_states_both_ways() {
+    let dir = tmp("simurdf");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let f = dir.join("tau7.csv");
+    let mut text = String::from("t,tau1,tau2,tau3,tau4,tau5,tau6,tau7\n");
+    for i in 0..500 {
+        text.push_str(&format!("{},0,0,0,0,0,0,0\n", i as f64 * 1e-3));
+    }
+    std::fs::write(&f, text).unwrap();
+    let model = root.join("models/panda.urdf");
+    let q0 = "-0.4,0.2,0,-1.5,0,1.5,0.7";
+    let outs: Vec<String> = [vec!["--q0", q0], vec![&format!("--q0={q0}")[..]]]
+        .iter()
+        .map(|q| {
+            let o = Command::new(bin("plant"))
+                .args(["simulate", "--torque"])
+                .arg(&f)
+                .arg("--model")
+                .arg(&model)
+                .args(q)
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            String::from_utf8_lossy(&o.stdout).into_owned()
+        })
+        .collect();
+    assert_eq!(
+        outs[0], outs[1],
+        "both spellings of a negative --q0 are the same run"
+    );
+    let lines: Vec<&str> = outs[0].lines().collect();
+    assert_eq!(
+        lines[0],
+        "t,q1,q2,q3,q4,q5,q6,q7,qd1,qd2,qd3,qd4,qd5,qd6,qd7"
+    );
+    assert_eq!(lines.len(), 1 + 501);
+    let first: Vec<f64> = lines[1].split(',').map(|x| x.parse().unwrap()).collect();
+    assert_eq!(first[..8], [0.0, -0.4, 0.2, 0.0, -1.5, 0.0, 1.5, 0.7]);
+    // With zero torque the arm falls under gravity: it has moved after 0.5 s.
+    let last: Vec<f64> = lines[501].split(',').map(|x| x.parse().unwrap()).collect();
+    assert!(
+        (last[0] - 0.5).abs() < 1e-12 && (last[2] - 0.2).abs() > 0.01,
+        "{last:?}"
+    );
+    // A torque file for the wrong joint count is refused, naming the expected header.
+    let bad = Command::new(bin("plant"))
+        .args(["simulate", "--torque"])
+        .arg(&f)
+        .arg("--model")
+        .arg(root.join("models/ur5.urdf"))
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("t,tau1,tau2,tau3,tau4,tau5,tau6"));
+}
+
+#[test]
 fn controller_bode_prints_all_four_families() {
     let o = Command::new(bin("controller"))
         .args(["bode", "--l", "10", "--window", "0.1"])

@@ -70,20 +70,27 @@ enum Cmd {
         #[arg(long, default_value_t = 3.0)]
         timeout: f64,
     },
-    /// Offline model check: integrate a torque file (rows t,tau1,tau2, one per 1 ms period) and
-    /// print t,q1,q2,qd1,qd2 (initial state, then after each period). No noise, no IPC.
+    /// Offline model check: integrate a torque file (rows t,tau1..taun, one per 1 ms period,
+    /// held over it) and print t,q1..qn,qd1..qdn (initial state, then after each period). No
+    /// noise, no IPC. `--q0=-0.4,0.2` and `--q0 -0.4,0.2` both work.
     Simulate {
         #[arg(long)]
         torque: PathBuf,
-        /// Initial joint positions "q1,q2", rad (default 0,0).
-        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        /// The paper's arm ("planar2", the default) or a URDF file of a serial arm.
+        #[arg(long, default_value = "planar2")]
+        model: String,
+        /// Initial joint positions "q1,…,qn", rad (default zeros).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         q0: Option<Vec<f64>>,
-        /// Initial joint velocities "qd1,qd2", rad/s (default 0,0).
-        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        /// Initial joint velocities "qd1,…,qdn", rad/s (default zeros).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         qd0: Option<Vec<f64>>,
         #[arg(long, default_value_t = 4)]
         substeps: u32,
-        /// NAME=VALUE parameter overrides.
+        /// Gravity in the URDF's base frame "gx,gy,gz", m/s² (default 0,0,-9.81).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        gravity: Option<Vec<f64>>,
+        /// NAME=VALUE parameter overrides (planar2: ZZ1R, FV1, …; URDF arms: payload.*).
         #[arg(long = "set")]
         set: Vec<String>,
     },
@@ -118,11 +125,22 @@ fn main() {
         } => param_cli(&deployment, ParamOp::Get, &names, timeout),
         Cmd::Simulate {
             torque,
+            model,
             q0,
             qd0,
             substeps,
+            gravity,
             set,
-        } => simulate(&torque, q0, qd0, substeps, &set).map(|_| 0),
+        } => simulate(&SimArgs {
+            torque,
+            model,
+            q0,
+            qd0,
+            substeps,
+            gravity,
+            set,
+        })
+        .map(|_| 0),
     };
     match r {
         Ok(0) => {}
@@ -507,77 +525,83 @@ fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Result<i3
     Ok(0)
 }
 
-fn simulate(
-    path: &PathBuf,
+struct SimArgs {
+    torque: PathBuf,
+    model: String,
     q0: Option<Vec<f64>>,
     qd0: Option<Vec<f64>>,
     substeps: u32,
-    set: &[String],
+    gravity: Option<Vec<f64>>,
+    set: Vec<String>,
+}
+
+fn run_sim<M: dynamics::Manipulator<N>, const N: usize>(
+    a: &SimArgs,
+    text: &str,
+    model: M,
 ) -> Result<()> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut cfg = PlantConfig {
-        substeps,
-        q0: Some(q0.unwrap_or(vec![0.0, 0.0])),
-        qd0: Some(qd0.unwrap_or(vec![0.0, 0.0])),
-        ..PlantConfig::default()
-    };
-    for s in set {
-        let (n, v) = s
-            .split_once('=')
-            .ok_or_else(|| anyhow!("--set {s:?}: expected NAME=VALUE"))?;
-        let v: f64 = v
-            .parse()
-            .map_err(|_| anyhow!("--set {s:?}: {v:?} is not a number"))?;
-        cfg.params.insert(n.to_string(), v);
+    if !(1..=1000).contains(&a.substeps) {
+        bail!("--substeps must be 1..=1000");
     }
-    let traj = Trajectory::new(&Default::default()).map_err(|e| anyhow!("{e}"))?;
-    let setup = PlantSetup::planar2(&cfg, &traj, 1.0, 0).map_err(|e| anyhow!("{e}"))?;
-    let mut sim = PlantSim::new(&setup);
-    let mut out = String::from("t,q1,q2,qd1,qd2\n");
-    let push = |out: &mut String, t: f64, s: &plant::TruthState<2>| {
-        out.push_str(&format!(
-            "{t:.6},{:.15e},{:.15e},{:.15e},{:.15e}\n",
-            s.q[0], s.q[1], s.qd[0], s.qd[1]
-        ));
-    };
-    push(&mut out, 0.0, &sim.truth());
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let (_, header) = lines
-        .next()
-        .ok_or_else(|| anyhow!("{}: empty file", path.display()))?;
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-    if cols != ["t", "tau1", "tau2"] {
+    let mut model = model;
+    let pairs = parse_pairs(&a.set)?;
+    let names: Vec<(&str, f64)> = pairs.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+    let (m, unknown) = dynamics::with_model_params(&model, &names)?;
+    if let Some(u) = unknown.first() {
         bail!(
-            "{}: header must be t,tau1,tau2, got {header:?}",
-            path.display()
+            "--set {u}: unknown parameter (known: {})",
+            model.param_names().join(", ")
         );
     }
-    for (i, (lineno, l)) in lines.enumerate() {
-        let v: Vec<f64> = l
-            .split(',')
-            .map(|x| x.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .map_err(|_| {
-                anyhow!(
-                    "{}:{}: not three numbers: {l:?}",
-                    path.display(),
-                    lineno + 1
-                )
-            })?;
-        if v.len() != 3 || !v.iter().all(|x| x.is_finite()) {
-            bail!(
-                "{}:{}: expected three finite numbers t,tau1,tau2",
-                path.display(),
-                lineno + 1
-            );
-        }
-        sim.advance(Some(&[v[1], v[2]]));
-        push(&mut out, (i + 1) as f64 * TS, &sim.truth());
-    }
-    print!("{out}");
+    model = m;
+    let rows = plant::offline::parse_torques(text, N)
+        .map_err(|e| anyhow!("{}: {e}", a.torque.display()))?;
+    let q0 = plant::offline::initial::<N>("--q0", a.q0.as_deref())?;
+    let qd0 = plant::offline::initial::<N>("--qd0", a.qd0.as_deref())?;
+    print!(
+        "{}",
+        plant::offline::simulate(&model, q0, qd0, &rows, TS, a.substeps)
+    );
     Ok(())
+}
+
+fn parse_pairs(set: &[String]) -> Result<Vec<(String, f64)>> {
+    set.iter()
+        .map(|s| {
+            let (n, v) = s
+                .split_once('=')
+                .ok_or_else(|| anyhow!("--set {s:?}: expected NAME=VALUE"))?;
+            let v: f64 = v
+                .trim()
+                .parse()
+                .map_err(|_| anyhow!("--set {s:?}: {v:?} is not a number"))?;
+            Ok((n.trim().to_string(), v))
+        })
+        .collect()
+}
+
+fn simulate(a: &SimArgs) -> Result<()> {
+    let text = std::fs::read_to_string(&a.torque)
+        .with_context(|| format!("reading {}", a.torque.display()))?;
+    if a.model == "planar2" {
+        if a.gravity.is_some() {
+            bail!("--gravity applies to URDF arms (the paper's arm is horizontal)");
+        }
+        return run_sim(a, &text, Planar2::default());
+    }
+    let spec = dynamics::ChainSpec::from_file(std::path::Path::new(&a.model))?;
+    let g: [f64; 3] = match &a.gravity {
+        None => dynamics::DEFAULT_GRAVITY,
+        Some(v) if v.len() == 3 => [v[0], v[1], v[2]],
+        Some(v) => bail!("--gravity takes three numbers gx,gy,gz, got {}", v.len()),
+    };
+    macro_rules! joints {
+        ($($n:literal),*) => {
+            match spec.joints() {
+                $($n => run_sim(a, &text, spec.build::<$n>(g)?),)*
+                n => Err(dynamics::UrdfError::TooMany(n, protocol::MAX_JOINTS).into()),
+            }
+        };
+    }
+    joints!(1, 2, 3, 4, 5, 6, 7, 8)
 }
