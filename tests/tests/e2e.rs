@@ -27,20 +27,17 @@ set = {{ ZZ1R = 8.0 }}
     )
     .unwrap();
     let out = dir.join("report");
-    let o = Command::new(bin("monitor"))
-        .args(["run"])
-        .arg(&scen)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = e2e::run(
+        "monitor run",
+        Command::new(bin("monitor")).arg("run").arg(&scen).arg("--out").arg(&out),
+        std::time::Duration::from_secs(60),
+    );
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
         o.status.success(),
         "monitor run failed:\n{stderr}\n{}",
         String::from_utf8_lossy(&o.stdout)
     );
-
     for f in [
         "report.txt",
         "summary.json",
@@ -55,42 +52,34 @@ set = {{ ZZ1R = 8.0 }}
         "m_estimate.png",
         "latency_percentiles.png",
         "per_second_max.png",
+        "plant.log",
+        "controller.log",
     ] {
         assert!(out.join(f).exists(), "{f} missing");
     }
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let s = e2e::summary(&out);
+    // Exactly the scenario's 3000 cycles, each a row, in k order.
     let cycles = s["cycles"].as_u64().unwrap();
-    assert!((2990..=3000).contains(&cycles), "cycles {cycles}");
-    // Every sample got a command: each cycle's latency was measured or counted as never answered.
-    let s2a = s["metrics"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|m| m["name"] == "sensor_to_actuator")
-        .unwrap();
-    assert_eq!(
-        s2a["count"].as_u64().unwrap() + s["never_answered"].as_u64().unwrap(),
-        cycles
-    );
+    assert_eq!(cycles, 3000);
+    let rows = e2e::signal_rows(&out);
+    assert_eq!(rows.len() as u64, cycles);
+    assert!(rows.iter().enumerate().all(|(i, r)| r[18] == i.to_string()));
+    // Every cycle either had its command at the plant in time or is a counted miss, and the
+    // plant's own count (its log) is the report's.
     let misses = s["deadline_misses"]["count"].as_u64().unwrap();
-    eprintln!("deadline misses: {misses} of {cycles}");
-    let seq = s["sequence"].as_array().unwrap();
-    let received = |name: &str| {
-        seq.iter().find(|x| x[0] == name).unwrap()[1]["received"]
-            .as_u64()
-            .unwrap()
-    };
-    // As the monitor saw them, every sample got a command or is a counted deadline miss (a
-    // controller that falls behind answers only the newest of its queued samples; the answer to
-    // the very last sample may race the shutdown).
-    let (samples, commands) = (received("samples"), received("commands"));
-    eprintln!("samples {samples}, commands {commands}, misses {misses}");
+    let flagged = rows
+        .iter()
+        .filter(|r| r[19].parse::<u32>().unwrap() & 1 != 0)
+        .count() as u64;
+    assert_eq!(flagged, misses, "MISSED flags in signals.csv = the report's misses");
+    let plant_log = std::fs::read_to_string(out.join("plant.log")).unwrap();
     assert!(
-        commands + misses + 1 >= samples,
-        "samples {samples}, commands {commands}, misses {misses}"
+        plant_log.contains(&format!("stopped after 3000 cycles: {misses} deadline misses")),
+        "{plant_log}"
     );
-
+    // Both children ended by themselves, without an error.
+    let ctrl_log = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(ctrl_log.contains("controller: the plant stopped"), "{ctrl_log}");
     // The change held at the k the plant acknowledged, and the truth shows it there.
     let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
     let acked: u64 = report
@@ -101,22 +90,10 @@ set = {{ ZZ1R = 8.0 }}
     let changes = s["parameter_changes"].as_array().unwrap();
     assert_eq!(changes.len(), 1);
     assert_eq!(changes[0][0].as_u64().unwrap(), acked);
-    // Sent just before t = 1 s; when exactly it lands depends on scheduling, so only its order is
-    // checked here, not its timing.
-    assert!(
-        acked >= 990 && acked < cycles,
-        "acknowledged at k = {acked}"
-    );
-    let csv = std::fs::read_to_string(out.join("signals.csv")).unwrap();
-    let rows: Vec<Vec<String>> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(String::from).collect())
-        .collect();
-    let at = rows
-        .iter()
-        .position(|r| r[18].parse::<u64>().unwrap() == acked)
-        .unwrap();
+    // Sent 4 cycles ahead of t = 1 s: it holds at or after k = 996 (exactly when depends on
+    // scheduling, so only the order is checked), and well before the end.
+    assert!((996..2000).contains(&acked), "acknowledged at k = {acked}");
+    let at = acked as usize;
     let m11 = |i: usize| rows[i][10].parse::<f64>().unwrap();
     assert!(
         (m11(at) - m11(at - 1) - 4.1).abs() < 0.05,
@@ -124,8 +101,9 @@ set = {{ ZZ1R = 8.0 }}
     );
     assert_eq!(rows[at - 1][20], "0");
     assert_eq!(rows[at][20], "1");
+    assert!(rows[..at].iter().all(|r| r[20] == "0") && rows[at..].iter().all(|r| r[20] == "1"));
 
-    // The interval log is readable by HdrHistogram tooling.
+    // The interval log is readable by HdrHistogram tooling: one interval per second of the run.
     let log = std::fs::read(out.join("sensor_to_actuator.hlog")).unwrap();
     let n = hdrhistogram::serialization::interval_log::IntervalLogIterator::new(&log)
         .filter(|e| {
@@ -135,7 +113,7 @@ set = {{ ZZ1R = 8.0 }}
             )
         })
         .count();
-    assert!(n >= 3, "{n} intervals");
+    assert_eq!(n, 3, "{n} intervals");
 
     // Nothing of the run is left behind.
     let left = e2e::leftovers(&dep);
@@ -294,6 +272,9 @@ fn controller_bode_prints_all_four_families() {
 
 #[test]
 fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_up() {
+    use e2e::Guarded;
+    use std::process::Stdio;
+    use std::time::Duration;
     let dir = tmp("sigkill");
     let dep = format!("kill{}", std::process::id());
     let scen = dir.join("k.toml");
@@ -302,74 +283,72 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
         format!("duration_s = 4.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
     )
     .unwrap();
-    let plant = Command::new(bin("plant"))
-        .args(["run", "--config"])
-        .arg(&scen)
-        .args(["--wait-controller", "10"])
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(300));
-    let mut ctrl = Command::new(bin("controller"))
-        .args(["run", "--config"])
-        .arg(&scen)
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(500));
-    let mut first = Command::new(bin("monitor"))
-        .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
-        .arg(dir.join("a1"))
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1000));
-    first.kill().unwrap(); // SIGKILL
-    first.wait().unwrap();
-    let second = Command::new(bin("monitor"))
-        .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
-        .arg(dir.join("a2"))
-        .output()
-        .unwrap();
-    assert!(
-        second.status.success(),
-        "{}",
-        String::from_utf8_lossy(&second.stderr)
+    let mut plant = Guarded::spawn(
+        "plant",
+        Command::new(bin("plant"))
+            .args(["run", "--wait-controller", "10", "--config"])
+            .arg(&scen)
+            .stderr(Stdio::piped()),
+        Duration::from_secs(40),
     );
-    let p = plant.wait_with_output().unwrap();
-    ctrl.wait().unwrap();
+    let mut ctrl = Guarded::spawn(
+        "controller",
+        Command::new(bin("controller"))
+            .args(["run", "--config"])
+            .arg(&scen)
+            .stderr(Stdio::piped()),
+        Duration::from_secs(40),
+    );
+    let mut first = Guarded::spawn(
+        "monitor 1",
+        Command::new(bin("monitor"))
+            .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
+            .arg(dir.join("a1"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+        Duration::from_secs(40),
+    );
+    // Readiness, not sleeps: the first monitor has joined (its pid-less node is there once it
+    // has written its live view; the plant's k moves on meanwhile).
+    let k_at_attach = e2e::wait_for_k(&dep, 500, Duration::from_secs(20));
+    e2e::wait_for_k(&dep, k_at_attach + 500, Duration::from_secs(20));
+    first.signal(libc::SIGKILL);
+    let f = first.wait();
+    assert_eq!(std::os::unix::process::ExitStatusExt::signal(&f.status), Some(libc::SIGKILL));
+    let second = e2e::run(
+        "monitor 2",
+        Command::new(bin("monitor"))
+            .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
+            .arg(dir.join("a2")),
+        Duration::from_secs(40),
+    );
+    assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
+    let p = plant.wait();
+    let c = ctrl.wait();
     let plant_err = String::from_utf8_lossy(&p.stderr);
-    // The plant's own count of misses over the whole run, killed monitor included.
+    assert!(p.status.success(), "plant: {plant_err}");
+    assert!(c.status.success(), "controller: {}", String::from_utf8_lossy(&c.stderr));
+    // The loop ran to its end, and the new monitor's view of it has no gap.
+    assert!(plant_err.contains("stopped after 4000 cycles"), "{plant_err}");
+    let s = e2e::summary(&dir.join("a2"));
+    let seen = s["cycles"].as_u64().unwrap();
+    assert!(seen > 1000, "the second monitor followed the loop ({seen} cycles)");
+    let seq = s["sequence"].as_array().unwrap();
+    let truth = seq.iter().find(|x| x[0] == "truth").unwrap();
+    assert_eq!(truth[1]["lost"].as_u64().unwrap(), 0, "no truth lost while attached");
+    // The kill cost the loop nothing: the controller was never silent long enough for the
+    // safe torque (20 cycles) while the second monitor watched, and the plant's whole-run count
+    // of safe-torque cycles (from its own log of misses) shows no stall either. Single misses
+    // are the machine's (counted, not required to be zero).
     let misses: u64 = plant_err
         .lines()
         .find_map(|l| l.split("cycles: ").nth(1))
         .and_then(|r| r.split(' ').next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("{plant_err}"));
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("a2/summary.json")).unwrap())
-            .unwrap();
-    let seen = s["cycles"].as_u64().unwrap();
-    assert!(
-        seen > 1000,
-        "the second monitor followed the loop ({seen} cycles)"
-    );
-    // Misses are counted and printed, not required to be zero (this machine stalls ~5 ms now and
-    // then); what is checked is that the loop ran on to its end and the new monitor's view of it
-    // has no gap.
+    assert_eq!(s["deadline_misses"]["safe_torque_cycles"].as_u64(), Some(0));
+    assert!(s["events"]["safe_torque"].as_array().unwrap().is_empty());
     eprintln!("plant deadline misses over the run: {misses}; second monitor saw {seen} cycles");
-    let seq = s["sequence"].as_array().unwrap();
-    let truth = seq.iter().find(|x| x[0] == "truth").unwrap();
-    assert_eq!(
-        truth[1]["lost"].as_u64().unwrap(),
-        0,
-        "no truth lost while attached"
-    );
-    assert!(
-        plant_err.contains("stopped after 4000 cycles"),
-        "the loop ran to its end: {plant_err}"
-    );
 }
 
 #[test]

@@ -553,3 +553,40 @@ fn a_parameter_request_that_times_out_reports_the_plants_true_state() {
     plant.signal(libc::SIGTERM);
     assert!(plant.wait().status.success());
 }
+
+#[test]
+fn sigint_to_monitor_run_stops_the_loop_at_once_and_writes_the_report() {
+    let dir = tmp("runint");
+    let dep = deployment("runint");
+    let scen = scenario(
+        &dir,
+        "r",
+        &format!("duration_s = 60.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
+    );
+    let out = dir.join("run");
+    let mut mon = Guarded::spawn(
+        "monitor run",
+        Command::new(bin("monitor"))
+            .args(["run", "--no-plots"])
+            .arg(&scen)
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+        // A 60 s scenario: ending well inside this deadline means the stop was acted on.
+        SECS(20),
+    );
+    wait_for_k(&dep, 1000, SECS(20));
+    mon.signal(libc::SIGINT);
+    let o = mon.wait();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    let cycles = s["cycles"].as_u64().unwrap();
+    assert!((1000..30_000).contains(&cycles), "{cycles}");
+    assert_eq!(signal_rows(&out).len() as u64, cycles);
+    assert_eq!(plant_k(&dep), None, "the plant was stopped with the run");
+    let plant_log = std::fs::read_to_string(out.join("plant.log")).unwrap();
+    assert!(plant_log.contains("plant: stopped after"), "{plant_log}");
+    let left = leftovers(&dep);
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

@@ -86,11 +86,21 @@ impl ParamClient {
     /// Opens the plant's parameter service of deployment `dep` (which must exist).
     pub fn connect(dep: &str) -> Result<Self, DeploymentError> {
         let node = deployment::node(dep, "param-client")?;
-        let svc = node
+        let opened = node
             .service_builder(&deployment::service_name(dep, Role::Params)?)
             .request_response::<ParamRequest, ParamResponse>()
-            .open()
-            .map_err(|e| DeploymentError(format!("no running plant in deployment {dep:?} ({e:?}); start one with `plant run` or `monitor run`")))?;
+            .open();
+        let svc = match opened {
+            Ok(svc) => svc,
+            Err(e) => {
+                // No plant: leave nothing of this short-lived client behind.
+                drop(node);
+                let _ = deployment::remove_if_idle(dep);
+                return Err(DeploymentError(format!(
+                    "no running plant in deployment {dep:?} ({e:?}); start one with `plant run` or `monitor run`"
+                )));
+            }
+        };
         let client = svc
             .client_builder()
             .create()
