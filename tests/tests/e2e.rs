@@ -29,7 +29,11 @@ set = {{ ZZ1R = 8.0 }}
     let out = dir.join("report");
     let o = e2e::run(
         "monitor run",
-        Command::new(bin("monitor")).arg("run").arg(&scen).arg("--out").arg(&out),
+        Command::new(bin("monitor"))
+            .arg("run")
+            .arg(&scen)
+            .arg("--out")
+            .arg(&out),
         std::time::Duration::from_secs(60),
     );
     let stderr = String::from_utf8_lossy(&o.stderr);
@@ -71,15 +75,23 @@ set = {{ ZZ1R = 8.0 }}
         .iter()
         .filter(|r| r[19].parse::<u32>().unwrap() & 1 != 0)
         .count() as u64;
-    assert_eq!(flagged, misses, "MISSED flags in signals.csv = the report's misses");
+    assert_eq!(
+        flagged, misses,
+        "MISSED flags in signals.csv = the report's misses"
+    );
     let plant_log = std::fs::read_to_string(out.join("plant.log")).unwrap();
     assert!(
-        plant_log.contains(&format!("stopped after 3000 cycles: {misses} deadline misses")),
+        plant_log.contains(&format!(
+            "stopped after 3000 cycles: {misses} deadline misses"
+        )),
         "{plant_log}"
     );
     // Both children ended by themselves, without an error.
     let ctrl_log = std::fs::read_to_string(out.join("controller.log")).unwrap();
-    assert!(ctrl_log.contains("controller: the plant stopped"), "{ctrl_log}");
+    assert!(
+        ctrl_log.contains("controller: the plant stopped"),
+        "{ctrl_log}"
+    );
     // The change held at the k the plant acknowledged, and the truth shows it there.
     let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
     let acked: u64 = report
@@ -314,7 +326,10 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
     e2e::wait_for_k(&dep, k_at_attach + 500, Duration::from_secs(20));
     first.signal(libc::SIGKILL);
     let f = first.wait();
-    assert_eq!(std::os::unix::process::ExitStatusExt::signal(&f.status), Some(libc::SIGKILL));
+    assert_eq!(
+        std::os::unix::process::ExitStatusExt::signal(&f.status),
+        Some(libc::SIGKILL)
+    );
     let second = e2e::run(
         "monitor 2",
         Command::new(bin("monitor"))
@@ -322,20 +337,38 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
             .arg(dir.join("a2")),
         Duration::from_secs(40),
     );
-    assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
+    assert!(
+        second.status.success(),
+        "{}",
+        String::from_utf8_lossy(&second.stderr)
+    );
     let p = plant.wait();
     let c = ctrl.wait();
     let plant_err = String::from_utf8_lossy(&p.stderr);
     assert!(p.status.success(), "plant: {plant_err}");
-    assert!(c.status.success(), "controller: {}", String::from_utf8_lossy(&c.stderr));
+    assert!(
+        c.status.success(),
+        "controller: {}",
+        String::from_utf8_lossy(&c.stderr)
+    );
     // The loop ran to its end, and the new monitor's view of it has no gap.
-    assert!(plant_err.contains("stopped after 4000 cycles"), "{plant_err}");
+    assert!(
+        plant_err.contains("stopped after 4000 cycles"),
+        "{plant_err}"
+    );
     let s = e2e::summary(&dir.join("a2"));
     let seen = s["cycles"].as_u64().unwrap();
-    assert!(seen > 1000, "the second monitor followed the loop ({seen} cycles)");
+    assert!(
+        seen > 1000,
+        "the second monitor followed the loop ({seen} cycles)"
+    );
     let seq = s["sequence"].as_array().unwrap();
     let truth = seq.iter().find(|x| x[0] == "truth").unwrap();
-    assert_eq!(truth[1]["lost"].as_u64().unwrap(), 0, "no truth lost while attached");
+    assert_eq!(
+        truth[1]["lost"].as_u64().unwrap(),
+        0,
+        "no truth lost while attached"
+    );
     // The kill cost the loop nothing: the controller was never silent long enough for the
     // safe torque (20 cycles) while the second monitor watched, and the plant's whole-run count
     // of safe-torque cycles (from its own log of misses) shows no stall either. Single misses
