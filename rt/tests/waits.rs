@@ -54,3 +54,14 @@ fn sigterm_sets_the_stop_flag_and_interrupts_a_blocked_wait() {
     assert_eq!(woke, Woke::Interrupted, "the wait was not restarted");
     assert!(rt::stop_requested());
 }
+
+#[test]
+fn integer_overflow_panics_in_the_build_the_tests_run() {
+    // The release profile has overflow-checks = true (Cargo.toml): an overflow is a bug to see,
+    // not a value to wrap.
+    let x: u8 = std::hint::black_box(255);
+    assert!(
+        std::panic::catch_unwind(|| x + 1).is_err(),
+        "overflow checks are off"
+    );
+}

@@ -115,13 +115,23 @@ pub fn run(name: &str, cmd: &mut Command, limit: Duration) -> Output {
     Guarded::spawn(name, cmd, limit).wait()
 }
 
+/// `Command::output` with a deadline: a child that hangs fails the test instead of CI.
+pub trait OutputWithin {
+    fn output_within(&mut self, secs: u64) -> Output;
+}
+
+impl OutputWithin for Command {
+    fn output_within(&mut self, secs: u64) -> Output {
+        let name = format!("{:?}", self.get_program());
+        run(&name, self, Duration::from_secs(secs))
+    }
+}
+
 /// The running plant's current sample k, asked through its parameter service (`plant get`).
 pub fn plant_k(dep: &str) -> Option<u64> {
     let o = Command::new(bin("plant"))
         .args(["get", "ZZ1R", "--timeout", "1", "--deployment", dep])
-        .stderr(Stdio::null())
-        .output()
-        .ok()?;
+        .output_within(20);
     String::from_utf8_lossy(&o.stdout)
         .lines()
         .find_map(|l| l.strip_prefix("# k = "))
@@ -166,8 +176,7 @@ pub fn pid_of(dep: &str, who: &str, limit: Duration) -> i32 {
 pub fn paths(dep: &str) -> (PathBuf, String) {
     let o = Command::new(bin("monitor"))
         .args(["paths", "--deployment", dep])
-        .output()
-        .unwrap();
+        .output_within(20);
     let out = String::from_utf8_lossy(&o.stdout);
     let get = |key: &str| {
         out.lines()

@@ -2,7 +2,7 @@
 //! committed one (every figure but the wall-clock ones), and the README's results table is
 //! checked against RESULTS.md.
 
-use e2e::{bin, tmp};
+use e2e::{bin, tmp, OutputWithin};
 use std::path::Path;
 use std::process::Command;
 
@@ -57,8 +57,7 @@ fn results_md_is_what_monitor_results_produces_now() {
         .arg(&out)
         .arg("--figures")
         .arg(dir.join("figs"))
-        .output()
-        .unwrap();
+        .output_within(300);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let fresh = std::fs::read_to_string(&out).unwrap();
     let committed = std::fs::read_to_string(root().join("RESULTS.md")).unwrap();

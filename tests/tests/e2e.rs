@@ -1,7 +1,7 @@
 //! End-to-end tests: the real binaries, real iceoryx2 shared memory, a real 1 kHz clock.
 //! Nothing here asserts wall-clock maxima: misses are counted, never required to be zero.
 
-use e2e::{bin, tmp};
+use e2e::{bin, tmp, OutputWithin};
 use std::path::Path;
 use std::process::Command;
 
@@ -144,8 +144,7 @@ fn a_bad_config_is_refused_naming_file_key_and_line() {
     let o = Command::new(bin("plant"))
         .args(["run", "--config"])
         .arg(&f)
-        .output()
-        .unwrap();
+        .output_within(300);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(
@@ -160,8 +159,7 @@ fn a_bad_config_is_refused_naming_file_key_and_line() {
     let o = Command::new(bin("monitor"))
         .args(["sim"])
         .arg(&f)
-        .output()
-        .unwrap();
+        .output_within(300);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         !o.status.success() && err.contains("ZZ1R") && err.contains("inertia"),
@@ -182,8 +180,7 @@ fn plant_simulate_prints_the_initial_state_then_one_row_per_period() {
         .args(["simulate", "--torque"])
         .arg(&f)
         .args(["--q0", "0.1,0.2", "--set", "FC1=0"])
-        .output()
-        .unwrap();
+        .output_within(300);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = String::from_utf8_lossy(&o.stdout);
     let lines: Vec<&str> = out.lines().collect();
@@ -217,8 +214,7 @@ fn plant_simulate_integrates_a_urdf_arm_and_takes_negative_initial_states_both_w
                 .arg("--model")
                 .arg(&model)
                 .args(q)
-                .output()
-                .unwrap();
+                .output_within(60);
             assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
             String::from_utf8_lossy(&o.stdout).into_owned()
         })
@@ -247,8 +243,7 @@ fn plant_simulate_integrates_a_urdf_arm_and_takes_negative_initial_states_both_w
         .arg(&f)
         .arg("--model")
         .arg(root.join("models/ur5.urdf"))
-        .output()
-        .unwrap();
+        .output_within(300);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("t,tau1,tau2,tau3,tau4,tau5,tau6"));
 }
@@ -257,8 +252,7 @@ fn plant_simulate_integrates_a_urdf_arm_and_takes_negative_initial_states_both_w
 fn controller_bode_prints_all_four_families() {
     let o = Command::new(bin("controller"))
         .args(["bode", "--l", "10", "--window", "0.1"])
-        .output()
-        .unwrap();
+        .output_within(300);
     assert!(o.status.success());
     let out = String::from_utf8_lossy(&o.stdout);
     let mut lines = out.lines();
@@ -403,8 +397,7 @@ fn monitor_results_writes_a_table_whose_numbers_come_from_the_runs() {
         .arg(&out)
         .arg("--figures")
         .arg(dir.join("figs"))
-        .output()
-        .unwrap();
+        .output_within(300);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(&out).unwrap();
     assert!(
@@ -437,8 +430,7 @@ fn monitor_results_writes_a_table_whose_numbers_come_from_the_runs() {
         .arg("--out")
         .arg(dir.join("sim"))
         .arg("--no-plots")
-        .output()
-        .unwrap();
+        .output_within(300);
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("sim/summary.json")).unwrap())
             .unwrap();
@@ -473,8 +465,7 @@ fn monitor_bench_measures_floors_and_loop_in_one_run() {
         .arg(&out)
         .arg("--json")
         .arg(dir.join("bench.json"))
-        .output()
-        .unwrap();
+        .output_within(300);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(&out).unwrap();
     let j: serde_json::Value =
@@ -539,8 +530,7 @@ fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
         .arg(&scen)
         .arg("--out")
         .arg(dir.join("sim"))
-        .output()
-        .unwrap();
+        .output_within(300);
     assert!(sim.status.success());
     let read = |p: &Path| -> Vec<Vec<String>> {
         std::fs::read_to_string(p.join("signals.csv"))
@@ -559,8 +549,7 @@ fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
             .arg(&scen)
             .arg("--out")
             .arg(&live_dir)
-            .output()
-            .unwrap();
+            .output_within(120);
         assert!(
             live.status.success(),
             "{}",

@@ -3,6 +3,7 @@
 //! or make it touch files outside it (SPEC §11). These tests need root and setpriv; without
 //! them they fail, they never pass unchecked.
 
+use e2e::OutputWithin;
 use e2e::*;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
