@@ -12,42 +12,17 @@
 
 use controller::wire::{self as cwire, CycleTimes};
 use controller::{Controller, ControllerConfig};
-use iceoryx2::prelude::*;
 use plant::config::PlantConfig;
 use plant::{wire as pwire, PlantSetup, PlantSim, TS};
 use protocol::{Command, Sample, Telemetry, Truth};
 use scenario::trajectory::{Trajectory, TrajectoryConfig};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::Ordering;
 use transport::deployment::{self, Role};
 
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-static COUNTING: AtomicBool = AtomicBool::new(false);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: p came from System.alloc with layout l.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
+use e2e::{ALLOCS, COUNTING};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: e2e::Counting = e2e::Counting;
 
 #[test]
 fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
@@ -140,10 +115,9 @@ fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
     }
     COUNTING.store(false, Ordering::SeqCst);
     let full = ALLOCS.swap(0, Ordering::SeqCst);
-    drop(cycle);
 
     // The same iceoryx2 calls with default payloads and none of the project's code.
-    let mut bare = |k: u64| {
+    let bare = |k: u64| {
         if let Ok(s) = s_pub.loan_uninit() {
             let _ = s
                 .write_payload(Sample {
@@ -181,7 +155,6 @@ fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
     }
     COUNTING.store(false, Ordering::SeqCst);
     let iox = ALLOCS.load(Ordering::SeqCst);
-    drop(bare);
     drop((s_pub, s_sub, c_pub, c_sub, t_pub, g_pub, notifier, listener));
     drop((samples, commands, telemetry, truth, ready, node));
     let _ = deployment::remove_if_idle(&dep);

@@ -72,23 +72,29 @@ impl Guarded {
         self.child.as_ref().unwrap().id() as i32
     }
 
-    /// Waits for the exit, up to the deadline; panics (after killing it) past it.
+    /// Waits for the exit, up to the deadline, draining its pipes meanwhile (a child that
+    /// fills a pipe nobody reads would block forever); panics, after killing it, past the
+    /// deadline.
     pub fn wait(&mut self) -> Output {
-        let mut child = self.child.take().expect("waited once");
-        loop {
-            if child.try_wait().unwrap().is_some() {
-                return child.wait_with_output().unwrap();
-            }
-            if Instant::now() > self.deadline {
-                let _ = child.kill();
-                let o = child.wait_with_output().unwrap();
+        let child = self.child.take().expect("waited once");
+        let pid = child.id() as i32;
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(child.wait_with_output());
+        });
+        let left = self.deadline.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left) {
+            Ok(o) => o.unwrap(),
+            Err(_) => {
+                // SAFETY: signals our own child, which has not been reaped (its waiter holds it).
+                unsafe { libc::kill(pid, libc::SIGKILL) };
+                let o = rx.recv().unwrap().unwrap();
                 panic!(
                     "{} did not end within its deadline; stderr:\n{}",
                     self.name,
                     String::from_utf8_lossy(&o.stderr)
                 );
             }
-            std::thread::sleep(Duration::from_millis(10));
         }
     }
 
@@ -247,4 +253,101 @@ pub fn scenario(dir: &Path, name: &str, body: &str) -> PathBuf {
     let p = dir.join(format!("{name}.toml"));
     std::fs::write(&p, body).unwrap();
     p
+}
+
+/// A scenario of the paper's arm with defaults: `duration_s`, deployment `dep`, and `extra`
+/// TOML appended (sections of its own).
+pub fn plain_scenario(dir: &Path, name: &str, dep: &str, duration_s: f64, extra: &str) -> PathBuf {
+    scenario(
+        dir,
+        name,
+        &format!(
+            "duration_s = {duration_s:?}\ndeployment = \"{dep}\"\n[plant]\n[controller]\n{extra}"
+        ),
+    )
+}
+
+/// `monitor run --no-plots SCEN --out OUT`, stderr piped, stdout discarded.
+pub fn spawn_monitor_run(scen: &Path, out: &Path, limit: Duration) -> Guarded {
+    Guarded::spawn(
+        "monitor run",
+        Command::new(bin("monitor"))
+            .args(["run", "--no-plots"])
+            .arg(scen)
+            .arg("--out")
+            .arg(out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+        limit,
+    )
+}
+
+/// `monitor attach --no-plots --deployment DEP --out OUT`, stderr piped, stdout discarded.
+pub fn spawn_attach(dep: &str, out: &Path, limit: Duration) -> Guarded {
+    Guarded::spawn(
+        "monitor attach",
+        Command::new(bin("monitor"))
+            .args(["attach", "--no-plots", "--deployment", dep, "--out"])
+            .arg(out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+        limit,
+    )
+}
+
+/// `plant run --config SCEN ARGS…`, stderr piped.
+pub fn spawn_plant(scen: &Path, args: &[&str], limit: Duration) -> Guarded {
+    Guarded::spawn(
+        "plant",
+        Command::new(bin("plant"))
+            .arg("run")
+            .args(args)
+            .arg("--config")
+            .arg(scen)
+            .stderr(Stdio::piped()),
+        limit,
+    )
+}
+
+/// `controller run --config SCEN`, stderr piped.
+pub fn spawn_controller(scen: &Path, limit: Duration) -> Guarded {
+    Guarded::spawn(
+        "controller",
+        Command::new(bin("controller"))
+            .args(["run", "--config"])
+            .arg(scen)
+            .stderr(Stdio::piped()),
+        limit,
+    )
+}
+
+/// A global allocator that counts allocations while [`COUNTING`] is set, for the tests that
+/// prove a cycle allocates nothing. A test binary installs it with
+/// `#[global_allocator] static A: e2e::Counting = e2e::Counting;`.
+pub struct Counting;
+/// Allocations (and reallocations) counted so far.
+pub static ALLOCS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+/// Whether [`Counting`] counts.
+pub static COUNTING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+// SAFETY: every call is forwarded unchanged to the system allocator; counting touches atomics only.
+unsafe impl std::alloc::GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: std::alloc::Layout) -> *mut u8 {
+        if COUNTING.load(std::sync::atomic::Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { std::alloc::System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: std::alloc::Layout) {
+        // SAFETY: p came from System.alloc with layout l.
+        unsafe { std::alloc::System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: std::alloc::Layout, n: usize) -> *mut u8 {
+        if COUNTING.load(std::sync::atomic::Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { std::alloc::System.realloc(p, l, n) }
+    }
 }

@@ -56,17 +56,7 @@ set = {{ ZZ1R = 5.0 }}
         ),
     );
     let out = dir.join("report");
-    let mut mon = Guarded::spawn(
-        "monitor run",
-        Command::new(bin("monitor"))
-            .args(["run", "--no-plots"])
-            .arg(&scen)
-            .arg("--out")
-            .arg(&out)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped()),
-        SECS(60),
-    );
+    let mut mon = spawn_monitor_run(&scen, &out, SECS(60));
     let ctrl = pid_of(&dep, "controller", SECS(20));
     let stop = |ms: u64| {
         // SAFETY: signals the controller process of this test's own run.
@@ -232,32 +222,10 @@ fn sigterm_ends_each_process_cleanly_with_and_without_peers() {
         "t",
         &format!("duration_s = 60.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
     );
-    let mut plant = Guarded::spawn(
-        "plant",
-        Command::new(bin("plant"))
-            .args(["run", "--wait-controller", "10", "--config"])
-            .arg(&scen)
-            .stderr(Stdio::piped()),
-        SECS(30),
-    );
-    let mut ctrl = Guarded::spawn(
-        "controller",
-        Command::new(bin("controller"))
-            .args(["run", "--config"])
-            .arg(&scen)
-            .stderr(Stdio::piped()),
-        SECS(30),
-    );
+    let mut plant = spawn_plant(&scen, &["--wait-controller", "10"], SECS(30));
+    let mut ctrl = spawn_controller(&scen, SECS(30));
     let out = dir.join("attach");
-    let mut mon = Guarded::spawn(
-        "monitor attach",
-        Command::new(bin("monitor"))
-            .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
-            .arg(&out)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped()),
-        SECS(30),
-    );
+    let mut mon = spawn_attach(&dep, &out, SECS(30));
     wait_for_k(&dep, 1000, SECS(20));
     // The monitor first: it writes its report and exits 0; the loop goes on.
     mon.signal(libc::SIGTERM);
@@ -293,31 +261,9 @@ fn a_killed_controller_costs_exactly_its_gap_and_a_new_one_takes_over() {
         ),
     );
     let out = dir.join("attach");
-    let mut mon = Guarded::spawn(
-        "monitor attach",
-        Command::new(bin("monitor"))
-            .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
-            .arg(&out)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped()),
-        SECS(60),
-    );
-    let mut plant = Guarded::spawn(
-        "plant",
-        Command::new(bin("plant"))
-            .args(["run", "--wait-controller", "10", "--config"])
-            .arg(&scen)
-            .stderr(Stdio::piped()),
-        SECS(60),
-    );
-    let mut first = Guarded::spawn(
-        "controller 1",
-        Command::new(bin("controller"))
-            .args(["run", "--config"])
-            .arg(&scen)
-            .stderr(Stdio::piped()),
-        SECS(60),
-    );
+    let mut mon = spawn_attach(&dep, &out, SECS(60));
+    let mut plant = spawn_plant(&scen, &["--wait-controller", "10"], SECS(60));
+    let mut first = spawn_controller(&scen, SECS(60));
     wait_for_k(&dep, 1500, SECS(20));
     first.signal(libc::SIGKILL);
     let f = first.wait();
@@ -326,14 +272,7 @@ fn a_killed_controller_costs_exactly_its_gap_and_a_new_one_takes_over() {
         Some(libc::SIGKILL)
     );
     wait_for_k(&dep, 2500, SECS(20));
-    let mut second = Guarded::spawn(
-        "controller 2",
-        Command::new(bin("controller"))
-            .args(["run", "--config"])
-            .arg(&scen)
-            .stderr(Stdio::piped()),
-        SECS(60),
-    );
+    let mut second = spawn_controller(&scen, SECS(60));
     let p = plant.wait();
     assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
     let c2 = second.wait();
@@ -388,17 +327,7 @@ fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
         &format!("duration_s = 30.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
     );
     let out = dir.join("run");
-    let mut mon = Guarded::spawn(
-        "monitor run",
-        Command::new(bin("monitor"))
-            .args(["run", "--no-plots"])
-            .arg(&scen)
-            .arg("--out")
-            .arg(&out)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped()),
-        SECS(40),
-    );
+    let mut mon = spawn_monitor_run(&scen, &out, SECS(40));
     wait_for_k(&dep, 1000, SECS(20));
     let plant = pid_of(&dep, "plant", SECS(5));
     // SAFETY: signals the plant process of this test's own run.
@@ -437,24 +366,9 @@ fn a_killed_plant_ends_monitor_attach_with_a_report_and_a_failure() {
             .stderr(Stdio::null()),
         SECS(40),
     );
-    let mut ctrl = Guarded::spawn(
-        "controller",
-        Command::new(bin("controller"))
-            .args(["run", "--config"])
-            .arg(&scen)
-            .stderr(Stdio::piped()),
-        SECS(40),
-    );
+    let mut ctrl = spawn_controller(&scen, SECS(40));
     let out = dir.join("attach");
-    let mut mon = Guarded::spawn(
-        "monitor attach",
-        Command::new(bin("monitor"))
-            .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
-            .arg(&out)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped()),
-        SECS(40),
-    );
+    let mut mon = spawn_attach(&dep, &out, SECS(40));
     wait_for_k(&dep, 1000, SECS(20));
     plant.signal(libc::SIGKILL);
     let _ = plant.wait();
@@ -564,18 +478,7 @@ fn sigint_to_monitor_run_stops_the_loop_at_once_and_writes_the_report() {
         &format!("duration_s = 60.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
     );
     let out = dir.join("run");
-    let mut mon = Guarded::spawn(
-        "monitor run",
-        Command::new(bin("monitor"))
-            .args(["run", "--no-plots"])
-            .arg(&scen)
-            .arg("--out")
-            .arg(&out)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped()),
-        // A 60 s scenario: ending well inside this deadline means the stop was acted on.
-        SECS(20),
-    );
+    let mut mon = spawn_monitor_run(&scen, &out, SECS(20));
     wait_for_k(&dep, 1000, SECS(20));
     mon.signal(libc::SIGINT);
     let o = mon.wait();

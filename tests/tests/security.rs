@@ -3,11 +3,10 @@
 //! or make it touch files outside it (SPEC §11). These tests need root and setpriv; without
 //! them they fail, they never pass unchecked.
 
-use e2e::OutputWithin;
 use e2e::*;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::Duration;
 
 const SECS: fn(u64) -> Duration = Duration::from_secs;
@@ -116,17 +115,7 @@ fn another_user_cannot_read_drive_squat_or_redirect_a_running_deployment() {
     );
     std::fs::set_permissions(&scen, std::fs::Permissions::from_mode(0o644)).unwrap();
     let out = dir.join("report");
-    let mut mon = Guarded::spawn(
-        "monitor run",
-        Command::new(bin("monitor"))
-            .args(["run", "--no-plots"])
-            .arg(&scen)
-            .arg("--out")
-            .arg(&out)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped()),
-        SECS(60),
-    );
+    let mut mon = spawn_monitor_run(&scen, &out, SECS(60));
     wait_for_k(&dep, 500, SECS(20));
     let (root, prefix) = paths(&dep);
     let root_s = root.to_string_lossy().into_owned();
