@@ -217,11 +217,7 @@ fn a_plant_alone_ticks_to_its_end_in_every_wait_mode() {
 fn sigterm_ends_each_process_cleanly_with_and_without_peers() {
     let dir = tmp("term");
     let dep = deployment("term");
-    let scen = scenario(
-        &dir,
-        "t",
-        &format!("duration_s = 60.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
-    );
+    let scen = plain_scenario(&dir, "t", &dep, 60.0, "");
     let mut plant = spawn_plant(&scen, &["--wait-controller", "10"], SECS(30));
     let mut ctrl = spawn_controller(&scen, SECS(30));
     let out = dir.join("attach");
@@ -321,11 +317,7 @@ fn a_killed_controller_costs_exactly_its_gap_and_a_new_one_takes_over() {
 fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
     let dir = tmp("pkill");
     let dep = deployment("pkill");
-    let scen = scenario(
-        &dir,
-        "p",
-        &format!("duration_s = 30.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
-    );
+    let scen = plain_scenario(&dir, "p", &dep, 30.0, "");
     let out = dir.join("run");
     let mut mon = spawn_monitor_run(&scen, &out, SECS(40));
     wait_for_k(&dep, 1000, SECS(20));
@@ -353,19 +345,8 @@ fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
 fn a_killed_plant_ends_monitor_attach_with_a_report_and_a_failure() {
     let dir = tmp("pkilla");
     let dep = deployment("pkilla");
-    let scen = scenario(
-        &dir,
-        "p",
-        &format!("duration_s = 30.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
-    );
-    let mut plant = Guarded::spawn(
-        "plant",
-        Command::new(bin("plant"))
-            .args(["run", "--config"])
-            .arg(&scen)
-            .stderr(Stdio::null()),
-        SECS(40),
-    );
+    let scen = plain_scenario(&dir, "p", &dep, 30.0, "");
+    let mut plant = spawn_plant(&scen, &[], SECS(40));
     let mut ctrl = spawn_controller(&scen, SECS(40));
     let out = dir.join("attach");
     let mut mon = spawn_attach(&dep, &out, SECS(40));
@@ -397,19 +378,8 @@ fn a_killed_plant_ends_monitor_attach_with_a_report_and_a_failure() {
 fn a_parameter_request_that_times_out_reports_the_plants_true_state() {
     let dir = tmp("ptimeout");
     let dep = deployment("ptime");
-    let scen = scenario(
-        &dir,
-        "p",
-        &format!("duration_s = 60.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
-    );
-    let mut plant = Guarded::spawn(
-        "plant",
-        Command::new(bin("plant"))
-            .args(["run", "--config"])
-            .arg(&scen)
-            .stderr(Stdio::null()),
-        SECS(90),
-    );
+    let scen = plain_scenario(&dir, "p", &dep, 60.0, "");
+    let mut plant = spawn_plant(&scen, &[], SECS(90));
     wait_for_k(&dep, 10, SECS(20));
     let get = || -> f64 {
         let o = run(
@@ -472,11 +442,7 @@ fn a_parameter_request_that_times_out_reports_the_plants_true_state() {
 fn sigint_to_monitor_run_stops_the_loop_at_once_and_writes_the_report() {
     let dir = tmp("runint");
     let dep = deployment("runint");
-    let scen = scenario(
-        &dir,
-        "r",
-        &format!("duration_s = 60.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
-    );
+    let scen = plain_scenario(&dir, "r", &dep, 60.0, "");
     let out = dir.join("run");
     let mut mon = spawn_monitor_run(&scen, &out, SECS(20));
     wait_for_k(&dep, 1000, SECS(20));

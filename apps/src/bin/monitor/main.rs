@@ -411,27 +411,18 @@ fn attach(
     let commands = deployment::pubsub::<Command>(&node, dep, Role::Commands)?;
     let telemetry = deployment::pubsub::<Telemetry>(&node, dep, Role::Telemetry)?;
     let truth = deployment::pubsub::<Truth>(&node, dep, Role::Truth)?;
-    let sub = |e: String| anyhow!(e);
-    let s_sub = samples
-        .subscriber_builder()
-        .buffer_size(1024)
-        .create()
-        .map_err(|e| sub(format!("{e:?}")))?;
-    let c_sub = commands
-        .subscriber_builder()
-        .buffer_size(1024)
-        .create()
-        .map_err(|e| sub(format!("{e:?}")))?;
-    let t_sub = telemetry
-        .subscriber_builder()
-        .buffer_size(1024)
-        .create()
-        .map_err(|e| sub(format!("{e:?}")))?;
-    let g_sub = truth
-        .subscriber_builder()
-        .buffer_size(1024)
-        .create()
-        .map_err(|e| sub(format!("{e:?}")))?;
+    // A second of buffer per stream: the monitor may lag, never the loop (safe overflow).
+    fn subscribe<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
+        svc: &transport::deployment::PubSub<T>,
+    ) -> Result<iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, T, ()>>
+    {
+        svc.subscriber_builder()
+            .buffer_size(1024)
+            .create()
+            .map_err(|e| anyhow!("subscriber: {e:?}"))
+    }
+    let (s_sub, c_sub) = (subscribe(&samples)?, subscribe(&commands)?);
+    let (t_sub, g_sub) = (subscribe(&telemetry)?, subscribe(&truth)?);
 
     deployment::secure(dep)?;
     // Subscribers exist: now the loop may start (launcher), so not one cycle goes unseen.
