@@ -11,4 +11,5 @@ pub mod report;
 pub mod results;
 pub mod scenario;
 pub mod signals;
+pub mod timeline;
 pub mod timing;

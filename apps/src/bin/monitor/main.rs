@@ -12,7 +12,7 @@ use monitor::report::{self, Summary};
 use monitor::signals::SignalRow;
 use monitor::timing::{Timing, FLOOR};
 use monitor::{lockstep, metrics, plots, scenario, signals};
-use protocol::{read_str, Command, ParamOp, Sample, Telemetry, Truth};
+use protocol::{Command, ParamOp, Sample, Telemetry, Truth};
 use rt::{self, RtConfig};
 use std::io::IsTerminal;
 use std::os::unix::process::CommandExt;
@@ -809,32 +809,24 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
                     }
                 }
                 let Some(cl) = client.as_ref() else { return };
-                // The monitor sees k about 5 ms late and the parameter thread polls every 2 ms:
-                // send 4 cycles ahead so the change holds near t.
-                while ck.load(Ordering::Relaxed) + 4 < k_target {
+                while !monitor::timeline::due(ck.load(Ordering::Relaxed), k_target) {
                     if rt::stop_requested() || over.load(Ordering::Relaxed) {
                         return;
                     }
                     std::thread::sleep(Duration::from_micros(500));
                 }
                 let pairs: Vec<(&str, f64)> = e.set.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+                use monitor::timeline::{describe, Sent};
                 let msg = match transport::client::build(ParamOp::Set, &pairs)
                     .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)))
                 {
-                    Ok(transport::client::Outcome::Unreachable) => {
-                        format!("t = {:.3} s: {:?} unknown: plant unreachable", e.t, e.set)
+                    Ok(transport::client::Outcome::Answered(r)) => {
+                        describe(&e, Sent::Answered(&r), "")
                     }
-                    Ok(transport::client::Outcome::Answered(r)) if r.accepted == 1 => format!(
-                        "t = {:.3} s: {:?} accepted, holds from k = {}",
-                        e.t, e.set, r.effective_k
-                    ),
-                    Ok(transport::client::Outcome::Answered(r)) => format!(
-                        "t = {:.3} s: {:?} REJECTED: {}",
-                        e.t,
-                        e.set,
-                        read_str(&r.reason)
-                    ),
-                    Err(x) => format!("t = {:.3} s: {:?} not delivered: {x}", e.t, e.set),
+                    Ok(transport::client::Outcome::Unreachable) => {
+                        describe(&e, Sent::Unreachable, "")
+                    }
+                    Err(x) => describe(&e, Sent::NotDelivered, &x.to_string()),
                 };
                 // On a terminal the live view owns the screen; the report lists every change.
                 if !std::io::stdout().is_terminal() {
@@ -974,223 +966,9 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
 }
 
 fn results(seeds: u64, out: &Path, figs: &Path, dir: &Path, duration: Option<f64>) -> Result<()> {
-    use monitor::results::{self as res, NOISES, VARIANTS};
-    if seeds == 0 || seeds > 100 {
-        bail!("--seeds must be 1..=100");
-    }
-    let t_start = std::time::Instant::now();
-    let names = ["paper-nominal", "paper-payload", "paper-initial-condition"];
-    let mut bases = Vec::new();
-    for n in names {
-        let path = dir.join(format!("{n}-noisefree.toml"));
-        let file = scenario::Scenario::load(&path)?;
-        bases.push((path, file));
-    }
-    let mut jobs = Vec::new();
-    for (bi, _) in bases.iter().enumerate() {
-        for noise in NOISES {
-            for (vi, v) in VARIANTS.iter().enumerate() {
-                // The window and bank variants are about noise; without noise they repeat mf.
-                if noise == "none"
-                    && (v.window_s.is_some()
-                        || v.bank.is_some()
-                        || v.step_m.is_some()
-                        || v.max_cond.is_some())
-                {
-                    continue;
-                }
-                for seed in 1..=seeds {
-                    jobs.push((bi, noise, vi, seed));
-                }
-            }
-        }
-    }
-    eprintln!("monitor: {} lockstep runs on 2 threads", jobs.len());
-    let results: Vec<res::RunResult> = std::thread::scope(|sc| {
-        let chunks: Vec<Vec<_>> = (0..2)
-            .map(|t| jobs.iter().skip(t).step_by(2).cloned().collect())
-            .collect();
-        let handles: Vec<_> = chunks
-            .into_iter()
-            .map(|chunk| {
-                let bases = &bases;
-                sc.spawn(move || {
-                    chunk
-                        .into_iter()
-                        .map(|(bi, noise, vi, seed)| {
-                            res::run_case(
-                                &bases[bi].0,
-                                &bases[bi].1,
-                                noise,
-                                &VARIANTS[vi],
-                                seed,
-                                duration,
-                            )
-                        })
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap_or_default())
-            .collect::<Result<Vec<_>, String>>()
-    })
-    .map_err(|e| anyhow!(e))?;
-    let mut results = results;
-    let order = |r: &res::RunResult| {
-        (
-            names
-                .iter()
-                .position(|n| r.scenario.starts_with(n))
-                .unwrap_or(9),
-            NOISES.iter().position(|n| *n == r.noise).unwrap_or(9),
-            VARIANTS
-                .iter()
-                .position(|v| v.name == r.variant)
-                .unwrap_or(9),
-            r.seed,
-        )
-    };
-    results.sort_by_key(order);
-    let wall = t_start.elapsed().as_secs_f64();
-
-    // Figures.
-    std::fs::create_dir_all(figs)?;
-    let fig2 = res::fig2_table(plant::TS, 100, 10.0);
-    {
-        use controller::mf::Weights;
-        let labels = ["SMF sin^10", "PMF t^10(T-t)^10", "FMF K=2", "HMF K=2"];
-        let fams: Vec<(&str, controller::mf::Family)> = labels
-            .iter()
-            .copied()
-            .zip(controller::mf::fig2_families(10.0).map(|f| f.1))
-            .collect();
-        let curves: Vec<(String, Vec<(f64, f64)>)> = fams
-            .iter()
-            .map(|(n, f)| {
-                let w = Weights::new(*f, 100, plant::TS);
-                (
-                    n.to_string(),
-                    (0..=1000)
-                        .map(|i| {
-                            (
-                                i as f64 * 0.5,
-                                20.0 * w.magnitude(i as f64 * 0.5, plant::TS).max(1e-300).log10(),
-                            )
-                        })
-                        .collect(),
-                )
-            })
-            .collect();
-        plots::bode_plot(
-            &figs.join("fig2-bode.png"),
-            "Fig. 2 redone: second-derivative weights, ℓ = 10, T = 0.1 s, Ts = 1 ms (line: 150 Hz)",
-            &curves,
-        )
-        .map_err(|e| anyhow!("plot: {e}"))?;
-    }
-    let mut fig_links = Vec::new();
-    for (bi, n) in names.iter().enumerate() {
-        let file = res::variant_scenario(&bases[bi].1, "hp30", &VARIANTS[0], 1, duration);
-        let p = scenario::prepare_parsed(&bases[bi].0, file)?;
-        let run = lockstep::run(&p);
-        let d = figs.join(format!("{n}-hp30"));
-        std::fs::create_dir_all(&d)?;
-        let marks: Vec<f64> = run.changes.iter().map(|c| c.0 as f64 * 1e-3).collect();
-        plots::signal_plots(
-            &d,
-            &format!("{n} hp30 (mf, T = 0.2 s, seed 1)"),
-            &run.rows,
-            &marks,
-        )
-        .map_err(|e| anyhow!("plot: {e}"))?;
-        fig_links.push((n.to_string(), d));
-    }
-
-    // The document.
-    let rel = |p: &Path| -> String {
-        let base = out
-            .parent()
-            .map(|b| {
-                if b.as_os_str().is_empty() {
-                    Path::new(".")
-                } else {
-                    b
-                }
-            })
-            .unwrap_or(Path::new("."));
-        pathdiff(p, base)
-    };
-    let mut md = String::new();
-    md.push_str("# Results: the paper's claims against this implementation\n\n");
-    md.push_str(&format!(
-        "Produced by `monitor results --seeds {seeds}{}` from the repository as it stands ({} lockstep runs, {:.0} s on this machine). \
-Lockstep = the plant and controller libraries in one process, exactly SPEC §2's cycle with no misses. Tracking error is the TRUE q − q_ref, \
-judged after 0.5 s (initial condition: after 1 s). Velocity in the law: the plant's measured q̇, noise-free in every preset (SPEC §4, §8). \
-Noise is on q and τ. \"worst\" is the largest over seeds; a run is diverged when |e| exceeds 1 rad or goes non-finite.\n\n",
-        duration.map(|d| format!(" --duration {d}")).unwrap_or_default(),
-        results.len(),
-        wall
-    ));
-    md.push_str("Controllers:\n\n");
-    for v in VARIANTS {
-        md.push_str(&format!("- `{}`: {}\n", v.name, v.what));
-    }
-    md.push_str("\n## Findings\n\n");
-    md.push_str(&res::findings(&results));
-    md.push_str("\n## Tracking and estimation\n\n");
-    md.push_str(&res::table(&results));
-    md.push_str("\nM̄ rel. err is the RMS over the judged samples of ‖M̄ − M(q)‖_F / ‖M(q)‖_F. M̄11 rise times are from the step of the true M11 at each payload change (ZZ1R 3.9 → 8 at 2 s, 8 → 5 at 5 s) to 50 % / 90 % of that jump. \
-The condition number is max|r_ii| / min|r_ii| of the column-scaled QR (a lower bound of the 2-norm one). System size: 2 joints × 15 functions = 30 equations, 7 unknowns (fd: 32 equations at 16 points of the window).\n");
-    md.push_str("\n## Fig. 2 redone: the modulating functions as FIR filters\n\n");
-    md.push_str(&format!(
-        "![Fig. 2]({})\n\n",
-        rel(&figs.join("fig2-bode.png"))
-    ));
-    md.push_str("| family (ℓ = 10, T = 0.1 s, Ts = 1 ms) | peak at (Hz) | −3 dB band (Hz) | attenuation above 150 Hz, from the peak (dB) |\n|---|---|---|---|\n");
-    for (n, fp, lo, hi, att) in &fig2 {
-        md.push_str(&format!(
-            "| {n} | {fp:.2} | {lo:.2} – {hi:.2} | {att:.1} |\n"
-        ));
-    }
-    md.push('\n');
-    md.push_str(&res::fig2_text(&fig2));
-    md.push_str("\n## Fig. 3–5 redone (lockstep, hp30, mf, seed 1)\n\n");
-    for (n, d) in &fig_links {
-        md.push_str(&format!(
-            "- {n}: [M̄ vs M]({}) · [N̄ vs N]({}) · [torque]({}) · [tracking error]({})\n",
-            rel(&d.join("m_estimate.png")),
-            rel(&d.join("n_estimate.png")),
-            rel(&d.join("torque.png")),
-            rel(&d.join("tracking_error.png"))
-        ));
-    }
-    std::fs::write(out, md).with_context(|| format!("writing {}", out.display()))?;
-    println!(
-        "wrote {} ({} runs, {:.0} s)",
-        out.display(),
-        results.len(),
-        wall
-    );
+    let (runs, wall) = monitor::results::write_study(seeds, out, figs, dir, duration)?;
+    println!("wrote {} ({runs} runs, {wall:.0} s)", out.display());
     Ok(())
-}
-
-/// `p` relative to `base` (both relative to the working directory or both absolute).
-fn pathdiff(p: &Path, base: &Path) -> String {
-    let abs = |x: &Path| std::fs::canonicalize(x).unwrap_or_else(|_| x.to_path_buf());
-    let (p, base) = (abs(p), abs(base));
-    let pc: Vec<_> = p.components().collect();
-    let bc: Vec<_> = base.components().collect();
-    let common = pc.iter().zip(&bc).take_while(|(a, b)| a == b).count();
-    let mut out = PathBuf::new();
-    for _ in common..bc.len() {
-        out.push("..");
-    }
-    for c in &pc[common..] {
-        out.push(c);
-    }
-    out.to_string_lossy().into_owned()
 }
 
 fn bench_cmd(cycles: u64, scenario: &Path, out: Option<&Path>, json: Option<&Path>) -> Result<()> {
