@@ -52,8 +52,8 @@ fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
 
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
     let mut pc = PlantConfig::default();
-    pc.noise.q.kind = "hp30".into();
-    pc.noise.tau.kind = "hp30".into();
+    pc.noise.q.kind = plant::config::NoiseKindConfig::Hp30;
+    pc.noise.tau.kind = plant::config::NoiseKindConfig::Hp30;
     let setup = PlantSetup::planar2(&pc, &traj, 10.0, 3).unwrap();
     let mut plant = PlantSim::new(&setup);
     let cfg: ControllerConfig = toml::from_str("window_s = 0.2").unwrap();

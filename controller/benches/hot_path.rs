@@ -99,8 +99,8 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("cycle_2_joints");
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
     let mut pc = PlantConfig::default();
-    pc.noise.q.kind = "hp30".into();
-    pc.noise.tau.kind = "hp30".into();
+    pc.noise.q.kind = plant::config::NoiseKindConfig::Hp30;
+    pc.noise.tau.kind = plant::config::NoiseKindConfig::Hp30;
     let setup = PlantSetup::planar2(&pc, &traj, 8.0, 1).unwrap();
     let cfg: ControllerConfig = toml::from_str("window_s = 0.2").unwrap();
     // Record the sample stream of a closed-loop lockstep run, then replay it to a fresh

@@ -16,8 +16,8 @@ static GLOBAL: e2e::Counting = e2e::Counting;
 fn ten_thousand_cycles_allocate_nothing() {
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
     let mut pc = PlantConfig::default();
-    pc.noise.q.kind = "hp30".into();
-    pc.noise.tau.kind = "hp30".into();
+    pc.noise.q.kind = plant::config::NoiseKindConfig::Hp30;
+    pc.noise.tau.kind = plant::config::NoiseKindConfig::Hp30;
     let setup = PlantSetup::planar2(&pc, &traj, 10.0, 3).unwrap();
     let mut plant = PlantSim::new(&setup);
     let cfg: ControllerConfig =

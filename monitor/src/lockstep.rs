@@ -55,7 +55,15 @@ pub fn run(p: &Prepared) -> LockstepRun {
             t: k as f64 * plant::TS,
             joints: n,
             cond: out.cond,
-            flags: out.flags | pflags | applied,
+            // The last cycle is the end of the run, as the real plant flags it.
+            flags: out.flags
+                | pflags
+                | applied
+                | if k + 1 == p.cycles {
+                    protocol::flags::END_OF_RUN
+                } else {
+                    0
+                },
             epoch: plant.epoch(),
             ..SignalRow::default()
         };

@@ -103,8 +103,14 @@ pub fn variant_scenario(
         s.duration_s = d;
         s.timeline.retain(|e| e.t < d);
     }
+    use plant::config::NoiseKindConfig as K;
+    let kind = match noise {
+        "hp30" => K::Hp30,
+        "w30" => K::W30,
+        _ => K::None,
+    };
     let n = NoiseConfig {
-        kind: noise.to_string(),
+        kind,
         ..NoiseConfig::default()
     };
     s.plant.noise.q = n.clone();

@@ -27,7 +27,9 @@ pub const CYCLE: usize = 3;
 pub const INTERARRIVAL: usize = 4;
 pub const FLOOR: usize = 5;
 
-fn new_hist() -> Histogram<u64> {
+/// The one latency histogram of the project: 1 ns to 60 s, 3 significant digits (every
+/// process's and every report's, so their figures compare).
+pub fn histogram() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds")
 }
 
@@ -44,7 +46,7 @@ impl Metric {
     fn new(name: &'static str) -> Self {
         Self {
             name,
-            hist: new_hist(),
+            hist: histogram(),
             intervals: Vec::new(),
         }
     }
@@ -59,7 +61,7 @@ impl Metric {
                 let _ = h.record(v);
             }
             _ => {
-                let mut h = new_hist();
+                let mut h = histogram();
                 let _ = h.record(v);
                 self.intervals.push((sec, h));
             }

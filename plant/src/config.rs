@@ -24,8 +24,8 @@ use std::collections::BTreeMap;
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlantConfig {
-    #[serde(default = "default_model")]
-    pub model: String,
+    #[serde(default)]
+    pub model: ModelKind,
     #[serde(default)]
     pub params: BTreeMap<String, f64>,
     #[serde(default)]
@@ -43,7 +43,7 @@ pub struct PlantConfig {
 impl Default for PlantConfig {
     fn default() -> Self {
         Self {
-            model: default_model(),
+            model: ModelKind::Planar2,
             params: BTreeMap::new(),
             q0: None,
             qd0: None,
@@ -54,9 +54,6 @@ impl Default for PlantConfig {
     }
 }
 
-fn default_model() -> String {
-    "planar2".into()
-}
 fn default_substeps() -> u32 {
     4
 }
@@ -73,13 +70,38 @@ pub struct NoiseSection {
     pub tau: NoiseConfig,
 }
 
+/// The noise kinds of SPEC §4.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum NoiseKindConfig {
+    #[default]
+    None,
+    /// Half a sinusoid, half Gaussian noise through a 150 Hz high-pass (power shares).
+    Hp,
+    /// Gaussian white noise.
+    White,
+    /// `hp` at SNR 30 dB (the paper's).
+    Hp30,
+    /// `white` at SNR 30 dB.
+    W30,
+}
+
+/// The plant models.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    /// The paper's 2-joint horizontal arm.
+    #[default]
+    Planar2,
+}
+
 /// Noise of one signal.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct NoiseConfig {
     /// `none`, `hp`, `white`, or the presets `hp30` / `w30` (SNR 30 dB unless given).
-    #[serde(default = "default_kind")]
-    pub kind: String,
+    #[serde(default)]
+    pub kind: NoiseKindConfig,
     /// SNR against the clean reference signal, dB.
     #[serde(default)]
     pub snr_db: Option<f64>,
@@ -100,7 +122,7 @@ pub struct NoiseConfig {
 impl Default for NoiseConfig {
     fn default() -> Self {
         Self {
-            kind: default_kind(),
+            kind: NoiseKindConfig::None,
             snr_db: None,
             rms: None,
             sin_hz: None,
@@ -110,9 +132,6 @@ impl Default for NoiseConfig {
     }
 }
 
-fn default_kind() -> String {
-    "none".into()
-}
 fn default_hp() -> f64 {
     150.0
 }

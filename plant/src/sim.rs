@@ -233,8 +233,6 @@ pub struct PlantSetup<M, const N: usize> {
 /// Why a `[plant]` section cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum SetupError {
-    #[error("plant.model: unknown model {0:?} (known: planar2)")]
-    UnknownModel(String),
     #[error("plant.params: {0}")]
     Param(#[from] ParamError),
     #[error("plant.{key}: {why}")]
@@ -258,9 +256,8 @@ impl PlantSetup<Planar2, 2> {
         duration_s: f64,
         seed: u64,
     ) -> Result<Self, SetupError> {
-        if cfg.model != "planar2" {
-            return Err(SetupError::UnknownModel(cfg.model.clone()));
-        }
+        // One model so far; the enum makes an unknown name a parse error with the file's line.
+        let crate::config::ModelKind::Planar2 = cfg.model;
         if traj.joints() != 2 {
             return Err(invalid(
                 "model",
@@ -351,18 +348,13 @@ fn noise_spec(
     clean_rms: [f64; 2],
     default_sin: f64,
 ) -> Result<(NoiseSpec, [f64; 2]), SetupError> {
-    let (kind, preset_snr) = match c.kind.as_str() {
-        "none" => (NoiseKind::None, None),
-        "hp" => (NoiseKind::HighPass, None),
-        "white" => (NoiseKind::White, None),
-        "hp30" => (NoiseKind::HighPass, Some(30.0)),
-        "w30" => (NoiseKind::White, Some(30.0)),
-        other => {
-            return Err(invalid(
-                &format!("{key}.kind"),
-                format!("unknown kind {other:?} (none, hp, white, hp30, w30)"),
-            ))
-        }
+    use crate::config::NoiseKindConfig as K;
+    let (kind, preset_snr) = match c.kind {
+        K::None => (NoiseKind::None, None),
+        K::Hp => (NoiseKind::HighPass, None),
+        K::White => (NoiseKind::White, None),
+        K::Hp30 => (NoiseKind::HighPass, Some(30.0)),
+        K::W30 => (NoiseKind::White, Some(30.0)),
     };
     let sin_hz = c.sin_hz.unwrap_or(default_sin);
     if !(sin_hz.is_finite() && sin_hz > 0.0 && sin_hz < 500.0) {
@@ -560,8 +552,8 @@ mod tests {
     #[test]
     fn snr_30db_gives_the_spec_noise_levels() {
         let mut cfg = PlantConfig::default();
-        cfg.noise.q.kind = "hp30".into();
-        cfg.noise.tau.kind = "hp30".into();
+        cfg.noise.q.kind = crate::config::NoiseKindConfig::Hp30;
+        cfg.noise.tau.kind = crate::config::NoiseKindConfig::Hp30;
         let s = setup(&cfg);
         let [q, _, tau] = s.params.noise_rms;
         // SPEC §4: about 0.033 / 0.043 rad and 0.69 / 0.10 Nm for the default 8 s trajectory.
