@@ -19,6 +19,8 @@ pub const PERIOD_NS: u64 = 1_000_000;
 /// The sample period Ts, s.
 pub const PERIOD_S: f64 = 1e-3;
 
+pub mod layout;
+
 /// Largest number of joints a message can carry.
 pub const MAX_JOINTS: usize = 8;
 /// Entries of a row-major `MAX_JOINTS × MAX_JOINTS` matrix.
@@ -102,6 +104,7 @@ pub mod flags {
 /// What the plant's sensors measured at t_k (plant → controller, monitor).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("ramp::Sample/v1")]
 pub struct Sample {
     /// Sequence number k.
     pub k: u64,
@@ -124,6 +127,7 @@ pub struct Sample {
 /// The torque to apply over [t_k, t_{k+1}) (controller → plant).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("ramp::Command/v1")]
 pub struct Command {
     /// The sample k this command answers.
     pub k: u64,
@@ -142,6 +146,7 @@ pub struct Command {
 /// What the controller thought in cycle k (controller → monitor).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("ramp::Telemetry/v1")]
 pub struct Telemetry {
     pub k: u64,
     pub t_k_ns: u64,
@@ -179,6 +184,7 @@ pub struct Telemetry {
 /// ([`flags::MISSED`], [`flags::SAFE_TORQUE`], ...).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("ramp::Truth/v1")]
 pub struct Truth {
     pub k: u64,
     pub t_k_ns: u64,
@@ -210,6 +216,7 @@ pub struct Truth {
 /// What a parameter request asks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("ramp::ParamOp/v1")]
 pub enum ParamOp {
     /// Read the named parameters (all when `count == 0`).
     Get = 0,
@@ -223,6 +230,7 @@ pub enum ParamOp {
 /// A parameter request to the running plant (CLI / launcher → plant).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("ramp::ParamRequest/v1")]
 pub struct ParamRequest {
     pub op: ParamOp,
     pub count: u32,
@@ -236,6 +244,7 @@ pub struct ParamRequest {
 /// The plant's answer.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("ramp::ParamResponse/v1")]
 pub struct ParamResponse {
     /// 1 when accepted (for a get: when every name was known).
     pub accepted: u32,
@@ -410,6 +419,7 @@ mod tests {
 /// The 64-byte message of `monitor bench`'s transport ping-pong.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[repr(C)]
+#[type_name("ramp::BenchPing/v1")]
 pub struct BenchPing {
     pub seq: u64,
     pub t_ns: u64,
