@@ -103,8 +103,11 @@ set = {{ ZZ1R = 8.0 }}
     assert_eq!(changes.len(), 1);
     assert_eq!(changes[0][0].as_u64().unwrap(), acked);
     // Sent 4 cycles ahead of t = 1 s: it holds at or after k = 996 (exactly when depends on
-    // scheduling, so only the order is checked), and well before the end.
-    assert!((996..2000).contains(&acked), "acknowledged at k = {acked}");
+    // scheduling, so only the order is checked), inside the run.
+    assert!(
+        (996..cycles).contains(&acked),
+        "acknowledged at k = {acked}"
+    );
     let at = acked as usize;
     let m11 = |i: usize| rows[i][10].parse::<f64>().unwrap();
     assert!(

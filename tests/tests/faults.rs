@@ -67,8 +67,11 @@ set = {{ ZZ1R = 5.0 }}
     // 60 ms just before the first change, then 1.5 s between the changes.
     wait_for_k(&dep, 1900, SECS(20));
     stop(60);
-    wait_for_k(&dep, 3000, SECS(20));
+    // The plant's k just before the stop and just after it bracket where the stall began
+    // (asking takes a while on a loaded machine, so no fixed window is assumed).
+    let k_before = wait_for_k(&dep, 3000, SECS(20));
     stop(1500);
+    let k_after = plant_k(&dep).expect("the plant runs on");
     let o = mon.wait();
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "monitor run failed: {stderr}");
@@ -125,7 +128,10 @@ set = {{ ZZ1R = 5.0 }}
     let longest = dm["longest_run"].as_u64().unwrap();
     let from = dm["longest_run_start_k"].as_u64().unwrap();
     assert!(longest >= 1400, "longest run {longest}");
-    assert!((3000..3300).contains(&from), "longest run from k = {from}");
+    assert!(
+        (k_before..=k_after).contains(&from),
+        "longest run from k = {from}, the stop was between k = {k_before} and {k_after}"
+    );
     let silent = periods(&s, "controller_silent");
     let safe = periods(&s, "safe_torque");
     let big = silent.iter().max_by_key(|p| p.2).copied().unwrap();
@@ -176,7 +182,9 @@ fn a_plant_alone_ticks_to_its_end_in_every_wait_mode() {
         let o = run(
             "plant",
             Command::new(bin("plant"))
-                .args(["run", "--wait", wait, "--config"])
+                // Waits 1 s for a controller that never comes: the attach, started
+                // before, is up by then.
+                .args(["run", "--wait", wait, "--wait-controller", "1", "--config"])
                 .arg(&scen),
             SECS(30),
         );
