@@ -98,6 +98,23 @@ impl Guarded {
         }
     }
 
+    /// If the child has already exited: its status and stderr (it cannot be waited on again).
+    pub fn exited(&mut self) -> Option<String> {
+        let c = self.child.as_mut()?;
+        match c.try_wait() {
+            Ok(Some(_)) => {
+                let o = self.child.take().unwrap().wait_with_output().ok()?;
+                Some(format!(
+                    "{} exited with {}; stderr:\n{}",
+                    self.name,
+                    o.status,
+                    String::from_utf8_lossy(&o.stderr)
+                ))
+            }
+            _ => None,
+        }
+    }
+
     pub fn signal(&self, sig: i32) {
         // SAFETY: signals our own live child.
         unsafe { libc::kill(self.pid(), sig) };
@@ -147,12 +164,26 @@ pub fn plant_k(dep: &str) -> Option<u64> {
 
 /// Waits until the plant of `dep` is at k ≥ `k_min`; panics after `limit`.
 pub fn wait_for_k(dep: &str, k_min: u64, limit: Duration) -> u64 {
+    wait_for_k_of(dep, k_min, limit, None)
+}
+
+/// [`wait_for_k`], failing at once with its stderr if `launcher` (the process that starts the
+/// plant) has exited meanwhile.
+pub fn wait_for_k_of(
+    dep: &str,
+    k_min: u64,
+    limit: Duration,
+    mut launcher: Option<&mut Guarded>,
+) -> u64 {
     let until = Instant::now() + limit;
     loop {
         if let Some(k) = plant_k(dep) {
             if k >= k_min {
                 return k;
             }
+        }
+        if let Some(why) = launcher.as_mut().and_then(|g| g.exited()) {
+            panic!("waiting for the plant of {dep} to reach k = {k_min}: {why}");
         }
         assert!(
             Instant::now() < until,

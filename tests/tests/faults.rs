@@ -65,7 +65,7 @@ set = {{ ZZ1R = 5.0 }}
         unsafe { libc::kill(ctrl, libc::SIGCONT) };
     };
     // 60 ms just before the first change, then 1.5 s between the changes.
-    wait_for_k(&dep, 1900, SECS(20));
+    wait_for_k_of(&dep, 1900, SECS(20), Some(&mut mon));
     stop(60);
     // The plant's k just before the stop and just after it bracket where the stall began
     // (asking takes a while on a loaded machine, so no fixed window is assumed).
@@ -328,7 +328,7 @@ fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
     let scen = plain_scenario(&dir, "p", &dep, 30.0, "");
     let out = dir.join("run");
     let mut mon = spawn_monitor_run(&scen, &out, SECS(40));
-    wait_for_k(&dep, 1000, SECS(20));
+    wait_for_k_of(&dep, 1000, SECS(20), Some(&mut mon));
     let plant = pid_of(&dep, "plant", SECS(5));
     // SAFETY: signals the plant process of this test's own run.
     unsafe { libc::kill(plant, libc::SIGKILL) };
@@ -453,7 +453,7 @@ fn sigint_to_monitor_run_stops_the_loop_at_once_and_writes_the_report() {
     let scen = plain_scenario(&dir, "r", &dep, 60.0, "");
     let out = dir.join("run");
     let mut mon = spawn_monitor_run(&scen, &out, SECS(20));
-    wait_for_k(&dep, 1000, SECS(20));
+    wait_for_k_of(&dep, 1000, SECS(20), Some(&mut mon));
     mon.signal(libc::SIGINT);
     let o = mon.wait();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -466,4 +466,31 @@ fn sigint_to_monitor_run_stops_the_loop_at_once_and_writes_the_report() {
     assert!(plant_log.contains("plant: stopped after"), "{plant_log}");
     let left = leftovers(&dep);
     assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+#[test]
+fn an_observer_alive_before_monitor_run_does_not_make_it_refuse() {
+    let dir = tmp("observer");
+    let dep = deployment("obs");
+    let scen = plain_scenario(&dir, "o", &dep, 1.0, "");
+    // An observer of the deployment (here a monitor attach waiting for a plant) is up first:
+    // its node is in the deployment's node directory.
+    let mut watcher = spawn_attach(&dep, &dir.join("watch"), SECS(60));
+    let nodes = paths(&dep).0.join("nodes");
+    let until = std::time::Instant::now() + SECS(20);
+    while std::fs::read_dir(&nodes).map(|d| d.count()).unwrap_or(0) == 0 {
+        assert!(
+            std::time::Instant::now() < until,
+            "the observer never came up"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let out = dir.join("run");
+    let o = spawn_monitor_run(&scen, &out, SECS(60)).wait();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(summary(&out)["cycles"].as_u64(), Some(1000));
+    // The observer saw the run and ended with it.
+    let w = watcher.wait();
+    assert!(w.status.success(), "{}", String::from_utf8_lossy(&w.stderr));
+    assert!(summary(&dir.join("watch"))["cycles"].as_u64().unwrap() > 500);
 }

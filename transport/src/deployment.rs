@@ -434,6 +434,10 @@ pub fn scan_nodes(name: &str, clean: bool) -> Result<NodeCensus, DeploymentError
     Ok(census)
 }
 
+/// The node names of a running loop's own processes. Anything else (a monitor, a parameter
+/// client, an observer in another language) only watches, and never makes a deployment "in use".
+pub const LOOP_NODES: [&str; 3] = ["plant", "plant-params", "controller"];
+
 /// What [`scan_nodes`] found.
 #[derive(Debug, Default)]
 pub struct NodeCensus {
@@ -443,6 +447,33 @@ pub struct NodeCensus {
     pub cleaned: usize,
     /// Inaccessible or undefined nodes.
     pub other: usize,
+}
+
+impl NodeCensus {
+    /// The live nodes that belong to a running loop ([`LOOP_NODES`]).
+    pub fn loop_members(&self) -> Vec<String> {
+        self.alive
+            .iter()
+            .filter(|n| LOOP_NODES.contains(&n.as_str()))
+            .cloned()
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn observers_are_not_loop_members() {
+        let c = NodeCensus {
+            alive: ["param-client", "monitor", "py-observer", "controller"]
+                .map(String::from)
+                .to_vec(),
+            ..NodeCensus::default()
+        };
+        assert_eq!(c.loop_members(), vec!["controller".to_string()]);
+    }
 }
 
 /// Files of deployment `name` left on disk that are ours: under its root path (walked without

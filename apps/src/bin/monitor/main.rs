@@ -754,8 +754,9 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         .clone()
         .unwrap_or_else(|| deployment::DEFAULT_DEPLOYMENT.into());
     let census = deployment::scan_nodes(&dep, true)?;
-    if !census.alive.is_empty() {
-        bail!("deployment {dep:?} is in use by a live run (nodes: {}); stop it first or set `deployment = \"...\"` in the scenario", census.alive.join(", "));
+    let members = census.loop_members();
+    if !members.is_empty() {
+        bail!("deployment {dep:?} is in use by a live run (nodes: {}); stop it first or set `deployment = \"...\"` in the scenario", members.join(", "));
     }
     if census.cleaned > 0 {
         eprintln!(
