@@ -194,18 +194,25 @@ fn token(dir: &std::path::Path) -> Result<String, DeploymentError> {
     let got = unsafe { libc::getrandom(raw.as_mut_ptr().cast(), raw.len(), 0) };
     if got == raw.len() as isize {
         let fresh: String = raw.iter().map(|b| format!("{b:02x}")).collect();
-        match std::fs::OpenOptions::new()
+        // Written whole under a private name, then linked into place: a process starting at the
+        // same moment sees no token or a complete one, never an empty file. `link` does not
+        // replace an existing token (the first process's wins).
+        let tmp = dir.join(format!(".{TOKEN_FILE}.{}.{fresh}", std::process::id()));
+        let written = std::fs::OpenOptions::new()
             .write(true)
             .create_new(true)
             .mode(0o600)
             .custom_flags(libc::O_NOFOLLOW)
-            .open(&p)
-        {
-            Ok(mut f) => {
+            .open(&tmp)
+            .and_then(|mut f| {
                 use std::io::Write;
-                f.write_all(fresh.as_bytes()).map_err(err)?;
-                return Ok(fresh);
-            }
+                f.write_all(fresh.as_bytes())?;
+                f.sync_all()
+            });
+        let linked = written.and_then(|_| std::fs::hard_link(&tmp, &p));
+        let _ = std::fs::remove_file(&tmp);
+        match linked {
+            Ok(()) => return Ok(fresh),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
             Err(e) => return Err(err(e)),
         }
@@ -465,6 +472,32 @@ mod tests {
     use super::*;
 
     #[test]
+    fn processes_starting_together_agree_on_one_complete_token() {
+        let dir = std::env::temp_dir().join(format!("ramp-token-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::DirBuilder::new().mode(0o700).create(&dir).unwrap();
+        for _round in 0..20 {
+            let _ = std::fs::remove_file(dir.join(TOKEN_FILE));
+            let got: Vec<String> = std::thread::scope(|s| {
+                let hs: Vec<_> = (0..8).map(|_| s.spawn(|| token(&dir).unwrap())).collect();
+                hs.into_iter().map(|h| h.join().unwrap()).collect()
+            });
+            assert!(got.iter().all(|t| t == &got[0] && t.len() == 16), "{got:?}");
+        }
+        let left: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name())
+            .collect();
+        assert_eq!(
+            left,
+            vec![std::ffi::OsString::from(TOKEN_FILE)],
+            "no temporary file left"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn observers_are_not_loop_members() {
         let c = NodeCensus {
             alive: ["param-client", "monitor", "py-observer", "controller"]
@@ -487,7 +520,7 @@ pub fn leftover_files(name: &str) -> Vec<PathBuf> {
         for e in rd.flatten() {
             // The entry's own type: a link to a directory is a link, not a directory.
             let Ok(ft) = e.file_type() else { continue };
-            if top && e.file_name() == TOKEN_FILE {
+            if top && e.file_name().to_string_lossy().starts_with(TOKEN_FILE) {
                 continue;
             }
             let owned = e.metadata().map(|m| m.uid() == uid()).unwrap_or(false);
