@@ -206,8 +206,7 @@ fn token(dir: &std::path::Path) -> Result<String, DeploymentError> {
             .open(&tmp)
             .and_then(|mut f| {
                 use std::io::Write;
-                f.write_all(fresh.as_bytes())?;
-                f.sync_all()
+                f.write_all(fresh.as_bytes())
             });
         let linked = written.and_then(|_| std::fs::hard_link(&tmp, &p));
         let _ = std::fs::remove_file(&tmp);
@@ -473,10 +472,12 @@ mod tests {
 
     #[test]
     fn processes_starting_together_agree_on_one_complete_token() {
+        // 2000 rounds of 8 racing starts: writing the token in place (the first version) failed
+        // this with "not a deployment token" (a reader saw the file before its content).
         let dir = std::env::temp_dir().join(format!("ramp-token-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::DirBuilder::new().mode(0o700).create(&dir).unwrap();
-        for _round in 0..20 {
+        for _round in 0..2000 {
             let _ = std::fs::remove_file(dir.join(TOKEN_FILE));
             let got: Vec<String> = std::thread::scope(|s| {
                 let hs: Vec<_> = (0..8).map(|_| s.spawn(|| token(&dir).unwrap())).collect();
