@@ -585,31 +585,49 @@ pub fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
     dep: &str,
     role: Role,
 ) -> Result<PubSub<T>, DeploymentError> {
-    node.service_builder(&service_name(dep, role)?)
-        .publish_subscribe::<T>()
-        .subscriber_max_buffer_size(1024)
-        .enable_safe_overflow(true)
-        .max_subscribers(8)
-        .open_or_create()
-        .map_err(|e| {
-            DeploymentError(format!(
-                "{} service of deployment {dep:?}: {e:?}",
-                role.suffix()
-            ))
-        })
+    let name = service_name(dep, role)?;
+    retry_in_creation(|| {
+        node.service_builder(&name)
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(1024)
+            .enable_safe_overflow(true)
+            .max_subscribers(8)
+            .open_or_create()
+    })
+    .map_err(|e| {
+        DeploymentError(format!(
+            "{} service of deployment {dep:?}: {e:?}",
+            role.suffix()
+        ))
+    })
+}
+
+/// Runs `f` (an `open_or_create`) again while iceoryx2 says another process is still creating
+/// the service (`HangsInCreation`: its static file is in the locked state past iceoryx2's open
+/// timeout), up to 2 s, so a peer that is slow to start (a loaded machine) is waited for instead
+/// of failing the run. Any other error is returned at once.
+fn retry_in_creation<S, E: std::fmt::Debug>(mut f: impl FnMut() -> Result<S, E>) -> Result<S, E> {
+    let mut tries = 0;
+    loop {
+        match f() {
+            Err(e) if format!("{e:?}").contains("HangsInCreation") && tries < 40 => {
+                tries += 1;
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+            r => return r,
+        }
+    }
 }
 
 /// Opens (or creates) the event service of `role`.
 pub fn event(node: &Node<ipc::Service>, dep: &str, role: Role) -> Result<Event, DeploymentError> {
-    node.service_builder(&service_name(dep, role)?)
-        .event()
-        .open_or_create()
-        .map_err(|e| {
-            DeploymentError(format!(
-                "{} event of deployment {dep:?}: {e:?}",
-                role.suffix()
-            ))
-        })
+    let name = service_name(dep, role)?;
+    retry_in_creation(|| node.service_builder(&name).event().open_or_create()).map_err(|e| {
+        DeploymentError(format!(
+            "{} event of deployment {dep:?}: {e:?}",
+            role.suffix()
+        ))
+    })
 }
 
 /// What iceoryx2 knows of a peer process, by node name.
