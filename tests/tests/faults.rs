@@ -494,3 +494,50 @@ fn an_observer_alive_before_monitor_run_does_not_make_it_refuse() {
     assert!(w.status.success(), "{}", String::from_utf8_lossy(&w.stderr));
     assert!(summary(&dir.join("watch"))["cycles"].as_u64().unwrap() > 500);
 }
+
+/// KNOWN BUG, found by this test: the controller notices the first plant's end and starts
+/// afresh, but the second plant then misses 1499 of its 1500 commands. Recreating the sample
+/// subscriber did not help; the cause is not found yet. Ignored (CI counts it as skipped) until
+/// fixed; the README says `--persist` does not work yet.
+#[test]
+#[ignore]
+fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
+    let dir = tmp("persist");
+    let dep = deployment("persist");
+    let scen = plain_scenario(&dir, "p", &dep, 1.5, "");
+    let mut ctrl = Guarded::spawn(
+        "controller --persist",
+        Command::new(bin("controller"))
+            .args(["run", "--persist", "--config"])
+            .arg(&scen)
+            .stderr(Stdio::piped()),
+        SECS(60),
+    );
+    // Two plants one after the other; each waits for the controller's publisher.
+    for i in 0..2 {
+        let p = spawn_plant(&scen, &["--wait-controller", "10"], SECS(30)).wait();
+        let err = String::from_utf8_lossy(&p.stderr);
+        assert!(p.status.success(), "{err}");
+        let misses: u64 = err
+            .lines()
+            .find_map(|l| l.split("1500 cycles: ").nth(1))
+            .and_then(|r| r.split(' ').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("{err}"));
+        // Driven, not left to the safe torque: far fewer misses than cycles.
+        assert!(
+            misses < 750,
+            "plant {i}: {misses} misses of 1500: the controller did not drive it"
+        );
+    }
+    ctrl.signal(libc::SIGTERM);
+    let c = ctrl.wait();
+    let cerr = String::from_utf8_lossy(&c.stderr);
+    assert!(c.status.success(), "{cerr}");
+    assert_eq!(cerr.matches("the plant stopped").count(), 2, "{cerr}");
+    assert_eq!(
+        cerr.matches("waiting for the next one").count(),
+        2,
+        "{cerr}"
+    );
+}
