@@ -73,7 +73,7 @@ fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
         let _ = listener.try_wait(|_| {});
         let mut answered = false;
         while let Ok(Some(s)) = s_sub.receive() {
-            let obs = cwire::observation(&s).expect("two joints");
+            let obs = cwire::observation::<2>(&s).expect("two joints");
             ctrl.observe(&obs);
             let out = ctrl.control();
             let t = CycleTimes::default();

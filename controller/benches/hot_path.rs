@@ -3,7 +3,7 @@
 //!
 //! `cargo bench -p controller` — figures are recorded in BENCHMARKS.md.
 
-use controller::estimator::{solve_scaled, Estimator, EstimatorSettings};
+use controller::estimator::{solve, Estimator, EstimatorSettings};
 use controller::mf::{default_bank, expand, BankEntry};
 use controller::{Controller, ControllerConfig, Observation};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
@@ -22,14 +22,12 @@ fn settings(window: usize, bank: Vec<BankEntry>) -> EstimatorSettings {
         step_n1: 10.0,
         eig_floor: 0.05,
         max_cond: 1e8,
+        joint_scale: Vec::new(),
     }
 }
 
 /// Fills an estimator with a smooth, exciting signal.
-fn filled<const N: usize, const P: usize, const R: usize>(e: &mut Estimator<N, P, R>, w: usize)
-where
-    nalgebra::Const<R>: nalgebra::DimMin<nalgebra::Const<P>, Output = nalgebra::Const<P>>,
-{
+fn filled<const N: usize>(e: &mut Estimator<N>, w: usize) {
     for i in 0..=w + 1 {
         let t = i as f64 * TS;
         let q: [f64; N] = std::array::from_fn(|j| {
@@ -55,46 +53,8 @@ fn bench(c: &mut Criterion) {
     });
     g.finish();
 
-    let mut g = c.benchmark_group("estimator_2_joints");
-    for w in [100usize, 200] {
-        let mut e = Estimator::<2, 7, 32>::new(settings(w, default_bank())).unwrap();
-        filled(&mut e, w);
-        g.bench_function(format!("fir_bank_W{w}"), |b| {
-            b.iter(|| black_box(e.assemble()))
-        });
-        let (a, rhs) = e.assemble();
-        g.bench_function(format!("qr_solve_30x7_W{w}"), |b| {
-            b.iter(|| black_box(solve_scaled(black_box(a), black_box(rhs), 1e8)))
-        });
-        g.bench_function(format!("update_W{w}"), |b| b.iter(|| black_box(e.update())));
-    }
-    g.finish();
-
-    let mut g = c.benchmark_group("estimator_7_joints");
-    // 7 joints: (49 + 35)/2 = 42 unknowns; 16 functions × 7 joints = 112 equations.
-    let bank7 = vec![
-        BankEntry::Sin {
-            l: (4..=13).map(f64::from).collect(),
-        },
-        BankEntry::Poly {
-            ab: vec![
-                [4.0, 4.0],
-                [4.0, 6.0],
-                [6.0, 4.0],
-                [4.0, 8.0],
-                [8.0, 4.0],
-                [6.0, 6.0],
-            ],
-        },
-    ];
-    let mut e7 = Estimator::<7, 42, 112>::new(settings(100, bank7)).unwrap();
-    filled(&mut e7, 100);
-    g.bench_function("fir_bank_W100", |b| b.iter(|| black_box(e7.assemble())));
-    let (a7, b7) = e7.assemble();
-    g.bench_function("qr_solve_112x42", |b| {
-        b.iter(|| black_box(solve_scaled(black_box(a7), black_box(b7), 1e12)))
-    });
-    g.finish();
+    estimator::<2>(c, "estimator_2_joints");
+    estimator::<7>(c, "estimator_7_joints");
 
     let mut g = c.benchmark_group("cycle_2_joints");
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
@@ -144,6 +104,24 @@ fn bench(c: &mut Criterion) {
             black_box(m)
         })
     });
+    g.finish();
+}
+
+/// FIR bank, factorized QR solve and whole update for N joints, default bank (15 functions).
+fn estimator<const N: usize>(c: &mut Criterion, group: &str) {
+    let mut g = c.benchmark_group(group);
+    for w in [100usize, 200] {
+        let mut e = Estimator::<N>::new(settings(w, default_bank())).unwrap();
+        filled(&mut e, w);
+        g.bench_function(format!("fir_bank_W{w}"), |b| {
+            b.iter(|| black_box(e.assemble()))
+        });
+        let sys = e.assemble();
+        g.bench_function(format!("qr_solve_W{w}"), |b| {
+            b.iter(|| black_box(solve(black_box(&sys), 1e12, &[1.0; N])))
+        });
+        g.bench_function(format!("update_W{w}"), |b| b.iter(|| black_box(e.update())));
+    }
     g.finish();
 }
 

@@ -6,19 +6,19 @@
 //! *what* changed from the timeline entry, so it switches models at the same k as the lockstep
 //! run does. The models are computed at start-up: the cycle only copies one.
 
-use dynamics::{with_model_params, ParamError, Planar2};
+use dynamics::{with_model_params, Arm, ParamError};
 
 /// The nominal models after each timeline entry, in order.
 #[derive(Debug, Clone, PartialEq)]
-pub struct NominalSchedule {
-    models: Vec<Planar2>,
+pub struct NominalSchedule<const N: usize> {
+    models: Vec<Arm<N>>,
     next: usize,
 }
 
-impl NominalSchedule {
+impl<const N: usize> NominalSchedule<N> {
     /// `base` is the scenario's model; `timeline` the parameter sets of its entries in time
     /// order. Names that are not model parameters (noise levels, safe damping) are ignored.
-    pub fn new(base: Planar2, timeline: &[Vec<(String, f64)>]) -> Result<Self, ParamError> {
+    pub fn new(base: Arm<N>, timeline: &[Vec<(String, f64)>]) -> Result<Self, ParamError> {
         let mut models = Vec::with_capacity(timeline.len());
         let mut m = base;
         for set in timeline {
@@ -31,7 +31,7 @@ impl NominalSchedule {
 
     /// The plant flagged a parameter change: the model of the next timeline entry, or None
     /// when the timeline is exhausted (a change made by hand, which the baseline cannot know).
-    pub fn on_param_change(&mut self) -> Option<Planar2> {
+    pub fn on_param_change(&mut self) -> Option<Arm<N>> {
         let m = self.models.get(self.next).copied();
         if m.is_some() {
             self.next += 1;
@@ -54,8 +54,9 @@ mod tests {
             ],
             vec![("ZZ1R".to_string(), 5.0)],
         ];
-        let mut s = NominalSchedule::new(Planar2::default(), &tl).unwrap();
-        let zz1r = |m: Planar2| m.param(m.param_index("ZZ1R").unwrap());
+        let base = Arm::<2>::planar2(dynamics::Planar2::default()).unwrap();
+        let mut s = NominalSchedule::new(base, &tl).unwrap();
+        let zz1r = |m: Arm<2>| m.param(m.param_index("ZZ1R").unwrap());
         assert_eq!(s.on_param_change().map(zz1r), Some(8.0));
         assert_eq!(s.on_param_change().map(zz1r), Some(5.0));
         assert_eq!(

@@ -13,7 +13,14 @@
 //! torque_limit_nm = 1000.0
 //! integral_limit = 1.0       # rad·s
 //! velocity = { source = "measured" }   # or { source = "differentiator", cutoff_hz = 30, zeta = 0.8 }
+//! initial_m = [1.0, 1.0]     # diagonal of M̄ before the first window (and of pid's fixed M̄)
 //! ```
+//!
+//! `initial_m` is a gain scale, not a model: the paper starts from M̄ = I for its arm, whose
+//! inertias are of order 1 kg·m². A 7-joint arm's wrist has inertias of order 0.01 kg·m², and
+//! M̄ = I there multiplies its feedback gains by 100, which at 1 kHz is unstable before the first
+//! estimate. A number per joint of the right order (read off a data sheet, or from a slow
+//! identification run) is enough; the estimator takes over after one window.
 
 use crate::mf::{default_bank, BankEntry};
 use serde::Deserialize;
@@ -58,6 +65,9 @@ pub struct ControllerConfig {
     pub integral_limit: f64,
     #[serde(default)]
     pub velocity: VelocityConfig,
+    /// Diagonal of the initial M̄ per joint (default 1 for every joint).
+    #[serde(default)]
+    pub initial_m: Option<Vec<f64>>,
 }
 
 impl Default for ControllerConfig {

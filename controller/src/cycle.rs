@@ -10,25 +10,14 @@ use crate::estimator::{Estimate, EstimateReport, Estimator, EstimatorSettings};
 use crate::law::{AdaptivePid, Gains, LawInput};
 use crate::mf::expand;
 use crate::velocity::Differentiator;
-use dynamics::{Manipulator, Planar2, Vector};
+use dynamics::{Arm, Manipulator, Vector};
 use nalgebra::{SMatrix, SVector};
 use protocol::flags;
 use scenario::trajectory::Trajectory;
 
-/// Joints of the controller build.
-pub const N: usize = 2;
-/// Unknowns for N joints: (N² + 5N)/2.
-pub const P: usize = 7;
-/// Capacity of the least-squares system: 16 functions × 2 joints (the default bank has 15).
-/// Unused rows are zero and cost QR time, so the capacity is kept close to the bank.
-pub const R: usize = 32;
-
-/// The estimator of this build.
-pub type Estimator2 = Estimator<N, P, R>;
-
 /// One sample as the controller sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Observation {
+pub struct Observation<const N: usize> {
     pub k: u64,
     pub q: [f64; N],
     pub qd: [f64; N],
@@ -37,7 +26,7 @@ pub struct Observation {
 
 /// Command k and everything telemetry reports about it.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Output {
+pub struct Output<const N: usize> {
     pub k: u64,
     pub tau: [f64; N],
     pub flags: u32,
@@ -66,31 +55,33 @@ fn invalid(key: &'static str, why: impl Into<String>) -> ControllerError {
     }
 }
 
-/// The controller state machine.
+/// The controller state machine for N joints (1 ≤ N ≤ [`protocol::MAX_JOINTS`]).
 #[derive(Debug, Clone)]
-pub struct Controller {
+pub struct Controller<const N: usize> {
     scheme: Scheme,
     ts: f64,
     traj: Trajectory,
-    est: Estimator2,
+    est: Estimator<N>,
     law: AdaptivePid<N>,
     diff: Option<Differentiator<N>>,
     /// The computed-torque baseline's model (None for every model-free scheme).
-    nominal: Option<Planar2>,
-    last: Option<Observation>,
+    nominal: Option<Arm<N>>,
+    last: Option<Observation<N>>,
+    /// M̄ before the first estimate, and pid's fixed M̄.
+    m0: SMatrix<f64, N, N>,
     pending_flags: u32,
     pending_lost: u32,
     report: EstimateReport,
 }
 
-impl Controller {
+impl<const N: usize> Controller<N> {
     /// Builds a controller. `nominal` is the model of the computed-torque baseline and is
     /// required by it alone; the model-free schemes ignore it.
     pub fn new(
         cfg: &ControllerConfig,
         traj: &Trajectory,
         ts: f64,
-        nominal: Option<Planar2>,
+        nominal: Option<Arm<N>>,
     ) -> Result<Self, ControllerError> {
         if cfg.scheme == Scheme::ComputedTorque && nominal.is_none() {
             return Err(invalid(
@@ -124,8 +115,20 @@ impl Controller {
         if window > 5000 {
             return Err(invalid("window_s", "at most 5 s"));
         }
+        let mut m0 = SMatrix::<f64, N, N>::identity();
+        if let Some(d) = &cfg.initial_m {
+            if d.len() != N || !d.iter().all(|v| v.is_finite() && *v > 0.0) {
+                return Err(invalid(
+                    "initial_m",
+                    format!("needs {N} finite values > 0 (one per joint), got {d:?}"),
+                ));
+            }
+            for j in 0..N {
+                m0[(j, j)] = d[j];
+            }
+        }
         let bank = expand(&cfg.bank).map_err(|e| invalid("bank", e))?;
-        let est = Estimator2::new(EstimatorSettings {
+        let est = Estimator::<N>::new(EstimatorSettings {
             window,
             ts,
             bank,
@@ -134,6 +137,7 @@ impl Controller {
             step_n1: cfg.step_bound.n1,
             eig_floor: cfg.eig_floor,
             max_cond: cfg.max_cond,
+            joint_scale: cfg.initial_m.clone().unwrap_or_default(),
         })
         .map_err(|e| invalid("estimator", e.to_string()))?;
         let g = &cfg.gains;
@@ -155,6 +159,12 @@ impl Controller {
         if !(cfg.integral_limit.is_finite() && cfg.integral_limit >= 0.0) {
             return Err(invalid("integral_limit", "must be finite and >= 0"));
         }
+        let mut est = est;
+        est.set_estimate(Estimate {
+            m: m0,
+            n0: SVector::zeros(),
+            n1: SVector::zeros(),
+        });
         let diff = match cfg.velocity {
             VelocityConfig::Measured => None,
             VelocityConfig::Differentiator { cutoff_hz, zeta } => {
@@ -170,6 +180,7 @@ impl Controller {
             diff,
             nominal,
             last: None,
+            m0,
             pending_flags: 0,
             pending_lost: 0,
             report: EstimateReport::default(),
@@ -180,13 +191,13 @@ impl Controller {
         self.scheme
     }
 
-    pub fn estimator(&self) -> &Estimator2 {
+    pub fn estimator(&self) -> &Estimator<N> {
         &self.est
     }
 
     /// The computed-torque baseline follows a parameter change (lockstep: the plant's new
     /// parameters; live: the scenario's timeline entry, at the k the plant flags the change).
-    pub fn set_nominal_model(&mut self, m: Planar2) {
+    pub fn set_nominal_model(&mut self, m: Arm<N>) {
         if self.nominal.is_some() {
             self.nominal = Some(m);
         }
@@ -195,7 +206,7 @@ impl Controller {
     /// Takes sample k. A sample with k not after the last one is stale and ignored (returns
     /// false). Non-finite entries are replaced by the last good value; missing samples are
     /// filled by holding the last one, so the window stays evenly spaced in time.
-    pub fn observe(&mut self, obs: &Observation) -> bool {
+    pub fn observe(&mut self, obs: &Observation<N>) -> bool {
         let mut o = *obs;
         let mut fl = 0;
         let mut lost = 0u32;
@@ -252,10 +263,11 @@ impl Controller {
             Scheme::Pid => EstimateReport::default(),
             Scheme::ComputedTorque => {
                 let (q, qd) = (Vector::<N>::from(o.q), Vector::<N>::from(o.qd));
-                // new() refuses computed-torque without a model; the default is never used.
-                let model = self.nominal.unwrap_or_default();
-                let m = model.mass(&q);
-                let n = model.n_vec(&q, &qd);
+                // new() refuses computed-torque without a model: the identity is never used.
+                let (m, n) = match &self.nominal {
+                    Some(model) => (model.mass(&q), model.n_vec(&q, &qd)),
+                    None => (SMatrix::identity(), SVector::zeros()),
+                };
                 // N̄0 = N, N̄1 = 0, so N̄ at the current sample is N.
                 self.est.set_estimate(Estimate {
                     m,
@@ -269,7 +281,7 @@ impl Controller {
     }
 
     /// Command for the last observed sample.
-    pub fn control(&mut self) -> Output {
+    pub fn control(&mut self) -> Output<N> {
         let o = self.last.unwrap_or(Observation {
             k: 0,
             q: [0.0; N],
@@ -285,7 +297,7 @@ impl Controller {
             ed[j] = o.qd[j] - r.qd[j];
         }
         let (m_bar, n_bar) = match self.scheme {
-            Scheme::Pid => (SMatrix::identity(), SVector::zeros()),
+            Scheme::Pid => (self.m0, SVector::zeros()),
             Scheme::Mf | Scheme::Fd => (self.est.estimate().m, self.est.n_now()),
             Scheme::ComputedTorque => (self.est.estimate().m, self.est.estimate().n0),
         };

@@ -1,4 +1,5 @@
-//! Real-time estimation of the simplified model (paper §3.2, eqs. 7–10; SPEC §5).
+//! Real-time estimation of the simplified model (paper §3.2, eqs. 7–10; SPEC §5), for any number
+//! of joints N ≤ [`protocol::MAX_JOINTS`].
 //!
 //! Over a sliding window of W intervals (T = W·Ts), with s the LOCAL window time (s = 0 at the
 //! oldest sample; absolute time would make N̄0 and N̄1 indistinguishable):
@@ -7,18 +8,44 @@
 //! ∫g τ = M̄ ∫g″ q + N̄0 ∫g + N̄1 ∫g·s     for every modulating function g    (9)
 //!
 //! Stacking (9) over the bank and the joints gives B = A·X (10) with X = [M̄ (upper triangle),
-//! N̄0, N̄1]: (n² + 5n)/2 unknowns, 7 for two joints. Each cycle the columns of A are scaled to unit
-//! norm and the least-squares problem is solved by Householder QR. The raw solution then moves
-//! the estimate by at most δ per parameter group ("bound the estimation increase step"), and M̄
-//! is kept positive definite by an eigenvalue floor. An ill-conditioned or non-finite solve keeps
-//! the previous estimate. Before the first full window, M̄ = I and N̄ = 0.
+//! N̄0, N̄1]: (N² + 5N)/2 unknowns, 7 for two joints, 42 for seven.
+//!
+//! ## The factorized solve (issue 13)
+//! Every joint's equations share one regressor row per function g,
+//! φ_g = [∫g, ∫g·s, ∫g″q_1 … ∫g″q_N]; only the right-hand sides ∫gτ_j and the symmetry of M̄
+//! couple the joints. So the stacked least squares min Σ_j ‖Φ x_j − b_j‖² (x_j = [N̄0_j, N̄1_j,
+//! row j of M̄], M̄ symmetric) is solved exactly, not approximately, as:
+//! 1. one Householder QR of the F×(N+2) matrix Φ (columns scaled to unit norm for the condition
+//!    estimate; Householder QR is invariant to that scaling), applied to all N right-hand sides;
+//! 2. the N̄ unknowns of each joint are eliminated (their 2×2 block of R is invertible), which
+//!    leaves min ‖A M̄ − D‖_F over symmetric M̄, A the N×N block of R of the q columns;
+//! 3. with the SVD A = U Σ Vᵀ that is min Σ_ij (σ_i M̃_ij − E_ij)² for M̃ = Vᵀ M̄ V symmetric and
+//!    E = Uᵀ D V, solved entry-wise: M̃_ij = (σ_i E_ij + σ_j E_ji) / (σ_i² + σ_j²);
+//! 4. back-substitution for N̄0_j, N̄1_j.
+//!
+//! A 7-joint window costs a 16×9 QR and a 7×7 SVD instead of a 112×42 QR; the answer is the same
+//! least-squares solution (the unit tests compare it with the stacked solve). The QR and the small
+//! SVD (one-sided Jacobi) are written here on fixed-capacity arrays because nalgebra sizes its
+//! allocation-free decompositions by const generics, and N + 2 cannot be named for a const-generic
+//! N on stable Rust; they are checked against nalgebra in the tests. Neither uses FMA, so results
+//! are bit-reproducible on x86-64.
+//!
+//! The raw solution then moves the estimate by at most δ per parameter group ("bound the
+//! estimation increase step"), and M̄ is kept positive definite by an eigenvalue floor. An
+//! ill-conditioned or non-finite solve keeps the previous estimate. Before the first full window,
+//! M̄ = I and N̄ = 0.
 //!
 //! The cycle allocates nothing: weights and ring buffers are sized at construction, and the
-//! least-squares system is a statically sized R×P matrix (R ≥ n·functions, unused rows zero).
+//! least-squares system lives in fixed-capacity arrays (at most [`MAX_FUNCS`] functions).
 
 use crate::mf::{Family, Weights};
-use nalgebra::{Const, DimMin, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 use protocol::flags;
+
+/// Most modulating functions (equations per joint) an estimator takes; the default bank has 15.
+pub const MAX_FUNCS: usize = 16;
+/// Most columns of the shared regressor: N̄0, N̄1 and one per joint.
+pub const MAX_COLS: usize = protocol::MAX_JOINTS + 2;
 
 /// Estimator settings (validated by [`Estimator::new`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -37,8 +64,15 @@ pub struct EstimatorSettings {
     pub step_n1: f64,
     /// Smallest eigenvalue M̄ may have.
     pub eig_floor: f64,
-    /// Above this condition number (of the column-scaled matrix) the solve is not used.
+    /// Above this condition number (of the column-scaled shared regressor) the solve is not used.
     pub max_cond: f64,
+    /// Scale of each joint (the diagonal of the initial M̄; empty: 1 for every joint). The step
+    /// bounds are per unit of it: M̄_jl moves by at most step_m·√(s_j s_l) per cycle, N̄0_j and
+    /// N̄1_j by step_n0·s_j and step_n1·s_j, so a 0.005 kg·m² wrist and a 1.5 kg·m² shoulder
+    /// adapt at the same relative rate. It also weights joint j's equations by 1/s_j, so the
+    /// residuals of a heavy joint's torques (tens of Nm) do not swamp a light joint's M̄ row
+    /// through the symmetry of M̄.
+    pub joint_scale: Vec<f64>,
 }
 
 /// Why an estimator cannot be built.
@@ -46,18 +80,19 @@ pub struct EstimatorSettings {
 pub enum EstimatorError {
     #[error("window must be at least 8 intervals, got {0}")]
     WindowTooShort(usize),
-    #[error("{rows} equations (joints × functions) for {unknowns} unknowns: need at least as many equations")]
-    Underdetermined { rows: usize, unknowns: usize },
     #[error(
-        "{rows} equations exceed this build's capacity of {cap} (at most {max_funcs} functions)"
+        "{functions} modulating functions for {joints} joints: need at least joints + 2 = {need} \
+         (every joint's equations share one regressor of joints + 2 columns)"
     )]
-    TooManyRows {
-        rows: usize,
-        cap: usize,
-        max_funcs: usize,
+    Underdetermined {
+        functions: usize,
+        joints: usize,
+        need: usize,
     },
-    #[error("estimator sized for {p} unknowns, but {n} joints need {need}")]
-    WrongSize { p: usize, n: usize, need: usize },
+    #[error("{functions} modulating functions exceed the capacity of {cap}")]
+    TooManyFunctions { functions: usize, cap: usize },
+    #[error("{0} joints: the estimator drives 1 to {max}", max = protocol::MAX_JOINTS)]
+    Joints(usize),
     #[error("{0} must be finite and > 0")]
     BadSetting(&'static str),
 }
@@ -67,10 +102,10 @@ pub enum EstimatorError {
 pub struct EstimateReport {
     /// [`flags`] bits: WARMING_UP, ILL_CONDITIONED, NON_FINITE_SOLVE, STEP_CLIPPED, EIG_FLOOR.
     pub flags: u32,
-    /// max|r_ii| / min|r_ii| of the column-scaled QR: a cheap lower bound of the 2-norm condition
-    /// number (0 while warming up).
+    /// max|r_ii| / min|r_ii| of the QR of the column-scaled shared regressor Φ: a cheap lower
+    /// bound of its 2-norm condition number (0 while warming up).
     pub cond: f64,
-    /// ‖A x − b‖ / ‖b‖ of the raw least-squares solution.
+    /// ‖A x − b‖ / ‖b‖ of the raw least-squares solution (of the whole stacked system).
     pub residual: f64,
 }
 
@@ -122,76 +157,81 @@ impl Ring {
     }
 }
 
-/// Dot product with four independent accumulators, so the compiler can keep the FIR bank in
-/// SIMD registers (a single running sum is a serial dependency chain).
+/// All functions of the bank over one signal at once: `taps` is tap-major (MAX_FUNCS weights per
+/// sample), so each sample is loaded once and the MAX_FUNCS accumulators stay in SIMD registers.
+/// Summation order is fixed (tap by tap), so the result is bit-reproducible.
 #[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 4];
-    let mut ca = a.chunks_exact(4);
-    let mut cb = b.chunks_exact(4);
-    for (x, y) in (&mut ca).zip(&mut cb) {
-        for i in 0..4 {
-            acc[i] += x[i] * y[i];
+fn fir(taps: &[f64], x: &[f64]) -> [f64; MAX_FUNCS] {
+    let mut acc = [0.0f64; MAX_FUNCS];
+    for (row, &xi) in taps.chunks_exact(MAX_FUNCS).zip(x) {
+        for f in 0..MAX_FUNCS {
+            acc[f] += row[f] * xi;
         }
     }
-    let tail: f64 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+    acc
 }
 
-/// Index of M̄_{jl} (j ≤ l) in the upper-triangle packing of X.
+/// Index of M̄_{jl} in the row-wise upper-triangle packing of the stacked unknowns X (used to
+/// describe and test the stacked form of eq. (10); the solver itself never builds it).
 #[inline]
 pub const fn sym_index(n: usize, j: usize, l: usize) -> usize {
     let (i, k) = if j <= l { (j, l) } else { (l, j) };
-    i * n
-        - i * i.saturating_sub(1) / 2
-        - if i > 0 {
-            (i * (i + 1)) / 2 - i * i.saturating_sub(1) / 2
-        } else {
-            0
-        }
-        + k
+    // rows 0..i hold n, n−1, …, n−i+1 entries
+    i * n - i * i.saturating_sub(1) / 2 + k - i
 }
 
-/// Number of unknowns for n joints: (n² + 5n)/2.
+/// Number of unknowns of the stacked system for n joints: (n² + 5n)/2.
 pub const fn unknowns(n: usize) -> usize {
     (n * n + 5 * n) / 2
 }
 
-/// The estimator for N joints, P = (N² + 5N)/2 unknowns, at most R equations.
+/// The least-squares system of one window in its shared form: Φ, column-major with columns
+/// [∫g, ∫g·s, ∫g″q_1 … ∫g″q_N] over `rows` functions, and the N right-hand sides ∫gτ_j.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct System<const N: usize> {
+    pub rows: usize,
+    /// `phi[c][r]`: column c, equation r (entries past `rows` or N + 2 are zero).
+    pub phi: [[f64; MAX_FUNCS]; MAX_COLS],
+    /// `b[j][r]`: joint j, equation r.
+    pub b: [[f64; MAX_FUNCS]; N],
+}
+
+impl<const N: usize> System<N> {
+    pub fn zeros(rows: usize) -> Self {
+        Self {
+            rows,
+            phi: [[0.0; MAX_FUNCS]; MAX_COLS],
+            b: [[0.0; MAX_FUNCS]; N],
+        }
+    }
+}
+
+/// The estimator for N joints.
 #[derive(Debug, Clone)]
-pub struct Estimator<const N: usize, const P: usize, const R: usize> {
+pub struct Estimator<const N: usize> {
     s: EstimatorSettings,
     funcs: usize,
+    /// ∫g″q weights, tap-major: (W + 1) × MAX_FUNCS.
     w2: Vec<f64>,
+    /// ∫gτ weights, tap-major: W × MAX_FUNCS.
     wt: Vec<f64>,
-    i0: Vec<f64>,
-    i1: Vec<f64>,
+    i0: [f64; MAX_FUNCS],
+    i1: [f64; MAX_FUNCS],
     q: [Ring; N],
     tau: [Ring; N],
     pushed: usize,
     est: Estimate<N>,
-    started: bool,
+    /// Step bound of each M̄ entry, and of each joint's N̄0, N̄1.
+    step_m: SMatrix<f64, N, N>,
+    step_n: [(f64, f64); N],
+    /// Equation weight per joint: 1 / joint_scale (module docs of [`solve`]).
+    weight: [f64; N],
 }
 
-impl<const N: usize, const P: usize, const R: usize> Estimator<N, P, R>
-where
-    // QR of an R×P matrix (R ≥ P) for const-generic sizes; true of every concrete size.
-    Const<R>: DimMin<Const<P>, Output = Const<P>>,
-{
+impl<const N: usize> Estimator<N> {
     pub fn new(s: EstimatorSettings) -> Result<Self, EstimatorError> {
-        if P != unknowns(N) {
-            return Err(EstimatorError::WrongSize {
-                p: P,
-                n: N,
-                need: unknowns(N),
-            });
+        if N == 0 || N > protocol::MAX_JOINTS {
+            return Err(EstimatorError::Joints(N));
         }
         if s.window < 8 {
             return Err(EstimatorError::WindowTooShort(s.window));
@@ -208,28 +248,47 @@ where
                 return Err(EstimatorError::BadSetting(name));
             }
         }
-        let rows = N * s.bank.len();
-        if rows < P {
-            return Err(EstimatorError::Underdetermined { rows, unknowns: P });
+        let scale: [f64; N] = match s.joint_scale.len() {
+            0 => [1.0; N],
+            n if n == N && s.joint_scale.iter().all(|v| v.is_finite() && *v > 0.0) => {
+                std::array::from_fn(|j| s.joint_scale[j])
+            }
+            _ => return Err(EstimatorError::BadSetting("joint_scale")),
+        };
+        let step_m = SMatrix::<f64, N, N>::from_fn(|j, l| s.step_m * (scale[j] * scale[l]).sqrt());
+        let step_n: [(f64, f64); N] =
+            std::array::from_fn(|j| (s.step_n0 * scale[j], s.step_n1 * scale[j]));
+        let funcs = s.bank.len();
+        if funcs < N + 2 {
+            return Err(EstimatorError::Underdetermined {
+                functions: funcs,
+                joints: N,
+                need: N + 2,
+            });
         }
-        if rows > R {
-            return Err(EstimatorError::TooManyRows {
-                rows,
-                cap: R,
-                max_funcs: R / N,
+        if funcs > MAX_FUNCS {
+            return Err(EstimatorError::TooManyFunctions {
+                functions: funcs,
+                cap: MAX_FUNCS,
             });
         }
         let w = s.window;
-        let (mut w2, mut wt, mut i0, mut i1) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        for f in &s.bank {
-            let wf = Weights::new(*f, w, s.ts);
-            w2.extend_from_slice(&wf.w2);
-            wt.extend_from_slice(&wf.wt);
-            i0.push(wf.i0);
-            i1.push(wf.i1);
+        let mut w2 = vec![0.0; (w + 1) * MAX_FUNCS];
+        let mut wt = vec![0.0; w * MAX_FUNCS];
+        let (mut i0, mut i1) = ([0.0; MAX_FUNCS], [0.0; MAX_FUNCS]);
+        for (f, fam) in s.bank.iter().enumerate() {
+            let wf = Weights::new(*fam, w, s.ts);
+            for (i, v) in wf.w2.iter().enumerate() {
+                w2[i * MAX_FUNCS + f] = *v;
+            }
+            for (i, v) in wf.wt.iter().enumerate() {
+                wt[i * MAX_FUNCS + f] = *v;
+            }
+            i0[f] = wf.i0;
+            i1[f] = wf.i1;
         }
         Ok(Self {
-            funcs: s.bank.len(),
+            funcs,
             w2,
             wt,
             i0,
@@ -238,7 +297,9 @@ where
             tau: std::array::from_fn(|_| Ring::new(w)),
             pushed: 0,
             est: Estimate::initial(),
-            started: false,
+            step_m,
+            step_n,
+            weight: scale,
             s,
         })
     }
@@ -276,82 +337,59 @@ where
         self.pushed = self.pushed.saturating_add(1);
     }
 
-    /// Builds the stacked system B = A X over the current window (unscaled, zero-padded).
-    pub fn assemble(&self) -> (SMatrix<f64, R, P>, SVector<f64, R>) {
-        let w = self.s.window;
-        let nm = N * (N + 1) / 2;
-        let mut a = SMatrix::<f64, R, P>::zeros();
-        let mut b = SVector::<f64, R>::zeros();
-        for f in 0..self.funcs {
-            let w2 = &self.w2[f * (w + 1)..(f + 1) * (w + 1)];
-            let wt = &self.wt[f * w..(f + 1) * w];
-            let mut gq = [0.0; N];
-            for (l, g) in gq.iter_mut().enumerate() {
-                *g = dot(w2, self.q[l].window());
-            }
-            for j in 0..N {
-                let row = f * N + j;
-                for (l, g) in gq.iter().enumerate() {
-                    a[(row, sym_index(N, j, l))] += g;
-                }
-                a[(row, nm + j)] = self.i0[f];
-                a[(row, nm + N + j)] = self.i1[f];
-                b[row] = dot(wt, self.tau[j].window());
-            }
+    /// The shared system of eq. (9) over the current window.
+    pub fn assemble(&self) -> System<N> {
+        let mut sys = System::zeros(self.funcs);
+        sys.phi[0] = self.i0;
+        sys.phi[1] = self.i1;
+        for l in 0..N {
+            sys.phi[2 + l] = fir(&self.w2, self.q[l].window());
         }
-        (a, b)
+        for j in 0..N {
+            sys.b[j] = fir(&self.wt, self.tau[j].window());
+        }
+        sys
     }
 
     /// Re-estimates from the current window; returns what happened.
     pub fn update(&mut self) -> EstimateReport {
         if !self.ready() {
-            return EstimateReport {
-                flags: flags::WARMING_UP,
-                cond: 0.0,
-                residual: 0.0,
-            };
+            return warming_up();
         }
-        let (a, b) = self.assemble();
-        let (x, mut rep) = solve_scaled(a, b, self.s.max_cond);
-        if let Some(x) = x {
-            rep.flags |= self.bounded_step(&x);
-        }
-        rep
+        let sys = self.assemble();
+        self.use_solve(&sys)
     }
 
     /// The finite-difference variant (what modulating functions buy, issue 6): the same model and
-    /// solver, but one equation per joint at R/N samples spread evenly through the window,
+    /// solver, but one equation per joint at MAX_FUNCS samples spread evenly through the window,
     /// τ(s_i) = M̄ q̈_i + N̄0 + N̄1 s_i, with q̈_i = (q_{i+1} − 2q_i + q_{i−1}) / Ts² from the
     /// measured q and τ(s_i) the mean of the two held torques either side of s_i.
     pub fn update_fd(&mut self) -> EstimateReport {
         if !self.ready() {
-            return EstimateReport {
-                flags: flags::WARMING_UP,
-                cond: 0.0,
-                residual: 0.0,
-            };
+            return warming_up();
         }
         let w = self.s.window;
         let ts = self.s.ts;
-        let nm = N * (N + 1) / 2;
-        let points = (R / N).max(1);
-        let mut a = SMatrix::<f64, R, P>::zeros();
-        let mut b = SVector::<f64, R>::zeros();
+        let points = MAX_FUNCS;
+        let mut sys = System::zeros(points);
         for p in 0..points {
-            let i = 1 + p * (w - 2) / (points - 1).max(1);
+            let i = 1 + p * (w - 2) / (points - 1);
+            sys.phi[0][p] = 1.0;
+            sys.phi[1][p] = i as f64 * ts;
+            for l in 0..N {
+                let q = self.q[l].window();
+                sys.phi[2 + l][p] = (q[i + 1] - 2.0 * q[i] + q[i - 1]) / (ts * ts);
+            }
             for j in 0..N {
-                let row = p * N + j;
-                for l in 0..N {
-                    let q = self.q[l].window();
-                    a[(row, sym_index(N, j, l))] += (q[i + 1] - 2.0 * q[i] + q[i - 1]) / (ts * ts);
-                }
-                a[(row, nm + j)] = 1.0;
-                a[(row, nm + N + j)] = i as f64 * ts;
                 let t = self.tau[j].window();
-                b[row] = 0.5 * (t[i - 1] + t[i]);
+                sys.b[j][p] = 0.5 * (t[i - 1] + t[i]);
             }
         }
-        let (x, mut rep) = solve_scaled(a, b, self.s.max_cond);
+        self.use_solve(&sys)
+    }
+
+    fn use_solve(&mut self, sys: &System<N>) -> EstimateReport {
+        let (x, mut rep) = solve(sys, self.s.max_cond, &self.weight);
         if let Some(x) = x {
             rep.flags |= self.bounded_step(&x);
         }
@@ -359,9 +397,8 @@ where
     }
 
     /// X ← X + clamp(X_raw − X, ±δ), then the eigenvalue floor on M̄.
-    fn bounded_step(&mut self, x: &SVector<f64, P>) -> u32 {
+    fn bounded_step(&mut self, x: &Estimate<N>) -> u32 {
         let mut fl = 0;
-        let nm = N * (N + 1) / 2;
         let mut clip = |cur: &mut f64, raw: f64, d: f64| {
             let step = raw - *cur;
             if step.abs() > d {
@@ -372,14 +409,13 @@ where
         for j in 0..N {
             for l in j..N {
                 let mut v = self.est.m[(j, l)];
-                clip(&mut v, x[sym_index(N, j, l)], self.s.step_m);
+                clip(&mut v, x.m[(j, l)], self.step_m[(j, l)]);
                 self.est.m[(j, l)] = v;
                 self.est.m[(l, j)] = v;
             }
-            clip(&mut self.est.n0[j], x[nm + j], self.s.step_n0);
-            clip(&mut self.est.n1[j], x[nm + N + j], self.s.step_n1);
+            clip(&mut self.est.n0[j], x.n0[j], self.step_n[j].0);
+            clip(&mut self.est.n1[j], x.n1[j], self.step_n[j].1);
         }
-        self.started = true;
         if floor_eigenvalues(&mut self.est.m, self.s.eig_floor) {
             fl |= flags::EIG_FLOOR;
         }
@@ -392,37 +428,75 @@ where
     }
 }
 
-/// Least squares min ‖A x − b‖ by Householder QR after scaling every column of A to unit norm
-/// (so the condition number speaks of the data, not of units). Returns the solution, or None with
-/// ILL_CONDITIONED / NON_FINITE_SOLVE set when it must not be used; the report carries the
-/// condition-number estimate max|r_ii| / min|r_ii| and the relative residual.
-pub fn solve_scaled<const P: usize, const R: usize>(
-    mut a: SMatrix<f64, R, P>,
-    mut b: SVector<f64, R>,
-    max_cond: f64,
-) -> (Option<SVector<f64, P>>, EstimateReport)
-where
-    Const<R>: DimMin<Const<P>, Output = Const<P>>,
-{
-    let mut rep = EstimateReport::default();
-    let b_norm = b.norm();
-    let mut scale = SVector::<f64, P>::zeros();
-    for p in 0..P {
-        let c = a.column(p).norm();
-        scale[p] = if c > 0.0 && c.is_finite() { c } else { 1.0 };
-        a.column_mut(p).unscale_mut(scale[p]);
+fn warming_up() -> EstimateReport {
+    EstimateReport {
+        flags: flags::WARMING_UP,
+        cond: 0.0,
+        residual: 0.0,
     }
-    if !(a.iter().all(|v| v.is_finite()) && b_norm.is_finite()) {
+}
+
+/// The stacked least squares min Σ_j ‖Φ x_j − b_j‖² over symmetric M̄, solved in its factorized
+/// form (module docs). Returns the raw solution, or None with ILL_CONDITIONED / NON_FINITE_SOLVE
+/// set when it must not be used; the report carries the condition estimate and the residual.
+///
+/// `weight` scales each joint's equations (1 for the plain least squares): joint j's residual
+/// counts as ‖Φ x_j − b_j‖ / weight_j. With M̄ = S M̃ S, S = diag(weight), the weighted problem
+/// has the same form, ‖(A S) M̃ − D S⁻¹‖ over symmetric M̃, so the same entry-wise SVD solves it.
+pub fn solve<const N: usize>(
+    sys: &System<N>,
+    max_cond: f64,
+    weight: &[f64; N],
+) -> (Option<Estimate<N>>, EstimateReport) {
+    let mut rep = EstimateReport::default();
+    let (f, c) = (sys.rows, N + 2);
+    if N == 0 || c > MAX_COLS || f < c || f > MAX_FUNCS {
+        rep.flags |= flags::ILL_CONDITIONED;
+        rep.cond = f64::INFINITY;
+        return (None, rep);
+    }
+    let mut a = sys.phi;
+    let mut b = sys.b;
+    let b_norm2: f64 = b.iter().flat_map(|col| &col[..f]).map(|v| v * v).sum();
+    let finite = a[..c]
+        .iter()
+        .all(|col| col[..f].iter().all(|v| v.is_finite()));
+    if !(finite && b_norm2.is_finite()) {
         rep.flags |= flags::NON_FINITE_SOLVE;
         return (None, rep);
     }
-    let qr = a.qr();
-    let r = qr.r();
+    let mut scale = [1.0f64; MAX_COLS];
+    for k in 0..c {
+        let n = a[k][..f].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if n > 0.0 && n.is_finite() {
+            scale[k] = n;
+            a[k][..f].iter_mut().for_each(|v| *v /= n);
+        }
+    }
+    // Householder QR in place: column k below the diagonal becomes its reflector v; the
+    // diagonal of R is kept apart; R above the diagonal is left in a[k][..k].
+    let mut rdiag = [0.0f64; MAX_COLS];
+    for k in 0..c {
+        let nrm = a[k][k..f].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if nrm == 0.0 {
+            continue;
+        }
+        let alpha = if a[k][k] > 0.0 { -nrm } else { nrm };
+        a[k][k] -= alpha;
+        let vtv: f64 = a[k][k..f].iter().map(|v| v * v).sum();
+        let (head, tail) = a.split_at_mut(k + 1);
+        let v = &head[k][k..f];
+        for col in tail[..c - k - 1].iter_mut().chain(b.iter_mut()) {
+            let s: f64 = v.iter().zip(&col[k..f]).map(|(x, y)| x * y).sum();
+            let g = 2.0 * s / vtv;
+            col[k..f].iter_mut().zip(v).for_each(|(y, x)| *y -= g * x);
+        }
+        rdiag[k] = alpha;
+    }
     let (mut dmax, mut dmin) = (0.0f64, f64::INFINITY);
-    for p in 0..P {
-        let d = r[(p, p)].abs();
-        dmax = dmax.max(d);
-        dmin = dmin.min(d);
+    for d in &rdiag[..c] {
+        dmax = dmax.max(d.abs());
+        dmin = dmin.min(d.abs());
     }
     rep.cond = if dmin > 0.0 {
         dmax / dmin
@@ -433,20 +507,129 @@ where
         rep.flags |= flags::ILL_CONDITIONED;
         return (None, rep);
     }
-    qr.q_tr_mul(&mut b);
-    let y: SVector<f64, P> = b.fixed_rows::<P>(0).into_owned();
-    let tail = if R > P { b.rows(P, R - P).norm() } else { 0.0 };
-    rep.residual = if b_norm > 0.0 { tail / b_norm } else { 0.0 };
-    let Some(xs) = r.solve_upper_triangular(&y) else {
+    // R of the unscaled Φ (column k times its scale), i ≤ k.
+    let r = |i: usize, k: usize| (if i == k { rdiag[k] } else { a[k][i] }) * scale[k];
+    let tail2: f64 = b.iter().flat_map(|col| &col[c..f]).map(|v| v * v).sum();
+    let mut am = SMatrix::<f64, N, N>::zeros();
+    let mut d = SMatrix::<f64, N, N>::zeros();
+    for i in 0..N {
+        for l in i..N {
+            am[(i, l)] = r(2 + i, 2 + l);
+        }
+        for j in 0..N {
+            d[(i, j)] = b[j][2 + i];
+        }
+    }
+    let sw = SMatrix::<f64, N, N>::from_diagonal(&SVector::from(*weight));
+    let sw_inv = SMatrix::<f64, N, N>::from_diagonal(&SVector::from(weight.map(|w| 1.0 / w)));
+    let Some(mt) = symmetric_ls(&(am * sw), &(d * sw_inv)) else {
         rep.flags |= flags::ILL_CONDITIONED;
         return (None, rep);
     };
-    let x = xs.component_div(&scale);
-    if !x.iter().all(|v| v.is_finite()) {
+    let m = sw * mt * sw;
+    let m = (m + m.transpose()) * 0.5;
+    let red2 = (am * m - d).norm_squared();
+    let mut est = Estimate {
+        m,
+        n0: SVector::zeros(),
+        n1: SVector::zeros(),
+    };
+    for j in 0..N {
+        let (mut y0, mut y1) = (b[j][0], b[j][1]);
+        for l in 0..N {
+            y0 -= r(0, 2 + l) * m[(l, j)];
+            y1 -= r(1, 2 + l) * m[(l, j)];
+        }
+        est.n1[j] = y1 / r(1, 1);
+        est.n0[j] = (y0 - r(0, 1) * est.n1[j]) / r(0, 0);
+    }
+    rep.residual = if b_norm2 > 0.0 {
+        ((tail2 + red2) / b_norm2).sqrt()
+    } else {
+        0.0
+    };
+    let ok = est
+        .m
+        .iter()
+        .chain(&est.n0)
+        .chain(&est.n1)
+        .all(|v| v.is_finite());
+    if !(ok && rep.residual.is_finite()) {
         rep.flags |= flags::NON_FINITE_SOLVE;
         return (None, rep);
     }
-    (Some(x), rep)
+    (Some(est), rep)
+}
+
+/// min ‖A M − D‖_F over symmetric M, for square A: by the SVD A = U Σ Vᵀ (one-sided Jacobi:
+/// A V = U Σ, pairs of columns rotated until orthogonal), M̃ = Vᵀ M V solves the problem
+/// entry-wise, M̃_ij = (σ_i E_ij + σ_j E_ji) / (σ_i² + σ_j²) with E = Uᵀ D V. None if some
+/// σ_i² + σ_j² is zero (M not determined) or the result is not finite.
+pub fn symmetric_ls<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    d: &SMatrix<f64, N, N>,
+) -> Option<SMatrix<f64, N, N>> {
+    let mut u = *a;
+    let mut v = SMatrix::<f64, N, N>::identity();
+    for _sweep in 0..64 {
+        let mut rotated = false;
+        for p in 0..N {
+            for q in p + 1..N {
+                let (mut al, mut be, mut ga) = (0.0f64, 0.0f64, 0.0f64);
+                for k in 0..N {
+                    al += u[(k, p)] * u[(k, p)];
+                    be += u[(k, q)] * u[(k, q)];
+                    ga += u[(k, p)] * u[(k, q)];
+                }
+                if ga == 0.0 || ga.abs() <= 1e-15 * (al * be).sqrt() {
+                    continue;
+                }
+                rotated = true;
+                let zeta = (be - al) / (2.0 * ga);
+                let t = if zeta.abs() > 1e150 {
+                    0.5 / zeta
+                } else {
+                    zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt())
+                };
+                let cs = 1.0 / (1.0 + t * t).sqrt();
+                let sn = cs * t;
+                for mtx in [&mut u, &mut v] {
+                    for k in 0..N {
+                        let (x, y) = (mtx[(k, p)], mtx[(k, q)]);
+                        mtx[(k, p)] = cs * x - sn * y;
+                        mtx[(k, q)] = sn * x + cs * y;
+                    }
+                }
+            }
+        }
+        if !rotated {
+            break;
+        }
+    }
+    let mut sigma = [0.0f64; N];
+    for p in 0..N {
+        let s = u.column(p).norm();
+        sigma[p] = s;
+        if s > 0.0 {
+            u.column_mut(p).unscale_mut(s);
+        }
+    }
+    let e = u.transpose() * d * v;
+    let mut mt = SMatrix::<f64, N, N>::zeros();
+    for i in 0..N {
+        for j in i..N {
+            let den = sigma[i] * sigma[i] + sigma[j] * sigma[j];
+            if !(den > 0.0) {
+                return None;
+            }
+            let x = (sigma[i] * e[(i, j)] + sigma[j] * e[(j, i)]) / den;
+            mt[(i, j)] = x;
+            mt[(j, i)] = x;
+        }
+    }
+    let m = v * mt * v.transpose();
+    let m = (m + m.transpose()) * 0.5;
+    m.iter().all(|x| x.is_finite()).then_some(m)
 }
 
 /// Keeps the symmetric `m` positive definite with smallest eigenvalue at least `floor`; true if
@@ -487,235 +670,4 @@ pub fn floor_eigenvalues<const N: usize>(m: &mut SMatrix<f64, N, N>, floor: f64)
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::mf::{default_bank, expand};
-    use nalgebra::DMatrix;
-
-    /// Pushes one window of q (two distinct multi-sine joints) and the minimum-norm torque that
-    /// makes the discretized eq. (10) hold exactly for M̄ = `m_true`, N̄0, N̄1.
-    fn feed_consistent(
-        est: &mut Estimator<2, 7, 64>,
-        w: usize,
-        m_true: &SMatrix<f64, 2, 2>,
-        n0: [f64; 2],
-        n1: [f64; 2],
-    ) {
-        let q: Vec<[f64; 2]> = (0..=w)
-            .map(|i| {
-                let t = i as f64 * 1e-3;
-                [
-                    1.0 + 0.8 * (9.0 * t).sin() + 0.3 * (23.0 * t).cos(),
-                    2.0 - 0.5 * (13.0 * t).sin() + 0.2 * (31.0 * t).sin(),
-                ]
-            })
-            .collect();
-        let fcount = est.funcs;
-        let wt = DMatrix::from_fn(fcount, w, |f, i| est.wt[f * w + i]);
-        let gq = |f: usize, l: usize| {
-            (0..=w)
-                .map(|i| est.w2[f * (w + 1) + i] * q[i][l])
-                .sum::<f64>()
-        };
-        let mut taus = [vec![0.0; w], vec![0.0; w]];
-        for j in 0..2 {
-            let rhs = nalgebra::DVector::from_fn(fcount, |f, _| {
-                m_true[(j, 0)] * gq(f, 0)
-                    + m_true[(j, 1)] * gq(f, 1)
-                    + n0[j] * est.i0[f]
-                    + n1[j] * est.i1[f]
-            });
-            // minimum-norm τ with WT·τ = rhs, via QR of WTᵀ = QR: τ = Q R⁻ᵀ rhs (better conditioned
-            // than the normal equations).
-            let qr = wt.transpose().qr();
-            let y = qr.r().transpose().solve_lower_triangular(&rhs).unwrap();
-            let t = qr.q() * y;
-            assert!(
-                (&wt * &t - &rhs).norm() < 1e-12 * rhs.norm(),
-                "consistent torque"
-            );
-            taus[j] = t.iter().copied().collect();
-        }
-        // push q_0 with an unused torque, then q_i with τ of [t_{i−1}, t_i)
-        est.push(&q[0], &[0.0, 0.0]);
-        for i in 1..=w {
-            est.push(&q[i], &[taus[0][i - 1], taus[1][i - 1]]);
-        }
-    }
-
-    #[test]
-    fn the_step_bound_clips_each_entry_to_delta_per_cycle_and_says_so() {
-        // Excited, consistent data for M̄ = [4.4 0.6; 0.6 0.25]: the raw solve is that M̄, but
-        // from M̄ = I each entry may move by δ = 0.02 only: M11 1 → 1.02, M12 0 → 0.02,
-        // M22 1 → 0.98; N̄0 by 0.5 at most (1.3 → 0.5, −0.4 stays −0.4).
-        let w = 100;
-        let mut s = settings(w);
-        (s.step_m, s.step_n0, s.step_n1) = (0.02, 0.5, 10.0);
-        let mut est = Estimator::<2, 7, 64>::new(s).unwrap();
-        let m_true = SMatrix::<f64, 2, 2>::new(4.4, 0.6, 0.6, 0.25);
-        feed_consistent(&mut est, w, &m_true, [1.3, -0.4], [-7.0, 2.5]);
-        let rep = est.update();
-        assert_ne!(rep.flags & flags::STEP_CLIPPED, 0, "{rep:?}");
-        assert_eq!(
-            rep.flags & (flags::ILL_CONDITIONED | flags::NON_FINITE_SOLVE),
-            0
-        );
-        let e = est.estimate();
-        let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
-        assert!(
-            close(e.m[(0, 0)], 1.02) && close(e.m[(0, 1)], 0.02),
-            "{}",
-            e.m
-        );
-        assert!(
-            close(e.m[(1, 0)], 0.02) && close(e.m[(1, 1)], 0.98),
-            "{}",
-            e.m
-        );
-        assert!(close(e.n0[0], 0.5) && close(e.n0[1], -0.4), "{:?}", e.n0);
-        // Within δ = 10 from 0, so not clipped: the raw solve (exact to the solver's rounding).
-        let near = |a: f64, b: f64| (a - b).abs() < 1e-6;
-        assert!(near(e.n1[0], -7.0) && near(e.n1[1], 2.5), "{:?}", e.n1);
-    }
-
-    fn settings(window: usize) -> EstimatorSettings {
-        EstimatorSettings {
-            window,
-            ts: 1e-3,
-            bank: expand(&default_bank()).unwrap(),
-            step_m: 1e9,
-            step_n0: 1e9,
-            step_n1: 1e9,
-            eig_floor: 1e-6,
-            max_cond: 1e12,
-        }
-    }
-
-    #[test]
-    fn symmetric_packing_for_two_and_three_joints() {
-        assert_eq!(
-            [
-                sym_index(2, 0, 0),
-                sym_index(2, 0, 1),
-                sym_index(2, 1, 0),
-                sym_index(2, 1, 1)
-            ],
-            [0, 1, 1, 2]
-        );
-        let idx: Vec<usize> = (0..3)
-            .flat_map(|j| (j..3).map(move |l| sym_index(3, j, l)))
-            .collect();
-        assert_eq!(idx, vec![0, 1, 2, 3, 4, 5]);
-        assert_eq!(unknowns(2), 7);
-        assert_eq!(unknowns(7), 42);
-    }
-
-    /// Data that satisfy the discretized eq. (10) exactly: smooth q samples, and for each joint
-    /// the minimum-norm held torque whose interval-weighted integrals equal
-    /// M̄ ∫g″q + N̄0 ∫g + N̄1 ∫g·s for every function of the bank.
-    #[test]
-    fn recovers_m_and_n_exactly_from_consistent_data() {
-        let w = 100;
-        let mut est = Estimator::<2, 7, 64>::new(settings(w)).unwrap();
-        let m_true = SMatrix::<f64, 2, 2>::new(4.4, 0.6, 0.6, 0.25);
-        let n0 = [1.3, -0.4];
-        let n1 = [-7.0, 2.5];
-        feed_consistent(&mut est, w, &m_true, n0, n1);
-        assert!(est.ready());
-        let rep = est.update();
-        assert_eq!(
-            rep.flags & (flags::ILL_CONDITIONED | flags::NON_FINITE_SOLVE),
-            0,
-            "{rep:?}"
-        );
-        let e = est.estimate();
-        let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
-        for (j, l) in [(0, 0), (0, 1), (1, 1)] {
-            assert!(
-                rel(e.m[(j, l)], m_true[(j, l)]) < 1e-6,
-                "M{j}{l} {} vs {}",
-                e.m[(j, l)],
-                m_true[(j, l)]
-            );
-        }
-        for j in 0..2 {
-            assert!(rel(e.n0[j], n0[j]) < 1e-6, "N0 {} vs {}", e.n0[j], n0[j]);
-            assert!(rel(e.n1[j], n1[j]) < 1e-6, "N1 {} vs {}", e.n1[j], n1[j]);
-        }
-        assert!(rep.residual < 1e-9, "{}", rep.residual);
-    }
-
-    #[test]
-    fn identity_before_the_first_full_window_and_bounded_steps_after() {
-        let mut s = settings(50);
-        s.step_m = 0.02;
-        let mut est = Estimator::<2, 7, 64>::new(s).unwrap();
-        for i in 0..50 {
-            est.push(&[i as f64 * 1e-3, 0.0], &[1.0, 1.0]);
-            assert_eq!(est.update().flags, flags::WARMING_UP);
-            assert_eq!(est.estimate().m, SMatrix::<f64, 2, 2>::identity());
-        }
-        // constant torque and a ramp in q: no excitation of M̄ (hat rule gives 0), so the raw
-        // solve may do anything, but no entry of M̄ may move by more than 0.02 in one cycle.
-        for i in 50..60 {
-            let before = est.estimate().m;
-            est.push(&[i as f64 * 1e-3, 0.0], &[1.0, 1.0]);
-            let _ = est.update();
-            let d = est.estimate().m - before;
-            assert!(d.iter().all(|v| v.abs() <= 0.02 + 1e-12), "{d}");
-        }
-    }
-
-    #[test]
-    fn a_window_without_excitation_is_ill_conditioned_and_keeps_the_estimate() {
-        let mut est = Estimator::<2, 7, 64>::new(settings(50)).unwrap();
-        for _ in 0..60 {
-            est.push(&[1.0, 2.0], &[0.5, 0.1]);
-        }
-        let rep = est.update();
-        assert_ne!(rep.flags & flags::ILL_CONDITIONED, 0, "{rep:?}");
-        assert_eq!(est.estimate(), &Estimate::initial());
-    }
-
-    #[test]
-    fn non_finite_samples_never_reach_the_estimate() {
-        let mut est = Estimator::<2, 7, 64>::new(settings(50)).unwrap();
-        for i in 0..60 {
-            let v = if i == 55 {
-                f64::NAN
-            } else {
-                (i as f64 * 0.05).sin()
-            };
-            est.push(&[v, v * 0.5], &[v, 1.0]);
-        }
-        let rep = est.update();
-        assert_ne!(rep.flags & flags::NON_FINITE_SOLVE, 0, "{rep:?}");
-        assert!(est.estimate().m.iter().all(|v| v.is_finite()));
-    }
-
-    #[test]
-    fn eigen_floor_lifts_an_indefinite_matrix() {
-        let mut m = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0); // eigenvalues 3, −1
-        assert!(floor_eigenvalues(&mut m, 0.05));
-        let e = m.symmetric_eigenvalues();
-        // shifted by 1.05: eigenvalues 4.05 and 0.05
-        assert!(
-            (e.min() - 0.05).abs() < 1e-8 && (e.max() - 4.05).abs() < 1e-8,
-            "{e}"
-        );
-        assert!(!floor_eigenvalues(&mut m, 0.01));
-    }
-
-    #[test]
-    fn too_few_functions_is_an_error() {
-        let mut s = settings(50);
-        s.bank.truncate(3);
-        assert!(matches!(
-            Estimator::<2, 7, 64>::new(s),
-            Err(EstimatorError::Underdetermined {
-                rows: 6,
-                unknowns: 7
-            })
-        ));
-    }
-}
+mod tests;

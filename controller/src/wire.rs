@@ -3,11 +3,11 @@
 //! the process shell stamps the times. A sample for another joint count is refused, never
 //! truncated.
 
-use crate::cycle::{Observation, Output, N};
+use crate::cycle::{Observation, Output};
 use protocol::{check_joints, Command, Sample, Telemetry, WireError, MAX_JOINTS};
 
 /// Sample k as the controller sees it.
-pub fn observation(s: &Sample) -> Result<Observation, WireError> {
+pub fn observation<const N: usize>(s: &Sample) -> Result<Observation<N>, WireError> {
     check_joints(N, s.n)?;
     let mut o = Observation {
         k: s.k,
@@ -33,7 +33,7 @@ pub struct CycleTimes {
 }
 
 /// Command k.
-pub fn command(out: &Output, t: &CycleTimes) -> Command {
+pub fn command<const N: usize>(out: &Output<N>, t: &CycleTimes) -> Command {
     let mut c = Command {
         k: out.k,
         recv_ns: t.recv_ns,
@@ -48,7 +48,7 @@ pub fn command(out: &Output, t: &CycleTimes) -> Command {
 }
 
 /// Telemetry k (`cycle_ns` = send − receive).
-pub fn telemetry(out: &Output, t: &CycleTimes) -> Telemetry {
+pub fn telemetry<const N: usize>(out: &Output<N>, t: &CycleTimes) -> Telemetry {
     let mut tel = Telemetry {
         k: out.k,
         t_k_ns: t.t_k_ns,
@@ -86,7 +86,7 @@ mod tests {
     fn a_sample_round_trips_and_another_joint_count_is_refused() {
         let mut s = Sample {
             k: 41,
-            n: N as u32,
+            n: 2,
             ..Sample::default()
         };
         s.q[..2].copy_from_slice(&[0.5, -1.25]);
@@ -94,14 +94,14 @@ mod tests {
         s.tau[..2].copy_from_slice(&[-4.0, 5.5]);
         // The padding beyond N must not leak in.
         s.q[2] = 99.0;
-        let o = observation(&s).unwrap();
+        let o = observation::<2>(&s).unwrap();
         assert_eq!(
             (o.k, o.q, o.qd, o.tau),
             (41, [0.5, -1.25], [2.0, 3.0], [-4.0, 5.5])
         );
         s.n = 7;
         assert_eq!(
-            observation(&s),
+            observation::<2>(&s),
             Err(WireError::JointCount {
                 expected: 2,
                 got: 7

@@ -4,11 +4,13 @@
 //! computed-torque baseline takes one as its (nominal) model. The paper's arm is [`Planar2`];
 //! any serial arm of revolute joints is a [`SerialChain`] read from a URDF ([`ChainSpec`]).
 
+pub mod arm;
 pub mod chain;
 pub mod model;
 pub mod planar2;
 pub mod urdf;
 
+pub use arm::{Arm, ArmError, ArmSpec};
 pub use chain::{SerialChain, PAYLOAD_PARAMS};
 pub use model::{sign0, with_model_params, Manipulator, Matrix, ParamError, Vector};
 pub use planar2::Planar2;

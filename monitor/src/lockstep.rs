@@ -2,7 +2,7 @@
 //! per SPEC §2, with no IPC and no waiting. Deterministic for a seed. It drives exactly the
 //! `PlantSim` and `Controller` that the real-time processes drive.
 
-use crate::scenario::Prepared;
+use crate::scenario::{Built, Prepared};
 use crate::signals::{tri, SignalRow};
 use controller::Observation;
 
@@ -16,10 +16,24 @@ pub struct LockstepRun {
     pub cycles: u64,
 }
 
-/// Runs a prepared scenario to its end.
+/// Runs a prepared scenario to its end (an empty run if it cannot be built, which
+/// [`crate::scenario::prepare`] has already ruled out).
 pub fn run(p: &Prepared) -> LockstepRun {
-    let mut plant = plant::PlantSim::new(&p.plant);
-    let mut ctrl = p.controller.clone();
+    let empty = LockstepRun {
+        rows: Vec::new(),
+        changes: Vec::new(),
+        cycles: 0,
+    };
+    protocol::with_joints!(p.joints, N => match p.build::<N>() {
+        Ok(b) => run_built(p, b),
+        Err(_) => empty,
+    }, else empty)
+}
+
+/// Runs the plant and controller built for N joints.
+pub fn run_built<const N: usize>(p: &Prepared, b: Built<N>) -> LockstepRun {
+    let mut plant = plant::PlantSim::new(&b.plant);
+    let mut ctrl = b.controller;
     let mut rows = Vec::with_capacity(p.cycles as usize);
     let mut changes = Vec::new();
     let mut next = 0;

@@ -782,8 +782,76 @@ The condition number is max|r_ii| / min|r_ii| of the column-scaled QR (a lower b
             rel(&d.join("tracking_error.png"))
         ));
     }
+    md.push_str(&arms_section(dir)?);
     std::fs::write(out, md).map_err(io(out))?;
     Ok((results.len(), wall))
+}
+
+/// The URDF arms shipped under `models/`, as their scenarios configure them.
+pub const ARM_SCENARIOS: [&str; 7] = [
+    "arm3-noisefree",
+    "arm3-hp30",
+    "ur5-noisefree",
+    "ur5-hp30",
+    "panda-noisefree",
+    "panda-hp30",
+    "panda-payload-noisefree",
+];
+
+/// The other arms: each arm scenario in lockstep (seed 1) with its own controller (mf), the
+/// model-free PID bound (M̄ = the scenario's initial M̄, N̄ = 0) and computed torque with the
+/// true model. Every figure is computed here.
+pub fn arms_section(dir: &Path) -> Result<String, StudyError> {
+    use crate::scenario;
+    let mut md = String::from(
+        "\n## Other arms: URDF models, n joints (lockstep, seed 1)\n\n\
+The same binaries and the same model-free controller on the arms of `models/` (gravity 9.81 m/s² along −z). \
+Each scenario sets `initial_m`, the order of each joint's inertia (a gain scale, see `controller/src/config.rs`), \
+and the eigenvalue floor below the lightest joint. `pid` uses that M̄ with N̄ = 0 (with the paper's M̄ = I the wrist joints \
+of these arms, 0.0001–0.03 kg·m², are unstable at 1 kHz). max |e| and RMS are the worst joint's, after 0.5 s.\n\n\
+| scenario | joints | controller | max \\|e\\| (rad) | worst joint | RMS e (rad) | M̄ rel. err | diverged |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for name in ARM_SCENARIOS {
+        let path = dir.join(format!("{name}.toml"));
+        let base = scenario::Scenario::load(&path)?;
+        for scheme in [Scheme::Mf, Scheme::Pid, Scheme::ComputedTorque] {
+            let mut file = base.clone();
+            file.controller.scheme = scheme;
+            let p = scenario::prepare_parsed(&path, file)?;
+            let run = lockstep::run(&p);
+            let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
+            let t = tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
+            let (j, max) =
+                t.overall
+                    .max
+                    .iter()
+                    .copied()
+                    .enumerate()
+                    .fold(
+                        (0, 0.0f64),
+                        |a, (j, v)| if v > a.1 || v.is_nan() { (j, v) } else { a },
+                    );
+            let rms = t.overall.rms.iter().copied().fold(0.0f64, f64::max);
+            let label = match scheme {
+                Scheme::Mf => "mf",
+                Scheme::Pid => "pid",
+                Scheme::ComputedTorque => "computed-torque",
+                Scheme::Fd => "fd",
+            };
+            let m_err = if scheme == Scheme::ComputedTorque {
+                "-".to_string()
+            } else {
+                format!("{:.3}", t.m_rel_err_rms)
+            };
+            md.push_str(&format!(
+                "| {name} | {} | {label} | {max:.5} | {} | {rms:.6} | {m_err} | {} |\n",
+                p.joints,
+                j + 1,
+                if t.diverged { "**yes**" } else { "no" }
+            ));
+        }
+    }
+    Ok(md)
 }
 
 /// `p` relative to `base` (both relative to the working directory or both absolute).

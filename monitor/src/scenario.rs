@@ -5,25 +5,36 @@
 use controller::{Controller, ControllerConfig};
 use plant::config::PlantConfig;
 use plant::sim::TS;
-use plant::{Planar2, PlantSetup};
+use plant::{Arm, ArmSpec, PlantSetup};
 use scenario::trajectory::Trajectory;
 use scenario::{ConfigError, ScenarioFile, TimelineEntry};
 use std::path::{Path, PathBuf};
 
 pub type Scenario = ScenarioFile<PlantConfig, ControllerConfig>;
 
-/// A scenario ready to run.
+/// A scenario ready to run, for any joint count: [`Prepared::build`] makes its plant and
+/// controller for the const-generic N equal to [`Prepared::joints`].
 #[derive(Debug, Clone)]
 pub struct Prepared {
     pub path: PathBuf,
     pub name: String,
     pub file: Scenario,
     pub traj: Trajectory,
-    pub plant: PlantSetup<Planar2, 2>,
-    pub controller: Controller,
+    /// The plant's model, resolved (a URDF path is read relative to the scenario file).
+    pub arm: ArmSpec,
+    pub joints: usize,
+    /// Command deadline after t_k at the plant, ns.
+    pub budget_ns: u64,
     /// Timeline entries with their cycle k (the first sample at or after t).
     pub timeline: Vec<(u64, TimelineEntry)>,
     pub cycles: u64,
+}
+
+/// The plant and controller of a prepared scenario, for N joints.
+#[derive(Debug, Clone)]
+pub struct Built<const N: usize> {
+    pub plant: PlantSetup<Arm<N>, N>,
+    pub controller: Controller<N>,
 }
 
 /// Loads and validates `path`.
@@ -32,14 +43,30 @@ pub fn prepare(path: &Path) -> Result<Prepared, ConfigError> {
     prepare_parsed(path, file)
 }
 
+/// The directory a scenario's relative paths (a URDF model) are read from.
+pub fn base_dir(path: &Path) -> PathBuf {
+    path.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .to_path_buf()
+}
+
 /// Validates an already parsed scenario.
 pub fn prepare_parsed(path: &Path, file: Scenario) -> Result<Prepared, ConfigError> {
     let err = |m: String| ConfigError::new(path, m);
     let traj = Trajectory::new(&file.trajectory).map_err(|e| err(format!("trajectory: {e}")))?;
-    let plant = PlantSetup::planar2(&file.plant, &traj, file.duration_s, file.seed)
-        .map_err(|e| err(e.to_string()))?;
-    let controller = Controller::new(&file.controller, &traj, TS, Some(plant.params.model))
-        .map_err(|e| err(e.to_string()))?;
+    let arm = file
+        .plant
+        .arm_spec(&base_dir(path))
+        .map_err(|e| err(format!("plant.{e}")))?;
+    let joints = arm.joints();
+    if traj.joints() != joints {
+        return Err(err(format!(
+            "trajectory: {} joints, but the plant model ({}) has {joints}",
+            traj.joints(),
+            arm.label()
+        )));
+    }
     let rt = file.rt();
     for (who, c) in [
         ("plant", &rt.plant),
@@ -48,25 +75,57 @@ pub fn prepare_parsed(path: &Path, file: Scenario) -> Result<Prepared, ConfigErr
     ] {
         c.validate().map_err(|e| err(format!("rt.{who}.{e}")))?;
     }
-    // Replay the timeline on the parameters so a bad value fails now, not mid-run.
-    let mut params = plant.params;
-    let mut timeline = Vec::new();
-    for (i, e) in file.timeline.iter().enumerate() {
-        let pairs: Vec<(&str, f64)> = e.set.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-        params = params
-            .with(&pairs)
-            .map_err(|x| err(format!("timeline[{i}].set: {x}")))?;
-        timeline.push(((e.t / TS - 1e-9).ceil().max(0.0) as u64, e.clone()));
-    }
-    let cycles = (file.duration_s / TS).round() as u64;
-    Ok(Prepared {
+    let mut p = Prepared {
         path: path.to_path_buf(),
         name: file.display_name(path),
+        budget_ns: file.plant.safety.budget_us.saturating_mul(1000),
         file,
         traj,
-        plant,
-        controller,
-        timeline,
-        cycles,
-    })
+        arm,
+        joints,
+        timeline: Vec::new(),
+        cycles: 0,
+    };
+    p.timeline = protocol::with_joints!(joints, N => p.check_timeline::<N>()?, else {
+        return Err(err(format!(
+            "plant.model: {joints} joints; this build drives 1 to {}",
+            protocol::MAX_JOINTS
+        )))
+    });
+    p.cycles = (p.file.duration_s / TS).round() as u64;
+    Ok(p)
+}
+
+impl Prepared {
+    /// The plant and controller for N = [`Self::joints`] joints.
+    pub fn build<const N: usize>(&self) -> Result<Built<N>, ConfigError> {
+        let err = |m: String| ConfigError::new(&self.path, m);
+        let f = &self.file;
+        let arm = self
+            .arm
+            .build::<N>()
+            .map_err(|e| err(format!("plant.{e}")))?;
+        let plant = PlantSetup::new(&f.plant, arm, &self.traj, f.duration_s, f.seed)
+            .map_err(|e| err(e.to_string()))?;
+        let controller = Controller::new(&f.controller, &self.traj, TS, Some(plant.params.model))
+            .map_err(|e| err(e.to_string()))?;
+        Ok(Built { plant, controller })
+    }
+
+    /// Builds the plant and controller (so every error shows now) and replays the timeline on
+    /// the parameters, so a bad value fails now, not mid-run.
+    fn check_timeline<const N: usize>(&self) -> Result<Vec<(u64, TimelineEntry)>, ConfigError> {
+        let err = |m: String| ConfigError::new(&self.path, m);
+        let built = self.build::<N>()?;
+        let mut params = built.plant.params;
+        let mut timeline = Vec::new();
+        for (i, e) in self.file.timeline.iter().enumerate() {
+            let pairs: Vec<(&str, f64)> = e.set.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+            params = params
+                .with(&pairs)
+                .map_err(|x| err(format!("timeline[{i}].set: {x}")))?;
+            timeline.push(((e.t / TS - 1e-9).ceil().max(0.0) as u64, e.clone()));
+        }
+        Ok(timeline)
+    }
 }

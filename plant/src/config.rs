@@ -3,7 +3,8 @@
 //!
 //! ```toml
 //! [plant]
-//! model = "planar2"                    # the only model so far
+//! model = "planar2"                    # or "models/ur5.urdf" (relative to the scenario)
+//! gravity = [0.0, 0.0, -9.81]          # URDF arms only (the default)
 //! params = { ZZ1R = 3.9, L = 1.0 }     # overrides of the paper's values
 //! q0 = [0.0, 0.0]                      # default: where the reference starts
 //! qd0 = [0.0, 0.0]
@@ -24,8 +25,12 @@ use std::collections::BTreeMap;
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlantConfig {
+    /// `"planar2"` (the paper's arm) or the path of a URDF file, relative to the scenario.
+    #[serde(default = "default_model")]
+    pub model: String,
+    /// Gravity in the base frame, m/s² (URDF arms only; default 9.81 along −z).
     #[serde(default)]
-    pub model: ModelKind,
+    pub gravity: Option<[f64; 3]>,
     #[serde(default)]
     pub params: BTreeMap<String, f64>,
     #[serde(default)]
@@ -43,7 +48,8 @@ pub struct PlantConfig {
 impl Default for PlantConfig {
     fn default() -> Self {
         Self {
-            model: ModelKind::Planar2,
+            model: default_model(),
+            gravity: None,
             params: BTreeMap::new(),
             q0: None,
             qd0: None,
@@ -51,6 +57,20 @@ impl Default for PlantConfig {
             noise: NoiseSection::default(),
             safety: SafetyConfig::default(),
         }
+    }
+}
+
+fn default_model() -> String {
+    "planar2".into()
+}
+
+impl PlantConfig {
+    /// The model this section names, resolved against `base_dir` (the scenario's directory).
+    pub fn arm_spec(
+        &self,
+        base_dir: &std::path::Path,
+    ) -> Result<dynamics::ArmSpec, dynamics::ArmError> {
+        dynamics::ArmSpec::resolve(&self.model, base_dir, self.gravity)
     }
 }
 
@@ -84,15 +104,6 @@ pub enum NoiseKindConfig {
     Hp30,
     /// `white` at SNR 30 dB.
     W30,
-}
-
-/// The plant models.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum ModelKind {
-    /// The paper's 2-joint horizontal arm.
-    #[default]
-    Planar2,
 }
 
 /// Noise of one signal.

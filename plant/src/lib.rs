@@ -9,5 +9,5 @@ pub mod params;
 pub mod sim;
 pub mod wire;
 
-pub use dynamics::{Manipulator, Matrix, ParamError, Planar2, Vector};
+pub use dynamics::{Arm, ArmSpec, Manipulator, Matrix, ParamError, Planar2, Vector};
 pub use sim::{Measurement, ParamSet, PlantSetup, PlantSim, TruthState, TS, TS_NS};

@@ -173,10 +173,9 @@ impl<M: Manipulator<N>, const N: usize> ParamDesk<M, N> {
 mod tests {
     use super::*;
     use crate::sim::PlantSetup;
-    use dynamics::Planar2;
     use scenario::Trajectory;
 
-    fn desk() -> ParamDesk<Planar2, 2> {
+    fn desk() -> ParamDesk<dynamics::Arm<2>, 2> {
         let traj = Trajectory::new(&Default::default()).unwrap();
         let setup = PlantSetup::planar2(&Default::default(), &traj, 1.0, 1).unwrap();
         ParamDesk::new(setup.params)

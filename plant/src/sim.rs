@@ -13,7 +13,7 @@
 use crate::config::{NoiseConfig, PlantConfig};
 use crate::integrator::rk4;
 use crate::noise::{NoiseKind, NoiseSpec, SignalNoise};
-use dynamics::{Manipulator, Matrix, ParamError, Planar2, Vector};
+use dynamics::{Arm, Manipulator, Matrix, ParamError, Planar2, Vector};
 use protocol::flags;
 use scenario::trajectory::Trajectory;
 
@@ -246,27 +246,27 @@ fn invalid(key: &str, why: impl Into<String>) -> SetupError {
     }
 }
 
-impl PlantSetup<Planar2, 2> {
-    /// Validates a `[plant]` section for the 2-joint planar arm. The SNR of noise is taken
-    /// against the reference over `duration_s` (q_ref for positions and velocities, the
-    /// inverse-dynamics torque along q_ref for torques).
-    pub fn planar2(
+impl<const N: usize> PlantSetup<Arm<N>, N> {
+    /// Validates a `[plant]` section for `arm` (resolved from its `model`, see
+    /// [`crate::config::PlantConfig::arm_spec`]). The SNR of noise is taken against the reference
+    /// over `duration_s` (q_ref for positions and velocities, the inverse-dynamics torque along
+    /// q_ref for torques).
+    pub fn new(
         cfg: &PlantConfig,
+        arm: Arm<N>,
         traj: &Trajectory,
         duration_s: f64,
         seed: u64,
     ) -> Result<Self, SetupError> {
-        // One model so far; the enum makes an unknown name a parse error with the file's line.
-        let crate::config::ModelKind::Planar2 = cfg.model;
-        if traj.joints() != 2 {
+        if traj.joints() != N {
             return Err(invalid(
                 "model",
-                format!("planar2 has 2 joints, the trajectory {}", traj.joints()),
+                format!("the model has {N} joints, the trajectory {}", traj.joints()),
             ));
         }
         let base = ParamSet {
-            model: Planar2::default(),
-            noise_rms: [[0.0; 2]; 3],
+            model: arm,
+            noise_rms: [[0.0; N]; 3],
             noisy: [false; 3],
             safe_damping: cfg.safety.safe_damping,
         };
@@ -285,29 +285,31 @@ impl PlantSetup<Planar2, 2> {
         let pairs: Vec<(&str, f64)> = cfg.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
         let mut params = base.with(&pairs)?;
 
-        let vec2 =
-            |key: &str, v: &Option<Vec<f64>>, dflt: [f64; 2]| -> Result<[f64; 2], SetupError> {
+        let vecn =
+            |key: &str, v: &Option<Vec<f64>>, dflt: [f64; N]| -> Result<[f64; N], SetupError> {
                 match v {
                     None => Ok(dflt),
-                    Some(v) if v.len() == 2 && v.iter().all(|x| x.is_finite()) => Ok([v[0], v[1]]),
-                    Some(v) => Err(invalid(key, format!("needs 2 finite values, got {v:?}"))),
+                    Some(v) if v.len() == N && v.iter().all(|x| x.is_finite()) => {
+                        Ok(std::array::from_fn(|j| v[j]))
+                    }
+                    Some(v) => Err(invalid(key, format!("needs {N} finite values, got {v:?}"))),
                 }
             };
-        let r0 = traj.eval::<2>(0.0);
-        let q0 = vec2("q0", &cfg.q0, r0.q)?;
-        let qd0 = vec2("qd0", &cfg.qd0, r0.qd)?;
+        let r0 = traj.eval::<N>(0.0);
+        let q0 = vecn("q0", &cfg.q0, r0.q)?;
+        let qd0 = vecn("qd0", &cfg.qd0, r0.qd)?;
 
         // Clean reference signals for the SNR.
         let steps = (duration_s / TS).round().max(1.0) as usize;
-        let mut acc = [[0.0f64; 2]; 3];
+        let mut acc = [[0.0f64; N]; 3];
         for i in 0..steps {
-            let r = traj.eval::<2>(i as f64 * TS);
+            let r = traj.eval::<N>(i as f64 * TS);
             let tau = params.model.inverse(
-                &Vector::<2>::from(r.q),
-                &Vector::<2>::from(r.qd),
-                &Vector::<2>::from(r.qdd),
+                &Vector::<N>::from(r.q),
+                &Vector::<N>::from(r.qd),
+                &Vector::<N>::from(r.qdd),
             );
-            for j in 0..2 {
+            for j in 0..N {
                 acc[0][j] += r.q[j] * r.q[j];
                 acc[1][j] += r.qd[j] * r.qd[j];
                 acc[2][j] += tau[j] * tau[j];
@@ -342,12 +344,28 @@ impl PlantSetup<Planar2, 2> {
     }
 }
 
-fn noise_spec(
+impl PlantSetup<Arm<2>, 2> {
+    /// The paper's planar arm from a `[plant]` section (its `model` must be `planar2`).
+    pub fn planar2(
+        cfg: &PlantConfig,
+        traj: &Trajectory,
+        duration_s: f64,
+        seed: u64,
+    ) -> Result<Self, SetupError> {
+        if !cfg.model.eq_ignore_ascii_case("planar2") {
+            return Err(invalid("model", format!("{:?} is not planar2", cfg.model)));
+        }
+        let arm = Arm::planar2(Planar2::default()).expect("N = 2");
+        Self::new(cfg, arm, traj, duration_s, seed)
+    }
+}
+
+fn noise_spec<const N: usize>(
     key: &str,
     c: &NoiseConfig,
-    clean_rms: [f64; 2],
+    clean_rms: [f64; N],
     default_sin: f64,
-) -> Result<(NoiseSpec, [f64; 2]), SetupError> {
+) -> Result<(NoiseSpec, [f64; N]), SetupError> {
     use crate::config::NoiseKindConfig as K;
     let (kind, preset_snr) = match c.kind {
         K::None => (NoiseKind::None, None),
@@ -379,20 +397,20 @@ fn noise_spec(
         if c.snr_db.is_some() || c.rms.is_some() {
             return Err(invalid(key, "kind = \"none\" takes neither snr_db nor rms"));
         }
-        return Ok((spec, [0.0; 2]));
+        return Ok((spec, [0.0; N]));
     }
     let rms = match (c.snr_db.or(preset_snr), &c.rms) {
         (Some(_), Some(_)) if c.snr_db.is_some() => {
             return Err(invalid(key, "give snr_db or rms, not both"))
         }
         (_, Some(r)) => {
-            if r.len() != 2 || !r.iter().all(|x| x.is_finite() && *x >= 0.0) {
+            if r.len() != N || !r.iter().all(|x| x.is_finite() && *x >= 0.0) {
                 return Err(invalid(
                     &format!("{key}.rms"),
-                    format!("needs 2 finite values >= 0, got {r:?}"),
+                    format!("needs {N} finite values >= 0, got {r:?}"),
                 ));
             }
-            [r[0], r[1]]
+            std::array::from_fn(|j| r[j])
         }
         (Some(snr), None) => {
             if !(snr.is_finite() && (-20.0..=200.0).contains(&snr)) {
@@ -544,7 +562,7 @@ mod tests {
     use crate::config::PlantConfig;
     use scenario::trajectory::TrajectoryConfig;
 
-    fn setup(cfg: &PlantConfig) -> PlantSetup<Planar2, 2> {
+    fn setup(cfg: &PlantConfig) -> PlantSetup<Arm<2>, 2> {
         let tr = Trajectory::new(&TrajectoryConfig::default()).unwrap();
         PlantSetup::planar2(cfg, &tr, 8.0, 1).unwrap()
     }

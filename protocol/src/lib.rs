@@ -425,3 +425,72 @@ pub struct BenchPing {
     pub t_ns: u64,
     pub pad: [u64; 6],
 }
+
+/// Runs `$body` with `$N` a `const usize` equal to the run-time joint count `$n` (1 to
+/// [`MAX_JOINTS`]), so generic code for N joints can be picked at start-up; `$other` otherwise.
+///
+/// ```
+/// fn zeros<const N: usize>() -> usize { [0.0f64; N].len() }
+/// let n = 7;
+/// assert_eq!(protocol::with_joints!(n, N => zeros::<N>(), else 0), 7);
+/// assert_eq!(protocol::with_joints!(9, N => zeros::<N>(), else 0), 0);
+/// ```
+#[macro_export]
+macro_rules! with_joints {
+    ($n:expr, $N:ident => $body:expr, else $other:expr) => {
+        match $n {
+            1 => {
+                const $N: usize = 1;
+                $body
+            }
+            2 => {
+                const $N: usize = 2;
+                $body
+            }
+            3 => {
+                const $N: usize = 3;
+                $body
+            }
+            4 => {
+                const $N: usize = 4;
+                $body
+            }
+            5 => {
+                const $N: usize = 5;
+                $body
+            }
+            6 => {
+                const $N: usize = 6;
+                $body
+            }
+            7 => {
+                const $N: usize = 7;
+                $body
+            }
+            8 => {
+                const $N: usize = 8;
+                $body
+            }
+            _ => $other,
+        }
+    };
+}
+
+#[cfg(test)]
+mod joints_dispatch {
+    #[test]
+    fn every_wire_joint_count_has_an_arm_of_the_macro() {
+        fn n<const N: usize>() -> usize {
+            N
+        }
+        for k in 0..=crate::MAX_JOINTS + 1 {
+            let got = crate::with_joints!(k, J => n::<J>(), else 0);
+            let want = if (1..=crate::MAX_JOINTS).contains(&k) {
+                k
+            } else {
+                0
+            };
+            assert_eq!(got, want);
+        }
+    }
+}

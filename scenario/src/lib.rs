@@ -58,6 +58,9 @@ pub struct ModelSpec {
     pub model: String,
     #[serde(default)]
     pub params: BTreeMap<String, f64>,
+    /// Gravity of a URDF arm in its base frame (default 9.81 along −z).
+    #[serde(default)]
+    pub gravity: Option<[f64; 3]>,
     #[serde(flatten)]
     pub rest: toml::Table,
 }

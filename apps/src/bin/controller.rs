@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 use controller::mf::{Family, Weights};
 use controller::wire::{self, CycleTimes};
 use controller::{Controller, ControllerConfig, NominalSchedule, Scheme};
-use dynamics::{with_model_params, Planar2};
+use dynamics::{with_model_params, Arm, ArmSpec};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 use protocol::{flags, Command, Sample, Telemetry, PERIOD_NS, PERIOD_S};
@@ -153,24 +153,28 @@ enum Ended {
 }
 
 /// The computed-torque baseline's model and its timeline, from the scenario's `[plant]` model;
-/// None for the model-free schemes, which never look at it.
-fn nominal(sc: &Scenario) -> Result<Option<(Planar2, NominalSchedule)>> {
+/// None for the model-free schemes, which never look at it (nor read the model file).
+fn nominal<const N: usize>(
+    sc: &Scenario,
+    config: &std::path::Path,
+) -> Result<Option<(Arm<N>, NominalSchedule<N>)>> {
     if sc.controller.scheme != Scheme::ComputedTorque {
         return Ok(None);
     }
-    if sc.plant.model != "planar2" {
-        bail!(
-            "computed-torque: nominal model {:?} is not supported (planar2 only)",
-            sc.plant.model
-        );
-    }
+    let dir = config.parent().filter(|p| !p.as_os_str().is_empty());
+    let spec = ArmSpec::resolve(
+        &sc.plant.model,
+        dir.unwrap_or(std::path::Path::new(".")),
+        sc.plant.gravity,
+    )?;
+    let base = spec.build::<N>()?;
     let pairs: Vec<(&str, f64)> = sc
         .plant
         .params
         .iter()
         .map(|(n, v)| (n.as_str(), *v))
         .collect();
-    let (model, _) = with_model_params(&Planar2::default(), &pairs)?;
+    let (model, _) = with_model_params(&base, &pairs)?;
     let tl: Vec<Vec<(String, f64)>> = sc.timeline.iter().map(|e| e.pairs()).collect();
     Ok(Some((model, NominalSchedule::new(model, &tl)?)))
 }
@@ -185,7 +189,22 @@ fn run(
     let sc = Scenario::load(&config)?;
     let traj = Trajectory::new(&sc.trajectory)
         .map_err(|e| anyhow!("{}: trajectory: {e}", config.display()))?;
-    let nominal = nominal(&sc).map_err(|e| anyhow!("{}: {e}", config.display()))?;
+    // Model-free: the joint count is the trajectory's (each sample's count is checked against it).
+    let n = traj.joints();
+    protocol::with_joints!(n, N => run_n::<N>(sc, traj, config, dep, rt_args, connect_timeout, persist),
+        else bail!("{}: {n} joints; this build drives 1 to {}", config.display(), protocol::MAX_JOINTS))
+}
+
+fn run_n<const N: usize>(
+    sc: Scenario,
+    traj: Trajectory,
+    config: PathBuf,
+    dep: Option<String>,
+    rt_args: RtArgs,
+    connect_timeout: f64,
+    persist: bool,
+) -> Result<Ended> {
+    let nominal = nominal::<N>(&sc, &config).map_err(|e| anyhow!("{}: {e}", config.display()))?;
     let fresh = Controller::new(
         &sc.controller,
         &traj,
@@ -243,7 +262,7 @@ fn run(
         .create()
         .map_err(|e| anyhow!("command publisher: {e:?}"))?;
     eprintln!(
-        "controller: deployment {dep}, scheme {:?}, window {} s, wait={:?}, {}",
+        "controller: deployment {dep}, {N} joints, scheme {:?}, window {} s, wait={:?}, {}",
         sc.controller.scheme,
         fresh.estimator().window_s(),
         rtc.wait,
@@ -274,10 +293,24 @@ fn run(
         let (mut est_ns, mut recv) = (0u64, 0u64);
         while let Ok(Some(s)) = sub.receive() {
             let s = *s;
-            let obs = match wire::observation(&s) {
+            let obs = match wire::observation::<N>(&s) {
                 Ok(o) => o,
                 Err(e) => bail!("sample k = {}: {e}; refusing to drive it", s.k),
             };
+            // A sample after the plant's last one, or with k not after the last k, comes from a
+            // new plant (it starts at k = 0 with a new trajectory clock). With --persist the
+            // controller starts afresh for it; without, such samples are stale and ignored.
+            let restarted = plant_ended || last_k.is_some_and(|lk| s.k <= lk);
+            if persist && restarted && seen_plant {
+                eprintln!(
+                    "controller: a new plant (sample k = {} after k = {}); starting afresh",
+                    s.k,
+                    last_k.map(|k| k.to_string()).unwrap_or_else(|| "-".into())
+                );
+                ctrl = fresh.clone();
+                schedule = fresh_schedule.clone();
+                (last_k, last_recv, said_silent, plant_ended) = (None, 0, false, false);
+            }
             plant_ended |= s.flags & flags::END_OF_RUN != 0;
             if s.flags & flags::PARAM_CHANGE != 0 {
                 if let (Some(sch), true) =

@@ -10,7 +10,7 @@ use iceoryx2::prelude::*;
 use plant::config::PlantConfig;
 use plant::params::{Decision, ParamDesk};
 use plant::sim::{ParamSet, PlantSetup, PlantSim, TS, TS_NS};
-use plant::{wire, Planar2};
+use plant::{wire, Arm, ArmSpec, Planar2};
 use protocol::{flags, read_str, Command, ParamOp, ParamRequest, ParamResponse, Sample, Truth};
 use rt::{self, WaitMode};
 use scenario::{ScenarioFile, Trajectory};
@@ -167,13 +167,27 @@ struct RunArgs {
 }
 
 /// A validated change for the real-time loop, and its acknowledgement (epoch, effective k).
-type Change = ParamSet<Planar2, 2>;
+type Change<const N: usize> = ParamSet<Arm<N>, N>;
 
 fn run(a: RunArgs) -> Result<()> {
     let sc = Scenario::load(&a.config)?;
     let traj = Trajectory::new(&sc.trajectory)
         .map_err(|e| anyhow!("{}: trajectory: {e}", a.config.display()))?;
-    let setup = PlantSetup::planar2(&sc.plant, &traj, sc.duration_s, sc.seed)
+    let dir = a.config.parent().filter(|p| !p.as_os_str().is_empty());
+    let spec = sc
+        .plant
+        .arm_spec(dir.unwrap_or(std::path::Path::new(".")))
+        .map_err(|e| anyhow!("{}: plant.{e}", a.config.display()))?;
+    let n = spec.joints();
+    protocol::with_joints!(n, N => run_n::<N>(a, sc, traj, spec),
+        else bail!("{}: the model has {n} joints; this build drives 1 to {}", a.config.display(), protocol::MAX_JOINTS))
+}
+
+fn run_n<const N: usize>(a: RunArgs, sc: Scenario, traj: Trajectory, spec: ArmSpec) -> Result<()> {
+    let arm = spec
+        .build::<N>()
+        .map_err(|e| anyhow!("{}: plant.{e}", a.config.display()))?;
+    let setup = PlantSetup::new(&sc.plant, arm, &traj, sc.duration_s, sc.seed)
         .map_err(|e| anyhow!("{}: {e}", a.config.display()))?;
     let dep = a
         .deployment
@@ -228,7 +242,7 @@ fn run(a: RunArgs) -> Result<()> {
     deployment::secure(&dep)?;
 
     // Parameter service in its own thread: validation allocates and formats, the loop must not.
-    let (change_tx, change_rx) = mpsc::sync_channel::<Change>(4);
+    let (change_tx, change_rx) = mpsc::sync_channel::<Change<N>>(4);
     let (ack_tx, ack_rx) = mpsc::sync_channel::<(u64, u64)>(4);
     let current_k = Arc::new(AtomicU64::new(0));
     let running = Arc::new(AtomicBool::new(true));
@@ -266,8 +280,9 @@ fn run(a: RunArgs) -> Result<()> {
         eprintln!("plant: real-time setting refused, going on without it: {r}");
     }
     eprintln!(
-        "plant: deployment {dep}, scenario {}, {} cycles, wait={:?}, {}",
+        "plant: deployment {dep}, scenario {}, model {} ({N} joints), {} cycles, wait={:?}, {}",
         sc.display_name(&a.config),
+        spec.label(),
         if cycles == u64::MAX {
             "unbounded".to_string()
         } else {
@@ -335,7 +350,7 @@ fn run(a: RunArgs) -> Result<()> {
                 ..Truth::default()
             };
             let applied = sim.applied_tau();
-            wire::truth(&mut t, &truth, &[applied[0], applied[1]]);
+            wire::truth(&mut t, &truth, &std::array::from_fn(|j| applied[j]));
             t.applied_ns = rt::now_ns();
             let _ = s.write_payload(t).send();
         }
@@ -376,7 +391,7 @@ struct LoopStats {
 /// wait is bounded by the deadline itself ([`rt::wait_readable_until`], a high-resolution
 /// timeout), never by a peer's message. Older commands (late answers to earlier samples) are
 /// drained and dropped; a command for another joint count counts as no command.
-fn wait_command(
+fn wait_command<const N: usize>(
     sub: &Subscriber<ipc::Service, Command, ()>,
     listener: &Listener<ipc::Service>,
     listener_fd: i32,
@@ -384,11 +399,11 @@ fn wait_command(
     deadline: u64,
     mode: WaitMode,
     poll_sleep_ns: u64,
-) -> Option<[f64; 2]> {
+) -> Option<[f64; N]> {
     loop {
         while let Ok(Some(c)) = sub.receive() {
             if c.k == k {
-                return wire::command_torque::<2>(&c).ok();
+                return wire::command_torque::<N>(&c).ok();
             }
         }
         let now = rt::now_ns();
@@ -413,10 +428,10 @@ fn wait_command(
 /// it (its epoch and the k from which it holds). There is no time-out on that: a change handed
 /// to the loop is either installed at its next tick or, if the loop stops first, reported as not
 /// applied, so an answer is never contradicted by what the plant does.
-fn param_server(
+fn param_server<const N: usize>(
     dep: &str,
-    current: Change,
-    change_tx: mpsc::SyncSender<Change>,
+    current: Change<N>,
+    change_tx: mpsc::SyncSender<Change<N>>,
     ack_rx: mpsc::Receiver<(u64, u64)>,
     current_k: Arc<AtomicU64>,
     running: Arc<AtomicBool>,

@@ -851,7 +851,7 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         no_plots,
         scenario: p.name.clone(),
         judge_after_s: p.file.judge_after_s,
-        budget_us: p.plant.budget_ns as f64 / 1e3,
+        budget_us: p.budget_ns as f64 / 1e3,
         wait_plant_s: 30.0,
         extra_setup: vec![("scenario file".into(), cfg.clone())],
     };

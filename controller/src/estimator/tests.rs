@@ -1,0 +1,501 @@
+use super::*;
+use crate::mf::{default_bank, expand};
+use nalgebra::{DMatrix, DVector};
+
+fn settings(window: usize) -> EstimatorSettings {
+    EstimatorSettings {
+        window,
+        ts: 1e-3,
+        bank: expand(&default_bank()).unwrap(),
+        step_m: 1e9,
+        step_n0: 1e9,
+        step_n1: 1e9,
+        eig_floor: 1e-6,
+        max_cond: 1e12,
+        joint_scale: Vec::new(),
+    }
+}
+
+/// Distinct, exciting multi-sines, one per joint.
+fn q_at<const N: usize>(t: f64) -> [f64; N] {
+    std::array::from_fn(|l| {
+        let a = l as f64;
+        1.0 + 0.3 * a
+            + 0.5 * ((30.0 + 17.0 * a) * t).sin()
+            + 0.3 * ((71.0 + 23.0 * a) * t + a).cos()
+    })
+}
+
+/// A symmetric positive definite M̄ for N joints, well away from I.
+fn m_true<const N: usize>() -> SMatrix<f64, N, N> {
+    SMatrix::from_fn(|i, j| {
+        if i == j {
+            3.0 + i as f64 * 0.7
+        } else {
+            0.3 / (1.0 + (i + j) as f64)
+        }
+    })
+}
+
+/// Pushes one window of q and, per joint, the minimum-norm held torque that makes the discretized
+/// eq. (9) hold exactly for M̄ = `m`, N̄0, N̄1 for every function of the bank.
+fn feed_consistent<const N: usize>(
+    est: &mut Estimator<N>,
+    w: usize,
+    m: &SMatrix<f64, N, N>,
+    n0: [f64; N],
+    n1: [f64; N],
+) {
+    let q: Vec<[f64; N]> = (0..=w).map(|i| q_at::<N>(i as f64 * 1e-3)).collect();
+    let fc = est.funcs;
+    let wt = DMatrix::from_fn(fc, w, |f, i| est.wt[i * MAX_FUNCS + f]);
+    let gq = |f: usize, l: usize| {
+        (0..=w)
+            .map(|i| est.w2[i * MAX_FUNCS + f] * q[i][l])
+            .sum::<f64>()
+    };
+    let qr = wt.transpose().qr();
+    let mut taus: Vec<Vec<f64>> = Vec::new();
+    for j in 0..N {
+        let rhs = DVector::from_fn(fc, |f, _| {
+            (0..N).map(|l| m[(j, l)] * gq(f, l)).sum::<f64>()
+                + n0[j] * est.i0[f]
+                + n1[j] * est.i1[f]
+        });
+        // τ = Q R⁻ᵀ rhs: the minimum-norm solution of WT·τ = rhs
+        let y = qr.r().transpose().solve_lower_triangular(&rhs).unwrap();
+        let t = qr.q() * y;
+        assert!(
+            (&wt * &t - &rhs).norm() < 1e-12 * rhs.norm(),
+            "consistent torque"
+        );
+        taus.push(t.iter().copied().collect());
+    }
+    est.push(&q[0], &[0.0; N]);
+    for i in 1..=w {
+        est.push(&q[i], &std::array::from_fn(|j| taus[j][i - 1]));
+    }
+}
+
+fn recovers_exactly<const N: usize>() {
+    let w = 200;
+    let mut est = Estimator::<N>::new(settings(w)).unwrap();
+    let m = m_true::<N>();
+    let n0: [f64; N] = std::array::from_fn(|j| 1.3 - 0.4 * j as f64);
+    let n1: [f64; N] = std::array::from_fn(|j| -7.0 + 2.5 * j as f64);
+    feed_consistent(&mut est, w, &m, n0, n1);
+    assert!(est.ready());
+    let rep = est.update();
+    assert_eq!(
+        rep.flags & (flags::ILL_CONDITIONED | flags::NON_FINITE_SOLVE),
+        0,
+        "{rep:?}"
+    );
+    let e = est.estimate();
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * (1.0 + b.abs());
+    for j in 0..N {
+        for l in 0..N {
+            assert!(
+                close(e.m[(j, l)], m[(j, l)]),
+                "N={N} M{j}{l} {} vs {}",
+                e.m[(j, l)],
+                m[(j, l)]
+            );
+        }
+        assert!(
+            close(e.n0[j], n0[j]),
+            "N={N} N0_{j} {} vs {}",
+            e.n0[j],
+            n0[j]
+        );
+        assert!(
+            close(e.n1[j], n1[j]),
+            "N={N} N1_{j} {} vs {}",
+            e.n1[j],
+            n1[j]
+        );
+    }
+    assert!(rep.residual < 1e-9, "{}", rep.residual);
+}
+
+#[test]
+fn recovers_m_and_n_exactly_from_consistent_data_for_2_3_and_7_joints() {
+    recovers_exactly::<1>();
+    recovers_exactly::<2>();
+    recovers_exactly::<3>();
+    recovers_exactly::<7>();
+    recovers_exactly::<8>();
+}
+
+/// The stacked system of eq. (10) (N·F equations, (N² + 5N)/2 unknowns), solved by nalgebra's SVD:
+/// the reference the factorized solve must equal.
+fn stacked_solution<const N: usize>(sys: &System<N>, weight: &[f64; N]) -> (Estimate<N>, f64) {
+    let (f, p, nm) = (sys.rows, unknowns(N), N * (N + 1) / 2);
+    let mut a = DMatrix::<f64>::zeros(N * f, p);
+    let mut b = DVector::<f64>::zeros(N * f);
+    for r in 0..f {
+        for j in 0..N {
+            let row = r * N + j;
+            for l in 0..N {
+                a[(row, sym_index(N, j, l))] += sys.phi[2 + l][r];
+            }
+            a[(row, nm + j)] = sys.phi[0][r];
+            a[(row, nm + N + j)] = sys.phi[1][r];
+            b[row] = sys.b[j][r];
+            for c in 0..p {
+                a[(row, c)] /= weight[j];
+            }
+            b[row] /= weight[j];
+        }
+    }
+    let x = a.clone().svd(true, true).solve(&b, 1e-300).unwrap();
+    let res = (&a * &x - &b).norm() / b.norm();
+    let mut e = Estimate::<N>::initial();
+    for j in 0..N {
+        for l in 0..N {
+            e.m[(j, l)] = x[sym_index(N, j, l)];
+        }
+        e.n0[j] = x[nm + j];
+        e.n1[j] = x[nm + N + j];
+    }
+    (e, res)
+}
+
+fn stacked_residual<const N: usize>(sys: &System<N>, e: &Estimate<N>) -> f64 {
+    let (mut r2, mut b2) = (0.0, 0.0);
+    for r in 0..sys.rows {
+        for j in 0..N {
+            let mut v = e.n0[j] * sys.phi[0][r] + e.n1[j] * sys.phi[1][r] - sys.b[j][r];
+            for l in 0..N {
+                v += e.m[(j, l)] * sys.phi[2 + l][r];
+            }
+            r2 += v * v;
+            b2 += sys.b[j][r] * sys.b[j][r];
+        }
+    }
+    (r2 / b2).sqrt()
+}
+
+fn factorized_equals_stacked<const N: usize>() {
+    // Inconsistent data (noise on q and τ): the two solves must agree on the least-squares answer
+    // and its residual, not only on exact data.
+    let w = 200;
+    let mut est = Estimator::<N>::new(settings(w)).unwrap();
+    let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+    let mut noise = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    for i in 0..=w + 3 {
+        let t = i as f64 * 1e-3;
+        let q: [f64; N] = std::array::from_fn(|l| q_at::<N>(t)[l] + 1e-3 * noise());
+        let tau: [f64; N] =
+            std::array::from_fn(|j| (5.0 + j as f64) * (11.0 * t + j as f64).sin() + noise());
+        est.push(&q, &tau);
+    }
+    let sys = est.assemble();
+    let (x, rep) = solve(&sys, 1e12, &[1.0; N]);
+    let x = x.unwrap_or_else(|| panic!("N={N}: {rep:?}"));
+    let (y, res) = stacked_solution(&sys, &[1.0; N]);
+    // Both are minimizers: the same residual to rounding, whether the factorized solve reports it
+    // or the stacked system is evaluated at its answer.
+    let mine = stacked_residual(&sys, &x);
+    assert!(
+        (mine - res).abs() <= 1e-10 * res,
+        "N={N}: residual {mine} vs {res}"
+    );
+    assert!(
+        (rep.residual - res).abs() <= 1e-10 * res,
+        "N={N}: reported {} vs {res}",
+        rep.residual
+    );
+    // And the same answer, to what the conditioning allows (the 7-joint window is flat in some
+    // directions: there the two differ by ~1e-5 relative with equal residuals).
+    let scale = y.m.amax().max(y.n0.amax()).max(y.n1.amax());
+    let diff = (x.m - y.m)
+        .amax()
+        .max((x.n0 - y.n0).amax())
+        .max((x.n1 - y.n1).amax());
+    let tol = match N {
+        0..=3 => 1e-9,
+        4..=7 => 1e-4,
+        _ => return, // 8 joints, 10 unknowns per joint from 15 functions: only the residual is defined
+    };
+    assert!(
+        diff <= tol * scale,
+        "N={N}: factorized and stacked differ by {diff} (scale {scale})"
+    );
+    assert!(x.m == x.m.transpose());
+}
+
+#[test]
+fn the_weighted_factorized_solve_is_the_weighted_stacked_solution() {
+    let w = 200;
+    let mut est = Estimator::<3>::new(settings(w)).unwrap();
+    for i in 0..=w + 3 {
+        let t = i as f64 * 1e-3;
+        let q = q_at::<3>(t);
+        let tau: [f64; 3] = std::array::from_fn(|j| {
+            (5.0 + j as f64) * (11.0 * t + j as f64).sin() + (97.0 * t).cos()
+        });
+        est.push(&q, &tau);
+    }
+    let sys = est.assemble();
+    let weight = [4.0, 0.3, 0.01];
+    let (x, _) = solve(&sys, 1e12, &weight);
+    let x = x.unwrap();
+    let (y, _) = stacked_solution(&sys, &weight);
+    let (u, _) = solve(&sys, 1e12, &[1.0; 3]);
+    let u = u.unwrap();
+    let scale = y.m.amax().max(y.n0.amax()).max(y.n1.amax());
+    let diff = (x.m - y.m)
+        .amax()
+        .max((x.n0 - y.n0).amax())
+        .max((x.n1 - y.n1).amax());
+    assert!(
+        diff <= 1e-9 * scale,
+        "weighted: differ by {diff} (scale {scale})"
+    );
+    // and the weights matter: the unweighted answer is another one
+    assert!((u.m - y.m).amax() > 1e-6 * scale);
+}
+
+#[test]
+fn the_factorized_solve_is_the_stacked_least_squares_solution() {
+    factorized_equals_stacked::<1>();
+    factorized_equals_stacked::<2>();
+    factorized_equals_stacked::<3>();
+    factorized_equals_stacked::<6>();
+    factorized_equals_stacked::<7>();
+    factorized_equals_stacked::<8>();
+}
+
+#[test]
+fn symmetric_least_squares_matches_a_brute_force_solve() {
+    // min ‖A M − D‖ over symmetric M, 3×3: the reference is the 9×6 linear least squares.
+    let a = SMatrix::<f64, 3, 3>::new(2.0, 0.3, -1.0, 0.0, 1.5, 0.4, 0.0, 0.0, 0.7);
+    let d = SMatrix::<f64, 3, 3>::new(1.0, 2.0, 0.5, -0.3, 0.9, 1.1, 0.2, -0.8, 0.6);
+    let m = symmetric_ls(&a, &d).unwrap();
+    let mut big = DMatrix::<f64>::zeros(9, 6);
+    let mut rhs = DVector::<f64>::zeros(9);
+    for i in 0..3 {
+        for j in 0..3 {
+            let row = i * 3 + j;
+            // (A M)_ij = Σ_l A_il M_lj
+            for l in 0..3 {
+                big[(row, sym_index(3, l, j))] += a[(i, l)];
+            }
+            rhs[row] = d[(i, j)];
+        }
+    }
+    let x = big.svd(true, true).solve(&rhs, 1e-300).unwrap();
+    for i in 0..3 {
+        for j in 0..3 {
+            assert!((m[(i, j)] - x[sym_index(3, i, j)]).abs() < 1e-12, "{m}");
+        }
+    }
+    // A singular A leaves M undetermined in some direction: None, not garbage.
+    assert!(symmetric_ls(
+        &SMatrix::<f64, 2, 2>::zeros(),
+        &SMatrix::<f64, 2, 2>::identity()
+    )
+    .is_none());
+}
+
+#[test]
+fn the_step_bound_clips_each_entry_to_delta_per_cycle_and_says_so() {
+    // Excited, consistent data for M̄ = [4.4 0.6; 0.6 0.25]: the raw solve is that M̄, but
+    // from M̄ = I each entry may move by δ = 0.02 only: M11 1 → 1.02, M12 0 → 0.02,
+    // M22 1 → 0.98; N̄0 by 0.5 at most (1.3 → 0.5, −0.4 stays −0.4).
+    let w = 100;
+    let mut s = settings(w);
+    (s.step_m, s.step_n0, s.step_n1) = (0.02, 0.5, 10.0);
+    let mut est = Estimator::<2>::new(s).unwrap();
+    let m = SMatrix::<f64, 2, 2>::new(4.4, 0.6, 0.6, 0.25);
+    feed_consistent(&mut est, w, &m, [1.3, -0.4], [-7.0, 2.5]);
+    let rep = est.update();
+    assert_ne!(rep.flags & flags::STEP_CLIPPED, 0, "{rep:?}");
+    assert_eq!(
+        rep.flags & (flags::ILL_CONDITIONED | flags::NON_FINITE_SOLVE),
+        0
+    );
+    let e = est.estimate();
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+    assert!(
+        close(e.m[(0, 0)], 1.02) && close(e.m[(0, 1)], 0.02),
+        "{}",
+        e.m
+    );
+    assert!(
+        close(e.m[(1, 0)], 0.02) && close(e.m[(1, 1)], 0.98),
+        "{}",
+        e.m
+    );
+    assert!(close(e.n0[0], 0.5) && close(e.n0[1], -0.4), "{:?}", e.n0);
+    // Within δ = 10 from 0, so not clipped: the raw solve (exact to the solver's rounding).
+    let near = |a: f64, b: f64| (a - b).abs() < 1e-6;
+    assert!(near(e.n1[0], -7.0) && near(e.n1[1], 2.5), "{:?}", e.n1);
+}
+
+#[test]
+fn symmetric_packing_for_two_and_three_joints() {
+    assert_eq!(
+        [
+            sym_index(2, 0, 0),
+            sym_index(2, 0, 1),
+            sym_index(2, 1, 0),
+            sym_index(2, 1, 1)
+        ],
+        [0, 1, 1, 2]
+    );
+    for n in 1..=8 {
+        let idx: Vec<usize> = (0..n)
+            .flat_map(|j| (j..n).map(move |l| sym_index(n, j, l)))
+            .collect();
+        assert_eq!(idx, (0..n * (n + 1) / 2).collect::<Vec<_>>(), "n = {n}");
+    }
+    assert_eq!(unknowns(2), 7);
+    assert_eq!(unknowns(7), 42);
+}
+
+#[test]
+fn identity_before_the_first_full_window_and_bounded_steps_after() {
+    let mut s = settings(50);
+    s.step_m = 0.02;
+    let mut est = Estimator::<2>::new(s).unwrap();
+    for i in 0..50 {
+        est.push(&[i as f64 * 1e-3, 0.0], &[1.0, 1.0]);
+        assert_eq!(est.update().flags, flags::WARMING_UP);
+        assert_eq!(est.estimate().m, SMatrix::<f64, 2, 2>::identity());
+    }
+    // constant torque and a ramp in q: no excitation of M̄ (hat rule gives 0), so the raw
+    // solve may do anything, but no entry of M̄ may move by more than 0.02 in one cycle.
+    for i in 50..60 {
+        let before = est.estimate().m;
+        est.push(&[i as f64 * 1e-3, 0.0], &[1.0, 1.0]);
+        let rep = est.update();
+        assert_eq!(rep.flags & flags::WARMING_UP, 0);
+        let d = est.estimate().m - before;
+        assert!(d.iter().all(|v| v.abs() <= 0.02 + 1e-12), "{d}");
+    }
+}
+
+#[test]
+fn a_window_without_excitation_is_ill_conditioned_and_keeps_the_estimate() {
+    let mut est = Estimator::<2>::new(settings(50)).unwrap();
+    for _ in 0..60 {
+        est.push(&[1.0, 2.0], &[0.5, 0.1]);
+    }
+    let rep = est.update();
+    assert_ne!(rep.flags & flags::ILL_CONDITIONED, 0, "{rep:?}");
+    assert_eq!(est.estimate(), &Estimate::initial());
+    // the same for seven joints, where two joints move identically (collinear columns)
+    let mut est = Estimator::<7>::new(settings(50)).unwrap();
+    for i in 0..60 {
+        let mut q = q_at::<7>(i as f64 * 1e-3);
+        q[4] = q[3];
+        est.push(&q, &[0.5; 7]);
+    }
+    let rep = est.update();
+    assert_ne!(rep.flags & flags::ILL_CONDITIONED, 0, "{rep:?}");
+    assert_eq!(est.estimate(), &Estimate::initial());
+}
+
+#[test]
+fn non_finite_samples_never_reach_the_estimate() {
+    let mut est = Estimator::<2>::new(settings(50)).unwrap();
+    for i in 0..60 {
+        let v = if i == 55 {
+            f64::NAN
+        } else {
+            (i as f64 * 0.05).sin()
+        };
+        est.push(&[v, v * 0.5], &[v, 1.0]);
+    }
+    let rep = est.update();
+    assert_ne!(rep.flags & flags::NON_FINITE_SOLVE, 0, "{rep:?}");
+    assert_eq!(est.estimate(), &Estimate::initial());
+}
+
+#[test]
+fn eigen_floor_lifts_an_indefinite_matrix() {
+    let mut m = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0); // eigenvalues 3, −1
+    assert!(floor_eigenvalues(&mut m, 0.05));
+    let e = m.symmetric_eigenvalues();
+    // shifted by 1.05: eigenvalues 4.05 and 0.05
+    assert!(
+        (e.min() - 0.05).abs() < 1e-8 && (e.max() - 4.05).abs() < 1e-8,
+        "{e}"
+    );
+    assert!(!floor_eigenvalues(&mut m, 0.01));
+}
+
+#[test]
+fn too_few_or_too_many_functions_and_joints_are_errors() {
+    let mut s = settings(50);
+    s.bank.truncate(3);
+    assert_eq!(
+        Estimator::<2>::new(s.clone()).err(),
+        Some(EstimatorError::Underdetermined {
+            functions: 3,
+            joints: 2,
+            need: 4
+        })
+    );
+    s.bank.truncate(8);
+    assert!(Estimator::<1>::new(s.clone()).is_ok());
+    let mut s = settings(50);
+    s.bank.truncate(8);
+    assert!(matches!(
+        Estimator::<7>::new(s),
+        Err(EstimatorError::Underdetermined { need: 9, .. })
+    ));
+    let mut s = settings(50);
+    let extra = s.bank[0];
+    s.bank.extend([extra, extra]);
+    assert_eq!(
+        Estimator::<2>::new(s).err(),
+        Some(EstimatorError::TooManyFunctions {
+            functions: 17,
+            cap: MAX_FUNCS
+        })
+    );
+    assert_eq!(
+        Estimator::<0>::new(settings(50)).err(),
+        Some(EstimatorError::Joints(0))
+    );
+    assert_eq!(
+        Estimator::<9>::new(settings(50)).err(),
+        Some(EstimatorError::Joints(9))
+    );
+}
+
+#[test]
+fn step_bounds_scale_with_each_joints_initial_inertia() {
+    // Joint scales 4 and 0.01: M̄11 may move by 0.02·4, M̄12 by 0.02·√0.04, M̄22 by 0.02·0.01.
+    let w = 100;
+    let mut s = settings(w);
+    (s.step_m, s.step_n0, s.step_n1) = (0.02, 0.5, 10.0);
+    s.joint_scale = vec![4.0, 0.01];
+    let mut est = Estimator::<2>::new(s.clone()).unwrap();
+    let m = SMatrix::<f64, 2, 2>::new(9.0, 0.6, 0.6, 2.0);
+    feed_consistent(&mut est, w, &m, [30.0, -0.4], [-70.0, 2.5]);
+    let before = *est.estimate();
+    assert_ne!(est.update().flags & flags::STEP_CLIPPED, 0);
+    let d = est.estimate().m - before.m;
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+    assert!(
+        close(d[(0, 0)], 0.08) && close(d[(0, 1)], 0.004) && close(d[(1, 1)], 0.0002),
+        "{d}"
+    );
+    assert!(close(est.estimate().n0[0], 2.0) && close(est.estimate().n0[1], -0.005));
+    s.joint_scale = vec![1.0];
+    assert_eq!(
+        Estimator::<2>::new(s.clone()).err(),
+        Some(EstimatorError::BadSetting("joint_scale"))
+    );
+    s.joint_scale = vec![1.0, f64::NAN];
+    assert!(Estimator::<2>::new(s).is_err());
+}

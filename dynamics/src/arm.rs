@@ -1,0 +1,187 @@
+//! Any arm the project simulates, as one type per joint count: the paper's planar arm (two joints
+//! only) or a serial chain read from a URDF. Everything above `dynamics` is generic in N alone.
+
+use crate::model::{Manipulator, Matrix, ParamError, Vector};
+use crate::planar2::Planar2;
+use crate::urdf::{ChainSpec, UrdfError, DEFAULT_GRAVITY};
+use crate::SerialChain;
+use std::path::{Path, PathBuf};
+
+/// An N-joint arm. `Planar2` is only ever built for N = 2 ([`Arm::planar2`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Arm<const N: usize> {
+    Planar2(Planar2),
+    Chain(SerialChain<N>),
+}
+
+impl<const N: usize> Arm<N> {
+    /// The planar arm as an `Arm<N>`; None unless N = 2.
+    pub fn planar2(p: Planar2) -> Option<Self> {
+        (N == 2).then_some(Arm::Planar2(p))
+    }
+}
+
+#[inline]
+fn to2<const N: usize>(v: &Vector<N>) -> Vector<2> {
+    Vector::<2>::from_fn(|i, _| v.get(i).copied().unwrap_or(0.0))
+}
+#[inline]
+fn vec_n<const N: usize>(v: Vector<2>) -> Vector<N> {
+    Vector::<N>::from_fn(|i, _| v.get(i).copied().unwrap_or(0.0))
+}
+#[inline]
+fn mat_n<const N: usize>(m: Matrix<2>) -> Matrix<N> {
+    Matrix::<N>::from_fn(|i, j| m.get((i, j)).copied().unwrap_or(0.0))
+}
+
+impl<const N: usize> Manipulator<N> for Arm<N> {
+    fn param_names(&self) -> &'static [&'static str] {
+        match self {
+            Arm::Planar2(p) => p.param_names(),
+            Arm::Chain(c) => c.param_names(),
+        }
+    }
+    fn param(&self, index: usize) -> f64 {
+        match self {
+            Arm::Planar2(p) => p.param(index),
+            Arm::Chain(c) => c.param(index),
+        }
+    }
+    fn set_param_unchecked(&mut self, index: usize, value: f64) {
+        match self {
+            Arm::Planar2(p) => p.set_param_unchecked(index, value),
+            Arm::Chain(c) => c.set_param_unchecked(index, value),
+        }
+    }
+    fn validate(&self) -> Result<(), ParamError> {
+        match self {
+            Arm::Planar2(_) if N != 2 => Err(ParamError::NotPositiveDefinite(format!(
+                "the planar arm has 2 joints, not {N}"
+            ))),
+            Arm::Planar2(p) => p.validate(),
+            Arm::Chain(c) => c.validate(),
+        }
+    }
+    fn mass(&self, q: &Vector<N>) -> Matrix<N> {
+        match self {
+            Arm::Planar2(p) => mat_n(p.mass(&to2(q))),
+            Arm::Chain(c) => c.mass(q),
+        }
+    }
+    fn coriolis(&self, q: &Vector<N>, qd: &Vector<N>) -> Matrix<N> {
+        match self {
+            Arm::Planar2(p) => mat_n(p.coriolis(&to2(q), &to2(qd))),
+            Arm::Chain(c) => c.coriolis(q, qd),
+        }
+    }
+    fn gravity(&self, q: &Vector<N>) -> Vector<N> {
+        match self {
+            Arm::Planar2(p) => vec_n(p.gravity(&to2(q))),
+            Arm::Chain(c) => c.gravity(q),
+        }
+    }
+    fn friction(&self, qd: &Vector<N>) -> Vector<N> {
+        match self {
+            Arm::Planar2(p) => vec_n(p.friction(&to2(qd))),
+            Arm::Chain(c) => c.friction(qd),
+        }
+    }
+    fn n_vec(&self, q: &Vector<N>, qd: &Vector<N>) -> Vector<N> {
+        match self {
+            Arm::Planar2(p) => vec_n(p.n_vec(&to2(q), &to2(qd))),
+            Arm::Chain(c) => c.n_vec(q, qd),
+        }
+    }
+}
+
+/// The `model = …` of a scenario, resolved before the joint count is known.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ArmSpec {
+    /// `model = "planar2"`: the paper's arm.
+    Planar2,
+    /// `model = "models/NAME.urdf"`: a serial chain, gravity in its base frame.
+    Urdf {
+        path: PathBuf,
+        spec: ChainSpec,
+        gravity: [f64; 3],
+    },
+}
+
+/// Why a `model` cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ArmError {
+    #[error("model {0:?}: expected \"planar2\" or the path of a .urdf file")]
+    Unknown(String),
+    #[error("model {path}: {err}")]
+    Urdf { path: String, err: UrdfError },
+    #[error("gravity: the planar arm is horizontal (no gravity term); remove `gravity`")]
+    PlanarGravity,
+    #[error("the model has {got} joints; this build drives 1 to {max}")]
+    Joints { got: usize, max: usize },
+}
+
+impl ArmSpec {
+    /// Resolves `model` (a URDF path relative to `base_dir`, the scenario file's directory).
+    pub fn resolve(
+        model: &str,
+        base_dir: &Path,
+        gravity: Option<[f64; 3]>,
+    ) -> Result<Self, ArmError> {
+        if model.eq_ignore_ascii_case("planar2") {
+            return match gravity {
+                Some(_) => Err(ArmError::PlanarGravity),
+                None => Ok(ArmSpec::Planar2),
+            };
+        }
+        if !model.to_ascii_lowercase().ends_with(".urdf") {
+            return Err(ArmError::Unknown(model.to_string()));
+        }
+        let path = base_dir.join(model);
+        let spec = ChainSpec::from_file(&path).map_err(|err| ArmError::Urdf {
+            path: path.display().to_string(),
+            err,
+        })?;
+        Ok(ArmSpec::Urdf {
+            path,
+            spec,
+            gravity: gravity.unwrap_or(DEFAULT_GRAVITY),
+        })
+    }
+
+    pub fn joints(&self) -> usize {
+        match self {
+            ArmSpec::Planar2 => 2,
+            ArmSpec::Urdf { spec, .. } => spec.joints(),
+        }
+    }
+
+    /// A short name for reports: "planar2" or the URDF's robot name.
+    pub fn label(&self) -> String {
+        match self {
+            ArmSpec::Planar2 => "planar2".into(),
+            ArmSpec::Urdf { spec, .. } => spec.name.clone(),
+        }
+    }
+
+    /// The model with N joints (N must be [`Self::joints`]), default parameters.
+    pub fn build<const N: usize>(&self) -> Result<Arm<N>, ArmError> {
+        let wrong = || ArmError::Joints {
+            got: self.joints(),
+            max: protocol::MAX_JOINTS,
+        };
+        match self {
+            ArmSpec::Planar2 => Arm::planar2(Planar2::default()).ok_or_else(wrong),
+            ArmSpec::Urdf {
+                path,
+                spec,
+                gravity,
+            } => spec
+                .build::<N>(*gravity)
+                .map(Arm::Chain)
+                .map_err(|err| ArmError::Urdf {
+                    path: path.display().to_string(),
+                    err,
+                }),
+        }
+    }
+}
