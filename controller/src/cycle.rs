@@ -249,8 +249,10 @@ impl<const N: usize> Controller<N> {
             o.qd = d.step(&o.q);
         }
         self.last = Some(o);
-        self.pending_flags = fl;
-        self.pending_lost = lost;
+        // Accumulated until the next command: a batch read after a stall reports every sample
+        // lost before it and every fallback taken in it (`monitor replay` relies on the count).
+        self.pending_flags |= fl;
+        self.pending_lost = self.pending_lost.saturating_add(lost);
         self.report = match self.scheme {
             Scheme::Mf => {
                 self.est.push(&o.q, &o.tau);
@@ -309,6 +311,8 @@ impl<const N: usize> Controller<N> {
             n_bar,
         });
         let mut fl = self.pending_flags | self.report.flags;
+        let lost = self.pending_lost;
+        (self.pending_flags, self.pending_lost) = (0, 0);
         if sat {
             fl |= flags::TORQUE_LIMIT;
         }
@@ -320,7 +324,7 @@ impl<const N: usize> Controller<N> {
             k: o.k,
             tau,
             flags: fl,
-            lost: self.pending_lost,
+            lost,
             q_ref: r.q,
             qd_ref: r.qd,
             qdd_ref: r.qdd,

@@ -7,9 +7,11 @@ pub mod cycle;
 pub mod estimator;
 pub mod law;
 pub mod mf;
+pub mod session;
 pub mod velocity;
 pub mod wire;
 
 pub use baseline::NominalSchedule;
 pub use config::{ControllerConfig, Scheme};
 pub use cycle::{Controller, Observation, Output};
+pub use session::{Session, Took};

@@ -124,90 +124,237 @@ pub fn tracking(
     change_ks: &[u64],
     settle_tol_rad: f64,
 ) -> TrackingSummary {
-    let judged = || rows.iter().filter(|r| r.t >= judge_after_s - 1e-12);
-    let overall = ErrorStats::of(judged());
-    let mut bounds: Vec<u64> = vec![rows.first().map(|r| r.k).unwrap_or(0)];
-    bounds.extend(change_ks.iter().copied());
-    let end_k = rows.last().map(|r| r.k + 1).unwrap_or(0);
-    bounds.push(end_k);
-    let ts = 1e-3;
-    let mut phases = Vec::new();
-    for w in bounds.windows(2) {
-        let (a, b) = (w[0], w[1]);
-        let err = ErrorStats::of(
-            rows.iter()
-                .filter(|r| r.k >= a && r.k < b && r.t >= judge_after_s - 1e-12),
-        );
-        phases.push(Phase {
-            from_s: a as f64 * ts,
-            to_s: b as f64 * ts,
-            error: err,
-        });
-    }
-    let mut changes = Vec::new();
-    for (i, &kc) in change_ks.iter().enumerate() {
-        let phase_end = change_ks.get(i + 1).copied().unwrap_or(end_k);
-        let idx = rows.iter().position(|r| r.k >= kc);
-        let Some(ic) = idx else { continue };
-        let before = if ic > 0 { rows[ic - 1] } else { rows[ic] };
-        let jump = rows[ic].m[0] - before.m[0];
-        let in_phase: Vec<&SignalRow> = rows[ic..].iter().take_while(|r| r.k < phase_end).collect();
-        let last_bad = in_phase
-            .iter()
-            .rposition(|r| r.e().iter().any(|e| !(e.abs() < settle_tol_rad)));
-        let settle_s = match last_bad {
-            None => Some(0.0),
-            Some(j) if j + 1 < in_phase.len() => Some((in_phase[j + 1].k - kc) as f64 * ts),
-            Some(_) => None,
-        };
-        let frac_time = |frac: f64| -> Option<f64> {
-            if jump.abs() < 1e-9 {
-                return None;
-            }
-            in_phase
-                .iter()
-                .find(|r| (r.m_hat[0] - before.m_hat[0]) / jump >= frac)
-                .map(|r| (r.k - kc) as f64 * ts)
-        };
-        let max_e_after = in_phase
-            .iter()
-            .take(1000)
-            .map(|r| r.e().iter().map(|e| e.abs()).fold(0.0, f64::max))
-            .fold(0.0, f64::max);
-        changes.push(ChangeResponse {
-            k: kc,
-            t_s: kc as f64 * ts,
-            settle_s,
-            m11_jump: jump,
-            m11_t50_s: frac_time(0.5),
-            m11_t90_s: frac_time(0.9),
-            max_e_after,
-        });
-    }
-    let joints = rows.first().map(|r| r.joints).unwrap_or(0);
-    let (mut msq, mut mmax, mut nsq, mut count) = (0.0, 0.0f64, vec![0.0; joints], 0usize);
-    for r in judged() {
-        let m = m_rel_err(r);
-        msq += m * m;
-        mmax = mmax.max(m);
-        for j in 0..joints.min(r.joints) {
-            let d = r.n_hat[j] - r.n[j];
-            nsq[j] += d * d;
+    let mut acc = TrackingAcc::new(judge_after_s, settle_tol_rad);
+    let mut next = 0;
+    for r in rows {
+        while next < change_ks.len() && change_ks[next] <= r.k {
+            acc.change(change_ks[next]);
+            next += 1;
         }
-        count += 1;
+        acc.push(r);
     }
-    let c = count.max(1) as f64;
-    let diverged = !overall.worst_max().is_finite() || overall.worst_max() > 1.0;
-    TrackingSummary {
-        judge_after_s,
-        settle_tol_rad,
-        overall,
-        phases,
-        changes,
-        m_rel_err_rms: (msq / c).sqrt(),
-        m_rel_err_max: mmax,
-        n_err_rms: nsq.iter().map(|v| (v / c).sqrt()).collect(),
-        diverged,
+    for &k in &change_ks[next..] {
+        acc.change(k);
+    }
+    acc.finish()
+}
+
+/// Running max and sum of squares per joint.
+#[derive(Debug, Clone, Default)]
+struct ErrAcc {
+    max: Vec<f64>,
+    sq: Vec<f64>,
+    samples: usize,
+}
+
+impl ErrAcc {
+    fn push(&mut self, r: &SignalRow) {
+        let e = r.e();
+        if self.max.len() < r.joints {
+            self.max.resize(r.joints, 0.0);
+            self.sq.resize(r.joints, 0.0);
+        }
+        for j in 0..r.joints {
+            let a = if e[j].is_finite() {
+                e[j].abs()
+            } else {
+                f64::INFINITY
+            };
+            self.max[j] = self.max[j].max(a);
+            self.sq[j] += a * a;
+        }
+        self.samples += 1;
+    }
+    fn stats(&self) -> ErrorStats {
+        ErrorStats {
+            max: self.max.clone(),
+            rms: if self.samples > 0 {
+                self.sq
+                    .iter()
+                    .map(|v| (v / self.samples as f64).sqrt())
+                    .collect()
+            } else {
+                Vec::new()
+            },
+            samples: self.samples,
+        }
+    }
+}
+
+/// The response to one change, accumulated over its phase.
+#[derive(Debug, Clone)]
+struct ChangeAcc {
+    k: u64,
+    /// The row before the change's first row, and the jump of M11 between them.
+    before: Option<SignalRow>,
+    jump: f64,
+    rows: usize,
+    had_bad: bool,
+    /// First k after the last row out of tolerance.
+    after_bad: Option<u64>,
+    t50: Option<f64>,
+    t90: Option<f64>,
+    max_e_after: f64,
+}
+
+/// [`tracking`] one row at a time, in k order, with constant memory: what a monitor running for
+/// hours keeps instead of its rows. A change is announced with [`TrackingAcc::change`] before
+/// the first row at or after its k.
+#[derive(Debug, Clone)]
+pub struct TrackingAcc {
+    judge_after_s: f64,
+    tol: f64,
+    overall: ErrAcc,
+    /// (first k, judged error) of each phase.
+    phases: Vec<(Option<u64>, ErrAcc)>,
+    changes: Vec<ChangeAcc>,
+    prev: Option<SignalRow>,
+    last_k: Option<u64>,
+    joints: Option<usize>,
+    msq: f64,
+    mmax: f64,
+    nsq: Vec<f64>,
+    mcount: usize,
+}
+
+impl TrackingAcc {
+    pub fn new(judge_after_s: f64, settle_tol_rad: f64) -> Self {
+        Self {
+            judge_after_s,
+            tol: settle_tol_rad,
+            overall: ErrAcc::default(),
+            phases: vec![(None, ErrAcc::default())],
+            changes: Vec::new(),
+            prev: None,
+            last_k: None,
+            joints: None,
+            msq: 0.0,
+            mmax: 0.0,
+            nsq: Vec::new(),
+            mcount: 0,
+        }
+    }
+
+    /// A parameter change held from sample k on.
+    pub fn change(&mut self, k: u64) {
+        self.phases.push((Some(k), ErrAcc::default()));
+        self.changes.push(ChangeAcc {
+            k,
+            before: None,
+            jump: 0.0,
+            rows: 0,
+            had_bad: false,
+            after_bad: None,
+            t50: None,
+            t90: None,
+            max_e_after: 0.0,
+        });
+    }
+
+    pub fn push(&mut self, r: &SignalRow) {
+        let ts = 1e-3;
+        if self.phases[0].0.is_none() {
+            self.phases[0].0 = Some(r.k);
+        }
+        let joints = *self.joints.get_or_insert(r.joints);
+        let judged = r.t >= self.judge_after_s - 1e-12;
+        if judged {
+            self.overall.push(r);
+            if let Some(p) = self.phases.last_mut() {
+                p.1.push(r);
+            }
+            let m = m_rel_err(r);
+            self.msq += m * m;
+            self.mmax = self.mmax.max(m);
+            if self.nsq.len() < joints {
+                self.nsq.resize(joints, 0.0);
+            }
+            for j in 0..joints.min(r.joints) {
+                let d = r.n_hat[j] - r.n[j];
+                self.nsq[j] += d * d;
+            }
+            self.mcount += 1;
+        }
+        let prev = self.prev;
+        if let Some(c) = self.changes.last_mut() {
+            let before = *c.before.get_or_insert(prev.unwrap_or(*r));
+            if c.rows == 0 {
+                c.jump = r.m[0] - before.m[0];
+            }
+            let e = r.e();
+            let bad = e.iter().any(|e| !(e.abs() < self.tol));
+            if bad {
+                (c.had_bad, c.after_bad) = (true, None);
+            } else if c.had_bad && c.after_bad.is_none() {
+                c.after_bad = Some(r.k);
+            }
+            if c.jump.abs() >= 1e-9 {
+                let frac = (r.m_hat[0] - before.m_hat[0]) / c.jump;
+                let dt = (r.k - c.k) as f64 * ts;
+                if c.t50.is_none() && frac >= 0.5 {
+                    c.t50 = Some(dt);
+                }
+                if c.t90.is_none() && frac >= 0.9 {
+                    c.t90 = Some(dt);
+                }
+            }
+            if c.rows < 1000 {
+                c.max_e_after = c
+                    .max_e_after
+                    .max(e.iter().map(|e| e.abs()).fold(0.0, f64::max));
+            }
+            c.rows += 1;
+        }
+        self.prev = Some(*r);
+        self.last_k = Some(r.k);
+    }
+
+    pub fn finish(&self) -> TrackingSummary {
+        let ts = 1e-3;
+        let end_k = self.last_k.map(|k| k + 1).unwrap_or(0);
+        let first = self.phases[0].0.unwrap_or(0);
+        let mut phases = Vec::new();
+        for (i, (from, err)) in self.phases.iter().enumerate() {
+            let a = from.unwrap_or(first);
+            let b = self.phases.get(i + 1).and_then(|p| p.0).unwrap_or(end_k);
+            phases.push(Phase {
+                from_s: a as f64 * ts,
+                to_s: b as f64 * ts,
+                error: err.stats(),
+            });
+        }
+        let changes = self
+            .changes
+            .iter()
+            .filter(|c| c.rows > 0)
+            .map(|c| ChangeResponse {
+                k: c.k,
+                t_s: c.k as f64 * ts,
+                settle_s: match (c.had_bad, c.after_bad) {
+                    (false, _) => Some(0.0),
+                    (true, Some(k)) => Some((k - c.k) as f64 * ts),
+                    (true, None) => None,
+                },
+                m11_jump: c.jump,
+                m11_t50_s: c.t50,
+                m11_t90_s: c.t90,
+                max_e_after: c.max_e_after,
+            })
+            .collect();
+        let overall = self.overall.stats();
+        let cnt = self.mcount.max(1) as f64;
+        let diverged = !overall.worst_max().is_finite() || overall.worst_max() > 1.0;
+        TrackingSummary {
+            judge_after_s: self.judge_after_s,
+            settle_tol_rad: self.tol,
+            overall,
+            phases,
+            changes,
+            m_rel_err_rms: (self.msq / cnt).sqrt(),
+            m_rel_err_max: self.mmax,
+            n_err_rms: self.nsq.iter().map(|v| (v / cnt).sqrt()).collect(),
+            diverged,
+        }
     }
 }
 

@@ -160,14 +160,115 @@ fn panels(
 }
 
 /// Every `step`-th row, to keep the PNGs light.
-fn thin(rows: &[SignalRow]) -> impl Iterator<Item = &SignalRow> {
-    let step = (rows.len() / 4000).max(1);
-    rows.iter().step_by(step)
+/// The min/max envelope of a run's signals in at most about 4·`cap` rows, built one row at a time
+/// with constant memory, so an hour-long run plots every spike. Each bucket of consecutive rows
+/// becomes two synthetic rows, its elementwise minimum and maximum of every plotted quantity
+/// (e, M̄, M, N̄, N, τ); e is carried in `q` with `q_ref = 0`. When the buckets fill up, pairs
+/// are merged and each bucket then covers twice as many rows.
+#[derive(Debug, Clone)]
+pub struct Envelope {
+    cap: usize,
+    per: u64,
+    buckets: Vec<(SignalRow, SignalRow)>,
+    cur: Option<(SignalRow, SignalRow, u64)>,
+}
+
+fn as_error_row(r: &SignalRow) -> SignalRow {
+    let mut x = *r;
+    x.q = r.e();
+    x.q_ref = [0.0; protocol::MAX_JOINTS];
+    x
+}
+
+fn widen(lo: &mut SignalRow, hi: &mut SignalRow, r: &SignalRow) {
+    fn each<const L: usize>(a: &mut [f64; L], b: &mut [f64; L], x: &[f64; L]) {
+        for i in 0..L {
+            a[i] = a[i].min(x[i]);
+            b[i] = b[i].max(x[i]);
+        }
+    }
+    each(&mut lo.q, &mut hi.q, &r.q);
+    each(&mut lo.tau, &mut hi.tau, &r.tau);
+    each(&mut lo.m_hat, &mut hi.m_hat, &r.m_hat);
+    each(&mut lo.m, &mut hi.m, &r.m);
+    each(&mut lo.n_hat, &mut hi.n_hat, &r.n_hat);
+    each(&mut lo.n, &mut hi.n, &r.n);
+    hi.t = r.t;
+    hi.k = r.k;
+}
+
+impl Envelope {
+    pub fn new(cap: usize) -> Self {
+        Self {
+            cap: cap.max(2),
+            per: 1,
+            buckets: Vec::new(),
+            cur: None,
+        }
+    }
+
+    pub fn of(rows: &[SignalRow], cap: usize) -> Self {
+        let mut e = Self::new(cap);
+        rows.iter().for_each(|r| e.push(r));
+        e
+    }
+
+    pub fn push(&mut self, r: &SignalRow) {
+        let x = as_error_row(r);
+        let (lo, hi, n) = self.cur.get_or_insert((x, x, 0));
+        if *n > 0 {
+            widen(lo, hi, &x);
+        }
+        *n += 1;
+        if *n >= self.per {
+            let (lo, hi, _) = self.cur.take().expect("set above");
+            self.buckets.push((lo, hi));
+        }
+        if self.buckets.len() >= 2 * self.cap {
+            let merged = self
+                .buckets
+                .chunks(2)
+                .map(|p| {
+                    let (mut lo, mut hi) = p[0];
+                    if let Some(b) = p.get(1) {
+                        widen(&mut lo, &mut hi, &b.0);
+                        widen(&mut lo, &mut hi, &b.1);
+                    }
+                    (lo, hi)
+                })
+                .collect();
+            self.buckets = merged;
+            self.per *= 2;
+        }
+    }
+
+    /// The envelope as rows, in time order (minimum at a bucket's first t, maximum at its last).
+    pub fn rows(&self) -> Vec<SignalRow> {
+        let mut v = Vec::with_capacity(2 * self.buckets.len() + 2);
+        let cur = self.cur.as_ref().map(|(l, h, _)| (*l, *h));
+        for (lo, hi) in self.buckets.iter().copied().chain(cur) {
+            v.push(lo);
+            if hi.k != lo.k {
+                v.push(hi);
+            }
+        }
+        v
+    }
+
+    /// Heap bytes held (bounded by the cap).
+    pub fn bytes(&self) -> usize {
+        self.buckets.capacity() * std::mem::size_of::<(SignalRow, SignalRow)>()
+    }
 }
 
 /// Fig. 3–5 of the paper from a run's signals.
+///
+/// `rows` are a run's rows or an [`Envelope`]'s (enveloping is idempotent): either way the plot is
+/// drawn from at most about 4000 envelope rows and shows every spike.
 pub fn signal_plots(dir: &Path, name: &str, rows: &[SignalRow], marks: &[f64]) -> Res {
-    let col = |f: &dyn Fn(&SignalRow) -> f64| thin(rows).map(|r| (r.t, f(r))).collect::<Vec<_>>();
+    let env = Envelope::of(rows, 1000).rows();
+    let rows = &env[..];
+    let col = |f: &dyn Fn(&SignalRow) -> f64| rows.iter().map(|r| (r.t, f(r))).collect::<Vec<_>>();
     let n = rows.first().map(|r| r.joints).unwrap_or(2);
     let color = |j: usize| COLORS[j % COLORS.len()];
     let e_rows: Vec<(String, Vec<Series>)> = (0..n)
@@ -298,14 +399,15 @@ pub fn timing_plots(dir: &Path, name: &str, t: &Timing, marks: &[f64]) -> Res {
     }
     let mut ser = Vec::new();
     for (i, m) in t.metrics.iter().enumerate() {
-        if m.intervals.is_empty() {
+        let per_second = m.per_second_max();
+        if per_second.is_empty() {
             continue;
         }
         ser.push(series(
             m.name,
-            m.intervals
+            per_second
                 .iter()
-                .map(|(s, h)| (*s as f64, h.max() as f64 / 1e3))
+                .map(|(s, mx)| (*s as f64, *mx as f64 / 1e3))
                 .collect(),
             COLORS[i % COLORS.len()],
             false,
@@ -339,4 +441,49 @@ pub fn bode_plot(path: &Path, title: &str, curves: &[(String, Vec<(f64, f64)>)])
         &[150.0],
         false,
     )
+}
+
+#[cfg(test)]
+mod envelope_tests {
+    use super::*;
+
+    #[test]
+    fn the_envelope_keeps_every_spike_in_bounded_rows() {
+        let mut env = Envelope::new(100);
+        let mut rows = Vec::new();
+        for k in 0..1_000_000u64 {
+            let mut r = SignalRow {
+                k,
+                t: k as f64 * 1e-3,
+                joints: 2,
+                ..SignalRow::default()
+            };
+            r.q[0] = if k == 654_321 {
+                0.5
+            } else {
+                1e-4 * ((k % 7) as f64)
+            };
+            r.tau[1] = if k == 10 { -80.0 } else { 1.0 };
+            env.push(&r);
+            if k < 1000 {
+                rows.push(r);
+            }
+        }
+        let out = env.rows();
+        assert!(out.len() <= 400, "{} rows", out.len());
+        let emax = out.iter().map(|r| r.e()[0]).fold(f64::MIN, f64::max);
+        let tmin = out.iter().map(|r| r.tau[1]).fold(f64::MAX, f64::min);
+        assert_eq!((emax, tmin), (0.5, -80.0));
+        // time order, and the first and last rows' times kept
+        assert!(out.windows(2).all(|w| w[0].t <= w[1].t));
+        assert_eq!(out.first().unwrap().t, 0.0);
+        assert!((out.last().unwrap().t - 999.999).abs() < 1e-9);
+        // a short run is its own envelope
+        let small = Envelope::of(&rows, 1000).rows();
+        assert_eq!(small.len(), 1000);
+        assert!(small
+            .iter()
+            .zip(&rows)
+            .all(|(a, b)| a.e()[0] == b.e()[0] && a.tau == b.tau));
+    }
 }

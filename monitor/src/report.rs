@@ -140,8 +140,11 @@ pub fn hlog(m: &Metric, start: std::time::SystemTime) -> Result<Vec<u8>, String>
             .begin_log_with(&mut out, &mut ser)
             .map_err(|e| e.to_string())?;
         let tag = Tag::new(m.name);
-        for (sec, h) in &m.intervals {
-            w.write_histogram(h, Duration::from_secs(*sec), Duration::from_secs(1), tag)
+        for i in m.intervals() {
+            let h = i
+                .histogram()
+                .ok_or_else(|| format!("{}: second {} does not decode", m.name, i.sec))?;
+            w.write_histogram(&h, Duration::from_secs(i.sec), Duration::from_secs(1), tag)
                 .map_err(|e| format!("{e:?}"))?;
         }
     }

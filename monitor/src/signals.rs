@@ -180,6 +180,51 @@ pub fn write_csv(w: &mut impl Write, rows: &[SignalRow]) -> std::io::Result<()> 
     Ok(())
 }
 
+/// `signals.csv` written as the rows come (a long run keeps no rows in memory): the header with
+/// the first row, every row in the first row's joint count.
+pub struct CsvStream<W: Write> {
+    w: W,
+    joints: Option<usize>,
+    pub rows: u64,
+}
+
+impl<W: Write> CsvStream<W> {
+    pub fn new(w: W) -> Self {
+        Self {
+            w,
+            joints: None,
+            rows: 0,
+        }
+    }
+
+    pub fn push(&mut self, r: &SignalRow) -> std::io::Result<()> {
+        let n = match self.joints {
+            Some(n) => n,
+            None => {
+                writeln!(self.w, "{}", header(r.joints))?;
+                *self.joints.insert(r.joints)
+            }
+        };
+        if r.joints != n {
+            return Err(std::io::Error::other(format!(
+                "row k = {} has {} joints, the file {n}",
+                r.k, r.joints
+            )));
+        }
+        self.rows += 1;
+        write_row(&mut self.w, r)
+    }
+
+    /// Flushes; a run without rows still gets its (2-joint) header, as [`write_csv`] writes it.
+    pub fn finish(mut self) -> std::io::Result<W> {
+        if self.joints.is_none() {
+            writeln!(self.w, "{}", header(2))?;
+        }
+        self.w.flush()?;
+        Ok(self.w)
+    }
+}
+
 /// Reads `signals.csv` back (for tests and reports); the joint count comes from the header.
 pub fn read_csv(text: &str) -> Result<Vec<SignalRow>, String> {
     let mut lines = text.lines();
@@ -238,6 +283,43 @@ pub fn read_csv(text: &str) -> Result<Vec<SignalRow>, String> {
         out.push(r);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod stream_tests {
+    use super::*;
+
+    #[test]
+    fn the_stream_writes_what_write_csv_writes() {
+        let rows: Vec<SignalRow> = (0..50)
+            .map(|k| {
+                let mut r = SignalRow {
+                    k,
+                    t: k as f64 * 1e-3,
+                    joints: 3,
+                    ..SignalRow::default()
+                };
+                r.q[2] = k as f64 * 0.25;
+                r
+            })
+            .collect();
+        let mut whole = Vec::new();
+        write_csv(&mut whole, &rows).unwrap();
+        let mut st = CsvStream::new(Vec::new());
+        for r in &rows {
+            st.push(r).unwrap();
+        }
+        assert_eq!(st.rows, 50);
+        assert_eq!(st.finish().unwrap(), whole);
+        let mut st = CsvStream::new(Vec::new());
+        st.push(&rows[0]).unwrap();
+        assert!(st
+            .push(&SignalRow {
+                joints: 2,
+                ..rows[1]
+            })
+            .is_err());
+    }
 }
 
 #[cfg(test)]

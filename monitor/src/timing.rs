@@ -33,13 +33,56 @@ pub fn histogram() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds")
 }
 
+/// One second of a metric, kept compressed (V2 + DEFLATE, a few hundred bytes): a whole
+/// histogram per second would be 200 kB, 1.3 MB/s over the six metrics (issue 14's soak).
+#[derive(Debug, Clone)]
+pub struct Interval {
+    pub sec: u64,
+    pub count: u64,
+    pub max_ns: u64,
+    data: Vec<u8>,
+}
+
+impl Interval {
+    fn seal(sec: u64, h: &Histogram<u64>) -> Self {
+        let mut data = Vec::new();
+        // Serializing into a Vec cannot fail for a valid histogram; an empty `data` decodes to
+        // None below rather than to a wrong histogram.
+        let _ = hdrhistogram::serialization::Serializer::serialize(
+            &mut hdrhistogram::serialization::V2DeflateSerializer::new(),
+            h,
+            &mut data,
+        );
+        Self {
+            sec,
+            count: h.len(),
+            max_ns: h.max(),
+            data,
+        }
+    }
+
+    /// The second's histogram.
+    pub fn histogram(&self) -> Option<Histogram<u64>> {
+        hdrhistogram::serialization::Deserializer::new()
+            .deserialize(&mut std::io::Cursor::new(&self.data))
+            .ok()
+    }
+
+    /// Bytes held.
+    pub fn size(&self) -> usize {
+        self.data.capacity()
+    }
+}
+
 /// One metric: the whole-run histogram and its per-second intervals.
 #[derive(Debug, Clone)]
 pub struct Metric {
     pub name: &'static str,
     pub hist: Histogram<u64>,
-    /// (second index, histogram of that second).
-    pub intervals: Vec<(u64, Histogram<u64>)>,
+    /// The second being recorded.
+    current: Option<(u64, Histogram<u64>)>,
+    /// Completed seconds, compressed.
+    sealed: Vec<Interval>,
 }
 
 impl Metric {
@@ -47,7 +90,8 @@ impl Metric {
         Self {
             name,
             hist: histogram(),
-            intervals: Vec::new(),
+            current: None,
+            sealed: Vec::new(),
         }
     }
 
@@ -56,16 +100,43 @@ impl Metric {
         let v = ns.clamp(1, self.hist.high());
         let _ = self.hist.record(v);
         let sec = t_s.max(0.0) as u64;
-        match self.intervals.last_mut() {
+        match self.current.as_mut() {
             Some((s, h)) if *s == sec => {
                 let _ = h.record(v);
             }
             _ => {
+                if let Some((s, h)) = self.current.take() {
+                    self.sealed.push(Interval::seal(s, &h));
+                }
                 let mut h = histogram();
                 let _ = h.record(v);
-                self.intervals.push((sec, h));
+                self.current = Some((sec, h));
             }
         }
+    }
+
+    /// Every second with samples, in order (the current one sealed on the fly).
+    pub fn intervals(&self) -> Vec<Interval> {
+        let mut v = self.sealed.clone();
+        if let Some((s, h)) = &self.current {
+            v.push(Interval::seal(*s, h));
+        }
+        v
+    }
+
+    /// (second, max ns) of every second with samples.
+    pub fn per_second_max(&self) -> Vec<(u64, u64)> {
+        let mut v: Vec<(u64, u64)> = self.sealed.iter().map(|i| (i.sec, i.max_ns)).collect();
+        if let Some((s, h)) = &self.current {
+            v.push((*s, h.max()));
+        }
+        v
+    }
+
+    /// Heap bytes held by the completed seconds.
+    pub fn interval_bytes(&self) -> usize {
+        self.sealed.iter().map(Interval::size).sum::<usize>()
+            + self.sealed.capacity() * std::mem::size_of::<Interval>()
     }
 
     /// Value at quantile q, µs.
@@ -273,6 +344,11 @@ mod tests {
         assert!((s2a.hist.max() as f64 / 1e3 - 5000.0).abs() < 5.0);
         assert_eq!(t.misses.count, 1);
         assert_eq!(t.worst_s2a.unwrap().0, 500);
-        assert_eq!(t.metrics[WAKEUP].intervals.len(), 1);
+        assert_eq!(t.metrics[WAKEUP].intervals().len(), 1);
+        let h = t.metrics[WAKEUP].intervals()[0].histogram().unwrap();
+        assert_eq!(
+            (h.len(), h.max()),
+            (t.metrics[WAKEUP].hist.len(), t.metrics[WAKEUP].hist.max())
+        );
     }
 }

@@ -135,8 +135,10 @@ set = {{ ZZ1R = 5.0 }}
     let silent = periods(&s, "controller_silent");
     let safe = periods(&s, "safe_torque");
     let big = silent.iter().max_by_key(|p| p.2).copied().unwrap();
+    // The command that ends the stall answers the newest queued sample after the controller has
+    // drained its queue, so it may itself be late: a miss the monitor saw a command for.
     assert!(
-        big.2 >= longest,
+        big.2 + 1 >= longest,
         "silent {big:?} vs longest miss run {longest}"
     );
     let safe_in_big: Vec<_> = safe
@@ -157,6 +159,76 @@ set = {{ ZZ1R = 5.0 }}
         .filter(|r| r[19].parse::<u32>().unwrap() & (1 << 24) != 0)
         .count() as u64;
     assert!(no_tel >= big.2, "{no_tel} rows without telemetry");
+
+    // The recording: the four stream channels with their schemas, one sample and one truth per
+    // cycle in k order, both changes.
+    let rec = monitor::recording::Recording::open(&out.join("recording.mcap")).unwrap();
+    for t in [
+        "/ramp/samples",
+        "/ramp/commands",
+        "/ramp/telemetry",
+        "/ramp/truth",
+    ] {
+        let (schema, enc, msg) = rec.channels.get(t).unwrap_or_else(|| panic!("no {t}"));
+        assert!(schema.starts_with("ramp."), "{t}: {schema}");
+        assert_eq!((enc.as_str(), msg.as_str()), ("jsonschema", "json"), "{t}");
+    }
+    assert!(
+        rec.samples.iter().map(|x| x.k).eq(0..cycles),
+        "samples not one per cycle in order"
+    );
+    assert!(
+        rec.truth_ks.iter().copied().eq(0..cycles),
+        "truth not one per cycle in order"
+    );
+    assert_eq!(
+        rec.param_changes.iter().map(|c| c.k).collect::<Vec<_>>(),
+        ch
+    );
+    assert!(rec.scenario.is_some());
+    // Replay through the controller library: every recorded command identical, across the
+    // 1.5 s stall (whose oldest samples the controller's queue dropped: skipped as it did).
+    let o = Command::new(bin("monitor"))
+        .arg("replay")
+        .arg(&out)
+        .output_within(120);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "replay: {text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let num = |text: &str, key: &str| -> u64 {
+        text.split(key)
+            .next()
+            .and_then(|a| a.rsplit(' ').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("{key:?} in {text}"))
+    };
+    let compared = num(&text, " commands compared");
+    assert_eq!(num(&text, " differ"), 0, "{text}");
+    assert!(
+        compared + longest + 200 >= cycles,
+        "{compared} of {cycles} compared: {text}"
+    );
+    assert!(text.contains("never received"), "{text}");
+    // Replayed against another controller (T = 0.12 s instead of 0.1 s): differences, exit 1.
+    let other_text = std::fs::read_to_string(&scen)
+        .unwrap()
+        .replace("window_s = 0.1", "window_s = 0.12");
+    let other = scenario(&dir, "other", &other_text);
+    let o = Command::new(bin("monitor"))
+        .arg("replay")
+        .arg(&out)
+        .arg("--scenario")
+        .arg(&other)
+        .output_within(120);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("NOT identical") && num(&text, " differ") > 1000,
+        "{text}"
+    );
 }
 
 #[test]

@@ -6,13 +6,12 @@ use apps::RtArgs;
 use clap::{Parser, Subcommand};
 use controller::mf::{Family, Weights};
 use controller::wire::{self, CycleTimes};
-use controller::{Controller, ControllerConfig, NominalSchedule, Scheme};
-use dynamics::{with_model_params, Arm, ArmSpec};
+use controller::{session, Session, Took};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
-use protocol::{flags, Command, Sample, Telemetry, PERIOD_NS, PERIOD_S};
+use protocol::{Command, Sample, Telemetry, PERIOD_NS, PERIOD_S};
 use rt::{self, WaitMode};
-use scenario::{ModelSpec, ScenarioFile, Trajectory};
+use scenario::Trajectory;
 use std::path::PathBuf;
 use transport::deployment::{self, PeerState, Role};
 
@@ -138,7 +137,7 @@ fn bode(family: &str, l: f64, window: f64, step: f64) -> Result<()> {
     Ok(())
 }
 
-type Scenario = ScenarioFile<ModelSpec, ControllerConfig>;
+type Scenario = session::ControllerScenario;
 
 fn hist() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 10_000_000_000, 3).expect("static bounds")
@@ -150,33 +149,6 @@ enum Ended {
     PlantStopped,
     /// The plant's node is dead: it was killed or crashed.
     PlantDied,
-}
-
-/// The computed-torque baseline's model and its timeline, from the scenario's `[plant]` model;
-/// None for the model-free schemes, which never look at it (nor read the model file).
-fn nominal<const N: usize>(
-    sc: &Scenario,
-    config: &std::path::Path,
-) -> Result<Option<(Arm<N>, NominalSchedule<N>)>> {
-    if sc.controller.scheme != Scheme::ComputedTorque {
-        return Ok(None);
-    }
-    let dir = config.parent().filter(|p| !p.as_os_str().is_empty());
-    let spec = ArmSpec::resolve(
-        &sc.plant.model,
-        dir.unwrap_or(std::path::Path::new(".")),
-        sc.plant.gravity,
-    )?;
-    let base = spec.build::<N>()?;
-    let pairs: Vec<(&str, f64)> = sc
-        .plant
-        .params
-        .iter()
-        .map(|(n, v)| (n.as_str(), *v))
-        .collect();
-    let (model, _) = with_model_params(&base, &pairs)?;
-    let tl: Vec<Vec<(String, f64)>> = sc.timeline.iter().map(|e| e.pairs()).collect();
-    Ok(Some((model, NominalSchedule::new(model, &tl)?)))
 }
 
 fn run(
@@ -204,15 +176,11 @@ fn run_n<const N: usize>(
     connect_timeout: f64,
     persist: bool,
 ) -> Result<Ended> {
-    let nominal = nominal::<N>(&sc, &config).map_err(|e| anyhow!("{}: {e}", config.display()))?;
-    let fresh = Controller::new(
-        &sc.controller,
-        &traj,
-        PERIOD_S,
-        nominal.as_ref().map(|n| n.0),
-    )
-    .map_err(|e| anyhow!("{}: {e}", config.display()))?;
-    let fresh_schedule = nominal.map(|n| n.1);
+    let dir = config.parent().filter(|p| !p.as_os_str().is_empty());
+    let (fresh, schedule) =
+        session::build::<N>(&sc, &traj, dir.unwrap_or(std::path::Path::new(".")))
+            .map_err(|e| anyhow!("{}: {e}", config.display()))?;
+    let window_s = fresh.estimator().window_s();
     let dep = dep
         .or(sc.deployment.clone())
         .unwrap_or_else(|| deployment::DEFAULT_DEPLOYMENT.into());
@@ -264,13 +232,12 @@ fn run_n<const N: usize>(
     eprintln!(
         "controller: deployment {dep}, {N} joints, scheme {:?}, window {} s, wait={:?}, {}",
         sc.controller.scheme,
-        fresh.estimator().window_s(),
+        window_s,
         rtc.wait,
         rep.summary()
     );
 
-    let mut ctrl = fresh.clone();
-    let mut schedule = fresh_schedule.clone();
+    let mut session = Session::new(fresh, schedule, persist);
     let (mut h_est, mut h_cycle) = (hist(), hist());
     let start = rt::now_ns();
     let mut seen_plant = false;
@@ -278,11 +245,10 @@ fn run_n<const N: usize>(
     let mut last_check_ns = start;
     let mut said_silent = false;
     let mut last_recv: u64 = 0;
-    let mut last_k: Option<u64> = None;
     let mut cycles: u64 = 0;
-    // The plant's last sample says so; streams that stop without it mean the plant died (its
-    // node may already have been cleaned up by another process, so Absent alone proves nothing).
-    let mut plant_ended = false;
+    // The plant's last sample says it ended (`Session::plant_ended`); streams that stop without
+    // it mean the plant died (its node may already have been cleaned up by another process, so
+    // Absent alone proves nothing).
     let poll_sleep_ns = rtc.poll_sleep_us * 1000;
     let ended = 'outer: loop {
         if rt::stop_requested() {
@@ -297,34 +263,22 @@ fn run_n<const N: usize>(
                 Ok(o) => o,
                 Err(e) => bail!("sample k = {}: {e}; refusing to drive it", s.k),
             };
-            // A sample after the plant's last one, or with k not after the last k, comes from a
-            // new plant (it starts at k = 0 with a new trajectory clock). With --persist the
-            // controller starts afresh for it; without, such samples are stale and ignored.
-            let restarted = plant_ended || last_k.is_some_and(|lk| s.k <= lk);
-            if persist && restarted && seen_plant {
-                eprintln!(
-                    "controller: a new plant (sample k = {} after k = {}); starting afresh",
-                    s.k,
-                    last_k.map(|k| k.to_string()).unwrap_or_else(|| "-".into())
-                );
-                ctrl = fresh.clone();
-                schedule = fresh_schedule.clone();
-                (last_k, last_recv, said_silent, plant_ended) = (None, 0, false, false);
-            }
-            plant_ended |= s.flags & flags::END_OF_RUN != 0;
-            if s.flags & flags::PARAM_CHANGE != 0 {
-                if let (Some(sch), true) =
-                    (schedule.as_mut(), ctrl.scheme() == Scheme::ComputedTorque)
-                {
-                    if let Some(m) = sch.on_param_change() {
-                        ctrl.set_nominal_model(m);
-                    }
-                }
-            }
             let t1 = rt::now_ns();
             recv = t1;
-            ctrl.observe(&obs);
+            let took = session.take(&obs, s.flags);
             est_ns = rt::now_ns() - t1;
+            match took {
+                Took::Observed => {}
+                Took::Stale => continue,
+                Took::Restarted { after_k } => {
+                    eprintln!(
+                        "controller: a new plant (sample k = {} after k = {}); starting afresh",
+                        s.k,
+                        after_k.map(|k| k.to_string()).unwrap_or_else(|| "-".into())
+                    );
+                    (last_recv, said_silent) = (0, false);
+                }
+            }
             newest = Some(s);
         }
         let Some(s) = newest else {
@@ -337,11 +291,14 @@ fn run_n<const N: usize>(
                 last_check_ns = now;
                 let state = deployment::peer_state(&dep, "plant")?;
                 if seen_plant && state != PeerState::Alive {
-                    let died = state == PeerState::Dead || !plant_ended;
+                    let died = state == PeerState::Dead || !session.plant_ended();
                     eprintln!(
                         "controller: the plant {} (last sample k = {}, {:.0} ms ago){}",
                         if died { "died" } else { "stopped" },
-                        last_k.map(|k| k.to_string()).unwrap_or_else(|| "-".into()),
+                        session
+                            .last_k()
+                            .map(|k| k.to_string())
+                            .unwrap_or_else(|| "-".into()),
                         (now - last_sample_ns) as f64 / 1e6,
                         if persist {
                             "; waiting for the next one"
@@ -357,10 +314,8 @@ fn run_n<const N: usize>(
                         };
                     }
                     // A new plant starts at k = 0 with a new trajectory clock: start afresh.
-                    ctrl = fresh.clone();
-                    schedule = fresh_schedule.clone();
-                    (seen_plant, last_k, last_recv, said_silent, plant_ended) =
-                        (false, None, 0, false, false);
+                    session.reset();
+                    (seen_plant, last_recv, said_silent) = (false, 0, false);
                 } else if seen_plant && !said_silent {
                     said_silent = true;
                     eprintln!(
@@ -384,8 +339,7 @@ fn run_n<const N: usize>(
         seen_plant = true;
         said_silent = false;
         last_sample_ns = recv;
-        last_k = Some(s.k);
-        let out = ctrl.control();
+        let out = session.control();
         let mut times = CycleTimes {
             t_k_ns: s.t_k_ns,
             recv_ns: recv,

@@ -8,8 +8,10 @@ use anyhow::{anyhow, bail, Context, Result};
 use clap::{Parser, Subcommand};
 use monitor::events::EventLog;
 use monitor::join::{Cycle, CycleJoiner};
+use monitor::recording::Recorder;
 use monitor::report::{self, Summary};
 use monitor::signals::SignalRow;
+use monitor::sink::RowSink;
 use monitor::timing::{Timing, FLOOR};
 use monitor::{lockstep, metrics, plots, scenario, signals};
 use protocol::{Command, ParamOp, Sample, Telemetry, Truth};
@@ -65,6 +67,19 @@ enum Cmd {
         wait_plant: f64,
         #[arg(long)]
         no_plots: bool,
+        /// The scenario the loop runs, stored in recording.mcap so `monitor replay` can rebuild
+        /// the controller from the recording alone.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+    },
+    /// Replays a report folder's recording.mcap through the controller library and compares
+    /// every recorded command bit for bit; exits 1 on any difference or an incomplete recording.
+    Replay {
+        /// A report folder (with recording.mcap) or the .mcap file itself.
+        dir: PathBuf,
+        /// Use this scenario instead of the one stored in the recording.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
     },
     /// Lockstep study: the paper's three scenarios × noise (none, hp30, w30) × controllers × seeds,
     /// written as a markdown table with figures (RESULTS.md).
@@ -144,6 +159,7 @@ fn main() {
             floor_priority,
             wait_plant,
             no_plots,
+            scenario,
         } => {
             let out =
                 out.unwrap_or_else(|| PathBuf::from("runs").join(format!("attach-{}", stamp())));
@@ -170,6 +186,8 @@ fn main() {
                         "note".into(),
                         "attached: the budget shown is the default 1000 µs".into(),
                     )],
+                    record: true,
+                    scenario_file: scenario,
                 },
                 None,
                 None,
@@ -199,6 +217,7 @@ fn main() {
                 println!("prefix {prefix}");
             })
             .map_err(Into::into),
+        Cmd::Replay { dir, scenario } => replay_cmd(&dir, scenario.as_deref()),
         Cmd::Results {
             seeds,
             out,
@@ -355,6 +374,9 @@ struct AttachArgs {
     /// How long to wait for a plant before giving up.
     wait_plant_s: f64,
     extra_setup: Vec<(String, String)>,
+    /// Write `recording.mcap`, with this scenario file stored in it when given.
+    record: bool,
+    scenario_file: Option<PathBuf>,
 }
 
 /// The cyclictest-like timer floor: absolute clock_nanosleep at 1 ms, wake-up latency recorded.
@@ -440,6 +462,36 @@ fn attach(
 
     let start_wall = std::time::SystemTime::now();
     let start = rt::now_ns();
+    let wall_ns = start_wall
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i128)
+        .unwrap_or(0);
+    let rec_path = a.out.join("recording.mcap");
+    let mut rec_failed: Option<String> = None;
+    let mut rec = if a.record {
+        let text = match &a.scenario_file {
+            Some(p) => Some((
+                p.display().to_string(),
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+            )),
+            None => None,
+        };
+        let sc = text.as_ref().map(|(p, t)| (p.as_str(), t.as_str()));
+        Some(Recorder::create(&rec_path, wall_ns - start as i128, sc)?)
+    } else {
+        None
+    };
+    // A recording that fails stops recording, never the run; the report says so.
+    macro_rules! record {
+        ($call:ident, $x:expr) => {
+            if let Some(r) = rec.as_mut() {
+                if let Err(e) = r.$call($x) {
+                    rec_failed = Some(e.to_string());
+                    rec = None;
+                }
+            }
+        };
+    }
     let tty = std::io::stdout().is_terminal() && std::env::var_os("RAMP_PLAIN").is_none();
     let mut dash = if tty && a.print {
         dashboard::Dashboard::new(&format!(
@@ -452,7 +504,10 @@ fn attach(
     let mut timing = Timing::default();
     let mut joiner = CycleJoiner::default();
     let mut events = EventLog::default();
-    let mut rows: Vec<SignalRow> = Vec::new();
+    // What the report needs, kept with constant memory (issue 14): rows stream to signals.csv,
+    // tracking accumulates, plots keep a min/max envelope.
+    let csv_file = std::fs::File::create(a.out.join("signals.csv")).context("signals.csv")?;
+    let mut sink = RowSink::new(std::io::BufWriter::new(csv_file), a.judge_after_s);
     let mut seen_plant = false;
     let mut last_truth_ns = start;
     let mut last_tel_ns = start;
@@ -471,7 +526,7 @@ fn attach(
     let take = |c: Cycle,
                 timing: &mut Timing,
                 events: &mut EventLog,
-                rows: &mut Vec<SignalRow>,
+                sink: &mut RowSink<std::io::BufWriter<std::fs::File>>,
                 sched: &mut Vec<(String, String)>,
                 first_t: &mut Option<f64>| {
         let g = &c.truth;
@@ -485,7 +540,7 @@ fn attach(
             }
         }
         events.see(&c, t);
-        rows.push(signals::row_of(&c, t));
+        sink.push(signals::row_of(&c, t), events);
     };
     while !done {
         std::thread::sleep(Duration::from_millis(5));
@@ -496,20 +551,24 @@ fn attach(
         while let Ok(Some(s)) = s_sub.receive() {
             timing.seq[0].see(s.k);
             joiner.push_sample(&s);
+            record!(sample, &s);
         }
         while let Ok(Some(c)) = c_sub.receive() {
             timing.seq[1].see(c.k);
             joiner.push_command(&c);
+            record!(command, &c);
         }
         let now = rt::now_ns();
         while let Ok(Some(t)) = t_sub.receive() {
             timing.seq[2].see(t.k);
             joiner.push_telemetry(&t);
+            record!(telemetry, &t);
             (seen_tel, last_tel_ns, controller_said) = (true, now, false);
         }
         while let Ok(Some(g)) = g_sub.receive() {
             timing.seq[3].see(g.k);
             joiner.push_truth(&g);
+            record!(truth, &g);
             (seen_plant, last_truth_ns) = (true, now);
             plant_ended |= g.flags & protocol::flags::END_OF_RUN != 0;
             if let Some(ck) = &current_k {
@@ -521,7 +580,7 @@ fn attach(
                 c,
                 &mut timing,
                 &mut events,
-                &mut rows,
+                &mut sink,
                 &mut sched,
                 &mut first_t,
             );
@@ -599,10 +658,10 @@ fn attach(
         if now - last_live > 250_000_000 {
             last_live = now;
             match dash.as_mut() {
-                Some(d) => d.draw(&timing, rows.last(), (now - start) as f64 * 1e-9),
+                Some(d) => d.draw(&timing, sink.last.as_ref(), (now - start) as f64 * 1e-9),
                 None if a.print && now - last_plain > 500_000_000 => {
                     last_plain = now;
-                    live_line(&timing, rows.last());
+                    live_line(&timing, sink.last.as_ref());
                 }
                 None => {}
             }
@@ -613,7 +672,7 @@ fn attach(
             c,
             &mut timing,
             &mut events,
-            &mut rows,
+            &mut sink,
             &mut sched,
             &mut first_t,
         );
@@ -640,6 +699,21 @@ fn attach(
         },
     ));
     setup.push(("deployment".into(), dep.clone()));
+    if let Some(r) = rec.take() {
+        match finish_recording(r, &events) {
+            Ok(n) => {
+                let mb = std::fs::metadata(&rec_path).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
+                setup.push((
+                    "recording".into(),
+                    format!("recording.mcap: {n} messages, {mb:.1} MB"),
+                ));
+            }
+            Err(e) => rec_failed = Some(e.to_string()),
+        }
+    }
+    if let Some(e) = &rec_failed {
+        setup.push(("recording".into(), format!("FAILED, incomplete: {e}")));
+    }
     let st = joiner.stats;
     setup.push((
         "join".into(),
@@ -662,19 +736,24 @@ fn attach(
     let ks: Vec<u64> = changes.iter().map(|c| c.0).collect();
     // Tracking is judged on the cycles with telemetry (the others have no q_ref); how many were
     // left out is in the join line of the setup block.
-    let judged = metrics::judgeable(&rows);
-    let tracking =
-        (!judged.is_empty()).then(|| metrics::tracking(&judged, a.judge_after_s, &ks, 0.004));
+    let tracking = (sink.judged > 0).then(|| sink.acc.finish());
     let mut summary = report::summarize(&a.scenario, setup, &timing, changes, tracking);
     summary.budget_us = a.budget_us;
     summary.events = Some(events.clone());
     summary.failure = failed.clone();
     write_reports(&a.out, &summary)?;
     report::write_histograms(&a.out, &timing, start_wall)?;
-    write_signals(&a.out, &rows)?;
+    if let Some(w) = sink.csv.take() {
+        if let Err(e) = w.finish() {
+            sink.csv_err.get_or_insert(e.to_string());
+        }
+    }
+    if let Some(e) = &sink.csv_err {
+        bail!("signals.csv: {e}");
+    }
     if !a.no_plots {
         let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * 1e-3).collect();
-        plots::signal_plots(&a.out, &a.scenario, &rows, &marks)
+        plots::signal_plots(&a.out, &a.scenario, &sink.env.rows(), &marks)
             .map_err(|e| anyhow!("plots: {e}"))?;
         plots::timing_plots(&a.out, &a.scenario, &timing, &marks)
             .map_err(|e| anyhow!("plots: {e}"))?;
@@ -688,6 +767,59 @@ fn attach(
         events,
         failed,
     })
+}
+
+/// The run's parameter changes and events into the recording (at their cycles' times), then its
+/// summary.
+fn finish_recording(
+    mut r: Recorder,
+    ev: &EventLog,
+) -> Result<u64, monitor::recording::RecordingError> {
+    use monitor::recording::{EventRec, ParamChangeRec};
+    for c in &ev.changes {
+        r.param_change(&ParamChangeRec {
+            k: c.k,
+            t: c.t,
+            from_epoch: c.from_epoch,
+            to_epoch: c.to_epoch,
+        })?;
+    }
+    let t = |k: u64| k as f64 * protocol::PERIOD_S;
+    let mut list: Vec<EventRec> = Vec::new();
+    for (kind, periods) in [
+        ("safe_torque", &ev.safe_torque),
+        ("controller_silent", &ev.controller_silent),
+    ] {
+        for p in periods {
+            list.push(EventRec {
+                k: p.start_k,
+                t: t(p.start_k),
+                kind: kind.into(),
+                text: format!("k = {} .. {} ({} cycles)", p.start_k, p.end_k, p.cycles),
+            });
+        }
+    }
+    for k in &ev.restarts {
+        list.push(EventRec {
+            k: *k,
+            t: t(*k),
+            kind: "plant_restart".into(),
+            text: String::new(),
+        });
+    }
+    for d in &ev.deaths {
+        list.push(EventRec {
+            k: d.k,
+            t: t(d.k),
+            kind: format!("{}_gone", d.who),
+            text: d.how.clone(),
+        });
+    }
+    list.sort_by_key(|e| e.k);
+    for e in &list {
+        r.event(e)?;
+    }
+    r.finish()
 }
 
 /// Pids of this deployment's plant and controller, from the pid files they write into the
@@ -854,6 +986,8 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         budget_us: p.budget_ns as f64 / 1e3,
         wait_plant_s: 30.0,
         extra_setup: vec![("scenario file".into(), cfg.clone())],
+        record: true,
+        scenario_file: Some(path.to_path_buf()),
     };
     let start_loop = || -> Result<()> {
         let plant = spawn(
@@ -966,6 +1100,30 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     Ok(())
 }
 
+/// `monitor replay`: exit 0 identical, 1 different or incomplete (or an error).
+fn replay_cmd(dir: &Path, scenario: Option<&Path>) -> Result<()> {
+    let file = if dir.is_dir() {
+        dir.join("recording.mcap")
+    } else {
+        dir.to_path_buf()
+    };
+    let rec = monitor::recording::Recording::open(&file)?;
+    let text = match scenario {
+        Some(p) => Some((
+            p,
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+        )),
+        None => None,
+    };
+    let r = monitor::replay::replay(&rec, text.as_ref().map(|(p, t)| (*p, t.as_str())))
+        .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+    print!("{}", r.text());
+    if !r.ok() {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
 fn results(seeds: u64, out: &Path, figs: &Path, dir: &Path, duration: Option<f64>) -> Result<()> {
     let (runs, wall) = monitor::results::write_study(seeds, out, figs, dir, duration)?;
     println!("wrote {} ({runs} runs, {wall:.0} s)", out.display());
@@ -995,6 +1153,8 @@ fn bench_cmd(cycles: u64, scenario: &Path, out: Option<&Path>, json: Option<&Pat
             budget_us: 1000.0,
             wait_plant_s: 30.0,
             extra_setup: vec![],
+            record: false,
+            scenario_file: None,
         };
         attach(&a, None, None, None).map(|x| x.timing)
     };

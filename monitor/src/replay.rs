@@ -1,0 +1,385 @@
+//! `monitor replay`: every recorded sample through the controller library (the same
+//! `controller::Session` the controller process drives), and every recorded command compared
+//! with the one the library computes, bit for bit.
+//!
+//! The process calls `control()` once per batch of samples it read, for the newest; the cycles at
+//! which it did are those with a recorded command or telemetry, so the replay calls it at exactly
+//! those samples (a skipped sample is observed without a command, as in the process). A recording
+//! that cannot be replayed exactly says why instead of comparing: it starts after the plant's
+//! k = 0 (an attach to a running loop), or samples are missing from it (the monitor fell behind).
+//!
+//! Samples the controller itself never saw (its 64-sample queue overflowed during a stall: the
+//! oldest are dropped) are skipped: the telemetry of the next answered cycle carries how many
+//! were lost since the previous answered cycle (`lost`), and they are the oldest of that span.
+
+use crate::recording::{CommandRec, Recording};
+use controller::session::{self, ControllerScenario};
+use controller::{wire, Session};
+use scenario::Trajectory;
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+/// One differing torque.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diff {
+    pub k: u64,
+    pub joint: usize,
+    pub recorded: Option<f64>,
+    pub replayed: f64,
+}
+
+/// What a replay found.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReplayReport {
+    pub samples: usize,
+    /// Cycles at which the controller answered (a command or telemetry was recorded).
+    pub controls: usize,
+    /// Commands compared.
+    pub compared: usize,
+    /// Commands with at least one differing torque.
+    pub differ: usize,
+    /// The first differences (at most 10 commands).
+    pub first: Vec<Diff>,
+    /// Plant restarts the session followed.
+    pub restarts: usize,
+    /// Recorded samples the controller never received (its queue overflowed), skipped.
+    pub unseen: usize,
+    /// Why the replay stopped before the end, if it did.
+    pub incomplete: Option<String>,
+}
+
+impl ReplayReport {
+    /// Every command compared and identical, and the recording complete.
+    pub fn ok(&self) -> bool {
+        self.differ == 0 && self.incomplete.is_none() && self.compared > 0
+    }
+
+    pub fn text(&self) -> String {
+        let mut s = format!(
+            "replay: {} samples ({} the controller never received), {} answered cycles, {} commands compared, {} differ, {} plant restarts\n",
+            self.samples, self.unseen, self.controls, self.compared, self.differ, self.restarts
+        );
+        for d in &self.first {
+            s.push_str(&format!(
+                "  k = {} joint {}: recorded {} replayed {:e} (bits {} vs {:#018x})\n",
+                d.k,
+                d.joint + 1,
+                d.recorded
+                    .map(|v| format!("{v:e}"))
+                    .unwrap_or_else(|| "null".into()),
+                d.replayed,
+                d.recorded
+                    .map(|v| format!("{:#018x}", v.to_bits()))
+                    .unwrap_or_else(|| "-".into()),
+                d.replayed.to_bits()
+            ));
+        }
+        if let Some(w) = &self.incomplete {
+            s.push_str(&format!("  incomplete: {w}\n"));
+        }
+        s.push_str(if self.ok() {
+            "replay: identical: the controller is deterministic given its inputs\n"
+        } else {
+            "replay: NOT identical\n"
+        });
+        s
+    }
+}
+
+/// Replays `rec` with the scenario stored in it, or `scenario` = (path, text) instead.
+pub fn replay(rec: &Recording, scenario: Option<(&Path, &str)>) -> Result<ReplayReport, String> {
+    let (path, text) = match scenario {
+        Some((p, t)) => (p.to_path_buf(), t.to_string()),
+        None => {
+            let (p, t) = rec
+                .scenario
+                .clone()
+                .ok_or("the recording stores no scenario: give --scenario FILE")?;
+            (p.into(), t)
+        }
+    };
+    let sc = ControllerScenario::parse(&text, &path).map_err(|e| e.to_string())?;
+    let traj = Trajectory::new(&sc.trajectory).map_err(|e| format!("trajectory: {e}"))?;
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .to_path_buf();
+    let n = traj.joints();
+    protocol::with_joints!(n, N => {
+        let (c, sched) = session::build::<N>(&sc, &traj, &dir)?;
+        Ok(run(Session::new(c, sched, true), rec))
+    }, else Err(format!("{n} joints: this build drives 1 to {}", protocol::MAX_JOINTS)))
+}
+
+/// (run index, k) of each item: the run index grows whenever k does not (a new plant).
+fn keyed<T>(items: &[T], k_of: impl Fn(&T) -> u64) -> Vec<((usize, u64), &T)> {
+    let (mut run, mut last) = (0usize, None::<u64>);
+    items
+        .iter()
+        .map(|x| {
+            let k = k_of(x);
+            if last.is_some_and(|l| k <= l) {
+                run += 1;
+            }
+            last = Some(k);
+            ((run, k), x)
+        })
+        .collect()
+}
+
+/// Drives `s` with the recording's samples.
+pub fn run<const N: usize>(mut s: Session<N>, rec: &Recording) -> ReplayReport {
+    let mut r = ReplayReport::default();
+    let cmds: HashMap<(usize, u64), &CommandRec> =
+        keyed(&rec.commands, |c| c.k).into_iter().collect();
+    // Answered cycles with the samples lost before each (0 when only the command was recorded).
+    let mut answered: BTreeMap<(usize, u64), u32> = cmds.keys().map(|k| (*k, 0)).collect();
+    for (key, t) in keyed(&rec.telemetry, |t| t.k) {
+        answered.insert(key, t.lost);
+    }
+    let mut prev: Option<u64> = None;
+    let mut run_ix = 0usize;
+    for sr in &rec.samples {
+        match prev {
+            None if sr.k != 0 => {
+                r.incomplete = Some(format!(
+                    "the recording starts at k = {}, not at the plant's first sample (k = 0): \
+                     the controller's state before it is unknown",
+                    sr.k
+                ));
+                break;
+            }
+            Some(p) if sr.k <= p => {
+                if sr.k != 0 {
+                    r.incomplete = Some(format!("a new plant run starts at k = {}, not 0", sr.k));
+                    break;
+                }
+                run_ix += 1;
+                r.restarts += 1;
+            }
+            Some(p) if sr.k != p + 1 => {
+                r.incomplete = Some(format!(
+                    "samples k = {}..{} are missing from the recording (the monitor fell behind)",
+                    p + 1,
+                    sr.k - 1
+                ));
+                break;
+            }
+            _ => {}
+        }
+        prev = Some(sr.k);
+        // Did the controller see this sample? Not if it is among the `lost` oldest of the span
+        // between the previous answered cycle and the next.
+        let key = (run_ix, sr.k);
+        let prev_answer = answered
+            .range((run_ix, 0)..key)
+            .next_back()
+            .map(|(k, _)| k.1);
+        let lost_next = answered
+            .range(key..(run_ix, u64::MAX))
+            .next()
+            .map(|(_, l)| *l)
+            .unwrap_or(0);
+        let span_start = prev_answer.map(|k| k + 1).unwrap_or(0);
+        if sr.k < span_start + lost_next as u64 {
+            r.unseen += 1;
+            continue;
+        }
+        let obs = match wire::observation::<N>(&sr.to_sample()) {
+            Ok(o) => o,
+            Err(e) => {
+                r.incomplete = Some(format!("sample k = {}: {e}", sr.k));
+                break;
+            }
+        };
+        s.take(&obs, sr.flags);
+        r.samples += 1;
+        if !answered.contains_key(&key) {
+            continue;
+        }
+        let out = s.control();
+        r.controls += 1;
+        let Some(c) = cmds.get(&key) else { continue };
+        r.compared += 1;
+        let mut bad = false;
+        for j in 0..N {
+            let rec_v = c.tau.get(j).copied().flatten();
+            if rec_v.map(f64::to_bits) != Some(out.tau[j].to_bits()) {
+                bad = true;
+                if r.differ < 10 {
+                    r.first.push(Diff {
+                        k: sr.k,
+                        joint: j,
+                        recorded: rec_v,
+                        replayed: out.tau[j],
+                    });
+                }
+            }
+        }
+        r.differ += bad as usize;
+    }
+    r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recording::{SampleRec, TelemetryRec};
+    use controller::{Controller, ControllerConfig, Observation};
+    use protocol::{Command, Sample};
+    use scenario::trajectory::TrajectoryConfig;
+
+    /// A recording made the way the process makes one: batches of samples, the newest answered.
+    fn recorded(batches: &[u64], skip_cmd_at: Option<u64>) -> Recording {
+        let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
+        let cfg: ControllerConfig = toml::from_str("window_s = 0.05").unwrap();
+        let mut s = Session::new(
+            Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap(),
+            None,
+            true,
+        );
+        let mut rec = Recording::default();
+        let mut k = 0u64;
+        for (b, &len) in batches.iter().cycle().take(400).enumerate() {
+            for _ in 0..len {
+                let t = k as f64 * 1e-3;
+                let mut smp = Sample {
+                    k,
+                    n: 2,
+                    ..Sample::default()
+                };
+                smp.q[..2].copy_from_slice(&[1.5 + (7.0 * t).sin(), 2.0 - t]);
+                smp.tau[..2].copy_from_slice(&[(3.0 * t).cos(), 0.5]);
+                if b == 40 {
+                    smp.q[0] = f64::NAN; // a bad sample, recorded as null
+                }
+                rec.samples.push(SampleRec::of(&smp));
+                s.take(&wire::observation::<2>(&smp).unwrap(), 0);
+                k += 1;
+            }
+            let out = s.control();
+            rec.telemetry.push(TelemetryRec::of(&wire::telemetry(
+                &out,
+                &Default::default(),
+            )));
+            if skip_cmd_at != Some(k - 1) {
+                let c: Command = wire::command(&out, &Default::default());
+                rec.commands.push(CommandRec::of(&c));
+            }
+        }
+        rec
+    }
+
+    fn replay_with(rec: &Recording, window: &str) -> ReplayReport {
+        let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
+        let cfg: ControllerConfig = toml::from_str(window).unwrap();
+        run(
+            Session::new(
+                Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap(),
+                None,
+                true,
+            ),
+            rec,
+        )
+    }
+
+    #[test]
+    fn a_faithful_recording_replays_identically_even_with_backlogs() {
+        // batches of 1, 3 and 2 samples: the controller answers only the newest of each
+        let rec = recorded(&[1, 3, 2, 1], None);
+        let r = replay_with(&rec, "window_s = 0.05");
+        assert!(r.ok(), "{}", r.text());
+        assert_eq!((r.compared, r.controls, r.differ), (400, 400, 0));
+        assert_eq!(r.samples, rec.samples.len());
+    }
+
+    #[test]
+    fn samples_the_controller_never_received_are_skipped_as_it_skipped_them() {
+        // The process: 300 cycles answered one by one, then a stall of 500 samples of which its
+        // 64-sample queue kept the newest 64, then one by one again.
+        let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
+        let cfg: ControllerConfig = toml::from_str("window_s = 0.05").unwrap();
+        let mut s = Session::new(
+            Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap(),
+            None,
+            true,
+        );
+        let mut rec = Recording::default();
+        let smp = |k: u64| {
+            let t = k as f64 * 1e-3;
+            let mut x = Sample {
+                k,
+                n: 2,
+                ..Sample::default()
+            };
+            x.q[..2].copy_from_slice(&[1.5 + (7.0 * t).sin(), 2.0 - t]);
+            x.tau[..2].copy_from_slice(&[(3.0 * t).cos(), 0.5]);
+            x
+        };
+        let answer = |s: &mut Session<2>, rec: &mut Recording| {
+            let out = s.control();
+            rec.telemetry.push(TelemetryRec::of(&wire::telemetry(
+                &out,
+                &Default::default(),
+            )));
+            rec.commands
+                .push(CommandRec::of(&wire::command(&out, &Default::default())));
+        };
+        for k in 0..1200u64 {
+            rec.samples.push(SampleRec::of(&smp(k)));
+            let stalled = (300..800).contains(&k);
+            if stalled && k < 800 - 64 {
+                continue; // dropped from the controller's queue
+            }
+            s.take(&wire::observation::<2>(&smp(k)).unwrap(), 0);
+            if !stalled || k == 799 {
+                answer(&mut s, &mut rec);
+            }
+        }
+        assert_eq!(rec.telemetry.iter().find(|t| t.k == 799).unwrap().lost, 436);
+        let r = replay_with(&rec, "window_s = 0.05");
+        assert!(r.ok(), "{}", r.text());
+        assert_eq!((r.unseen, r.compared), (436, 300 + 1 + 400));
+    }
+
+    #[test]
+    fn another_controller_or_a_lost_command_or_sample_is_reported() {
+        let rec = recorded(&[1, 2], None);
+        let r = replay_with(&rec, "window_s = 0.06");
+        assert!(
+            !r.ok() && r.differ > 0 && !r.first.is_empty(),
+            "{}",
+            r.text()
+        );
+        // a command the monitor lost (its telemetry says the cycle was answered): that cycle is
+        // not compared, and nothing else changes
+        let rec = recorded(&[1, 2], Some(9));
+        let r = replay_with(&rec, "window_s = 0.05");
+        assert!(r.ok(), "{}", r.text());
+        assert_eq!(r.compared, 399);
+        // a missing sample: incomplete, not "identical"
+        let mut rec = recorded(&[1], None);
+        rec.samples.remove(100);
+        let r = replay_with(&rec, "window_s = 0.05");
+        assert!(!r.ok());
+        assert!(
+            r.incomplete.as_deref().unwrap().contains("k = 100..100"),
+            "{}",
+            r.text()
+        );
+        // joined mid-run
+        let mut rec = recorded(&[1], None);
+        rec.samples.drain(..5);
+        assert!(replay_with(&rec, "window_s = 0.05")
+            .incomplete
+            .unwrap()
+            .contains("starts at k = 5"));
+        let _ = Observation::<2> {
+            k: 0,
+            q: [0.0; 2],
+            qd: [0.0; 2],
+            tau: [0.0; 2],
+        };
+    }
+}

@@ -1,0 +1,177 @@
+//! Issue 14: the monitor's memory does not grow with the run. Three million synthetic cycles
+//! (50 minutes at 1 kHz, 7 joints, with misses, a stall without telemetry and parameter changes)
+//! through exactly what `monitor run` / `monitor attach` keep per cycle: the join, the timing
+//! histograms, the event log, the row sink (tracking accumulator, plot envelope, streamed
+//! signals.csv) and the streaming recorder. A global allocator counts the live heap bytes.
+//!
+//! What may grow is the one compressed histogram per metric and second of the interval logs
+//! (a few hundred bytes each): the test measures the growth over the run and bounds it by the
+//! issue's target, 20 MB over an hour.
+
+use monitor::events::EventLog;
+use monitor::join::CycleJoiner;
+use monitor::recording::Recorder;
+use monitor::signals;
+use monitor::sink::RowSink;
+use monitor::timing::Timing;
+use protocol::{flags, Command, Sample, Telemetry, Truth};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicIsize, Ordering};
+
+struct Live;
+static LIVE: AtomicIsize = AtomicIsize::new(0);
+
+unsafe impl GlobalAlloc for Live {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        LIVE.fetch_add(l.size() as isize, Ordering::Relaxed);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        LIVE.fetch_sub(l.size() as isize, Ordering::Relaxed);
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, new: usize) -> *mut u8 {
+        LIVE.fetch_add(new as isize - l.size() as isize, Ordering::Relaxed);
+        unsafe { System.realloc(p, l, new) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Live = Live;
+
+const N: u32 = 7;
+
+fn cycle(k: u64) -> (Sample, Command, Option<Telemetry>, Truth) {
+    let t_k = 1_000_000_000 + k * 1_000_000;
+    let x = k as f64 * 1e-3;
+    let mut s = Sample {
+        k,
+        t_k_ns: t_k,
+        publish_ns: t_k + 30_000,
+        n: N,
+        ..Sample::default()
+    };
+    for j in 0..N as usize {
+        s.q[j] = (x + j as f64).sin();
+        s.tau[j] = (2.0 * x).cos();
+    }
+    let mut c = Command {
+        k,
+        n: N,
+        send_ns: t_k + 90_000,
+        ..Command::default()
+    };
+    c.tau[..N as usize].copy_from_slice(&s.tau[..N as usize]);
+    // a 2 s stall of the controller every 10 minutes: no telemetry
+    let stalled = (600_000..602_000).contains(&(k % 1_200_000));
+    let tel = (!stalled).then(|| {
+        let mut t = Telemetry {
+            k,
+            t_k_ns: t_k,
+            recv_ns: t_k + 40_000,
+            cycle_ns: 50_000,
+            n: N,
+            ..Telemetry::default()
+        };
+        for j in 0..N as usize {
+            t.q_ref[j] = s.q[j] - 1e-3;
+            t.m_bar[j * protocol::MAX_JOINTS + j] = 1.0;
+        }
+        t
+    });
+    let missed = k.is_multiple_of(997) || stalled;
+    let mut g = Truth {
+        k,
+        t_k_ns: t_k,
+        wake_ns: t_k + 20_000 + (k % 13) * 1000,
+        cmd_arrival_ns: if missed { 0 } else { t_k + 95_000 },
+        epoch: k / 700_000, // a parameter change every 700 s
+        n: N,
+        flags: if missed { flags::MISSED } else { 0 }
+            | if stalled { flags::SAFE_TORQUE } else { 0 },
+        ..Truth::default()
+    };
+    g.q[..N as usize].copy_from_slice(&s.q[..N as usize]);
+    for j in 0..N as usize {
+        g.m[j * protocol::MAX_JOINTS + j] = 1.0 + 0.1 * g.epoch as f64;
+    }
+    (s, c, tel, g)
+}
+
+#[test]
+fn three_million_cycles_leave_the_monitors_memory_flat() {
+    let dir = std::env::temp_dir().join(format!("ramp-mem-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut joiner = CycleJoiner::default();
+    let mut timing = Timing::default();
+    let mut events = EventLog::default();
+    let mut sink = RowSink::new(std::io::sink(), 0.5);
+    let mut rec = Recorder::create(&dir.join("r.mcap"), 0, Some(("s.toml", "x = 1"))).unwrap();
+    let total: u64 = 3_000_000;
+    let mut live_at = Vec::new();
+    for k in 0..total {
+        let (s, c, tel, g) = cycle(k);
+        joiner.push_sample(&s);
+        joiner.push_command(&c);
+        rec.sample(&s).unwrap();
+        rec.command(&c).unwrap();
+        if let Some(t) = &tel {
+            joiner.push_telemetry(t);
+            rec.telemetry(t).unwrap();
+        }
+        joiner.push_truth(&g);
+        rec.truth(&g).unwrap();
+        while let Some(cy) = joiner.pop() {
+            timing.add_cycle(
+                &cy.truth,
+                cy.telemetry.as_ref(),
+                cy.command.map(|x| x.send_ns),
+            );
+            let t = timing.t_of(cy.truth.t_k_ns, cy.truth.k);
+            events.see(&cy, t);
+            sink.push(signals::row_of(&cy, t), &events);
+        }
+        if k.is_multiple_of(500_000) || k + 1 == total {
+            live_at.push((k, LIVE.load(Ordering::Relaxed)));
+        }
+    }
+    for cy in joiner.flush() {
+        timing.add_cycle(
+            &cy.truth,
+            cy.telemetry.as_ref(),
+            cy.command.map(|x| x.send_ns),
+        );
+        let t = timing.t_of(cy.truth.t_k_ns, cy.truth.k);
+        events.see(&cy, t);
+        sink.push(signals::row_of(&cy, t), &events);
+    }
+    let summary = sink.acc.finish();
+    let interval_bytes: usize = timing.metrics.iter().map(|m| m.interval_bytes()).sum();
+    eprintln!("live heap bytes at k: {live_at:?}; interval logs hold {interval_bytes} bytes");
+    // everything went through
+    assert_eq!(timing.cycles, total);
+    assert_eq!(sink.csv.as_ref().map(|c| c.rows), Some(total));
+    assert_eq!(events.changes.len(), 4, "a change every 700 s");
+    assert_eq!(summary.changes.len(), 4);
+    assert!(sink.env.rows().len() <= 4 * 1000 + 2);
+    assert!(!events.safe_torque.is_empty());
+    // Growth from the first minute-equivalent (k = 500 000 is 8 min in) to the end (50 min):
+    let first = live_at[1].1;
+    let last = live_at.last().unwrap().1;
+    let per_hour = (last - first) as f64 / ((total - live_at[1].0) as f64 / 3_600_000.0);
+    eprintln!(
+        "growth {:.2} MB over {:.0} s: {:.2} MB per hour",
+        (last - first) as f64 / 1e6,
+        (total - live_at[1].0) as f64 / 1e3,
+        per_hour / 1e6
+    );
+    assert!(
+        per_hour < 20e6,
+        "the monitor grows by {:.1} MB per hour",
+        per_hour / 1e6
+    );
+    // and the growth is the interval logs' compressed seconds, not rows
+    assert!(interval_bytes < 20_000_000);
+    rec.finish().unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+}
