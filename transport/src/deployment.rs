@@ -33,6 +33,8 @@ pub const DEFAULT_DEPLOYMENT: &str = "ramp";
 pub const RUNTIME_DIR_ENV: &str = "RAMP_RUNTIME_DIR";
 /// Name of the token file in a deployment directory.
 pub const TOKEN_FILE: &str = "token";
+/// The deployment's iceoryx2 config file, in its root directory.
+pub const CONFIG_FILE: &str = "iceoryx2.toml";
 
 fn uid() -> u32 {
     // SAFETY: getuid has no failure mode and touches no memory.
@@ -274,7 +276,43 @@ pub fn config(name: &str) -> Result<Config, DeploymentError> {
     cfg.global.set_root_path(&path);
     cfg.global.prefix = FileName::new(pre.as_bytes())
         .map_err(|e| DeploymentError(format!("prefix {pre}: {e:?}")))?;
+    write_config_file(name, &cfg)?;
     Ok(cfg)
+}
+
+/// The deployment's iceoryx2 config as a file (`<root>/iceoryx2.toml`), so that tools outside
+/// this project load the same domain: the `iox2` CLI (`iox2 --config FILE service list`), the
+/// Python client, a zenoh tunnel. Rewritten (whole, then renamed into place) by every process
+/// that opens the deployment when its content differs; removed with the deployment's other
+/// files when it is idle.
+pub fn config_file_path(name: &str) -> PathBuf {
+    PathBuf::from(format!("{}{CONFIG_FILE}", root_path(name)))
+}
+
+fn write_config_file(name: &str, cfg: &Config) -> Result<(), DeploymentError> {
+    let p = config_file_path(name);
+    let err = |e: String| DeploymentError(format!("{}: {e}", p.display()));
+    let text = format!(
+        "# iceoryx2 domain of ramp deployment {name:?} (written by its processes; do not edit)\n{}",
+        toml::to_string(cfg).map_err(|e| err(e.to_string()))?
+    );
+    if std::fs::read_to_string(&p).ok().as_deref() == Some(text.as_str()) {
+        return Ok(());
+    }
+    let tmp = p.with_extension(format!("toml.{}.tmp", std::process::id()));
+    let written = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(&tmp)
+        .and_then(|mut f| {
+            use std::io::Write;
+            f.write_all(text.as_bytes())
+        });
+    let placed = written.and_then(|_| std::fs::rename(&tmp, &p));
+    let _ = std::fs::remove_file(&tmp);
+    placed.map_err(|e| err(e.to_string()))
 }
 
 /// Removes group and other bits from what iceoryx2 made in the deployment's directory (it makes

@@ -215,6 +215,10 @@ fn main() {
                 println!("home {}", deployment::home_path().display());
                 println!("root {}", deployment::root_path(&deployment));
                 println!("prefix {prefix}");
+                println!(
+                    "config {}",
+                    deployment::config_file_path(&deployment).display()
+                );
             })
             .map_err(Into::into),
         Cmd::Replay { dir, scenario } => replay_cmd(&dir, scenario.as_deref()),
