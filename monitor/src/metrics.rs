@@ -16,29 +16,9 @@ pub struct ErrorStats {
 
 impl ErrorStats {
     pub fn of<'a>(rows: impl Iterator<Item = &'a SignalRow>) -> Self {
-        let mut s = ErrorStats::default();
-        let mut sq: Vec<f64> = Vec::new();
-        for r in rows {
-            let e = r.e();
-            if s.max.len() < r.joints {
-                s.max.resize(r.joints, 0.0);
-                sq.resize(r.joints, 0.0);
-            }
-            for j in 0..r.joints {
-                let a = if e[j].is_finite() {
-                    e[j].abs()
-                } else {
-                    f64::INFINITY
-                };
-                s.max[j] = s.max[j].max(a);
-                sq[j] += a * a;
-            }
-            s.samples += 1;
-        }
-        if s.samples > 0 {
-            s.rms = sq.iter().map(|v| (v / s.samples as f64).sqrt()).collect();
-        }
-        s
+        let mut acc = ErrAcc::default();
+        rows.for_each(|r| acc.push(r));
+        acc.stats()
     }
 
     /// The worst joint's max.

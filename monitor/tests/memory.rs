@@ -98,6 +98,23 @@ fn cycle(k: u64) -> (Sample, Command, Option<Telemetry>, Truth) {
     (s, c, tel, g)
 }
 
+/// What the monitor's attach loop does with each joined cycle.
+fn take(
+    cy: monitor::join::Cycle,
+    timing: &mut Timing,
+    events: &mut EventLog,
+    sink: &mut RowSink<std::io::Sink>,
+) {
+    timing.add_cycle(
+        &cy.truth,
+        cy.telemetry.as_ref(),
+        cy.command.map(|x| x.send_ns),
+    );
+    let t = timing.t_of(cy.truth.t_k_ns, cy.truth.k);
+    events.see(&cy, t);
+    sink.push(signals::row_of(&cy, t), events);
+}
+
 #[test]
 fn three_million_cycles_leave_the_monitors_memory_flat() {
     let dir = std::env::temp_dir().join(format!("ramp-mem-{}", std::process::id()));
@@ -122,28 +139,14 @@ fn three_million_cycles_leave_the_monitors_memory_flat() {
         joiner.push_truth(&g);
         rec.truth(&g).unwrap();
         while let Some(cy) = joiner.pop() {
-            timing.add_cycle(
-                &cy.truth,
-                cy.telemetry.as_ref(),
-                cy.command.map(|x| x.send_ns),
-            );
-            let t = timing.t_of(cy.truth.t_k_ns, cy.truth.k);
-            events.see(&cy, t);
-            sink.push(signals::row_of(&cy, t), &events);
+            take(cy, &mut timing, &mut events, &mut sink);
         }
         if k.is_multiple_of(500_000) || k + 1 == total {
             live_at.push((k, LIVE.load(Ordering::Relaxed)));
         }
     }
     for cy in joiner.flush() {
-        timing.add_cycle(
-            &cy.truth,
-            cy.telemetry.as_ref(),
-            cy.command.map(|x| x.send_ns),
-        );
-        let t = timing.t_of(cy.truth.t_k_ns, cy.truth.k);
-        events.see(&cy, t);
-        sink.push(signals::row_of(&cy, t), &events);
+        take(cy, &mut timing, &mut events, &mut sink);
     }
     let summary = sink.acc.finish();
     let interval_bytes: usize = timing.metrics.iter().map(|m| m.interval_bytes()).sum();

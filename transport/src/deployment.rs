@@ -200,19 +200,7 @@ fn token(dir: &std::path::Path) -> Result<String, DeploymentError> {
         // same moment sees no token or a complete one, never an empty file. `link` does not
         // replace an existing token (the first process's wins).
         let tmp = dir.join(format!(".{TOKEN_FILE}.{}.{fresh}", std::process::id()));
-        let written = std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .mode(0o600)
-            .custom_flags(libc::O_NOFOLLOW)
-            .open(&tmp)
-            .and_then(|mut f| {
-                use std::io::Write;
-                f.write_all(fresh.as_bytes())
-            });
-        let linked = written.and_then(|_| std::fs::hard_link(&tmp, &p));
-        let _ = std::fs::remove_file(&tmp);
-        match linked {
+        match write_whole(&tmp, &p, fresh.as_bytes(), |a, b| std::fs::hard_link(a, b)) {
             Ok(()) => return Ok(fresh),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
             Err(e) => return Err(err(e)),
@@ -300,19 +288,32 @@ fn write_config_file(name: &str, cfg: &Config) -> Result<(), DeploymentError> {
         return Ok(());
     }
     let tmp = p.with_extension(format!("toml.{}.tmp", std::process::id()));
+    write_whole(&tmp, &p, text.as_bytes(), |a, b| std::fs::rename(a, b))
+        .map_err(|e| err(e.to_string()))
+}
+
+/// Writes `data` to the new private file `tmp` (0600, exclusive, never through a link), puts it
+/// at `dest` with `place` (`hard_link`: only if `dest` does not exist; `rename`: replacing it),
+/// and removes `tmp`: a reader sees no file or a whole one.
+fn write_whole(
+    tmp: &std::path::Path,
+    dest: &std::path::Path,
+    data: &[u8],
+    place: fn(&std::path::Path, &std::path::Path) -> std::io::Result<()>,
+) -> std::io::Result<()> {
     let written = std::fs::OpenOptions::new()
         .write(true)
         .create_new(true)
         .mode(0o600)
         .custom_flags(libc::O_NOFOLLOW)
-        .open(&tmp)
+        .open(tmp)
         .and_then(|mut f| {
             use std::io::Write;
-            f.write_all(text.as_bytes())
+            f.write_all(data)
         });
-    let placed = written.and_then(|_| std::fs::rename(&tmp, &p));
-    let _ = std::fs::remove_file(&tmp);
-    placed.map_err(|e| err(e.to_string()))
+    let placed = written.and_then(|_| place(tmp, dest));
+    let _ = std::fs::remove_file(tmp);
+    placed
 }
 
 /// Removes group and other bits from what iceoryx2 made in the deployment's directory (it makes
