@@ -31,6 +31,8 @@ pub struct Output<const N: usize> {
     pub tau: [f64; N],
     pub flags: u32,
     pub lost: u32,
+    /// Samples observed since the last gap, this one included.
+    pub after_gap: u32,
     pub q_ref: [f64; N],
     pub qd_ref: [f64; N],
     pub qdd_ref: [f64; N],
@@ -71,6 +73,8 @@ pub struct Controller<const N: usize> {
     m0: SMatrix<f64, N, N>,
     pending_flags: u32,
     pending_lost: u32,
+    /// Samples observed since the last gap (reset by each command).
+    after_gap: u32,
     report: EstimateReport,
 }
 
@@ -183,6 +187,7 @@ impl<const N: usize> Controller<N> {
             m0,
             pending_flags: 0,
             pending_lost: 0,
+            after_gap: 0,
             report: EstimateReport::default(),
         })
     }
@@ -253,6 +258,11 @@ impl<const N: usize> Controller<N> {
         // lost before it and every fallback taken in it (`monitor replay` relies on the count).
         self.pending_flags |= fl;
         self.pending_lost = self.pending_lost.saturating_add(lost);
+        self.after_gap = if lost > 0 {
+            1
+        } else {
+            self.after_gap.saturating_add(1)
+        };
         self.report = match self.scheme {
             Scheme::Mf => {
                 self.est.push(&o.q, &o.tau);
@@ -312,7 +322,8 @@ impl<const N: usize> Controller<N> {
         });
         let mut fl = self.pending_flags | self.report.flags;
         let lost = self.pending_lost;
-        (self.pending_flags, self.pending_lost) = (0, 0);
+        let after_gap = self.after_gap;
+        (self.pending_flags, self.pending_lost, self.after_gap) = (0, 0, 0);
         if sat {
             fl |= flags::TORQUE_LIMIT;
         }
@@ -325,6 +336,7 @@ impl<const N: usize> Controller<N> {
             tau,
             flags: fl,
             lost,
+            after_gap,
             q_ref: r.q,
             qd_ref: r.qd,
             qdd_ref: r.qdd,

@@ -59,6 +59,7 @@ pub fn telemetry<const N: usize>(out: &Output<N>, t: &CycleTimes) -> Telemetry {
         n: N as u32,
         flags: out.flags,
         lost: out.lost,
+        after_gap: out.after_gap,
         cond: out.cond,
         residual: out.residual,
         ..Telemetry::default()
@@ -116,6 +117,7 @@ mod tests {
             tau: [1.5, -2.5],
             flags: protocol::flags::STEP_CLIPPED,
             lost: 3,
+            after_gap: 2,
             q_ref: [0.1, 0.2],
             qd_ref: [0.3, 0.4],
             qdd_ref: [0.5, 0.6],

@@ -129,7 +129,7 @@ impl CommandRec {
     }
 }
 
-/// `ramp::Telemetry/v1` as recorded (`m_bar` n×n row-major).
+/// `ramp::Telemetry/v2` as recorded (`m_bar` n×n row-major).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TelemetryRec {
     pub k: u64,
@@ -141,6 +141,9 @@ pub struct TelemetryRec {
     pub n: u32,
     pub flags: u32,
     pub lost: u32,
+    /// v2: samples received since the last gap, this one included (absent in older recordings).
+    #[serde(default)]
+    pub after_gap: u32,
     pub q_ref: Vec<Option<f64>>,
     pub qd_ref: Vec<Option<f64>>,
     pub qdd_ref: Vec<Option<f64>>,
@@ -165,6 +168,7 @@ impl TelemetryRec {
             n: t.n,
             flags: t.flags,
             lost: t.lost,
+            after_gap: t.after_gap,
             q_ref: opts(&t.q_ref[..n]),
             qd_ref: opts(&t.qd_ref[..n]),
             qdd_ref: opts(&t.qdd_ref[..n]),

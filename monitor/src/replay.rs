@@ -9,8 +9,10 @@
 //! k = 0 (an attach to a running loop), or samples are missing from it (the monitor fell behind).
 //!
 //! Samples the controller itself never saw (its 64-sample queue overflowed during a stall: the
-//! oldest are dropped) are skipped: the telemetry of the next answered cycle carries how many
-//! were lost since the previous answered cycle (`lost`), and they are the oldest of that span.
+//! oldest are dropped) are skipped: the telemetry of the next answered cycle says how many were
+//! lost (`lost`) and how many it received after that gap (`after_gap`), which places the gap.
+//! (It is not always at the start of the span: a controller stopped between observing a sample
+//! and answering it saw that sample, then the gap.)
 
 use crate::recording::{CommandRec, Recording};
 use controller::session::{self, ControllerScenario};
@@ -133,10 +135,12 @@ pub fn run<const N: usize>(mut s: Session<N>, rec: &Recording) -> ReplayReport {
     let mut r = ReplayReport::default();
     let cmds: HashMap<(usize, u64), &CommandRec> =
         keyed(&rec.commands, |c| c.k).into_iter().collect();
-    // Answered cycles with the samples lost before each (0 when only the command was recorded).
-    let mut answered: BTreeMap<(usize, u64), u32> = cmds.keys().map(|k| (*k, 0)).collect();
+    // Answered cycles with (samples lost since the previous one, samples received since that
+    // gap); (0, 0) when only the command was recorded.
+    let mut answered: BTreeMap<(usize, u64), (u32, u32)> =
+        cmds.keys().map(|k| (*k, (0, 0))).collect();
     for (key, t) in keyed(&rec.telemetry, |t| t.k) {
-        answered.insert(key, t.lost);
+        answered.insert(key, (t.lost, t.after_gap));
     }
     let mut prev: Option<u64> = None;
     let mut run_ix = 0usize;
@@ -169,22 +173,16 @@ pub fn run<const N: usize>(mut s: Session<N>, rec: &Recording) -> ReplayReport {
             _ => {}
         }
         prev = Some(sr.k);
-        // Did the controller see this sample? Not if it is among the `lost` oldest of the span
-        // between the previous answered cycle and the next.
+        // Did the controller see this sample? Not if it is among the `lost` samples just before
+        // the last `after_gap` of the next answered cycle's batch.
         let key = (run_ix, sr.k);
-        let prev_answer = answered
-            .range((run_ix, 0)..key)
-            .next_back()
-            .map(|(k, _)| k.1);
-        let lost_next = answered
-            .range(key..(run_ix, u64::MAX))
-            .next()
-            .map(|(_, l)| *l)
-            .unwrap_or(0);
-        let span_start = prev_answer.map(|k| k + 1).unwrap_or(0);
-        if sr.k < span_start + lost_next as u64 {
-            r.unseen += 1;
-            continue;
+        let next = answered.range(key..(run_ix, u64::MAX)).next();
+        if let Some((&(_, ka), &(lost, after))) = next {
+            let resume = (ka + 1).saturating_sub(after as u64);
+            if lost > 0 && sr.k < resume && sr.k >= resume.saturating_sub(lost as u64) {
+                r.unseen += 1;
+                continue;
+            }
         }
         let obs = match wire::observation::<N>(&sr.to_sample()) {
             Ok(o) => o,
@@ -329,18 +327,21 @@ mod tests {
         for k in 0..1200u64 {
             rec.samples.push(SampleRec::of(&smp(k)));
             let stalled = (300..800).contains(&k);
-            if stalled && k < 800 - 64 {
-                continue; // dropped from the controller's queue
+            // k = 300 was read before the stop (and answered only after it); 301..735 were
+            // dropped from the controller's queue
+            if stalled && k != 300 && k < 800 - 64 {
+                continue;
             }
             s.take(&wire::observation::<2>(&smp(k)).unwrap(), 0);
             if !stalled || k == 799 {
                 answer(&mut s, &mut rec);
             }
         }
-        assert_eq!(rec.telemetry.iter().find(|t| t.k == 799).unwrap().lost, 436);
+        let t799 = rec.telemetry.iter().find(|t| t.k == 799).unwrap();
+        assert_eq!((t799.lost, t799.after_gap), (435, 64));
         let r = replay_with(&rec, "window_s = 0.05");
         assert!(r.ok(), "{}", r.text());
-        assert_eq!((r.unseen, r.compared), (436, 300 + 1 + 400));
+        assert_eq!((r.unseen, r.compared), (435, 300 + 1 + 400));
     }
 
     #[test]

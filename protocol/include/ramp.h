@@ -78,8 +78,8 @@ _Static_assert(offsetof(ramp_Command, n) == 32, "ramp_Command.n");
 _Static_assert(offsetof(ramp_Command, flags) == 36, "ramp_Command.flags");
 _Static_assert(offsetof(ramp_Command, tau) == 40, "ramp_Command.tau");
 
-/* iceoryx2 type name: "ramp::Telemetry/v1" */
-#define RAMP_TYPE_NAME_TELEMETRY "ramp::Telemetry/v1"
+/* iceoryx2 type name: "ramp::Telemetry/v2" */
+#define RAMP_TYPE_NAME_TELEMETRY "ramp::Telemetry/v2"
 typedef struct ramp_Telemetry {
     uint64_t k;
     uint64_t t_k_ns;
@@ -90,7 +90,7 @@ typedef struct ramp_Telemetry {
     uint32_t n;
     uint32_t flags;
     uint32_t lost;
-    uint32_t _pad;
+    uint32_t after_gap;
     double q_ref[8];
     double qd_ref[8];
     double qdd_ref[8];
@@ -112,7 +112,7 @@ _Static_assert(offsetof(ramp_Telemetry, cycle_ns) == 40, "ramp_Telemetry.cycle_n
 _Static_assert(offsetof(ramp_Telemetry, n) == 48, "ramp_Telemetry.n");
 _Static_assert(offsetof(ramp_Telemetry, flags) == 52, "ramp_Telemetry.flags");
 _Static_assert(offsetof(ramp_Telemetry, lost) == 56, "ramp_Telemetry.lost");
-_Static_assert(offsetof(ramp_Telemetry, _pad) == 60, "ramp_Telemetry._pad");
+_Static_assert(offsetof(ramp_Telemetry, after_gap) == 60, "ramp_Telemetry.after_gap");
 _Static_assert(offsetof(ramp_Telemetry, q_ref) == 64, "ramp_Telemetry.q_ref");
 _Static_assert(offsetof(ramp_Telemetry, qd_ref) == 128, "ramp_Telemetry.qd_ref");
 _Static_assert(offsetof(ramp_Telemetry, qdd_ref) == 192, "ramp_Telemetry.qdd_ref");

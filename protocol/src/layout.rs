@@ -74,7 +74,7 @@ pub fn layouts() -> Vec<TypeLayout> {
         layout!(Telemetry, [
             k: "uint64_t" s(), t_k_ns: "uint64_t" s(), recv_ns: "uint64_t" s(),
             interarrival_ns: "uint64_t" s(), estimate_ns: "uint64_t" s(), cycle_ns: "uint64_t" s(),
-            n: "uint32_t" s(), flags: "uint32_t" s(), lost: "uint32_t" s(), _pad: "uint32_t" s(),
+            n: "uint32_t" s(), flags: "uint32_t" s(), lost: "uint32_t" s(), after_gap: "uint32_t" s(),
             q_ref: "double" j.clone(), qd_ref: "double" j.clone(), qdd_ref: "double" j.clone(),
             e: "double" j.clone(), tau: "double" j.clone(), m_bar: "double" d(MAT),
             n_bar: "double" j.clone(), cond: "double" s(), residual: "double" s(),
@@ -193,8 +193,10 @@ mod tests {
                 t.fields.last().unwrap().name
             );
             assert_eq!(t.align, 8, "{}", t.rust);
+            // Versioned: "ramp::Name/vN" (Telemetry is v2: `after_gap` took its padding).
+            let version = t.type_name.rsplit_once("/v").map(|(_, v)| v.parse::<u32>());
             assert!(
-                t.type_name.starts_with("ramp::") && t.type_name.ends_with("/v1"),
+                t.type_name.starts_with("ramp::") && matches!(version, Some(Ok(v)) if v >= 1),
                 "{}",
                 t.type_name
             );

@@ -146,7 +146,7 @@ pub struct Command {
 /// What the controller thought in cycle k (controller → monitor).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("ramp::Telemetry/v1")]
+#[type_name("ramp::Telemetry/v2")]
 pub struct Telemetry {
     pub k: u64,
     pub t_k_ns: u64,
@@ -160,9 +160,11 @@ pub struct Telemetry {
     pub cycle_ns: u64,
     pub n: u32,
     pub flags: u32,
-    /// Samples lost before this one (gap in k).
+    /// Samples lost (gaps in k) since the previous command: the controller never received them.
     pub lost: u32,
-    pub _pad: u32,
+    /// Samples received since the last gap, up to and including this one (v2; was padding in v1):
+    /// the lost ones are the `lost` samples just before the oldest of those.
+    pub after_gap: u32,
     pub q_ref: [f64; MAX_JOINTS],
     pub qd_ref: [f64; MAX_JOINTS],
     pub qdd_ref: [f64; MAX_JOINTS],
@@ -306,7 +308,7 @@ impl Default for Telemetry {
             n: 0,
             flags: 0,
             lost: 0,
-            _pad: 0,
+            after_gap: 0,
             q_ref: [0.0; MAX_JOINTS],
             qd_ref: [0.0; MAX_JOINTS],
             qdd_ref: [0.0; MAX_JOINTS],
