@@ -16,6 +16,8 @@
 //! initial_m = [1.0, 1.0]     # diagonal of M̄ before the first window (and of pid's fixed M̄)
 //! ```
 //!
+//! `eig_floor` is relative to `initial_m` when that is given: M̄ ⪰ eig_floor · diag(initial_m).
+//!
 //! `initial_m` is a gain scale, not a model: the paper starts from M̄ = I for its arm, whose
 //! inertias are of order 1 kg·m². A 7-joint arm's wrist has inertias of order 0.01 kg·m², and
 //! M̄ = I there multiplies its feedback gains by 100, which at 1 kHz is unstable before the first

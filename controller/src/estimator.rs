@@ -62,7 +62,8 @@ pub struct EstimatorSettings {
     pub step_n0: f64,
     /// Largest change per cycle of each N̄1 entry, Nm/s.
     pub step_n1: f64,
-    /// Smallest eigenvalue M̄ may have.
+    /// Smallest eigenvalue M̄ may have, relative to the joint scale: M̄ ⪰ eig_floor·diag(joint_scale)
+    /// (with no joint scale, the plain smallest eigenvalue).
     pub eig_floor: f64,
     /// Above this condition number (of the column-scaled shared regressor) the solve is not used.
     pub max_cond: f64,
@@ -416,8 +417,14 @@ impl<const N: usize> Estimator<N> {
             clip(&mut self.est.n0[j], x.n0[j], self.step_n[j].0);
             clip(&mut self.est.n1[j], x.n1[j], self.step_n[j].1);
         }
-        if floor_eigenvalues(&mut self.est.m, self.s.eig_floor) {
+        // The floor acts on S^-1/2 M̄ S^-1/2 (S = diag(joint_scale)): M̄ ⪰ eig_floor·S. Shifting
+        // the unscaled spectrum would lift a 0.005 kg·m² wrist by whatever the shoulder's
+        // off-diagonal entries demand (a live 7-joint run went from 0.005 to 0.7 and diverged).
+        let r: [f64; N] = std::array::from_fn(|j| self.weight[j].sqrt());
+        let mut scaled = SMatrix::<f64, N, N>::from_fn(|i, j| self.est.m[(i, j)] / (r[i] * r[j]));
+        if floor_eigenvalues(&mut scaled, self.s.eig_floor) {
             fl |= flags::EIG_FLOOR;
+            self.est.m = SMatrix::from_fn(|i, j| scaled[(i, j)] * r[i] * r[j]);
         }
         fl
     }

@@ -110,12 +110,12 @@ fn arm(name: &str) -> ((f64, f64), (f64, f64)) {
 
 #[test]
 fn urdf_arms_of_three_and_seven_joints_track_with_the_model_free_controller() {
-    // seed 1: arm3 max 0.00177 (PID 0.00489); RMS 0.00032 (PID 0.00152).
+    // seed 1: arm3 max 0.00202 (PID 0.00489); RMS 0.00042 (PID 0.00152).
     let ((e, rms), (_, rms_pid)) = arm("arm3-noisefree");
     assert!(e < 0.003, "arm3: max |e| {e}");
     assert!(rms < 0.35 * rms_pid, "arm3: RMS {rms} vs PID {rms_pid}");
-    // seed 1: panda (7 joints, gravity) max 0.0132 on joint 7 (PID 0.0196); RMS 0.0020 (PID
-    // 0.0087). The 0.01 rad max is not met; the RMS is 4.4× below PID's.
+    // seed 1: panda (7 joints, gravity) max 0.0146 on joint 7 (PID 0.0196); RMS 0.0029 (PID
+    // 0.0087). The 0.01 rad max is not met; the RMS is 3× below PID's.
     let ((e, rms), (_, rms_pid)) = arm("panda-noisefree");
     assert!(e < 0.02, "panda: max |e| {e}");
     assert!(rms < 0.35 * rms_pid, "panda: RMS {rms} vs PID {rms_pid}");

@@ -499,3 +499,33 @@ fn step_bounds_scale_with_each_joints_initial_inertia() {
     s.joint_scale = vec![1.0, f64::NAN];
     assert!(Estimator::<2>::new(s).is_err());
 }
+
+#[test]
+fn the_eigenvalue_floor_lifts_each_joint_in_proportion_to_its_scale() {
+    // Scales 1.5 and 0.005 (shoulder, wrist); an M̄ made indefinite by its off-diagonal entry.
+    // The floor acts on S^-1/2 M̄ S^-1/2, so the wrist's diagonal moves by ~0.005·x, not by x.
+    let mut s = settings(50);
+    s.joint_scale = vec![1.5, 0.005];
+    s.eig_floor = 0.05;
+    let mut est = Estimator::<2>::new(s).unwrap();
+    let before = SMatrix::<f64, 2, 2>::new(1.5, 0.2, 0.2, 0.005); // det < 0
+    est.est.m = before;
+    let fl = est.bounded_step(&Estimate {
+        m: before,
+        n0: SVector::zeros(),
+        n1: SVector::zeros(),
+    });
+    assert_ne!(fl & flags::EIG_FLOOR, 0);
+    let m = est.estimate().m;
+    let ev = m.symmetric_eigenvalues();
+    assert!(ev.min() > 0.0, "{m}");
+    // the wrist's diagonal stays of its order; an unscaled shift would have added ≥ 0.02 to both
+    assert!(m[(1, 1)] < 0.04 && m[(1, 1)] >= 0.005, "{m}");
+    // and in the scaled space the smallest eigenvalue is the floor
+    let scale = [1.5f64, 0.005];
+    let sc = SMatrix::<f64, 2, 2>::from_fn(|i, j| m[(i, j)] / (scale[i] * scale[j]).sqrt());
+    assert!(
+        (sc.symmetric_eigenvalues().min() - 0.05).abs() < 1e-6,
+        "{sc}"
+    );
+}
