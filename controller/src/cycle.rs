@@ -163,12 +163,6 @@ impl<const N: usize> Controller<N> {
         if !(cfg.integral_limit.is_finite() && cfg.integral_limit >= 0.0) {
             return Err(invalid("integral_limit", "must be finite and >= 0"));
         }
-        let mut est = est;
-        est.set_estimate(Estimate {
-            m: m0,
-            n0: SVector::zeros(),
-            n1: SVector::zeros(),
-        });
         let diff = match cfg.velocity {
             VelocityConfig::Measured => None,
             VelocityConfig::Differentiator { cutoff_hz, zeta } => {

@@ -33,7 +33,7 @@
 //! The raw solution then moves the estimate by at most δ per parameter group ("bound the
 //! estimation increase step"), and M̄ is kept positive definite by an eigenvalue floor. An
 //! ill-conditioned or non-finite solve keeps the previous estimate. Before the first full window,
-//! M̄ = I and N̄ = 0.
+//! M̄ = diag(joint scale) (I without one, as in the paper) and N̄ = 0.
 //!
 //! The cycle allocates nothing: weights and ring buffers are sized at construction, and the
 //! least-squares system lives in fixed-capacity arrays (at most [`MAX_FUNCS`] functions).
@@ -297,7 +297,11 @@ impl<const N: usize> Estimator<N> {
             q: std::array::from_fn(|_| Ring::new(w + 1)),
             tau: std::array::from_fn(|_| Ring::new(w)),
             pushed: 0,
-            est: Estimate::initial(),
+            // Before the first window M̄ is the joint scale (I without one: the paper's start).
+            est: Estimate {
+                m: SMatrix::from_diagonal(&SVector::from(scale)),
+                ..Estimate::initial()
+            },
             step_m,
             step_n,
             weight: scale,

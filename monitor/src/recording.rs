@@ -393,6 +393,55 @@ impl Recorder {
         self.put(5, log, log, e)
     }
 
+    /// The run's parameter changes and its events (safe-torque and controller-silent periods,
+    /// plant restarts, deaths) at their cycles' times, then [`Recorder::finish`].
+    pub fn finish_with(mut self, ev: &crate::events::EventLog) -> Result<u64, RecordingError> {
+        for c in &ev.changes {
+            self.param_change(&ParamChangeRec {
+                k: c.k,
+                t: c.t,
+                from_epoch: c.from_epoch,
+                to_epoch: c.to_epoch,
+            })?;
+        }
+        let t = |k: u64| k as f64 * protocol::PERIOD_S;
+        let mut list: Vec<EventRec> = Vec::new();
+        for (kind, periods) in [
+            ("safe_torque", &ev.safe_torque),
+            ("controller_silent", &ev.controller_silent),
+        ] {
+            for p in periods {
+                list.push(EventRec {
+                    k: p.start_k,
+                    t: t(p.start_k),
+                    kind: kind.into(),
+                    text: format!("k = {} .. {} ({} cycles)", p.start_k, p.end_k, p.cycles),
+                });
+            }
+        }
+        for k in &ev.restarts {
+            list.push(EventRec {
+                k: *k,
+                t: t(*k),
+                kind: "plant_restart".into(),
+                text: String::new(),
+            });
+        }
+        for d in &ev.deaths {
+            list.push(EventRec {
+                k: d.k,
+                t: t(d.k),
+                kind: format!("{}_gone", d.who),
+                text: d.how.clone(),
+            });
+        }
+        list.sort_by_key(|e| e.k);
+        for e in &list {
+            self.event(e)?;
+        }
+        self.finish()
+    }
+
     /// Writes the summary and closes the file.
     pub fn finish(mut self) -> Result<u64, RecordingError> {
         self.w.finish()?;

@@ -102,11 +102,7 @@ pub fn replay(rec: &Recording, scenario: Option<(&Path, &str)>) -> Result<Replay
     };
     let sc = ControllerScenario::parse(&text, &path).map_err(|e| e.to_string())?;
     let traj = Trajectory::new(&sc.trajectory).map_err(|e| format!("trajectory: {e}"))?;
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."))
-        .to_path_buf();
+    let dir = scenario::base_dir(&path);
     let n = traj.joints();
     protocol::with_joints!(n, N => {
         let (c, sched) = session::build::<N>(&sc, &traj, &dir)?;
@@ -224,31 +220,55 @@ pub fn run<const N: usize>(mut s: Session<N>, rec: &Recording) -> ReplayReport {
 mod tests {
     use super::*;
     use crate::recording::{SampleRec, TelemetryRec};
-    use controller::{Controller, ControllerConfig, Observation};
+    use controller::{Controller, ControllerConfig};
     use protocol::{Command, Sample};
     use scenario::trajectory::TrajectoryConfig;
 
-    /// A recording made the way the process makes one: batches of samples, the newest answered.
-    fn recorded(batches: &[u64], skip_cmd_at: Option<u64>) -> Recording {
+    /// A fresh session of the 2-joint controller with the `[controller]` TOML given.
+    fn session(controller_toml: &str) -> Session<2> {
         let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
-        let cfg: ControllerConfig = toml::from_str("window_s = 0.05").unwrap();
-        let mut s = Session::new(
+        let cfg: ControllerConfig = toml::from_str(controller_toml).unwrap();
+        Session::new(
             Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap(),
             None,
             true,
-        );
+        )
+    }
+
+    /// Sample k of a smooth synthetic stream.
+    fn sample(k: u64) -> Sample {
+        let t = k as f64 * 1e-3;
+        let mut x = Sample {
+            k,
+            n: 2,
+            ..Sample::default()
+        };
+        x.q[..2].copy_from_slice(&[1.5 + (7.0 * t).sin(), 2.0 - t]);
+        x.tau[..2].copy_from_slice(&[(3.0 * t).cos(), 0.5]);
+        x
+    }
+
+    /// The process answers its newest sample: telemetry, and the command unless it is lost.
+    fn answer(s: &mut Session<2>, rec: &mut Recording, keep_command: bool) {
+        let out = s.control();
+        rec.telemetry.push(TelemetryRec::of(&wire::telemetry(
+            &out,
+            &Default::default(),
+        )));
+        if keep_command {
+            let c: Command = wire::command(&out, &Default::default());
+            rec.commands.push(CommandRec::of(&c));
+        }
+    }
+
+    /// A recording made the way the process makes one: batches of samples, the newest answered.
+    fn recorded(batches: &[u64], skip_cmd_at: Option<u64>) -> Recording {
+        let mut s = session("window_s = 0.05");
         let mut rec = Recording::default();
         let mut k = 0u64;
         for (b, &len) in batches.iter().cycle().take(400).enumerate() {
             for _ in 0..len {
-                let t = k as f64 * 1e-3;
-                let mut smp = Sample {
-                    k,
-                    n: 2,
-                    ..Sample::default()
-                };
-                smp.q[..2].copy_from_slice(&[1.5 + (7.0 * t).sin(), 2.0 - t]);
-                smp.tau[..2].copy_from_slice(&[(3.0 * t).cos(), 0.5]);
+                let mut smp = sample(k);
                 if b == 40 {
                     smp.q[0] = f64::NAN; // a bad sample, recorded as null
                 }
@@ -256,30 +276,13 @@ mod tests {
                 s.take(&wire::observation::<2>(&smp).unwrap(), 0);
                 k += 1;
             }
-            let out = s.control();
-            rec.telemetry.push(TelemetryRec::of(&wire::telemetry(
-                &out,
-                &Default::default(),
-            )));
-            if skip_cmd_at != Some(k - 1) {
-                let c: Command = wire::command(&out, &Default::default());
-                rec.commands.push(CommandRec::of(&c));
-            }
+            answer(&mut s, &mut rec, skip_cmd_at != Some(k - 1));
         }
         rec
     }
 
-    fn replay_with(rec: &Recording, window: &str) -> ReplayReport {
-        let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
-        let cfg: ControllerConfig = toml::from_str(window).unwrap();
-        run(
-            Session::new(
-                Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap(),
-                None,
-                true,
-            ),
-            rec,
-        )
+    fn replay_with(rec: &Recording, controller_toml: &str) -> ReplayReport {
+        run(session(controller_toml), rec)
     }
 
     #[test]
@@ -296,45 +299,19 @@ mod tests {
     fn samples_the_controller_never_received_are_skipped_as_it_skipped_them() {
         // The process: 300 cycles answered one by one, then a stall of 500 samples of which its
         // 64-sample queue kept the newest 64, then one by one again.
-        let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
-        let cfg: ControllerConfig = toml::from_str("window_s = 0.05").unwrap();
-        let mut s = Session::new(
-            Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap(),
-            None,
-            true,
-        );
+        let mut s = session("window_s = 0.05");
         let mut rec = Recording::default();
-        let smp = |k: u64| {
-            let t = k as f64 * 1e-3;
-            let mut x = Sample {
-                k,
-                n: 2,
-                ..Sample::default()
-            };
-            x.q[..2].copy_from_slice(&[1.5 + (7.0 * t).sin(), 2.0 - t]);
-            x.tau[..2].copy_from_slice(&[(3.0 * t).cos(), 0.5]);
-            x
-        };
-        let answer = |s: &mut Session<2>, rec: &mut Recording| {
-            let out = s.control();
-            rec.telemetry.push(TelemetryRec::of(&wire::telemetry(
-                &out,
-                &Default::default(),
-            )));
-            rec.commands
-                .push(CommandRec::of(&wire::command(&out, &Default::default())));
-        };
         for k in 0..1200u64 {
-            rec.samples.push(SampleRec::of(&smp(k)));
+            rec.samples.push(SampleRec::of(&sample(k)));
             let stalled = (300..800).contains(&k);
             // k = 300 was read before the stop (and answered only after it); 301..735 were
             // dropped from the controller's queue
             if stalled && k != 300 && k < 800 - 64 {
                 continue;
             }
-            s.take(&wire::observation::<2>(&smp(k)).unwrap(), 0);
+            s.take(&wire::observation::<2>(&sample(k)).unwrap(), 0);
             if !stalled || k == 799 {
-                answer(&mut s, &mut rec);
+                answer(&mut s, &mut rec, true);
             }
         }
         let t799 = rec.telemetry.iter().find(|t| t.k == 799).unwrap();
@@ -376,11 +353,5 @@ mod tests {
             .incomplete
             .unwrap()
             .contains("starts at k = 5"));
-        let _ = Observation::<2> {
-            k: 0,
-            q: [0.0; 2],
-            qd: [0.0; 2],
-            tau: [0.0; 2],
-        };
     }
 }

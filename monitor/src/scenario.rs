@@ -43,21 +43,13 @@ pub fn prepare(path: &Path) -> Result<Prepared, ConfigError> {
     prepare_parsed(path, file)
 }
 
-/// The directory a scenario's relative paths (a URDF model) are read from.
-pub fn base_dir(path: &Path) -> PathBuf {
-    path.parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."))
-        .to_path_buf()
-}
-
 /// Validates an already parsed scenario.
 pub fn prepare_parsed(path: &Path, file: Scenario) -> Result<Prepared, ConfigError> {
     let err = |m: String| ConfigError::new(path, m);
     let traj = Trajectory::new(&file.trajectory).map_err(|e| err(format!("trajectory: {e}")))?;
     let arm = file
         .plant
-        .arm_spec(&base_dir(path))
+        .arm_spec(&scenario::base_dir(path))
         .map_err(|e| err(format!("plant.{e}")))?;
     let joints = arm.joints();
     if traj.joints() != joints {

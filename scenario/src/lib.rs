@@ -32,6 +32,14 @@ pub struct ConfigError {
     pub message: String,
 }
 
+/// The directory a scenario's relative paths (a URDF model) are read from: the file's own.
+pub fn base_dir(path: &Path) -> PathBuf {
+    path.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .to_path_buf()
+}
+
 impl ConfigError {
     pub fn new(file: &Path, message: impl Into<String>) -> Self {
         Self {

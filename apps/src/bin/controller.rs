@@ -176,10 +176,8 @@ fn run_n<const N: usize>(
     connect_timeout: f64,
     persist: bool,
 ) -> Result<Ended> {
-    let dir = config.parent().filter(|p| !p.as_os_str().is_empty());
-    let (fresh, schedule) =
-        session::build::<N>(&sc, &traj, dir.unwrap_or(std::path::Path::new(".")))
-            .map_err(|e| anyhow!("{}: {e}", config.display()))?;
+    let (fresh, schedule) = session::build::<N>(&sc, &traj, &scenario::base_dir(&config))
+        .map_err(|e| anyhow!("{}: {e}", config.display()))?;
     let window_s = fresh.estimator().window_s();
     let dep = dep
         .or(sc.deployment.clone())

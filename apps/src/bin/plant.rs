@@ -173,10 +173,9 @@ fn run(a: RunArgs) -> Result<()> {
     let sc = Scenario::load(&a.config)?;
     let traj = Trajectory::new(&sc.trajectory)
         .map_err(|e| anyhow!("{}: trajectory: {e}", a.config.display()))?;
-    let dir = a.config.parent().filter(|p| !p.as_os_str().is_empty());
     let spec = sc
         .plant
-        .arm_spec(dir.unwrap_or(std::path::Path::new(".")))
+        .arm_spec(&scenario::base_dir(&a.config))
         .map_err(|e| anyhow!("{}: plant.{e}", a.config.display()))?;
     let n = spec.joints();
     protocol::with_joints!(n, N => run_n::<N>(a, sc, traj, spec),

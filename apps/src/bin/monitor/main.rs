@@ -704,7 +704,7 @@ fn attach(
     ));
     setup.push(("deployment".into(), dep.clone()));
     if let Some(r) = rec.take() {
-        match finish_recording(r, &events) {
+        match r.finish_with(&events) {
             Ok(n) => {
                 let mb = std::fs::metadata(&rec_path).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
                 setup.push((
@@ -771,59 +771,6 @@ fn attach(
         events,
         failed,
     })
-}
-
-/// The run's parameter changes and events into the recording (at their cycles' times), then its
-/// summary.
-fn finish_recording(
-    mut r: Recorder,
-    ev: &EventLog,
-) -> Result<u64, monitor::recording::RecordingError> {
-    use monitor::recording::{EventRec, ParamChangeRec};
-    for c in &ev.changes {
-        r.param_change(&ParamChangeRec {
-            k: c.k,
-            t: c.t,
-            from_epoch: c.from_epoch,
-            to_epoch: c.to_epoch,
-        })?;
-    }
-    let t = |k: u64| k as f64 * protocol::PERIOD_S;
-    let mut list: Vec<EventRec> = Vec::new();
-    for (kind, periods) in [
-        ("safe_torque", &ev.safe_torque),
-        ("controller_silent", &ev.controller_silent),
-    ] {
-        for p in periods {
-            list.push(EventRec {
-                k: p.start_k,
-                t: t(p.start_k),
-                kind: kind.into(),
-                text: format!("k = {} .. {} ({} cycles)", p.start_k, p.end_k, p.cycles),
-            });
-        }
-    }
-    for k in &ev.restarts {
-        list.push(EventRec {
-            k: *k,
-            t: t(*k),
-            kind: "plant_restart".into(),
-            text: String::new(),
-        });
-    }
-    for d in &ev.deaths {
-        list.push(EventRec {
-            k: d.k,
-            t: t(d.k),
-            kind: format!("{}_gone", d.who),
-            text: d.how.clone(),
-        });
-    }
-    list.sort_by_key(|e| e.k);
-    for e in &list {
-        r.event(e)?;
-    }
-    r.finish()
 }
 
 /// Pids of this deployment's plant and controller, from the pid files they write into the
