@@ -3,7 +3,7 @@
 //!
 //! `cargo bench -p controller` — figures are recorded in BENCHMARKS.md.
 
-use controller::estimator::{solve, Estimator, EstimatorSettings};
+use controller::estimator::{solve, Estimator, EstimatorSettings, Regressor};
 use controller::mf::{default_bank, expand, BankEntry};
 use controller::{Controller, ControllerConfig, Observation};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
@@ -23,6 +23,8 @@ fn settings(window: usize, bank: Vec<BankEntry>) -> EstimatorSettings {
         eig_floor: 0.05,
         max_cond: 1e8,
         joint_scale: Vec::new(),
+        prefilter: None,
+        regressor: Default::default(),
     }
 }
 
@@ -121,6 +123,26 @@ fn estimator<const N: usize>(c: &mut Criterion, group: &str) {
             b.iter(|| black_box(solve(black_box(&sys), 1e12, &[1.0; N])))
         });
         g.bench_function(format!("update_W{w}"), |b| b.iter(|| black_box(e.update())));
+    }
+    // The shipped noisy-scenario estimator (issue 16): velocity regressor, W = 50, and the
+    // position-only one with the 15 Hz pre-filter, W = 100: one sample in and one update, as
+    // a cycle does.
+    for (name, w, regressor, prefilter) in [
+        ("velocity_W50_push_update", 50usize, Regressor::Velocity, None),
+        ("prefilter_W100_push_update", 100, Regressor::Position, Some((15.0, 4))),
+    ] {
+        let mut s = settings(w, default_bank());
+        s.regressor = regressor;
+        s.prefilter = prefilter;
+        let mut e = Estimator::<N>::new(s).unwrap();
+        filled(&mut e, w);
+        let (q, qd, tau) = ([0.1; N], [0.2; N], [0.3; N]);
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                e.push_full(black_box(&q), black_box(&qd), black_box(&tau));
+                black_box(e.update())
+            })
+        });
     }
     g.finish();
 }

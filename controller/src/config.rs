@@ -2,7 +2,9 @@
 //!
 //! ```toml
 //! [controller]
-//! scheme = "mf"              # mf (the paper) | fd (finite differences) | pid (M̄ = I, N̄ = 0) | computed-torque
+//! scheme = "mf"              # mf (the paper) | fd (finite differences) | pid (M̄ = I, N̄ = 0) | computed-torque | tdc | adrc
+//! prefilter = { cutoff_hz = 15, order = 4 }   # low-pass q and τ before the window (default: none)
+//! regressor = "position"     # position (the paper: ∫g″q) | velocity (−∫g′q̇, needs a clean q̇)
 //! window_s = 0.1             # T; the window has T/Ts intervals
 //! bank = [ { family = "sin", l = [4, 5, 6, 7, 8, 9, 10, 11, 12] },
 //!          { family = "poly", ab = [[4, 4], [4, 6], [6, 4], [4, 8], [8, 4], [6, 6]] } ]
@@ -41,6 +43,16 @@ pub enum Scheme {
     /// Computed torque with a nominal model (the scenario's `[plant]` model): the upper bound.
     /// Not model-free: the only scheme that reads a model, and only as its configured input.
     ComputedTorque,
+    /// Time-delay control (Youcef-Toumi and Ito, 1990), a model-free baseline: M̄ is the
+    /// constant diag(initial_m), and the rest of the dynamics is taken from one cycle ago,
+    /// N̄ = τ_{k−1} − M̄ q̈_{k−1}, with τ_{k−1} the controller's own previous command and
+    /// q̈_{k−1} = (q̇_k − q̇_{k−1}) / Ts from the velocity the law uses; `tdc_filter_hz`
+    /// low-passes N̄ (2nd-order Butterworth).
+    Tdc,
+    /// Active disturbance rejection control (Han; Gao 2003), a model-free baseline: M̄ is the
+    /// constant diag(initial_m) and N̄ = −M̄·f̂, f̂ from a linear extended state observer of
+    /// bandwidth `adrc_bandwidth` on the measured q and the applied τ ([`crate::adrc`]).
+    Adrc,
 }
 
 /// `[controller]`.
@@ -70,6 +82,53 @@ pub struct ControllerConfig {
     /// Diagonal of the initial M̄ per joint (default 1 for every joint).
     #[serde(default)]
     pub initial_m: Option<Vec<f64>>,
+    /// Low-pass q and τ before the window (issue 16); absent: the paper's unfiltered window.
+    #[serde(default)]
+    pub prefilter: Option<Prefilter>,
+    /// `position` (the paper: ∫g″q) or `velocity` (−∫g′q̇ from the law's velocity).
+    #[serde(default)]
+    pub regressor: crate::estimator::Regressor,
+    /// scheme = "mf": where N̄ comes from (the estimated M̄ is used in every case).
+    #[serde(default)]
+    pub n_source: NSource,
+    /// scheme = "adrc" and n_source = "eso": the observer's bandwidth ω_o, rad/s (all three poles at −ω_o).
+    #[serde(default = "d_adrc")]
+    pub adrc_bandwidth: f64,
+    /// scheme = "tdc": cutoff of the low-pass on its N̄, Hz (absent: none).
+    #[serde(default)]
+    pub tdc_filter_hz: Option<f64>,
+}
+
+/// Where the mf scheme's N̄ comes from (issue 16).
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum NSource {
+    /// The paper: N̄0 + N̄1·T of the window fit.
+    #[default]
+    Window,
+    /// Time-delay estimation with the estimated M̄: N̄ = τ_{k−1} − M̄ q̈_{k−1} (q̈ from the
+    /// velocity the law uses; see [`Scheme::Tdc`]).
+    Tdc,
+    /// An extended state observer with the estimated M̄: N̄ = −M̄ f̂ ([`crate::adrc`]).
+    Eso,
+}
+
+/// `prefilter = { cutoff_hz = 40, order = 4 }`: a Butterworth low-pass on q and τ, the same on
+/// both so the model still holds ([`crate::filter`]).
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Prefilter {
+    pub cutoff_hz: f64,
+    #[serde(default = "d_order")]
+    pub order: usize,
+}
+
+fn d_adrc() -> f64 {
+    200.0
+}
+
+fn d_order() -> usize {
+    4
 }
 
 impl Default for ControllerConfig {

@@ -5,8 +5,10 @@
 //! process shell can time the estimate + QR solve apart from the whole cycle; neither reads a
 //! clock, allocates, or can panic on any input.
 
-use crate::config::{ControllerConfig, Scheme, VelocityConfig};
+use crate::adrc::Eso;
+use crate::config::{ControllerConfig, NSource, Scheme, VelocityConfig};
 use crate::estimator::{Estimate, EstimateReport, Estimator, EstimatorSettings};
+use crate::filter::LowPass;
 use crate::law::{AdaptivePid, Gains, LawInput};
 use crate::mf::expand;
 use crate::velocity::Differentiator;
@@ -14,6 +16,14 @@ use dynamics::{Arm, Manipulator, Vector};
 use nalgebra::{SMatrix, SVector};
 use protocol::flags;
 use scenario::trajectory::Trajectory;
+
+fn finite_or_zero<const N: usize>(v: SVector<f64, N>) -> SVector<f64, N> {
+    if v.iter().all(|x| x.is_finite()) {
+        v
+    } else {
+        SVector::zeros()
+    }
+}
 
 /// One sample as the controller sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -76,6 +86,14 @@ pub struct Controller<const N: usize> {
     /// Samples observed since the last gap (reset by each command).
     after_gap: u32,
     report: EstimateReport,
+    /// Time-delay control: its N̄ filter, and the last command (k, τ).
+    tdc_lp: Option<LowPass<N>>,
+    last_cmd: Option<(u64, [f64; N])>,
+    /// The observer of adrc and of n_source = "eso".
+    eso: Option<Eso<N>>,
+    n_source: NSource,
+    /// N̄ from time-delay estimation or the observer (mf with n_source ≠ window).
+    n_direct: Option<SVector<f64, N>>,
 }
 
 impl<const N: usize> Controller<N> {
@@ -142,6 +160,8 @@ impl<const N: usize> Controller<N> {
             eig_floor: cfg.eig_floor,
             max_cond: cfg.max_cond,
             joint_scale: cfg.initial_m.clone().unwrap_or_default(),
+            prefilter: cfg.prefilter.map(|p| (p.cutoff_hz, p.order)),
+            regressor: cfg.regressor,
         })
         .map_err(|e| invalid("estimator", e.to_string()))?;
         let g = &cfg.gains;
@@ -169,7 +189,31 @@ impl<const N: usize> Controller<N> {
                 Some(Differentiator::new(cutoff_hz, zeta, ts).map_err(|e| invalid("velocity", e))?)
             }
         };
+        let tdc_lp = match cfg.tdc_filter_hz {
+            Some(hz) => {
+                Some(LowPass::new(hz, 2, ts).map_err(|e| invalid("tdc_filter_hz", e.to_string()))?)
+            }
+            None => None,
+        };
+        let n_source = if cfg.scheme == Scheme::Mf {
+            cfg.n_source
+        } else {
+            NSource::Window
+        };
+        let eso = if cfg.scheme == Scheme::Adrc || n_source == NSource::Eso {
+            Some(
+                Eso::new(cfg.adrc_bandwidth, ts)
+                    .map_err(|e| invalid("adrc_bandwidth", e.to_string()))?,
+            )
+        } else {
+            None
+        };
         Ok(Self {
+            n_source,
+            n_direct: None,
+            eso,
+            tdc_lp,
+            last_cmd: None,
             scheme: cfg.scheme,
             ts,
             traj: traj.clone(),
@@ -219,7 +263,7 @@ impl<const N: usize> Controller<N> {
                 lost = gap.min(u32::MAX as u64) as u32;
                 let fill = gap.min(self.est.settings().window as u64 + 1);
                 for _ in 0..fill {
-                    self.est.push(&last.q, &last.tau);
+                    self.est.push_full(&last.q, &last.qd, &last.tau);
                     if let Some(d) = self.diff.as_mut() {
                         d.step(&last.q);
                     }
@@ -247,6 +291,7 @@ impl<const N: usize> Controller<N> {
         if let Some(d) = self.diff.as_mut() {
             o.qd = d.step(&o.q);
         }
+        let prev = self.last;
         self.last = Some(o);
         // Accumulated until the next command: a batch read after a stall reports every sample
         // lost before it and every fallback taken in it (`monitor replay` relies on the count).
@@ -259,14 +304,35 @@ impl<const N: usize> Controller<N> {
         };
         self.report = match self.scheme {
             Scheme::Mf => {
-                self.est.push(&o.q, &o.tau);
-                self.est.update()
+                self.est.push_full(&o.q, &o.qd, &o.tau);
+                let rep = self.est.update();
+                let m = self.est.estimate().m;
+                self.n_direct = match self.n_source {
+                    NSource::Window => None,
+                    NSource::Tdc => Some(self.tdc_n(&m, &o, prev.as_ref())),
+                    NSource::Eso => Some(self.eso_n(&m, &o)),
+                };
+                rep
             }
             Scheme::Fd => {
-                self.est.push(&o.q, &o.tau);
+                self.est.push_full(&o.q, &o.qd, &o.tau);
                 self.est.update_fd()
             }
             Scheme::Pid => EstimateReport::default(),
+            Scheme::Tdc | Scheme::Adrc => {
+                let m = self.m0;
+                let n = if self.scheme == Scheme::Tdc {
+                    self.tdc_n(&m, &o, prev.as_ref())
+                } else {
+                    self.eso_n(&m, &o)
+                };
+                self.est.set_estimate(Estimate {
+                    m,
+                    n0: n,
+                    n1: SVector::zeros(),
+                });
+                EstimateReport::default()
+            }
             Scheme::ComputedTorque => {
                 let (q, qd) = (Vector::<N>::from(o.q), Vector::<N>::from(o.qd));
                 // new() refuses computed-torque without a model: the identity is never used.
@@ -284,6 +350,62 @@ impl<const N: usize> Controller<N> {
             }
         };
         true
+    }
+
+    /// The torque applied over [t_{k−1}, t_k): the command for sample k − 1 when there was
+    /// one, else (after a gap, or before the first command) the measured τ of sample k.
+    fn applied(&self, o: &Observation<N>) -> SVector<f64, N> {
+        match self.last_cmd {
+            Some((k, t)) if k + 1 == o.k => SVector::from(t),
+            _ => SVector::from(o.tau),
+        }
+    }
+
+    /// Time-delay estimation, N̄ = τ_{k−1} − M̄ q̈_{k−1} (see [`Scheme::Tdc`]): q̈ is the
+    /// velocity difference over [t_{k−1}, t_k). Zero before the second sample or if not finite.
+    fn tdc_n(
+        &mut self,
+        m: &SMatrix<f64, N, N>,
+        o: &Observation<N>,
+        prev: Option<&Observation<N>>,
+    ) -> SVector<f64, N> {
+        let Some(prev) = prev else {
+            return SVector::zeros();
+        };
+        let dt = (o.k - prev.k) as f64 * self.ts;
+        let qdd = SVector::<f64, N>::from_fn(|j, _| (o.qd[j] - prev.qd[j]) / dt);
+        let mut h: [f64; N] = (self.applied(o) - m * qdd).into();
+        if let Some(f) = self.tdc_lp.as_mut() {
+            h = f.step(&h);
+        }
+        finite_or_zero(SVector::from(h))
+    }
+
+    /// The observer's N̄ = −M̄ f̂: advanced over [t_{k−1}, t_k) with q_k and the input
+    /// acceleration M̄⁻¹τ_{k−1} (M̄ is positive definite: the estimator's floor, or initial_m).
+    fn eso_n(&mut self, m: &SMatrix<f64, N, N>, o: &Observation<N>) -> SVector<f64, N> {
+        let tau = self.applied(o);
+        let u: [f64; N] = match m.cholesky() {
+            Some(c) => c.solve(&tau).into(),
+            None => [0.0; N],
+        };
+        let f = match self.eso.as_mut() {
+            Some(eso) => {
+                eso.step(&o.q, &u);
+                eso.disturbance()
+            }
+            None => [0.0; N],
+        };
+        finite_or_zero(-(m * SVector::<f64, N>::from(f)))
+    }
+
+    /// Diagnostics (lockstep only, `monitor results`' error split): the law's next evaluation
+    /// uses this q instead of the observed one, while the estimator keeps what it observed. A
+    /// real-time process never calls it.
+    pub fn set_law_q(&mut self, q: [f64; N]) {
+        if let Some(last) = self.last.as_mut() {
+            last.q = q;
+        }
     }
 
     /// Command for the last observed sample.
@@ -304,8 +426,13 @@ impl<const N: usize> Controller<N> {
         }
         let (m_bar, n_bar) = match self.scheme {
             Scheme::Pid => (self.m0, SVector::zeros()),
-            Scheme::Mf | Scheme::Fd => (self.est.estimate().m, self.est.n_now()),
-            Scheme::ComputedTorque => (self.est.estimate().m, self.est.estimate().n0),
+            Scheme::Mf | Scheme::Fd => (
+                self.est.estimate().m,
+                self.n_direct.unwrap_or_else(|| self.est.n_now()),
+            ),
+            Scheme::ComputedTorque | Scheme::Tdc | Scheme::Adrc => {
+                (self.est.estimate().m, self.est.estimate().n0)
+            }
         };
         let (mut tau, sat) = self.law.torque(&LawInput {
             e,
@@ -325,6 +452,7 @@ impl<const N: usize> Controller<N> {
             tau = [0.0; N];
             fl |= flags::NON_FINITE_TORQUE;
         }
+        self.last_cmd = Some((o.k, tau));
         Output {
             k: o.k,
             tau,

@@ -38,6 +38,7 @@
 //! The cycle allocates nothing: weights and ring buffers are sized at construction, and the
 //! least-squares system lives in fixed-capacity arrays (at most [`MAX_FUNCS`] functions).
 
+use crate::filter::LowPass;
 use crate::mf::{Family, Weights};
 use nalgebra::{SMatrix, SVector};
 use protocol::flags;
@@ -74,6 +75,25 @@ pub struct EstimatorSettings {
     /// residuals of a heavy joint's torques (tens of Nm) do not swamp a light joint's M̄ row
     /// through the symmetry of M̄.
     pub joint_scale: Vec<f64>,
+    /// Butterworth low-pass (cutoff Hz, even order) applied to q and τ before the window
+    /// ([`crate::filter`]); None: the paper's unfiltered window.
+    pub prefilter: Option<(f64, usize)>,
+    /// Where the M̄ columns come from: ∫g″q (the paper) or −∫g′q̇ from the velocity the
+    /// controller has ([`Regressor`]).
+    pub regressor: Regressor,
+}
+
+/// The signal the M̄ columns of the regressor are built from. Both are ∫g q̈ (g and g′ vanish
+/// at the window's ends): ∫g″q = −∫g′q̇. The paper uses q only; a controller with a velocity
+/// sensor can use it, which takes q's noise (amplified by the second derivative) out of the
+/// regressor. With the differentiator as its velocity the second form is only a different
+/// filter of the same q.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Regressor {
+    #[default]
+    Position,
+    Velocity,
 }
 
 /// Why an estimator cannot be built.
@@ -96,6 +116,8 @@ pub enum EstimatorError {
     Joints(usize),
     #[error("{0} must be finite and > 0")]
     BadSetting(&'static str),
+    #[error("prefilter: {0}")]
+    Prefilter(#[from] crate::filter::FilterError),
 }
 
 /// What one update did.
@@ -216,6 +238,9 @@ pub struct Estimator<const N: usize> {
     w2: Vec<f64>,
     /// ∫gτ weights, tap-major: W × MAX_FUNCS.
     wt: Vec<f64>,
+    /// −∫g′q̇ weights, tap-major: (W + 1) × MAX_FUNCS (used with [`Regressor::Velocity`]).
+    w1: Vec<f64>,
+    qd: [Ring; N],
     i0: [f64; MAX_FUNCS],
     i1: [f64; MAX_FUNCS],
     q: [Ring; N],
@@ -227,6 +252,10 @@ pub struct Estimator<const N: usize> {
     step_n: [(f64, f64); N],
     /// Equation weight per joint: 1 / joint_scale (module docs of [`solve`]).
     weight: [f64; N],
+    /// The pre-filter of q, q̇ and τ (the same filter on each), and its delay at DC in seconds
+    /// (0 without one).
+    lp: Option<[LowPass<N>; 3]>,
+    delay_s: f64,
 }
 
 impl<const N: usize> Estimator<N> {
@@ -273,9 +302,15 @@ impl<const N: usize> Estimator<N> {
                 cap: MAX_FUNCS,
             });
         }
+        let lp = match s.prefilter {
+            Some((hz, order)) => Some([LowPass::<N>::new(hz, order, s.ts)?; 3]),
+            None => None,
+        };
+        let delay_s = lp.as_ref().map_or(0.0, |f| f[0].delay_samples() * s.ts);
         let w = s.window;
         let mut w2 = vec![0.0; (w + 1) * MAX_FUNCS];
         let mut wt = vec![0.0; w * MAX_FUNCS];
+        let mut w1 = vec![0.0; (w + 1) * MAX_FUNCS];
         let (mut i0, mut i1) = ([0.0; MAX_FUNCS], [0.0; MAX_FUNCS]);
         for (f, fam) in s.bank.iter().enumerate() {
             let wf = Weights::new(*fam, w, s.ts);
@@ -285,6 +320,9 @@ impl<const N: usize> Estimator<N> {
             for (i, v) in wf.wt.iter().enumerate() {
                 wt[i * MAX_FUNCS + f] = *v;
             }
+            for (i, v) in wf.w1.iter().enumerate() {
+                w1[i * MAX_FUNCS + f] = *v;
+            }
             i0[f] = wf.i0;
             i1[f] = wf.i1;
         }
@@ -292,6 +330,8 @@ impl<const N: usize> Estimator<N> {
             funcs,
             w2,
             wt,
+            w1,
+            qd: std::array::from_fn(|_| Ring::new(w + 1)),
             i0,
             i1,
             q: std::array::from_fn(|_| Ring::new(w + 1)),
@@ -305,6 +345,8 @@ impl<const N: usize> Estimator<N> {
             step_m,
             step_n,
             weight: scale,
+            lp,
+            delay_s,
             s,
         })
     }
@@ -322,9 +364,14 @@ impl<const N: usize> Estimator<N> {
         &self.est
     }
 
-    /// N̄ at the newest sample: N̄0 + N̄1·T.
+    /// N̄ at the newest sample: N̄0 + N̄1·(T + d), d the pre-filter's delay (0 without one).
     pub fn n_now(&self) -> SVector<f64, N> {
-        self.est.n0 + self.est.n1 * self.window_s()
+        self.est.n0 + self.est.n1 * (self.window_s() + self.delay_s)
+    }
+
+    /// The pre-filter's delay at DC, s (0 without one).
+    pub fn delay_s(&self) -> f64 {
+        self.delay_s
     }
 
     /// Whether the window is full.
@@ -332,10 +379,23 @@ impl<const N: usize> Estimator<N> {
         self.pushed > self.s.window
     }
 
-    /// Adds sample k: q at t_k and τ of [t_{k−1}, t_k).
+    /// Adds sample k: q at t_k and τ of [t_{k−1}, t_k) (no velocity: for the position
+    /// regressor only; see [`Estimator::push_full`]).
     #[inline]
     pub fn push(&mut self, q: &[f64; N], tau: &[f64; N]) {
+        self.push_full(q, &[0.0; N], tau);
+    }
+
+    /// Adds sample k: q and q̇ at t_k and τ of [t_{k−1}, t_k).
+    #[inline]
+    pub fn push_full(&mut self, q: &[f64; N], qd: &[f64; N], tau: &[f64; N]) {
+        // q̇ only feeds the velocity regressor; the same filter keeps it consistent with q, τ
+        let (q, qd, tau) = match self.lp.as_mut() {
+            Some([fq, fqd, ft]) => (fq.step(q), fqd.step(qd), ft.step(tau)),
+            None => (*q, *qd, *tau),
+        };
         for j in 0..N {
+            self.qd[j].push(qd[j]);
             self.q[j].push(q[j]);
             self.tau[j].push(tau[j]);
         }
@@ -348,7 +408,10 @@ impl<const N: usize> Estimator<N> {
         sys.phi[0] = self.i0;
         sys.phi[1] = self.i1;
         for l in 0..N {
-            sys.phi[2 + l] = fir(&self.w2, self.q[l].window());
+            sys.phi[2 + l] = match self.s.regressor {
+                Regressor::Position => fir(&self.w2, self.q[l].window()),
+                Regressor::Velocity => fir(&self.w1, self.qd[l].window()),
+            };
         }
         for j in 0..N {
             sys.b[j] = fir(&self.wt, self.tau[j].window());

@@ -1,10 +1,12 @@
 //! The controller: modulating functions, the real-time estimator, the adaptive PID law of eq. (3),
 //! and the per-cycle controller that combines them. Pure: no IPC, no clock.
 
+pub mod adrc;
 pub mod baseline;
 pub mod config;
 pub mod cycle;
 pub mod estimator;
+pub mod filter;
 pub mod law;
 pub mod mf;
 pub mod session;

@@ -122,6 +122,9 @@ pub struct Weights {
     pub w2: Vec<f64>,
     /// Interval integrals on τ_0..τ_{W−1} (len W): Σ wt_i τ_i = ∫gτ for held τ.
     pub wt: Vec<f64>,
+    /// Weights on q̇_0..q̇_W (len W + 1): Σ w1_i q̇_i ≈ −∫g′q̇ = ∫g″q. Summation by parts of
+    /// the hat weights with (q_{i+1} − q_i)/Ts ≈ (q̇_i + q̇_{i+1})/2: w1_i = −(g_{i+1} − g_{i−1})/2.
+    pub w1: Vec<f64>,
     /// ∫g.
     pub i0: f64,
     /// ∫g·s, s the local window time.
@@ -150,6 +153,9 @@ impl Weights {
         let w2 = (0..=w as isize)
             .map(|i| (at(i + 1) - 2.0 * at(i) + at(i - 1)) / ts)
             .collect();
+        let w1 = (0..=w as isize)
+            .map(|i| -(at(i + 1) - at(i - 1)) / 2.0)
+            .collect();
         let mut wt = Vec::with_capacity(w);
         let (mut i0, mut i1) = (0.0, 0.0);
         for i in 0..w {
@@ -170,6 +176,7 @@ impl Weights {
             family,
             w2,
             wt,
+            w1,
             i0,
             i1,
             scale,

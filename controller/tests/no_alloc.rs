@@ -12,18 +12,26 @@ use e2e::{ALLOCS, COUNTING};
 #[global_allocator]
 static GLOBAL: e2e::Counting = e2e::Counting;
 
+/// One test: the counter is global, so two tests in parallel threads would count each other.
 #[test]
 fn ten_thousand_cycles_allocate_nothing() {
+    run_cycles("window_s = 0.2\nvelocity = { source = \"differentiator\" }");
+    // the estimators beyond the paper, and time-delay control
+    run_cycles("window_s = 0.05\nregressor = \"velocity\"\nprefilter = { cutoff_hz = 15 }");
+    run_cycles("scheme = \"tdc\"\ninitial_m = [3.0, 0.2]\ntdc_filter_hz = 50");
+}
+
+fn run_cycles(cfg_text: &str) {
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
     let mut pc = PlantConfig::default();
     pc.noise.q.kind = plant::config::NoiseKindConfig::Hp30;
     pc.noise.tau.kind = plant::config::NoiseKindConfig::Hp30;
     let setup = PlantSetup::planar2(&pc, &traj, 10.0, 3).unwrap();
     let mut plant = PlantSim::new(&setup);
-    let cfg: ControllerConfig =
-        toml::from_str("window_s = 0.2\nvelocity = { source = \"differentiator\" }").unwrap();
+    let cfg: ControllerConfig = toml::from_str(cfg_text).unwrap();
     let mut ctrl = Controller::new(&cfg, &traj, TS, Some(setup.params.model)).unwrap();
     let new_params = setup.params.with(&[("ZZ1R", 8.0)]).unwrap();
+    ALLOCS.store(0, Ordering::SeqCst);
     COUNTING.store(true, Ordering::SeqCst);
     let mut finite = true;
     for k in 0..10_000u64 {

@@ -16,22 +16,39 @@ pub struct LockstepRun {
     pub cycles: u64,
 }
 
+/// Where the measurement noise reaches the controller (the error split of `monitor results`,
+/// issue 16). Only [`NoisePath::Everywhere`] is what a real controller gets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NoisePath {
+    /// The estimator and the law both see the noisy measurements.
+    #[default]
+    Everywhere,
+    /// The estimator sees the noisy measurements; the law's e uses the true q, so no noise is
+    /// fed back into τ: what is left is the noise's own effect on the estimate (variance).
+    EstimatorOnly,
+}
+
 /// Runs a prepared scenario to its end (an empty run if it cannot be built, which
 /// [`crate::scenario::prepare`] has already ruled out).
 pub fn run(p: &Prepared) -> LockstepRun {
+    run_noise(p, NoisePath::Everywhere)
+}
+
+/// [`run`] with the noise reaching the controller by `path`.
+pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
     let empty = LockstepRun {
         rows: Vec::new(),
         changes: Vec::new(),
         cycles: 0,
     };
     protocol::with_joints!(p.joints, N => match p.build::<N>() {
-        Ok(b) => run_built(p, b),
+        Ok(b) => run_built(p, b, path),
         Err(_) => empty,
     }, else empty)
 }
 
 /// Runs the plant and controller built for N joints.
-pub fn run_built<const N: usize>(p: &Prepared, b: Built<N>) -> LockstepRun {
+pub fn run_built<const N: usize>(p: &Prepared, b: Built<N>, path: NoisePath) -> LockstepRun {
     let mut plant = plant::PlantSim::new(&b.plant);
     let mut ctrl = b.controller;
     let mut rows = Vec::with_capacity(p.cycles as usize);
@@ -61,6 +78,9 @@ pub fn run_built<const N: usize>(p: &Prepared, b: Built<N>) -> LockstepRun {
             qd: m.qd,
             tau: m.tau,
         });
+        if path == NoisePath::EstimatorOnly {
+            ctrl.set_law_q(truth.q.into());
+        }
         let out = ctrl.control();
         let applied = plant.advance(Some(&out.tau));
         let n = out.tau.len();

@@ -443,6 +443,23 @@ pub fn bode_plot(path: &Path, title: &str, curves: &[(String, Vec<(f64, f64)>)])
     )
 }
 
+/// Curves of y against x in one panel (the error-against-window figure of `monitor results`).
+pub fn line_plot(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    curves: &[(String, Vec<(f64, f64)>)],
+    log_y: bool,
+) -> Res {
+    let ser: Vec<Series> = curves
+        .iter()
+        .enumerate()
+        .map(|(i, (n, p))| series(n.clone(), p.clone(), COLORS[i % COLORS.len()], false))
+        .collect();
+    panels(path, title, x_label, &[(y_label.into(), ser)], &[], log_y)
+}
+
 #[cfg(test)]
 mod envelope_tests {
     use super::*;

@@ -1,16 +1,19 @@
 //! `monitor results`: the paper's three scenarios × noise × controllers × seeds in lockstep, and
 //! the table of RESULTS.md with the paper's claims beside each row.
 
+use crate::lockstep::{self, NoisePath};
 use crate::metrics::{tracking, TrackingSummary};
 use crate::scenario::{prepare_parsed, Scenario};
-use crate::{lockstep, signals::SignalRow};
+use crate::signals::SignalRow;
+use controller::config::NSource;
 use controller::Scheme;
 use plant::config::NoiseConfig;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// Noise settings of the study.
-pub const NOISES: [&str; 3] = ["none", "hp30", "w30"];
+/// `hp30+v`: hp30 on the measured velocity as well (the presets' q̇ is noise-free).
+pub const NOISES: [&str; 4] = ["none", "hp30", "hp30+v", "w30"];
 
 /// One controller variant of the study.
 #[derive(Debug, Clone, Copy)]
@@ -28,6 +31,21 @@ pub struct Variant {
     pub step_m: Option<f64>,
     /// Condition-number limit other than 1e8 (above it the previous estimate is kept).
     pub max_cond: Option<f64>,
+    /// Pre-filter of q and τ (cutoff Hz, order); run without noise too (its cost there is part
+    /// of its claim).
+    pub prefilter: Option<(f64, usize)>,
+    /// M̄ of pid and tdc (the diagonal; None: I).
+    pub initial_m: Option<[f64; 2]>,
+    /// tdc's N̄ low-pass, Hz.
+    pub tdc_filter_hz: Option<f64>,
+    /// The estimator's regressor (the paper's: position).
+    pub regressor: controller::estimator::Regressor,
+    /// Also run without noise (variants that only tune for noise repeat mf there).
+    pub noise_free_too: bool,
+    /// mf's N̄ source (the paper's: the window).
+    pub n_source: NSource,
+    /// adrc's observer bandwidth, rad/s.
+    pub adrc_bandwidth: Option<f64>,
 }
 
 fn smooth_bank() -> Vec<controller::mf::BankEntry> {
@@ -58,22 +76,50 @@ const BASE: Variant = Variant {
     bank: None,
     step_m: None,
     max_cond: None,
+    prefilter: None,
+    initial_m: None,
+    tdc_filter_hz: None,
+    regressor: controller::estimator::Regressor::Position,
+    noise_free_too: false,
+    n_source: NSource::Window,
+    adrc_bandwidth: None,
 };
 
+use controller::estimator::Regressor::Velocity;
+
+/// tdc's constant M̄: just below the arm's smallest inertias (M11 ≥ 3.3, M22 = 0.25 kg·m²), the
+/// textbook choice (‖I − M⁻¹M̄‖ < 1); picked as the best of (0.5, 0.05), (1, 0.1), (2, 0.2),
+/// (3, 0.2) × N̄ filter none / 30 / 100 Hz on paper-payload hp30, 3 seeds (no filter was best).
+const TDC_M: [f64; 2] = [3.0, 0.2];
+/// adrc's M̄ and bandwidth: the best of M̄ ∈ (1, 0.1), (3, 0.2), (4, 0.3), (6, 0.35), (8, 0.4)
+/// × ω_o ∈ 50, 100, 150, 200, 300 rad/s on paper-payload hp30, 3 seeds, by mean max |e|
+/// (`cargo run --release -p monitor --example explore`); the same grid picked it with the
+/// differentiator's velocity too.
+const ADRC_M: [f64; 2] = [6.0, 0.35];
+
 /// The controllers compared.
-pub const VARIANTS: [Variant; 12] = [
-    Variant { name: "mf", what: "the paper's scheme, SPEC bank, T = 0.1 s (no noise) / 0.2 s (noise)", ..BASE },
+pub const VARIANTS: [Variant; 21] = [
+    Variant { name: "mf", what: "the paper's scheme, SPEC bank, T = 0.1 s (no noise) / 0.2 s (noise)", noise_free_too: true, ..BASE },
+    Variant { name: "mf-v", window_s: Some(0.05), regressor: Velocity, noise_free_too: true, what: "beyond the paper: the M̄ columns from the measured velocity (−∫g′q̇ instead of ∫g″q), T = 0.05 s; needs a velocity sensor (the presets' q̇ is noise-free)", ..BASE },
+    Variant { name: "mf-v-tdc", window_s: Some(0.05), regressor: Velocity, n_source: NSource::Tdc, noise_free_too: true, what: "mf-v's M̄, with N̄ by time-delay estimation (N̄ = τ_{k−1} − M̄ q̈_{k−1}, q̈ from the measured velocity) instead of the window's N̄0 + N̄1·T", ..BASE },
+    Variant { name: "mf-v-fast", window_s: Some(0.05), regressor: Velocity, step_m: Some(0.05), what: "tried: mf-v with a 2.5× looser M̄ step bound (0.05 per cycle): faster re-estimation after a payload step", ..BASE },
+    Variant { name: "mf-lp", window_s: Some(0.1), prefilter: Some((15.0, 4)), noise_free_too: true, what: "beyond the paper, position only: q and τ through the same 15 Hz 4th-order Butterworth before the window, T = 0.1 s", ..BASE },
+    Variant { name: "mf-lp-diff", window_s: Some(0.1), prefilter: Some((15.0, 4)), differentiator_hz: Some(30.0), noise_free_too: true, what: "mf-lp with ė from the 30 Hz differentiator (no velocity sensor at all)", ..BASE },
+    Variant { name: "tdc", scheme: Scheme::Tdc, initial_m: Some(TDC_M), noise_free_too: true, what: "baseline: time-delay control (Youcef-Toumi and Ito 1990), M̄ = diag(3, 0.2), N̄ = τ_{k−1} − M̄ q̈_{k−1} with q̈ from the measured velocity", ..BASE },
+    Variant { name: "adrc", scheme: Scheme::Adrc, initial_m: Some(ADRC_M), adrc_bandwidth: Some(100.0), noise_free_too: true, what: "baseline: active disturbance rejection control (Han; Gao 2003), M̄ = diag(6, 0.35), N̄ = −M̄ f̂ from a linear ESO on q of bandwidth 100 rad/s", ..BASE },
+    Variant { name: "adrc-diff", scheme: Scheme::Adrc, initial_m: Some(ADRC_M), adrc_bandwidth: Some(100.0), differentiator_hz: Some(30.0), noise_free_too: true, what: "adrc with ė from the 30 Hz differentiator (no velocity sensor)", ..BASE },
+    Variant { name: "tdc-diff", scheme: Scheme::Tdc, initial_m: Some(TDC_M), differentiator_hz: Some(30.0), noise_free_too: true, what: "tdc with the velocity of the 30 Hz differentiator (no velocity sensor)", ..BASE },
     Variant { name: "mf-T0.1", window_s: Some(0.1), what: "the paper's scheme with the paper's own T = 0.1 s under noise too", ..BASE },
-    Variant { name: "mf-diff", differentiator_hz: Some(30.0), what: "mf, but ė from a causal 30 Hz differentiator of the noisy q (the velocity a controller without a velocity sensor has)", ..BASE },
+    Variant { name: "mf-diff", noise_free_too: true, differentiator_hz: Some(30.0), what: "mf, but ė from a causal 30 Hz differentiator of the noisy q (the velocity a controller without a velocity sensor has)", ..BASE },
     Variant { name: "mf-T0.3", window_s: Some(0.3), what: "tried: mf with a longer window T = 0.3 s under noise", ..BASE },
     Variant { name: "mf-smooth", bank: Some(smooth_bank), what: "tried: mf with higher-order functions (sin^8..16, poly 6–10), stronger low-pass", ..BASE },
     Variant { name: "mf-slow", step_m: Some(0.005), what: "tried: mf with a 4× tighter M̄ step bound (0.005 per cycle)", ..BASE },
     Variant { name: "mf-smooth-T0.3", window_s: Some(0.3), bank: Some(smooth_bank), what: "tried: both of the above: higher-order functions and T = 0.3 s", ..BASE },
     Variant { name: "mf-cond", max_cond: Some(1e3), what: "tried: mf that keeps its previous estimate whenever cond > 1e3 (poorly excited windows)", ..BASE },
     Variant { name: "mf-diff-cond", differentiator_hz: Some(30.0), max_cond: Some(1e3), what: "tried: mf-diff and mf-cond together", ..BASE },
-    Variant { name: "fd", scheme: Scheme::Fd, what: "same estimator, finite-difference accelerations instead of modulating functions", ..BASE },
-    Variant { name: "computed-torque", scheme: Scheme::ComputedTorque, what: "true model (upper bound)", ..BASE },
-    Variant { name: "pid", scheme: Scheme::Pid, what: "M̄ = I, N̄ = 0 (model-free bound)", ..BASE },
+    Variant { name: "fd", noise_free_too: true, scheme: Scheme::Fd, what: "same estimator, finite-difference accelerations instead of modulating functions", ..BASE },
+    Variant { name: "computed-torque", noise_free_too: true, scheme: Scheme::ComputedTorque, what: "true model (upper bound)", ..BASE },
+    Variant { name: "pid", noise_free_too: true, scheme: Scheme::Pid, what: "M̄ = I, N̄ = 0 (model-free bound)", ..BASE },
 ];
 
 /// One run's figures.
@@ -105,7 +151,7 @@ pub fn variant_scenario(
     }
     use plant::config::NoiseKindConfig as K;
     let kind = match noise {
-        "hp30" => K::Hp30,
+        "hp30" | "hp30+v" => K::Hp30,
         "w30" => K::W30,
         _ => K::None,
     };
@@ -114,6 +160,9 @@ pub fn variant_scenario(
         ..NoiseConfig::default()
     };
     s.plant.noise.q = n.clone();
+    if noise == "hp30+v" {
+        s.plant.noise.qd = n.clone();
+    }
     s.plant.noise.tau = n;
     s.controller.scheme = v.scheme;
     s.controller.window_s = v
@@ -134,6 +183,23 @@ pub fn variant_scenario(
     if let Some(c) = v.max_cond {
         s.controller.max_cond = c;
     }
+    if let Some((hz, order)) = v.prefilter {
+        s.controller.prefilter = Some(controller::config::Prefilter {
+            cutoff_hz: hz,
+            order,
+        });
+    }
+    if let Some(m) = v.initial_m {
+        s.controller.initial_m = Some(m.to_vec());
+    }
+    if let Some(hz) = v.tdc_filter_hz {
+        s.controller.tdc_filter_hz = Some(hz);
+    }
+    s.controller.regressor = v.regressor;
+    s.controller.n_source = v.n_source;
+    if let Some(w) = v.adrc_bandwidth {
+        s.controller.adrc_bandwidth = w;
+    }
     s
 }
 
@@ -146,10 +212,31 @@ pub fn run_case(
     seed: u64,
     duration_s: Option<f64>,
 ) -> Result<RunResult, String> {
+    run_case_path(
+        path,
+        base,
+        noise,
+        v,
+        seed,
+        duration_s,
+        NoisePath::Everywhere,
+    )
+}
+
+/// [`run_case`] with the noise reaching the controller by `path` (the error split).
+pub fn run_case_path(
+    path: &Path,
+    base: &Scenario,
+    noise: &'static str,
+    v: &Variant,
+    seed: u64,
+    duration_s: Option<f64>,
+    noise_path: NoisePath,
+) -> Result<RunResult, String> {
     let file = variant_scenario(base, noise, v, seed, duration_s);
     let p = prepare_parsed(path, file).map_err(|e| e.to_string())?;
     let t0 = std::time::Instant::now();
-    let run = lockstep::run(&p);
+    let run = lockstep::run_noise(&p, noise_path);
     let us = t0.elapsed().as_secs_f64() * 1e6 / run.cycles.max(1) as f64;
     let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
     let summary = tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
@@ -375,6 +462,179 @@ fn cell_diverged(results: &[RunResult], sc: &str, noise: &str, var: &str) -> (us
     (v.iter().filter(|d| **d).count(), v.len())
 }
 
+/// Window lengths of the error-against-T figure, s.
+pub const SWEEP_T: [f64; 7] = [0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3];
+/// Regressors of the error-against-T figure.
+pub const SWEEP_REGRESSORS: [(&str, controller::estimator::Regressor); 2] = [
+    ("∫g″q (paper)", controller::estimator::Regressor::Position),
+    ("−∫g′q̇", Velocity),
+];
+
+/// What the split says, derived from its rows: per noise, which stage is the largest share of
+/// the paper's error in how many scenarios.
+pub fn split_text(rows: &[SplitRow]) -> String {
+    let mut o = String::new();
+    for noise in ["hp30", "w30"] {
+        let mf: Vec<&SplitRow> = rows
+            .iter()
+            .filter(|r| r.noise == noise && r.variant == "mf")
+            .collect();
+        if mf.is_empty() {
+            continue;
+        }
+        let count = |pred: &dyn Fn(&SplitRow) -> bool| mf.iter().filter(|r| pred(r)).count();
+        let est = count(&|r| {
+            r.estimator_only.0 - r.bias.0 >= r.bias.0.max(r.full.0 - r.estimator_only.0)
+        });
+        let loop_ =
+            count(&|r| r.full.0 - r.estimator_only.0 > r.bias.0.max(r.estimator_only.0 - r.bias.0));
+        let _ = writeln!(
+            o,
+            "\n- {noise}, the paper's scheme (`mf`): the noise's effect on the estimate is the largest share in {est} of {n} scenarios, the feedback through the law in {loop_}, the window bias in {}.",
+            mf.len() - est - loop_,
+            n = mf.len()
+        );
+    }
+    o
+}
+
+/// The controllers whose error is split in the diagnosis (issue 16).
+pub const SPLIT_VARIANTS: [&str; 3] = ["mf", "mf-v", "mf-lp"];
+
+/// Runs `f` over `jobs` on both cores, keeping the jobs' order.
+fn par_map<J: Sync, R: Send>(jobs: &[J], f: impl Fn(&J) -> R + Sync) -> Vec<R> {
+    let mut out: Vec<(usize, R)> = std::thread::scope(|sc| {
+        let hs: Vec<_> = (0..2)
+            .map(|t| {
+                let f = &f;
+                sc.spawn(move || {
+                    jobs.iter()
+                        .enumerate()
+                        .skip(t)
+                        .step_by(2)
+                        .map(|(i, j)| (i, f(j)))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        hs.into_iter()
+            .flat_map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    out.sort_by_key(|p| p.0);
+    out.into_iter().map(|p| p.1).collect()
+}
+
+/// One row of the error split: means over seeds of the worst joint's max |e| and RMS e.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SplitRow {
+    pub scenario: String,
+    pub noise: &'static str,
+    pub variant: &'static str,
+    /// (max, RMS) without noise: the window's own bias.
+    pub bias: (f64, f64),
+    /// With the noise reaching the estimator only (the law's e from the true q).
+    pub estimator_only: (f64, f64),
+    /// With the noise everywhere (what a controller gets).
+    pub full: (f64, f64),
+}
+
+fn mean_max_rms<'a>(rs: impl Iterator<Item = &'a RunResult>) -> (f64, f64) {
+    let v: Vec<(f64, f64)> = rs
+        .map(|r| (r.summary.overall.worst_max(), r.summary.overall.worst_rms()))
+        .collect();
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = v.len() as f64;
+    (
+        v.iter().map(|p| p.0).sum::<f64>() / n,
+        v.iter().map(|p| p.1).sum::<f64>() / n,
+    )
+}
+
+/// The split rows from the study's runs (`results`: the full noisy runs), the runs with the
+/// noise reaching the estimator only (`est_only`) and the noise-free runs with the same window
+/// (`bias`).
+pub fn split_rows(
+    results: &[RunResult],
+    est_only: &[RunResult],
+    bias: &[RunResult],
+) -> Vec<SplitRow> {
+    let mut rows = Vec::new();
+    let mut scen: Vec<String> = Vec::new();
+    for r in results {
+        if !scen.contains(&r.scenario) {
+            scen.push(r.scenario.clone());
+        }
+    }
+    for sc in &scen {
+        for noise in ["hp30", "w30"] {
+            for v in SPLIT_VARIANTS {
+                let pick = |set: &[RunResult], n: &str| {
+                    mean_max_rms(
+                        set.iter()
+                            .filter(|r| &r.scenario == sc && r.noise == n && r.variant == v),
+                    )
+                };
+                let full = pick(results, noise);
+                if full.0.is_nan() {
+                    continue;
+                }
+                rows.push(SplitRow {
+                    scenario: sc.clone(),
+                    noise,
+                    variant: v,
+                    bias: pick(bias, "none"),
+                    estimator_only: pick(est_only, noise),
+                    full,
+                });
+            }
+        }
+    }
+    rows
+}
+
+/// The split as a markdown table: each stage's figure and what it adds to the one before.
+pub fn split_table(rows: &[SplitRow]) -> String {
+    let mut o = String::new();
+    let _ = writeln!(o, "| scenario | noise | controller | window bias: no noise | + noise in the estimate (law sees true q) | + noise fed back through the law (full) | largest share |");
+    let _ = writeln!(o, "|---|---|---|---|---|---|---|");
+    let cell = |(m, r): (f64, f64)| format!("{} ({})", f(m), f(r));
+    let delta = |a: f64, b: f64| {
+        let d = b - a;
+        if d >= 0.0 {
+            format!("+{}", f(d))
+        } else {
+            format!("−{}", f(-d))
+        }
+    };
+    for r in rows {
+        let parts = [
+            ("bias", r.bias.0),
+            ("noise in the estimate", r.estimator_only.0 - r.bias.0),
+            ("closed loop", r.full.0 - r.estimator_only.0),
+        ];
+        let largest = parts
+            .iter()
+            .fold(parts[0], |a, b| if b.1 > a.1 { *b } else { a })
+            .0;
+        let _ = writeln!(
+            o,
+            "| {} | {} | {} | {} | {} [{}] | {} [{}] | {largest} |",
+            r.scenario,
+            r.noise,
+            r.variant,
+            cell(r.bias),
+            cell(r.estimator_only),
+            delta(r.bias.0, r.estimator_only.0),
+            cell(r.full),
+            delta(r.estimator_only.0, r.full.0),
+        );
+    }
+    o
+}
+
 /// Every finding of RESULTS.md, derived from the runs (no sentence here states a figure or a
 /// verdict that the runs did not produce): per scenario under hp30 the paper's scheme, its best
 /// variant and the paper's bound; without noise; the paper's own T = 0.1 s under hp30; white
@@ -382,6 +642,7 @@ fn cell_diverged(results: &[RunResult], sc: &str, noise: &str, var: &str) -> (us
 /// bracket.
 pub fn findings(results: &[RunResult]) -> String {
     let mut o = findings_hp30(results);
+    o.push_str(&findings_baselines(results));
     let mut scen: Vec<String> = Vec::new();
     for r in results {
         if !scen.contains(&r.scenario) {
@@ -422,7 +683,7 @@ pub fn findings(results: &[RunResult]) -> String {
         let mut parts = Vec::new();
         for v in VARIANTS
             .iter()
-            .filter(|v| v.scheme == Scheme::Mf || v.scheme == Scheme::Fd)
+            .filter(|v| v.scheme != Scheme::Pid && v.scheme != Scheme::ComputedTorque)
         {
             let (d, n) = scen.iter().fold((0, 0), |acc, sc| {
                 let (d, n) = cell_diverged(results, sc, noise, v.name);
@@ -455,7 +716,7 @@ pub fn findings(results: &[RunResult]) -> String {
             let (mut w, mut b) = (Vec::new(), Vec::new());
             for v in VARIANTS
                 .iter()
-                .filter(|v| v.scheme == Scheme::Mf || v.scheme == Scheme::Fd)
+                .filter(|v| v.scheme != Scheme::Pid && v.scheme != Scheme::ComputedTorque)
             {
                 if let Some(m) = cell_mean(results, sc, noise, v.name) {
                     if !(m <= pid) {
@@ -520,6 +781,91 @@ and are {:.0} and {:.0} dB below their peak everywhere above 150 Hz, so 150 Hz i
             ""
         }
     )
+}
+
+/// Mean (max, RMS) of a cell, None without runs.
+fn cell_max_rms(results: &[RunResult], sc: &str, noise: &str, var: &str) -> Option<(f64, f64)> {
+    let v: Vec<&RunResult> = cell(results, sc, noise, var).collect();
+    (!v.is_empty()).then(|| mean_max_rms(v.into_iter()))
+}
+
+/// The model-free estimators against time-delay control and ADRC, with a velocity sensor and
+/// without one (the 30 Hz differentiator), per scenario and noise: who has the lowest mean max
+/// |e| and the lowest mean RMS. Derived from the runs.
+fn findings_baselines(results: &[RunResult]) -> String {
+    let mut o = String::new();
+    let mut scen: Vec<String> = Vec::new();
+    for r in results {
+        if !scen.contains(&r.scenario) {
+            scen.push(r.scenario.clone());
+        }
+    }
+    let groups: [(&str, &[&'static str], &[&'static str]); 2] = [
+        (
+            "with the measured velocity",
+            &["mf", "mf-v", "mf-v-tdc", "mf-lp"],
+            &["tdc", "adrc"],
+        ),
+        (
+            "without a velocity sensor (ė from the 30 Hz differentiator)",
+            &["mf-diff", "mf-lp-diff"],
+            &["tdc-diff", "adrc-diff"],
+        ),
+    ];
+    for (what, ours, theirs) in groups {
+        let mut parts = Vec::new();
+        for sc in &scen {
+            for noise in ["hp30", "hp30+v", "w30"] {
+                let best = |names: &[&'static str], pick: fn((f64, f64)) -> f64| {
+                    names
+                        .iter()
+                        .filter_map(|n| cell_max_rms(results, sc, noise, n).map(|c| (*n, pick(c))))
+                        .fold(None, |a: Option<(&'static str, f64)>, b| match a {
+                            Some(x) if !(b.1 < x.1) => Some(x),
+                            _ => Some(b),
+                        })
+                };
+                let (Some(om), Some(tm), Some(or), Some(tr)) = (
+                    best(ours, |c| c.0),
+                    best(theirs, |c| c.0),
+                    best(ours, |c| c.1),
+                    best(theirs, |c| c.1),
+                ) else {
+                    continue;
+                };
+                // within 5 % of each other is a tie (seeds move the means by more than that)
+                let cmp = |a: f64, b: f64| {
+                    if (a - b).abs() <= 0.05 * a.max(b) {
+                        "tie"
+                    } else if a < b {
+                        "the estimator"
+                    } else {
+                        "the baseline"
+                    }
+                };
+                let verdict = format!("max: {}, RMS: {}", cmp(om.1, tm.1), cmp(or.1, tr.1));
+                parts.push(format!(
+                    "{sc} {noise}: `{}` {} / `{}` {} against `{}` {} / `{}` {} ({verdict})",
+                    om.0,
+                    f(om.1),
+                    or.0,
+                    f(or.1),
+                    tm.0,
+                    f(tm.1),
+                    tr.0,
+                    f(tr.1)
+                ));
+            }
+        }
+        if !parts.is_empty() {
+            let _ = writeln!(
+                o,
+                "- Against the model-free baselines {what}, best mean max |e| / best mean RMS (rad): {}.",
+                parts.join("; ")
+            );
+        }
+    }
+    o
 }
 
 fn findings_hp30(results: &[RunResult]) -> String {
@@ -605,12 +951,7 @@ pub fn write_study(
         for noise in NOISES {
             for (vi, v) in VARIANTS.iter().enumerate() {
                 // The window and bank variants are about noise; without noise they repeat mf.
-                if noise == "none"
-                    && (v.window_s.is_some()
-                        || v.bank.is_some()
-                        || v.step_m.is_some()
-                        || v.max_cond.is_some())
-                {
+                if noise == "none" && !v.noise_free_too {
                     continue;
                 }
                 for seed in 1..=seeds {
@@ -666,6 +1007,111 @@ pub fn write_study(
         )
     };
     results.sort_by_key(order);
+
+    // The error split: the same seeds with the noise reaching the estimator only.
+    let mut split_jobs = Vec::new();
+    for (bi, _) in bases.iter().enumerate() {
+        for noise in ["hp30", "w30"] {
+            for name in SPLIT_VARIANTS {
+                let vi = VARIANTS.iter().position(|v| v.name == name).unwrap_or(0);
+                for seed in 1..=seeds {
+                    split_jobs.push((bi, noise, vi, seed));
+                }
+            }
+        }
+    }
+    let est_only = par_map(&split_jobs, |&(bi, noise, vi, seed)| {
+        run_case_path(
+            &bases[bi].0,
+            &bases[bi].1,
+            noise,
+            &VARIANTS[vi],
+            seed,
+            duration,
+            NoisePath::EstimatorOnly,
+        )
+    })
+    .into_iter()
+    .collect::<Result<Vec<_>, String>>()
+    .map_err(StudyError::Run)?;
+    // The bias: without noise, but with the window the noisy case uses (the study's noise-free
+    // rows use the preset's 0.1 s). Deterministic without noise: one run.
+    let bias_jobs: Vec<(usize, usize)> = (0..bases.len())
+        .flat_map(|bi| {
+            SPLIT_VARIANTS
+                .iter()
+                .map(move |n| (bi, VARIANTS.iter().position(|v| v.name == *n).unwrap_or(0)))
+        })
+        .collect();
+    let bias = par_map(&bias_jobs, |&(bi, vi)| {
+        let v = Variant {
+            window_s: Some(VARIANTS[vi].window_s.unwrap_or(0.2)),
+            ..VARIANTS[vi]
+        };
+        run_case(&bases[bi].0, &bases[bi].1, "none", &v, 1, duration)
+    })
+    .into_iter()
+    .collect::<Result<Vec<_>, String>>()
+    .map_err(StudyError::Run)?;
+    let split = split_rows(&results, &est_only, &bias);
+
+    // Error against the window length, paper-nominal, both regressors, with and without noise.
+    let sweep_seeds = seeds.min(3);
+    let mut sweep_jobs = Vec::new();
+    for (ri, _) in SWEEP_REGRESSORS.iter().enumerate() {
+        for noise in ["none", "hp30"] {
+            for (ti, _) in SWEEP_T.iter().enumerate() {
+                for seed in 1..=(if noise == "none" { 1 } else { sweep_seeds }) {
+                    sweep_jobs.push((ri, noise, ti, seed));
+                }
+            }
+        }
+    }
+    let sweep = par_map(&sweep_jobs, |&(ri, noise, ti, seed)| {
+        let v = Variant {
+            name: "sweep",
+            window_s: Some(SWEEP_T[ti]),
+            regressor: SWEEP_REGRESSORS[ri].1,
+            ..BASE
+        };
+        run_case(&bases[0].0, &bases[0].1, noise, &v, seed, duration)
+            .map(|r| (ri, noise, ti, r.summary.overall.worst_max()))
+    })
+    .into_iter()
+    .collect::<Result<Vec<_>, String>>()
+    .map_err(StudyError::Run)?;
+    let mut sweep_curves = Vec::new();
+    let mut sweep_md = String::from("| T (s) |");
+    for (ri, (rname, _)) in SWEEP_REGRESSORS.iter().enumerate() {
+        for noise in ["none", "hp30"] {
+            sweep_md.push_str(&format!(" {rname}, {noise} |"));
+            let pts: Vec<(f64, f64)> = SWEEP_T
+                .iter()
+                .enumerate()
+                .map(|(ti, t)| {
+                    let v: Vec<f64> = sweep
+                        .iter()
+                        .filter(|p| p.0 == ri && p.1 == noise && p.2 == ti)
+                        .map(|p| p.3)
+                        .collect();
+                    (*t, v.iter().sum::<f64>() / v.len().max(1) as f64 * 1e3)
+                })
+                .collect();
+            sweep_curves.push((format!("{rname}, {noise}"), pts));
+        }
+    }
+    sweep_md.push_str("\n|---|");
+    for _ in &sweep_curves {
+        sweep_md.push_str("---|");
+    }
+    sweep_md.push('\n');
+    for (ti, t) in SWEEP_T.iter().enumerate() {
+        sweep_md.push_str(&format!("| {t} |"));
+        for c in &sweep_curves {
+            sweep_md.push_str(&format!(" {} |", f(c.1[ti].1 * 1e-3)));
+        }
+        sweep_md.push('\n');
+    }
     let wall = t_start.elapsed().as_secs_f64();
 
     // Figures.
@@ -706,6 +1152,15 @@ pub fn write_study(
         )
         .map_err(|e| StudyError::Plot(e.to_string()))?;
     }
+    plots::line_plot(
+        &figs.join("error-vs-window.png"),
+        &format!("paper-nominal: mean max |e| against the window T (hp30: {sweep_seeds} seeds)"),
+        "window T (s)",
+        "max |e| (mrad, log)",
+        &sweep_curves,
+        true,
+    )
+    .map_err(|e| StudyError::Plot(e.to_string()))?;
     let mut fig_links = Vec::new();
     for (bi, n) in names.iter().enumerate() {
         let file = res::variant_scenario(&bases[bi].1, "hp30", &VARIANTS[0], 1, duration);
@@ -743,8 +1198,10 @@ pub fn write_study(
     md.push_str(&format!(
         "Produced by `monitor results --seeds {seeds}{}` from the repository as it stands ({} lockstep runs, {:.0} s on this machine). \
 Lockstep = the plant and controller libraries in one process, exactly SPEC §2's cycle with no misses. Tracking error is the TRUE q − q_ref, \
-judged after 0.5 s (initial condition: after 1 s). Velocity in the law: the plant's measured q̇, noise-free in every preset (SPEC §4, §8). \
-Noise is on q and τ. \"worst\" is the largest over seeds; a run is diverged when |e| exceeds 1 rad or goes non-finite.\n\n",
+judged after 0.5 s (initial condition: after 1 s). Velocity in the law: the plant's measured q̇, noise-free in every preset (SPEC §4, §8), \
+except in `hp30+v` (hp30 on q̇ too) and in the `-diff` controllers (ė from a differentiator of q). \
+Noise is on q and τ. \"worst\" is the largest over seeds; a run is diverged when |e| exceeds 1 rad or goes non-finite. \
+The baselines `tdc` and `adrc` were tuned on paper-payload hp30 (3 seeds) and run unchanged everywhere else.\n\n",
         duration.map(|d| format!(" --duration {d}")).unwrap_or_default(),
         results.len(),
         wall
@@ -755,6 +1212,18 @@ Noise is on q and τ. \"worst\" is the largest over seeds; a run is diverged whe
     }
     md.push_str("\n## Findings\n\n");
     md.push_str(&res::findings(&results));
+    md.push_str("\n## Where the paper's error comes from\n\n");
+    md.push_str(&format!("Each noisy case is run three ways with the same seeds: without noise (what is left is the window's own bias: the model τ = M̄q̈ + N̄0 + N̄1·s over T), \
+with the noise reaching only the estimator (the law's e is computed from the true q, so no noise is fed back into τ), and with the noise everywhere. \
+Mean over {seeds} seeds of the worst joint's max |e| (RMS in parentheses), rad; in brackets what each stage adds. Only the last column is a controller one could run.\n\n"));
+    md.push_str(&split_table(&split));
+    md.push_str(&format!(
+        "\n![error against window]({})\n\n",
+        rel(&figs.join("error-vs-window.png"))
+    ));
+    md.push_str(&format!("Mean max |e| (rad) on paper-nominal against T, the paper's regressor (∫g″q) and the velocity regressor (−∫g′q̇), noise-free (1 run) and hp30 ({sweep_seeds} seeds):\n\n"));
+    md.push_str(&sweep_md);
+    md.push_str(&split_text(&split));
     md.push_str("\n## Tracking and estimation\n\n");
     md.push_str(&res::table(&results));
     md.push_str("\nM̄ rel. err is the RMS over the judged samples of ‖M̄ − M(q)‖_F / ‖M(q)‖_F. M̄11 rise times are from the step of the true M11 at each payload change (ZZ1R 3.9 → 8 at 2 s, 8 → 5 at 5 s) to 50 % / 90 % of that jump. \
@@ -814,9 +1283,44 @@ of these arms, 0.0001–0.03 kg·m², are unstable at 1 kHz). max |e| and RMS ar
     for name in ARM_SCENARIOS {
         let path = dir.join(format!("{name}.toml"));
         let base = scenario::Scenario::load(&path)?;
-        for scheme in [Scheme::Mf, Scheme::Pid, Scheme::ComputedTorque] {
+        // A scenario shipped with the velocity regressor is also run with the paper's scheme.
+        let mut cases: Vec<(
+            String,
+            Scheme,
+            Option<f64>,
+            controller::estimator::Regressor,
+        )> = Vec::new();
+        let shipped = base.controller.regressor;
+        if shipped == Velocity {
+            cases.push((
+                "mf (paper, T = 0.2 s)".into(),
+                Scheme::Mf,
+                Some(0.2),
+                controller::estimator::Regressor::Position,
+            ));
+            cases.push((
+                format!("mf-v (as shipped, T = {} s)", base.controller.window_s),
+                Scheme::Mf,
+                None,
+                Velocity,
+            ));
+        } else {
+            cases.push(("mf".into(), Scheme::Mf, None, shipped));
+        }
+        cases.push(("pid".into(), Scheme::Pid, None, shipped));
+        cases.push((
+            "computed-torque".into(),
+            Scheme::ComputedTorque,
+            None,
+            shipped,
+        ));
+        for (label, scheme, window, regressor) in cases {
             let mut file = base.clone();
             file.controller.scheme = scheme;
+            file.controller.regressor = regressor;
+            if let Some(w) = window {
+                file.controller.window_s = w;
+            }
             let p = scenario::prepare_parsed(&path, file)?;
             let run = lockstep::run(&p);
             let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
@@ -832,12 +1336,6 @@ of these arms, 0.0001–0.03 kg·m², are unstable at 1 kHz). max |e| and RMS ar
                         |a, (j, v)| if v > a.1 || v.is_nan() { (j, v) } else { a },
                     );
             let rms = t.overall.rms.iter().copied().fold(0.0f64, f64::max);
-            let label = match scheme {
-                Scheme::Mf => "mf",
-                Scheme::Pid => "pid",
-                Scheme::ComputedTorque => "computed-torque",
-                Scheme::Fd => "fd",
-            };
             let m_err = if scheme == Scheme::ComputedTorque {
                 "-".to_string()
             } else {

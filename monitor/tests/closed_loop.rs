@@ -76,19 +76,82 @@ fn noise_free_scenarios_track_well_below_pid() {
     }
 }
 
+/// The paper's own scheme on a shipped noisy scenario: the position regressor, T = 0.2 s.
+fn paper_scheme(name: &str, noise: Option<&str>) -> TrackingSummary {
+    let path = file(name);
+    let mut f = scenario::Scenario::load(&path).unwrap();
+    f.controller.regressor = controller::estimator::Regressor::Position;
+    f.controller.window_s = 0.2;
+    if let Some(n) = noise {
+        let kind: plant::config::NoiseKindConfig =
+            toml::Value::String(n.into()).try_into().unwrap();
+        f.plant.noise.q.kind = kind;
+        f.plant.noise.tau.kind = kind;
+    }
+    let p = scenario::prepare_parsed(&path, f).unwrap();
+    let r = lockstep::run(&p);
+    let ks: Vec<u64> = r.changes.iter().map(|c| c.0).collect();
+    metrics::tracking(&r.rows, p.file.judge_after_s, &ks, 0.004)
+}
+
 #[test]
 fn hp30_scenarios_track_and_beat_pid() {
-    // seed-1 max |e|: nominal 0.0064, initial condition 0.0161, payload 0.0354 (before the
-    // factorized solve of session 3: 0.0169 / 0.0161 / 0.0149; same least squares, other
-    // rounding, and the 10-seed mean of payload went 0.0168 → 0.0246: RESULTS.md). The paper
-    // claims < 0.004: not reproduced. PID 0.034 / 0.056 / 0.142.
-    check("paper-nominal-hp30", 0.03, 0.75);
-    check("paper-initial-condition-hp30", 0.03, 0.6);
-    let payload = check("paper-payload-hp30", 0.05, 0.35);
-    // The first step is re-estimated (seed 1: 50 % in 0.21 s, 90 % in 0.30 s).
+    // The shipped hp30 scenarios use the velocity regressor, T = 0.05 s (issue 16). Seed-1 max
+    // |e|: nominal 0.00118, initial condition 0.00086, payload 0.00392 (10-seed means in
+    // RESULTS.md: 0.0012 / 0.0010 / 0.0038; the issue's target < 0.004 each, worst < 0.006).
+    // PID 0.034 / 0.056 / 0.142.
+    check("paper-nominal-hp30", 0.0025, 0.1);
+    check("paper-initial-condition-hp30", 0.0025, 0.1);
+    let payload = check("paper-payload-hp30", 0.006, 0.05);
+    // The first step is re-estimated (seed 1: 50 % in 0.18 s, 90 % in 0.26 s).
     let c = &payload.changes[0];
     let (t50, t90) = (c.m11_t50_s.unwrap(), c.m11_t90_s.unwrap());
-    assert!(t50 < 0.4 && t90 < 0.6, "{t50} / {t90}");
+    assert!(t50 < 0.3 && t90 < 0.4, "{t50} / {t90}");
+    // The paper's scheme on the same files stays selectable and stays behind: seed 1 nominal
+    // 0.0064, payload 0.0354 (RESULTS.md: mean 0.0127 / 0.0246). Not reproducing the paper's
+    // < 0.004 is the finding; beating it is the claim checked here.
+    for (name, shipped) in [
+        ("paper-nominal-hp30", 0.0025),
+        ("paper-payload-hp30", 0.006),
+    ] {
+        let paper = paper_scheme(name, None).overall.worst_max();
+        eprintln!("{name}: the paper's scheme {paper:.5}");
+        assert!(
+            paper > 2.0 * shipped,
+            "{name}: paper's scheme {paper} vs shipped bound {shipped}"
+        );
+    }
+}
+
+#[test]
+fn white_noise_no_longer_diverges_with_the_velocity_regressor() {
+    // w30 made the paper's scheme diverge in 29 of 30 runs (RESULTS.md); the shipped estimator
+    // under w30 (seed 1): max |e| 0.0176 on payload (computed torque with the true model 0.0167).
+    let path = file("paper-payload-hp30");
+    let mut f = scenario::Scenario::load(&path).unwrap();
+    let kind: plant::config::NoiseKindConfig =
+        toml::Value::String("w30".into()).try_into().unwrap();
+    f.plant.noise.q.kind = kind;
+    f.plant.noise.tau.kind = kind;
+    let p = scenario::prepare_parsed(&path, f).unwrap();
+    let r = lockstep::run(&p);
+    let ks: Vec<u64> = r.changes.iter().map(|c| c.0).collect();
+    let t = metrics::tracking(&r.rows, p.file.judge_after_s, &ks, 0.004);
+    eprintln!(
+        "payload w30, velocity regressor: {:.5}",
+        t.overall.worst_max()
+    );
+    assert!(!t.diverged);
+    assert!(t.overall.worst_max() < 0.03, "{}", t.overall.worst_max());
+    let paper = paper_scheme("paper-payload-hp30", Some("w30"));
+    eprintln!(
+        "payload w30, the paper's scheme: {:.5}",
+        paper.overall.worst_max()
+    );
+    assert!(
+        paper.overall.worst_max() > 0.1,
+        "the paper's scheme under w30 was expected to fail"
+    );
 }
 
 /// Tracking of a URDF arm: (max, RMS) of the worst joint for its own controller and for PID
@@ -119,4 +182,15 @@ fn urdf_arms_of_three_and_seven_joints_track_with_the_model_free_controller() {
     let ((e, rms), (_, rms_pid)) = arm("panda-noisefree");
     assert!(e < 0.02, "panda: max |e| {e}");
     assert!(rms < 0.35 * rms_pid, "panda: RMS {rms} vs PID {rms_pid}");
+    // hp30 (velocity regressor, T = 0.05 s), seed 1: 3 seeds gave max 0.0084, RMS 0.0023
+    // against PID 0.0187 / 0.0087; the paper's scheme (T = 0.2 s) 0.063, worse than PID.
+    let ((e, rms), (e_pid, rms_pid)) = arm("panda-hp30");
+    assert!(
+        e < 0.015 && e < e_pid,
+        "panda hp30: max |e| {e} (PID {e_pid})"
+    );
+    assert!(
+        rms < 0.5 * rms_pid,
+        "panda hp30: RMS {rms} vs PID {rms_pid}"
+    );
 }

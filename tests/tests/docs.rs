@@ -15,7 +15,7 @@ fn root() -> &'static Path {
 fn comparable(md: &str) -> Vec<String> {
     let head: Vec<String> = md
         .lines()
-        .find(|l| l.starts_with("| scenario | noise | controller |"))
+        .find(|l| l.starts_with("| scenario | noise | controller |") && l.contains("µs per"))
         // `max \|e\|` is an escaped pipe inside a cell, not a column.
         .map(|h| {
             h.replace("\\|", "¦")
@@ -91,8 +91,10 @@ fn the_readme_table_agrees_with_results_md() {
     let results = std::fs::read_to_string(root().join("RESULTS.md")).unwrap();
     let cell = |sc: &str, noise: &str, var: &str| -> String {
         let key = format!("| {sc} | {noise} | {var} |");
+        // the tracking table (the error split above it has rows that start alike)
         let l = results
             .lines()
+            .skip_while(|l| !l.starts_with("## Tracking and estimation"))
             .find(|l| l.starts_with(&key))
             .unwrap_or_else(|| panic!("{key} not in RESULTS.md"));
         l.split('|').nth(4).unwrap().trim().to_string()
@@ -100,7 +102,7 @@ fn the_readme_table_agrees_with_results_md() {
     let mut rows = 0;
     for l in readme.lines() {
         let c: Vec<&str> = l.split('|').map(str::trim).collect();
-        if c.len() < 7 || !["nominal", "payload", "initial condition"].contains(&c[1]) {
+        if c.len() < 11 || !["nominal", "payload", "initial condition"].contains(&c[1]) {
             continue;
         }
         let sc = format!("paper-{}", c[1].replace(' ', "-"));
@@ -113,7 +115,13 @@ fn the_readme_table_agrees_with_results_md() {
             assert_eq!(c[3], format!("{mean} / {worst}"), "README {sc} {noise} mf");
         }
         let num = |s: &str| s.split(" / ").next().unwrap().parse::<f64>().unwrap();
-        for (col, var) in [(4, "computed-torque"), (5, "pid")] {
+        for (col, var) in [
+            (4, "computed-torque"),
+            (5, "pid"),
+            (7, "mf-v"),
+            (8, "tdc"),
+            (9, "adrc"),
+        ] {
             let want = num(&cell(&sc, noise, var));
             let got: f64 = c[col].parse().unwrap();
             assert!(

@@ -13,6 +13,8 @@ fn settings(window: usize) -> EstimatorSettings {
         eig_floor: 1e-6,
         max_cond: 1e12,
         joint_scale: Vec::new(),
+        prefilter: None,
+        regressor: Default::default(),
     }
 }
 
@@ -528,4 +530,68 @@ fn the_eigenvalue_floor_lifts_each_joint_in_proportion_to_its_scale() {
         (sc.symmetric_eigenvalues().min() - 0.05).abs() < 1e-6,
         "{sc}"
     );
+}
+
+/// Continuous signals of a 2-joint "arm" with constant M̄, N̄ = n0 + n1·t: q a multi-sine, q̇ its
+/// exact derivative, τ the exact mean of M q̈ + N over each held interval. `q_noise` adds the
+/// paper's 173 Hz sinusoid to the measured q only.
+fn run_physical(
+    regressor: Regressor,
+    q_noise: f64,
+    prefilter: Option<(f64, usize)>,
+) -> Estimate<2> {
+    let m = m_true::<2>();
+    let (n0, n1) = ([1.5, -0.7], [4.0, 2.0]);
+    let q = |t: f64| -> [f64; 2] { q_at::<2>(t) };
+    let qd = |t: f64| -> [f64; 2] {
+        std::array::from_fn(|l| {
+            let a = l as f64;
+            0.5 * (30.0 + 17.0 * a) * ((30.0 + 17.0 * a) * t).cos()
+                - 0.3 * (71.0 + 23.0 * a) * ((71.0 + 23.0 * a) * t + a).sin()
+        })
+    };
+    let mut s = settings(50);
+    s.regressor = regressor;
+    s.prefilter = prefilter;
+    let mut est = Estimator::<2>::new(s).unwrap();
+    let ts = 1e-3;
+    for i in 0..400usize {
+        let t = i as f64 * ts;
+        let tau: [f64; 2] = if i == 0 {
+            [0.0; 2]
+        } else {
+            let dv: SVector<f64, 2> = (SVector::from(qd(t)) - SVector::from(qd(t - ts))) / ts;
+            let mid = t - ts / 2.0;
+            std::array::from_fn(|j| (m * dv)[j] + n0[j] + n1[j] * mid)
+        };
+        let mut qm = q(t);
+        for (l, v) in qm.iter_mut().enumerate() {
+            *v += q_noise * (2.0 * std::f64::consts::PI * 173.0 * t + l as f64).sin();
+        }
+        est.push_full(&qm, &qd(t), &tau);
+        est.update();
+    }
+    *est.estimate()
+}
+
+#[test]
+fn the_velocity_regressor_recovers_m_where_q_noise_biases_the_paper_s() {
+    let m = m_true::<2>();
+    let err = |e: &Estimate<2>| (e.m - m).norm() / m.norm();
+    // noise-free, both forms are ∫g q̈ of the same motion
+    let clean_p = err(&run_physical(Regressor::Position, 0.0, None));
+    let clean_v = err(&run_physical(Regressor::Velocity, 0.0, None));
+    assert!(clean_p < 0.01 && clean_v < 0.01, "{clean_p} {clean_v}");
+    // 0.03 rad at 173 Hz on q (the paper's hp30 on q is ~0.033 rad RMS): through the second
+    // derivative it swamps a 50 ms window; the velocity form never sees q
+    let noisy_p = err(&run_physical(Regressor::Position, 0.03, None));
+    let noisy_v = err(&run_physical(Regressor::Velocity, 0.03, None));
+    assert!(noisy_p > 0.1, "position regressor under q noise: {noisy_p}");
+    assert!(
+        noisy_v < 0.01,
+        "velocity regressor under q noise: {noisy_v}"
+    );
+    // the pre-filter takes most of the 173 Hz out of the position form
+    let filtered = err(&run_physical(Regressor::Position, 0.03, Some((40.0, 4))));
+    assert!(filtered < noisy_p / 5.0, "{filtered} vs {noisy_p}");
 }
