@@ -2,6 +2,28 @@
 //! every real-time command takes, one definition flattened into each.
 
 use rt::{RtOverrides, WaitMode};
+use std::path::PathBuf;
+
+/// `--iox2-config FILE`, taken by every command of every binary: the iceoryx2 domain (root
+/// path, prefix, defaults) to use instead of the deployment's private one; `--deployment`
+/// still names the services. See `transport::deployment::use_config_file`.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct DomainArgs {
+    /// iceoryx2 config file of the domain to use (e.g. a zenoh tunnel's mirror on another
+    /// host) instead of the deployment's private one; a file of ours, not writable by others.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub iox2_config: Option<PathBuf>,
+}
+
+impl DomainArgs {
+    /// Makes the process use the domain file, if one was given.
+    pub fn apply(&self) -> Result<(), transport::DeploymentError> {
+        match &self.iox2_config {
+            Some(f) => transport::deployment::use_config_file(f),
+            None => Ok(()),
+        }
+    }
+}
 
 /// Overrides of the scenario's `[rt.<process>]` section.
 #[derive(clap::Args, Debug, Clone, Default)]

@@ -128,8 +128,18 @@ fn estimator<const N: usize>(c: &mut Criterion, group: &str) {
     // position-only one with the 15 Hz pre-filter, W = 100: one sample in and one update, as
     // a cycle does.
     for (name, w, regressor, prefilter) in [
-        ("velocity_W50_push_update", 50usize, Regressor::Velocity, None),
-        ("prefilter_W100_push_update", 100, Regressor::Position, Some((15.0, 4))),
+        (
+            "velocity_W50_push_update",
+            50usize,
+            Regressor::Velocity,
+            None,
+        ),
+        (
+            "prefilter_W100_push_update",
+            100,
+            Regressor::Position,
+            Some((15.0, 4)),
+        ),
     ] {
         let mut s = settings(w, default_bank());
         s.regressor = regressor;

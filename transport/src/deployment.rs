@@ -36,6 +36,79 @@ pub const TOKEN_FILE: &str = "token";
 /// The deployment's iceoryx2 config file, in its root directory.
 pub const CONFIG_FILE: &str = "iceoryx2.toml";
 
+/// The iceoryx2 domain given by `--iox2-config FILE` (process-wide; see [`use_config_file`]).
+#[derive(Debug, Clone)]
+struct Domain {
+    file: PathBuf,
+    cfg: Config,
+    /// The config's root path, with a trailing '/'.
+    root: String,
+    prefix: String,
+}
+
+static DOMAIN: std::sync::OnceLock<Domain> = std::sync::OnceLock::new();
+
+/// Makes every deployment of this process use the iceoryx2 domain of `file` (`--iox2-config`)
+/// instead of its private one under [`home`]: its root path and prefix, as written by another
+/// tool (a zenoh tunnel's mirror on a host that only sees the tunnel, or a hand-written domain).
+/// The deployment name still names the services. The same rules hold as for a deployment:
+/// the file must be a regular file of ours, not writable by anyone else (never followed
+/// through a link); its root path must be a private directory of ours (created 0700 if
+/// missing), dedicated to the domain (clean-up removes our files under it, never the config file
+/// itself). One domain file per deployment (pid files live in the root). Call once, before any
+/// deployment is opened; a second call fails.
+pub fn use_config_file(file: &std::path::Path) -> Result<(), DeploymentError> {
+    let err = |e: String| DeploymentError(format!("--iox2-config {}: {e}", file.display()));
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(file)
+        .map_err(|e| err(e.to_string()))?;
+    let m = f.metadata().map_err(|e| err(e.to_string()))?;
+    if !m.is_file() || m.uid() != uid() || m.mode() & 0o022 != 0 {
+        return Err(err(format!(
+            "not a file of ours that only we can write (owner {}, mode {:o}); refusing to use it",
+            owner_name(m.uid()),
+            m.mode() & 0o7777
+        )));
+    }
+    let mut text = String::new();
+    use std::io::Read;
+    (&f).take(1 << 20)
+        .read_to_string(&mut text)
+        .map_err(|e| err(e.to_string()))?;
+    let cfg: Config = toml::from_str(&text).map_err(|e| err(e.to_string()))?;
+    let mut root = cfg.global.root_path().to_string();
+    if !root.ends_with('/') {
+        root.push('/');
+    }
+    if !root.starts_with('/') {
+        return Err(err(format!("global.root-path {root:?} is not absolute")));
+    }
+    let prefix = cfg.global.prefix.to_string();
+    if prefix.is_empty() {
+        return Err(err("global.prefix is empty".into()));
+    }
+    // SAFETY: umask only sets the process's file mode mask.
+    unsafe { libc::umask(0o077) };
+    let dir = PathBuf::from(root.trim_end_matches('/'));
+    private_dir(&dir).map_err(|e| err(e.0))?;
+    let abs = std::fs::canonicalize(file).unwrap_or_else(|_| file.to_path_buf());
+    DOMAIN
+        .set(Domain {
+            file: abs,
+            cfg,
+            root,
+            prefix,
+        })
+        .map_err(|_| err("a domain is already set in this process".into()))
+}
+
+/// The `--iox2-config` file in use, if any.
+pub fn domain_file() -> Option<PathBuf> {
+    DOMAIN.get().map(|d| d.file.clone())
+}
+
 fn uid() -> u32 {
     // SAFETY: getuid has no failure mode and touches no memory.
     unsafe { libc::getuid() }
@@ -183,6 +256,9 @@ pub fn validate_name(name: &str) -> Result<(), DeploymentError> {
 
 /// The deployment's root directory (not created; see [`config`]).
 pub fn root_path(name: &str) -> String {
+    if let Some(d) = DOMAIN.get() {
+        return d.root.clone();
+    }
     format!("{}/{name}/", home_path().display())
 }
 
@@ -238,6 +314,9 @@ fn token(dir: &std::path::Path) -> Result<String, DeploymentError> {
 /// directory and token if needed.
 pub fn prefix(name: &str) -> Result<String, DeploymentError> {
     validate_name(name)?;
+    if let Some(d) = DOMAIN.get() {
+        return Ok(d.prefix.clone());
+    }
     home()?;
     let dir = PathBuf::from(root_path(name).trim_end_matches('/'));
     private_dir(&dir)?;
@@ -256,6 +335,10 @@ pub fn config(name: &str) -> Result<Config, DeploymentError> {
     // Every file iceoryx2 creates for us (sockets, segments, locks) is then private to the user.
     // SAFETY: umask only sets the process's file mode mask.
     unsafe { libc::umask(0o077) };
+    if let Some(d) = DOMAIN.get() {
+        validate_name(name)?;
+        return Ok(d.cfg.clone());
+    }
     let pre = prefix(name)?;
     let root = root_path(name);
     let mut cfg = Config::default();
@@ -274,6 +357,9 @@ pub fn config(name: &str) -> Result<Config, DeploymentError> {
 /// that opens the deployment when its content differs; removed with the deployment's other
 /// files when it is idle.
 pub fn config_file_path(name: &str) -> PathBuf {
+    if let Some(d) = DOMAIN.get() {
+        return d.file.clone();
+    }
     PathBuf::from(format!("{}{CONFIG_FILE}", root_path(name)))
 }
 
@@ -574,6 +660,10 @@ pub fn leftover_files(name: &str) -> Vec<PathBuf> {
     let root = PathBuf::from(root_path(name).trim_end_matches('/'));
     if check_private_dir(&root).is_ok() {
         walk(&root, true, &mut out);
+    }
+    // A `--iox2-config` file inside its own root is the user's, not a leftover.
+    if let Some(d) = DOMAIN.get() {
+        out.retain(|p| std::fs::canonicalize(p).map_or(true, |c| c != d.file));
     }
     if let Ok(pre) = prefix(name) {
         if let Ok(rd) = std::fs::read_dir("/dev/shm") {

@@ -24,6 +24,8 @@ const SILENCE_NS: u64 = 100 * PERIOD_NS;
     about = "Model-free adaptive controller: modulating-function estimation + adaptive PID, every 1 ms"
 )]
 struct Cli {
+    #[command(flatten)]
+    domain: apps::DomainArgs,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -67,6 +69,10 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
+    if let Err(e) = cli.domain.apply() {
+        eprintln!("controller: error: {e}");
+        std::process::exit(1);
+    }
     let r = match cli.cmd {
         Cmd::Run {
             config,

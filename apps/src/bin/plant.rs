@@ -28,6 +28,8 @@ use transport::deployment::{self, Role};
     about = "The simulated robot: a real-time 1 kHz process, its parameters, and an offline model check"
 )]
 struct Cli {
+    #[command(flatten)]
+    domain: apps::DomainArgs,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -98,6 +100,10 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
+    if let Err(e) = cli.domain.apply() {
+        eprintln!("plant: error: {e}");
+        std::process::exit(1);
+    }
     let r = match cli.cmd {
         Cmd::Run {
             config,

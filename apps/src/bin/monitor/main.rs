@@ -33,6 +33,8 @@ mod dashboard;
     about = "Observe, simulate and launch the adaptive control loop (plant, controller, monitor over iceoryx2)"
 )]
 struct Cli {
+    #[command(flatten)]
+    domain: apps::DomainArgs,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -146,6 +148,10 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
+    if let Err(e) = cli.domain.apply() {
+        eprintln!("monitor: error: {e}");
+        std::process::exit(1);
+    }
     let r = match cli.cmd {
         Cmd::Sim {
             scenario,
@@ -857,6 +863,13 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         let log = std::fs::File::create(out.join(format!("{exe}.log")))?;
         std::process::Command::new(bin.join(exe))
             .args(args)
+            // the children join the same domain (`--iox2-config`)
+            .args(deployment::domain_file().into_iter().flat_map(|f| {
+                [
+                    std::ffi::OsString::from("--iox2-config"),
+                    f.into_os_string(),
+                ]
+            }))
             .stdin(std::process::Stdio::null())
             .stdout(log.try_clone()?)
             .stderr(log)

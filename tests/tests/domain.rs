@@ -1,0 +1,180 @@
+//! `--iox2-config FILE` (issue 15): every command joins the iceoryx2 domain of a config file
+//! instead of the deployment's private one, so a tool that only knows the file (a zenoh tunnel's
+//! mirror, `iox2`, the Python client) and the project's processes meet in one domain. The file
+//! and its root are held to the deployment's rules: ours, private, never followed through a link.
+
+use e2e::*;
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+const SECS: fn(u64) -> Duration = Duration::from_secs;
+
+/// A domain file in `dir`: root `dir/root/` (not created), an unguessable-enough prefix.
+fn domain_file(dir: &Path, tag: &str) -> (PathBuf, PathBuf, String) {
+    let root = dir.join("root");
+    let prefix = format!("ramptest_{tag}{}_", std::process::id());
+    let f = dir.join("domain.toml");
+    std::fs::write(
+        &f,
+        format!(
+            "[global]\nroot-path = \"{}/\"\nprefix = \"{prefix}\"\n",
+            root.display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600)).unwrap();
+    (f, root, prefix)
+}
+
+fn monitor(args: &[&str], file: &Path) -> std::process::Output {
+    run(
+        "monitor",
+        Command::new(bin("monitor"))
+            .args(args)
+            .arg("--iox2-config")
+            .arg(file),
+        SECS(30),
+    )
+}
+
+fn files_under(d: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(d) {
+        for e in rd.flatten() {
+            if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+                out.extend(files_under(&e.path()));
+            } else {
+                out.push(e.path());
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn a_launched_run_and_an_attach_meet_in_the_domain_of_a_config_file() {
+    let dir = tmp("dom");
+    let dep = deployment("dom");
+    let (file, root, prefix) = domain_file(&dir, "dom");
+    let o = monitor(&["paths", "--deployment", &dep], &file);
+    let paths = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success(), "{paths}");
+    assert!(
+        paths.contains(&format!("root {}/", root.display()))
+            && paths.contains(&format!("prefix {prefix}"))
+            && paths.contains(&format!("config {}", file.display())),
+        "{paths}"
+    );
+    let home = PathBuf::from(
+        paths
+            .lines()
+            .find_map(|l| l.strip_prefix("home "))
+            .expect("home line"),
+    );
+    let scen = plain_scenario(&dir, "d", &dep, 3.0, "");
+    let attach_out = dir.join("attach");
+    let mut attach = Guarded::spawn(
+        "monitor attach",
+        Command::new(bin("monitor"))
+            .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
+            .arg(&attach_out)
+            .arg("--iox2-config")
+            .arg(&file)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+        SECS(90),
+    );
+    let run_out = dir.join("run");
+    let mut launched = Guarded::spawn(
+        "monitor run",
+        Command::new(bin("monitor"))
+            .args(["run", "--no-plots"])
+            .arg(&scen)
+            .arg("--out")
+            .arg(&run_out)
+            .arg("--iox2-config")
+            .arg(&file)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+        SECS(90),
+    );
+    let r = launched.wait();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let a = attach.wait();
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    // The loop ran in the file's domain: its report has every cycle, and so has the attach,
+    // which could only see the loop there.
+    assert_eq!(summary(&run_out)["cycles"], 3000);
+    assert_eq!(signal_rows(&run_out).len(), 3000);
+    let seen = signal_rows(&attach_out).len();
+    assert!(
+        seen >= 2970,
+        "the attach in the same domain saw {seen} of 3000 cycles"
+    );
+    // Nothing was made in the private home, nothing is left in the domain, the file stays.
+    assert!(
+        !home.join(&dep).exists(),
+        "{} was created",
+        home.join(&dep).display()
+    );
+    let left: Vec<PathBuf> = files_under(&root)
+        .into_iter()
+        .chain(
+            std::fs::read_dir("/dev/shm")
+                .unwrap()
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.file_name()
+                        .unwrap()
+                        .to_string_lossy()
+                        .starts_with(&prefix)
+                }),
+        )
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+    assert!(
+        file.exists(),
+        "the domain file is the user's: never removed"
+    );
+    let mode = std::fs::metadata(&root).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o700, "the root was created private");
+}
+
+#[test]
+fn a_domain_file_others_can_write_a_link_or_a_shared_root_is_refused() {
+    let dir = tmp("domrefuse");
+    let dep = deployment("domrefuse");
+    let (file, root, _) = domain_file(&dir, "ref");
+    let refused = |f: &Path, why: &str| {
+        let o = monitor(&["paths", "--deployment", &dep], f);
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert_eq!(o.status.code(), Some(1), "{why}: {err}");
+        assert!(err.contains("--iox2-config"), "{why}: {err}");
+        err
+    };
+    // writable by the group
+    std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o620)).unwrap();
+    let err = refused(&file, "group-writable file");
+    assert!(err.contains("refusing"), "{err}");
+    std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o600)).unwrap();
+    // a link to a good file
+    let link = dir.join("link.toml");
+    std::os::unix::fs::symlink(&file, &link).unwrap();
+    refused(&link, "symbolic link");
+    // a root that others can enter
+    std::fs::create_dir(&root).unwrap();
+    std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o755)).unwrap();
+    refused(&file, "shared root");
+    std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o700)).unwrap();
+    // not a config
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[global]\nroot-path = 7\n").unwrap();
+    std::fs::set_permissions(&bad, std::fs::Permissions::from_mode(0o600)).unwrap();
+    refused(&bad, "malformed");
+    // and the good file works
+    let o = monitor(&["paths", "--deployment", &dep], &file);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
