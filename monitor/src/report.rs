@@ -223,6 +223,12 @@ pub fn report_txt(s: &Summary) -> String {
             verdict
         );
     }
+    let _ = writeln!(
+        o,
+        "  measured where: every metric but timer_floor is computed from the loop host's own \
+         timestamps carried in the messages (valid wherever this monitor runs, clocks are never \
+         compared across hosts); timer_floor is this monitor's own timer thread, on its host"
+    );
     let floor_over = s
         .metrics
         .iter()

@@ -178,3 +178,151 @@ fn a_domain_file_others_can_write_a_link_or_a_shared_root_is_refused() {
     let o = monitor(&["paths", "--deployment", &dep], &file);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// The zenoh tunnel binary: `$RAMP_TUNNEL`, else where `clients/tunnel/install.sh` keeps it
+/// (`$RAMP_TUNNEL_ROOT`, default ~/.cache/ramp/tunnel), else `iox2-link-tunnel-zenoh` on PATH.
+/// `.ci/run` runs install.sh; without the tunnel this test fails with that instruction, it
+/// never passes unchecked.
+fn tunnel_binary() -> PathBuf {
+    if let Some(p) = std::env::var_os("RAMP_TUNNEL") {
+        return PathBuf::from(p);
+    }
+    let cached = std::env::var_os("RAMP_TUNNEL_ROOT")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| Path::new(&h).join(".cache/ramp/tunnel")))
+        .map(|r| r.join("bin/iox2-link-tunnel-zenoh"));
+    let on_path = std::env::var_os("PATH").and_then(|path| {
+        std::env::split_paths(&path)
+            .map(|d| d.join("iox2-link-tunnel-zenoh"))
+            .find(|p| p.exists())
+    });
+    cached.filter(|p| p.exists()).or(on_path).expect(
+        "iox2-link-tunnel-zenoh not found: run clients/tunnel/install.sh (as .ci/run does), or set RAMP_TUNNEL",
+    )
+}
+
+fn metric(summary: &serde_json::Value, name: &str) -> serde_json::Value {
+    summary["metrics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["name"] == name)
+        .cloned()
+        .unwrap_or_else(|| panic!("no metric {name}"))
+}
+
+#[test]
+fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
+    let tunnel = tunnel_binary();
+    let dir = tmp("zenoh");
+    let dep = deployment("zen");
+    let endpoint = format!("tcp/127.0.0.1:{}", 20000 + std::process::id() % 20000);
+    let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .join("clients/tunnel/ramp-tunnel");
+    let remote = dir.join("remote");
+    let start_tunnel = |args: &[&str]| {
+        Guarded::spawn(
+            "ramp-tunnel",
+            Command::new(&script)
+                .args(args)
+                .env("RAMP_TUNNEL", &tunnel)
+                .env("RAMP_BIN", bin_dir())
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped()),
+            SECS(120),
+        )
+    };
+    // The loop's side (its own private domain) and the watcher's (a domain of its own, as
+    // another host would have), connected over loopback.
+    let mut t_loop = start_tunnel(&["loop", &dep, &endpoint]);
+    let remote_s = remote.display().to_string();
+    let mut t_remote = start_tunnel(&["remote", &dep, &endpoint, &remote_s]);
+    let cfg = remote.join("iceoryx2.toml");
+    let until = std::time::Instant::now() + SECS(20);
+    while !cfg.exists() {
+        if let Some(e) = t_remote.exited() {
+            panic!("{e}");
+        }
+        assert!(
+            std::time::Instant::now() < until,
+            "{} never appeared",
+            cfg.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let att_out = dir.join("attach");
+    let mut attach = Guarded::spawn(
+        "monitor attach (remote domain)",
+        Command::new(bin("monitor"))
+            .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
+            .arg(&att_out)
+            .arg("--iox2-config")
+            .arg(&cfg)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+        SECS(120),
+    );
+    let scen = plain_scenario(&dir, "z", &dep, 4.0, "");
+    let run_out = dir.join("run");
+    let r = spawn_monitor_run(&scen, &run_out, SECS(90)).wait();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let a = attach.wait();
+    let a_err = String::from_utf8_lossy(&a.stderr).to_string();
+    assert!(a.status.success(), "{a_err}");
+    for t in [&mut t_loop, &mut t_remote] {
+        assert!(t.exited().is_none(), "a tunnel ended early");
+        // (it ends on SIGTERM; SIGINT it leaves to a terminal's Ctrl-C)
+        t.signal(libc::SIGTERM);
+        t.wait();
+    }
+    // The remote monitor saw the loop's cycles, complete, and computed the same latencies
+    // from the loop host's timestamps.
+    let (local, far) = (summary(&run_out), summary(&att_out));
+    assert_eq!(local["cycles"], 4000);
+    let complete = |d: &Path| {
+        let rows = signal_rows(d);
+        let head = std::fs::read_to_string(d.join("signals.csv")).unwrap();
+        let qi = head
+            .lines()
+            .next()
+            .unwrap()
+            .split(',')
+            .position(|c| c == "q1_ref")
+            .unwrap();
+        rows.iter().filter(|r| r[qi] != "NaN").count()
+    };
+    let (n_local, n_far) = (complete(&run_out), complete(&att_out));
+    assert!(
+        n_far * 100 >= n_local * 99,
+        "the remote monitor saw {n_far} complete cycles, the local one {n_local}"
+    );
+    let (s_local, s_far) = (
+        metric(&local, "sensor_to_actuator"),
+        metric(&far, "sensor_to_actuator"),
+    );
+    if s_local["count"] == s_far["count"] {
+        for p in ["min_us", "p50_us", "p99_us", "max_us"] {
+            assert_eq!(
+                s_local[p], s_far[p],
+                "sensor_to_actuator {p} on the same cycles"
+            );
+        }
+    } else {
+        let (a, b) = (
+            s_local["p50_us"].as_f64().unwrap(),
+            s_far["p50_us"].as_f64().unwrap(),
+        );
+        assert!(
+            (a - b).abs() <= 0.02 * a,
+            "sensor_to_actuator p50 {a} vs {b}"
+        );
+    }
+    assert!(
+        std::fs::read_to_string(att_out.join("report.txt"))
+            .unwrap()
+            .contains("measured where"),
+        "the report says which figures are measured where"
+    );
+}

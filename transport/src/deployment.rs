@@ -33,6 +33,9 @@ pub const DEFAULT_DEPLOYMENT: &str = "ramp";
 pub const RUNTIME_DIR_ENV: &str = "RAMP_RUNTIME_DIR";
 /// Name of the token file in a deployment directory.
 pub const TOKEN_FILE: &str = "token";
+/// Subscriber buffer of every stream (a second of samples), and most subscribers per stream.
+pub const SUBSCRIBER_BUFFER: usize = 1024;
+pub const MAX_SUBSCRIBERS: usize = 8;
 /// The deployment's iceoryx2 config file, in its root directory.
 pub const CONFIG_FILE: &str = "iceoryx2.toml";
 
@@ -347,6 +350,13 @@ pub fn config(name: &str) -> Result<Config, DeploymentError> {
     cfg.global.set_root_path(&path);
     cfg.global.prefix = FileName::new(pre.as_bytes())
         .map_err(|e| DeploymentError(format!("prefix {pre}: {e:?}")))?;
+    // The QoS of [`pubsub`] as the domain's defaults: a tool that creates the services first
+    // from this file (a zenoh tunnel started before the loop) creates them as the loop opens
+    // them; with iceoryx2's default buffer of 2 the loop's open would fail.
+    let ps = &mut cfg.defaults.publish_subscribe;
+    ps.subscriber_max_buffer_size = SUBSCRIBER_BUFFER;
+    ps.max_subscribers = MAX_SUBSCRIBERS;
+    ps.enable_safe_overflow = true;
     write_config_file(name, &cfg)?;
     Ok(cfg)
 }
@@ -718,9 +728,9 @@ pub fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
     retry_in_creation(|| {
         node.service_builder(&name)
             .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(1024)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
             .enable_safe_overflow(true)
-            .max_subscribers(8)
+            .max_subscribers(MAX_SUBSCRIBERS)
             .open_or_create()
     })
     .map_err(|e| {

@@ -216,7 +216,10 @@ fn main() {
             out,
             no_plots,
         } => launch(&scenario, out, no_plots),
-        Cmd::Paths { deployment } => deployment::prefix(&deployment)
+        // config() makes the directory, the token and the config file (so a tunnel or the iox2
+        // CLI can be pointed at it before any process of the loop starts).
+        Cmd::Paths { deployment } => deployment::config(&deployment)
+            .and_then(|_| deployment::prefix(&deployment))
             .map(|prefix| {
                 println!("home {}", deployment::home_path().display());
                 println!("root {}", deployment::root_path(&deployment));
@@ -426,6 +429,9 @@ type Watch<'a> = Box<dyn FnMut() -> Option<(String, String)> + 'a>;
 
 /// How long a stream may be silent before the monitor asks whether its publisher lives.
 const SILENCE_NS: u64 = 100 * protocol::PERIOD_NS;
+/// Silence after which a peer whose node this domain never showed (a loop seen through a
+/// tunnel) is taken as gone: the streams are all there is to go by.
+const REMOTE_SILENCE_NS: u64 = 2000 * protocol::PERIOD_NS;
 
 /// Joins samples, commands, telemetry and truth into cycles in k order ([`CycleJoiner`]) until
 /// the run ends; writes the report. Ends when the plant stops, dies (noticed within about
@@ -519,6 +525,8 @@ fn attach(
     let csv_file = std::fs::File::create(a.out.join("signals.csv")).context("signals.csv")?;
     let mut sink = RowSink::new(std::io::BufWriter::new(csv_file), a.judge_after_s);
     let mut seen_plant = false;
+    // Whether the peers' nodes were ever seen in this domain (not in a tunnel's mirror).
+    let (mut plant_node_seen, mut controller_node_seen) = (false, false);
     let mut last_truth_ns = start;
     let mut last_tel_ns = start;
     let mut seen_tel = false;
@@ -607,8 +615,11 @@ fn attach(
                 // Gone with its END_OF_RUN cycle seen: it ended its run. Gone without: it died
                 // (its dead node may already have been cleaned up by another process).
                 match (deployment::peer_state(dep, "plant")?, plant_ended) {
-                    (PeerState::Alive, _) => {}
+                    (PeerState::Alive, _) => plant_node_seen = true,
                     (_, true) => ending = true,
+                    // A domain in which the plant's node was never seen (a tunnel's mirror of a
+                    // loop on another host): only the streams tell, after a longer silence.
+                    (_, false) if !plant_node_seen && now - last_truth_ns < REMOTE_SILENCE_NS => {}
                     (st, false) => {
                         let how = if st == PeerState::Dead {
                             "its node is dead (killed or crashed)"
@@ -626,7 +637,9 @@ fn attach(
             } else if seen_tel && !controller_said && now - last_tel_ns >= SILENCE_NS {
                 last_check_ns = now;
                 let st = deployment::peer_state(dep, "controller")?;
-                if st != PeerState::Alive {
+                if st == PeerState::Alive {
+                    controller_node_seen = true;
+                } else if controller_node_seen || now - last_tel_ns >= REMOTE_SILENCE_NS {
                     controller_said = true;
                     let how = if st == PeerState::Dead {
                         "its node is dead (killed or crashed)"
@@ -699,6 +712,9 @@ fn attach(
 
     // Report.
     let mut setup = setup_block(&a.extra_setup);
+    if let Some(f) = deployment::domain_file() {
+        setup.push(("iceoryx2 domain".into(), f.display().to_string()));
+    }
     setup.extend(sched);
     setup.push((
         "monitor timer floor".into(),
@@ -1055,7 +1071,18 @@ fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         std::thread::sleep(Duration::from_millis(100));
     }
     if !left.is_empty() {
-        eprintln!("monitor: iceoryx2 files of deployment {dep:?} still present: {left:?}");
+        // A tool that stays (a zenoh tunnel, an observer) keeps its own files: not a leak.
+        let alive = deployment::scan_nodes(&dep, false)
+            .map(|c| c.alive)
+            .unwrap_or_default();
+        if alive.is_empty() {
+            eprintln!("monitor: iceoryx2 files of deployment {dep:?} still present: {left:?}");
+        } else {
+            eprintln!(
+                "monitor: deployment {dep:?} still has live nodes of other tools ({}); their files stay with them",
+                alive.join(", ")
+            );
+        }
     }
     let attached = res?;
     if let Some(f) = child_failure.or(attached.failed) {
