@@ -677,3 +677,56 @@ fn a_seven_joint_urdf_arm_runs_live_with_a_payload_change() {
         s["tracking"]
     );
 }
+
+#[test]
+fn monitor_run_refuses_a_deployment_with_a_live_loop_and_cleans_up_after_a_dead_one() {
+    let dir = tmp("refuse");
+    let dep = deployment("refuse");
+    let long = plain_scenario(&dir, "long", &dep, 60.0, "");
+    // (a plant alone ticks after waiting --wait-controller s for a controller)
+    let mut plant = spawn_plant(&long, &["--wait-controller", "0.2"], SECS(60));
+    let k1 = wait_for_k(&dep, 200, SECS(20));
+    // A second run on the same deployment is refused, naming the live process, and touches
+    // nothing: the first plant ticks on.
+    let short = plain_scenario(&dir, "short", &dep, 1.0, "");
+    let out = dir.join("refused");
+    let o = spawn_monitor_run(&short, &out, SECS(30)).wait();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(
+        !o.status.success(),
+        "a live deployment must be refused: {err}"
+    );
+    assert!(
+        err.contains("in use by a live run") && err.contains("plant"),
+        "{err}"
+    );
+    assert!(!out.join("signals.csv").exists(), "nothing was run");
+    assert!(
+        wait_for_k(&dep, k1 + 200, SECS(10)) > k1,
+        "the live plant ticks on"
+    );
+    // SIGKILL leaves the plant's node and segments behind ...
+    plant.signal(libc::SIGKILL);
+    let _ = plant.wait();
+    let left = leftovers(&dep);
+    assert!(
+        left.iter().any(|p| p.starts_with("/dev/shm")),
+        "a killed plant leaves its segments: {left:?}"
+    );
+    // ... which the next run removes before it starts, says so, and leaves nothing itself.
+    let out = dir.join("after");
+    let o = spawn_monitor_run(&short, &out, SECS(60)).wait();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{err}");
+    // (the plant's node, and whichever node of a client the kill left dead with it)
+    let cleaned: u32 = err
+        .split("removed stale resources of ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no clean-up reported: {err}"));
+    assert!(cleaned >= 1, "{err}");
+    assert_eq!(signal_rows(&out).len(), 1000);
+    let left = leftovers(&dep);
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

@@ -121,6 +121,10 @@ enum Cmd {
     Paths {
         #[arg(long, default_value = deployment::DEFAULT_DEPLOYMENT)]
         deployment: String,
+        /// Also write the deployment's iceoryx2 config file now (its processes write it when
+        /// they start), so a tunnel or the iox2 CLI can be pointed at it before the loop runs.
+        #[arg(long)]
+        write_config: bool,
     },
     /// (internal) the echoing peer of `monitor bench`.
     #[command(hide = true)]
@@ -216,20 +220,25 @@ fn main() {
             out,
             no_plots,
         } => launch(&scenario, out, no_plots),
-        // config() makes the directory, the token and the config file (so a tunnel or the iox2
-        // CLI can be pointed at it before any process of the loop starts).
-        Cmd::Paths { deployment } => deployment::config(&deployment)
-            .and_then(|_| deployment::prefix(&deployment))
-            .map(|prefix| {
-                println!("home {}", deployment::home_path().display());
-                println!("root {}", deployment::root_path(&deployment));
-                println!("prefix {prefix}");
-                println!(
-                    "config {}",
-                    deployment::config_file_path(&deployment).display()
-                );
-            })
-            .map_err(Into::into),
+        Cmd::Paths {
+            deployment,
+            write_config,
+        } => (if write_config {
+            deployment::config(&deployment).map(|_| ())
+        } else {
+            Ok(())
+        })
+        .and_then(|_| deployment::prefix(&deployment))
+        .map(|prefix| {
+            println!("home {}", deployment::home_path().display());
+            println!("root {}", deployment::root_path(&deployment));
+            println!("prefix {prefix}");
+            println!(
+                "config {}",
+                deployment::config_file_path(&deployment).display()
+            );
+        })
+        .map_err(Into::into),
         Cmd::Replay { dir, scenario } => replay_cmd(&dir, scenario.as_deref()),
         Cmd::Results {
             seeds,
@@ -527,6 +536,7 @@ fn attach(
     let mut seen_plant = false;
     // Whether the peers' nodes were ever seen in this domain (not in a tunnel's mirror).
     let (mut plant_node_seen, mut controller_node_seen) = (false, false);
+    let (mut plant_checked, mut controller_checked) = (false, false);
     let mut last_truth_ns = start;
     let mut last_tel_ns = start;
     let mut seen_tel = false;
@@ -592,6 +602,16 @@ fn attach(
             if let Some(ck) = &current_k {
                 ck.store(g.k, Ordering::Relaxed);
             }
+        }
+        // Once, at each peer's first message: is its node visible in this domain (not through
+        // a tunnel's mirror)? That decides how its silence is judged below.
+        if seen_plant && !plant_checked {
+            plant_checked = true;
+            plant_node_seen = deployment::peer_state(dep, "plant")? == PeerState::Alive;
+        }
+        if seen_tel && !controller_checked {
+            controller_checked = true;
+            controller_node_seen = deployment::peer_state(dep, "controller")? == PeerState::Alive;
         }
         while let Some(c) = joiner.pop() {
             take(
