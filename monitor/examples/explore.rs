@@ -70,7 +70,7 @@ fn main() {
             let run = lockstep::run_noise(&p, mode);
             if std::env::var("DEBUG").is_ok() {
                 for r in run.rows.iter().step_by(250) {
-                    println!("t {:.2} e {:+.4} {:+.4} m {:.3} {:.3} {:.3} / {:.3} {:.3} {:.3} n {:+.2} {:+.2} / {:+.2} {:+.2} cond {:.0}", r.t, r.q[0]-r.q_ref[0], r.q[1]-r.q_ref[1], r.m_hat[0], r.m_hat[1], r.m_hat[2], r.m[0], r.m[1], r.m[2], r.n_hat[0], r.n_hat[1], r.n[0], r.n[1], r.cond);
+                    println!("t {:.2} e {:+.4} {:+.4} m {:.3} {:.3} {:.3} / {:.3} {:.3} {:.3} n {:+.2} {:+.2} / {:+.2} {:+.2} cond {:.0}", r.t, r.q[0]-r.q_ref[0], r.q[1]-r.q_ref[1], r.m_bar[0], r.m_bar[1], r.m_bar[2], r.m[0], r.m[1], r.m[2], r.n_bar[0], r.n_bar[1], r.n[0], r.n[1], r.cond);
                 }
             }
             let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();

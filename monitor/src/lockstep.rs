@@ -105,10 +105,10 @@ pub fn run_built<const N: usize>(p: &Prepared, b: Built<N>, path: NoisePath) -> 
             r.q[i] = truth.q[i];
             r.q_ref[i] = out.q_ref[i];
             r.tau[i] = out.tau[i];
-            r.n_hat[i] = out.n_bar[i];
+            r.n_bar[i] = out.n_bar[i];
             r.n[i] = truth.n[i];
             for j in i..n {
-                r.m_hat[tri(n, i, j)] = out.m_bar[(i, j)];
+                r.m_bar[tri(n, i, j)] = out.m_bar[(i, j)];
                 r.m[tri(n, i, j)] = truth.m[(i, j)];
             }
         }

@@ -81,7 +81,7 @@ fn m_rel_err(r: &SignalRow) -> f64 {
         for j in i..n {
             let w = if i == j { 1.0 } else { 2.0 };
             let x = crate::signals::tri(n, i, j);
-            num += w * (r.m_hat[x] - r.m[x]).powi(2);
+            num += w * (r.m_bar[x] - r.m[x]).powi(2);
             den += w * r.m[x].powi(2);
         }
     }
@@ -250,7 +250,7 @@ impl TrackingAcc {
                 self.nsq.resize(joints, 0.0);
             }
             for j in 0..joints.min(r.joints) {
-                let d = r.n_hat[j] - r.n[j];
+                let d = r.n_bar[j] - r.n[j];
                 self.nsq[j] += d * d;
             }
             self.mcount += 1;
@@ -269,7 +269,7 @@ impl TrackingAcc {
                 c.after_bad = Some(r.k);
             }
             if c.jump.abs() >= 1e-9 {
-                let frac = (r.m_hat[0] - before.m_hat[0]) / c.jump;
+                let frac = (r.m_bar[0] - before.m_bar[0]) / c.jump;
                 let dt = (r.k - c.k) as f64 * ts;
                 if c.t50.is_none() && frac >= 0.5 {
                     c.t50 = Some(dt);
@@ -350,7 +350,7 @@ mod tests {
         };
         r.q[..2].copy_from_slice(&[1.0 + e[0], 2.0 + e[1]]);
         r.q_ref[..2].copy_from_slice(&[1.0, 2.0]);
-        r.m_hat[..3].copy_from_slice(&[m11_hat, 0.5, 0.25]);
+        r.m_bar[..3].copy_from_slice(&[m11_hat, 0.5, 0.25]);
         r.m[..3].copy_from_slice(&[m11, 0.5, 0.25]);
         r
     }

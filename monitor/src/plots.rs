@@ -189,9 +189,9 @@ fn widen(lo: &mut SignalRow, hi: &mut SignalRow, r: &SignalRow) {
     }
     each(&mut lo.q, &mut hi.q, &r.q);
     each(&mut lo.tau, &mut hi.tau, &r.tau);
-    each(&mut lo.m_hat, &mut hi.m_hat, &r.m_hat);
+    each(&mut lo.m_bar, &mut hi.m_bar, &r.m_bar);
     each(&mut lo.m, &mut hi.m, &r.m);
-    each(&mut lo.n_hat, &mut hi.n_hat, &r.n_hat);
+    each(&mut lo.n_bar, &mut hi.n_bar, &r.n_bar);
     each(&mut lo.n, &mut hi.n, &r.n);
     hi.t = r.t;
     hi.k = r.k;
@@ -308,7 +308,7 @@ pub fn signal_plots(dir: &Path, name: &str, rows: &[SignalRow], marks: &[f64]) -
                 vec![
                     series(
                         format!("{name} estimated (Mbar)"),
-                        col(&|r| r.m_hat[x]),
+                        col(&|r| r.m_bar[x]),
                         color(p),
                         false,
                     ),
@@ -332,7 +332,7 @@ pub fn signal_plots(dir: &Path, name: &str, rows: &[SignalRow], marks: &[f64]) -
                 vec![
                     series(
                         format!("N{} estimated (Nbar)", j + 1),
-                        col(&|r| r.n_hat[j]),
+                        col(&|r| r.n_bar[j]),
                         color(j),
                         false,
                     ),

@@ -4,6 +4,9 @@
 //! The joint count n is a run-time value (≤ `MAX_JOINTS`): the columns are generated per joint,
 //! `t, q1..qn, q1_ref..qn_ref, tau1..taun, m11_hat, m12_hat, … mnn_hat (upper triangle),
 //! m11 … mnn, n1_hat..nn_hat, n1..nn, cond, k, flags, epoch`.
+//!
+//! One name per quantity in code: `m_bar`, `n_bar` (the paper's M̄, N̄, as on the wire and in
+//! the controller). The CSV keeps the `_hat` column names issue 10 specified for users' tools.
 
 use crate::join::Cycle;
 use protocol::{flags, MAX_JOINTS};
@@ -33,11 +36,11 @@ pub struct SignalRow {
     /// Torque applied over [t_k, t_{k+1}).
     pub tau: [f64; MAX_JOINTS],
     /// Upper triangle of the M̄ the controller used ([`tri`]).
-    pub m_hat: [f64; TRI],
+    pub m_bar: [f64; TRI],
     /// Upper triangle of the true M(q) at t_k.
     pub m: [f64; TRI],
     /// N̄ at the current sample.
-    pub n_hat: [f64; MAX_JOINTS],
+    pub n_bar: [f64; MAX_JOINTS],
     /// True N at t_k.
     pub n: [f64; MAX_JOINTS],
     pub cond: f64,
@@ -56,9 +59,9 @@ impl Default for SignalRow {
             q: [0.0; MAX_JOINTS],
             q_ref: [0.0; MAX_JOINTS],
             tau: [0.0; MAX_JOINTS],
-            m_hat: [0.0; TRI],
+            m_bar: [0.0; TRI],
             m: [0.0; TRI],
-            n_hat: [0.0; MAX_JOINTS],
+            n_bar: [0.0; MAX_JOINTS],
             n: [0.0; MAX_JOINTS],
             cond: 0.0,
             flags: 0,
@@ -104,8 +107,8 @@ pub fn row_of(c: &Cycle, t: f64) -> SignalRow {
         t,
         joints: n,
         q_ref: [nan; MAX_JOINTS],
-        m_hat: [nan; TRI],
-        n_hat: [nan; MAX_JOINTS],
+        m_bar: [nan; TRI],
+        n_bar: [nan; MAX_JOINTS],
         cond: nan,
         flags: g.flags | flags::NO_TELEMETRY,
         epoch: g.epoch,
@@ -117,8 +120,8 @@ pub fn row_of(c: &Cycle, t: f64) -> SignalRow {
     SignalRow::set_m_from_wire(&mut r.m, n, &g.m);
     if let Some(tel) = &c.telemetry {
         r.q_ref[..n].copy_from_slice(&tel.q_ref[..n]);
-        r.n_hat[..n].copy_from_slice(&tel.n_bar[..n]);
-        SignalRow::set_m_from_wire(&mut r.m_hat, n, &tel.m_bar);
+        r.n_bar[..n].copy_from_slice(&tel.n_bar[..n]);
+        SignalRow::set_m_from_wire(&mut r.m_bar, n, &tel.m_bar);
         r.cond = tel.cond;
         r.flags = g.flags | tel.flags;
     }
@@ -154,9 +157,9 @@ pub fn write_row(w: &mut impl Write, r: &SignalRow) -> std::io::Result<()> {
     let tl = r.tri_len();
     for v in r.tau[..n]
         .iter()
-        .chain(&r.m_hat[..tl])
+        .chain(&r.m_bar[..tl])
         .chain(&r.m[..tl])
-        .chain(&r.n_hat[..n])
+        .chain(&r.n_bar[..n])
         .chain(&r.n[..n])
     {
         write!(w, ",{v:.6}")?;
@@ -260,13 +263,13 @@ pub fn read_csv(text: &str) -> Result<Vec<SignalRow>, String> {
                 c += 1;
             }
         }
-        for arr in [&mut r.m_hat, &mut r.m] {
+        for arr in [&mut r.m_bar, &mut r.m] {
             for a in arr.iter_mut().take(tl) {
                 *a = f(c)?;
                 c += 1;
             }
         }
-        for arr in [&mut r.n_hat, &mut r.n] {
+        for arr in [&mut r.n_bar, &mut r.n] {
             for a in arr.iter_mut().take(n) {
                 *a = f(c)?;
                 c += 1;
@@ -361,11 +364,11 @@ mod tests {
                 r.q[j] = 0.125 * j as f64;
                 r.q_ref[j] = -0.25 * j as f64;
                 r.tau[j] = j as f64;
-                r.n_hat[j] = 2.0 * j as f64;
+                r.n_bar[j] = 2.0 * j as f64;
                 r.n[j] = 3.0;
             }
             for i in 0..n * (n + 1) / 2 {
-                r.m_hat[i] = i as f64 * 0.5;
+                r.m_bar[i] = i as f64 * 0.5;
                 r.m[i] = i as f64;
             }
             let mut buf = Vec::new();

@@ -667,7 +667,10 @@ fn a_seven_joint_urdf_arm_runs_live_with_a_payload_change() {
     let changes = s["parameter_changes"].as_array().unwrap();
     assert_eq!(changes.len(), 1, "{changes:?}");
     let k = changes[0][0].as_u64().unwrap();
-    assert!((1499..=1510).contains(&k), "change held from k = {k}");
+    // The timeline sends an entry LEAD_CYCLES ahead of its t (k = 1500); the plant applies it
+    // at its next cycle (a clean-clone CI run: k = 1498).
+    let earliest = 1500 - monitor::timeline::LEAD_CYCLES + 1;
+    assert!((earliest..=1510).contains(&k), "change held from k = {k}");
     let header = std::fs::read_to_string(out.join("signals.csv")).unwrap();
     let header = header.lines().next().unwrap().to_string();
     assert!(header.contains("q7") && !header.contains("q8"), "{header}");

@@ -849,7 +849,7 @@ fn live_line(t: &Timing, row: Option<&SignalRow>) {
                 "e=[{:+.4},{:+.4}] M̄11={:.2} (M11 {:.2})",
                 r.e()[0],
                 r.e()[1],
-                r.m_hat[0],
+                r.m_bar[0],
                 r.m[0]
             )
         })
