@@ -141,9 +141,11 @@ set = {{ ZZ1R = 5.0 }}
         big.2 + 1 >= longest,
         "silent {big:?} vs longest miss run {longest}"
     );
+    // (for the same reason the safe torque may end one cycle after the silence: a clean-clone
+    // CI run had silent 3011–4509, safe 3030–4510, longest miss run 1500)
     let safe_in_big: Vec<_> = safe
         .iter()
-        .filter(|p| p.0 >= big.0 && p.1 <= big.1)
+        .filter(|p| p.0 >= big.0 && p.1 <= big.1 + 1)
         .collect();
     assert_eq!(safe_in_big.len(), 1, "{safe:?} in {big:?}");
     assert_eq!(
