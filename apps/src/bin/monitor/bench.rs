@@ -313,7 +313,10 @@ pub fn full_loop(
     let dep = format!("benchloop{}", std::process::id());
     let secs = cycles as f64 * 1e-3;
     let cfg = scenario.to_string_lossy().to_string();
-    let dur = format!("{secs}");
+    // The plant runs half a second longer than the measurement: the attach measures `cycles`
+    // cycles from the first it sees, so one that joins late on a loaded machine (a clean-clone
+    // CI run: 191 of 300) still measures them all.
+    let dur = format!("{}", secs + 0.5);
     let (cpu0, _) = self_usage();
     let mut plant = std::process::Command::new(bin.join("plant"))
         .args([
