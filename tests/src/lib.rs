@@ -232,6 +232,13 @@ pub fn pid_path(dep: &str, who: &str) -> PathBuf {
 /// Files of the deployment still on disk: under its root (the token excepted, it stays by
 /// design) and in /dev/shm with its prefix.
 pub fn leftovers(dep: &str) -> Vec<PathBuf> {
+    let (root, prefix) = paths(dep);
+    leftovers_in(&root, &prefix)
+}
+
+/// Files under `root` (tokens excepted) and in /dev/shm starting with `prefix`: what a domain
+/// left behind.
+pub fn leftovers_in(root: &Path, prefix: &str) -> Vec<PathBuf> {
     fn walk(d: &Path, out: &mut Vec<PathBuf>) {
         if let Ok(rd) = std::fs::read_dir(d) {
             for e in rd.flatten() {
@@ -243,9 +250,8 @@ pub fn leftovers(dep: &str) -> Vec<PathBuf> {
             }
         }
     }
-    let (root, prefix) = paths(dep);
     let mut out = Vec::new();
-    walk(&root, &mut out);
+    walk(root, &mut out);
     out.extend(
         std::fs::read_dir("/dev/shm")
             .unwrap()
@@ -253,7 +259,7 @@ pub fn leftovers(dep: &str) -> Vec<PathBuf> {
             .map(|e| e.path())
             .filter(|p| {
                 p.file_name()
-                    .map(|n| n.to_string_lossy().starts_with(&prefix))
+                    .map(|n| n.to_string_lossy().starts_with(prefix))
                     .unwrap_or(false)
             }),
     );

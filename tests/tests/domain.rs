@@ -39,20 +39,6 @@ fn monitor(args: &[&str], file: &Path) -> std::process::Output {
     )
 }
 
-fn files_under(d: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    if let Ok(rd) = std::fs::read_dir(d) {
-        for e in rd.flatten() {
-            if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
-                out.extend(files_under(&e.path()));
-            } else {
-                out.push(e.path());
-            }
-        }
-    }
-    out
-}
-
 #[test]
 fn a_launched_run_and_an_attach_meet_in_the_domain_of_a_config_file() {
     let dir = tmp("dom");
@@ -119,21 +105,7 @@ fn a_launched_run_and_an_attach_meet_in_the_domain_of_a_config_file() {
         "{} was created",
         home.join(&dep).display()
     );
-    let left: Vec<PathBuf> = files_under(&root)
-        .into_iter()
-        .chain(
-            std::fs::read_dir("/dev/shm")
-                .unwrap()
-                .flatten()
-                .map(|e| e.path())
-                .filter(|p| {
-                    p.file_name()
-                        .unwrap()
-                        .to_string_lossy()
-                        .starts_with(&prefix)
-                }),
-        )
-        .collect();
+    let left = leftovers_in(&root, &prefix);
     assert!(left.is_empty(), "left behind: {left:?}");
     assert!(
         file.exists(),
