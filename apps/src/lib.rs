@@ -1,5 +1,13 @@
-//! What the three binaries (`plant`, `controller`, `monitor`) share: command-line flags that
-//! every real-time command takes, one definition flattened into each.
+//! What the three binaries (`plant`, `controller`, `monitor`) are made of beyond parsing:
+//! command-line flags that every real-time command takes (one definition flattened into each),
+//! and each process's loop over its ports ([`plant_loop`], [`params`], [`controller_loop`]),
+//! so the binaries stay parse → build → loop and the loops' cycles can be measured in tests.
+
+pub mod controller_loop;
+pub mod monitoring;
+pub mod params;
+pub mod plant_cmd;
+pub mod plant_loop;
 
 use rt::{RtOverrides, WaitMode};
 use std::path::PathBuf;

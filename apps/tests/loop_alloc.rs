@@ -1,8 +1,10 @@
 //! What one full cycle of each process loop allocates: over real iceoryx2 shared memory in one
-//! process, the plant's tick (measure, loan + send sample, notify, receive command, step, send
-//! truth) and the controller's (receive sample, unpack, observe, control, pack + send command
-//! and telemetry), with a counting global allocator. Only the blocking waits are left out (a
-//! `ppoll` and a `clock_nanosleep`, system calls without a heap).
+//! process, with the loop code the binaries run (`apps::plant_loop`, `apps::controller_loop`):
+//! the plant's tick (install a change, measure, loan + send sample, notify, receive command, step,
+//! send truth) and the controller's (receive sample, unpack, observe, control, pack + send
+//! command, notify, telemetry, histograms), with a counting global allocator. Only the blocking
+//! waits are left out (a `ppoll` and a `clock_nanosleep`, system calls without a heap); their
+//! draining of notifications is in.
 //!
 //! Measured finding: iceoryx2 0.10's `Publisher::loan_uninit` allocates once per call (the
 //! sample's `ChunkMutSharedState` is an `Arc`), so a process cycle with four publishes makes four
@@ -10,14 +12,17 @@
 //! project's code adds nothing: the full cycle allocates exactly as much as the bare iceoryx2
 //! calls it makes, counted in the same run (and prints both).
 
-use controller::wire::{self as cwire, CycleTimes};
-use controller::{Controller, ControllerConfig};
+use apps::controller_loop::ControllerLoop;
+use apps::plant_loop::{CommandWait, PlantLoop};
+use controller::{Controller, ControllerConfig, Session};
 use plant::config::PlantConfig;
-use plant::{wire as pwire, PlantSetup, PlantSim, TS};
+use plant::{PlantSetup, PlantSim, TS};
 use protocol::{Command, Sample, Telemetry, Truth};
 use scenario::trajectory::{Trajectory, TrajectoryConfig};
-use std::sync::atomic::Ordering;
-use transport::deployment::{self, Role};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use transport::deployment;
+use transport::ports::{ControllerPorts, PlantPorts};
 
 use e2e::{ALLOCS, COUNTING};
 
@@ -27,82 +32,47 @@ static GLOBAL: e2e::Counting = e2e::Counting;
 #[test]
 fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
     let dep = format!("alloc{}", std::process::id());
-    let node = deployment::node(&dep, "alloc-test").unwrap();
-    let samples = deployment::pubsub::<Sample>(&node, &dep, Role::Samples).unwrap();
-    let commands = deployment::pubsub::<Command>(&node, &dep, Role::Commands).unwrap();
-    let telemetry = deployment::pubsub::<Telemetry>(&node, &dep, Role::Telemetry).unwrap();
-    let truth = deployment::pubsub::<Truth>(&node, &dep, Role::Truth).unwrap();
-    let ready = deployment::event(&node, &dep, Role::SampleReady).unwrap();
-    let s_pub = samples.publisher_builder().create().unwrap();
-    let s_sub = samples
-        .subscriber_builder()
-        .buffer_size(64)
-        .create()
-        .unwrap();
-    let c_pub = commands.publisher_builder().create().unwrap();
-    let c_sub = commands
-        .subscriber_builder()
-        .buffer_size(16)
-        .create()
-        .unwrap();
-    let t_pub = telemetry.publisher_builder().create().unwrap();
-    let g_pub = truth.publisher_builder().create().unwrap();
-    let notifier = ready.notifier_builder().create().unwrap();
-    let listener = ready.listener_builder().create().unwrap();
+    // The processes' own ports and loops (`apps::plant_loop`, `apps::controller_loop`), here
+    // in one process: the plant's two half-ticks around the controller's cycle.
+    let plant_ports = PlantPorts::open(&dep).unwrap();
+    let mut ctrl_ports = ControllerPorts::open(&dep).unwrap();
+    ctrl_ports.start_commanding().unwrap();
 
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
     let mut pc = PlantConfig::default();
     pc.noise.q.kind = plant::config::NoiseKindConfig::Hp30;
     pc.noise.tau.kind = plant::config::NoiseKindConfig::Hp30;
     let setup = PlantSetup::planar2(&pc, &traj, 10.0, 3).unwrap();
-    let mut plant = PlantSim::new(&setup);
+    // The command is always in before the plant looks (the controller ran first), so the
+    // deadline is never waited for: no blocking system call is measured.
+    let wait = CommandWait {
+        mode: rt::WaitMode::Event,
+        budget_ns: 1_000_000,
+        poll_sleep_ns: 0,
+    };
+    let current_k = Arc::new(AtomicU64::new(0));
+    let mut plant = PlantLoop::new(PlantSim::new(&setup), plant_ports, wait, None, current_k);
     let cfg: ControllerConfig = toml::from_str("window_s = 0.2").unwrap();
-    let mut ctrl = Controller::new(&cfg, &traj, TS, None).unwrap();
+    let ctrl = Controller::<2>::new(&cfg, &traj, TS, None).unwrap();
+    let mut ctl = ControllerLoop::new(Session::new(ctrl, None, false), ctrl_ports);
 
     let mut cycle = |k: u64| -> bool {
-        // Plant: sample k out.
-        let (m, fl) = plant.measure();
-        let state = plant.truth();
-        if let Ok(s) = s_pub.loan_uninit() {
-            let _ = s
-                .write_payload(pwire::sample(k, k * 1_000_000, &m, fl))
-                .send();
-        }
-        let _ = notifier.notify();
-        // Controller: sample k in, command and telemetry out.
-        let _ = listener.try_wait(|_| {});
-        let mut answered = false;
-        while let Ok(Some(s)) = s_sub.receive() {
-            let obs = cwire::observation::<2>(&s).expect("two joints");
-            ctrl.observe(&obs);
-            let out = ctrl.control();
-            let t = CycleTimes::default();
-            if let Ok(c) = c_pub.loan_uninit() {
-                let _ = c.write_payload(cwire::command(&out, &t)).send();
+        let t_k = k * 1_000_000;
+        let released = plant.release(k, t_k, t_k, false);
+        // What the controller's wait does with the notification, without the wait.
+        ctl.ports.sample_ready.drain();
+        let got = ctl.receive().expect("two-joint samples");
+        let answered = match got.newest {
+            Some((s, recv, est)) => {
+                ctl.respond(&s, recv, est);
+                s.k == k
             }
-            if let Ok(c) = t_pub.loan_uninit() {
-                let _ = c.write_payload(cwire::telemetry(&out, &t)).send();
-            }
-            answered = true;
-        }
-        // Plant: command k in, step, truth k out.
-        let mut tau = None;
-        while let Ok(Some(c)) = c_sub.receive() {
-            if c.k == k {
-                tau = pwire::command_torque::<2>(&c).ok();
-            }
-        }
-        plant.advance(tau.as_ref());
-        if let Ok(g) = g_pub.loan_uninit() {
-            let mut t = Truth {
-                k,
-                ..Truth::default()
-            };
-            let applied = plant.applied_tau();
-            pwire::truth(&mut t, &state, &[applied[0], applied[1]]);
-            let _ = g.write_payload(t).send();
-        }
-        answered && tau.is_some()
+            None => false,
+        };
+        let misses = plant.stats.misses;
+        plant.ports.command_ready.drain();
+        plant.complete(&released);
+        answered && plant.stats.misses == misses
     };
     // Warm-up: the window fills, iceoryx2 sets up its connections.
     for k in 0..500 {
@@ -115,10 +85,14 @@ fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
     }
     COUNTING.store(false, Ordering::SeqCst);
     let full = ALLOCS.swap(0, Ordering::SeqCst);
+    assert_eq!(ctl.cycles, 3500);
 
-    // The same iceoryx2 calls with default payloads and none of the project's code.
+    // The same iceoryx2 calls on the same ports, with default payloads and none of the
+    // project's code.
+    let (pp, cp) = (&plant.ports, &ctl.ports);
+    let c_pub = cp.commands.as_ref().unwrap();
     let bare = |k: u64| {
-        if let Ok(s) = s_pub.loan_uninit() {
+        if let Ok(s) = pp.samples.loan_uninit() {
             let _ = s
                 .write_payload(Sample {
                     k,
@@ -126,9 +100,9 @@ fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
                 })
                 .send();
         }
-        let _ = notifier.notify();
-        let _ = listener.try_wait(|_| {});
-        while let Ok(Some(_)) = s_sub.receive() {
+        let _ = pp.sample_ready.notify();
+        cp.sample_ready.drain();
+        while let Ok(Some(_)) = cp.samples.receive() {
             if let Ok(c) = c_pub.loan_uninit() {
                 let _ = c
                     .write_payload(Command {
@@ -137,12 +111,14 @@ fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
                     })
                     .send();
             }
-            if let Ok(c) = t_pub.loan_uninit() {
+            let _ = cp.command_ready.notify();
+            if let Ok(c) = cp.telemetry.loan_uninit() {
                 let _ = c.write_payload(Telemetry::default()).send();
             }
         }
-        while let Ok(Some(_)) = c_sub.receive() {}
-        if let Ok(g) = g_pub.loan_uninit() {
+        pp.command_ready.drain();
+        while let Ok(Some(_)) = pp.commands.receive() {}
+        if let Ok(g) = pp.truth.loan_uninit() {
             let _ = g.write_payload(Truth::default()).send();
         }
     };
@@ -155,8 +131,7 @@ fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
     }
     COUNTING.store(false, Ordering::SeqCst);
     let iox = ALLOCS.load(Ordering::SeqCst);
-    drop((s_pub, s_sub, c_pub, c_sub, t_pub, g_pub, notifier, listener));
-    drop((samples, commands, telemetry, truth, ready, node));
+    drop((plant, ctl));
     let _ = deployment::remove_if_idle(&dep);
     eprintln!(
         "3000 process-loop cycles: {full} heap allocations; the bare iceoryx2 calls: {iox} \

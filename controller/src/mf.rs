@@ -270,6 +270,72 @@ pub fn fig2_families(l: f64) -> [(&'static str, Family); 4] {
     ]
 }
 
+/// A `controller bode` request that cannot be answered.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BodeError {
+    #[error("unknown family {0:?} (sin, poly, fourier, hartley, all)")]
+    UnknownFamily(String),
+    #[error("--window must be in [0.008, 5] s, got {0}")]
+    Window(f64),
+    #[error("--step must be in (0, 100] Hz, got {0}")]
+    Step(f64),
+}
+
+/// The magnitude response of the second-derivative weights of `family` (a name of
+/// [`fig2_families`], or `all`) as an FIR filter sampled every `ts`, over a window of
+/// `window_s`, from 0 to the Nyquist frequency in steps of `step_hz`: CSV with `freq_hz` and
+/// one `<family>_db` column per family (paper Fig. 2).
+pub fn bode_csv(
+    family: &str,
+    l: f64,
+    window_s: f64,
+    step_hz: f64,
+    ts: f64,
+) -> Result<String, BodeError> {
+    if !(window_s.is_finite() && (0.008..=5.0).contains(&window_s)) {
+        return Err(BodeError::Window(window_s));
+    }
+    if !(step_hz.is_finite() && step_hz > 0.0 && step_hz <= 100.0) {
+        return Err(BodeError::Step(step_hz));
+    }
+    let all = fig2_families(l);
+    let fams: Vec<(&str, Family)> = if family == "all" {
+        all.to_vec()
+    } else {
+        let f = all
+            .iter()
+            .find(|(n, _)| *n == family)
+            .ok_or_else(|| BodeError::UnknownFamily(family.to_string()))?;
+        vec![*f]
+    };
+    let w = (window_s / ts).round() as usize;
+    let weights: Vec<(&str, Weights)> = fams
+        .iter()
+        .map(|(n, f)| (*n, Weights::new(*f, w, ts)))
+        .collect();
+    let mut out = String::from("freq_hz");
+    for (n, _) in &weights {
+        out.push_str(&format!(",{n}_db"));
+    }
+    out.push('\n');
+    let nyquist = 0.5 / ts;
+    let mut i = 0u32;
+    loop {
+        let f = i as f64 * step_hz;
+        if f > nyquist + 1e-9 {
+            break;
+        }
+        out.push_str(&format!("{f:.3}"));
+        for (_, wt) in &weights {
+            let m = wt.magnitude(f, ts);
+            out.push_str(&format!(",{:.3}", 20.0 * m.max(1e-300).log10()));
+        }
+        out.push('\n');
+        i += 1;
+    }
+    Ok(out)
+}
+
 /// Expands config entries into functions, checking each one's order (≥ 2, so that g and g′
 /// vanish at both ends).
 pub fn expand(entries: &[BankEntry]) -> Result<Vec<Family>, String> {
@@ -321,6 +387,33 @@ mod tests {
     use super::*;
 
     const TS: f64 = 1e-3;
+
+    #[test]
+    fn bode_csv_has_a_column_per_family_a_row_per_step_to_nyquist_and_typed_refusals() {
+        let csv = bode_csv("all", 10.0, 0.1, 0.5, TS).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines[0], "freq_hz,sin_db,poly_db,fourier_db,hartley_db");
+        assert_eq!(lines.len(), 1 + 1001, "0 to 500 Hz in 0.5 Hz steps");
+        assert!(lines[1001].starts_with("500.000,"));
+        // A second-derivative filter: the response near DC is that of s², about 40 dB/decade.
+        let db = |row: &str| row.split(',').nth(1).unwrap().parse::<f64>().unwrap();
+        let slope = db(lines[1 + 2]) - db(lines[1 + 20]);
+        assert!((slope + 40.0).abs() < 2.0, "1 Hz vs 10 Hz: {slope} dB");
+        let one = bode_csv("poly", 10.0, 0.1, 100.0, TS).unwrap();
+        assert_eq!(one.lines().next(), Some("freq_hz,poly_db"));
+        assert_eq!(
+            bode_csv("gauss", 10.0, 0.1, 1.0, TS),
+            Err(BodeError::UnknownFamily("gauss".into()))
+        );
+        assert_eq!(
+            bode_csv("all", 10.0, 0.001, 1.0, TS),
+            Err(BodeError::Window(0.001))
+        );
+        assert!(matches!(
+            bode_csv("all", 10.0, 0.1, f64::NAN, TS),
+            Err(BodeError::Step(_))
+        ));
+    }
 
     #[test]
     fn hat_rule_annihilates_constants_and_ramps() {

@@ -25,6 +25,13 @@ pub struct Change {
     pub to_epoch: u64,
 }
 
+impl Change {
+    /// How the report lists it.
+    pub fn describe(&self) -> String {
+        format!("parameter epoch {} → {}", self.from_epoch, self.to_epoch)
+    }
+}
+
 /// A peer that died, noticed by the shell.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Death {

@@ -56,6 +56,22 @@ pub struct JoinStats {
     pub without_command: u64,
 }
 
+impl JoinStats {
+    /// The report's `join` line: every count, the zero ones too (a reader checks them).
+    pub fn describe(&self) -> String {
+        format!(
+            "{} cycles without telemetry, {} without command, {} partial cycles without truth dropped, \
+             {} late messages, {} duplicates, {} plant restarts",
+            self.without_telemetry,
+            self.without_command,
+            self.without_truth,
+            self.late,
+            self.duplicates,
+            self.restarts
+        )
+    }
+}
+
 #[derive(Debug, Clone, Default)]
 struct Partial {
     truth: Option<Truth>,
@@ -267,6 +283,23 @@ impl CycleJoiner {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_join_line_names_every_count_in_its_place() {
+        let st = JoinStats {
+            late: 4,
+            duplicates: 5,
+            without_truth: 3,
+            restarts: 6,
+            without_telemetry: 1,
+            without_command: 2,
+        };
+        assert_eq!(
+            st.describe(),
+            "1 cycles without telemetry, 2 without command, 3 partial cycles without truth \
+             dropped, 4 late messages, 5 duplicates, 6 plant restarts"
+        );
+    }
 
     const T0: u64 = 1_000_000_000;
 

@@ -4,6 +4,7 @@
 
 pub mod events;
 pub mod join;
+pub mod liveness;
 pub mod lockstep;
 pub mod metrics;
 pub mod plots;

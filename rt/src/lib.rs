@@ -277,6 +277,40 @@ pub fn sleep_until_ns(t_ns: u64) {
     }
 }
 
+/// Scheduling of a live process, read back from the kernel: policy, priority, affinity, locked memory.
+pub fn proc_sched(pid: i32) -> String {
+    // SAFETY: the calls take a pid and write only into locals.
+    let pol = unsafe { libc::sched_getscheduler(pid) };
+    let mut p = libc::sched_param { sched_priority: 0 };
+    unsafe { libc::sched_getparam(pid, &mut p) };
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let ok =
+        unsafe { libc::sched_getaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &mut set) }
+            == 0;
+    let cpus: Vec<String> = if ok {
+        (0..64)
+            .filter(|c| unsafe { libc::CPU_ISSET(*c, &set) })
+            .map(|c| c.to_string())
+            .collect()
+    } else {
+        vec![]
+    };
+    let vmlck = std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmLck:"))
+                .map(|l| l[6..].trim().to_string())
+        })
+        .unwrap_or_else(|| "?".into());
+    let name = policy_name(pol);
+    format!(
+        "pid {pid}: {name} prio {} cpus [{}] locked {vmlck}",
+        p.sched_priority,
+        cpus.join(",")
+    )
+}
+
 /// Machine facts for a report's setup block.
 pub fn machine_summary() -> Vec<(String, String)> {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")

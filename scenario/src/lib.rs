@@ -130,7 +130,8 @@ pub struct ScenarioFile<P, C> {
 fn default_seed() -> u64 {
     1
 }
-fn default_judge_after() -> f64 {
+/// The default `judge_after_s` (SPEC §7), also what `monitor attach` judges by without a scenario.
+pub fn default_judge_after() -> f64 {
     0.5
 }
 

@@ -209,6 +209,21 @@ pub fn pid_of(dep: &str, who: &str, limit: Duration) -> i32 {
     }
 }
 
+/// Waits until deployment `dep` has at least `n` nodes (an observer that has opened its ports
+/// is one), failing at once with its stderr if `who` exited meanwhile; panics after `limit`.
+/// The readiness signal for "the attach is up", instead of a sleep.
+pub fn wait_for_nodes(dep: &str, n: usize, limit: Duration, who: &mut Guarded) {
+    let nodes = paths(dep).0.join("nodes");
+    let until = Instant::now() + limit;
+    while std::fs::read_dir(&nodes).map(|d| d.count()).unwrap_or(0) < n {
+        if let Some(why) = who.exited() {
+            panic!("waiting for {n} node(s) in {dep}: {why}");
+        }
+        assert!(Instant::now() < until, "{dep} never had {n} node(s)");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 /// The deployment's root directory and shared-memory prefix, as `monitor paths` prints them.
 pub fn paths(dep: &str) -> (PathBuf, String) {
     let o = Command::new(bin("monitor"))

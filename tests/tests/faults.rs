@@ -252,12 +252,13 @@ fn a_plant_alone_ticks_to_its_end_in_every_wait_mode() {
                 .stderr(Stdio::piped()),
             SECS(60),
         );
-        std::thread::sleep(Duration::from_millis(300));
+        // The attach is up (its node is in the deployment) before the plant starts, so it
+        // sees every cycle.
+        wait_for_nodes(&dep, 1, SECS(20), &mut attach);
         let o = run(
             "plant",
             Command::new(bin("plant"))
-                // Waits 1 s for a controller that never comes: the attach, started
-                // before, is up by then.
+                // Waits 1 s for a controller that never comes.
                 .args(["run", "--wait", wait, "--wait-controller", "1", "--config"])
                 .arg(&scen),
             SECS(30),
@@ -558,15 +559,7 @@ fn an_observer_alive_before_monitor_run_does_not_make_it_refuse() {
     // An observer of the deployment (here a monitor attach waiting for a plant) is up first:
     // its node is in the deployment's node directory.
     let mut watcher = spawn_attach(&dep, &dir.join("watch"), SECS(60));
-    let nodes = paths(&dep).0.join("nodes");
-    let until = std::time::Instant::now() + SECS(20);
-    while std::fs::read_dir(&nodes).map(|d| d.count()).unwrap_or(0) == 0 {
-        assert!(
-            std::time::Instant::now() < until,
-            "the observer never came up"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_for_nodes(&dep, 1, SECS(20), &mut watcher);
     let out = dir.join("run");
     let o = spawn_monitor_run(&scen, &out, SECS(60)).wait();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -29,6 +29,14 @@ use std::path::PathBuf;
 
 /// The deployment used when none is named.
 pub const DEFAULT_DEPLOYMENT: &str = "ramp";
+
+/// The deployment-name rule, the same in every process: the command line's `--deployment`,
+/// else the scenario's `deployment`, else [`DEFAULT_DEPLOYMENT`].
+pub fn resolve_name(cli: Option<String>, scenario: Option<String>) -> String {
+    cli.or(scenario)
+        .unwrap_or_else(|| DEFAULT_DEPLOYMENT.to_string())
+}
+
 /// Overrides the per-user home of deployments.
 pub const RUNTIME_DIR_ENV: &str = "RAMP_RUNTIME_DIR";
 /// Name of the token file in a deployment directory.
@@ -604,6 +612,14 @@ impl NodeCensus {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_command_line_names_the_deployment_before_the_scenario_and_the_default_last() {
+        let s = |x: &str| Some(x.to_string());
+        assert_eq!(resolve_name(s("cli"), s("file")), "cli");
+        assert_eq!(resolve_name(None, s("file")), "file");
+        assert_eq!(resolve_name(None, None), DEFAULT_DEPLOYMENT);
+    }
 
     #[test]
     fn processes_starting_together_agree_on_one_complete_token() {

@@ -6,9 +6,11 @@
 //! (c) the full three-process loop of a scenario, once per wait mode of plant and controller,
 //!     with CPU time and peak memory of each process (wait4 / getrusage).
 
+use super::attach::{attach, AttachArgs};
 use anyhow::{anyhow, bail, Context, Result};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
+use monitor::timing::Timing;
 use protocol::BenchPing;
 use rt::{self, RtConfig};
 use std::os::unix::net::UnixDatagram;
@@ -17,7 +19,7 @@ use std::time::Duration;
 use transport::deployment::{self, Role};
 
 fn hist() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds")
+    monitor::timing::histogram()
 }
 
 /// One row of the table.
@@ -545,4 +547,66 @@ pub fn run(
         "lockstep_x_real_time": lockstep_x,
     });
     Ok((md, json))
+}
+
+/// `monitor bench`: the attach it runs per wait mode, around [`bench::run`].
+pub fn bench_cmd(
+    cycles: u64,
+    scenario: &Path,
+    out: Option<&Path>,
+    json: Option<&Path>,
+) -> Result<()> {
+    if !(100..=1_000_000).contains(&cycles) {
+        bail!("--cycles must be 100..=1000000");
+    }
+    let plant_fifo = monitor::scenario::prepare(scenario)?
+        .file
+        .rt()
+        .plant
+        .fifo_priority;
+    let tmp = std::env::temp_dir().join(format!("ramp-bench-attach-{}", std::process::id()));
+    let attach_fn = |dep: &str, secs: f64| -> Result<Timing> {
+        let a = AttachArgs {
+            print: false,
+            dep: dep.to_string(),
+            out: tmp.clone(),
+            duration: Some(secs),
+            floor: RtConfig {
+                fifo_priority: plant_fifo,
+                timer_slack_ns: Some(1),
+                ..Default::default()
+            },
+            no_plots: true,
+            scenario: "bench".into(),
+            judge_after_s: 0.5,
+            budget_us: 1000.0,
+            wait_plant_s: 30.0,
+            extra_setup: vec![],
+            record: false,
+            scenario_file: None,
+        };
+        attach(&a, None, None, None).map(|x| x.timing)
+    };
+    let t0 = std::time::Instant::now();
+    let (md, figures) = run(cycles, scenario, &attach_fn)?;
+    if let Some(j) = json {
+        std::fs::write(j, serde_json::to_string_pretty(&figures)?)
+            .with_context(|| format!("writing {}", j.display()))?;
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    let header = format!(
+        "`monitor bench --cycles {cycles} --scenario {}` on {} ({} s)\n\n",
+        scenario.display(),
+        rt::machine_summary()
+            .iter()
+            .map(|(k, v)| format!("{k}: {v}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        t0.elapsed().as_secs()
+    );
+    print!("{header}{md}");
+    if let Some(o) = out {
+        std::fs::write(o, format!("{header}{md}"))?;
+    }
+    Ok(())
 }

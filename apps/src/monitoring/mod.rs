@@ -1,0 +1,7 @@
+//! The `monitor` binary's commands, as library code the binary dispatches to.
+
+pub mod attach;
+pub mod bench;
+pub mod dashboard;
+pub mod launch;
+pub mod offline;

@@ -1,0 +1,113 @@
+//! The monitor's commands that need no running loop: `sim` (lockstep), `replay`, `results`,
+//! and what the live commands share with them (report files, the setup block, run folders).
+
+use anyhow::{anyhow, Context, Result};
+use monitor::report::{self, Summary};
+use monitor::signals::{self, SignalRow};
+use monitor::timing::Timing;
+use monitor::{lockstep, metrics, plots, scenario};
+use std::path::{Path, PathBuf};
+
+/// A run folder's time stamp, UTC `yyyymmdd-hhmmss`.
+pub fn stamp() -> String {
+    let t = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
+    // 2026-12-15T08:16:00Z → 20261215-081600
+    let digits: String = t.chars().filter(char::is_ascii_digit).collect();
+    format!("{}-{}", &digits[..8], &digits[8..14])
+}
+
+/// `monitor sim`: a scenario in lockstep, its report and plots.
+pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
+    let p = scenario::prepare(path)?;
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-sim", p.name)));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let t0 = std::time::Instant::now();
+    let run = lockstep::run(&p);
+    let wall = t0.elapsed().as_secs_f64();
+    write_signals(&out, &run.rows)?;
+    let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
+    let s = metrics::tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
+    println!(
+        "scenario {} ({} cycles, lockstep {:.0}x real time)",
+        p.name,
+        run.cycles,
+        run.cycles as f64 * 1e-3 / wall
+    );
+    print!("{}", report::tracking_txt(&s));
+    let changes: Vec<(u64, f64, String)> = run
+        .changes
+        .iter()
+        .map(|(k, i)| (*k, *k as f64 * 1e-3, format!("{:?}", p.timeline[*i].1.set)))
+        .collect();
+    let timing = Timing::default();
+    let mut summary = report::summarize(&p.name, setup_block(&[]), &timing, changes, Some(s));
+    summary.cycles = run.cycles;
+    summary.duration_s = run.cycles as f64 * 1e-3;
+    summary.metrics.clear();
+    write_reports(&out, &summary)?;
+    if !no_plots {
+        let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * 1e-3).collect();
+        plots::signal_plots(&out, &p.name, &run.rows, &marks).map_err(|e| anyhow!("plots: {e}"))?;
+    }
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+fn write_signals(out: &Path, rows: &[SignalRow]) -> Result<()> {
+    let f = std::fs::File::create(out.join("signals.csv")).context("signals.csv")?;
+    let mut w = std::io::BufWriter::new(f);
+    signals::write_csv(&mut w, rows)?;
+    Ok(())
+}
+
+/// `report.txt` and `summary.json` of a run.
+pub fn write_reports(out: &Path, s: &Summary) -> Result<()> {
+    std::fs::write(out.join("report.txt"), report::report_txt(s)).context("report.txt")?;
+    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(s)?)
+        .context("summary.json")?;
+    Ok(())
+}
+
+/// Machine facts plus the scheduling of each process of the loop as the kernel reports it.
+pub fn setup_block(extra: &[(String, String)]) -> Vec<(String, String)> {
+    let mut v = rt::machine_summary();
+    v.extend(extra.iter().cloned());
+    v
+}
+
+/// `monitor replay`: exit 0 identical, 1 different or incomplete (or an error).
+pub fn replay_cmd(dir: &Path, scenario: Option<&Path>) -> Result<()> {
+    let file = if dir.is_dir() {
+        dir.join("recording.mcap")
+    } else {
+        dir.to_path_buf()
+    };
+    let rec = monitor::recording::Recording::open(&file)?;
+    let text = match scenario {
+        Some(p) => Some((
+            p,
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+        )),
+        None => None,
+    };
+    let r = monitor::replay::replay(&rec, text.as_ref().map(|(p, t)| (*p, t.as_str())))
+        .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+    print!("{}", r.text());
+    if !r.ok() {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+/// `monitor results`: the lockstep study.
+pub fn results(
+    seeds: u64,
+    out: &Path,
+    figs: &Path,
+    dir: &Path,
+    duration: Option<f64>,
+) -> Result<()> {
+    let (runs, wall) = monitor::results::write_study(seeds, out, figs, dir, duration)?;
+    println!("wrote {} ({runs} runs, {wall:.0} s)", out.display());
+    Ok(())
+}
