@@ -28,6 +28,9 @@ pub struct ParamLink<const N: usize> {
 #[derive(Debug, Default, Clone, Copy)]
 pub struct LoopStats {
     pub misses: u64,
+    /// The longest run of consecutive missed cycles (K of them start the safe torque).
+    pub longest_miss_run: u64,
+    run: u64,
     pub max_wake_ns: u64,
 }
 
@@ -129,6 +132,10 @@ impl<const N: usize> PlantLoop<N> {
         let applied_flags = self.sim.advance(got.as_ref());
         if applied_flags & flags::MISSED != 0 {
             self.stats.misses += 1;
+            self.stats.run += 1;
+            self.stats.longest_miss_run = self.stats.longest_miss_run.max(self.stats.run);
+        } else {
+            self.stats.run = 0;
         }
         if let Ok(s) = self.ports.truth.loan_uninit() {
             let mut t = Truth {

@@ -343,6 +343,15 @@ mod tests {
     use super::*;
 
     #[test]
+    fn integer_overflow_panics_in_the_build_the_tests_run() {
+        // `overflow-checks = true` in the workspace's release profile (the documented build):
+        // an overflow is a bug to be caught, not a wrap to be lived with.
+        let x: u64 = std::hint::black_box(u64::MAX);
+        let r = std::panic::catch_unwind(|| x + std::hint::black_box(1));
+        assert!(r.is_err(), "u64::MAX + 1 wrapped to {:?}", r.ok());
+    }
+
+    #[test]
     fn out_of_range_priority_is_a_config_error() {
         let cfg = RtConfig {
             fifo_priority: Some(120),

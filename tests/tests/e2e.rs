@@ -317,9 +317,12 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
             .stderr(Stdio::null()),
         Duration::from_secs(40),
     );
-    // Readiness, not sleeps: the first monitor has joined (its pid-less node is there once it
-    // has written its live view; the plant's k moves on meanwhile).
-    let k_at_attach = e2e::wait_for_k(&dep, 500, Duration::from_secs(20));
+    // Readiness, not sleeps: the loop runs (k ≥ 500), then the first monitor has opened its
+    // ports (its node is the deployment's fourth, after plant, plant-params and controller);
+    // it is killed while it reads, half a second later.
+    e2e::wait_for_k(&dep, 500, Duration::from_secs(20));
+    e2e::wait_for_nodes(&dep, 4, Duration::from_secs(20), &mut first);
+    let k_at_attach = e2e::wait_for_k(&dep, 0, Duration::from_secs(20));
     e2e::wait_for_k(&dep, k_at_attach + 500, Duration::from_secs(20));
     first.signal(libc::SIGKILL);
     let f = first.wait();
@@ -367,18 +370,28 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
         "no truth lost while attached"
     );
     // The kill cost the loop nothing: the controller was never silent long enough for the
-    // safe torque (20 cycles) while the second monitor watched, and the plant's whole-run count
-    // of safe-torque cycles (from its own log of misses) shows no stall either. Single misses
-    // are the machine's (counted, not required to be zero).
-    let misses: u64 = plant_err
+    // safe torque (K = 20 missed cycles in a row) at any time of the run, the kill included
+    // (the plant's own count, from its closing line), nor while the second monitor watched.
+    // Single misses are the machine's (counted, not required to be zero).
+    let closing = plant_err
         .lines()
-        .find_map(|l| l.split("cycles: ").nth(1))
-        .and_then(|r| r.split(' ').next())
-        .and_then(|n| n.parse().ok())
+        .find(|l| l.contains("stopped after 4000 cycles: "))
         .unwrap_or_else(|| panic!("{plant_err}"));
+    let field = |after: &str| -> u64 {
+        closing
+            .split(after)
+            .nth(1)
+            .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("no {after:?} in {closing}"))
+    };
+    let (misses, longest) = (field("cycles: "), field("longest run "));
+    assert!(longest < 20, "a run of {longest} missed cycles: {closing}");
     assert_eq!(s["deadline_misses"]["safe_torque_cycles"].as_u64(), Some(0));
     assert!(s["events"]["safe_torque"].as_array().unwrap().is_empty());
-    eprintln!("plant deadline misses over the run: {misses}; second monitor saw {seen} cycles");
+    eprintln!(
+        "plant deadline misses over the run: {misses} (longest run {longest}); second monitor saw {seen} cycles"
+    );
 }
 
 #[test]

@@ -736,3 +736,59 @@ fn monitor_run_refuses_a_deployment_with_a_live_loop_and_cleans_up_after_a_dead_
     let left = leftovers(&dep);
     assert!(left.is_empty(), "left behind: {left:?}");
 }
+
+#[test]
+fn a_killed_controller_fails_monitor_run_and_the_safe_torque_holds_to_the_end() {
+    // Issue 17: `monitor run` exited 0 with its controller SIGKILLed 1.3 s in. Now the launcher
+    // sees its child die, ends the run at once, names it, and fails; the report accounts for
+    // every cycle: one row per cycle, the silence from the kill to the end, and the safe
+    // torque from the K-th missed cycle of that silence to the last cycle.
+    let dir = tmp("ckillrun");
+    let dep = deployment("ckillrun");
+    let scen = plain_scenario(&dir, "c", &dep, 30.0, "");
+    let out = dir.join("run");
+    let mut mon = spawn_monitor_run(&scen, &out, SECS(60));
+    let k_before = wait_for_k_of(&dep, 1300, SECS(20), Some(&mut mon));
+    let ctrl = pid_of(&dep, "controller", SECS(5));
+    // SAFETY: signals the controller process of this test's own run.
+    unsafe { libc::kill(ctrl, libc::SIGKILL) };
+    let t_kill = std::time::Instant::now();
+    let o = mon.wait();
+    eprintln!("monitor run ended {:?} after the kill", t_kill.elapsed());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "monitor run must fail: {err}");
+    assert!(err.contains("controller exited with signal: 9"), "{err}");
+    let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
+    assert!(report.contains("RUN FAILED"), "{report}");
+    let s = summary(&out);
+    let deaths = events(&s)["deaths"].as_array().unwrap();
+    assert!(
+        deaths.iter().any(|d| d["who"] == "controller"),
+        "{deaths:?}"
+    );
+    let cycles = s["cycles"].as_u64().unwrap();
+    assert!(
+        cycles < 30_000,
+        "the run ended with the controller: {cycles}"
+    );
+    assert_eq!(signal_rows(&out).len() as u64, cycles, "one row per cycle");
+    let silent = periods(&s, "controller_silent");
+    let last = *silent.last().expect("a silence");
+    assert!(
+        last.0 > k_before,
+        "the silence starts after the kill: {last:?}"
+    );
+    assert_eq!(last.1, cycles - 1, "and lasts to the last cycle: {last:?}");
+    // The launcher drains 50 ms after noticing: the silence is longer than the K misses.
+    assert!(last.2 > K, "{last:?}");
+    let safe = periods(&s, "safe_torque");
+    assert_eq!(
+        safe.last().copied(),
+        Some((last.0 + K - 1, cycles - 1, last.2 - K + 1)),
+        "safe torque from the K-th miss of the silence to the end: {safe:?} vs {last:?}"
+    );
+    eprintln!("checks at {:?}", t_kill.elapsed());
+    assert_eq!(plant_k(&dep), None, "the launcher stopped the plant");
+    eprintln!("plant_k at {:?}", t_kill.elapsed());
+    assert_eq!(leftovers(&dep), Vec::<std::path::PathBuf>::new());
+}

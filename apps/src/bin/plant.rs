@@ -199,8 +199,9 @@ fn run_n<const N: usize>(a: RunArgs, sc: Scenario, traj: Trajectory, spec: ArmSp
     }
     params.stop();
     eprintln!(
-        "plant: stopped after {k} cycles: {} deadline misses, worst wake-up {:.1} µs",
+        "plant: stopped after {k} cycles: {} deadline misses (longest run {}), worst wake-up {:.1} µs",
         lp.stats.misses,
+        lp.stats.longest_miss_run,
         lp.stats.max_wake_ns as f64 / 1e3
     );
     // Release our iceoryx2 resources, then remove the deployment's files if we were the last.
