@@ -149,7 +149,7 @@ impl<const N: usize> Controller<N> {
                 m0[(j, j)] = d[j];
             }
         }
-        let bank = expand(&cfg.bank).map_err(|e| invalid("bank", e))?;
+        let bank = expand(&cfg.bank).map_err(|e| invalid("bank", e.to_string()))?;
         let est = Estimator::<N>::new(EstimatorSettings {
             window,
             ts,
@@ -185,9 +185,10 @@ impl<const N: usize> Controller<N> {
         }
         let diff = match cfg.velocity {
             VelocityConfig::Measured => None,
-            VelocityConfig::Differentiator { cutoff_hz, zeta } => {
-                Some(Differentiator::new(cutoff_hz, zeta, ts).map_err(|e| invalid("velocity", e))?)
-            }
+            VelocityConfig::Differentiator { cutoff_hz, zeta } => Some(
+                Differentiator::new(cutoff_hz, zeta, ts)
+                    .map_err(|e| invalid("velocity", e.to_string()))?,
+            ),
         };
         let tdc_lp = match cfg.tdc_filter_hz {
             Some(hz) => {

@@ -336,9 +336,22 @@ pub fn bode_csv(
     Ok(out)
 }
 
+/// A bank of modulating functions the estimator cannot use.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BankError {
+    #[error("{label}: order {order} < 2; g and g′ must vanish at both ends")]
+    Order { label: String, order: f64 },
+    #[error("{0}: non-finite parameter")]
+    NonFinite(String),
+    #[error("{0}: ℓ above 200 leaves almost no support in the window")]
+    NoSupport(String),
+    #[error("the bank has no functions")]
+    Empty,
+}
+
 /// Expands config entries into functions, checking each one's order (≥ 2, so that g and g′
 /// vanish at both ends).
-pub fn expand(entries: &[BankEntry]) -> Result<Vec<Family>, String> {
+pub fn expand(entries: &[BankEntry]) -> Result<Vec<Family>, BankError> {
     let mut out = Vec::new();
     for e in entries {
         match e {
@@ -357,27 +370,24 @@ pub fn expand(entries: &[BankEntry]) -> Result<Vec<Family>, String> {
     for f in &out {
         let ord = f.order();
         if !(ord.is_finite() && ord >= 2.0) {
-            return Err(format!(
-                "{}: order {ord} < 2; g and g′ must vanish at both ends",
-                f.label()
-            ));
+            return Err(BankError::Order {
+                label: f.label(),
+                order: ord,
+            });
         }
         if let Family::Fourier { l, alpha, .. } = f {
             if !(l.is_finite() && alpha.is_finite()) {
-                return Err(format!("{}: non-finite parameter", f.label()));
+                return Err(BankError::NonFinite(f.label()));
             }
         }
         if let Family::Sin { l } = f {
             if *l > 200.0 {
-                return Err(format!(
-                    "{}: ℓ above 200 leaves almost no support in the window",
-                    f.label()
-                ));
+                return Err(BankError::NoSupport(f.label()));
             }
         }
     }
     if out.is_empty() {
-        return Err("the bank has no functions".into());
+        return Err(BankError::Empty);
     }
     Ok(out)
 }
@@ -524,7 +534,10 @@ mod tests {
     #[test]
     fn default_bank_has_15_functions_and_bad_orders_are_refused() {
         assert_eq!(expand(&default_bank()).unwrap().len(), 15);
-        assert!(expand(&[BankEntry::Sin { l: vec![1.0] }]).is_err());
-        assert!(expand(&[]).is_err());
+        assert!(matches!(
+            expand(&[BankEntry::Sin { l: vec![1.0] }]),
+            Err(BankError::Order { order, .. }) if order == 1.0
+        ));
+        assert_eq!(expand(&[]), Err(BankError::Empty));
     }
 }

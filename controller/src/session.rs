@@ -17,27 +17,38 @@ use std::path::Path;
 /// The controller's view of a scenario file: `[plant]` only for the baseline's model.
 pub type ControllerScenario = ScenarioFile<ModelSpec, ControllerConfig>;
 
+/// Why a controller could not be built from a scenario.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    /// The computed-torque baseline's model (`[plant]` model, its parameters, the timeline's).
+    #[error("plant.model (the computed-torque baseline's): {0}")]
+    Model(#[from] dynamics::ArmError),
+    #[error("the computed-torque baseline's parameters: {0}")]
+    Params(#[from] dynamics::ParamError),
+    #[error(transparent)]
+    Controller(#[from] crate::cycle::ControllerError),
+}
+
 /// The computed-torque baseline's model and its timeline, from the scenario's `[plant]` model
 /// (a URDF relative to `base_dir`); None for the model-free schemes, which never read it.
 pub fn nominal<const N: usize>(
     sc: &ControllerScenario,
     base_dir: &Path,
-) -> Result<Option<(Arm<N>, NominalSchedule<N>)>, String> {
+) -> Result<Option<(Arm<N>, NominalSchedule<N>)>, BuildError> {
     if sc.controller.scheme != Scheme::ComputedTorque {
         return Ok(None);
     }
-    let spec =
-        ArmSpec::resolve(&sc.plant.model, base_dir, sc.plant.gravity).map_err(|e| e.to_string())?;
-    let base = spec.build::<N>().map_err(|e| e.to_string())?;
+    let spec = ArmSpec::resolve(&sc.plant.model, base_dir, sc.plant.gravity)?;
+    let base = spec.build::<N>()?;
     let pairs: Vec<(&str, f64)> = sc
         .plant
         .params
         .iter()
         .map(|(n, v)| (n.as_str(), *v))
         .collect();
-    let (model, _) = with_model_params(&base, &pairs).map_err(|e| e.to_string())?;
+    let (model, _) = with_model_params(&base, &pairs)?;
     let tl: Vec<Vec<(String, f64)>> = sc.timeline.iter().map(|e| e.pairs()).collect();
-    let sched = NominalSchedule::new(model, &tl).map_err(|e| e.to_string())?;
+    let sched = NominalSchedule::new(model, &tl)?;
     Ok(Some((model, sched)))
 }
 
@@ -46,15 +57,14 @@ pub fn build<const N: usize>(
     sc: &ControllerScenario,
     traj: &Trajectory,
     base_dir: &Path,
-) -> Result<(Controller<N>, Option<NominalSchedule<N>>), String> {
+) -> Result<(Controller<N>, Option<NominalSchedule<N>>), BuildError> {
     let nominal = nominal::<N>(sc, base_dir)?;
     let ctrl = Controller::new(
         &sc.controller,
         traj,
         protocol::PERIOD_S,
         nominal.as_ref().map(|n| n.0),
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     Ok((ctrl, nominal.map(|n| n.1)))
 }
 

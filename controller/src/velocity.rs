@@ -15,24 +15,35 @@ pub struct Differentiator<const N: usize> {
     primed: bool,
 }
 
+/// A differentiator that cannot be built.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum DifferentiatorError {
+    #[error("cutoff_hz must be in (0, {nyquist}) Hz, got {got}")]
+    Cutoff { nyquist: f64, got: f64 },
+    #[error("zeta must be > 0, got {0}")]
+    Zeta(f64),
+}
+
 impl<const N: usize> Differentiator<N> {
     /// `cutoff_hz` ω/2π, `zeta` damping, `ts` period.
-    pub fn new(cutoff_hz: f64, zeta: f64, ts: f64) -> Result<Self, String> {
+    pub fn new(cutoff_hz: f64, zeta: f64, ts: f64) -> Result<Self, DifferentiatorError> {
         if !(cutoff_hz.is_finite() && cutoff_hz > 0.0 && cutoff_hz < 0.5 / ts) {
-            return Err(format!(
-                "cutoff_hz must be in (0, {}) Hz, got {cutoff_hz}",
-                0.5 / ts
-            ));
+            return Err(DifferentiatorError::Cutoff {
+                nyquist: 0.5 / ts,
+                got: cutoff_hz,
+            });
         }
         if !(zeta.is_finite() && zeta > 0.0) {
-            return Err(format!("zeta must be > 0, got {zeta}"));
+            return Err(DifferentiatorError::Zeta(zeta));
         }
         let w = 2.0 * std::f64::consts::PI * cutoff_hz;
         let a = Matrix2::new(0.0, 1.0, -w * w, -2.0 * zeta * w);
         let b = Vector2::new(0.0, w * w);
         let ad = (a * ts).exp();
         // Bd = A⁻¹ (Ad − I) B; A is invertible (det = ω²).
-        let bd = a.try_inverse().ok_or("singular filter matrix")? * (ad - Matrix2::identity()) * b;
+        // det A = ω² > 0 for the cutoffs accepted above, so the inverse exists.
+        let inv = a.try_inverse().unwrap_or_else(Matrix2::zeros);
+        let bd = inv * (ad - Matrix2::identity()) * b;
         Ok(Self {
             ad,
             bd,

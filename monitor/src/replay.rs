@@ -88,26 +88,41 @@ impl ReplayReport {
     }
 }
 
+/// Why a recording could not be replayed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error("the recording stores no scenario: give --scenario FILE")]
+    NoScenario,
+    #[error(transparent)]
+    Config(#[from] scenario::ConfigError),
+    #[error("trajectory: {0}")]
+    Trajectory(#[from] scenario::trajectory::TrajectoryError),
+    #[error(transparent)]
+    Build(#[from] session::BuildError),
+    #[error("{0} joints: this build drives 1 to {max}", max = protocol::MAX_JOINTS)]
+    Joints(usize),
+}
+
 /// Replays `rec` with the scenario stored in it, or `scenario` = (path, text) instead.
-pub fn replay(rec: &Recording, scenario: Option<(&Path, &str)>) -> Result<ReplayReport, String> {
+pub fn replay(
+    rec: &Recording,
+    scenario: Option<(&Path, &str)>,
+) -> Result<ReplayReport, ReplayError> {
     let (path, text) = match scenario {
         Some((p, t)) => (p.to_path_buf(), t.to_string()),
         None => {
-            let (p, t) = rec
-                .scenario
-                .clone()
-                .ok_or("the recording stores no scenario: give --scenario FILE")?;
+            let (p, t) = rec.scenario.clone().ok_or(ReplayError::NoScenario)?;
             (p.into(), t)
         }
     };
-    let sc = ControllerScenario::parse(&text, &path).map_err(|e| e.to_string())?;
-    let traj = Trajectory::new(&sc.trajectory).map_err(|e| format!("trajectory: {e}"))?;
+    let sc = ControllerScenario::parse(&text, &path)?;
+    let traj = Trajectory::new(&sc.trajectory)?;
     let dir = scenario::base_dir(&path);
     let n = traj.joints();
     protocol::with_joints!(n, N => {
         let (c, sched) = session::build::<N>(&sc, &traj, &dir)?;
         Ok(run(Session::new(c, sched, true), rec))
-    }, else Err(format!("{n} joints: this build drives 1 to {}", protocol::MAX_JOINTS)))
+    }, else Err(ReplayError::Joints(n)))
 }
 
 /// (run index, k) of each item: the run index grows whenever k does not (a new plant).

@@ -123,8 +123,26 @@ pub fn hgrm(h: &Histogram<u64>) -> String {
     s
 }
 
+/// Why an interval log could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum HlogError {
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    #[error("{metric}: second {sec} does not decode")]
+    Decode { metric: &'static str, sec: u64 },
+    #[error("{metric}: second {sec}: {source}")]
+    Write {
+        metric: &'static str,
+        sec: u64,
+        #[source]
+        source: hdrhistogram::serialization::interval_log::IntervalLogWriterError<
+            hdrhistogram::serialization::V2DeflateSerializeError,
+        >,
+    },
+}
+
 /// The interval log of one metric: base time = run start, one histogram per second.
-pub fn hlog(m: &Metric, start: std::time::SystemTime) -> Result<Vec<u8>, String> {
+pub fn hlog(m: &Metric, start: std::time::SystemTime) -> Result<Vec<u8>, HlogError> {
     let mut out = Vec::new();
     let mut ser = V2DeflateSerializer::new();
     {
@@ -136,16 +154,17 @@ pub fn hlog(m: &Metric, start: std::time::SystemTime) -> Result<Vec<u8>, String>
         b.with_start_time(start)
             .with_base_time(start)
             .with_max_value_divisor(1000.0);
-        let mut w = b
-            .begin_log_with(&mut out, &mut ser)
-            .map_err(|e| e.to_string())?;
+        let mut w = b.begin_log_with(&mut out, &mut ser)?;
         let tag = Tag::new(m.name);
         for i in m.intervals() {
-            let h = i
-                .histogram()
-                .ok_or_else(|| format!("{}: second {} does not decode", m.name, i.sec))?;
-            w.write_histogram(&h, Duration::from_secs(i.sec), Duration::from_secs(1), tag)
-                .map_err(|e| format!("{e:?}"))?;
+            let (metric, sec) = (m.name, i.sec);
+            let h = i.histogram().ok_or(HlogError::Decode { metric, sec })?;
+            w.write_histogram(&h, Duration::from_secs(sec), Duration::from_secs(1), tag)
+                .map_err(|source| HlogError::Write {
+                    metric,
+                    sec,
+                    source,
+                })?;
         }
     }
     Ok(out)

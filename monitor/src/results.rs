@@ -8,6 +8,7 @@ use crate::signals::SignalRow;
 use controller::config::NSource;
 use controller::Scheme;
 use plant::config::NoiseConfig;
+use scenario::ConfigError;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -211,7 +212,7 @@ pub fn run_case(
     v: &Variant,
     seed: u64,
     duration_s: Option<f64>,
-) -> Result<RunResult, String> {
+) -> Result<RunResult, ConfigError> {
     run_case_path(
         path,
         base,
@@ -232,9 +233,9 @@ pub fn run_case_path(
     seed: u64,
     duration_s: Option<f64>,
     noise_path: NoisePath,
-) -> Result<RunResult, String> {
+) -> Result<RunResult, ConfigError> {
     let file = variant_scenario(base, noise, v, seed, duration_s);
-    let p = prepare_parsed(path, file).map_err(|e| e.to_string())?;
+    let p = prepare_parsed(path, file)?;
     let t0 = std::time::Instant::now();
     let run = lockstep::run_noise(&p, noise_path);
     let us = t0.elapsed().as_secs_f64() * 1e6 / run.cycles.max(1) as f64;
@@ -911,8 +912,6 @@ pub enum StudyError {
     Seeds,
     #[error(transparent)]
     Config(#[from] scenario::ConfigError),
-    #[error("a lockstep run: {0}")]
-    Run(String),
     #[error("plot: {0}")]
     Plot(String),
     #[error("{0}: {1}")]
@@ -988,9 +987,8 @@ pub fn write_study(
         handles
             .into_iter()
             .flat_map(|h| h.join().unwrap_or_default())
-            .collect::<Result<Vec<_>, String>>()
-    })
-    .map_err(StudyError::Run)?;
+            .collect::<Result<Vec<_>, ConfigError>>()
+    })?;
     let mut results = results;
     let order = |r: &res::RunResult| {
         (
@@ -1032,8 +1030,7 @@ pub fn write_study(
         )
     })
     .into_iter()
-    .collect::<Result<Vec<_>, String>>()
-    .map_err(StudyError::Run)?;
+    .collect::<Result<Vec<_>, ConfigError>>()?;
     // The bias: without noise, but with the window the noisy case uses (the study's noise-free
     // rows use the preset's 0.1 s). Deterministic without noise: one run.
     let bias_jobs: Vec<(usize, usize)> = (0..bases.len())
@@ -1051,8 +1048,7 @@ pub fn write_study(
         run_case(&bases[bi].0, &bases[bi].1, "none", &v, 1, duration)
     })
     .into_iter()
-    .collect::<Result<Vec<_>, String>>()
-    .map_err(StudyError::Run)?;
+    .collect::<Result<Vec<_>, ConfigError>>()?;
     let split = split_rows(&results, &est_only, &bias);
 
     // Error against the window length, paper-nominal, both regressors, with and without noise.
@@ -1078,8 +1074,7 @@ pub fn write_study(
             .map(|r| (ri, noise, ti, r.summary.overall.worst_max()))
     })
     .into_iter()
-    .collect::<Result<Vec<_>, String>>()
-    .map_err(StudyError::Run)?;
+    .collect::<Result<Vec<_>, ConfigError>>()?;
     let mut sweep_curves = Vec::new();
     let mut sweep_md = String::from("| T (s) |");
     for (ri, (rname, _)) in SWEEP_REGRESSORS.iter().enumerate() {

@@ -228,28 +228,48 @@ impl<W: Write> CsvStream<W> {
     }
 }
 
+/// A `signals.csv` that does not read back.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CsvError {
+    #[error("empty file")]
+    Empty,
+    #[error("unexpected header {0:?}")]
+    Header(String),
+    #[error("row {row}: {got} columns, expected {want}")]
+    Columns { row: usize, got: usize, want: usize },
+    #[error("row {row}: column {col} {text:?} is not a number")]
+    Value {
+        row: usize,
+        col: usize,
+        text: String,
+    },
+}
+
 /// Reads `signals.csv` back (for tests and reports); the joint count comes from the header.
-pub fn read_csv(text: &str) -> Result<Vec<SignalRow>, String> {
+pub fn read_csv(text: &str) -> Result<Vec<SignalRow>, CsvError> {
     let mut lines = text.lines();
-    let head = lines.next().ok_or("empty file")?;
+    let head = lines.next().ok_or(CsvError::Empty)?;
     let n = (1..=MAX_JOINTS)
         .find(|&n| header(n) == head)
-        .ok_or_else(|| format!("unexpected header {head:?}"))?;
+        .ok_or_else(|| CsvError::Header(head.to_string()))?;
     let tl = n * (n + 1) / 2;
     let cols = 1 + 3 * n + 2 * tl + 2 * n + 4;
     let mut out = Vec::new();
     for (i, l) in lines.enumerate() {
         let v: Vec<&str> = l.split(',').collect();
         if v.len() != cols {
-            return Err(format!(
-                "row {}: {} columns, expected {cols}",
-                i + 1,
-                v.len()
-            ));
+            return Err(CsvError::Columns {
+                row: i + 1,
+                got: v.len(),
+                want: cols,
+            });
         }
         let f = |j: usize| {
-            v[j].parse::<f64>()
-                .map_err(|_| format!("row {}: column {j} {:?}", i + 1, v[j]))
+            v[j].parse::<f64>().map_err(|_| CsvError::Value {
+                row: i + 1,
+                col: j,
+                text: v[j].to_string(),
+            })
         };
         let mut r = SignalRow {
             joints: n,
@@ -276,13 +296,20 @@ pub fn read_csv(text: &str) -> Result<Vec<SignalRow>, String> {
             }
         }
         r.cond = f(c)?;
-        r.k = v[c + 1].parse().map_err(|_| format!("row {}: k", i + 1))?;
-        r.flags = v[c + 2]
-            .parse()
-            .map_err(|_| format!("row {}: flags", i + 1))?;
-        r.epoch = v[c + 3]
-            .parse()
-            .map_err(|_| format!("row {}: epoch", i + 1))?;
+        let int = |j: usize| -> Result<u64, CsvError> {
+            v[j].parse::<u64>().map_err(|_| CsvError::Value {
+                row: i + 1,
+                col: j,
+                text: v[j].to_string(),
+            })
+        };
+        r.k = int(c + 1)?;
+        r.flags = u32::try_from(int(c + 2)?).map_err(|_| CsvError::Value {
+            row: i + 1,
+            col: c + 2,
+            text: v[c + 2].to_string(),
+        })?;
+        r.epoch = int(c + 3)?;
         out.push(r);
     }
     Ok(out)

@@ -277,6 +277,22 @@ pub fn sleep_until_ns(t_ns: u64) {
     }
 }
 
+/// The cyclictest-like timer floor, the one of every report and benchmark: an absolute
+/// `clock_nanosleep` every `period_ns` from one period after the call; each tick's wake-up
+/// latency (ns past its target) goes to `tick(k, latency_ns)`, until it returns false.
+pub fn timer_floor(period_ns: u64, mut tick: impl FnMut(u64, u64) -> bool) {
+    let t0 = now_ns() + period_ns;
+    let mut k = 0u64;
+    loop {
+        let target = t0 + k * period_ns;
+        sleep_until_ns(target);
+        if !tick(k, now_ns().saturating_sub(target)) {
+            return;
+        }
+        k += 1;
+    }
+}
+
 /// Scheduling of a live process, read back from the kernel: policy, priority, affinity, locked memory.
 pub fn proc_sched(pid: i32) -> String {
     // SAFETY: the calls take a pid and write only into locals.

@@ -15,6 +15,7 @@ use monitor::report;
 use monitor::signals::{self, SignalRow};
 use monitor::sink::RowSink;
 use monitor::timing::{Timing, FLOOR};
+use protocol::{PERIOD_NS, PERIOD_S};
 use rt::{self, RtConfig};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -154,18 +155,13 @@ fn timer_floor(
     tx: std::sync::mpsc::SyncSender<(u64, u64)>,
 ) -> (u64, String) {
     let rep = rt::apply(&cfg);
-    let t0 = rt::now_ns() + 1_000_000;
-    let mut k = 0u64;
     let mut dropped = 0u64;
-    while !stop.load(Ordering::Relaxed) {
-        let target = t0 + k * 1_000_000;
-        rt::sleep_until_ns(target);
-        let lat = rt::now_ns().saturating_sub(target);
+    rt::timer_floor(PERIOD_NS, |k, lat| {
         if tx.try_send((k, lat)).is_err() {
             dropped += 1;
         }
-        k += 1;
-    }
+        !stop.load(Ordering::Relaxed)
+    });
     (dropped, rep.summary())
 }
 
@@ -291,7 +287,7 @@ pub fn attach(
     while !done {
         std::thread::sleep(Duration::from_millis(5));
         while let Ok((k, lat)) = floor_rx.try_recv() {
-            timing.metrics[FLOOR].record(k as f64 * 1e-3, lat);
+            timing.metrics[FLOOR].record(k as f64 * PERIOD_S, lat);
         }
         // Samples and commands first: each precedes its cycle's truth and telemetry.
         while let Ok(Some(s)) = ports.samples.receive() {
@@ -414,7 +410,7 @@ pub fn attach(
         .join()
         .map_err(|_| anyhow!("timer-floor thread panicked"))?;
     while let Ok((k, lat)) = floor_rx.try_recv() {
-        timing.metrics[FLOOR].record(k as f64 * 1e-3, lat);
+        timing.metrics[FLOOR].record(k as f64 * PERIOD_S, lat);
     }
     drop(dash);
 
@@ -473,7 +469,7 @@ pub fn attach(
         bail!("signals.csv: {e}");
     }
     if !a.no_plots {
-        let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * 1e-3).collect();
+        let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * PERIOD_S).collect();
         plots::signal_plots(&a.out, &a.scenario, &sink.env.rows(), &marks)
             .map_err(|e| anyhow!("plots: {e}"))?;
         plots::timing_plots(&a.out, &a.scenario, &timing, &marks)
@@ -531,7 +527,7 @@ fn live_line(t: &Timing, row: Option<&SignalRow>) {
         .unwrap_or_default();
     let line = format!(
         "t={:6.2}s cycles={} misses={} | p50/p99/p99.9/max µs: s2a {} wake {} est {} cycle {} floor {} | {}",
-        t.cycles as f64 * 1e-3,
+        t.cycles as f64 * PERIOD_S,
         t.cycles,
         t.misses.count,
         m(1),

@@ -11,7 +11,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 use monitor::timing::Timing;
-use protocol::BenchPing;
+use protocol::{BenchPing, PERIOD_NS, PERIOD_S};
 use rt::{self, RtConfig};
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
@@ -73,7 +73,7 @@ pub fn peer(mode: &str, dep: &str, sock: Option<PathBuf>, cycles: u64) -> Result
                 .notifier_builder()
                 .create()
                 .map_err(|e| anyhow!("{e:?}"))?;
-            let until = rt::now_ns() + cycles * 1_000_000 + 10_000_000_000;
+            let until = rt::now_ns() + cycles * PERIOD_NS + 10_000_000_000;
             let mut done = 0;
             while done < cycles && rt::now_ns() < until {
                 if let Ok(Some(p)) = sub.receive() {
@@ -85,7 +85,7 @@ pub fn peer(mode: &str, dep: &str, sock: Option<PathBuf>, cycles: u64) -> Result
                 if mode == "iox-event" {
                     // SAFETY: the listener owns the descriptor and outlives this call.
                     let fd = unsafe { listener.file_descriptor().native_handle() };
-                    if rt::wait_readable_until(fd, rt::now_ns() + 1_000_000) == rt::Woke::Readable {
+                    if rt::wait_readable_until(fd, rt::now_ns() + PERIOD_NS) == rt::Woke::Readable {
                         let _ = listener.try_wait(|_| {});
                     }
                 } else {
@@ -138,7 +138,7 @@ fn ping_pong(mode: &str, cycles: u64) -> Result<Histogram<u64>> {
             let t0 = rt::now_ns() + 5_000_000;
             let mut buf = [0u8; 64];
             for k in 0..cycles {
-                let t = t0 + k * 1_000_000;
+                let t = t0 + k * PERIOD_NS;
                 rt::sleep_until_ns(t);
                 s.send_to(&[7u8; 64], &them)?;
                 if s.recv(&mut buf).is_ok() {
@@ -192,7 +192,7 @@ fn ping_pong(mode: &str, cycles: u64) -> Result<Histogram<u64>> {
             std::thread::sleep(Duration::from_millis(50));
             let t0 = rt::now_ns() + 5_000_000;
             for k in 0..cycles {
-                let t = t0 + k * 1_000_000;
+                let t = t0 + k * PERIOD_NS;
                 rt::sleep_until_ns(t);
                 let _ = publ.send_copy(BenchPing {
                     seq: k,
@@ -244,12 +244,10 @@ fn timer_floor(cycles: u64) -> Histogram<u64> {
         timer_slack_ns: Some(1),
         ..Default::default()
     });
-    let t0 = rt::now_ns() + 1_000_000;
-    for k in 0..cycles {
-        let t = t0 + k * 1_000_000;
-        rt::sleep_until_ns(t);
-        let _ = h.record(rt::now_ns().saturating_sub(t).max(1));
-    }
+    rt::timer_floor(PERIOD_NS, |k, lat| {
+        let _ = h.record(lat.max(1));
+        k + 1 < cycles
+    });
     rt::back_to_sched_other();
     h
 }
@@ -313,7 +311,7 @@ pub fn full_loop(
         .map(Path::to_path_buf)
         .ok_or_else(|| anyhow!("no bin dir"))?;
     let dep = format!("benchloop{}", std::process::id());
-    let secs = cycles as f64 * 1e-3;
+    let secs = cycles as f64 * PERIOD_S;
     let cfg = scenario.to_string_lossy().to_string();
     // The plant runs half a second longer than the measurement: the attach measures `cycles`
     // cycles from the first it sees, so one that joins late on a loaded machine (a clean-clone
@@ -415,7 +413,7 @@ pub fn run(
     let p = monitor::scenario::prepare(scenario)?;
     let t0 = std::time::Instant::now();
     let run = monitor::lockstep::run(&p);
-    let lockstep_x = run.cycles as f64 * 1e-3 / t0.elapsed().as_secs_f64();
+    let lockstep_x = run.cycles as f64 * PERIOD_S / t0.elapsed().as_secs_f64();
 
     let mut md = String::new();
     use std::fmt::Write as _;

@@ -39,7 +39,7 @@ impl Dashboard {
                     Line::styled(format!(" {title}"), Style::default().add_modifier(Modifier::BOLD)),
                     Line::from(format!(
                         " t = {:7.2} s   cycles {}   {:.0} Hz   deadline misses {}   longest run {}",
-                        t.cycles as f64 * 1e-3,
+                        t.cycles as f64 * protocol::PERIOD_S,
                         t.cycles,
                         rate,
                         t.misses.count,
@@ -55,7 +55,7 @@ impl Dashboard {
                     let h = &m.hist;
                     let cell = |q: f64| if h.is_empty() { "-".to_string() } else { format!("{:.1}", h.value_at_quantile(q) as f64 / 1e3) };
                     let max = if h.is_empty() { "-".into() } else { format!("{:.1}", h.max() as f64 / 1e3) };
-                    let style = if !h.is_empty() && h.max() > 1_000_000 && m.name != "sample_interarrival" { Style::default().fg(Color::Red) } else { Style::default() };
+                    let style = if !h.is_empty() && h.max() > protocol::PERIOD_NS && m.name != "sample_interarrival" { Style::default().fg(Color::Red) } else { Style::default() };
                     Row::new(vec![m.name.to_string(), h.len().to_string(), cell(0.5), cell(0.99), cell(0.999), max]).style(style)
                 })
                 .collect();

@@ -6,6 +6,7 @@ use monitor::report::{self, Summary};
 use monitor::signals::{self, SignalRow};
 use monitor::timing::Timing;
 use monitor::{lockstep, metrics, plots, scenario};
+use protocol::PERIOD_S;
 use std::path::{Path, PathBuf};
 
 /// A run folder's time stamp, UTC `yyyymmdd-hhmmss`.
@@ -31,22 +32,28 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         "scenario {} ({} cycles, lockstep {:.0}x real time)",
         p.name,
         run.cycles,
-        run.cycles as f64 * 1e-3 / wall
+        run.cycles as f64 * PERIOD_S / wall
     );
     print!("{}", report::tracking_txt(&s));
     let changes: Vec<(u64, f64, String)> = run
         .changes
         .iter()
-        .map(|(k, i)| (*k, *k as f64 * 1e-3, format!("{:?}", p.timeline[*i].1.set)))
+        .map(|(k, i)| {
+            (
+                *k,
+                *k as f64 * PERIOD_S,
+                format!("{:?}", p.timeline[*i].1.set),
+            )
+        })
         .collect();
     let timing = Timing::default();
     let mut summary = report::summarize(&p.name, setup_block(&[]), &timing, changes, Some(s));
     summary.cycles = run.cycles;
-    summary.duration_s = run.cycles as f64 * 1e-3;
+    summary.duration_s = run.cycles as f64 * PERIOD_S;
     summary.metrics.clear();
     write_reports(&out, &summary)?;
     if !no_plots {
-        let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * 1e-3).collect();
+        let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * PERIOD_S).collect();
         plots::signal_plots(&out, &p.name, &run.rows, &marks).map_err(|e| anyhow!("plots: {e}"))?;
     }
     println!("wrote {}", out.display());
