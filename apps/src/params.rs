@@ -67,11 +67,11 @@ fn serve<const N: usize>(
         .service_builder(&deployment::service_name(dep, Role::Params)?)
         .request_response::<ParamRequest, ParamResponse>()
         .open_or_create()
-        .map_err(|e| DeploymentError(format!("params service of {dep:?}: {e:?}")))?;
+        .map_err(|e| DeploymentError::iox(format!("params service of {dep:?}"), e))?;
     let server = svc
         .server_builder()
         .create()
-        .map_err(|e| DeploymentError(format!("params server of {dep:?}: {e:?}")))?;
+        .map_err(|e| DeploymentError::iox(format!("params server of {dep:?}"), e))?;
     deployment::secure(dep)?;
     let mut desk = ParamDesk::new(current);
     while running.load(Ordering::Relaxed) {

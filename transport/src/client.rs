@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 /// Builds a request from names (and values for a set).
 pub fn build(op: ParamOp, pairs: &[(&str, f64)]) -> Result<ParamRequest, DeploymentError> {
     if pairs.len() > MAX_PARAMS {
-        return Err(DeploymentError(format!(
+        return Err(DeploymentError::Request(format!(
             "at most {MAX_PARAMS} parameters per request"
         )));
     }
@@ -20,7 +20,7 @@ pub fn build(op: ParamOp, pairs: &[(&str, f64)]) -> Result<ParamRequest, Deploym
     };
     for (i, (name, v)) in pairs.iter().enumerate() {
         if name.is_empty() || name.len() >= PARAM_NAME_LEN {
-            return Err(DeploymentError(format!(
+            return Err(DeploymentError::Request(format!(
                 "{name:?}: parameter names are 1 to {} characters",
                 PARAM_NAME_LEN - 1
             )));
@@ -96,15 +96,16 @@ impl ParamClient {
                 // No plant: leave nothing of this short-lived client behind.
                 drop(node);
                 let _ = deployment::remove_if_idle(dep);
-                return Err(DeploymentError(format!(
-                    "no running plant in deployment {dep:?} ({e:?}); start one with `plant run` or `monitor run`"
-                )));
+                return Err(DeploymentError::NoPlant {
+                    dep: dep.to_string(),
+                    detail: e.to_string(),
+                });
             }
         };
         let client = svc
             .client_builder()
             .create()
-            .map_err(|e| DeploymentError(format!("params client: {e:?}")))?;
+            .map_err(|e| DeploymentError::iox("params client", e))?;
         Ok(Self {
             dep: dep.to_string(),
             _node: node,
@@ -124,10 +125,10 @@ impl ParamClient {
         let first = self
             .client
             .send_copy(*req)
-            .map_err(|e| DeploymentError(format!("sending the request: {e:?}")))?;
+            .map_err(|e| DeploymentError::iox("sending the request", e))?;
         let recv = |p: &PendingResponse| -> Result<Option<ParamResponse>, DeploymentError> {
             Ok(p.receive()
-                .map_err(|e| DeploymentError(format!("receiving the answer: {e:?}")))?
+                .map_err(|e| DeploymentError::iox("receiving the answer", e))?
                 .map(|r| *r.payload()))
         };
         let until = Instant::now() + timeout;
@@ -147,7 +148,7 @@ impl ParamClient {
         let second = self
             .client
             .send_copy(ask)
-            .map_err(|e| DeploymentError(format!("sending the outcome query: {e:?}")))?;
+            .map_err(|e| DeploymentError::iox("sending the outcome query", e))?;
         let until = Instant::now() + timeout.max(Duration::from_secs(1));
         while Instant::now() <= until {
             if let Some(r) = recv(&first)? {
@@ -176,21 +177,20 @@ impl ParamClient {
         let pending = self
             .client
             .send_copy(*req)
-            .map_err(|e| DeploymentError(format!("sending the request: {e:?}")))?;
+            .map_err(|e| DeploymentError::iox("sending the request", e))?;
         let until = Instant::now() + timeout;
         loop {
             if let Some(r) = pending
                 .receive()
-                .map_err(|e| DeploymentError(format!("receiving the answer: {e:?}")))?
+                .map_err(|e| DeploymentError::iox("receiving the answer", e))?
             {
                 return Ok(*r.payload());
             }
             if Instant::now() > until {
-                return Err(DeploymentError(format!(
-                    "the plant of deployment {:?} did not answer within {:.1} s",
-                    self.dep,
-                    timeout.as_secs_f64()
-                )));
+                return Err(DeploymentError::Timeout {
+                    dep: self.dep.clone(),
+                    secs: timeout.as_secs_f64(),
+                });
             }
             std::thread::sleep(Duration::from_micros(200));
         }

@@ -69,7 +69,8 @@ static DOMAIN: std::sync::OnceLock<Domain> = std::sync::OnceLock::new();
 /// itself). One domain file per deployment (pid files live in the root). Call once, before any
 /// deployment is opened; a second call fails.
 pub fn use_config_file(file: &std::path::Path) -> Result<(), DeploymentError> {
-    let err = |e: String| DeploymentError(format!("--iox2-config {}: {e}", file.display()));
+    let err =
+        |e: String| DeploymentError::Refused(format!("--iox2-config {}: {e}", file.display()));
     let f = std::fs::OpenOptions::new()
         .read(true)
         .custom_flags(libc::O_NOFOLLOW)
@@ -103,7 +104,7 @@ pub fn use_config_file(file: &std::path::Path) -> Result<(), DeploymentError> {
     // SAFETY: umask only sets the process's file mode mask.
     unsafe { libc::umask(0o077) };
     let dir = PathBuf::from(root.trim_end_matches('/'));
-    private_dir(&dir).map_err(|e| err(e.0))?;
+    private_dir(&dir).map_err(|e| err(e.to_string()))?;
     let abs = std::fs::canonicalize(file).unwrap_or_else(|_| file.to_path_buf());
     DOMAIN
         .set(Domain {
@@ -150,8 +151,10 @@ fn owner_name(uid: u32) -> String {
 /// Checks that `dir` is a real directory (not a link), owned by us, with no group or other
 /// permission bits.
 pub fn check_private_dir(dir: &std::path::Path) -> Result<(), DeploymentError> {
-    let m = std::fs::symlink_metadata(dir)
-        .map_err(|e| DeploymentError(format!("{}: {e}", dir.display())))?;
+    let m = std::fs::symlink_metadata(dir).map_err(|source| DeploymentError::Io {
+        what: dir.display().to_string(),
+        source,
+    })?;
     let what = if m.file_type().is_symlink() {
         Some("is a symbolic link")
     } else if !m.is_dir() {
@@ -165,7 +168,7 @@ pub fn check_private_dir(dir: &std::path::Path) -> Result<(), DeploymentError> {
     };
     match what {
         None => Ok(()),
-        Some(w) => Err(DeploymentError(format!(
+        Some(w) => Err(DeploymentError::Refused(format!(
             "{} {w} (owner {}, mode {:o}); refusing to use it. Remove it if it is yours, or set \
              {RUNTIME_DIR_ENV} to a private directory",
             dir.display(),
@@ -181,10 +184,10 @@ fn private_dir(dir: &std::path::Path) -> Result<(), DeploymentError> {
         Ok(()) => {}
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
         Err(e) => {
-            return Err(DeploymentError(format!(
-                "cannot create {}: {e}",
-                dir.display()
-            )))
+            return Err(DeploymentError::Io {
+                what: format!("cannot create {}", dir.display()),
+                source: e,
+            })
         }
     }
     check_private_dir(dir)
@@ -238,16 +241,47 @@ impl Role {
     }
 }
 
-/// Error of setting up a deployment.
-#[derive(Debug)]
-pub struct DeploymentError(pub String);
+/// Why a deployment (or a port, or a parameter request of it) could not be used. Each variant
+/// carries the whole sentence a user reads; the variant says which kind of failure it is.
+#[derive(Debug, thiserror::Error)]
+pub enum DeploymentError {
+    /// The deployment's name breaks the naming rule.
+    #[error("deployment name {0:?} must be 1 to 32 characters of A-Z, a-z, 0-9, '_' or '-'")]
+    Name(String),
+    /// A file or directory that is not ours, not private, a link, or not what it should be:
+    /// refused, nothing touched.
+    #[error("{0}")]
+    Refused(String),
+    /// The file system said no (`what`: the path and the operation).
+    #[error("{what}: {source}")]
+    Io {
+        what: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// iceoryx2 said no (`what`: the node, service or port; `detail`: iceoryx2's error).
+    #[error("{what}: {detail}")]
+    Iceoryx { what: String, detail: String },
+    /// A parameter request that cannot be built (too many names, a name too long).
+    #[error("{0}")]
+    Request(String),
+    /// No plant serves the deployment's parameters.
+    #[error("no running plant in deployment {dep:?} ({detail}); start one with `plant run` or `monitor run`")]
+    NoPlant { dep: String, detail: String },
+    /// The plant did not answer in time.
+    #[error("the plant of deployment {dep:?} did not answer within {secs:.1} s")]
+    Timeout { dep: String, secs: f64 },
+}
 
-impl std::fmt::Display for DeploymentError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
+impl DeploymentError {
+    /// iceoryx2's error `e` while doing `what`.
+    pub fn iox(what: impl Into<String>, e: impl std::fmt::Display) -> Self {
+        DeploymentError::Iceoryx {
+            what: what.into(),
+            detail: e.to_string(),
+        }
     }
 }
-impl std::error::Error for DeploymentError {}
 
 /// Checks a deployment name: 1–32 of `[A-Za-z0-9_-]`.
 pub fn validate_name(name: &str) -> Result<(), DeploymentError> {
@@ -259,9 +293,7 @@ pub fn validate_name(name: &str) -> Result<(), DeploymentError> {
     if ok {
         Ok(())
     } else {
-        Err(DeploymentError(format!(
-            "deployment name {name:?} must be 1 to 32 characters of A-Z, a-z, 0-9, '_' or '-'"
-        )))
+        Err(DeploymentError::Name(name.to_string()))
     }
 }
 
@@ -277,7 +309,10 @@ pub fn root_path(name: &str) -> String {
 /// never through a link) by the first process of the deployment.
 fn token(dir: &std::path::Path) -> Result<String, DeploymentError> {
     let p = dir.join(TOKEN_FILE);
-    let err = |e: std::io::Error| DeploymentError(format!("{}: {e}", p.display()));
+    let err = |source: std::io::Error| DeploymentError::Io {
+        what: p.display().to_string(),
+        source,
+    };
     let mut raw = [0u8; 8];
     // SAFETY: getrandom writes at most raw.len() bytes into raw.
     let got = unsafe { libc::getrandom(raw.as_mut_ptr().cast(), raw.len(), 0) };
@@ -300,7 +335,7 @@ fn token(dir: &std::path::Path) -> Result<String, DeploymentError> {
         .map_err(err)?;
     let m = f.metadata().map_err(err)?;
     if !m.is_file() || m.uid() != uid() || m.mode() & 0o077 != 0 {
-        return Err(DeploymentError(format!(
+        return Err(DeploymentError::Refused(format!(
             "{} is not a private file of ours (owner {}, mode {:o}); refusing to use it",
             p.display(),
             owner_name(m.uid()),
@@ -312,7 +347,7 @@ fn token(dir: &std::path::Path) -> Result<String, DeploymentError> {
     (&f).take(64).read_to_string(&mut t).map_err(err)?;
     let t = t.trim().to_string();
     if t.len() != 16 || !t.bytes().all(|b| b.is_ascii_hexdigit()) {
-        return Err(DeploymentError(format!(
+        return Err(DeploymentError::Refused(format!(
             "{}: not a deployment token",
             p.display()
         )));
@@ -337,7 +372,7 @@ pub fn prefix(name: &str) -> Result<String, DeploymentError> {
 /// The service name of `role` in deployment `name`.
 pub fn service_name(name: &str, role: Role) -> Result<ServiceName, DeploymentError> {
     let s = format!("ramp/{name}/{}", role.suffix());
-    ServiceName::new(&s).map_err(|e| DeploymentError(format!("service name {s:?}: {e:?}")))
+    ServiceName::new(&s).map_err(|e| DeploymentError::iox(format!("service name {s:?}"), e))
 }
 
 /// The iceoryx2 config of deployment `name`: its private root directory and unguessable
@@ -354,10 +389,10 @@ pub fn config(name: &str) -> Result<Config, DeploymentError> {
     let root = root_path(name);
     let mut cfg = Config::default();
     let path = Path::new(root.as_bytes())
-        .map_err(|e| DeploymentError(format!("root path {root}: {e:?}")))?;
+        .map_err(|e| DeploymentError::iox(format!("root path {root}"), e))?;
     cfg.global.set_root_path(&path);
     cfg.global.prefix = FileName::new(pre.as_bytes())
-        .map_err(|e| DeploymentError(format!("prefix {pre}: {e:?}")))?;
+        .map_err(|e| DeploymentError::iox(format!("prefix {pre}"), e))?;
     // The QoS of [`pubsub`] as the domain's defaults: a tool that creates the services first
     // from this file (a zenoh tunnel started before the loop) creates them as the loop opens
     // them; with iceoryx2's default buffer of 2 the loop's open would fail.
@@ -383,7 +418,7 @@ pub fn config_file_path(name: &str) -> PathBuf {
 
 fn write_config_file(name: &str, cfg: &Config) -> Result<(), DeploymentError> {
     let p = config_file_path(name);
-    let err = |e: String| DeploymentError(format!("{}: {e}", p.display()));
+    let err = |e: String| DeploymentError::Refused(format!("{}: {e}", p.display()));
     let text = format!(
         "# iceoryx2 domain of ramp deployment {name:?} (written by its processes; do not edit)\n{}",
         toml::to_string(cfg).map_err(|e| err(e.to_string()))?
@@ -486,7 +521,7 @@ pub fn secure(name: &str) -> Result<Vec<PathBuf>, DeploymentError> {
             continue;
         };
         if m.uid() != uid() || !m.is_file() {
-            return Err(DeploymentError(format!(
+            return Err(DeploymentError::Refused(format!(
                 "{} is not ours (owner {}, mode {:o}); refusing to run beside it",
                 p.display(),
                 owner_name(m.uid()),
@@ -516,17 +551,17 @@ pub fn node(name: &str, node_name: &str) -> Result<Node<ipc::Service>, Deploymen
     let cfg = config(name)?;
     // iceoryx2 logs "No config file was loaded" at Info unless told otherwise.
     set_log_level_from_env_or(LogLevel::Warn);
-    let nn = NodeName::new(node_name).map_err(|e| DeploymentError(format!("node name: {e:?}")))?;
+    let nn = NodeName::new(node_name).map_err(|e| DeploymentError::iox("node name", e))?;
     NodeBuilder::new()
         .config(&cfg)
         .name(&nn)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| {
-            DeploymentError(format!(
-                "cannot create iceoryx2 node in {}: {e:?}",
-                root_path(name)
-            ))
+            DeploymentError::iox(
+                format!("cannot create iceoryx2 node in {}", root_path(name)),
+                e,
+            )
         })
         .and_then(|node| {
             secure(name)?;
@@ -579,7 +614,7 @@ pub fn scan_nodes(name: &str, clean: bool) -> Result<NodeCensus, DeploymentError
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| DeploymentError(format!("cannot list nodes of deployment {name}: {e:?}")))?;
+    .map_err(|e| DeploymentError::iox(format!("cannot list nodes of deployment {name}"), e))?;
     Ok(census)
 }
 
@@ -750,10 +785,10 @@ pub fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
             .open_or_create()
     })
     .map_err(|e| {
-        DeploymentError(format!(
-            "{} service of deployment {dep:?}: {e:?}",
-            role.suffix()
-        ))
+        DeploymentError::iox(
+            format!("{} service of deployment {dep:?}", role.suffix()),
+            e,
+        )
     })
 }
 
@@ -778,10 +813,7 @@ fn retry_in_creation<S, E: std::fmt::Debug>(mut f: impl FnMut() -> Result<S, E>)
 pub fn event(node: &Node<ipc::Service>, dep: &str, role: Role) -> Result<Event, DeploymentError> {
     let name = service_name(dep, role)?;
     retry_in_creation(|| node.service_builder(&name).event().open_or_create()).map_err(|e| {
-        DeploymentError(format!(
-            "{} event of deployment {dep:?}: {e:?}",
-            role.suffix()
-        ))
+        DeploymentError::iox(format!("{} event of deployment {dep:?}", role.suffix()), e)
     })
 }
 
@@ -832,6 +864,6 @@ pub fn peer_state(dep: &str, node_name: &str) -> Result<PeerState, DeploymentErr
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| DeploymentError(format!("cannot list nodes of deployment {dep}: {e:?}")))?;
+    .map_err(|e| DeploymentError::iox(format!("cannot list nodes of deployment {dep}"), e))?;
     Ok(state)
 }

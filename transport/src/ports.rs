@@ -30,8 +30,8 @@ pub const CONTROLLER_SAMPLE_BUFFER: usize = 64;
 /// (the streams' overflow is safe: a full monitor buffer drops its oldest, never blocks).
 pub const MONITOR_BUFFER: usize = deployment::SUBSCRIBER_BUFFER;
 
-fn port_err(dep: &str, what: &str, e: impl std::fmt::Debug) -> DeploymentError {
-    DeploymentError(format!("{what} of deployment {dep:?}: {e:?}"))
+fn port_err(dep: &str, what: &str, e: impl std::fmt::Display) -> DeploymentError {
+    DeploymentError::iox(format!("{what} of deployment {dep:?}"), e)
 }
 
 /// The listener side of an event, with its descriptor for a bounded wait.
