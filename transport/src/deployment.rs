@@ -768,8 +768,11 @@ pub type PubSub<T> =
 pub type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
 /// Opens (or creates) the publish-subscribe service of `role` with the one QoS every process
-/// uses: a second of subscriber buffer, and safe overflow so that a slow or dead subscriber (the
-/// monitor) can never block a publisher (the loop).
+/// uses: a second of subscriber buffer, and safe overflow, so a subscriber that lags (the
+/// monitor) loses its oldest samples, not the newest. (What keeps a slow or dead subscriber from
+/// blocking the loop is iceoryx2 0.10 itself: without safe overflow a full subscriber makes
+/// `send` return `UnableToDeliver` for it, the others still get the sample; a run with safe
+/// overflow off passed the monitor-SIGKILL test with a longest miss run of 2.)
 pub fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
     node: &Node<ipc::Service>,
     dep: &str,
