@@ -469,6 +469,26 @@ fn monitor_results_writes_a_table_whose_numbers_come_from_the_runs() {
     assert!(fd.contains("**1 of 1**"), "{fd}");
 }
 
+/// The shape of `monitor bench`'s markdown: each table's header line, then the first cell of
+/// each of its rows (the row's name; the other cells are figures).
+fn bench_shape(md: &str) -> Vec<String> {
+    let lines: Vec<&str> = md.lines().collect();
+    let mut out = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        if !l.starts_with('|') || l.starts_with("|---") {
+            continue;
+        }
+        if lines.get(i + 1).is_some_and(|n| n.starts_with("|---")) {
+            out.push(l.to_string());
+        } else {
+            let name = l.split('|').nth(1).unwrap_or("").trim();
+            // "plant alone"'s one row is named by its count of cycles.
+            out.push(name.trim_start_matches(|c: char| c.is_ascii_digit()).trim().to_string());
+        }
+    }
+    out
+}
+
 #[test]
 fn monitor_bench_measures_floors_and_loop_in_one_run() {
     let dir = tmp("bench");
@@ -521,6 +541,20 @@ fn monitor_bench_measures_floors_and_loop_in_one_run() {
     ] {
         assert!(md.contains(row), "{row} missing:\n{md}");
     }
+    // BENCHMARKS.md records a run of this command: its tables have the rows and columns the
+    // bench prints now (the figures are that run's; they are measurements, never compared).
+    let bm = std::fs::read_to_string(root.join("BENCHMARKS.md")).unwrap();
+    let recorded: String = bm
+        .lines()
+        .skip_while(|l| !l.starts_with("`monitor bench --cycles"))
+        .take_while(|l| !l.starts_with("Lockstep speed"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_eq!(
+        bench_shape(&md),
+        bench_shape(&recorded),
+        "BENCHMARKS.md's recorded `monitor bench` tables are stale: re-run it and paste its output"
+    );
     // Every measurement counted samples (figures are reported, never asserted).
     let counts: Vec<u64> = md
         .lines()

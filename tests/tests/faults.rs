@@ -241,13 +241,15 @@ fn a_plant_alone_ticks_to_its_end_in_every_wait_mode() {
         let scen = scenario(
             &dir,
             wait,
-            &format!("duration_s = 2.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
+            &format!("duration_s = 2.0\ndeployment = \"{dep}\"\n[plant.safety]\nbudget_us = 900\n[controller]\n"),
         );
         let mut attach = Guarded::spawn(
             "monitor attach",
             Command::new(bin("monitor"))
                 .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
                 .arg(dir.join(format!("a-{wait}")))
+                .arg("--scenario")
+                .arg(&scen)
                 .stdout(Stdio::null())
                 .stderr(Stdio::piped()),
             SECS(60),
@@ -289,10 +291,13 @@ fn a_plant_alone_ticks_to_its_end_in_every_wait_mode() {
             s["cycles"].as_u64().unwrap(),
             truth["received"].as_u64().unwrap()
         );
-        assert!(s["cycles"].as_u64().unwrap() >= 1500, "{wait}: {s}");
-        // No controller at all: everything after the first K − 1 misses is safe torque.
+        // Up before the plant's first cycle, the attach saw every one of them.
+        assert_eq!(s["cycles"].as_u64(), Some(2000), "{wait}");
+        // With --scenario the report judges by the scenario's budget, not the default.
+        assert_eq!(s["budget_us"].as_f64(), Some(900.0), "{wait}");
+        // No controller at all: from the K-th miss on, every cycle is safe torque.
         let safe = periods(&s, "safe_torque");
-        assert_eq!(safe.len(), 1, "{wait}: {safe:?}");
+        assert_eq!(safe, vec![(K - 1, 1999, 2000 - K + 1)], "{wait}");
     }
 }
 

@@ -42,10 +42,12 @@ pub struct AttachCli {
     /// Give up (exit 2) if no plant publishes within this many seconds.
     #[arg(long, default_value_t = 30.0)]
     pub wait_plant: f64,
+    /// Skip the PNG plots.
     #[arg(long)]
     pub no_plots: bool,
-    /// The scenario the loop runs, stored in recording.mcap so `monitor replay` can rebuild
-    /// the controller from the recording alone.
+    /// The scenario the loop runs: stored in recording.mcap so `monitor replay` can rebuild
+    /// the controller from the recording alone, and the source of the report's command budget
+    /// and judging time (default: 1000 µs and 0.5 s).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
 }
