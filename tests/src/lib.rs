@@ -35,8 +35,47 @@ pub fn bin(name: &str) -> PathBuf {
     bin_dir().join(name)
 }
 
-/// A fresh scratch folder for one test.
+static PRUNE: Once = Once::new();
+
+/// Whether process `pid` exists (signal 0: delivered to nobody, only checked).
+fn alive(pid: i32) -> bool {
+    // SAFETY: kill with signal 0 sends nothing; it only reports whether the pid exists.
+    unsafe { libc::kill(pid, 0) == 0 || *libc::__errno_location() == libc::EPERM }
+}
+
+/// Removes the scratch folders of earlier test processes that no longer run and were last
+/// written more than an hour ago. A suite leaves its folders behind so a failed test can be
+/// read (the other test binaries of the same suite leave them alone); a later suite removes
+/// them, so repeated runs do not fill the disk (the security test's copy of the binaries alone
+/// is 280 MB).
+fn prune_old_scratch() {
+    let Ok(dir) = std::fs::read_dir(std::env::temp_dir()) else {
+        return;
+    };
+    for e in dir.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let pid = name
+            .strip_prefix("ramp-e2e-")
+            .and_then(|r| r.split('-').next())
+            .and_then(|p| p.parse::<i32>().ok());
+        if let Some(pid) = pid {
+            let old = e
+                .metadata()
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_some_and(|age| age > Duration::from_secs(3600));
+            if old && pid != std::process::id() as i32 && !alive(pid) {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+}
+
+/// A fresh scratch folder for one test (the first call of a test process also removes the
+/// folders of earlier, finished ones).
 pub fn tmp(name: &str) -> PathBuf {
+    PRUNE.call_once(prune_old_scratch);
     let d = std::env::temp_dir().join(format!("ramp-e2e-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
