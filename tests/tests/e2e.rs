@@ -483,7 +483,11 @@ fn bench_shape(md: &str) -> Vec<String> {
         } else {
             let name = l.split('|').nth(1).unwrap_or("").trim();
             // "plant alone"'s one row is named by its count of cycles.
-            out.push(name.trim_start_matches(|c: char| c.is_ascii_digit()).trim().to_string());
+            out.push(
+                name.trim_start_matches(|c: char| c.is_ascii_digit())
+                    .trim()
+                    .to_string(),
+            );
         }
     }
     out

@@ -178,6 +178,146 @@ pub struct Attached {
 /// A check the launcher runs every loop: a child that failed, as (who, how).
 pub type Watch<'a> = Box<dyn FnMut() -> Option<(String, String)> + 'a>;
 
+/// What an attach accumulates from the four streams, in constant memory (issue 14): the
+/// timing histograms, the event log, the rows (streamed to signals.csv, tracking accumulated,
+/// plots as a min/max envelope), and the recording.
+struct Observed<'a> {
+    dep: &'a str,
+    timing: Timing,
+    joiner: CycleJoiner,
+    events: EventLog,
+    sink: RowSink<std::io::BufWriter<std::fs::File>>,
+    rec: Option<Recorder>,
+    /// The first recording error: recording stops there, never the run; the report says so.
+    rec_failed: Option<String>,
+    first_t: Option<f64>,
+    /// Scheduling of the peers as the kernel applied it, read at the first cycle.
+    sched: Vec<(String, String)>,
+}
+
+impl Observed<'_> {
+    /// Records one message; a failure ends the recording.
+    fn record<E: std::fmt::Display>(&mut self, f: impl FnOnce(&mut Recorder) -> Result<(), E>) {
+        if let Some(r) = self.rec.as_mut() {
+            if let Err(e) = f(r) {
+                self.rec_failed = Some(e.to_string());
+                self.rec = None;
+            }
+        }
+    }
+
+    /// Takes everything queued on the four streams into the joiner (samples and commands
+    /// first: each precedes its cycle's truth and telemetry) and tells `live` who spoke.
+    fn drain(
+        &mut self,
+        ports: &MonitorPorts,
+        live: &mut Liveness,
+        now: u64,
+        current_k: Option<&AtomicU64>,
+    ) {
+        while let Ok(Some(s)) = ports.samples.receive() {
+            self.timing.seq[0].see(s.k);
+            self.joiner.push_sample(&s);
+            self.record(|r| r.sample(&s));
+        }
+        while let Ok(Some(c)) = ports.commands.receive() {
+            self.timing.seq[1].see(c.k);
+            self.joiner.push_command(&c);
+            self.record(|r| r.command(&c));
+        }
+        while let Ok(Some(t)) = ports.telemetry.receive() {
+            self.timing.seq[2].see(t.k);
+            self.joiner.push_telemetry(&t);
+            self.record(|r| r.telemetry(&t));
+            live.telemetry(now);
+        }
+        while let Ok(Some(g)) = ports.truth.receive() {
+            self.timing.seq[3].see(g.k);
+            self.joiner.push_truth(&g);
+            self.record(|r| r.truth(&g));
+            live.truth(now, g.flags & protocol::flags::END_OF_RUN != 0);
+            if let Some(ck) = current_k {
+                ck.store(g.k, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// One joined cycle, in k order: into the histograms, the event log and the rows.
+    fn take(&mut self, c: Cycle) {
+        let g = &c.truth;
+        self.timing
+            .add_cycle(g, c.telemetry.as_ref(), c.command.map(|x| x.send_ns));
+        let t = self.timing.t_of(g.t_k_ns, g.k);
+        if self.first_t.is_none() {
+            self.first_t = Some(t);
+            // Scheduling as applied, read from the kernel while the processes run.
+            for (who, pid) in deployment_pids(self.dep) {
+                self.sched
+                    .push((format!("{who} scheduling"), rt::proc_sched(pid)));
+            }
+        }
+        self.events.see(&c, t);
+        self.sink.push(signals::row_of(&c, t), &self.events);
+    }
+
+    /// Takes every cycle the joiner has completed; true once `duration` s of cycles are in.
+    fn take_ready(&mut self, duration: Option<f64>) -> bool {
+        let mut enough = false;
+        while let Some(c) = self.joiner.pop() {
+            self.take(c);
+            if let (Some(d), Some(f)) = (duration, self.first_t) {
+                enough |= self.timing.last_k as f64 * PERIOD_S - f >= d;
+            }
+        }
+        enough
+    }
+}
+
+/// The monitor's timer floor as a thread, stopped through `stop`.
+struct FloorThread {
+    stop: Arc<AtomicBool>,
+    handle: std::thread::JoinHandle<(u64, String)>,
+    rx: std::sync::mpsc::Receiver<(u64, u64)>,
+}
+
+impl FloorThread {
+    fn start(cfg: RtConfig) -> Result<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, u64)>(65_536);
+        let handle = {
+            let stop = stop.clone();
+            std::thread::Builder::new()
+                .name("timer-floor".into())
+                .spawn(move || timer_floor(cfg, stop, tx))?
+        };
+        Ok(Self { stop, handle, rx })
+    }
+
+    /// Moves the latencies measured so far into the FLOOR metric.
+    fn collect(&self, timing: &mut Timing) {
+        while let Ok((k, lat)) = self.rx.try_recv() {
+            timing.metrics[FLOOR].record(k as f64 * PERIOD_S, lat);
+        }
+    }
+
+    /// Stops the thread: the setup line (its scheduling, samples dropped).
+    fn finish(self, timing: &mut Timing) -> Result<String> {
+        self.stop.store(true, Ordering::Relaxed);
+        let (dropped, sched) = self
+            .handle
+            .join()
+            .map_err(|_| anyhow!("timer-floor thread panicked"))?;
+        while let Ok((k, lat)) = self.rx.try_recv() {
+            timing.metrics[FLOOR].record(k as f64 * PERIOD_S, lat);
+        }
+        Ok(if dropped > 0 {
+            format!("{sched} ({dropped} samples dropped)")
+        } else {
+            sched
+        })
+    }
+}
+
 /// Joins samples, commands, telemetry and truth into cycles in k order ([`CycleJoiner`]) until
 /// the run ends; writes the report. Ends when the plant stops, dies (noticed within about
 /// 100 ms by its node), on SIGINT/SIGTERM, after `duration`, or when `watch` reports a failure.
@@ -194,24 +334,15 @@ pub fn attach(
     if let Some(f) = on_ready {
         f()?;
     }
-    let stop_floor = Arc::new(AtomicBool::new(false));
-    let (floor_tx, floor_rx) = std::sync::mpsc::sync_channel::<(u64, u64)>(65_536);
-    let floor = {
-        let (cfg, stop) = (a.floor.clone(), stop_floor.clone());
-        std::thread::Builder::new()
-            .name("timer-floor".into())
-            .spawn(move || timer_floor(cfg, stop, floor_tx))?
-    };
-
+    let floor = FloorThread::start(a.floor.clone())?;
     let start_wall = std::time::SystemTime::now();
     let start = rt::now_ns();
-    let wall_ns = start_wall
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as i128)
-        .unwrap_or(0);
     let rec_path = a.out.join("recording.mcap");
-    let mut rec_failed: Option<String> = None;
-    let mut rec = if a.record {
+    let rec = if a.record {
+        let wall_ns = start_wall
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as i128)
+            .unwrap_or(0);
         let text = match &a.scenario_file {
             Some(p) => Some((
                 p.display().to_string(),
@@ -224,61 +355,24 @@ pub fn attach(
     } else {
         None
     };
-    // A recording that fails stops recording, never the run; the report says so.
-    macro_rules! record {
-        ($call:ident, $x:expr) => {
-            if let Some(r) = rec.as_mut() {
-                if let Err(e) = r.$call($x) {
-                    rec_failed = Some(e.to_string());
-                    rec = None;
-                }
-            }
-        };
-    }
-    let tty = std::io::stdout().is_terminal() && std::env::var_os("RAMP_PLAIN").is_none();
-    let mut dash = if tty && a.print {
-        dashboard::Dashboard::new(&format!(
-            "ramp monitor: {} (deployment {})",
-            a.scenario, dep
-        ))
-    } else {
-        None
-    };
-    let mut timing = Timing::default();
-    let mut joiner = CycleJoiner::default();
-    let mut events = EventLog::default();
-    // What the report needs, kept with constant memory (issue 14): rows stream to signals.csv,
-    // tracking accumulates, plots keep a min/max envelope.
     let csv_file = std::fs::File::create(a.out.join("signals.csv")).context("signals.csv")?;
-    let mut sink = RowSink::new(std::io::BufWriter::new(csv_file), a.judge_after_s);
-    let mut live = Liveness::new(start);
-    let mut last_live = start;
-    let mut last_plain = start;
-    let mut first_t: Option<f64> = None;
-    let mut failed: Option<String> = None;
-    let mut sched: Vec<(String, String)> = Vec::new();
-    let mut ending = false;
-    let mut done = false;
-    let mut grace = 0u32;
-    let take = |c: Cycle,
-                timing: &mut Timing,
-                events: &mut EventLog,
-                sink: &mut RowSink<std::io::BufWriter<std::fs::File>>,
-                sched: &mut Vec<(String, String)>,
-                first_t: &mut Option<f64>| {
-        let g = &c.truth;
-        timing.add_cycle(g, c.telemetry.as_ref(), c.command.map(|x| x.send_ns));
-        let t = timing.t_of(g.t_k_ns, g.k);
-        if first_t.is_none() {
-            *first_t = Some(t);
-            // Scheduling as applied, read from the kernel while the processes run.
-            for (who, pid) in deployment_pids(dep) {
-                sched.push((format!("{who} scheduling"), rt::proc_sched(pid)));
-            }
-        }
-        events.see(&c, t);
-        sink.push(signals::row_of(&c, t), events);
+    let mut obs = Observed {
+        dep,
+        timing: Timing::default(),
+        joiner: CycleJoiner::default(),
+        events: EventLog::default(),
+        sink: RowSink::new(std::io::BufWriter::new(csv_file), a.judge_after_s),
+        rec,
+        rec_failed: None,
+        first_t: None,
+        sched: Vec::new(),
     };
+    let tty = std::io::stdout().is_terminal() && std::env::var_os("RAMP_PLAIN").is_none();
+    let mut dash = (tty && a.print)
+        .then(|| {
+            dashboard::Dashboard::new(&format!("ramp monitor: {} (deployment {dep})", a.scenario))
+        })
+        .flatten();
     let node_state = |peer: Peer| -> Result<NodeState> {
         Ok(match deployment::peer_state(dep, peer.node_name())? {
             PeerState::Alive => NodeState::Alive,
@@ -286,85 +380,46 @@ pub fn attach(
             PeerState::Absent => NodeState::Absent,
         })
     };
-    while !done {
+    let mut live = Liveness::new(start);
+    let (mut last_live, mut last_plain) = (start, start);
+    let mut failed: Option<String> = None;
+    let mut ending = false;
+    // After the end, 10 more rounds (50 ms) drain the last commands and telemetry.
+    let mut grace = 0u32;
+    while grace <= 10 {
         std::thread::sleep(Duration::from_millis(5));
-        while let Ok((k, lat)) = floor_rx.try_recv() {
-            timing.metrics[FLOOR].record(k as f64 * PERIOD_S, lat);
-        }
-        // Samples and commands first: each precedes its cycle's truth and telemetry.
-        while let Ok(Some(s)) = ports.samples.receive() {
-            timing.seq[0].see(s.k);
-            joiner.push_sample(&s);
-            record!(sample, &s);
-        }
-        while let Ok(Some(c)) = ports.commands.receive() {
-            timing.seq[1].see(c.k);
-            joiner.push_command(&c);
-            record!(command, &c);
-        }
+        floor.collect(&mut obs.timing);
         let now = rt::now_ns();
-        while let Ok(Some(t)) = ports.telemetry.receive() {
-            timing.seq[2].see(t.k);
-            joiner.push_telemetry(&t);
-            record!(telemetry, &t);
-            live.telemetry(now);
-        }
-        while let Ok(Some(g)) = ports.truth.receive() {
-            timing.seq[3].see(g.k);
-            joiner.push_truth(&g);
-            record!(truth, &g);
-            live.truth(now, g.flags & protocol::flags::END_OF_RUN != 0);
-            if let Some(ck) = &current_k {
-                ck.store(g.k, Ordering::Relaxed);
-            }
-        }
+        obs.drain(&ports, &mut live, now, current_k.as_deref());
         // Once, at each peer's first message: is its node visible in this domain (not through
         // a tunnel's mirror)? That decides how its silence is judged.
         while let Some(peer) = live.first_look_due() {
             live.first_look(peer, node_state(peer)?);
         }
-        while let Some(c) = joiner.pop() {
-            take(
-                c,
-                &mut timing,
-                &mut events,
-                &mut sink,
-                &mut sched,
-                &mut first_t,
-            );
-            if let (Some(d), Some(f)) = (a.duration, first_t) {
-                if timing.last_k as f64 * protocol::PERIOD_S - f >= d {
-                    ending = true;
-                }
-            }
-        }
+        ending |= obs.take_ready(a.duration);
         // Liveness, asked only after 100 ms of silence (it lists the deployment's nodes).
         if let Some(peer) = (!ending).then(|| live.check_due(now)).flatten() {
             match live.judge(now, peer, node_state(peer)?) {
                 Verdict::Quiet => {}
                 Verdict::PlantEnded => ending = true,
                 Verdict::PlantDied(how) => {
-                    events.death("plant", how);
-                    failed = Some(format!(
-                        "the plant died (last cycle k = {}): {how}",
-                        timing.last_k
-                    ));
+                    obs.events.death("plant", how);
+                    let k = obs.timing.last_k;
+                    failed = Some(format!("the plant died (last cycle k = {k}): {how}"));
                     ending = true;
                 }
                 Verdict::ControllerGone(how) => {
-                    events.death("controller", how);
+                    obs.events.death("controller", how);
                     if a.print && dash.is_none() {
-                        eprintln!(
-                            "monitor: the controller is gone ({how}) after k = {}",
-                            timing.last_k
-                        );
+                        let k = obs.timing.last_k;
+                        eprintln!("monitor: the controller is gone ({how}) after k = {k}");
                     }
                 }
             }
         }
         if !ending {
             if let Some((who, how)) = watch.as_mut().and_then(|w| w()) {
-                events.death(&who, &how);
+                obs.events.death(&who, &how);
                 failed = Some(format!("{who} {how}"));
                 ending = true;
             }
@@ -377,91 +432,83 @@ pub fn attach(
             ending = true;
         }
         ending |= rt::stop_requested();
-        // After the end, keep draining 50 ms so the last commands and telemetry are counted.
         if ending {
             grace += 1;
-            if grace > 10 {
-                done = true;
-            }
         }
         if now - last_live > 250_000_000 {
             last_live = now;
             match dash.as_mut() {
-                Some(d) => d.draw(&timing, sink.last.as_ref(), (now - start) as f64 * 1e-9),
+                Some(d) => d.draw(
+                    &obs.timing,
+                    obs.sink.last.as_ref(),
+                    (now - start) as f64 * 1e-9,
+                ),
                 None if a.print && now - last_plain > 500_000_000 => {
                     last_plain = now;
-                    live_line(&timing, sink.last.as_ref());
+                    live_line(&obs.timing, obs.sink.last.as_ref());
                 }
                 None => {}
             }
         }
     }
-    for c in joiner.flush() {
-        take(
-            c,
-            &mut timing,
-            &mut events,
-            &mut sink,
-            &mut sched,
-            &mut first_t,
-        );
+    for c in obs.joiner.flush() {
+        obs.take(c);
     }
-    events.close();
-    stop_floor.store(true, Ordering::Relaxed);
-    let (floor_dropped, floor_sched) = floor
-        .join()
-        .map_err(|_| anyhow!("timer-floor thread panicked"))?;
-    while let Ok((k, lat)) = floor_rx.try_recv() {
-        timing.metrics[FLOOR].record(k as f64 * PERIOD_S, lat);
-    }
+    obs.events.close();
+    let floor_line = floor.finish(&mut obs.timing)?;
     drop(dash);
+    report_attached(a, obs, failed, floor_line, &rec_path, start_wall)
+}
 
-    // Report.
+/// The report of an attach: setup block, summary, histograms, signals.csv, plots.
+fn report_attached(
+    a: &AttachArgs,
+    mut obs: Observed<'_>,
+    failed: Option<String>,
+    floor_line: String,
+    rec_path: &std::path::Path,
+    start_wall: std::time::SystemTime,
+) -> Result<Attached> {
     let mut setup = setup_block(&a.extra_setup);
     if let Some(f) = deployment::domain_file() {
         setup.push(("iceoryx2 domain".into(), f.display().to_string()));
     }
-    setup.extend(sched);
-    setup.push((
-        "monitor timer floor".into(),
-        if floor_dropped > 0 {
-            format!("{floor_sched} ({floor_dropped} samples dropped)")
-        } else {
-            floor_sched
-        },
-    ));
-    setup.push(("deployment".into(), dep.clone()));
-    if let Some(r) = rec.take() {
-        match r.finish_with(&events) {
+    setup.append(&mut obs.sched);
+    setup.push(("monitor timer floor".into(), floor_line));
+    setup.push(("deployment".into(), a.dep.clone()));
+    if let Some(r) = obs.rec.take() {
+        match r.finish_with(&obs.events) {
             Ok(n) => {
-                let mb = std::fs::metadata(&rec_path).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
+                let mb = std::fs::metadata(rec_path).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
                 setup.push((
                     "recording".into(),
                     format!("recording.mcap: {n} messages, {mb:.1} MB"),
                 ));
             }
-            Err(e) => rec_failed = Some(e.to_string()),
+            Err(e) => obs.rec_failed = Some(e.to_string()),
         }
     }
-    if let Some(e) = &rec_failed {
+    if let Some(e) = &obs.rec_failed {
         setup.push(("recording".into(), format!("FAILED, incomplete: {e}")));
     }
-    setup.push(("join".into(), joiner.stats.describe()));
-    let changes: Vec<(u64, f64, String)> = events
+    setup.push(("join".into(), obs.joiner.stats.describe()));
+    let changes: Vec<(u64, f64, String)> = obs
+        .events
         .changes
         .iter()
         .map(|c| (c.k, c.t, c.describe()))
         .collect();
-    let ks: Vec<u64> = changes.iter().map(|c| c.0).collect();
+    let marks: Vec<f64> = changes.iter().map(|c| c.0 as f64 * PERIOD_S).collect();
     // Tracking is judged on the cycles with telemetry (the others have no q_ref); how many were
     // left out is in the join line of the setup block.
+    let sink = &mut obs.sink;
     let tracking = (sink.judged > 0).then(|| sink.acc.finish());
-    let mut summary = report::summarize(&a.scenario, setup, &timing, changes, tracking);
+    let mut summary = report::summarize(&a.scenario, setup, &obs.timing, changes, tracking);
     summary.budget_us = a.budget_us;
-    summary.events = Some(events.clone());
+    summary.events = Some(obs.events.clone());
     summary.failure = failed.clone();
     write_reports(&a.out, &summary)?;
-    report::write_histograms(&a.out, &timing, start_wall)?;
+    report::write_histograms(&a.out, &obs.timing, start_wall)?;
     if let Some(w) = sink.csv.take() {
         if let Err(e) = w.finish() {
             sink.csv_err.get_or_insert(e.to_string());
@@ -471,10 +518,9 @@ pub fn attach(
         bail!("signals.csv: {e}");
     }
     if !a.no_plots {
-        let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * PERIOD_S).collect();
         plots::signal_plots(&a.out, &a.scenario, &sink.env.rows(), &marks)
             .map_err(|e| anyhow!("plots: {e}"))?;
-        plots::timing_plots(&a.out, &a.scenario, &timing, &marks)
+        plots::timing_plots(&a.out, &a.scenario, &obs.timing, &marks)
             .map_err(|e| anyhow!("plots: {e}"))?;
     }
     if a.print {
@@ -482,8 +528,8 @@ pub fn attach(
         println!("report in {}", a.out.display());
     }
     Ok(Attached {
-        timing,
-        events,
+        timing: obs.timing,
+        events: obs.events,
         failed,
     })
 }
