@@ -253,8 +253,14 @@ pub fn pid_of(dep: &str, who: &str, limit: Duration) -> i32 {
 /// The readiness signal for "the attach is up", instead of a sleep.
 pub fn wait_for_nodes(dep: &str, n: usize, limit: Duration, who: &mut Guarded) {
     let nodes = paths(dep).0.join("nodes");
+    // One directory per node (beside it, three monitor/lock files of that node).
+    let count = || {
+        std::fs::read_dir(&nodes)
+            .map(|d| d.flatten().filter(|e| e.path().is_dir()).count())
+            .unwrap_or(0)
+    };
     let until = Instant::now() + limit;
-    while std::fs::read_dir(&nodes).map(|d| d.count()).unwrap_or(0) < n {
+    while count() < n {
         if let Some(why) = who.exited() {
             panic!("waiting for {n} node(s) in {dep}: {why}");
         }
