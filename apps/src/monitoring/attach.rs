@@ -52,9 +52,12 @@ pub struct AttachCli {
     pub scenario: Option<PathBuf>,
 }
 
+/// Exit status of `monitor attach` when a peer died or no plant came (the report is written).
+pub const EXIT_PEER_FAILED: i32 = 2;
+
 /// `monitor attach`: attach until the plant ends (or dies, or SIGINT), report, clean up.
-/// Exits 2 when a peer died or no plant came.
-pub fn attach_cmd(c: AttachCli) -> Result<()> {
+/// Returns the exit status: 0, or [`EXIT_PEER_FAILED`].
+pub fn attach_cmd(c: AttachCli) -> Result<i32> {
     let AttachCli {
         deployment,
         out,
@@ -116,14 +119,14 @@ pub fn attach_cmd(c: AttachCli) -> Result<()> {
     );
     // The last one out removes the deployment's files (a no-op while a node lives).
     let _ = deployment::remove_if_idle(&dep);
-    match r {
-        Ok(Attached {
+    match r? {
+        Attached {
             failed: Some(f), ..
-        }) => {
+        } => {
             eprintln!("monitor: {f}");
-            std::process::exit(2);
+            Ok(EXIT_PEER_FAILED)
         }
-        r => r.map(|_| ()),
+        _ => Ok(0),
     }
 }
 

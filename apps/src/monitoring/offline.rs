@@ -83,7 +83,7 @@ pub fn setup_block(extra: &[(String, String)]) -> Vec<(String, String)> {
 }
 
 /// `monitor replay`: exit 0 identical, 1 different or incomplete (or an error).
-pub fn replay_cmd(dir: &Path, scenario: Option<&Path>) -> Result<()> {
+pub fn replay_cmd(dir: &Path, scenario: Option<&Path>) -> Result<i32> {
     let file = if dir.is_dir() {
         dir.join("recording.mcap")
     } else {
@@ -100,10 +100,7 @@ pub fn replay_cmd(dir: &Path, scenario: Option<&Path>) -> Result<()> {
     let r = monitor::replay::replay(&rec, text.as_ref().map(|(p, t)| (*p, t.as_str())))
         .map_err(|e| anyhow!("{}: {e}", file.display()))?;
     print!("{}", r.text());
-    if !r.ok() {
-        std::process::exit(1);
-    }
-    Ok(())
+    Ok(if r.ok() { 0 } else { 1 })
 }
 
 /// `monitor results`: the lockstep study.

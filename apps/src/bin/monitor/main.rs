@@ -123,13 +123,13 @@ fn main() {
             scenario,
             out,
             no_plots,
-        } => offline::sim(&scenario, out, no_plots),
+        } => offline::sim(&scenario, out, no_plots).map(|_| 0),
         Cmd::Attach(a) => attach_cmd(a),
         Cmd::Run {
             scenario,
             out,
             no_plots,
-        } => launch::launch(&scenario, out, no_plots),
+        } => launch::launch(&scenario, out, no_plots).map(|_| 0),
         Cmd::Paths {
             deployment,
             write_config,
@@ -147,6 +147,7 @@ fn main() {
                 "config {}",
                 deployment::config_file_path(&deployment).display()
             );
+            0
         })
         .map_err(Into::into),
         Cmd::Replay { dir, scenario } => offline::replay_cmd(&dir, scenario.as_deref()),
@@ -156,22 +157,26 @@ fn main() {
             figures,
             scenarios,
             duration,
-        } => offline::results(seeds, &out, &figures, &scenarios, duration),
+        } => offline::results(seeds, &out, &figures, &scenarios, duration).map(|_| 0),
         Cmd::Bench {
             cycles,
             scenario,
             out,
             json,
-        } => bench::bench_cmd(cycles, &scenario, out.as_deref(), json.as_deref()),
+        } => bench::bench_cmd(cycles, &scenario, out.as_deref(), json.as_deref()).map(|_| 0),
         Cmd::BenchPeer {
             mode,
             deployment,
             sock,
             cycles,
-        } => bench::peer(&mode, &deployment, sock, cycles),
+        } => bench::peer(&mode, &deployment, sock, cycles).map(|_| 0),
     };
-    if let Err(e) = r {
-        eprintln!("monitor: error: {e:#}");
-        std::process::exit(1);
+    match r {
+        Ok(0) => {}
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("monitor: error: {e:#}");
+            std::process::exit(1);
+        }
     }
 }
