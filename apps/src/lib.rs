@@ -12,6 +12,19 @@ pub mod plant_loop;
 use rt::{RtOverrides, WaitMode};
 use std::path::PathBuf;
 
+/// Ends a binary's `main` the same way in all three: status 0 returns, another status exits
+/// with it, an error is printed as `<name>: error: …` (with its causes) and exits 1.
+pub fn exit_with(name: &str, r: anyhow::Result<i32>) {
+    match r {
+        Ok(0) => {}
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("{name}: error: {e:#}");
+            std::process::exit(1);
+        }
+    }
+}
+
 /// `--iox2-config FILE`, taken by every command of every binary: the iceoryx2 domain (root
 /// path, prefix, defaults) to use instead of the deployment's private one; `--deployment`
 /// still names the services. See `transport::deployment::use_config_file`.

@@ -66,10 +66,10 @@ struct RunArgs {
 
 fn main() {
     let cli = Cli::parse();
-    if let Err(e) = cli.domain.apply() {
-        eprintln!("controller: error: {e}");
-        std::process::exit(1);
-    }
+    apps::exit_with(
+        "controller",
+        cli.domain.apply().map(|_| 0).map_err(Into::into),
+    );
     let r = match cli.cmd {
         Cmd::Run(a) => run(a),
         Cmd::Bode {
@@ -84,15 +84,14 @@ fn main() {
             })
             .map_err(Into::into),
     };
-    match r {
-        Ok(Ended::PlantStopped) => {}
-        // SPEC §2.6: a peer that died is said and acted on with a non-zero status.
-        Ok(Ended::PlantDied) => std::process::exit(2),
-        Err(e) => {
-            eprintln!("controller: error: {e:#}");
-            std::process::exit(1);
-        }
-    }
+    // SPEC §2.6: a peer that died is said and acted on with a non-zero status (2).
+    apps::exit_with(
+        "controller",
+        r.map(|e| match e {
+            Ended::PlantStopped => 0,
+            Ended::PlantDied => 2,
+        }),
+    );
 }
 
 type Scenario = session::ControllerScenario;

@@ -62,10 +62,7 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
-    if let Err(e) = cli.domain.apply() {
-        eprintln!("plant: error: {e}");
-        std::process::exit(1);
-    }
+    apps::exit_with("plant", cli.domain.apply().map(|_| 0).map_err(Into::into));
     let r = match cli.cmd {
         Cmd::Run(a) => run(a).map(|_| 0),
         Cmd::Set {
@@ -80,14 +77,7 @@ fn main() {
         } => plant_cmd::param_cli(&deployment, ParamOp::Get, &names, timeout),
         Cmd::Simulate(a) => plant_cmd::simulate(&a).map(|_| 0),
     };
-    match r {
-        Ok(0) => {}
-        Ok(code) => std::process::exit(code),
-        Err(e) => {
-            eprintln!("plant: error: {e:#}");
-            std::process::exit(1);
-        }
-    }
+    apps::exit_with("plant", r);
 }
 
 type Scenario = ScenarioFile<PlantConfig, toml::Table>;

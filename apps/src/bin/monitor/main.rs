@@ -114,10 +114,7 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
-    if let Err(e) = cli.domain.apply() {
-        eprintln!("monitor: error: {e}");
-        std::process::exit(1);
-    }
+    apps::exit_with("monitor", cli.domain.apply().map(|_| 0).map_err(Into::into));
     let r = match cli.cmd {
         Cmd::Sim {
             scenario,
@@ -171,12 +168,5 @@ fn main() {
             cycles,
         } => bench::peer(&mode, &deployment, sock, cycles).map(|_| 0),
     };
-    match r {
-        Ok(0) => {}
-        Ok(code) => std::process::exit(code),
-        Err(e) => {
-            eprintln!("monitor: error: {e:#}");
-            std::process::exit(1);
-        }
-    }
+    apps::exit_with("monitor", r);
 }
