@@ -137,6 +137,20 @@ impl Guarded {
         }
     }
 
+    /// Kills the child (SIGKILL) and returns its stderr so far: the diagnosis of a test that
+    /// gave up on it.
+    pub fn kill_for_stderr(&mut self) -> String {
+        match self.child.take() {
+            Some(mut c) => {
+                let _ = c.kill();
+                c.wait_with_output()
+                    .map(|o| String::from_utf8_lossy(&o.stderr).to_string())
+                    .unwrap_or_default()
+            }
+            None => String::new(),
+        }
+    }
+
     /// If the child has already exited: its status and stderr (it cannot be waited on again).
     pub fn exited(&mut self) -> Option<String> {
         let c = self.child.as_mut()?;
@@ -224,10 +238,15 @@ pub fn wait_for_k_of(
         if let Some(why) = launcher.as_mut().and_then(|g| g.exited()) {
             panic!("waiting for the plant of {dep} to reach k = {k_min}: {why}");
         }
-        assert!(
-            Instant::now() < until,
-            "plant of {dep} never reached k = {k_min}"
-        );
+        if Instant::now() >= until {
+            // The launcher's stderr says why (a plant that runs but serves no parameters, or
+            // never started its clock).
+            let why = launcher
+                .as_mut()
+                .map(|g| g.kill_for_stderr())
+                .unwrap_or_default();
+            panic!("plant of {dep} never reached k = {k_min}; its launcher's stderr:\n{why}");
+        }
         std::thread::sleep(Duration::from_millis(5));
     }
 }

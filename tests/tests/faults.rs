@@ -696,7 +696,7 @@ fn monitor_run_refuses_a_deployment_with_a_live_loop_and_cleans_up_after_a_dead_
     let long = plain_scenario(&dir, "long", &dep, 60.0, "");
     // (a plant alone ticks after waiting --wait-controller s for a controller)
     let mut plant = spawn_plant(&long, &["--wait-controller", "0.2"], SECS(60));
-    let k1 = wait_for_k(&dep, 200, SECS(20));
+    let k1 = wait_for_k_of(&dep, 200, SECS(20), Some(&mut plant));
     // A second run on the same deployment is refused, naming the live process, and touches
     // nothing: the first plant ticks on.
     let short = plain_scenario(&dir, "short", &dep, 1.0, "");
