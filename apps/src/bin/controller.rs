@@ -51,6 +51,7 @@ struct RunArgs {
     /// Scenario file (its [controller], [trajectory] and [rt.controller] sections are used).
     #[arg(long)]
     config: PathBuf,
+    /// iceoryx2 deployment (default: the scenario's, else "ramp").
     #[arg(long)]
     deployment: Option<String>,
     #[command(flatten)]

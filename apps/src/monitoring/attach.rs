@@ -298,21 +298,23 @@ impl FloorThread {
 
     /// Moves the latencies measured so far into the FLOOR metric.
     fn collect(&self, timing: &mut Timing) {
-        while let Ok((k, lat)) = self.rx.try_recv() {
+        Self::drain(&self.rx, timing);
+    }
+
+    fn drain(rx: &std::sync::mpsc::Receiver<(u64, u64)>, timing: &mut Timing) {
+        while let Ok((k, lat)) = rx.try_recv() {
             timing.metrics[FLOOR].record(k as f64 * PERIOD_S, lat);
         }
     }
 
     /// Stops the thread: the setup line (its scheduling, samples dropped).
     fn finish(self, timing: &mut Timing) -> Result<String> {
-        self.stop.store(true, Ordering::Relaxed);
-        let (dropped, sched) = self
-            .handle
+        let Self { stop, handle, rx } = self;
+        stop.store(true, Ordering::Relaxed);
+        let (dropped, sched) = handle
             .join()
             .map_err(|_| anyhow!("timer-floor thread panicked"))?;
-        while let Ok((k, lat)) = self.rx.try_recv() {
-            timing.metrics[FLOOR].record(k as f64 * PERIOD_S, lat);
-        }
+        Self::drain(&rx, timing);
         Ok(if dropped > 0 {
             format!("{sched} ({dropped} samples dropped)")
         } else {
