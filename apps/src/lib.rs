@@ -69,3 +69,42 @@ impl RtArgs {
         }
     }
 }
+
+/// How a URDF tree is reduced to the chain to simulate (`plant describe`, `plant simulate`,
+/// `monitor scenario`): the same keys as `[plant]`'s `tip`, `lock` and `armature`.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct ChainArgs {
+    /// The link the chain ends at (default: the last movable joint, or the link where the tree
+    /// branches into two or more subtrees with movable joints, e.g. a hand with fingers).
+    #[arg(long)]
+    pub tip: Option<String>,
+    /// Joints held at a position, "NAME=VALUE,…" (rad or m). Movable joints off the chain are
+    /// locked at 0 clamped into their limits unless named here.
+    #[arg(long, value_delimiter = ',')]
+    pub lock: Vec<String>,
+    /// Reflected rotor inertia added to M's diagonal, kg·m²: one value for every joint, or one
+    /// per chain joint "A1,…,An".
+    #[arg(long, value_delimiter = ',')]
+    pub armature: Vec<f64>,
+}
+
+impl ChainArgs {
+    pub fn options(&self) -> anyhow::Result<dynamics::ChainOptions> {
+        let mut lock = std::collections::BTreeMap::new();
+        for a in &self.lock {
+            let (n, v) = plant_cmd::assignment(a).map_err(|e| anyhow::anyhow!("--lock {e}"))?;
+            if lock.insert(n.to_string(), v).is_some() {
+                anyhow::bail!("--lock {n}: given twice");
+            }
+        }
+        Ok(dynamics::ChainOptions {
+            tip: self.tip.clone(),
+            lock,
+            armature: match self.armature.as_slice() {
+                [] => dynamics::Armature::None,
+                [a] => dynamics::Armature::All(*a),
+                many => dynamics::Armature::PerJoint(many.to_vec()),
+            },
+        })
+    }
+}

@@ -81,6 +81,34 @@ pub struct SimArgs {
     /// NAME=VALUE parameter overrides (planar2: ZZ1R, FV1, …; URDF arms: payload.*).
     #[arg(long = "set")]
     pub set: Vec<String>,
+    #[command(flatten)]
+    pub chain: crate::ChainArgs,
+}
+
+/// `plant describe`'s arguments.
+#[derive(clap::Args, Debug, Clone)]
+pub struct DescribeArgs {
+    /// A URDF file.
+    #[arg(long)]
+    pub model: PathBuf,
+    #[command(flatten)]
+    pub chain: crate::ChainArgs,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `plant describe`: the chain a URDF reduces to, its locked joints, merged bodies, warnings.
+pub fn describe(a: &DescribeArgs) -> Result<()> {
+    let spec = dynamics::ChainSpec::load(&a.model, &a.chain.options()?)
+        .map_err(|e| anyhow!("{}: {e}", a.model.display()))?;
+    let d = plant::describe::Description::of(&spec);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&d)?);
+    } else {
+        print!("{}", d.text());
+    }
+    Ok(())
 }
 
 fn run_sim<M: dynamics::Manipulator<N>, const N: usize>(
@@ -146,9 +174,16 @@ pub fn simulate(a: &SimArgs) -> Result<()> {
         if a.gravity.is_some() {
             bail!("--gravity applies to URDF arms (the paper's arm is horizontal)");
         }
+        if !a.chain.options()?.is_default() {
+            bail!("--tip, --lock and --armature apply to URDF arms");
+        }
         return run_sim(a, &text, Planar2::default());
     }
-    let spec = dynamics::ChainSpec::from_file(std::path::Path::new(&a.model))?;
+    let spec = dynamics::ChainSpec::load(std::path::Path::new(&a.model), &a.chain.options()?)
+        .map_err(|e| anyhow!("{}: {e}", a.model))?;
+    for w in &spec.warnings {
+        eprintln!("plant: warning: {w}");
+    }
     let g: [f64; 3] = match &a.gravity {
         None => dynamics::DEFAULT_GRAVITY,
         Some(v) if v.len() == 3 => [v[0], v[1], v[2]],

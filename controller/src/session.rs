@@ -9,7 +9,7 @@
 use crate::baseline::NominalSchedule;
 use crate::config::{ControllerConfig, Scheme};
 use crate::cycle::{Controller, Observation, Output};
-use dynamics::{with_model_params, Arm, ArmSpec};
+use dynamics::{with_model_params, Arm};
 use protocol::flags;
 use scenario::{ModelSpec, ScenarioFile, Trajectory};
 use std::path::Path;
@@ -38,7 +38,7 @@ pub fn nominal<const N: usize>(
     if sc.controller.scheme != Scheme::ComputedTorque {
         return Ok(None);
     }
-    let spec = ArmSpec::resolve(&sc.plant.model, base_dir, sc.plant.gravity)?;
+    let spec = sc.plant.arm_spec(base_dir)?;
     let base = spec.build::<N>()?;
     let pairs: Vec<(&str, f64)> = sc
         .plant

@@ -3,7 +3,7 @@
 
 use crate::model::{Manipulator, Matrix, ParamError, Vector};
 use crate::planar2::Planar2;
-use crate::urdf::{ChainSpec, UrdfError, DEFAULT_GRAVITY};
+use crate::urdf::{ChainOptions, ChainSpec, UrdfError, DEFAULT_GRAVITY};
 use crate::SerialChain;
 use std::path::{Path, PathBuf};
 
@@ -68,6 +68,21 @@ impl<const N: usize> Manipulator<N> for Arm<N> {
             Arm::Chain(c) => c.mass(q),
         }
     }
+    fn effort_limits(&self) -> Vector<N> {
+        match self {
+            Arm::Planar2(_) => Vector::<N>::repeat(f64::INFINITY),
+            Arm::Chain(c) => c.effort_limits(),
+        }
+    }
+    fn position_range(&self) -> (Vector<N>, Vector<N>) {
+        match self {
+            Arm::Planar2(_) => (
+                Vector::<N>::repeat(f64::NEG_INFINITY),
+                Vector::<N>::repeat(f64::INFINITY),
+            ),
+            Arm::Chain(c) => c.position_range(),
+        }
+    }
     fn coriolis(&self, q: &Vector<N>, qd: &Vector<N>) -> Matrix<N> {
         match self {
             Arm::Planar2(p) => mat_n(p.coriolis(&to2(q), &to2(qd))),
@@ -116,28 +131,33 @@ pub enum ArmError {
     Urdf { path: String, err: UrdfError },
     #[error("gravity: the planar arm is horizontal (no gravity term); remove `gravity`")]
     PlanarGravity,
+    #[error("tip, lock and armature apply to URDF models; the planar arm takes `params`")]
+    PlanarOptions,
     #[error("the model has {got} joints; this build drives 1 to {max}")]
     Joints { got: usize, max: usize },
 }
 
 impl ArmSpec {
-    /// Resolves `model` (a URDF path relative to `base_dir`, the scenario file's directory).
+    /// Resolves `model` (a URDF path relative to `base_dir`, the scenario file's directory),
+    /// reduced to a chain as `opts` say.
     pub fn resolve(
         model: &str,
         base_dir: &Path,
         gravity: Option<[f64; 3]>,
+        opts: &ChainOptions,
     ) -> Result<Self, ArmError> {
         if model.eq_ignore_ascii_case("planar2") {
-            return match gravity {
-                Some(_) => Err(ArmError::PlanarGravity),
-                None => Ok(ArmSpec::Planar2),
+            return match (gravity, opts.is_default()) {
+                (Some(_), _) => Err(ArmError::PlanarGravity),
+                (None, false) => Err(ArmError::PlanarOptions),
+                (None, true) => Ok(ArmSpec::Planar2),
             };
         }
         if !model.to_ascii_lowercase().ends_with(".urdf") {
             return Err(ArmError::Unknown(model.to_string()));
         }
         let path = base_dir.join(model);
-        let spec = ChainSpec::from_file(&path).map_err(|err| ArmError::Urdf {
+        let spec = ChainSpec::load(&path, opts).map_err(|err| ArmError::Urdf {
             path: path.display().to_string(),
             err,
         })?;

@@ -1,4 +1,5 @@
-//! Serial chains of revolute joints (Featherstone, *Rigid Body Dynamics Algorithms*, ch. 5–6):
+//! Serial chains of revolute and prismatic joints (Featherstone, *Rigid Body Dynamics
+//! Algorithms*, ch. 5–6):
 //! τ = M(q) q̈ + N(q, q̇), N = C(q, q̇) q̇ + g(q) + τf(q̇).
 //!
 //! - [`SerialChain::rnea`]: recursive Newton–Euler inverse dynamics, O(n): velocities and
@@ -10,7 +11,7 @@
 //! - Forward dynamics q̈ = M⁻¹(τ − N) by a Cholesky solve ([`Manipulator::forward`]).
 //!
 //! Everything is 3-vector algebra in each body's frame (frame i = joint i's frame turned by q_i
-//! about its axis), with fixed-size nalgebra types: no allocation per call. The model is read from
+//! about its axis, or slid by q_i along it for a prismatic joint), with fixed-size nalgebra types: no allocation per call. The model is read from
 //! a URDF by [`crate::urdf`]. A payload (mass, centre of mass and inertia of a body rigidly fixed
 //! to the last link, zero by default) is hot-swappable as `payload.*` parameters.
 
@@ -63,8 +64,24 @@ impl Inertial {
         }
     }
 
-    /// Physical consistency: mass ≥ 0, the inertia symmetric positive semi-definite and its
-    /// principal moments satisfying the triangle inequality (each at most the sum of the others).
+    /// How far the principal moments break the triangle inequality (each at most the sum of
+    /// the other two), as a fraction of the largest moment; 0 when they keep it. Published
+    /// descriptions often break it by a fraction of a percent (rounded or CAD-estimated
+    /// values), which Pinocchio and PyBullet accept as given.
+    pub fn triangle_violation(&self) -> f64 {
+        let e = self.inertia.symmetric_eigenvalues();
+        let top = e.max();
+        if !(top > 0.0) {
+            return 0.0;
+        }
+        let over = (0..3)
+            .map(|i| e[i] - e[(i + 1) % 3] - e[(i + 2) % 3])
+            .fold(0.0f64, f64::max);
+        over / top
+    }
+
+    /// Physical consistency: mass ≥ 0, the inertia symmetric positive semi-definite, and its
+    /// principal moments within [`TRIANGLE_TOLERANCE`] of the triangle inequality.
     pub fn check(&self, what: &str) -> Result<(), ParamError> {
         let all = std::iter::once(self.mass)
             .chain(self.com.iter().copied())
@@ -85,14 +102,30 @@ impl Inertial {
         let asym = (self.inertia - self.inertia.transpose()).abs().max();
         let e = self.inertia.symmetric_eigenvalues();
         let tol = 1e-9 * (1.0 + self.inertia.abs().max());
-        let tri = (0..3).all(|i| e[i] <= e[(i + 1) % 3] + e[(i + 2) % 3] + tol);
-        if asym > tol || e.min() < -tol || !tri {
+        if asym > tol || e.min() < -tol {
             return Err(ParamError::OutOfRange {
                 name: format!("{what} inertia"),
                 value: e.min(),
                 why: format!(
-                    "not a physical inertia (principal moments {:.6}, {:.6}, {:.6}: need >= 0 and the triangle inequality)",
+                    "not positive semi-definite (principal moments {:.6e}, {:.6e}, {:.6e})",
                     e[0], e[1], e[2]
+                ),
+            });
+        }
+        let tri = self.triangle_violation();
+        if tri > TRIANGLE_TOLERANCE {
+            return Err(ParamError::OutOfRange {
+                name: format!("{what} inertia"),
+                value: e.max(),
+                why: format!(
+                    "not a physical inertia: the largest principal moment exceeds the sum of the \
+                     other two by {:.1} % of itself (moments {:.6e}, {:.6e}, {:.6e}; the triangle \
+                     inequality is accepted up to {:.0} %)",
+                    100.0 * tri,
+                    e[0],
+                    e[1],
+                    e[2],
+                    100.0 * TRIANGLE_TOLERANCE
                 ),
             });
         }
@@ -100,9 +133,21 @@ impl Inertial {
     }
 }
 
-/// One moving body and the revolute joint that moves it.
+/// The largest triangle-inequality violation of an inertia that is used as given (with a
+/// warning), as a fraction of its largest principal moment; beyond it the inertia is refused.
+pub const TRIANGLE_TOLERANCE: f64 = 0.05;
+
+/// How a joint moves its body: about its axis (revolute, continuous) or along it (prismatic).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    Revolute,
+    Prismatic,
+}
+
+/// One moving body and the joint that moves it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Link {
+    pub kind: JointKind,
     /// Rotation from joint frame to parent body frame at q = 0 (the joint origin's rpy, with any
     /// fixed joints before it folded in).
     pub rot: Matrix3<f64>,
@@ -115,6 +160,15 @@ pub struct Link {
     pub damping: f64,
     /// Coulomb friction, N·m (URDF `friction`).
     pub friction: f64,
+    /// Reflected rotor inertia (kg·m², or kg for a prismatic joint), added to M's diagonal:
+    /// the motor spins `gear ratio` times faster than the joint, so its inertia appears at the
+    /// joint multiplied by the ratio squared, with no coupling to the other joints.
+    pub armature: f64,
+    /// The actuator's rating, N·m or N (URDF `<limit effort>`; ∞ where the file gives none).
+    pub effort: f64,
+    /// The position range (URDF `<limit lower upper>`; ±∞ where the file gives none).
+    pub lower: f64,
+    pub upper: f64,
 }
 
 /// Hot-swappable parameters of a chain: a payload rigidly fixed to the last link's frame.
@@ -164,12 +218,27 @@ impl<const N: usize> SerialChain<N> {
         }
     }
 
-    /// Rotation from body i's frame to its parent's at joint angle q_i.
+    /// Rotation from body i's frame to its parent's at joint position q_i.
     #[inline]
     fn rot(&self, i: usize, qi: f64) -> Matrix3<f64> {
         let l = &self.links[i];
-        let turn = Rotation3::from_axis_angle(&Unit::new_unchecked(l.axis), qi);
-        l.rot * turn.matrix()
+        match l.kind {
+            JointKind::Revolute => {
+                let turn = Rotation3::from_axis_angle(&Unit::new_unchecked(l.axis), qi);
+                l.rot * turn.matrix()
+            }
+            JointKind::Prismatic => l.rot,
+        }
+    }
+
+    /// The origin of body i's frame in its parent's at joint position q_i.
+    #[inline]
+    fn origin(&self, i: usize, qi: f64) -> Vector3<f64> {
+        let l = &self.links[i];
+        match l.kind {
+            JointKind::Revolute => l.pos,
+            JointKind::Prismatic => l.pos + l.rot * (l.axis * qi),
+        }
     }
 
     /// Inverse dynamics without friction: the torques that give acceleration q̈ at (q, q̇)
@@ -182,15 +251,27 @@ impl<const N: usize> SerialChain<N> {
         // Outward: angular velocity and acceleration, and the acceleration of each frame's
         // origin, in each body's frame. Gravity: the base accelerates upward at −g.
         let (mut w_p, mut dw_p, mut a_p) = (Vector3::zeros(), Vector3::zeros(), -self.gravity);
+        let mut p = [Vector3::zeros(); N];
         for i in 0..N {
             let l = &self.links[i];
             r[i] = self.rot(i, q[i]);
+            p[i] = self.origin(i, q[i]);
             let rt = r[i].transpose();
-            // The origin of frame i is fixed in the parent: a_i = Rᵀ(a_p + α_p × p + ω_p × (ω_p × p)).
-            let a = rt * (a_p + dw_p.cross(&l.pos) + w_p.cross(&w_p.cross(&l.pos)));
+            // The origin of frame i as a point of the parent:
+            // a_i = Rᵀ(a_p + α_p × p + ω_p × (ω_p × p)); a prismatic joint adds its sliding
+            // (Coriolis 2 ω × d q̇ and d q̈), a revolute one its spin.
+            let mut a = rt * (a_p + dw_p.cross(&p[i]) + w_p.cross(&w_p.cross(&p[i])));
             let w_in = rt * w_p;
-            let wi = w_in + l.axis * qd[i];
-            let dwi = rt * dw_p + l.axis * qdd[i] + w_in.cross(&(l.axis * qd[i]));
+            let (wi, dwi) = match l.kind {
+                JointKind::Revolute => (
+                    w_in + l.axis * qd[i],
+                    rt * dw_p + l.axis * qdd[i] + w_in.cross(&(l.axis * qd[i])),
+                ),
+                JointKind::Prismatic => {
+                    a += w_in.cross(&(l.axis * qd[i])) * 2.0 + l.axis * qdd[i];
+                    (w_in, rt * dw_p)
+                }
+            };
             let b = self.body(i);
             let ac = a + dwi.cross(&b.com) + wi.cross(&wi.cross(&b.com));
             f[i] = ac * b.mass;
@@ -202,12 +283,16 @@ impl<const N: usize> SerialChain<N> {
         let mut tau = Vector::<N>::zeros();
         for i in (0..N).rev() {
             if i + 1 < N {
-                let (rc, pc) = (r[i + 1], self.links[i + 1].pos);
+                let (rc, pc) = (r[i + 1], p[i + 1]);
                 let fc = rc * f[i + 1];
                 f[i] += fc;
                 n[i] += rc * n[i + 1] + pc.cross(&fc);
             }
-            tau[i] = self.links[i].axis.dot(&n[i]);
+            let l = &self.links[i];
+            tau[i] = match l.kind {
+                JointKind::Revolute => l.axis.dot(&n[i]),
+                JointKind::Prismatic => l.axis.dot(&f[i]),
+            } + l.armature * qdd[i];
         }
         let _ = w;
         tau
@@ -221,15 +306,17 @@ impl<const N: usize> SerialChain<N> {
         let mut cm = [0.0; N];
         let mut ch = [Vector3::zeros(); N];
         let mut cj = [Matrix3::zeros(); N];
+        let mut p = [Vector3::zeros(); N];
         for i in 0..N {
             r[i] = self.rot(i, q[i]);
+            p[i] = self.origin(i, q[i]);
             let b = self.body(i);
             cm[i] = b.mass;
             ch[i] = b.com * b.mass;
             cj[i] = b.about_origin();
         }
         for i in (1..N).rev() {
-            let (rc, p) = (r[i], self.links[i].pos);
+            let (rc, p) = (r[i], p[i]);
             let h = rc * ch[i];
             let jr = rc * cj[i] * rc.transpose();
             // Inertia about the parent origin of a body with mass m, first moment h and inertia
@@ -243,18 +330,30 @@ impl<const N: usize> SerialChain<N> {
             cj[i - 1] += jr + shift;
         }
         let mut m = Matrix::<N>::zeros();
+        // The force along (prismatic) or moment about (revolute) joint j's axis.
+        let project = |j: usize, f: &Vector3<f64>, nm: &Vector3<f64>| {
+            let l = &self.links[j];
+            match l.kind {
+                JointKind::Revolute => l.axis.dot(nm),
+                JointKind::Prismatic => l.axis.dot(f),
+            }
+        };
         for i in 0..N {
             let a = self.links[i].axis;
-            // Spin the composite about joint i at unit acceleration from rest: force α × h,
-            // moment about the origin J α.
-            let (mut f, mut nm) = (a.cross(&ch[i]), cj[i] * a);
-            m[(i, i)] = a.dot(&nm);
+            // Move the composite along joint i at unit acceleration from rest. Spun about the
+            // axis: force α × h, moment about the origin J α. Slid along it: force m a, moment
+            // h × a.
+            let (mut f, mut nm) = match self.links[i].kind {
+                JointKind::Revolute => (a.cross(&ch[i]), cj[i] * a),
+                JointKind::Prismatic => (a * cm[i], ch[i].cross(&a)),
+            };
+            m[(i, i)] = project(i, &f, &nm) + self.links[i].armature;
             for j in (0..i).rev() {
-                let (rc, p) = (r[j + 1], self.links[j + 1].pos);
+                let (rc, p) = (r[j + 1], p[j + 1]);
                 let fp = rc * f;
                 nm = rc * nm + p.cross(&fp);
                 f = fp;
-                let v = self.links[j].axis.dot(&nm);
+                let v = project(j, &f, &nm);
                 m[(i, j)] = v;
                 m[(j, i)] = v;
             }
@@ -267,7 +366,7 @@ impl<const N: usize> SerialChain<N> {
         let (mut rot, mut pos) = (Matrix3::identity(), Vector3::zeros());
         let mut out = [Vector3::zeros(); N];
         for i in 0..N {
-            pos += rot * self.links[i].pos;
+            pos += rot * self.origin(i, q[i]);
             rot *= self.rot(i, q[i]);
             out[i] = pos + rot * self.body(i).com;
         }
@@ -332,6 +431,17 @@ impl<const N: usize> Manipulator<N> for SerialChain<N> {
 
     fn mass(&self, q: &Vector<N>) -> Matrix<N> {
         self.crba(q)
+    }
+
+    fn effort_limits(&self) -> Vector<N> {
+        Vector::<N>::from_fn(|i, _| self.links[i].effort)
+    }
+
+    fn position_range(&self) -> (Vector<N>, Vector<N>) {
+        (
+            Vector::<N>::from_fn(|i, _| self.links[i].lower),
+            Vector::<N>::from_fn(|i, _| self.links[i].upper),
+        )
     }
 
     fn coriolis(&self, q: &Vector<N>, qd: &Vector<N>) -> Matrix<N> {

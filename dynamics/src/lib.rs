@@ -2,7 +2,8 @@
 //!
 //! Pure math, no clock, no IPC. The plant simulates a [`Manipulator`]; the controller's
 //! computed-torque baseline takes one as its (nominal) model. The paper's arm is [`Planar2`];
-//! any serial arm of revolute joints is a [`SerialChain`] read from a URDF ([`ChainSpec`]).
+//! any serial arm of revolute and prismatic joints is a [`SerialChain`] reduced from a URDF tree
+//! ([`ChainSpec`]).
 
 pub mod arm;
 pub mod chain;
@@ -11,7 +12,9 @@ pub mod planar2;
 pub mod urdf;
 
 pub use arm::{Arm, ArmError, ArmSpec};
-pub use chain::{SerialChain, PAYLOAD_PARAMS};
+pub use chain::{Inertial, JointKind, Link, SerialChain, PAYLOAD_PARAMS, TRIANGLE_TOLERANCE};
 pub use model::{sign0, with_model_params, Manipulator, Matrix, ParamError, Vector};
 pub use planar2::Planar2;
-pub use urdf::{ChainSpec, UrdfError, DEFAULT_GRAVITY};
+pub use urdf::{
+    Armature, ChainOptions, ChainSpec, JointInfo, LockedJoint, MergedBody, UrdfError, DEFAULT_GRAVITY,
+};

@@ -43,6 +43,17 @@ pub trait Manipulator<const N: usize>: Copy + Send + std::fmt::Debug {
     fn mass(&self, q: &Vector<N>) -> Matrix<N>;
     /// C(q, q̇), the Coriolis/centrifugal matrix (Christoffel form, so Ṁ − 2C is skew).
     fn coriolis(&self, q: &Vector<N>, qd: &Vector<N>) -> Matrix<N>;
+    /// The actuators' ratings |τ_j| ≤ limit_j, N·m (∞: none).
+    fn effort_limits(&self) -> Vector<N> {
+        Vector::<N>::repeat(f64::INFINITY)
+    }
+    /// The joints' position ranges (lower, upper) (±∞: none).
+    fn position_range(&self) -> (Vector<N>, Vector<N>) {
+        (
+            Vector::<N>::repeat(f64::NEG_INFINITY),
+            Vector::<N>::repeat(f64::INFINITY),
+        )
+    }
     /// Q(q), gravity torques.
     fn gravity(&self, q: &Vector<N>) -> Vector<N>;
     /// τf(q̇), friction torques.

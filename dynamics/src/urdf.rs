@@ -1,18 +1,38 @@
-//! A serial chain from a URDF file (parsed by the `urdf-rs` crate; SPEC §10):
+//! The chain to simulate, reduced from a URDF kinematic tree (parsed by the `urdf-rs` crate).
 //!
-//! - revolute and continuous joints, in chain order from the root link (the one link that is
-//!   no joint's child); limits are not the dynamics' business and are ignored;
-//! - fixed joints merge their child link into the body before them (its inertia moved into
-//!   that body's frame); fixed links before the first moving joint belong to the base;
-//! - prismatic, floating, planar and spherical joints are refused with the joint's name, and so
-//!   is a link with two child joints (a branch);
-//! - a missing `<inertial>` is zero mass (the URDF default); `<dynamics damping friction>` are
-//!   the joint's viscous and Coulomb friction; visuals, collisions and meshes are ignored;
-//! - every number must be finite and every inertia physical, else an error names the element.
+//! Robot makers publish trees, not chains: frames (`base`, `tool0`, `ee_link`), flanges, sensors
+//! and grippers hang off the arm. [`ChainSpec::load`] reduces any tree to one chain, as
+//! Pinocchio's `buildReducedModel` does:
+//!
+//! - **The path.** From the root link (the one link that is no joint's child) to the tip. The
+//!   default tip is found by walking from the root while exactly one child subtree holds a
+//!   movable joint; the walk stops at the last movable joint, or at a link where two or more
+//!   child subtrees hold movable joints (a hand with fingers). `tip = "LINK"` names another end.
+//! - **The joints.** Every revolute, continuous and prismatic joint on the path is a joint of
+//!   the chain, unless it is locked. Floating, planar and spherical joints on the path are
+//!   refused by name.
+//! - **Locked joints.** Every movable joint off the path is locked: at `lock = { joint = value }`,
+//!   or by default at 0 clamped into its limits (a mimic joint follows the joint it mimics). A
+//!   joint on the path may be locked too, which removes it from the chain.
+//! - **Merged bodies.** Everything rigidly attached to a chain body (fixed joints, locked joints
+//!   at their values) is merged into it: mass, centre of mass, and inertia by the parallel-axis
+//!   rule. What is rigidly attached to the root does not move and is left out of the dynamics.
+//! - **Inertias as published.** NaN anywhere is refused, naming the element. A moving link with a
+//!   negative mass or an inertia that is not positive semi-definite is refused; one that breaks
+//!   the triangle inequality by up to [`TRIANGLE_TOLERANCE`] of its largest moment is used as
+//!   given with a warning (Pinocchio and PyBullet accept such files), beyond that refused with
+//!   the amount. Links fixed to the base only warn: they never move.
+//! - **Actuators.** `<limit effort>` is the actuator's rating (the plant saturates at it),
+//!   `<limit lower upper>` the position range (the plant reports leaving it),
+//!   `<dynamics damping friction>` viscous and Coulomb friction, and `armature` (reflected rotor
+//!   inertia, which URDF has no element for) comes from the scenario or the command line.
+//!
+//! Visuals, collisions and meshes are ignored.
 
-use crate::chain::{Inertial, Link, SerialChain, PAYLOAD_PARAMS};
+use crate::chain::{Inertial, JointKind, Link, SerialChain, PAYLOAD_PARAMS, TRIANGLE_TOLERANCE};
 use crate::model::{Manipulator, ParamError};
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 /// Why a URDF cannot be used.
@@ -20,18 +40,16 @@ use std::path::Path;
 pub enum UrdfError {
     #[error("{path}: {why}")]
     Read { path: String, why: String },
-    #[error("joint {joint:?} is {kind}: only revolute and continuous joints are supported (and fixed ones, merged)")]
+    #[error("joint {joint:?} on the chain is {kind}: only revolute, continuous and prismatic joints can move in the chain (lock it with `lock = {{ {joint} = 0 }}`, or end the chain before it with `tip`)")]
     JointType { joint: String, kind: String },
-    #[error("link {link:?} has {count} child joints ({joints}): only serial chains are supported, not branches")]
-    Branch {
-        link: String,
-        count: usize,
-        joints: String,
-    },
     #[error("no root link: every link is some joint's child")]
     NoRoot,
-    #[error("several root links ({0}): a serial chain has one")]
+    #[error("several root links ({0}): a robot description has one")]
     SeveralRoots(String),
+    #[error("link {0:?} is the child of several joints ({1}): not a tree")]
+    SeveralParents(String, String),
+    #[error("links not connected to the root {root:?} (a loop of joints?): {links}")]
+    Unconnected { root: String, links: String },
     #[error("joint {joint:?} names link {link:?}, which is not in the file")]
     MissingLink { joint: String, link: String },
     #[error("{what}: non-finite value {value}")]
@@ -42,18 +60,108 @@ pub enum UrdfError {
     Physics(#[from] ParamError),
     #[error("the chain has {got} moving joints; {expected} were expected")]
     JointCount { expected: usize, got: usize },
-    #[error("the chain has no moving joint")]
-    Empty,
-    #[error("the chain has {0} moving joints; at most {1} are supported")]
+    #[error("the chain has no moving joint{0}")]
+    Empty(String),
+    #[error("the chain has {0} moving joints; at most {1} are supported (lock some with `lock`, or pick a nearer `tip`)")]
     TooMany(usize, usize),
+    #[error("tip {tip:?} is not a link of the file (links: {known})")]
+    UnknownTip { tip: String, known: String },
+    #[error("lock {joint:?}: no joint of that name in the file (joints: {known})")]
+    UnknownLock { joint: String, known: String },
+    #[error("lock {joint:?} = {value}: {why}")]
+    BadLock {
+        joint: String,
+        value: f64,
+        why: String,
+    },
+    #[error("armature: {0}")]
+    Armature(String),
 }
 
-/// A chain read from a URDF, its joint count known only at run time.
+/// The reflected rotor inertia added to M's diagonal, kg·m² (kg on a prismatic joint).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum Armature {
+    #[default]
+    None,
+    /// The same on every joint of the chain.
+    All(f64),
+    /// One per joint of the chain, in chain order.
+    PerJoint(Vec<f64>),
+}
+
+/// How to reduce a tree: which end, which joints locked where, which armature.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ChainOptions {
+    /// The link the chain ends at (default: see the module doc).
+    pub tip: Option<String>,
+    /// Joints held at a position (rad or m).
+    pub lock: BTreeMap<String, f64>,
+    pub armature: Armature,
+}
+
+impl ChainOptions {
+    /// Whether these are the defaults (nothing chosen).
+    pub fn is_default(&self) -> bool {
+        *self == ChainOptions::default()
+    }
+}
+
+/// One joint of the chain, as the file gives it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointInfo {
+    pub name: String,
+    /// "revolute", "continuous" or "prismatic".
+    pub urdf_type: String,
+    pub kind: JointKind,
+    /// The axis in the joint's frame, unit.
+    pub axis: [f64; 3],
+    /// The position range, rad or m (None: continuous, or no range in the file).
+    pub lower: Option<f64>,
+    pub upper: Option<f64>,
+    /// The velocity limit, rad/s or m/s (None: not in the file).
+    pub velocity: Option<f64>,
+    /// The actuator's torque (force) rating, N·m or N (None: not in the file, or 0).
+    pub effort: Option<f64>,
+    pub damping: f64,
+    pub friction: f64,
+    pub armature: f64,
+    /// The link it moves.
+    pub child: String,
+}
+
+/// A joint held at a position.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LockedJoint {
+    pub name: String,
+    pub urdf_type: String,
+    pub value: f64,
+    /// How the value was chosen: "lock", "default" (0 clamped into its limits) or "mimic".
+    pub how: String,
+}
+
+/// The links merged into one rigid body.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergedBody {
+    /// The chain joint that moves it, or None for the base.
+    pub joint: Option<String>,
+    /// Its links, the moving one first.
+    pub links: Vec<String>,
+    pub mass_kg: f64,
+}
+
+/// A chain reduced from a URDF, its joint count known only at run time.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChainSpec {
     pub name: String,
     pub joint_names: Vec<String>,
+    pub joints: Vec<JointInfo>,
     pub links: Vec<Link>,
+    pub locked: Vec<LockedJoint>,
+    /// The base (what does not move) first, then one body per chain joint.
+    pub bodies: Vec<MergedBody>,
+    pub root: String,
+    pub tip: String,
+    pub warnings: Vec<String>,
 }
 
 fn finite(what: &str, v: &[f64]) -> Result<(), UrdfError> {
@@ -66,15 +174,38 @@ fn finite(what: &str, v: &[f64]) -> Result<(), UrdfError> {
     }
 }
 
-/// The pose (xyz, rpy) as rotation and translation; URDF rpy is fixed-axis roll, pitch, yaw.
-fn pose(p: &urdf_rs::Pose, what: &str) -> Result<(Matrix3<f64>, Vector3<f64>), UrdfError> {
+/// A rigid transform: a point x of the child frame is `rot · x + pos` in the parent's.
+#[derive(Debug, Clone, Copy)]
+struct Pose {
+    rot: Matrix3<f64>,
+    pos: Vector3<f64>,
+}
+
+impl Pose {
+    const IDENTITY: Pose = Pose {
+        rot: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        pos: Vector3::new(0.0, 0.0, 0.0),
+    };
+    fn then(&self, inner: &Pose) -> Pose {
+        Pose {
+            rot: self.rot * inner.rot,
+            pos: self.rot * inner.pos + self.pos,
+        }
+    }
+}
+
+/// The pose (xyz, rpy) of an element; URDF rpy is fixed-axis roll, pitch, yaw.
+fn pose(p: &urdf_rs::Pose, what: &str) -> Result<Pose, UrdfError> {
     finite(what, &p.xyz.0)?;
     finite(what, &p.rpy.0)?;
     let [r, pi, y] = p.rpy.0;
-    let rot = *Rotation3::from_euler_angles(r, pi, y).matrix();
-    Ok((rot, Vector3::from(p.xyz.0)))
+    Ok(Pose {
+        rot: *Rotation3::from_euler_angles(r, pi, y).matrix(),
+        pos: Vector3::from(p.xyz.0),
+    })
 }
 
+/// A link's inertial in the link's frame, with NaN refused.
 fn inertial(l: &urdf_rs::Link) -> Result<Inertial, UrdfError> {
     let i = &l.inertial;
     let what = format!("link {:?} inertial", l.name);
@@ -83,154 +214,603 @@ fn inertial(l: &urdf_rs::Link) -> Result<Inertial, UrdfError> {
         &what,
         &[i.mass.value, t.ixx, t.ixy, t.ixz, t.iyy, t.iyz, t.izz],
     )?;
-    let (rot, com) = pose(&i.origin, &what)?;
+    let p = pose(&i.origin, &what)?;
     let local = Matrix3::new(
         t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
     );
-    let b = Inertial {
+    Ok(Inertial {
         mass: i.mass.value,
-        com,
-        inertia: rot * local * rot.transpose(),
-    };
-    b.check(&format!("link {:?}", l.name))?;
-    Ok(b)
+        com: p.pos,
+        inertia: p.rot * local * p.rot.transpose(),
+    })
 }
 
-impl ChainSpec {
-    /// Reads and checks a URDF file.
-    pub fn from_file(path: &Path) -> Result<Self, UrdfError> {
-        let robot = urdf_rs::read_file(path).map_err(|e| UrdfError::Read {
-            path: path.display().to_string(),
-            why: e.to_string(),
-        })?;
-        Self::from_robot(&robot)
+fn type_name(t: &urdf_rs::JointType) -> &'static str {
+    use urdf_rs::JointType as T;
+    match t {
+        T::Revolute => "revolute",
+        T::Continuous => "continuous",
+        T::Prismatic => "prismatic",
+        T::Fixed => "fixed",
+        T::Floating => "floating",
+        T::Planar => "planar",
+        T::Spherical => "spherical",
     }
+}
 
-    /// Parses URDF text.
-    pub fn parse(text: &str) -> Result<Self, UrdfError> {
-        let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Read {
-            path: "<text>".into(),
-            why: e.to_string(),
-        })?;
-        Self::from_robot(&robot)
+fn is_movable(t: &urdf_rs::JointType) -> bool {
+    !matches!(t, urdf_rs::JointType::Fixed)
+}
+
+/// The position range a file gives a joint: none for continuous joints, and none where lower
+/// and upper are both 0 (the format's default when `<limit>` is absent).
+fn range(j: &urdf_rs::Joint) -> Option<(f64, f64)> {
+    use urdf_rs::JointType as T;
+    let l = &j.limit;
+    match j.joint_type {
+        T::Revolute | T::Prismatic if !(l.lower == 0.0 && l.upper == 0.0) => Some((l.lower, l.upper)),
+        _ => None,
     }
+}
 
-    pub fn from_robot(robot: &urdf_rs::Robot) -> Result<Self, UrdfError> {
-        let link = |name: &str, joint: &str| {
-            robot
-                .links
-                .iter()
-                .find(|l| l.name == name)
-                .ok_or_else(|| UrdfError::MissingLink {
-                    joint: joint.to_string(),
-                    link: name.to_string(),
-                })
-        };
-        for j in &robot.joints {
-            link(&j.parent.link, &j.name)?;
-            link(&j.child.link, &j.name)?;
-        }
-        let roots: Vec<&str> = robot
+/// The motion of a joint held at `value`, in its own frame.
+fn motion(j: &urdf_rs::Joint, value: f64) -> Pose {
+    use urdf_rs::JointType as T;
+    let axis = Vector3::from(j.axis.xyz.0);
+    if value == 0.0 || axis.norm() < 1e-12 {
+        return Pose::IDENTITY;
+    }
+    let a = axis.normalize();
+    match j.joint_type {
+        T::Revolute | T::Continuous => Pose {
+            rot: *Rotation3::from_axis_angle(&Unit::new_unchecked(a), value).matrix(),
+            pos: Vector3::zeros(),
+        },
+        T::Prismatic => Pose {
+            rot: Matrix3::identity(),
+            pos: a * value,
+        },
+        _ => Pose::IDENTITY,
+    }
+}
+
+/// The file's tree, indexed.
+struct Tree<'a> {
+    robot: &'a urdf_rs::Robot,
+    link: HashMap<&'a str, usize>,
+    /// Child joint indices per link index, in file order.
+    children: Vec<Vec<usize>>,
+    /// The joint whose child a link is.
+    parent: Vec<Option<usize>>,
+    root: usize,
+}
+
+impl<'a> Tree<'a> {
+    fn new(robot: &'a urdf_rs::Robot) -> Result<Self, UrdfError> {
+        let link: HashMap<&str, usize> = robot
             .links
             .iter()
-            .filter(|l| !robot.joints.iter().any(|j| j.child.link == l.name))
-            .map(|l| l.name.as_str())
+            .enumerate()
+            .map(|(i, l)| (l.name.as_str(), i))
+            .collect();
+        let mut children = vec![Vec::new(); robot.links.len()];
+        let mut parent: Vec<Option<usize>> = vec![None; robot.links.len()];
+        let find = |name: &str, joint: &str| {
+            link.get(name).copied().ok_or_else(|| UrdfError::MissingLink {
+                joint: joint.to_string(),
+                link: name.to_string(),
+            })
+        };
+        for (ji, j) in robot.joints.iter().enumerate() {
+            let p = find(&j.parent.link, &j.name)?;
+            let c = find(&j.child.link, &j.name)?;
+            if let Some(other) = parent[c] {
+                return Err(UrdfError::SeveralParents(
+                    j.child.link.clone(),
+                    format!("{}, {}", robot.joints[other].name, j.name),
+                ));
+            }
+            parent[c] = Some(ji);
+            children[p].push(ji);
+        }
+        let roots: Vec<usize> = (0..robot.links.len())
+            .filter(|&i| parent[i].is_none())
             .collect();
         let root = match roots.as_slice() {
             [] => return Err(UrdfError::NoRoot),
             [r] => *r,
-            many => return Err(UrdfError::SeveralRoots(many.join(", "))),
+            many => {
+                return Err(UrdfError::SeveralRoots(
+                    many.iter()
+                        .map(|&i| robot.links[i].name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                ))
+            }
         };
-        let mut spec = ChainSpec {
-            name: robot.name.clone(),
-            joint_names: Vec::new(),
-            links: Vec::new(),
+        let t = Tree {
+            robot,
+            link,
+            children,
+            parent,
+            root,
         };
-        // Walk from the root. `acc` is the fixed transform from the current body's frame to the
-        // frame where the next joint's origin is given (fixed joints fold into it).
-        let (mut acc_rot, mut acc_pos) = (Matrix3::identity(), Vector3::zeros());
-        let mut at = root.to_string();
-        loop {
-            let kids: Vec<&urdf_rs::Joint> = robot
-                .joints
-                .iter()
-                .filter(|j| j.parent.link == at)
+        // Every link reachable from the root (a loop of joints would leave some out).
+        let mut seen = vec![false; robot.links.len()];
+        let mut stack = vec![root];
+        while let Some(l) = stack.pop() {
+            seen[l] = true;
+            stack.extend(t.children[l].iter().map(|&j| t.child(j)));
+        }
+        if let Some(first) = seen.iter().position(|s| !s) {
+            let links: Vec<&str> = (first..robot.links.len())
+                .filter(|&i| !seen[i])
+                .map(|i| robot.links[i].name.as_str())
                 .collect();
-            let j = match kids.as_slice() {
-                [] => break,
-                [j] => *j,
-                many => {
-                    return Err(UrdfError::Branch {
-                        link: at.clone(),
-                        count: many.len(),
-                        joints: many
-                            .iter()
-                            .map(|j| j.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", "),
-                    })
-                }
+            return Err(UrdfError::Unconnected {
+                root: robot.links[root].name.clone(),
+                links: links.join(", "),
+            });
+        }
+        Ok(t)
+    }
+
+    fn child(&self, j: usize) -> usize {
+        self.link[self.robot.joints[j].child.link.as_str()]
+    }
+
+    fn joint(&self, j: usize) -> &'a urdf_rs::Joint {
+        &self.robot.joints[j]
+    }
+}
+
+impl ChainSpec {
+    /// Reads a URDF file and reduces it with the defaults.
+    pub fn from_file(path: &Path) -> Result<Self, UrdfError> {
+        Self::load(path, &ChainOptions::default())
+    }
+
+    /// Reads a URDF file and reduces it as `opts` say.
+    pub fn load(path: &Path, opts: &ChainOptions) -> Result<Self, UrdfError> {
+        let robot = urdf_rs::read_file(path).map_err(|e| UrdfError::Read {
+            path: path.display().to_string(),
+            why: e.to_string(),
+        })?;
+        Self::from_robot(&robot, opts)
+    }
+
+    /// Parses URDF text, reduced with the defaults.
+    pub fn parse(text: &str) -> Result<Self, UrdfError> {
+        Self::parse_with(text, &ChainOptions::default())
+    }
+
+    /// Parses URDF text, reduced as `opts` say.
+    pub fn parse_with(text: &str, opts: &ChainOptions) -> Result<Self, UrdfError> {
+        let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Read {
+            path: "<text>".into(),
+            why: e.to_string(),
+        })?;
+        Self::from_robot(&robot, opts)
+    }
+
+    pub fn from_robot(robot: &urdf_rs::Robot, opts: &ChainOptions) -> Result<Self, UrdfError> {
+        let tree = Tree::new(robot)?;
+        let names = |v: &mut dyn Iterator<Item = &str>| v.collect::<Vec<_>>().join(", ");
+        // The locks name joints of the file, with finite values within their ranges.
+        for (name, &value) in &opts.lock {
+            let Some(j) = robot.joints.iter().find(|j| &j.name == name) else {
+                return Err(UrdfError::UnknownLock {
+                    joint: name.clone(),
+                    known: names(&mut robot.joints.iter().map(|j| j.name.as_str())),
+                });
             };
-            let (r, p) = pose(&j.origin, &format!("joint {:?} origin", j.name))?;
-            let child = link(&j.child.link, &j.name)?;
-            let body = inertial(child)?;
-            // Joint frame in the current body's frame.
-            let (jr, jp) = (acc_rot * r, acc_rot * p + acc_pos);
+            let bad = |why: String| UrdfError::BadLock {
+                joint: name.clone(),
+                value,
+                why,
+            };
+            if !value.is_finite() {
+                return Err(bad("not a finite number".into()));
+            }
+            use urdf_rs::JointType as T;
             match j.joint_type {
-                urdf_rs::JointType::Fixed => {
-                    // Merged into the current moving body; before the first one it is still the
-                    // base, whose mass does not move.
-                    if let Some(last) = spec.links.last_mut() {
-                        last.body = last.body.merged(&body, &jr, &jp);
-                    }
-                    (acc_rot, acc_pos) = (jr, jp);
+                T::Fixed => return Err(bad("a fixed joint has no position to lock".into())),
+                T::Floating | T::Planar | T::Spherical if value != 0.0 => {
+                    return Err(bad(format!(
+                        "a {} joint can only be locked at 0 (its origin)",
+                        type_name(&j.joint_type)
+                    )))
                 }
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                    let a = Vector3::from(j.axis.xyz.0);
-                    finite(&format!("joint {:?} axis", j.name), a.as_slice())?;
-                    if a.norm() < 1e-12 {
-                        return Err(UrdfError::ZeroAxis(j.name.clone()));
+                _ => {}
+            }
+            if let Some((lo, hi)) = range(j) {
+                if !(lo - 1e-12..=hi + 1e-12).contains(&value) {
+                    return Err(bad(format!("outside the joint's range [{lo}, {hi}]")));
+                }
+            }
+        }
+        let free = |j: usize| {
+            let jt = tree.joint(j);
+            is_movable(&jt.joint_type) && !opts.lock.contains_key(&jt.name)
+        };
+        // Which subtrees hold a free joint (children after parents in a reverse DFS order).
+        let mut order = Vec::with_capacity(robot.links.len());
+        let mut stack = vec![tree.root];
+        while let Some(l) = stack.pop() {
+            order.push(l);
+            stack.extend(tree.children[l].iter().map(|&j| tree.child(j)));
+        }
+        let mut holds_free = vec![false; robot.links.len()];
+        // The most free joints on one path down from each link.
+        let mut depth = vec![0usize; robot.links.len()];
+        for &l in order.iter().rev() {
+            holds_free[l] = tree.children[l]
+                .iter()
+                .any(|&j| free(j) || holds_free[tree.child(j)]);
+            depth[l] = tree.children[l]
+                .iter()
+                .map(|&j| usize::from(free(j)) + depth[tree.child(j)])
+                .max()
+                .unwrap_or(0);
+        }
+        // The path root → tip, as joint indices.
+        let mut warnings = Vec::new();
+        let (tip, path) = match &opts.tip {
+            Some(t) => {
+                let Some(&tl) = tree.link.get(t.as_str()) else {
+                    return Err(UrdfError::UnknownTip {
+                        tip: t.clone(),
+                        known: names(&mut robot.links.iter().map(|l| l.name.as_str())),
+                    });
+                };
+                let mut path = Vec::new();
+                let mut at = tl;
+                while let Some(j) = tree.parent[at] {
+                    path.push(j);
+                    at = tree.link[tree.joint(j).parent.link.as_str()];
+                }
+                path.reverse();
+                (tl, path)
+            }
+            None => {
+                let mut at = tree.root;
+                let mut path = Vec::new();
+                loop {
+                    let live: Vec<usize> = tree.children[at]
+                        .iter()
+                        .copied()
+                        .filter(|&j| free(j) || holds_free[tree.child(j)])
+                        .collect();
+                    match live.as_slice() {
+                        [j] => {
+                            path.push(*j);
+                            at = tree.child(*j);
+                        }
+                        [] => break,
+                        many if !path.iter().any(|&j| free(j)) => {
+                            // Nothing moves yet: a base that carries several limbs (two
+                            // arms, wheels and an arm, legs and an arm). Follow the limb
+                            // with the most joints, the first in the file on a tie.
+                            let best = *many
+                                .iter()
+                                .max_by_key(|&&j| {
+                                    (
+                                        usize::from(free(j)) + depth[tree.child(j)],
+                                        std::cmp::Reverse(j),
+                                    )
+                                })
+                                .expect("many is not empty");
+                            warnings.push(format!(
+                                "link {:?} branches into {} subtrees with movable joints before \
+                                 any joint of the chain (through {}); the chain follows {:?}, \
+                                 the one with the most joints, and the others are locked (name a \
+                                 `tip` to choose)",
+                                robot.links[at].name,
+                                many.len(),
+                                names(&mut many.iter().map(|&j| tree.joint(j).name.as_str())),
+                                tree.joint(best).name
+                            ));
+                            path.push(best);
+                            at = tree.child(best);
+                        }
+                        many => {
+                            warnings.push(format!(
+                                "the chain ends at link {:?}: {} of its child subtrees hold movable \
+                                 joints (through {}); they are locked (name a `tip` to follow one)",
+                                robot.links[at].name,
+                                many.len(),
+                                names(&mut many.iter().map(|&j| tree.joint(j).name.as_str()))
+                            ));
+                            break;
+                        }
                     }
-                    let d = j.dynamics.clone().unwrap_or_default();
+                }
+                // End at the last free joint: what lies beyond it is rigid anyway.
+                while let Some(&j) = path.last() {
+                    if free(j) {
+                        break;
+                    }
+                    path.pop();
+                }
+                let tip = path.last().map(|&j| tree.child(j)).unwrap_or(tree.root);
+                (tip, path)
+            }
+        };
+        let chain_joints: Vec<usize> = path.iter().copied().filter(|&j| free(j)).collect();
+        for &j in &chain_joints {
+            let jt = tree.joint(j);
+            use urdf_rs::JointType as T;
+            if !matches!(
+                jt.joint_type,
+                T::Revolute | T::Continuous | T::Prismatic
+            ) {
+                return Err(UrdfError::JointType {
+                    joint: jt.name.clone(),
+                    kind: type_name(&jt.joint_type).into(),
+                });
+            }
+        }
+        if chain_joints.is_empty() {
+            let why = match &opts.tip {
+                Some(t) => format!(" between the root {:?} and the tip {t:?}", robot.links[tree.root].name),
+                None => format!(" from the root {:?}", robot.links[tree.root].name),
+            };
+            return Err(UrdfError::Empty(why));
+        }
+        if chain_joints.len() > protocol::MAX_JOINTS {
+            return Err(UrdfError::TooMany(chain_joints.len(), protocol::MAX_JOINTS));
+        }
+        let armature: Vec<f64> = match &opts.armature {
+            Armature::None => vec![0.0; chain_joints.len()],
+            Armature::All(a) => vec![*a; chain_joints.len()],
+            Armature::PerJoint(v) if v.len() == chain_joints.len() => v.clone(),
+            Armature::PerJoint(v) => {
+                return Err(UrdfError::Armature(format!(
+                    "{} values for a chain of {} joints",
+                    v.len(),
+                    chain_joints.len()
+                )))
+            }
+        };
+        if let Some(a) = armature.iter().find(|a| !(a.is_finite() && **a >= 0.0)) {
+            return Err(UrdfError::Armature(format!(
+                "{a}: must be finite and >= 0 (kg·m²)"
+            )));
+        }
+        // Lock values of every movable joint that is not a chain joint: explicit, then mimic of
+        // an explicit or defaulted one, then 0 clamped into the range.
+        let chain_index: HashMap<usize, usize> = chain_joints
+            .iter()
+            .enumerate()
+            .map(|(i, &j)| (j, i))
+            .collect();
+        let mut lock_value: HashMap<usize, (f64, &'static str)> = HashMap::new();
+        let clamp0 = |j: &urdf_rs::Joint| match range(j) {
+            Some((lo, hi)) => 0.0f64.clamp(lo.min(hi), hi.max(lo)),
+            None => 0.0,
+        };
+        for (ji, j) in robot.joints.iter().enumerate() {
+            if !is_movable(&j.joint_type) || chain_index.contains_key(&ji) {
+                continue;
+            }
+            if let Some(&v) = opts.lock.get(&j.name) {
+                lock_value.insert(ji, (v, "lock"));
+            }
+        }
+        for (ji, j) in robot.joints.iter().enumerate() {
+            if !is_movable(&j.joint_type) || chain_index.contains_key(&ji) || lock_value.contains_key(&ji) {
+                continue;
+            }
+            let mimic = j.mimic.as_ref().and_then(|m| {
+                let mi = robot.joints.iter().position(|x| x.name == m.joint)?;
+                let master = lock_value
+                    .get(&mi)
+                    .map(|v| v.0)
+                    .or_else(|| (!chain_index.contains_key(&mi)).then(|| clamp0(&robot.joints[mi])))?;
+                let v = m.multiplier.unwrap_or(1.0) * master + m.offset.unwrap_or(0.0);
+                v.is_finite().then_some(v)
+            });
+            match mimic {
+                Some(v) => lock_value.insert(ji, (v, "mimic")),
+                None => lock_value.insert(ji, (clamp0(j), "default")),
+            };
+        }
+        for &j in &chain_joints {
+            if tree.joint(j).mimic.is_some() {
+                warnings.push(format!(
+                    "joint {:?} mimics another in the file; in the chain it moves on its own",
+                    tree.joint(j).name
+                ));
+            }
+        }
+        // Walk the tree: each link's pose in the frame of the body that carries it, merging
+        // its inertial into that body (None: the base).
+        let n = chain_joints.len();
+        let mut links: Vec<Option<Link>> = vec![None; n];
+        let mut bodies: Vec<Inertial> = vec![Inertial::ZERO; n];
+        let mut base = Inertial::ZERO;
+        let mut body_links: Vec<Vec<String>> = vec![Vec::new(); n + 1];
+        let mut stack: Vec<(usize, Option<usize>, Pose)> = vec![(tree.root, None, Pose::IDENTITY)];
+        while let Some((l, body, at)) = stack.pop() {
+            let link = &robot.links[l];
+            let b = inertial(link)?;
+            match body {
+                Some(i) => {
+                    let what = format!("link {:?}", link.name);
+                    b.check(&what)?;
+                    let tri = b.triangle_violation();
+                    if tri > 1e-9 {
+                        warnings.push(format!(
+                            "link {:?}: its principal moments break the triangle inequality by \
+                             {:.2} % of the largest; used as given",
+                            link.name,
+                            100.0 * tri
+                        ));
+                    }
+                    bodies[i] = bodies[i].merged(&b, &at.rot, &at.pos);
+                }
+                None => {
+                    if let Err(e) = b.check(&format!("link {:?}", link.name)) {
+                        warnings.push(format!("{e} (fixed to the base: it never moves)"));
+                    } else {
+                        base = base.merged(&b, &at.rot, &at.pos);
+                    }
+                }
+            }
+            body_links[body.map_or(0, |i| i + 1)].push(link.name.clone());
+            for &j in tree.children[l].iter().rev() {
+                let jt = tree.joint(j);
+                let origin = pose(&jt.origin, &format!("joint {:?} origin", jt.name))?;
+                let c = tree.child(j);
+                if let Some(&i) = chain_index.get(&j) {
+                    let axis = Vector3::from(jt.axis.xyz.0);
+                    finite(&format!("joint {:?} axis", jt.name), axis.as_slice())?;
+                    if axis.norm() < 1e-12 {
+                        return Err(UrdfError::ZeroAxis(jt.name.clone()));
+                    }
+                    let d = jt.dynamics.clone().unwrap_or_default();
                     finite(
-                        &format!("joint {:?} dynamics", j.name),
+                        &format!("joint {:?} dynamics", jt.name),
                         &[d.damping, d.friction],
                     )?;
                     if d.damping < 0.0 || d.friction < 0.0 {
                         return Err(UrdfError::Physics(ParamError::OutOfRange {
-                            name: format!("joint {:?} dynamics", j.name),
+                            name: format!("joint {:?} dynamics", jt.name),
                             value: d.damping.min(d.friction),
                             why: "damping and friction must be >= 0".into(),
                         }));
                     }
-                    spec.joint_names.push(j.name.clone());
-                    spec.links.push(Link {
-                        rot: jr,
-                        pos: jp,
-                        axis: a.normalize(),
-                        body,
+                    let frame = at.then(&origin);
+                    links[i] = Some(Link {
+                        kind: match jt.joint_type {
+                            urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+                            _ => JointKind::Revolute,
+                        },
+                        rot: frame.rot,
+                        pos: frame.pos,
+                        axis: axis.normalize(),
+                        body: Inertial::ZERO,
                         damping: d.damping,
                         friction: d.friction,
+                        armature: armature[i],
+                        effort: match jt.limit.effort {
+                            e if e.is_finite() && e > 0.0 => e,
+                            _ => f64::INFINITY,
+                        },
+                        lower: range(jt).map_or(f64::NEG_INFINITY, |r| r.0),
+                        upper: range(jt).map_or(f64::INFINITY, |r| r.1),
                     });
-                    (acc_rot, acc_pos) = (Matrix3::identity(), Vector3::zeros());
-                }
-                ref other => {
-                    return Err(UrdfError::JointType {
-                        joint: j.name.clone(),
-                        kind: format!("{other:?}").to_lowercase(),
-                    })
+                    stack.push((c, Some(i), Pose::IDENTITY));
+                } else {
+                    let v = lock_value.get(&j).map_or(0.0, |v| v.0);
+                    stack.push((c, body, at.then(&origin).then(&motion(jt, v))));
                 }
             }
-            at = j.child.link.clone();
         }
-        if spec.links.is_empty() {
-            return Err(UrdfError::Empty);
+        // A chain joint's parent body is the body before it: the walk gives every chain link
+        // its pose in the frame of the body carrying its parent link, which is chain body i − 1
+        // (or the base for the first) because the path runs through them in order.
+        let mut out_links = Vec::with_capacity(n);
+        let mut joints = Vec::with_capacity(n);
+        for (i, &j) in chain_joints.iter().enumerate() {
+            let mut link = links[i].expect("every chain joint is on the walk");
+            link.body = bodies[i];
+            out_links.push(link);
+            let jt = tree.joint(j);
+            let lim = &jt.limit;
+            let r = range(jt);
+            let positive = |v: f64| (v.is_finite() && v > 0.0).then_some(v);
+            if lim.effort == 0.0 {
+                warnings.push(format!(
+                    "joint {:?}: no effort limit in the file; its torque is not saturated",
+                    jt.name
+                ));
+            }
+            joints.push(JointInfo {
+                name: jt.name.clone(),
+                urdf_type: type_name(&jt.joint_type).into(),
+                kind: link.kind,
+                axis: [link.axis[0], link.axis[1], link.axis[2]],
+                lower: r.map(|r| r.0),
+                upper: r.map(|r| r.1),
+                velocity: positive(lim.velocity),
+                effort: positive(lim.effort),
+                damping: link.damping,
+                friction: link.friction,
+                armature: link.armature,
+                child: robot.links[tree.child(j)].name.clone(),
+            });
         }
-        Ok(spec)
+        let mut locked: Vec<LockedJoint> = lock_value
+            .iter()
+            .map(|(&j, &(value, how))| LockedJoint {
+                name: tree.joint(j).name.clone(),
+                urdf_type: type_name(&tree.joint(j).joint_type).into(),
+                value,
+                how: how.into(),
+            })
+            .collect();
+        locked.sort_by_key(|l| robot.joints.iter().position(|j| j.name == l.name));
+        let mut merged = vec![MergedBody {
+            joint: None,
+            links: std::mem::take(&mut body_links[0]),
+            mass_kg: base.mass,
+        }];
+        for i in 0..n {
+            let mut ls = std::mem::take(&mut body_links[i + 1]);
+            let first = joints[i].child.clone();
+            ls.retain(|l| *l != first);
+            ls.insert(0, first);
+            merged.push(MergedBody {
+                joint: Some(joints[i].name.clone()),
+                links: ls,
+                mass_kg: bodies[i].mass,
+            });
+        }
+        for (i, b) in bodies.iter().enumerate() {
+            b.check(&format!("the body moved by joint {:?}", joints[i].name))?;
+        }
+        Ok(ChainSpec {
+            name: robot.name.clone(),
+            joint_names: joints.iter().map(|j| j.name.clone()).collect(),
+            joints,
+            links: out_links,
+            locked,
+            bodies: merged,
+            root: robot.links[tree.root].name.clone(),
+            tip: robot.links[tip].name.clone(),
+            warnings,
+        })
     }
 
     pub fn joints(&self) -> usize {
         self.links.len()
+    }
+
+    /// The mass that moves (every chain body), kg.
+    pub fn moving_mass(&self) -> f64 {
+        self.bodies.iter().skip(1).map(|b| b.mass_kg).sum()
+    }
+
+    /// The effort limit of each chain joint (∞ where the file gives none).
+    pub fn effort_limits(&self) -> Vec<f64> {
+        self.joints
+            .iter()
+            .map(|j| j.effort.unwrap_or(f64::INFINITY))
+            .collect()
+    }
+
+    /// The position range of each chain joint ((−∞, ∞) where the file gives none).
+    pub fn position_ranges(&self) -> Vec<(f64, f64)> {
+        self.joints
+            .iter()
+            .map(|j| {
+                (
+                    j.lower.unwrap_or(f64::NEG_INFINITY),
+                    j.upper.unwrap_or(f64::INFINITY),
+                )
+            })
+            .collect()
     }
 
     /// The chain with N joints, gravity `g` (base frame), no payload; checked as a whole.
@@ -252,5 +832,8 @@ impl ChainSpec {
     }
 }
 
-/// Gravity of a URDF arm unless the scenario says otherwise (SPEC §10).
+/// Gravity of a URDF arm unless the scenario says otherwise: 9.81 m/s² along −z of the root.
 pub const DEFAULT_GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
+
+/// The share of [`TRIANGLE_TOLERANCE`] for docs and help texts, in percent.
+pub const TRIANGLE_TOLERANCE_PERCENT: f64 = TRIANGLE_TOLERANCE * 100.0;

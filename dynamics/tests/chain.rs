@@ -233,27 +233,55 @@ fn a_fixed_flange_is_the_same_as_its_mass_merged_into_the_last_link() {
 
 #[test]
 fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
-    // A prismatic joint, by name.
-    let e = ChainSpec::parse(&ARM3.replace(
+    // A prismatic joint in the chain is a joint of the chain.
+    let pris = ChainSpec::parse(&ARM3.replace(
         r#"name="j2" type="revolute""#,
         r#"name="j2" type="prismatic""#,
     ))
+    .unwrap();
+    assert_eq!(pris.links[1].kind, dynamics::JointKind::Prismatic);
+    // A floating joint in the chain is refused by name.
+    let e = ChainSpec::parse(&ARM3.replace(
+        r#"name="j2" type="revolute""#,
+        r#"name="j2" type="floating""#,
+    ))
     .unwrap_err();
     assert!(
-        matches!(&e, UrdfError::JointType { joint, kind } if joint == "j2" && kind == "prismatic"),
+        matches!(&e, UrdfError::JointType { joint, kind } if joint == "j2" && kind == "floating"),
         "{e}"
     );
-    // A branch: a second child joint on link b.
+    // A branch after the first joint ends the chain there (two subtrees that move): j3 and
+    // side are locked at 0, and c, tool and s are merged into b.
     let branch = ARM3.replace(
         "</robot>",
         r#"<joint name="side" type="revolute"><parent link="b"/><child link="s"/><axis xyz="0 0 1"/></joint>
   <link name="s"><inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link></robot>"#,
     );
-    let e = ChainSpec::parse(&branch).unwrap_err();
-    assert!(
-        matches!(&e, UrdfError::Branch { link, count: 2, .. } if link == "b"),
-        "{e}"
-    );
+    let b = ChainSpec::parse(&branch).unwrap();
+    assert_eq!(b.joint_names, ["j1", "j2"]);
+    assert_eq!(b.tip, "b");
+    let locked: Vec<(&str, f64)> = b.locked.iter().map(|l| (l.name.as_str(), l.value)).collect();
+    assert_eq!(locked, [("j3", 0.0), ("side", 0.0)]);
+    assert!((b.links[1].body.mass - (2.1 + 1.3 + 0.4 + 1.0)).abs() < 1e-12);
+    // An unknown tip and a lock of a joint the file does not have are refused by name.
+    let e = ChainSpec::parse_with(
+        ARM3,
+        &dynamics::ChainOptions {
+            tip: Some("nowhere".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(&e, UrdfError::UnknownTip { tip, .. } if tip == "nowhere"), "{e}");
+    let e = ChainSpec::parse_with(
+        ARM3,
+        &dynamics::ChainOptions {
+            lock: [("j9".to_string(), 0.0)].into(),
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(&e, UrdfError::UnknownLock { joint, .. } if joint == "j9"), "{e}");
     // NaN in a file, named.
     let e = ChainSpec::parse(&ARM3.replace(r#"<mass value="2.1"/>"#, r#"<mass value="NaN"/>"#))
         .unwrap_err();
@@ -261,13 +289,32 @@ fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
         e.to_string().contains("\"b\"") && e.to_string().contains("NaN"),
         "{e}"
     );
-    // An inertia that violates the triangle inequality (izz > ixx + iyy).
+    // An inertia that violates the triangle inequality (izz > ixx + iyy) by far is refused
+    // with the amount: izz 0.5 against 0.016 is 96.8 % of izz over.
     let e = ChainSpec::parse(&ARM3.replace(
         r#"iyy="0.012" iyz="0" izz="0.012""#,
         r#"iyy="0.012" iyz="0" izz="0.5""#,
     ))
     .unwrap_err();
-    assert!(e.to_string().contains("triangle"), "{e}");
+    assert!(e.to_string().contains("triangle") && e.to_string().contains("96.8 %"), "{e}");
+    // By a little (izz 0.0161 against 0.016: 0.62 %), it is used as given, with a warning.
+    let w = ChainSpec::parse(&ARM3.replace(
+        r#"iyy="0.012" iyz="0" izz="0.012""#,
+        r#"iyy="0.012" iyz="0" izz="0.0161""#,
+    ))
+    .unwrap();
+    assert!(
+        w.warnings.iter().any(|x| x.contains("\"c\"") && x.contains("0.62 %")),
+        "{:?}",
+        w.warnings
+    );
+    // Not positive semi-definite: refused, naming the link.
+    let e = ChainSpec::parse(&ARM3.replace(
+        r#"ixx="0.004" ixy="0" ixz="0""#,
+        r#"ixx="-0.004" ixy="0" ixz="0""#,
+    ))
+    .unwrap_err();
+    assert!(e.to_string().contains("\"c\"") && e.to_string().contains("semi-definite"), "{e}");
     // A missing <inertial> is zero mass: the link moves nothing, the chain still works if its
     // joint moves something further out.
     let bare = ARM3.replace(
@@ -339,4 +386,56 @@ fn the_shipped_models_load_validate_and_hang_under_gravity() {
     assert!(panda.crba(&q7).symmetric_eigenvalues().min() > 0.0);
     let q3 = Vector::<3>::new(0.0, -1.0, 1.0);
     assert!(a3.gravity(&q3)[1].abs() > 10.0);
+}
+
+/// ARM3 with j2 prismatic and an armature on every joint: the algorithms' other branch.
+fn arm3_prismatic() -> SerialChain<3> {
+    ChainSpec::parse_with(
+        &ARM3.replace(r#"name="j2" type="revolute""#, r#"name="j2" type="prismatic""#),
+        &dynamics::ChainOptions {
+            armature: dynamics::Armature::PerJoint(vec![0.1, 0.3, 0.02]),
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .build::<3>([0.0, 0.0, -9.81])
+    .unwrap()
+}
+
+#[test]
+fn a_prismatic_joint_and_armature_keep_the_identities() {
+    let c = arm3_prismatic();
+    let q = v3(0.3, 0.12, 2.0);
+    let qd = v3(-0.4, 0.3, 1.1);
+    let m = c.crba(&q);
+    let z = Vector::<3>::zeros();
+    let g = c.rnea(&q, &z, &z);
+    // M's columns are RNEA's answers to unit accelerations (armature included on both sides).
+    for j in 0..3 {
+        let mut e = z;
+        e[j] = 1.0;
+        let col = c.rnea(&q, &z, &e) - g;
+        assert!((col - m.column(j)).abs().max() < 1e-12, "column {j}");
+    }
+    // The armature is on the diagonal only: without it M differs by exactly diag(0.1, 0.3, 0.02).
+    let mut bare = c;
+    for l in bare.links.iter_mut() {
+        l.armature = 0.0;
+    }
+    let d = m - bare.crba(&q);
+    assert!((d - Matrix::<3>::from_diagonal(&v3(0.1, 0.3, 0.02))).abs().max() < 1e-15);
+    // The velocity terms of the RNEA equal C q̇ from M's Christoffel symbols, and Ṁ − 2C is skew.
+    let cm = c.christoffel_c(&q, &qd);
+    let bias = c.rnea(&q, &qd, &z) - g;
+    assert!((cm * qd - bias).abs().max() < 1e-6, "{} vs {}", cm * qd, bias);
+    let h = 1e-6;
+    let mdot = (c.crba(&(q + qd * h)) - c.crba(&(q - qd * h))) / (2.0 * h);
+    let s = mdot - cm * 2.0;
+    assert!((s + s.transpose()).abs().max() < 1e-6);
+    // Sliding the joint moves the centre of mass of the bodies beyond it along its axis.
+    let c0 = c.com_positions(&v3(0.3, 0.0, 2.0));
+    let c1 = c.com_positions(&v3(0.3, 0.1, 2.0));
+    assert!(((c1[2] - c0[2]).norm() - 0.1).abs() < 1e-12);
+    assert!(((c1[1] - c0[1]).norm() - 0.1).abs() < 1e-12);
+    assert!((c1[0] - c0[0]).norm() < 1e-15);
 }

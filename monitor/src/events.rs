@@ -32,6 +32,30 @@ impl Change {
     }
 }
 
+/// Cycles that carried a flag: how many, and the first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct Tally {
+    pub cycles: u64,
+    pub first_k: Option<u64>,
+}
+
+impl Tally {
+    fn see(&mut self, k: u64, on: bool) {
+        if on {
+            self.cycles += 1;
+            self.first_k.get_or_insert(k);
+        }
+    }
+
+    /// How the report lists it: "none", or "N cycles from k = K".
+    pub fn describe(&self) -> String {
+        match self.first_k {
+            None => "none".into(),
+            Some(k) => format!("{} cycles, the first at k = {k}", self.cycles),
+        }
+    }
+}
+
 /// A peer that died, noticed by the shell.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Death {
@@ -52,6 +76,10 @@ pub struct EventLog {
     /// k of the first cycle of each restarted plant.
     pub restarts: Vec<u64>,
     pub deaths: Vec<Death>,
+    /// Cycles whose applied torque was clipped to an effort limit (`SATURATED`).
+    pub saturated: Tally,
+    /// Cycles with a joint outside its position range (`OUT_OF_RANGE`).
+    pub out_of_range: Tally,
     #[serde(skip)]
     epoch: Option<u64>,
     #[serde(skip)]
@@ -115,6 +143,9 @@ impl EventLog {
             k,
             c.truth.flags & flags::SAFE_TORQUE != 0,
         );
+        self.saturated.see(k, c.truth.flags & flags::SATURATED != 0);
+        self.out_of_range
+            .see(k, c.truth.flags & flags::OUT_OF_RANGE != 0);
         extend(
             &mut self.open_silent,
             &mut self.controller_silent,
@@ -244,5 +275,30 @@ mod tests {
             }]
         );
         assert_eq!(log.deaths[0].k, 49);
+    }
+
+    #[test]
+    fn saturated_and_out_of_range_cycles_are_counted_from_their_first_k() {
+        let mut log = EventLog::default();
+        for k in 0..100u64 {
+            let mut fl = 0;
+            // Saturated k = 10..=19 and 50 (11 cycles); out of range from 70 on (30 cycles).
+            if (10..20).contains(&k) || k == 50 {
+                fl |= flags::SATURATED;
+            }
+            if k >= 70 {
+                fl |= flags::OUT_OF_RANGE;
+            }
+            log.see(&cycle(k, 0, fl, true), 0.0);
+        }
+        assert_eq!(
+            log.saturated,
+            Tally {
+                cycles: 11,
+                first_k: Some(10)
+            }
+        );
+        assert_eq!(log.out_of_range.describe(), "30 cycles, the first at k = 70");
+        assert_eq!(Tally::default().describe(), "none");
     }
 }

@@ -309,10 +309,26 @@ pub fn report_txt(s: &Summary) -> String {
         for d in &ev.deaths {
             let _ = writeln!(o, "  {} gone     after k = {}: {}", d.who, d.k, d.how);
         }
+        if ev.saturated.cycles > 0 {
+            let _ = writeln!(
+                o,
+                "  torque saturated   {} (applied torque clipped to the effort limit)",
+                ev.saturated.describe()
+            );
+        }
+        if ev.out_of_range.cycles > 0 {
+            let _ = writeln!(
+                o,
+                "  out of range       {} (a joint outside its position range)",
+                ev.out_of_range.describe()
+            );
+        }
         if ev.safe_torque.is_empty()
             && ev.controller_silent.is_empty()
             && ev.deaths.is_empty()
             && ev.restarts.is_empty()
+            && ev.saturated.cycles == 0
+            && ev.out_of_range.cycles == 0
         {
             let _ = writeln!(o, "  none");
         }

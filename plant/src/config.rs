@@ -5,6 +5,10 @@
 //! [plant]
 //! model = "planar2"                    # or "models/ur5.urdf" (relative to the scenario)
 //! gravity = [0.0, 0.0, -9.81]          # URDF arms only (the default)
+//! tip = "tool0"                        # URDF: the link the chain ends at (default: found)
+//! lock = { finger_joint1 = 0.04 }      # URDF: joints held at a position (others off the chain: 0)
+//! armature = 0.1                       # URDF: reflected rotor inertia, kg·m² (or one per joint)
+//! effort_limit = true                  # URDF: saturate the torque at <limit effort>
 //! params = { ZZ1R = 3.9, L = 1.0 }     # overrides of the paper's values
 //! q0 = [0.0, 0.0]                      # default: where the reference starts
 //! qd0 = [0.0, 0.0]
@@ -31,6 +35,19 @@ pub struct PlantConfig {
     /// Gravity in the base frame, m/s² (URDF arms only; default 9.81 along −z).
     #[serde(default)]
     pub gravity: Option<[f64; 3]>,
+    /// The link a URDF chain ends at (default: the last movable joint, or where the tree
+    /// branches into subtrees that move).
+    #[serde(default)]
+    pub tip: Option<String>,
+    /// URDF joints held at a position, rad or m.
+    #[serde(default)]
+    pub lock: BTreeMap<String, f64>,
+    /// Reflected rotor inertia added to M's diagonal, kg·m².
+    #[serde(default)]
+    pub armature: Option<scenario::ArmatureConfig>,
+    /// Saturate each applied torque at the URDF's `<limit effort>` (flagged, counted).
+    #[serde(default = "yes")]
+    pub effort_limit: bool,
     #[serde(default)]
     pub params: BTreeMap<String, f64>,
     #[serde(default)]
@@ -50,6 +67,10 @@ impl Default for PlantConfig {
         Self {
             model: default_model(),
             gravity: None,
+            tip: None,
+            lock: BTreeMap::new(),
+            armature: None,
+            effort_limit: true,
             params: BTreeMap::new(),
             q0: None,
             qd0: None,
@@ -70,8 +91,17 @@ impl PlantConfig {
         &self,
         base_dir: &std::path::Path,
     ) -> Result<dynamics::ArmSpec, dynamics::ArmError> {
-        dynamics::ArmSpec::resolve(&self.model, base_dir, self.gravity)
+        dynamics::ArmSpec::resolve(
+            &self.model,
+            base_dir,
+            self.gravity,
+            &scenario::chain_options(&self.tip, &self.lock, &self.armature),
+        )
     }
+}
+
+fn yes() -> bool {
+    true
 }
 
 fn default_substeps() -> u32 {

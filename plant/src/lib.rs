@@ -4,6 +4,7 @@
 pub mod config;
 pub mod integrator;
 pub mod noise;
+pub mod describe;
 pub mod offline;
 pub mod params;
 pub mod sim;

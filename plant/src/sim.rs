@@ -221,6 +221,10 @@ impl<const N: usize> Actuator<N> {
 #[derive(Debug, Clone)]
 pub struct PlantSetup<M, const N: usize> {
     pub params: ParamSet<M, N>,
+    /// |τ_j| is clipped to effort_j before it is applied (∞: no limit).
+    pub effort: [f64; N],
+    /// Each joint's position range, reported when left ([−∞, ∞]: none).
+    pub range: [[f64; 2]; N],
     pub noise: [NoiseSpec; 3],
     pub q0: [f64; N],
     pub qd0: [f64; N],
@@ -331,8 +335,18 @@ impl<const N: usize> PlantSetup<Arm<N>, N> {
             params.noise_rms[s] = rms;
             params.noisy[s] = spec.kind != NoiseKind::None;
         }
+        let (lo, hi) = params.model.position_range();
+        let limits = params.model.effort_limits();
         Ok(Self {
             params,
+            effort: std::array::from_fn(|j| {
+                if cfg.effort_limit {
+                    limits[j]
+                } else {
+                    f64::INFINITY
+                }
+            }),
+            range: std::array::from_fn(|j| [lo[j], hi[j]]),
             noise,
             q0,
             qd0,
@@ -440,6 +454,8 @@ pub struct PlantSim<M, const N: usize> {
     actuator: Actuator<N>,
     last_qd_meas: [f64; N],
     pending_flags: u32,
+    effort: [f64; N],
+    range: [[f64; 2]; N],
 }
 
 impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
@@ -467,6 +483,8 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
             actuator: Actuator::new(setup.max_misses),
             last_qd_meas: setup.qd0,
             pending_flags: 0,
+            effort: setup.effort,
+            range: setup.range,
         }
     }
 
@@ -500,6 +518,9 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
     /// Sample k: what the sensors read at t_k (advances the noise streams by one).
     pub fn measure(&mut self) -> (Measurement<N>, u32) {
         let t = self.k as f64 * TS;
+        if (0..N).any(|j| !(self.range[j][0]..=self.range[j][1]).contains(&self.q[j])) {
+            self.pending_flags |= flags::OUT_OF_RANGE;
+        }
         let mut m = Measurement {
             q: [0.0; N],
             qd: [0.0; N],
@@ -533,9 +554,17 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
     /// Applies command k (None: it missed its budget) over [t_k, t_{k+1}); k ← k + 1.
     /// Returns the flags of what was applied (carried by sample k + 1).
     pub fn advance(&mut self, cmd: Option<&[f64; N]>) -> u32 {
-        let (tau, fl) = self
+        let (mut tau, mut fl) = self
             .actuator
             .decide(cmd, &self.last_qd_meas, self.params.safe_damping);
+        // The actuator delivers at most its rating, whatever was asked (the safe torque too).
+        for j in 0..N {
+            let lim = self.effort[j];
+            if tau[j].abs() > lim {
+                tau[j] = lim.copysign(tau[j]);
+                fl |= flags::SATURATED;
+            }
+        }
         self.tau_applied = Vector::<N>::from(tau);
         rk4(
             &self.params.model,

@@ -139,6 +139,8 @@ pub fn flag_list() -> Vec<(&'static str, u32)> {
         ("PARAM_CHANGE", PARAM_CHANGE),
         ("BAD_COMMAND", BAD_COMMAND),
         ("END_OF_RUN", END_OF_RUN),
+        ("SATURATED", SATURATED),
+        ("OUT_OF_RANGE", OUT_OF_RANGE),
         ("NON_FINITE_SAMPLE", NON_FINITE_SAMPLE),
         ("SEQ_GAP", SEQ_GAP),
         ("ILL_CONDITIONED", ILL_CONDITIONED),

@@ -78,6 +78,12 @@ pub mod flags {
     /// Plant: the last cycle of this run (its scenario's end, or a stop signal). A plant whose
     /// streams stop without it died.
     pub const END_OF_RUN: u32 = 1 << 4;
+    /// Plant: the torque applied over the interval before this sample was clipped to a joint's
+    /// effort limit (the URDF's `<limit effort>`); the measured τ is the clipped one.
+    pub const SATURATED: u32 = 1 << 5;
+    /// Plant: at this sample a joint is outside its position range (the URDF's `<limit lower
+    /// upper>`). Reported only: no hard stop is simulated.
+    pub const OUT_OF_RANGE: u32 = 1 << 6;
     /// Controller: the sample had a non-finite value; the previous measurement was reused.
     pub const NON_FINITE_SAMPLE: u32 = 1 << 8;
     /// Controller: a gap in sequence numbers (lost samples) before this one.

@@ -57,9 +57,9 @@ pub struct TimelineEntry {
     pub set: BTreeMap<String, f64>,
 }
 
-/// The `[plant]` section as a process other than the plant reads it: which model, with which
-/// parameter overrides. Everything else in the section is the plant's and is not looked at
-/// (the plant itself rejects unknown keys).
+/// The `[plant]` section as a process other than the plant reads it: which model, reduced to
+/// which chain, with which parameter overrides. Everything else in the section is the plant's
+/// and is not looked at (the plant itself rejects unknown keys).
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 pub struct ModelSpec {
     #[serde(default = "default_model")]
@@ -69,8 +69,51 @@ pub struct ModelSpec {
     /// Gravity of a URDF arm in its base frame (default 9.81 along −z).
     #[serde(default)]
     pub gravity: Option<[f64; 3]>,
+    #[serde(default)]
+    pub tip: Option<String>,
+    #[serde(default)]
+    pub lock: BTreeMap<String, f64>,
+    #[serde(default)]
+    pub armature: Option<ArmatureConfig>,
     #[serde(flatten)]
     pub rest: toml::Table,
+}
+
+impl ModelSpec {
+    /// The model this section names, reduced as it says, relative to `base_dir`.
+    pub fn arm_spec(&self, base_dir: &Path) -> Result<dynamics::ArmSpec, dynamics::ArmError> {
+        dynamics::ArmSpec::resolve(
+            &self.model,
+            base_dir,
+            self.gravity,
+            &chain_options(&self.tip, &self.lock, &self.armature),
+        )
+    }
+}
+
+/// `armature = 0.1` (every joint) or `armature = [0.1, 0.1, …]` (one per chain joint), kg·m².
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum ArmatureConfig {
+    All(f64),
+    PerJoint(Vec<f64>),
+}
+
+/// How the `[plant]` keys `tip`, `lock` and `armature` reduce a URDF tree.
+pub fn chain_options(
+    tip: &Option<String>,
+    lock: &BTreeMap<String, f64>,
+    armature: &Option<ArmatureConfig>,
+) -> dynamics::ChainOptions {
+    dynamics::ChainOptions {
+        tip: tip.clone(),
+        lock: lock.clone(),
+        armature: match armature {
+            None => dynamics::Armature::None,
+            Some(ArmatureConfig::All(a)) => dynamics::Armature::All(*a),
+            Some(ArmatureConfig::PerJoint(v)) => dynamics::Armature::PerJoint(v.clone()),
+        },
+    }
 }
 
 fn default_model() -> String {

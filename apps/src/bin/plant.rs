@@ -58,6 +58,11 @@ enum Cmd {
     /// held over it) and print t,q1..qn,qd1..qdn (initial state, then after each period). No
     /// noise, no IPC. `--q0=-0.4,0.2` and `--q0 -0.4,0.2` both work.
     Simulate(SimArgs),
+    /// Print the chain a URDF reduces to: its joints (type, axis, limits, damping, friction,
+    /// armature), the joints locked and at what value, the links merged into each body, the
+    /// moving mass, and any warnings. `plant run`, `plant simulate` and the controller follow
+    /// exactly this chain.
+    Describe(plant_cmd::DescribeArgs),
 }
 
 fn main() {
@@ -76,6 +81,7 @@ fn main() {
             timeout,
         } => plant_cmd::param_cli(&deployment, ParamOp::Get, &names, timeout),
         Cmd::Simulate(a) => plant_cmd::simulate(&a).map(|_| 0),
+        Cmd::Describe(a) => plant_cmd::describe(&a).map(|_| 0),
     };
     apps::exit_with("plant", r);
 }
@@ -108,6 +114,11 @@ fn run(a: RunArgs) -> Result<()> {
         .plant
         .arm_spec(&scenario::base_dir(&a.config))
         .map_err(|e| anyhow!("{}: plant.{e}", a.config.display()))?;
+    if let ArmSpec::Urdf { spec: chain, .. } = &spec {
+        for w in &chain.warnings {
+            eprintln!("plant: warning: {w}");
+        }
+    }
     let n = spec.joints();
     protocol::with_joints!(n, N => run_n::<N>(a, sc, traj, spec),
         else bail!("{}: the model has {n} joints; this build drives 1 to {}", a.config.display(), protocol::MAX_JOINTS))
