@@ -72,9 +72,10 @@ pub struct SimArgs {
     /// Initial joint velocities "qd1,…,qdn", rad/s (default zeros).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub qd0: Option<Vec<f64>>,
-    /// RK4 steps per 1 ms period (1 to 1000).
-    #[arg(long, default_value_t = 4)]
-    pub substeps: u32,
+    /// RK4 steps per 1 ms period (1 to 1000; default: 4, or more where the arm's damping over
+    /// its inertia needs them for RK4 to stay stable, as the plant chooses).
+    #[arg(long)]
+    pub substeps: Option<u32>,
     /// Gravity in the URDF's base frame "gx,gy,gz", m/s² (default 0,0,-9.81).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub gravity: Option<Vec<f64>>,
@@ -116,9 +117,6 @@ fn run_sim<M: dynamics::Manipulator<N>, const N: usize>(
     text: &str,
     model: M,
 ) -> Result<()> {
-    if !(1..=1000).contains(&a.substeps) {
-        bail!("--substeps must be 1..=1000");
-    }
     let mut model = model;
     let names = a
         .set
@@ -137,9 +135,25 @@ fn run_sim<M: dynamics::Manipulator<N>, const N: usize>(
         .map_err(|e| anyhow!("{}: {e}", a.torque.display()))?;
     let q0 = plant::offline::initial::<N>("--q0", a.q0.as_deref())?;
     let qd0 = plant::offline::initial::<N>("--qd0", a.qd0.as_deref())?;
+    let stable = plant::integrator::stable_substeps(
+        &model,
+        &[dynamics::Vector::<N>::from(q0)],
+        TS,
+        plant::config::DEFAULT_SUBSTEPS,
+    );
+    let substeps = a.substeps.unwrap_or(stable);
+    if !(1..=1000).contains(&substeps) {
+        bail!("--substeps must be 1..=1000");
+    }
+    if substeps < stable {
+        eprintln!(
+            "plant: warning: --substeps {substeps} is below the {stable} this arm's damping over \
+             its inertia needs for RK4 to stay stable"
+        );
+    }
     print!(
         "{}",
-        plant::offline::simulate(&model, q0, qd0, &rows, TS, a.substeps)
+        plant::offline::simulate(&model, q0, qd0, &rows, TS, substeps)
     );
     Ok(())
 }

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Makes clients/python/.venv with the official iceoryx2 Python package (the version of the Rust
-# side), which the Python client and its end-to-end tests use.
+# side), which the Python client and its end-to-end tests use, and Pinocchio (`pin`), the
+# independent rigid-body library the test suite checks the simulated chains against
+# (pin_reference.py; test-only, about 400 MB installed).
 set -euo pipefail
 cd "$(dirname "$0")"
 if ! python3 -m venv --help >/dev/null 2>&1 || ! python3 -c 'import ensurepip' 2>/dev/null; then
@@ -9,4 +11,5 @@ if ! python3 -m venv --help >/dev/null 2>&1 || ! python3 -c 'import ensurepip' 2
 fi
 [ -x .venv/bin/python ] || python3 -m venv .venv
 .venv/bin/python -c 'import iceoryx2' 2>/dev/null || .venv/bin/pip install -q 'iceoryx2==0.10.0'
-.venv/bin/python -c 'import iceoryx2; print("iceoryx2 for Python ready in", __import__("sys").prefix)'
+.venv/bin/python -c 'import pinocchio' 2>/dev/null || .venv/bin/pip install -q 'pin==4.1.0'
+.venv/bin/python -c 'import iceoryx2, pinocchio; print("iceoryx2", "and pinocchio", pinocchio.__version__, "for Python ready in", __import__("sys").prefix)'

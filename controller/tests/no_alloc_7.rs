@@ -20,6 +20,7 @@ fn seven_joint_cycles_allocate_nothing() {
         "../models/panda.urdf",
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios"),
         None,
+        &Default::default(),
     )
     .unwrap();
     let arm = spec.build::<7>().unwrap();

@@ -12,7 +12,7 @@
 //! params = { ZZ1R = 3.9, L = 1.0 }     # overrides of the paper's values
 //! q0 = [0.0, 0.0]                      # default: where the reference starts
 //! qd0 = [0.0, 0.0]
-//! substeps = 4                         # RK4 substeps per 1 ms
+//! substeps = 4                         # RK4 substeps per 1 ms (default: 4, or what stability needs)
 //! [plant.noise.q]                      # likewise noise.qd, noise.tau
 //! kind = "hp"                          # none | hp | white (hp30 / w30: with snr_db = 30)
 //! snr_db = 30.0                        # or rms = [σ1, σ2] (absolute)
@@ -54,8 +54,10 @@ pub struct PlantConfig {
     pub q0: Option<Vec<f64>>,
     #[serde(default)]
     pub qd0: Option<Vec<f64>>,
-    #[serde(default = "default_substeps")]
-    pub substeps: u32,
+    /// RK4 substeps per 1 ms; default: 4, or more where the arm's damping over its inertia
+    /// needs them for RK4 to stay stable ([`crate::integrator::stable_substeps`]).
+    #[serde(default)]
+    pub substeps: Option<u32>,
     #[serde(default)]
     pub noise: NoiseSection,
     #[serde(default)]
@@ -74,7 +76,7 @@ impl Default for PlantConfig {
             params: BTreeMap::new(),
             q0: None,
             qd0: None,
-            substeps: default_substeps(),
+            substeps: None,
             noise: NoiseSection::default(),
             safety: SafetyConfig::default(),
         }
@@ -104,9 +106,8 @@ fn yes() -> bool {
     true
 }
 
-fn default_substeps() -> u32 {
-    4
-}
+/// The substeps of a plant that is not told otherwise, where stability allows.
+pub const DEFAULT_SUBSTEPS: u32 = 4;
 
 /// `[plant.noise]`: one entry per measured signal.
 #[derive(Debug, Clone, Deserialize, PartialEq, Default)]

@@ -28,6 +28,51 @@ pub fn rk4<M: Manipulator<N>, const N: usize>(
     }
 }
 
+/// The fewest RK4 substeps per period `dt` (at least `floor`) that keep the integration stable
+/// at every posture given: classical RK4 is stable for a decaying mode λ while |λ h| < 2.78;
+/// this keeps |λ h| ≤ 1.5. The fastest mode of a damped arm is the largest eigenvalue of
+/// M⁻¹ D (damping over inertia: a published xArm7 wrist has 10 N·m·s/rad on 7e-4 kg·m², about
+/// 1.5e4 /s, which four substeps of 1 ms integrate into a blow-up). It is found generically, as
+/// the spectral radius of ∂q̈/∂q̇ by central differences at a small velocity (so Coulomb
+/// friction, discontinuous at 0, does not switch inside the difference).
+pub fn stable_substeps<M: Manipulator<N>, const N: usize>(
+    model: &M,
+    postures: &[Vector<N>],
+    dt: f64,
+    floor: u32,
+) -> u32 {
+    let (h, v0) = (1e-6, Vector::<N>::repeat(1e-3));
+    let tau = Vector::<N>::zeros();
+    let mut rate = 0.0f64;
+    for q in postures {
+        // Dynamic: set-up code, and nalgebra's eigen-solver is not generic over const N.
+        let mut jac = nalgebra::DMatrix::<f64>::zeros(N, N);
+        for j in 0..N {
+            let (mut a, mut b) = (v0, v0);
+            a[j] += h;
+            b[j] -= h;
+            let col = (model.forward(q, &a, &tau) - model.forward(q, &b, &tau)) / (2.0 * h);
+            for i in 0..N {
+                jac[(i, j)] = col[i];
+            }
+        }
+        if jac.iter().all(|x| x.is_finite()) {
+            let r = jac
+                .complex_eigenvalues()
+                .iter()
+                .map(|e| e.norm())
+                .fold(0.0, f64::max);
+            rate = rate.max(r);
+        }
+    }
+    let need = (rate * dt / 1.5).ceil();
+    if need.is_finite() {
+        (need as u32).clamp(floor, 1000)
+    } else {
+        floor
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -54,6 +99,31 @@ mod tests {
             assert!((q[j] - (q0 + v0 * t + 0.5 * qdd[j] * t * t)).abs() < 1e-15);
             assert!((qd[j] - (v0 + qdd[j] * t)).abs() < 1e-15);
         }
+    }
+
+    #[test]
+    fn stiff_damping_gets_the_substeps_that_keep_rk4_stable() {
+        // Planar arm with constant M (MX2 = MY2 = 0) and FV2 = 50 on ZZ2 = 0.005 (plus
+        // coupling): M⁻¹D has a mode near FV2 / ZZ2·(1 + small) ≈ 1e4 /s, so 1 ms needs
+        // ceil(1e4 · 1e-3 / 1.5) ≈ 7 substeps; the paper's own arm needs no more than 4.
+        let stiff = Planar2 {
+            x: [3.9, 0.005, 0.0, 0.0, 0.3, 0.0, 50.0, 0.0],
+            l: 1.0,
+        };
+        let q = [Vector::<2>::new(0.3, 0.2)];
+        let n = stable_substeps(&stiff, &q, 1e-3, 4);
+        assert!((7..=8).contains(&n), "{n}");
+        assert_eq!(stable_substeps(&Planar2::default(), &q, 1e-3, 4), 4);
+        // And with those substeps a free decay stays bounded; with 1 it blows up.
+        let run = |sub: u32| {
+            let (mut q, mut qd) = (Vector::<2>::new(0.3, 0.2), Vector::<2>::new(0.0, 1.0));
+            for _ in 0..200 {
+                rk4(&stiff, &mut q, &mut qd, &Vector::<2>::zeros(), 1e-3, sub);
+            }
+            qd.norm()
+        };
+        assert!(run(n) < 1.0, "{}", run(n));
+        assert!(!(run(1) < 1e3), "{}", run(1));
     }
 
     #[test]

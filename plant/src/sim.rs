@@ -229,6 +229,8 @@ pub struct PlantSetup<M, const N: usize> {
     pub q0: [f64; N],
     pub qd0: [f64; N],
     pub substeps: u32,
+    /// What the plant should say at start-up about its setup (e.g. too few substeps).
+    pub notes: Vec<String>,
     pub max_misses: u32,
     pub budget_ns: u64,
     pub seed: u64,
@@ -283,8 +285,10 @@ impl<const N: usize> PlantSetup<Arm<N>, N> {
         if !(1..=100_000).contains(&cfg.safety.budget_us) {
             return Err(invalid("safety.budget_us", "must be 1..=100000 µs"));
         }
-        if !(1..=1000).contains(&cfg.substeps) {
-            return Err(invalid("substeps", "must be 1..=1000"));
+        if let Some(s) = cfg.substeps {
+            if !(1..=1000).contains(&s) {
+                return Err(invalid("substeps", "must be 1..=1000"));
+            }
         }
         let pairs: Vec<(&str, f64)> = cfg.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
         let mut params = base.with(&pairs)?;
@@ -335,6 +339,26 @@ impl<const N: usize> PlantSetup<Arm<N>, N> {
             params.noise_rms[s] = rms;
             params.noisy[s] = spec.kind != NoiseKind::None;
         }
+        // Postures for the stiffness: the start and ten points along the reference.
+        let postures: Vec<Vector<N>> = std::iter::once(Vector::<N>::from(q0))
+            .chain((0..10).map(|i| {
+                Vector::<N>::from(traj.eval::<N>(duration_s * i as f64 / 10.0).q)
+            }))
+            .collect();
+        let stable = crate::integrator::stable_substeps(
+            &params.model,
+            &postures,
+            TS,
+            crate::config::DEFAULT_SUBSTEPS,
+        );
+        let substeps = cfg.substeps.unwrap_or(stable);
+        let mut notes = Vec::new();
+        if substeps < stable {
+            notes.push(format!(
+                "substeps = {substeps} is below the {stable} this arm's damping over its inertia \
+                 needs for RK4 to stay stable; the simulation may blow up (and freeze)"
+            ));
+        }
         let (lo, hi) = params.model.position_range();
         let limits = params.model.effort_limits();
         Ok(Self {
@@ -350,7 +374,8 @@ impl<const N: usize> PlantSetup<Arm<N>, N> {
             noise,
             q0,
             qd0,
-            substeps: cfg.substeps,
+            substeps,
+            notes,
             max_misses: cfg.safety.max_misses,
             budget_ns: cfg.safety.budget_us * 1000,
             seed,

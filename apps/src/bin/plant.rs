@@ -130,6 +130,9 @@ fn run_n<const N: usize>(a: RunArgs, sc: Scenario, traj: Trajectory, spec: ArmSp
         .map_err(|e| anyhow!("{}: plant.{e}", a.config.display()))?;
     let setup = PlantSetup::new(&sc.plant, arm, &traj, sc.duration_s, sc.seed)
         .map_err(|e| anyhow!("{}: {e}", a.config.display()))?;
+    for n in &setup.notes {
+        eprintln!("plant: warning: {n}");
+    }
     let dep = deployment::resolve_name(a.deployment, sc.deployment.clone());
     let rtc = sc
         .rt()
@@ -174,9 +177,10 @@ fn run_n<const N: usize>(a: RunArgs, sc: Scenario, traj: Trajectory, spec: ArmSp
         cycles.to_string()
     };
     eprintln!(
-        "plant: deployment {dep}, scenario {}, model {} ({N} joints), {n_cycles} cycles, wait={:?}, {}",
+        "plant: deployment {dep}, scenario {}, model {} ({N} joints, {} RK4 substeps), {n_cycles} cycles, wait={:?}, {}",
         sc.display_name(&a.config),
         spec.label(),
+        setup.substeps,
         rtc.wait,
         rep.summary()
     );
