@@ -146,7 +146,10 @@ impl<const N: usize> PlantLoop<N> {
                 cmd_arrival_ns: arrival,
                 epoch: self.sim.epoch(),
                 misses: self.sim.total_misses(),
-                flags: applied_flags | (r.sample_flags & flags::PARAM_CHANGE) | r.end_flag,
+                // The sample's flags about the state at t_k belong to truth k too.
+                flags: applied_flags
+                    | (r.sample_flags & (flags::PARAM_CHANGE | flags::OUT_OF_RANGE))
+                    | r.end_flag,
                 ..Truth::default()
             };
             let applied = self.sim.applied_tau();

@@ -125,7 +125,29 @@ impl EventLog {
             self.restarts.push(k);
             self.epoch = None;
         }
-        let epoch = c.truth.epoch;
+        self.see_plant(k, t, c.truth.epoch, c.truth.flags);
+        extend(
+            &mut self.open_silent,
+            &mut self.controller_silent,
+            k,
+            c.telemetry.is_none() && c.command.is_none(),
+        );
+        self.last_k = Some(k);
+    }
+
+    /// The log of a lockstep run, from its rows (plant flags and epochs; no peers to lose).
+    pub fn of_rows(rows: &[crate::signals::SignalRow]) -> Self {
+        let mut log = EventLog::default();
+        for r in rows {
+            log.see_plant(r.k, r.t, r.epoch, r.flags);
+            log.last_k = Some(r.k);
+        }
+        log.close();
+        log
+    }
+
+    /// What the plant's side of cycle k says: its parameter epoch and flags.
+    fn see_plant(&mut self, k: u64, t: f64, epoch: u64, fl: u32) {
         if let Some(e) = self.epoch {
             if epoch != e {
                 self.changes.push(Change {
@@ -141,18 +163,10 @@ impl EventLog {
             &mut self.open_safe,
             &mut self.safe_torque,
             k,
-            c.truth.flags & flags::SAFE_TORQUE != 0,
+            fl & flags::SAFE_TORQUE != 0,
         );
-        self.saturated.see(k, c.truth.flags & flags::SATURATED != 0);
-        self.out_of_range
-            .see(k, c.truth.flags & flags::OUT_OF_RANGE != 0);
-        extend(
-            &mut self.open_silent,
-            &mut self.controller_silent,
-            k,
-            c.telemetry.is_none() && c.command.is_none(),
-        );
-        self.last_k = Some(k);
+        self.saturated.see(k, fl & flags::SATURATED != 0);
+        self.out_of_range.see(k, fl & flags::OUT_OF_RANGE != 0);
     }
 
     /// The shell noticed a dead peer.

@@ -15,6 +15,7 @@
 //! parses the whole file (unknown top-level keys rejected, line numbers in errors) while reading
 //! only the section it owns in full; the launcher parses every section.
 
+pub mod generate;
 pub mod trajectory;
 
 use rt::RtConfig;

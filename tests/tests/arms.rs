@@ -354,3 +354,93 @@ fn damping_and_coulomb_friction_match_pinocchios() {
         joints: 3,
     });
 }
+
+fn flagged(rows: &[Vec<String>], head: &[String], bit: u32) -> Vec<u64> {
+    let (ik, ifl) = (
+        head.iter().position(|h| h == "k").unwrap(),
+        head.iter().position(|h| h == "flags").unwrap(),
+    );
+    rows.iter()
+        .filter(|r| r[ifl].parse::<u32>().unwrap() & bit != 0)
+        .map(|r| r[ik].parse().unwrap())
+        .collect()
+}
+
+/// arm3 with joint 2's rating cut to 8 N·m (gravity alone needs more at the reference's
+/// postures) and joint 1's range cut to ±0.2 rad (the reference goes to ±0.5): the plant clips
+/// and flags, and the report counts exactly the flagged cycles from the first one, live (three
+/// processes) and in lockstep.
+#[test]
+fn a_saturated_torque_and_a_joint_out_of_range_are_flagged_and_counted() {
+    let dir = tmp("arms-saturation");
+    let urdf = std::fs::read_to_string(model("arm3.urdf")).unwrap();
+    let mut n = 0;
+    let cut: String = urdf
+        .lines()
+        .map(|l| {
+            if l.contains("<limit ") {
+                n += 1;
+                match n {
+                    1 => l.replace(r#"lower="-6.283" upper="6.283""#, r#"lower="-0.2" upper="0.2""#),
+                    2 => l.replace(r#"effort="150""#, r#"effort="8""#),
+                    _ => l.to_string(),
+                }
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert_eq!(n, 3);
+    std::fs::write(dir.join("arm3-cut.urdf"), cut).unwrap();
+    let shipped = std::fs::read_to_string(root().join("scenarios/arm3-noisefree.toml")).unwrap();
+    let dep = deployment("saturation");
+    let text = shipped
+        .replace("../models/arm3.urdf", "arm3-cut.urdf")
+        .replace("duration_s = 8.0", &format!("duration_s = 2.0\ndeployment = \"{dep}\""));
+    let scen = scenario(&dir, "saturation", &text);
+    let mut counts = Vec::new();
+    for live in [false, true] {
+        let out = dir.join(if live { "live" } else { "sim" });
+        let o = if live {
+            let mut m = spawn_monitor_run(&scen, &out, Duration::from_secs(60));
+            m.wait()
+        } else {
+            run(
+                "monitor sim",
+                Command::new(bin("monitor"))
+                    .args(["sim", "--no-plots"])
+                    .arg(&scen)
+                    .arg("--out")
+                    .arg(&out),
+                Duration::from_secs(60),
+            )
+        };
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s = summary(&out);
+        let head: Vec<String> = std::fs::read_to_string(out.join("signals.csv"))
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap()
+            .split(',')
+            .map(String::from)
+            .collect();
+        let rows = signal_rows(&out);
+        let body = &rows[..];
+        for (key, bit) in [
+            ("saturated", protocol::flags::SATURATED),
+            ("out_of_range", protocol::flags::OUT_OF_RANGE),
+        ] {
+            let ks = flagged(body, &head, bit);
+            let ev = &s["events"][key];
+            assert!(ks.len() > 50, "{key} ({}): only {} flagged cycles", if live { "live" } else { "sim" }, ks.len());
+            assert_eq!(ev["cycles"].as_u64(), Some(ks.len() as u64), "{key}: {ev}");
+            assert_eq!(ev["first_k"].as_u64(), Some(ks[0]), "{key}: {ev}");
+            counts.push(ks.len());
+        }
+        let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
+        assert!(report.contains("torque saturated") && report.contains("out of range"), "{report}");
+    }
+    eprintln!("saturated / out of range cycles: sim {:?}, live {:?}", &counts[..2], &counts[2..]);
+}

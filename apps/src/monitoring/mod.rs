@@ -4,4 +4,5 @@ pub mod attach;
 pub mod bench;
 pub mod dashboard;
 pub mod launch;
+pub mod new_arm;
 pub mod offline;

@@ -51,6 +51,13 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     summary.cycles = run.cycles;
     summary.duration_s = run.cycles as f64 * PERIOD_S;
     summary.metrics.clear();
+    let events = monitor::events::EventLog::of_rows(&run.rows);
+    for (what, t) in [("torque saturated", &events.saturated), ("out of range", &events.out_of_range)] {
+        if t.cycles > 0 {
+            println!("  {what}: {}", t.describe());
+        }
+    }
+    summary.events = Some(events);
     write_reports(&out, &summary)?;
     if !no_plots {
         let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * PERIOD_S).collect();

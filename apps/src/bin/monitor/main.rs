@@ -100,6 +100,10 @@ enum Cmd {
         #[arg(long)]
         cycles: u64,
     },
+    /// Write a ready scenario for a URDF arm: a multi-via reference inside its joint limits
+    /// around a mid-range posture, starting where the reference starts, with its effort limits;
+    /// `monitor run` on it then just works.
+    Scenario(apps::monitoring::new_arm::ScenarioArgs),
     /// Launch plant, controller and monitor as three processes for a scenario, apply its
     /// timeline, and leave the report in DIR.
     Run {
@@ -122,6 +126,7 @@ fn main() {
             no_plots,
         } => offline::sim(&scenario, out, no_plots).map(|_| 0),
         Cmd::Attach(a) => attach_cmd(a),
+        Cmd::Scenario(a) => apps::monitoring::new_arm::scenario_cmd(&a).map(|_| 0),
         Cmd::Run {
             scenario,
             out,

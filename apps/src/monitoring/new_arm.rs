@@ -1,0 +1,102 @@
+//! `monitor scenario`: a ready scenario for a URDF arm ([`scenario::generate`]), checked the way
+//! `monitor run` will check it before it is written.
+
+use anyhow::{anyhow, bail, Context, Result};
+use std::path::{Component, Path, PathBuf};
+
+/// `monitor scenario`'s arguments.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ScenarioArgs {
+    /// A URDF file.
+    #[arg(long)]
+    pub model: PathBuf,
+    #[command(flatten)]
+    pub chain: crate::ChainArgs,
+    /// How long the run lasts, s.
+    #[arg(long, default_value_t = 8.0)]
+    pub duration: f64,
+    /// The largest excursion of each joint from the middle of its range, rad (m on a prismatic
+    /// joint: 30 % of its range); never more than 30 % of a joint's range.
+    #[arg(long, default_value_t = 0.3)]
+    pub amplitude: f64,
+    /// Write the scenario here (its `model` is then relative to it) instead of printing it.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// `path` as seen from directory `from` (both made absolute first).
+fn relative(path: &Path, from: &Path) -> Result<PathBuf> {
+    let abs = |p: &Path| -> Result<PathBuf> {
+        std::fs::canonicalize(p).with_context(|| format!("resolving {}", p.display()))
+    };
+    let (p, f) = (abs(path)?, abs(from)?);
+    let pc: Vec<Component> = p.components().collect();
+    let fc: Vec<Component> = f.components().collect();
+    let common = pc.iter().zip(&fc).take_while(|(a, b)| a == b).count();
+    let mut out = PathBuf::new();
+    for _ in common..fc.len() {
+        out.push("..");
+    }
+    for c in &pc[common..] {
+        out.push(c);
+    }
+    Ok(out)
+}
+
+pub fn scenario_cmd(a: &ScenarioArgs) -> Result<()> {
+    let opts = a.chain.options()?;
+    let spec = dynamics::ChainSpec::load(&a.model, &opts)
+        .map_err(|e| anyhow!("{}: {e}", a.model.display()))?;
+    let name = a
+        .out
+        .as_ref()
+        .and_then(|o| o.file_stem())
+        .or_else(|| a.model.file_stem())
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "arm".into());
+    let model = match &a.out {
+        Some(out) => {
+            let dir = scenario::base_dir(out);
+            std::fs::create_dir_all(&dir)
+                .with_context(|| format!("creating {}", dir.display()))?;
+            relative(&a.model, &dir)?
+        }
+        None => std::fs::canonicalize(&a.model)
+            .with_context(|| format!("resolving {}", a.model.display()))?,
+    };
+    let req = scenario::generate::ScenarioRequest {
+        model: model.to_string_lossy().into_owned(),
+        tip: opts.tip.clone(),
+        lock: opts.lock.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+        armature: a.chain.armature.clone(),
+        duration_s: a.duration,
+        amplitude: a.amplitude,
+        name,
+    };
+    let text = scenario::generate::scenario_toml(&spec, &req)?;
+    match &a.out {
+        Some(out) => {
+            if out.exists() {
+                bail!("{} exists; not overwritten", out.display());
+            }
+            std::fs::write(out, &text).with_context(|| format!("writing {}", out.display()))?;
+            // What `monitor run` will check, now: a file that fails it is removed.
+            if let Err(e) = monitor::scenario::prepare(out) {
+                let _ = std::fs::remove_file(out);
+                bail!("the generated scenario does not load (a bug): {e}");
+            }
+            eprintln!(
+                "monitor: wrote {} ({} joints of {:?}); run it with `monitor run {}`",
+                out.display(),
+                spec.joints(),
+                spec.name,
+                out.display()
+            );
+        }
+        None => print!("{text}"),
+    }
+    for w in &spec.warnings {
+        eprintln!("monitor: warning: {w}");
+    }
+    Ok(())
+}
