@@ -16,5 +16,6 @@ pub use chain::{Inertial, JointKind, Link, SerialChain, PAYLOAD_PARAMS, TRIANGLE
 pub use model::{sign0, with_model_params, Manipulator, Matrix, ParamError, Vector};
 pub use planar2::Planar2;
 pub use urdf::{
-    Armature, ChainOptions, ChainSpec, JointInfo, LockedJoint, MergedBody, UrdfError, DEFAULT_GRAVITY,
+    Armature, ChainOptions, ChainSpec, JointInfo, LockedJoint, MergedBody, UrdfError,
+    DEFAULT_GRAVITY,
 };

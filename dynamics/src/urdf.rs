@@ -248,7 +248,9 @@ fn range(j: &urdf_rs::Joint) -> Option<(f64, f64)> {
     use urdf_rs::JointType as T;
     let l = &j.limit;
     match j.joint_type {
-        T::Revolute | T::Prismatic if !(l.lower == 0.0 && l.upper == 0.0) => Some((l.lower, l.upper)),
+        T::Revolute | T::Prismatic if !(l.lower == 0.0 && l.upper == 0.0) => {
+            Some((l.lower, l.upper))
+        }
         _ => None,
     }
 }
@@ -296,10 +298,12 @@ impl<'a> Tree<'a> {
         let mut children = vec![Vec::new(); robot.links.len()];
         let mut parent: Vec<Option<usize>> = vec![None; robot.links.len()];
         let find = |name: &str, joint: &str| {
-            link.get(name).copied().ok_or_else(|| UrdfError::MissingLink {
-                joint: joint.to_string(),
-                link: name.to_string(),
-            })
+            link.get(name)
+                .copied()
+                .ok_or_else(|| UrdfError::MissingLink {
+                    joint: joint.to_string(),
+                    link: name.to_string(),
+                })
         };
         for (ji, j) in robot.joints.iter().enumerate() {
             let p = find(&j.parent.link, &j.name)?;
@@ -362,6 +366,10 @@ impl<'a> Tree<'a> {
     fn joint(&self, j: usize) -> &'a urdf_rs::Joint {
         &self.robot.joints[j]
     }
+}
+
+fn link_body(b: &Option<Inertial>) -> Inertial {
+    b.unwrap_or(Inertial::ZERO)
 }
 
 impl ChainSpec {
@@ -540,10 +548,7 @@ impl ChainSpec {
         for &j in &chain_joints {
             let jt = tree.joint(j);
             use urdf_rs::JointType as T;
-            if !matches!(
-                jt.joint_type,
-                T::Revolute | T::Continuous | T::Prismatic
-            ) {
+            if !matches!(jt.joint_type, T::Revolute | T::Continuous | T::Prismatic) {
                 return Err(UrdfError::JointType {
                     joint: jt.name.clone(),
                     kind: type_name(&jt.joint_type).into(),
@@ -552,7 +557,10 @@ impl ChainSpec {
         }
         if chain_joints.is_empty() {
             let why = match &opts.tip {
-                Some(t) => format!(" between the root {:?} and the tip {t:?}", robot.links[tree.root].name),
+                Some(t) => format!(
+                    " between the root {:?} and the tip {t:?}",
+                    robot.links[tree.root].name
+                ),
                 None => format!(" from the root {:?}", robot.links[tree.root].name),
             };
             return Err(UrdfError::Empty(why));
@@ -598,15 +606,17 @@ impl ChainSpec {
             }
         }
         for (ji, j) in robot.joints.iter().enumerate() {
-            if !is_movable(&j.joint_type) || chain_index.contains_key(&ji) || lock_value.contains_key(&ji) {
+            if !is_movable(&j.joint_type)
+                || chain_index.contains_key(&ji)
+                || lock_value.contains_key(&ji)
+            {
                 continue;
             }
             let mimic = j.mimic.as_ref().and_then(|m| {
                 let mi = robot.joints.iter().position(|x| x.name == m.joint)?;
-                let master = lock_value
-                    .get(&mi)
-                    .map(|v| v.0)
-                    .or_else(|| (!chain_index.contains_key(&mi)).then(|| clamp0(&robot.joints[mi])))?;
+                let master = lock_value.get(&mi).map(|v| v.0).or_else(|| {
+                    (!chain_index.contains_key(&mi)).then(|| clamp0(&robot.joints[mi]))
+                })?;
                 let v = m.multiplier.unwrap_or(1.0) * master + m.offset.unwrap_or(0.0);
                 v.is_finite().then_some(v)
             });
@@ -627,7 +637,9 @@ impl ChainSpec {
         // its inertial into that body (None: the base).
         let n = chain_joints.len();
         let mut links: Vec<Option<Link>> = vec![None; n];
-        let mut bodies: Vec<Inertial> = vec![Inertial::ZERO; n];
+        // None until the body's own link is seen: its inertial is taken as is, not merged into
+        // zero (which would round its centre of mass by an ulp and change every figure after).
+        let mut bodies: Vec<Option<Inertial>> = vec![None; n];
         let mut base = Inertial::ZERO;
         let mut body_links: Vec<Vec<String>> = vec![Vec::new(); n + 1];
         let mut stack: Vec<(usize, Option<usize>, Pose)> = vec![(tree.root, None, Pose::IDENTITY)];
@@ -647,7 +659,10 @@ impl ChainSpec {
                             100.0 * tri
                         ));
                     }
-                    bodies[i] = bodies[i].merged(&b, &at.rot, &at.pos);
+                    bodies[i] = Some(match bodies[i] {
+                        None => b,
+                        Some(body) => body.merged(&b, &at.rot, &at.pos),
+                    });
                 }
                 None => {
                     if let Err(e) = b.check(&format!("link {:?}", link.name)) {
@@ -714,7 +729,7 @@ impl ChainSpec {
         let mut joints = Vec::with_capacity(n);
         for (i, &j) in chain_joints.iter().enumerate() {
             let mut link = links[i].expect("every chain joint is on the walk");
-            link.body = bodies[i];
+            link.body = bodies[i].unwrap_or(Inertial::ZERO);
             out_links.push(link);
             let jt = tree.joint(j);
             let lim = &jt.limit;
@@ -764,11 +779,11 @@ impl ChainSpec {
             merged.push(MergedBody {
                 joint: Some(joints[i].name.clone()),
                 links: ls,
-                mass_kg: bodies[i].mass,
+                mass_kg: link_body(&bodies[i]).mass,
             });
         }
         for (i, b) in bodies.iter().enumerate() {
-            b.check(&format!("the body moved by joint {:?}", joints[i].name))?;
+            link_body(b).check(&format!("the body moved by joint {:?}", joints[i].name))?;
         }
         Ok(ChainSpec {
             name: robot.name.clone(),

@@ -260,7 +260,11 @@ fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
     let b = ChainSpec::parse(&branch).unwrap();
     assert_eq!(b.joint_names, ["j1", "j2"]);
     assert_eq!(b.tip, "b");
-    let locked: Vec<(&str, f64)> = b.locked.iter().map(|l| (l.name.as_str(), l.value)).collect();
+    let locked: Vec<(&str, f64)> = b
+        .locked
+        .iter()
+        .map(|l| (l.name.as_str(), l.value))
+        .collect();
     assert_eq!(locked, [("j3", 0.0), ("side", 0.0)]);
     assert!((b.links[1].body.mass - (2.1 + 1.3 + 0.4 + 1.0)).abs() < 1e-12);
     // An unknown tip and a lock of a joint the file does not have are refused by name.
@@ -272,7 +276,10 @@ fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
         },
     )
     .unwrap_err();
-    assert!(matches!(&e, UrdfError::UnknownTip { tip, .. } if tip == "nowhere"), "{e}");
+    assert!(
+        matches!(&e, UrdfError::UnknownTip { tip, .. } if tip == "nowhere"),
+        "{e}"
+    );
     let e = ChainSpec::parse_with(
         ARM3,
         &dynamics::ChainOptions {
@@ -281,7 +288,10 @@ fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
         },
     )
     .unwrap_err();
-    assert!(matches!(&e, UrdfError::UnknownLock { joint, .. } if joint == "j9"), "{e}");
+    assert!(
+        matches!(&e, UrdfError::UnknownLock { joint, .. } if joint == "j9"),
+        "{e}"
+    );
     // NaN in a file, named.
     let e = ChainSpec::parse(&ARM3.replace(r#"<mass value="2.1"/>"#, r#"<mass value="NaN"/>"#))
         .unwrap_err();
@@ -296,7 +306,10 @@ fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
         r#"iyy="0.012" iyz="0" izz="0.5""#,
     ))
     .unwrap_err();
-    assert!(e.to_string().contains("triangle") && e.to_string().contains("96.8 %"), "{e}");
+    assert!(
+        e.to_string().contains("triangle") && e.to_string().contains("96.8 %"),
+        "{e}"
+    );
     // By a little (izz 0.0161 against 0.016: 0.62 %), it is used as given, with a warning.
     let w = ChainSpec::parse(&ARM3.replace(
         r#"iyy="0.012" iyz="0" izz="0.012""#,
@@ -304,7 +317,9 @@ fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
     ))
     .unwrap();
     assert!(
-        w.warnings.iter().any(|x| x.contains("\"c\"") && x.contains("0.62 %")),
+        w.warnings
+            .iter()
+            .any(|x| x.contains("\"c\"") && x.contains("0.62 %")),
         "{:?}",
         w.warnings
     );
@@ -314,7 +329,10 @@ fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
         r#"ixx="-0.004" ixy="0" ixz="0""#,
     ))
     .unwrap_err();
-    assert!(e.to_string().contains("\"c\"") && e.to_string().contains("semi-definite"), "{e}");
+    assert!(
+        e.to_string().contains("\"c\"") && e.to_string().contains("semi-definite"),
+        "{e}"
+    );
     // A missing <inertial> is zero mass: the link moves nothing, the chain still works if its
     // joint moves something further out.
     let bare = ARM3.replace(
@@ -391,7 +409,10 @@ fn the_shipped_models_load_validate_and_hang_under_gravity() {
 /// ARM3 with j2 prismatic and an armature on every joint: the algorithms' other branch.
 fn arm3_prismatic() -> SerialChain<3> {
     ChainSpec::parse_with(
-        &ARM3.replace(r#"name="j2" type="revolute""#, r#"name="j2" type="prismatic""#),
+        &ARM3.replace(
+            r#"name="j2" type="revolute""#,
+            r#"name="j2" type="prismatic""#,
+        ),
         &dynamics::ChainOptions {
             armature: dynamics::Armature::PerJoint(vec![0.1, 0.3, 0.02]),
             ..Default::default()
@@ -423,11 +444,21 @@ fn a_prismatic_joint_and_armature_keep_the_identities() {
         l.armature = 0.0;
     }
     let d = m - bare.crba(&q);
-    assert!((d - Matrix::<3>::from_diagonal(&v3(0.1, 0.3, 0.02))).abs().max() < 1e-15);
+    assert!(
+        (d - Matrix::<3>::from_diagonal(&v3(0.1, 0.3, 0.02)))
+            .abs()
+            .max()
+            < 1e-15
+    );
     // The velocity terms of the RNEA equal C q̇ from M's Christoffel symbols, and Ṁ − 2C is skew.
     let cm = c.christoffel_c(&q, &qd);
     let bias = c.rnea(&q, &qd, &z) - g;
-    assert!((cm * qd - bias).abs().max() < 1e-6, "{} vs {}", cm * qd, bias);
+    assert!(
+        (cm * qd - bias).abs().max() < 1e-6,
+        "{} vs {}",
+        cm * qd,
+        bias
+    );
     let h = 1e-6;
     let mdot = (c.crba(&(q + qd * h)) - c.crba(&(q - qd * h))) / (2.0 * h);
     let s = mdot - cm * 2.0;

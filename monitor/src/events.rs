@@ -312,7 +312,10 @@ mod tests {
                 first_k: Some(10)
             }
         );
-        assert_eq!(log.out_of_range.describe(), "30 cycles, the first at k = 70");
+        assert_eq!(
+            log.out_of_range.describe(),
+            "30 cycles, the first at k = 70"
+        );
         assert_eq!(Tally::default().describe(), "none");
     }
 }

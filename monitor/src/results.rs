@@ -10,7 +10,7 @@ use controller::Scheme;
 use plant::config::NoiseConfig;
 use scenario::ConfigError;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Noise settings of the study.
 /// `hp30+v`: hp30 on the measured velocity as well (the presets' q̇ is noise-free).
@@ -1251,8 +1251,10 @@ The condition number is max|r_ii| / min|r_ii| of the column-scaled QR (a lower b
     Ok((results.len(), wall))
 }
 
-/// The URDF arms shipped under `models/`, as their scenarios configure them.
-pub const ARM_SCENARIOS: [&str; 7] = [
+/// The URDF arms shipped under `models/`, as their scenarios configure them; the
+/// `published-*` ones are `monitor scenario`'s for the descriptions in `models/published/`
+/// (armature 0.1, no controller settings but the scheme).
+pub const ARM_SCENARIOS: [&str; 13] = [
     "arm3-noisefree",
     "arm3-hp30",
     "ur5-noisefree",
@@ -1260,6 +1262,12 @@ pub const ARM_SCENARIOS: [&str; 7] = [
     "panda-noisefree",
     "panda-hp30",
     "panda-payload-noisefree",
+    "published-franka_panda",
+    "published-ur5",
+    "published-ur10",
+    "published-kinova_j2s6s200",
+    "published-unitree_z1",
+    "published-xarm7",
 ];
 
 /// The other arms: each arm scenario in lockstep (seed 1) with its own controller (mf), the
@@ -1272,8 +1280,12 @@ pub fn arms_section(dir: &Path) -> Result<String, StudyError> {
 The same binaries and the same model-free controller on the arms of `models/` (gravity 9.81 m/s² along −z). \
 Each scenario sets `initial_m`, the order of each joint's inertia (a gain scale, see `controller/src/config.rs`), \
 and the eigenvalue floor below the lightest joint. `pid` uses that M̄ with N̄ = 0 (with the paper's M̄ = I the wrist joints \
-of these arms, 0.0001–0.03 kg·m², are unstable at 1 kHz). max |e| and RMS are the worst joint's, after 0.5 s.\n\n\
-| scenario | joints | controller | max \\|e\\| (rad) | worst joint | RMS e (rad) | M̄ rel. err | diverged |\n|---|---|---|---|---|---|---|---|\n",
+of these arms, 0.0001–0.03 kg·m², are unstable at 1 kHz). The `published-*` scenarios are what `monitor scenario --armature 0.1` \
+writes for the descriptions in `models/published/`: no controller setting but the scheme (M̄ starts at I), a reference about \
+each joint's mid-range posture; `adrc` and `tdc` run with their defaults there. The plant saturates each torque at the \
+file's `<limit effort>`: `saturated` counts the cycles it clipped. max |e| and RMS are the worst joint's, after the \
+scenario's `judge_after_s`.\n\n\
+| scenario | joints | controller | max \\|e\\| (rad) | worst joint | RMS e (rad) | M̄ rel. err | saturated | diverged |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for name in ARM_SCENARIOS {
         let path = dir.join(format!("{name}.toml"));
@@ -1303,6 +1315,12 @@ of these arms, 0.0001–0.03 kg·m², are unstable at 1 kHz). max |e| and RMS ar
             cases.push(("mf".into(), Scheme::Mf, None, shipped));
         }
         cases.push(("pid".into(), Scheme::Pid, None, shipped));
+        if name.starts_with("published-") {
+            // The model-free baselines engineers use, with their defaults, on arms nobody
+            // tuned anything for.
+            cases.push(("adrc".into(), Scheme::Adrc, None, shipped));
+            cases.push(("tdc".into(), Scheme::Tdc, None, shipped));
+        }
         cases.push((
             "computed-torque".into(),
             Scheme::ComputedTorque,
@@ -1336,8 +1354,13 @@ of these arms, 0.0001–0.03 kg·m², are unstable at 1 kHz). max |e| and RMS ar
             } else {
                 format!("{:.3}", t.m_rel_err_rms)
             };
+            let saturated = run
+                .rows
+                .iter()
+                .filter(|r| r.flags & protocol::flags::SATURATED != 0)
+                .count();
             md.push_str(&format!(
-                "| {name} | {} | {label} | {max:.5} | {} | {rms:.6} | {m_err} | {} |\n",
+                "| {name} | {} | {label} | {max:.5} | {} | {rms:.6} | {m_err} | {saturated} | {} |\n",
                 p.joints,
                 j + 1,
                 if t.diverged { "**yes**" } else { "no" }
@@ -1347,21 +1370,11 @@ of these arms, 0.0001–0.03 kg·m², are unstable at 1 kHz). max |e| and RMS ar
     Ok(md)
 }
 
-/// `p` relative to `base` (both relative to the working directory or both absolute).
+/// `p` relative to `base`, for links in RESULTS.md.
 fn pathdiff(p: &Path, base: &Path) -> String {
-    let abs = |x: &Path| std::fs::canonicalize(x).unwrap_or_else(|_| x.to_path_buf());
-    let (p, base) = (abs(p), abs(base));
-    let pc: Vec<_> = p.components().collect();
-    let bc: Vec<_> = base.components().collect();
-    let common = pc.iter().zip(&bc).take_while(|(a, b)| a == b).count();
-    let mut out = PathBuf::new();
-    for _ in common..bc.len() {
-        out.push("..");
-    }
-    for c in &pc[common..] {
-        out.push(c);
-    }
-    out.to_string_lossy().into_owned()
+    scenario::relative_path(p, base)
+        .to_string_lossy()
+        .into_owned()
 }
 
 #[cfg(test)]

@@ -149,7 +149,11 @@ impl Description {
             let _ = writeln!(o, "  none");
         }
         for l in &self.locked {
-            let _ = writeln!(o, "  {:<28} {:<10} at {} ({})", l.name, l.kind, l.value, l.how);
+            let _ = writeln!(
+                o,
+                "  {:<28} {:<10} at {} ({})",
+                l.name, l.kind, l.value, l.how
+            );
         }
         let _ = writeln!(o, "\nbodies (links merged rigidly)");
         for b in &self.bodies {

@@ -2,9 +2,9 @@
 //! machine. Pure: no IPC, no clock; the process shell in `main.rs` drives it in real time.
 
 pub mod config;
+pub mod describe;
 pub mod integrator;
 pub mod noise;
-pub mod describe;
 pub mod offline;
 pub mod params;
 pub mod sim;

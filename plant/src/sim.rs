@@ -341,9 +341,9 @@ impl<const N: usize> PlantSetup<Arm<N>, N> {
         }
         // Postures for the stiffness: the start and ten points along the reference.
         let postures: Vec<Vector<N>> = std::iter::once(Vector::<N>::from(q0))
-            .chain((0..10).map(|i| {
-                Vector::<N>::from(traj.eval::<N>(duration_s * i as f64 / 10.0).q)
-            }))
+            .chain(
+                (0..10).map(|i| Vector::<N>::from(traj.eval::<N>(duration_s * i as f64 / 10.0).q)),
+            )
             .collect();
         let stable = crate::integrator::stable_substeps(
             &params.model,
@@ -579,9 +579,9 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
     /// Applies command k (None: it missed its budget) over [t_k, t_{k+1}); k ← k + 1.
     /// Returns the flags of what was applied (carried by sample k + 1).
     pub fn advance(&mut self, cmd: Option<&[f64; N]>) -> u32 {
-        let (mut tau, mut fl) = self
-            .actuator
-            .decide(cmd, &self.last_qd_meas, self.params.safe_damping);
+        let (mut tau, mut fl) =
+            self.actuator
+                .decide(cmd, &self.last_qd_meas, self.params.safe_damping);
         // The actuator delivers at most its rating, whatever was asked (the safe torque too).
         for j in 0..N {
             let lim = self.effort[j];

@@ -33,6 +33,24 @@ pub struct ConfigError {
     pub message: String,
 }
 
+/// `path` as seen from directory `base` (both resolved against the working directory and
+/// through links first; a path that cannot be resolved is taken as given).
+pub fn relative_path(path: &Path, base: &Path) -> PathBuf {
+    let abs = |x: &Path| std::fs::canonicalize(x).unwrap_or_else(|_| x.to_path_buf());
+    let (p, base) = (abs(path), abs(base));
+    let pc: Vec<_> = p.components().collect();
+    let bc: Vec<_> = base.components().collect();
+    let common = pc.iter().zip(&bc).take_while(|(a, b)| a == b).count();
+    let mut out = PathBuf::new();
+    for _ in common..bc.len() {
+        out.push("..");
+    }
+    for c in &pc[common..] {
+        out.push(c);
+    }
+    out
+}
+
 /// The directory a scenario's relative paths (a URDF model) are read from: the file's own.
 pub fn base_dir(path: &Path) -> PathBuf {
     path.parent()

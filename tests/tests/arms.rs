@@ -116,10 +116,7 @@ fn compare<const N: usize>(c: &Case, spec: &ChainSpec, refj: &serde_json::Value)
         let n_ref = Vector::<N>::from_column_slice(&floats(&s["n"]));
         let a_ref = Vector::<N>::from_column_slice(&floats(&s["qdd"]));
         let rel = |d: f64, r: f64| d / r.max(1.0);
-        worst[0] = worst[0].max(rel(
-            (chain.mass(&q) - m_ref).abs().max(),
-            m_ref.abs().max(),
-        ));
+        worst[0] = worst[0].max(rel((chain.mass(&q) - m_ref).abs().max(), m_ref.abs().max()));
         worst[1] = worst[1].max(rel(
             (chain.n_vec(&q, &qd) - n_ref).abs().max(),
             n_ref.abs().max(),
@@ -170,7 +167,9 @@ fn check(c: &Case) {
     }
     let torque = dir.join("torque.csv");
     std::fs::write(&torque, csv).unwrap();
-    let q0: Vec<String> = (0..n).map(|j| format!("{}", 0.1 * (j as f64 + 1.0).sin())).collect();
+    let q0: Vec<String> = (0..n)
+        .map(|j| format!("{}", 0.1 * (j as f64 + 1.0).sin()))
+        .collect();
     let q0 = q0.join(",");
     let refj = reference(
         c,
@@ -190,7 +189,10 @@ fn check(c: &Case) {
         .iter()
         .map(|j| j.as_str().unwrap().to_string())
         .collect();
-    assert_eq!(ref_names, names, "Pinocchio's reduced model has other joints");
+    assert_eq!(
+        ref_names, names,
+        "Pinocchio's reduced model has other joints"
+    );
     let worst = protocol::with_joints!(n, N => compare::<N>(c, &spec, &refj), else unreachable!());
     // The real binary's simulation against Pinocchio's ABA + RK4.
     let out = run(
@@ -204,7 +206,11 @@ fn check(c: &Case) {
             .arg(format!("--q0={q0}")),
         Duration::from_secs(60),
     );
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
     let rows: Vec<Vec<f64>> = text
         .lines()
@@ -223,7 +229,11 @@ fn check(c: &Case) {
     let travel: f64 = (0..n)
         .map(|j| (rows.last().unwrap()[j] - rows[0][j]).abs())
         .fold(0.0, f64::max);
-    assert!(travel > 0.05, "{}: the arm barely moved ({travel} rad)", c.file);
+    assert!(
+        travel > 0.05,
+        "{}: the arm barely moved ({travel} rad)",
+        c.file
+    );
     assert!(
         dq < 1e-9,
         "{} {:?}: q differs from Pinocchio's by {dq:.1e} rad over 0.5 s",
@@ -381,7 +391,10 @@ fn a_saturated_torque_and_a_joint_out_of_range_are_flagged_and_counted() {
             if l.contains("<limit ") {
                 n += 1;
                 match n {
-                    1 => l.replace(r#"lower="-6.283" upper="6.283""#, r#"lower="-0.2" upper="0.2""#),
+                    1 => l.replace(
+                        r#"lower="-6.283" upper="6.283""#,
+                        r#"lower="-0.2" upper="0.2""#,
+                    ),
                     2 => l.replace(r#"effort="150""#, r#"effort="8""#),
                     _ => l.to_string(),
                 }
@@ -397,7 +410,10 @@ fn a_saturated_torque_and_a_joint_out_of_range_are_flagged_and_counted() {
     let dep = deployment("saturation");
     let text = shipped
         .replace("../models/arm3.urdf", "arm3-cut.urdf")
-        .replace("duration_s = 8.0", &format!("duration_s = 2.0\ndeployment = \"{dep}\""));
+        .replace(
+            "duration_s = 8.0",
+            &format!("duration_s = 2.0\ndeployment = \"{dep}\""),
+        );
     let scen = scenario(&dir, "saturation", &text);
     let mut counts = Vec::new();
     for live in [false, true] {
@@ -434,13 +450,25 @@ fn a_saturated_torque_and_a_joint_out_of_range_are_flagged_and_counted() {
         ] {
             let ks = flagged(body, &head, bit);
             let ev = &s["events"][key];
-            assert!(ks.len() > 50, "{key} ({}): only {} flagged cycles", if live { "live" } else { "sim" }, ks.len());
+            assert!(
+                ks.len() > 50,
+                "{key} ({}): only {} flagged cycles",
+                if live { "live" } else { "sim" },
+                ks.len()
+            );
             assert_eq!(ev["cycles"].as_u64(), Some(ks.len() as u64), "{key}: {ev}");
             assert_eq!(ev["first_k"].as_u64(), Some(ks[0]), "{key}: {ev}");
             counts.push(ks.len());
         }
         let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
-        assert!(report.contains("torque saturated") && report.contains("out of range"), "{report}");
+        assert!(
+            report.contains("torque saturated") && report.contains("out of range"),
+            "{report}"
+        );
     }
-    eprintln!("saturated / out of range cycles: sim {:?}, live {:?}", &counts[..2], &counts[2..]);
+    eprintln!(
+        "saturated / out of range cycles: sim {:?}, live {:?}",
+        &counts[..2],
+        &counts[2..]
+    );
 }

@@ -2,7 +2,7 @@
 //! `monitor run` will check it before it is written.
 
 use anyhow::{anyhow, bail, Context, Result};
-use std::path::{Component, Path, PathBuf};
+use std::path::PathBuf;
 
 /// `monitor scenario`'s arguments.
 #[derive(clap::Args, Debug, Clone)]
@@ -24,25 +24,6 @@ pub struct ScenarioArgs {
     pub out: Option<PathBuf>,
 }
 
-/// `path` as seen from directory `from` (both made absolute first).
-fn relative(path: &Path, from: &Path) -> Result<PathBuf> {
-    let abs = |p: &Path| -> Result<PathBuf> {
-        std::fs::canonicalize(p).with_context(|| format!("resolving {}", p.display()))
-    };
-    let (p, f) = (abs(path)?, abs(from)?);
-    let pc: Vec<Component> = p.components().collect();
-    let fc: Vec<Component> = f.components().collect();
-    let common = pc.iter().zip(&fc).take_while(|(a, b)| a == b).count();
-    let mut out = PathBuf::new();
-    for _ in common..fc.len() {
-        out.push("..");
-    }
-    for c in &pc[common..] {
-        out.push(c);
-    }
-    Ok(out)
-}
-
 pub fn scenario_cmd(a: &ScenarioArgs) -> Result<()> {
     let opts = a.chain.options()?;
     let spec = dynamics::ChainSpec::load(&a.model, &opts)
@@ -57,9 +38,8 @@ pub fn scenario_cmd(a: &ScenarioArgs) -> Result<()> {
     let model = match &a.out {
         Some(out) => {
             let dir = scenario::base_dir(out);
-            std::fs::create_dir_all(&dir)
-                .with_context(|| format!("creating {}", dir.display()))?;
-            relative(&a.model, &dir)?
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            scenario::relative_path(&a.model, &dir)
         }
         None => std::fs::canonicalize(&a.model)
             .with_context(|| format!("resolving {}", a.model.display()))?,

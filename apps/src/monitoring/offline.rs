@@ -52,7 +52,10 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     summary.duration_s = run.cycles as f64 * PERIOD_S;
     summary.metrics.clear();
     let events = monitor::events::EventLog::of_rows(&run.rows);
-    for (what, t) in [("torque saturated", &events.saturated), ("out of range", &events.out_of_range)] {
+    for (what, t) in [
+        ("torque saturated", &events.saturated),
+        ("out of range", &events.out_of_range),
+    ] {
         if t.cycles > 0 {
             println!("  {what}: {}", t.describe());
         }
