@@ -852,3 +852,99 @@ pub const DEFAULT_GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
 
 /// The share of [`TRIANGLE_TOLERANCE`] for docs and help texts, in percent.
 pub const TRIANGLE_TOLERANCE_PERCENT: f64 = TRIANGLE_TOLERANCE * 100.0;
+
+/// Generated trees for tests and benchmarks.
+pub mod testing {
+    use std::fmt::Write;
+
+    fn link(o: &mut String, name: &str, mass: f64) {
+        let i = 0.01 * mass;
+        let _ = writeln!(
+            o,
+            r#"<link name="{name}"><inertial><origin xyz="0.02 0 0.05"/><mass value="{mass}"/><inertia ixx="{i}" ixy="0" ixz="0" iyy="{i}" iyz="0" izz="{i}"/></inertial></link>"#
+        );
+    }
+
+    fn joint(
+        o: &mut String,
+        name: &str,
+        kind: &str,
+        parent: &str,
+        child: &str,
+        xyz: &str,
+        axis: &str,
+    ) {
+        let _ = writeln!(
+            o,
+            r#"<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/><origin xyz="{xyz}" rpy="0 0 0"/><axis xyz="{axis}"/><limit lower="-2" upper="2" effort="50" velocity="2"/></joint>"#
+        );
+    }
+
+    /// A 30-joint tree: a camera mast of 3 joints on the base, a 7-joint arm, a palm with five
+    /// fingers of 4 joints each. Its default chain is the arm's 7 joints (the palm branches into
+    /// five moving subtrees; the mast has fewer joints than the arm), 23 joints locked.
+    pub fn tree30() -> String {
+        let mut o = String::from("<robot name=\"tree30\">\n");
+        link(&mut o, "base", 5.0);
+        let mut parent = "base".to_string();
+        for i in 1..=3 {
+            let c = format!("mast{i}");
+            link(&mut o, &c, 0.3);
+            joint(
+                &mut o,
+                &format!("mast_j{i}"),
+                "revolute",
+                &parent,
+                &c,
+                "0 0.2 0.1",
+                "0 0 1",
+            );
+            parent = c;
+        }
+        parent = "base".into();
+        for i in 1..=7 {
+            let c = format!("arm{i}");
+            link(&mut o, &c, 2.0);
+            let axis = if i % 2 == 0 { "0 1 0" } else { "0 0 1" };
+            joint(
+                &mut o,
+                &format!("arm_j{i}"),
+                "revolute",
+                &parent,
+                &c,
+                "0 0 0.2",
+                axis,
+            );
+            parent = c;
+        }
+        link(&mut o, "palm", 0.5);
+        joint(
+            &mut o,
+            "wrist_flange",
+            "fixed",
+            &parent,
+            "palm",
+            "0 0 0.1",
+            "1 0 0",
+        );
+        for f in 1..=5 {
+            let mut p = "palm".to_string();
+            for s in 1..=4 {
+                let c = format!("finger{f}_{s}");
+                link(&mut o, &c, 0.02);
+                joint(
+                    &mut o,
+                    &format!("finger{f}_j{s}"),
+                    "revolute",
+                    &p,
+                    &c,
+                    "0.01 0 0.03",
+                    "1 0 0",
+                );
+                p = c;
+            }
+        }
+        o.push_str("</robot>\n");
+        o
+    }
+}

@@ -470,3 +470,27 @@ fn a_prismatic_joint_and_armature_keep_the_identities() {
     assert!(((c1[1] - c0[1]).norm() - 0.1).abs() < 1e-12);
     assert!((c1[0] - c0[0]).norm() < 1e-15);
 }
+
+#[test]
+fn a_thirty_joint_tree_reduces_to_the_arm_with_the_hand_and_the_mast_locked() {
+    let spec = ChainSpec::parse(&dynamics::urdf::testing::tree30()).unwrap();
+    let arm: Vec<String> = (1..=7).map(|i| format!("arm_j{i}")).collect();
+    assert_eq!(spec.joint_names, arm);
+    assert_eq!(spec.tip, "arm7");
+    // 3 mast joints and 20 finger joints, each at 0 (inside its limits −2..2).
+    assert_eq!(spec.locked.len(), 23);
+    assert!(spec
+        .locked
+        .iter()
+        .all(|l| l.value == 0.0 && l.how == "default"));
+    // The last body carries the palm and the twenty finger links: 2 + 0.5 + 20 · 0.02 kg.
+    let last = spec.bodies.last().unwrap();
+    assert_eq!(last.links.len(), 22);
+    assert!((last.mass_kg - 2.9).abs() < 1e-12, "{}", last.mass_kg);
+    // The mast never moves: its links are the base's.
+    assert_eq!(spec.bodies[0].links, ["base", "mast1", "mast2", "mast3"]);
+    assert!(spec
+        .warnings
+        .iter()
+        .any(|w| w.contains("branches into 2 subtrees")));
+}

@@ -194,3 +194,29 @@ fn urdf_arms_of_three_and_seven_joints_track_with_the_model_free_controller() {
         "panda hp30: RMS {rms} vs PID {rms_pid}"
     );
 }
+
+/// The published UR5 with armature 0.1 (`monitor scenario`'s file): computed torque with the
+/// true model tracks it (which it could not before the armature: the hand-written ur5 rows of
+/// RESULTS.md diverge even so), and the model-free controller with its defaults tracks it
+/// without diverging. Seed-1 figures (RESULTS.md): computed torque 0.00002 rad, mf 0.046 rad
+/// (elbow), PID 0.020; bounds about 2× above.
+#[test]
+fn the_published_ur5_with_armature_is_tracked_by_computed_torque_then_model_free() {
+    let path = file("published-ur5");
+    let track = |scheme: Scheme| {
+        let mut f = scenario::Scenario::load(&path).unwrap();
+        f.controller.scheme = scheme;
+        let p = scenario::prepare_parsed(&path, f).unwrap();
+        let r = lockstep::run(&p);
+        metrics::tracking(&r.rows, p.file.judge_after_s, &[], 0.004)
+    };
+    let ct = track(Scheme::ComputedTorque);
+    assert!(
+        !ct.diverged && ct.overall.worst_max() < 1e-4,
+        "{:?}",
+        ct.overall
+    );
+    let mf = track(Scheme::Mf);
+    assert!(!mf.diverged, "mf diverged");
+    assert!(mf.overall.worst_max() < 0.1, "{:?}", mf.overall);
+}
