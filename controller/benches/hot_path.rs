@@ -124,7 +124,7 @@ fn estimator<const N: usize>(c: &mut Criterion, group: &str) {
         });
         g.bench_function(format!("update_W{w}"), |b| b.iter(|| black_box(e.update())));
     }
-    // The shipped noisy-scenario estimator (issue 16): velocity regressor, W = 50, and the
+    // The shipped noisy-scenario estimator: velocity regressor, W = 50, and the
     // position-only one with the 15 Hz pre-filter, W = 100: one sample in and one update, as
     // a cycle does.
     for (name, w, regressor, prefilter) in [

@@ -1,5 +1,5 @@
 //! The extended state observer of active disturbance rejection control (Han; Gao 2003), a
-//! model-free baseline (issue 16).
+//! model-free baseline.
 //!
 //! The arm is taken as q̈ = M̄⁻¹τ + f, M̄ a given inertia (ADRC: the constant diag(initial_m);
 //! `n_source = "eso"`: the modulating-function estimate) and f everything else: the rest of

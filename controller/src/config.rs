@@ -82,7 +82,7 @@ pub struct ControllerConfig {
     /// Diagonal of the initial M̄ per joint (default 1 for every joint).
     #[serde(default)]
     pub initial_m: Option<Vec<f64>>,
-    /// Low-pass q and τ before the window (issue 16); absent: the paper's unfiltered window.
+    /// Low-pass q and τ before the window; absent: the paper's unfiltered window.
     #[serde(default)]
     pub prefilter: Option<Prefilter>,
     /// `position` (the paper: ∫g″q) or `velocity` (−∫g′q̇ from the law's velocity).
@@ -99,7 +99,7 @@ pub struct ControllerConfig {
     pub tdc_filter_hz: Option<f64>,
 }
 
-/// Where the mf scheme's N̄ comes from (issue 16).
+/// Where the mf scheme's N̄ comes from.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum NSource {

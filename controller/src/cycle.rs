@@ -1,4 +1,4 @@
-//! One controller cycle: sample k in, command k out (SPEC §2, §5–6).
+//! One controller cycle: sample k in, command k out (docs/design.md §1, §3–4).
 //!
 //! [`Controller::observe`] takes sample k (sanitizes it, fills gaps, feeds the window and
 //! re-estimates); [`Controller::control`] evaluates eq. (3) at t_k. They are two calls so the

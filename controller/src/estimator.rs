@@ -1,4 +1,4 @@
-//! Real-time estimation of the simplified model (paper §3.2, eqs. 7–10; SPEC §5), for any number
+//! Real-time estimation of the simplified model (paper §3.2, eqs. 7–10; docs/design.md §3), for any number
 //! of joints N ≤ [`protocol::MAX_JOINTS`].
 //!
 //! Over a sliding window of W intervals (T = W·Ts), with s the LOCAL window time (s = 0 at the
@@ -10,7 +10,7 @@
 //! Stacking (9) over the bank and the joints gives B = A·X (10) with X = [M̄ (upper triangle),
 //! N̄0, N̄1]: (N² + 5N)/2 unknowns, 7 for two joints, 42 for seven.
 //!
-//! ## The factorized solve (issue 13)
+//! ## The factorized solve
 //! Every joint's equations share one regressor row per function g,
 //! φ_g = [∫g, ∫g·s, ∫g″q_1 … ∫g″q_N]; only the right-hand sides ∫gτ_j and the symmetry of M̄
 //! couple the joints. So the stacked least squares min Σ_j ‖Φ x_j − b_j‖² (x_j = [N̄0_j, N̄1_j,
@@ -428,7 +428,7 @@ impl<const N: usize> Estimator<N> {
         self.use_solve(&sys)
     }
 
-    /// The finite-difference variant (what modulating functions buy, issue 6): the same model and
+    /// The finite-difference variant (what modulating functions buy): the same model and
     /// solver, but one equation per joint at MAX_FUNCS samples spread evenly through the window,
     /// τ(s_i) = M̄ q̈_i + N̄0 + N̄1 s_i, with q̈_i = (q_{i+1} − 2q_i + q_{i−1}) / Ts² from the
     /// measured q and τ(s_i) the mean of the two held torques either side of s_i.

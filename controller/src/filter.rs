@@ -1,4 +1,4 @@
-//! Causal Butterworth low-pass filters for the estimator's pre-filter (issue 16).
+//! Causal Butterworth low-pass filters for the estimator's pre-filter.
 //!
 //! The simplified model τ = M̄ q̈ + N̄ is linear in (q, τ), so the same linear filter H applied to
 //! both sides keeps it, wherever M̄ is nearly constant over the filter's memory:

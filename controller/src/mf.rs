@@ -1,4 +1,4 @@
-//! Modulating functions (paper §3.1, §3.3) and their discretization into FIR weights (SPEC §5).
+//! Modulating functions (paper §3.1, §3.3) and their discretization into FIR weights (docs/design.md §3).
 //!
 //! A k-th order modulating function g on [0, T] has g^(i)(0) = g^(i)(T) = 0 for i < k, so
 //! integrating by parts twice moves the derivatives off the measured signal, paper eq. (8) with
@@ -226,7 +226,7 @@ fn default_alpha() -> f64 {
     0.1
 }
 
-/// The SPEC §5 bank: sin^ℓ for ℓ = 4..12 and t^a (T−t)^b for (a, b) in (4,4), (4,6), (6,4), (4,8),
+/// The docs/design.md §3 bank: sin^ℓ for ℓ = 4..12 and t^a (T−t)^b for (a, b) in (4,4), (4,6), (6,4), (4,8),
 /// (8,4), (6,6): 15 functions, a 30×7 system for two joints.
 pub fn default_bank() -> Vec<BankEntry> {
     vec![
@@ -508,7 +508,7 @@ mod tests {
 
     #[test]
     fn smf_and_pmf_low_pass_at_150_hz_fmf_and_hmf_do_not() {
-        // SPEC §9: SMF/PMF second-derivative weights at ℓ = 10, T = 0.1 s are below −100 dB above
+        // docs/design.md §8: SMF/PMF second-derivative weights at ℓ = 10, T = 0.1 s are below −100 dB above
         // 150 Hz relative to their peak near 21–23 Hz.
         for f in [Family::Sin { l: 10.0 }, Family::Poly { a: 10.0, b: 10.0 }] {
             let w = Weights::new(f, 100, TS);

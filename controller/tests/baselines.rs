@@ -1,4 +1,4 @@
-//! The model-free baselines' N̄ is what their definitions say (issue 16).
+//! The model-free baselines' N̄ is what their definitions say.
 
 use controller::{Controller, ControllerConfig, Observation};
 use scenario::trajectory::{Trajectory, TrajectoryConfig};

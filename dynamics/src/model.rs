@@ -117,7 +117,7 @@ pub fn with_model_params<'a, M: Manipulator<N>, const N: usize>(
     Ok((out, skipped))
 }
 
-/// sign(x) with sign(0) = 0 (SPEC §3).
+/// sign(x) with sign(0) = 0 (docs/design.md §5).
 #[inline]
 pub fn sign0(x: f64) -> f64 {
     if x > 0.0 {

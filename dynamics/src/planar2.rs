@@ -1,4 +1,4 @@
-//! The paper's horizontal 2-joint planar arm (paper §4, SPEC §3), no gravity.
+//! The paper's horizontal 2-joint planar arm (paper §4, docs/design.md §5), no gravity.
 //!
 //! X = [ZZ1R ZZ2 MX2 MY2 FV1 FC1 FV2 FC2] plus L, the length of link 1. With C2 = cos q2,
 //! S2 = sin q2, c = C2·MX2 − S2·MY2 and h = L(C2·MY2 + S2·MX2):
@@ -25,7 +25,7 @@ pub struct Planar2 {
 }
 
 impl Default for Planar2 {
-    /// The paper's values, L = 1 m (the paper does not give L; SPEC §3).
+    /// The paper's values, L = 1 m (the paper does not give L; docs/design.md §5).
     fn default() -> Self {
         Self {
             x: [3.9, 0.25, 0.45, 0.1, 0.3, 0.4, 0.15, 0.25],

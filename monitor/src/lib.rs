@@ -7,6 +7,7 @@ pub mod join;
 pub mod liveness;
 pub mod lockstep;
 pub mod metrics;
+pub mod panel;
 pub mod plots;
 pub mod recording;
 pub mod replay;

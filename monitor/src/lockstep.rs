@@ -1,5 +1,5 @@
 //! The lockstep simulation: plant and controller library code in one process, cycle by cycle
-//! per SPEC §2, with no IPC and no waiting. Deterministic for a seed. It drives exactly the
+//! per docs/design.md §1, with no IPC and no waiting. Deterministic for a seed. It drives exactly the
 //! `PlantSim` and `Controller` that the real-time processes drive.
 
 use crate::scenario::{Built, Prepared};
@@ -16,8 +16,7 @@ pub struct LockstepRun {
     pub cycles: u64,
 }
 
-/// Where the measurement noise reaches the controller (the error split of `monitor results`,
-/// issue 16). Only [`NoisePath::Everywhere`] is what a real controller gets.
+/// Where the measurement noise reaches the controller (the error split of `monitor results`). Only [`NoisePath::Everywhere`] is what a real controller gets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum NoisePath {
     /// The estimator and the law both see the noisy measurements.

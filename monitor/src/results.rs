@@ -26,7 +26,7 @@ pub struct Variant {
     pub what: &'static str,
     /// Velocity from a causal differentiator of the measured q (cutoff Hz) instead of the plant's q̇.
     pub differentiator_hz: Option<f64>,
-    /// Bank other than the SPEC default.
+    /// Bank other than the default (docs/design.md §3).
     pub bank: Option<fn() -> Vec<controller::mf::BankEntry>>,
     /// Bound of the M̄ step per cycle other than 0.02.
     pub step_m: Option<f64>,
@@ -100,7 +100,7 @@ const ADRC_M: [f64; 2] = [6.0, 0.35];
 
 /// The controllers compared.
 pub const VARIANTS: [Variant; 21] = [
-    Variant { name: "mf", what: "the paper's scheme, SPEC bank, T = 0.1 s (no noise) / 0.2 s (noise)", noise_free_too: true, ..BASE },
+    Variant { name: "mf", what: "the paper's scheme, default bank, T = 0.1 s (no noise) / 0.2 s (noise)", noise_free_too: true, ..BASE },
     Variant { name: "mf-v", window_s: Some(0.05), regressor: Velocity, noise_free_too: true, what: "beyond the paper: the M̄ columns from the measured velocity (−∫g′q̇ instead of ∫g″q), T = 0.05 s; needs a velocity sensor (the presets' q̇ is noise-free)", ..BASE },
     Variant { name: "mf-v-tdc", window_s: Some(0.05), regressor: Velocity, n_source: NSource::Tdc, noise_free_too: true, what: "mf-v's M̄, with N̄ by time-delay estimation (N̄ = τ_{k−1} − M̄ q̈_{k−1}, q̈ from the measured velocity) instead of the window's N̄0 + N̄1·T", ..BASE },
     Variant { name: "mf-v-fast", window_s: Some(0.05), regressor: Velocity, step_m: Some(0.05), what: "tried: mf-v with a 2.5× looser M̄ step bound (0.05 per cycle): faster re-estimation after a payload step", ..BASE },
@@ -499,7 +499,7 @@ pub fn split_text(rows: &[SplitRow]) -> String {
     o
 }
 
-/// The controllers whose error is split in the diagnosis (issue 16).
+/// The controllers whose error is split in the diagnosis.
 pub const SPLIT_VARIANTS: [&str; 3] = ["mf", "mf-v", "mf-lp"];
 
 /// Runs `f` over `jobs` on both cores, keeping the jobs' order.
@@ -763,8 +763,8 @@ pub fn fig2_text(rows: &[(String, f64, f64, f64, f64)]) -> String {
     let lowpass = cut(smf).min(cut(pmf));
     let leaky = cut(fmf).max(cut(hmf));
     format!(
-        "The paper says that for SMF and PMF \"frequency higher than 150 Hz is considered to be cut off\". With the weights of SPEC §5 the \
-second-derivative responses of SMF and PMF peak at {:.1} and {:.1} Hz (≈ {:.0} and {:.0} rad/s, which fits SPEC §9's reading that the axis was rad/s) \
+        "The paper says that for SMF and PMF \"frequency higher than 150 Hz is considered to be cut off\". With the weights of docs/design.md §3 the \
+second-derivative responses of SMF and PMF peak at {:.1} and {:.1} Hz (≈ {:.0} and {:.0} rad/s, which fits docs/design.md §8's reading that the axis was rad/s) \
 and are {:.0} and {:.0} dB below their peak everywhere above 150 Hz, so 150 Hz is not a corner of these filters. FMF and HMF (order K = 2) are only \
 {:.0} and {:.0} dB down above 150 Hz (HMF peaks at {:.1} Hz){}.\n",
         smf.1,
@@ -1192,8 +1192,8 @@ pub fn write_study(
     md.push_str("# Results: the paper's claims against this implementation\n\n");
     md.push_str(&format!(
         "Produced by `monitor results --seeds {seeds}{}` from the repository as it stands ({} lockstep runs, {:.0} s on this machine). \
-Lockstep = the plant and controller libraries in one process, exactly SPEC §2's cycle with no misses. Tracking error is the TRUE q − q_ref, \
-judged after 0.5 s (initial condition: after 1 s). Velocity in the law: the plant's measured q̇, noise-free in every preset (SPEC §4, §8), \
+Lockstep = the plant and controller libraries in one process, exactly docs/design.md §1's cycle with no misses. Tracking error is the TRUE q − q_ref, \
+judged after 0.5 s (initial condition: after 1 s). Velocity in the law: the plant's measured q̇, noise-free in every preset (docs/design.md §6), \
 except in `hp30+v` (hp30 on q̇ too) and in the `-diff` controllers (ė from a differentiator of q). \
 Noise is on q and τ. \"worst\" is the largest over seeds; a run is diverged when |e| exceeds 1 rad or goes non-finite. \
 The baselines `tdc` and `adrc` were tuned on paper-payload hp30 (3 seeds) and run unchanged everywhere else.\n\n",

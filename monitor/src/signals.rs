@@ -6,7 +6,7 @@
 //! m11 … mnn, n1_hat..nn_hat, n1..nn, cond, k, flags, epoch`.
 //!
 //! One name per quantity in code: `m_bar`, `n_bar` (the paper's M̄, N̄, as on the wire and in
-//! the controller). The CSV keeps the `_hat` column names issue 10 specified for users' tools.
+//! the controller). The CSV keeps the `_hat` column names users' tools already read.
 
 use crate::join::Cycle;
 use protocol::{flags, MAX_JOINTS};

@@ -1,4 +1,4 @@
-//! Where each joined row of a live run goes, with constant memory (issue 14): the live view
+//! Where each joined row of a live run goes, with constant memory: the live view
 //! (the last row), the plots' min/max envelope, the tracking accumulator (rows with the
 //! controller's telemetry only), and `signals.csv` on disk as the rows come.
 

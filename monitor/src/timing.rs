@@ -1,6 +1,6 @@
 //! Timing metrics of a live run, each in its own HdrHistogram (ns), with one-second interval
 //! histograms for the interval log. Every latency is measured from the scheduled tick time t_k
-//! (SPEC §2), so a stall shows up in full and cannot hide (no coordinated omission).
+//! (docs/design.md §1), so a stall shows up in full and cannot hide (no coordinated omission).
 //!
 //! Metrics: `wakeup` (plant wake − t_k), `sensor_to_actuator` (command k at the plant − t_k),
 //! `estimate_solve` and `controller_cycle` (the controller's own timers), `sample_interarrival`
@@ -47,7 +47,7 @@ pub fn quantiles_us(h: &Histogram<u64>) -> String {
 }
 
 /// One second of a metric, kept compressed (V2 + DEFLATE, a few hundred bytes): a whole
-/// histogram per second would be 200 kB, 1.3 MB/s over the six metrics (issue 14's soak).
+/// histogram per second would be 200 kB, 1.3 MB/s over the six metrics (the soak test).
 #[derive(Debug, Clone)]
 pub struct Interval {
     pub sec: u64,
@@ -126,6 +126,11 @@ impl Metric {
                 self.current = Some((sec, h));
             }
         }
+    }
+
+    /// The largest value of the second being recorded, ns (None before the first).
+    pub fn recent_max_ns(&self) -> Option<u64> {
+        self.current.as_ref().map(|(_, h)| h.max())
     }
 
     /// Every second with samples, in order (the current one sealed on the fly).

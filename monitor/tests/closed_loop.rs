@@ -1,5 +1,5 @@
-//! Closed-loop lockstep runs of every shipped scenario (the plant and controller libraries, SPEC
-//! §2 cycle, deterministic for the file's seed): the paper's scheme tracks within a stated bound,
+//! Closed-loop lockstep runs of every shipped scenario (the plant and controller libraries, the
+//! cycle of docs/design.md §1, deterministic for the file's seed): the paper's scheme tracks within a stated bound,
 //! its M̄ follows M(q) after each payload change, and it beats PID without a model on the same
 //! task. A sign error in the law or a disconnected estimator fails here.
 //!
@@ -96,7 +96,7 @@ fn paper_scheme(name: &str, noise: Option<&str>) -> TrackingSummary {
 
 #[test]
 fn hp30_scenarios_track_and_beat_pid() {
-    // The shipped hp30 scenarios use the velocity regressor, T = 0.05 s (issue 16). Seed-1 max
+    // The shipped hp30 scenarios use the velocity regressor, T = 0.05 s. Seed-1 max
     // |e|: nominal 0.00118, initial condition 0.00086, payload 0.00392 (10-seed means in
     // RESULTS.md: 0.0012 / 0.0010 / 0.0038; the issue's target < 0.004 each, worst < 0.006).
     // PID 0.034 / 0.056 / 0.142.
@@ -178,7 +178,7 @@ fn urdf_arms_of_three_and_seven_joints_track_with_the_model_free_controller() {
     assert!(e < 0.003, "arm3: max |e| {e}");
     assert!(rms < 0.35 * rms_pid, "arm3: RMS {rms} vs PID {rms_pid}");
     // seed 1: panda (7 joints, gravity) max 0.0146 on joint 7 (PID 0.0196); RMS 0.0029 (PID
-    // 0.0087). The issue's 0.01 rad max is not met; the RMS is 3× below PID's.
+    // 0.0087). A 0.01 rad max is not met; the RMS is 3× below PID's.
     let ((e, rms), (_, rms_pid)) = arm("panda-noisefree");
     assert!(e < 0.02, "panda: max |e| {e}");
     assert!(rms < 0.35 * rms_pid, "panda: RMS {rms} vs PID {rms_pid}");

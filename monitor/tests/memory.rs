@@ -1,4 +1,4 @@
-//! Issue 14: the monitor's memory does not grow with the run. Three million synthetic cycles
+//! the monitor's memory does not grow with the run. Three million synthetic cycles
 //! (50 minutes at 1 kHz, 7 joints, with misses, a stall without telemetry and parameter changes)
 //! through exactly what `monitor run` / `monitor attach` keep per cycle: the join, the timing
 //! histograms, the event log, the row sink (tracking accumulator, plot envelope, streamed

@@ -121,7 +121,7 @@ pub struct NoiseSection {
     pub tau: NoiseConfig,
 }
 
-/// The noise kinds of SPEC §4.
+/// The noise kinds of docs/design.md §6.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum NoiseKindConfig {
@@ -178,7 +178,7 @@ fn default_hp() -> f64 {
     150.0
 }
 
-/// `[plant.safety]`, SPEC §2.3.
+/// `[plant.safety]`, docs/design.md §1.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SafetyConfig {

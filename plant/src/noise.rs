@@ -1,4 +1,4 @@
-//! Sensor noise (SPEC §4), generated causally, one value per signal per cycle, seeded.
+//! Sensor noise (docs/design.md §6), generated causally, one value per signal per cycle, seeded.
 //!
 //! Noise RMS σ per signal comes either absolute or from an SNR: σ = RMS(clean reference)·10^(−SNR/20),
 //! the clean reference being q_ref for positions and the inverse-dynamics torque along q_ref for

@@ -1,6 +1,6 @@
 //! The plant as a pure state machine: true state, sensors, actuation rules and parameters.
 //!
-//! One cycle k (SPEC §2), driven by the caller:
+//! One cycle k (docs/design.md §1), driven by the caller:
 //! 1. [`PlantSim::install`] any accepted parameter change (it holds from sample k on);
 //! 2. [`PlantSim::measure`] sample k at t_k (q, q̇ now; τ of [t_{k−1}, t_k));
 //! 3. [`PlantSim::advance`] with command k if it arrived within its budget, or `None`: the
@@ -158,7 +158,7 @@ pub struct TruthState<const N: usize> {
     pub n: Vector<N>,
 }
 
-/// The SPEC §2.3 rules for a command that is late or bad.
+/// The docs/design.md §1 rules for a command that is late or bad.
 #[derive(Debug, Clone, Copy)]
 pub struct Actuator<const N: usize> {
     held: [f64; N],
@@ -628,7 +628,7 @@ mod tests {
         cfg.noise.tau.kind = crate::config::NoiseKindConfig::Hp30;
         let s = setup(&cfg);
         let [q, _, tau] = s.params.noise_rms;
-        // SPEC §4: about 0.033 / 0.043 rad and 0.69 / 0.10 Nm for the default 8 s trajectory.
+        // docs/design.md §6: about 0.033 / 0.043 rad and 0.69 / 0.10 Nm for the default 8 s trajectory.
         assert!(
             (q[0] - 0.033).abs() < 0.002 && (q[1] - 0.043).abs() < 0.002,
             "{q:?}"

@@ -6,7 +6,7 @@
 //! `[f64; MAX_JOINTS * MAX_JOINTS]` with row stride [`MAX_JOINTS`].
 //!
 //! Times are nanoseconds on `CLOCK_MONOTONIC`, which all processes of one machine share. Every
-//! latency is measured from the scheduled tick time `t_k_ns` (SPEC §2), never from when a process
+//! latency is measured from the scheduled tick time `t_k_ns` (docs/design.md §1), never from when a process
 //! happened to wake, so a stall can never hide.
 //!
 //! No IPC happens here: service names, deployment paths and QoS live in the `transport` crate.
@@ -14,7 +14,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The sample period Ts, ns. Fixed: the estimator's weights, the timing contract and every
-/// report assume 1 ms (SPEC §2).
+/// report assume 1 ms (docs/design.md §1).
 pub const PERIOD_NS: u64 = 1_000_000;
 /// The sample period Ts, s.
 pub const PERIOD_S: f64 = 1e-3;

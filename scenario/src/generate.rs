@@ -66,7 +66,7 @@ pub fn scenario_toml(spec: &ChainSpec, r: &ScenarioRequest) -> Result<String, Ge
     let n = spec.joints();
     let list = |v: &[f64]| {
         v.iter()
-            .map(|x| format!("{}", (x * 1e6).round() / 1e6))
+            .map(|x| format!("{:?}", (x * 1e6).round() / 1e6))
             .collect::<Vec<_>>()
             .join(", ")
     };
@@ -87,7 +87,7 @@ pub fn scenario_toml(spec: &ChainSpec, r: &ScenarioRequest) -> Result<String, Ge
         "description = \"{} ({n} joints), multi-via reference around a mid-range posture, no noise\"",
         spec.name
     );
-    let _ = writeln!(o, "duration_s = {}", r.duration_s);
+    let _ = writeln!(o, "duration_s = {:?}", r.duration_s);
     let _ = writeln!(o, "seed = 1");
     let _ = writeln!(o, "judge_after_s = 1.0\n");
     let _ = writeln!(o, "[plant]");
@@ -99,14 +99,14 @@ pub fn scenario_toml(spec: &ChainSpec, r: &ScenarioRequest) -> Result<String, Ge
         let pairs: Vec<String> = r
             .lock
             .iter()
-            .map(|(k, v)| format!("{} = {v}", toml_key(k)))
+            .map(|(k, v)| format!("{} = {v:?}", toml_key(k)))
             .collect();
         let _ = writeln!(o, "lock = {{ {} }}", pairs.join(", "));
     }
     match r.armature.as_slice() {
         [] => {}
         [a] => {
-            let _ = writeln!(o, "armature = {a}");
+            let _ = writeln!(o, "armature = {a:?}");
         }
         many => {
             let _ = writeln!(o, "armature = [{}]", list(many));

@@ -173,7 +173,7 @@ pub struct ScenarioFile<P, C> {
     /// Seed of every random stream (noise, phases).
     #[serde(default = "default_seed")]
     pub seed: u64,
-    /// Tracking error is judged after this time, s (SPEC §7: 0.5, initial condition 1.0).
+    /// Tracking error is judged after this time, s (docs/design.md §7: 0.5, initial condition 1.0).
     #[serde(default = "default_judge_after")]
     pub judge_after_s: f64,
     /// iceoryx2 deployment name (default `ramp`).
@@ -192,7 +192,7 @@ pub struct ScenarioFile<P, C> {
 fn default_seed() -> u64 {
     1
 }
-/// The default `judge_after_s` (SPEC §7), also what `monitor attach` judges by without a scenario.
+/// The default `judge_after_s` (docs/design.md §7), also what `monitor attach` judges by without a scenario.
 pub fn default_judge_after() -> f64 {
     0.5
 }

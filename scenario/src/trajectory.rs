@@ -1,4 +1,4 @@
-//! Rest-to-rest reference trajectories through via points (SPEC §7).
+//! Rest-to-rest reference trajectories through via points (docs/design.md §7).
 //!
 //! Joint j moves from via p_i to p_{i+1} over duration D_i with a polynomial blend
 //! q(t) = p_i + (p_{i+1} − p_i)·s(τ), τ = (t − t_i)/D_i ∈ [0, 1], where s is
@@ -39,7 +39,7 @@ pub struct TrajectoryConfig {
 }
 
 impl Default for TrajectoryConfig {
-    /// The default 8 s trajectory of SPEC §7.
+    /// The default 8 s trajectory of docs/design.md §7.
     fn default() -> Self {
         Self {
             blend: Blend::Quintic,

@@ -410,6 +410,7 @@ fn a_saturated_torque_and_a_joint_out_of_range_are_flagged_and_counted() {
     let dep = deployment("saturation");
     let text = shipped
         .replace("../models/arm3.urdf", "arm3-cut.urdf")
+        .replace("effort_limit = false", "effort_limit = true")
         .replace(
             "duration_s = 8.0",
             &format!("duration_s = 2.0\ndeployment = \"{dep}\""),

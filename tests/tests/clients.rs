@@ -1,4 +1,4 @@
-//! Other languages join a live deployment (issue 15): the Python client on the official iceoryx2
+//! Other languages join a live deployment: the Python client on the official iceoryx2
 //! package observes a launched run without disturbing it, decodes what the run's own report
 //! holds, and does not make `monitor run` refuse while it is alive.
 //!

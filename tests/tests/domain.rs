@@ -1,4 +1,4 @@
-//! `--iox2-config FILE` (issue 15): every command joins the iceoryx2 domain of a config file
+//! `--iox2-config FILE`: every command joins the iceoryx2 domain of a config file
 //! instead of the deployment's private one, so a tool that only knows the file (a zenoh tunnel's
 //! mirror, `iox2`, the Python client) and the project's processes meet in one domain. The file
 //! and its root are held to the deployment's rules: ours, private, never followed through a link.

@@ -267,7 +267,7 @@ fn controller_bode_prints_all_four_families() {
         .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
         .collect();
     assert_eq!(rows.len(), 1001);
-    // SMF: the peak (near 21–23 Hz, SPEC §9) is more than 100 dB above anything past 150 Hz.
+    // SMF: the peak (near 21–23 Hz, docs/design.md §8) is more than 100 dB above anything past 150 Hz.
     let peak = rows.iter().map(|r| r[1]).fold(f64::NEG_INFINITY, f64::max);
     let f_peak = rows.iter().find(|r| r[1] == peak).unwrap()[0];
     let above = rows
@@ -571,7 +571,7 @@ fn monitor_bench_measures_floors_and_loop_in_one_run() {
 
 #[test]
 fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
-    // SPEC §2.4: with the timing contract the physics does not depend on scheduling luck. A
+    // docs/design.md §1: with the timing contract the physics does not depend on scheduling luck. A
     // live run with a miss legitimately departs from the lockstep one, so the test retries
     // until it has a run without misses to compare (this machine stalls now and then); it
     // fails, never passes, when it cannot get one.

@@ -29,7 +29,7 @@ fn periods(s: &serde_json::Value, key: &str) -> Vec<(u64, u64, u64)> {
         .collect()
 }
 
-/// SPEC §2.3 with K = 20: a silence of g ≥ K cycles gives g − K + 1 safe-torque cycles.
+/// docs/design.md §1 with K = 20: a silence of g ≥ K cycles gives g − K + 1 safe-torque cycles.
 const K: u64 = 20;
 
 #[test]
@@ -744,7 +744,7 @@ fn monitor_run_refuses_a_deployment_with_a_live_loop_and_cleans_up_after_a_dead_
 
 #[test]
 fn a_killed_controller_fails_monitor_run_and_the_safe_torque_holds_to_the_end() {
-    // Issue 17: `monitor run` exited 0 with its controller SIGKILLed 1.3 s in. Now the launcher
+    // `monitor run` exited 0 with its controller SIGKILLed 1.3 s in. Now the launcher
     // sees its child die, ends the run at once, names it, and fails; the report accounts for
     // every cycle: one row per cycle, the silence from the kill to the end, and the safe
     // torque from the K-th missed cycle of that silence to the last cycle.

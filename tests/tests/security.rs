@@ -1,6 +1,6 @@
 //! Another local user (uid 65534 through `setpriv --reuid=65534 --regid=65534 --clear-groups`)
 //! against a deployment run by this user (root in CI): they cannot read it, drive it, block it,
-//! or make it touch files outside it (SPEC §11). These tests need root and setpriv; without
+//! or make it touch files outside it (docs/design.md §10). These tests need root and setpriv; without
 //! them they fail, they never pass unchecked.
 
 use e2e::*;

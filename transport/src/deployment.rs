@@ -1,6 +1,6 @@
 //! Where a deployment's iceoryx2 resources live, and why no other user can touch them.
 //!
-//! Threat model (SPEC §11): other local users of the machine, not root and not the network.
+//! Threat model (docs/design.md §10): other local users of the machine, not root and not the network.
 //! They must not read a deployment's streams, drive its plant, block it (squatting, pre-creating
 //! or corrupting its files), or make its processes touch files outside it (symlinks).
 //!

@@ -85,7 +85,7 @@ fn main() {
             })
             .map_err(Into::into),
     };
-    // SPEC §2.6: a peer that died is said and acted on with a non-zero status (2).
+    // docs/design.md §2: a peer that died is said and acted on with a non-zero status (2).
     apps::exit_with(
         "controller",
         r.map(|e| match e {

@@ -181,7 +181,7 @@ pub struct Attached {
 /// A check the launcher runs every loop: a child that failed, as (who, how).
 pub type Watch<'a> = Box<dyn FnMut() -> Option<(String, String)> + 'a>;
 
-/// What an attach accumulates from the four streams, in constant memory (issue 14): the
+/// What an attach accumulates from the four streams, in constant memory: the
 /// timing histograms, the event log, the rows (streamed to signals.csv, tracking accumulated,
 /// plots as a min/max envelope), and the recording.
 struct Observed<'a> {
@@ -373,11 +373,9 @@ pub fn attach(
         sched: Vec::new(),
     };
     let tty = std::io::stdout().is_terminal() && std::env::var_os("RAMP_PLAIN").is_none();
-    let mut dash = (tty && a.print)
-        .then(|| {
-            dashboard::Dashboard::new(&format!("ramp monitor: {} (deployment {dep})", a.scenario))
-        })
-        .flatten();
+    // The panel is sized for the arm's joints, so it starts with the first joined row.
+    let mut want_dash = tty && a.print;
+    let mut dash: Option<dashboard::Dashboard> = None;
     let node_state = |peer: Peer| -> Result<NodeState> {
         Ok(match deployment::peer_state(dep, peer.node_name())? {
             PeerState::Alive => NodeState::Alive,
@@ -442,13 +440,23 @@ pub fn attach(
         }
         if now - last_live > 250_000_000 {
             last_live = now;
+            if want_dash && dash.is_none() {
+                if let Some(r) = obs.sink.last.as_ref() {
+                    dash = dashboard::Dashboard::new(
+                        &format!("ramp monitor: {} (deployment {dep})", a.scenario),
+                        r.joints,
+                    );
+                    // A terminal that cannot be set up gets the plain lines.
+                    want_dash = dash.is_some();
+                }
+            }
             match dash.as_mut() {
                 Some(d) => d.draw(
                     &obs.timing,
                     obs.sink.last.as_ref(),
                     (now - start) as f64 * 1e-9,
                 ),
-                None if a.print && now - last_plain > 500_000_000 => {
+                None if a.print && !want_dash && now - last_plain > 500_000_000 => {
                     last_plain = now;
                     live_line(&obs.timing, obs.sink.last.as_ref());
                 }

@@ -189,7 +189,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     over.store(true, Ordering::Relaxed);
     let _ = tl_thread.join();
     let failing = res.as_ref().map(|x| x.failed.is_some()).unwrap_or(true);
-    // A stop signal to the launcher stops the loop at once too (SPEC §2.6: within a period),
+    // A stop signal to the launcher stops the loop at once too (docs/design.md §2: within a period),
     // as does a failure; otherwise the children end by themselves at the scenario's end.
     let stop_now = failing || rt::stop_requested();
     // The plant ends at the scenario's duration and the controller when the plant is gone; give
