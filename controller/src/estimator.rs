@@ -123,7 +123,8 @@ pub enum EstimatorError {
 /// What one update did.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct EstimateReport {
-    /// [`flags`] bits: WARMING_UP, ILL_CONDITIONED, NON_FINITE_SOLVE, STEP_CLIPPED, EIG_FLOOR.
+    /// [`flags`] bits: WARMING_UP, ILL_CONDITIONED, M_HELD, NON_FINITE_SOLVE, STEP_CLIPPED,
+    /// EIG_FLOOR.
     pub flags: u32,
     /// max|r_ii| / min|r_ii| of the QR of the column-scaled shared regressor Φ: a cheap lower
     /// bound of its 2-norm condition number (0 while warming up).
@@ -457,7 +458,7 @@ impl<const N: usize> Estimator<N> {
     }
 
     fn use_solve(&mut self, sys: &System<N>) -> EstimateReport {
-        let (x, mut rep) = solve(sys, self.s.max_cond, &self.weight);
+        let (x, mut rep) = solve_given(sys, self.s.max_cond, &self.weight, Some(&self.est.m));
         if let Some(x) = x {
             rep.flags |= self.bounded_step(&x);
         }
@@ -522,6 +523,22 @@ pub fn solve<const N: usize>(
     max_cond: f64,
     weight: &[f64; N],
 ) -> (Option<Estimate<N>>, EstimateReport) {
+    solve_given(sys, max_cond, weight, None)
+}
+
+/// [`solve`], and where the window does not determine M̄ (its columns' condition above
+/// `max_cond`) but does determine N̄ (the ∫g, ∫g·s columns are well conditioned, as they are in
+/// every window), N̄ given `m_in_force`: the least squares in N̄ alone with M̄ held, flagged
+/// `M_HELD` instead of `ILL_CONDITIONED`. The N̄ block comes first in the QR, so its part of R
+/// and of Qᵀb are exact whatever the later columns are: N̄_j = R_NN⁻¹((Qᵀb_j)_N − R_Nq M̄_j).
+/// An estimator that learns more must not do worse than one that learns less: a window whose
+/// motion is too smooth to tell M̄ from N̄ still tells the torque the arm needs.
+pub fn solve_given<const N: usize>(
+    sys: &System<N>,
+    max_cond: f64,
+    weight: &[f64; N],
+    m_in_force: Option<&SMatrix<f64, N, N>>,
+) -> (Option<Estimate<N>>, EstimateReport) {
     let mut rep = EstimateReport::default();
     let (f, c) = (sys.rows, N + 2);
     if N == 0 || c > MAX_COLS || f < c || f > MAX_FUNCS {
@@ -577,7 +594,17 @@ pub fn solve<const N: usize>(
     } else {
         f64::INFINITY
     };
-    if !(rep.cond <= max_cond) {
+    // The N̄ block alone: its two columns' condition.
+    let (n_hi, n_lo) = (
+        rdiag[0].abs().max(rdiag[1].abs()),
+        rdiag[0].abs().min(rdiag[1].abs()),
+    );
+    let n_ok = n_lo > 0.0 && n_hi / n_lo <= max_cond;
+    let held = match m_in_force {
+        Some(m) if n_ok && m.iter().all(|v| v.is_finite()) => Some(*m),
+        _ => None,
+    };
+    if !(rep.cond <= max_cond) && held.is_none() {
         rep.flags |= flags::ILL_CONDITIONED;
         return (None, rep);
     }
@@ -596,12 +623,25 @@ pub fn solve<const N: usize>(
     }
     let sw = SMatrix::<f64, N, N>::from_diagonal(&SVector::from(*weight));
     let sw_inv = SMatrix::<f64, N, N>::from_diagonal(&SVector::from(weight.map(|w| 1.0 / w)));
-    let Some(mt) = symmetric_ls(&(am * sw), &(d * sw_inv)) else {
-        rep.flags |= flags::ILL_CONDITIONED;
-        return (None, rep);
+    let solved = if rep.cond <= max_cond {
+        symmetric_ls(&(am * sw), &(d * sw_inv)).map(|mt| {
+            let m = sw * mt * sw;
+            (m + m.transpose()) * 0.5
+        })
+    } else {
+        None
     };
-    let m = sw * mt * sw;
-    let m = (m + m.transpose()) * 0.5;
+    let m = match (solved, held) {
+        (Some(m), _) => m,
+        (None, Some(m)) => {
+            rep.flags |= flags::M_HELD;
+            m
+        }
+        (None, None) => {
+            rep.flags |= flags::ILL_CONDITIONED;
+            return (None, rep);
+        }
+    };
     let red2 = (am * m - d).norm_squared();
     let mut est = Estimate {
         m,

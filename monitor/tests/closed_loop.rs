@@ -198,8 +198,8 @@ fn urdf_arms_of_three_and_seven_joints_track_with_the_model_free_controller() {
 /// The published UR5 with armature 0.1 (`monitor scenario`'s file): computed torque with the
 /// true model tracks it (which it could not before the armature: the hand-written ur5 rows of
 /// RESULTS.md diverge even so), and the model-free controller with its defaults tracks it
-/// without diverging. Seed-1 figures (RESULTS.md): computed torque 0.00002 rad, mf 0.046 rad
-/// (elbow), PID 0.020; bounds about 2× above.
+/// without diverging. Seed-1 figures (RESULTS.md): computed torque 0.00002 rad, mf 0.0015 rad
+/// (0.046 while an ill-conditioned window froze N̄ too), PID 0.020; bounds about 2× above.
 #[test]
 fn the_published_ur5_with_armature_is_tracked_by_computed_torque_then_model_free() {
     let path = file("published-ur5");
@@ -218,5 +218,29 @@ fn the_published_ur5_with_armature_is_tracked_by_computed_torque_then_model_free
     );
     let mf = track(Scheme::Mf);
     assert!(!mf.diverged, "mf diverged");
-    assert!(mf.overall.worst_max() < 0.1, "{:?}", mf.overall);
+    assert!(mf.overall.worst_max() < 0.003, "{:?}", mf.overall);
+}
+
+/// Every published arm (`monitor scenario --armature 0.1`, no controller setting but the
+/// scheme): the model-free controller with its defaults never diverges and stays within about
+/// 2× its seed-1 max |e| of RESULTS.md.
+#[test]
+fn every_published_arm_is_tracked_with_the_defaults() {
+    for (name, seed1) in [
+        ("published-franka_panda", 0.0011),
+        ("published-ur5", 0.0015),
+        ("published-ur10", 0.0017),
+        ("published-kinova_j2s6s200", 0.00085),
+        ("published-unitree_z1", 0.0110),
+        ("published-xarm7", 0.0073),
+    ] {
+        let path = file(name);
+        let p = scenario::prepare(&path).unwrap();
+        let r = lockstep::run(&p);
+        let t = metrics::tracking(&r.rows, p.file.judge_after_s, &[], 0.004);
+        let e = t.overall.worst_max();
+        eprintln!("{name}: max |e| {e:.5} rad");
+        assert!(!t.diverged, "{name} diverged");
+        assert!(e < 2.0 * seed1, "{name}: max |e| {e} ≥ 2 × {seed1}");
+    }
 }

@@ -150,6 +150,7 @@ pub fn flag_list() -> Vec<(&'static str, u32)> {
         ("WARMING_UP", WARMING_UP),
         ("TORQUE_LIMIT", TORQUE_LIMIT),
         ("NON_FINITE_TORQUE", NON_FINITE_TORQUE),
+        ("M_HELD", M_HELD),
         ("NO_TELEMETRY", NO_TELEMETRY),
     ]
 }

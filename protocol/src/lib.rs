@@ -88,8 +88,12 @@ pub mod flags {
     pub const NON_FINITE_SAMPLE: u32 = 1 << 8;
     /// Controller: a gap in sequence numbers (lost samples) before this one.
     pub const SEQ_GAP: u32 = 1 << 9;
-    /// Controller: the least-squares problem was ill-conditioned; previous estimate kept.
+    /// Controller: nothing could be learned from the window (not even N̄); previous estimate
+    /// kept.
     pub const ILL_CONDITIONED: u32 = 1 << 10;
+    /// Controller: the window did not determine M̄ (its condition above `max_cond`); M̄ was kept
+    /// and N̄ re-estimated given it. (ILL_CONDITIONED: not even N̄ could be.)
+    pub const M_HELD: u32 = 1 << 17;
     /// Controller: the raw solve was non-finite; previous estimate kept.
     pub const NON_FINITE_SOLVE: u32 = 1 << 11;
     /// Controller: the bounded increase step clipped at least one parameter this cycle.

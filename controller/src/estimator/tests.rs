@@ -385,24 +385,72 @@ fn identity_before_the_first_full_window_and_bounded_steps_after() {
 }
 
 #[test]
-fn a_window_without_excitation_is_ill_conditioned_and_keeps_the_estimate() {
+fn a_window_without_excitation_keeps_m_bar_and_still_learns_n_bar() {
+    // q constant: the hat rule gives ∫g″q = 0 for every function, so M̄'s columns are zero and
+    // the window says nothing of M̄. Its torque is still N̄: τ = (0.5, 0.1) = N̄0, N̄1 = 0.
     let mut est = Estimator::<2>::new(settings(50)).unwrap();
     for _ in 0..60 {
         est.push(&[1.0, 2.0], &[0.5, 0.1]);
     }
     let rep = est.update();
-    assert_ne!(rep.flags & flags::ILL_CONDITIONED, 0, "{rep:?}");
-    assert_eq!(est.estimate(), &Estimate::initial());
-    // the same for seven joints, where two joints move identically (collinear columns)
+    assert_eq!(rep.flags & flags::ILL_CONDITIONED, 0, "{rep:?}");
+    assert_ne!(rep.flags & flags::M_HELD, 0, "{rep:?}");
+    let e = est.estimate();
+    assert_eq!(e.m, Estimate::<2>::initial().m, "M̄ kept");
+    // One bounded step (0.5 Nm) reaches 0.5 and 0.1 exactly: N̄0 + N̄1·T = τ.
+    assert!(
+        (e.n0[0] - 0.5).abs() < 1e-9 && (e.n0[1] - 0.1).abs() < 1e-9,
+        "{e:?}"
+    );
+    assert!(e.n1.iter().all(|v| v.abs() < 1e-6), "{e:?}");
+    // Seven joints, two moving identically (collinear M̄ columns): M̄ kept, N̄ still updated.
     let mut est = Estimator::<7>::new(settings(50)).unwrap();
     for i in 0..60 {
         let mut q = q_at::<7>(i as f64 * 1e-3);
         q[4] = q[3];
         est.push(&q, &[0.5; 7]);
     }
+    let sys = est.assemble();
     let rep = est.update();
+    assert_ne!(rep.flags & flags::M_HELD, 0, "{rep:?}");
+    assert_eq!(est.estimate().m, Estimate::<7>::initial().m);
+    // N̄ is the least squares in N̄ alone with M̄ = I held (the settings bound no step):
+    // min ‖[∫g, ∫g·s] x − (∫gτ_j − Σ_l ∫g″q_l M̄_lj)‖, solved here independently by SVD.
+    let f = sys.rows;
+    let a = nalgebra::DMatrix::from_fn(f, 2, |r, c| sys.phi[c][r]);
+    for j in 0..7 {
+        let rhs = nalgebra::DVector::from_fn(f, |r, _| {
+            sys.b[j][r]
+                - (0..7)
+                    .map(|l| sys.phi[2 + l][r] * if l == j { 1.0 } else { 0.0 })
+                    .sum::<f64>()
+        });
+        let x = a.clone().svd(true, true).solve(&rhs, 1e-300).unwrap();
+        let e = est.estimate();
+        let tol = 1e-7 * x.amax().max(1.0);
+        assert!(
+            (e.n0[j] - x[0]).abs() < tol && (e.n1[j] - x[1]).abs() < tol,
+            "joint {j}: N̄ ({}, {}) vs ({}, {})",
+            e.n0[j],
+            e.n1[j],
+            x[0],
+            x[1]
+        );
+    }
+}
+
+#[test]
+fn a_window_that_determines_nothing_is_ill_conditioned_and_keeps_the_estimate() {
+    // No samples at all in the N̄ columns' span cannot happen with real functions; a solve
+    // without a held M̄ (the plain `solve`) on a window without excitation finds nothing.
+    let mut est = Estimator::<2>::new(settings(50)).unwrap();
+    for _ in 0..60 {
+        est.push(&[1.0, 2.0], &[0.5, 0.1]);
+    }
+    let sys = est.assemble();
+    let (x, rep) = solve(&sys, 1e8, &[1.0; 2]);
+    assert!(x.is_none());
     assert_ne!(rep.flags & flags::ILL_CONDITIONED, 0, "{rep:?}");
-    assert_eq!(est.estimate(), &Estimate::initial());
 }
 
 #[test]
