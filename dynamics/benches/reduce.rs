@@ -6,6 +6,10 @@ use criterion::{criterion_group, criterion_main, Criterion};
 
 fn bench(c: &mut Criterion) {
     let text = dynamics::urdf::testing::tree30();
+    // The same tree as a file, for timing `plant describe` as a whole (BENCHMARKS.md).
+    if let Some(p) = std::env::var_os("RAMP_WRITE_TREE30") {
+        std::fs::write(p, &text).unwrap();
+    }
     let spec = dynamics::ChainSpec::parse(&text).unwrap();
     assert_eq!((spec.joints(), spec.locked.len()), (7, 23));
     c.bench_function("reduce a 30-joint tree", |b| {

@@ -110,6 +110,8 @@ impl<const N: usize> Manipulator<N> for Arm<N> {
 }
 
 /// The `model = …` of a scenario, resolved before the joint count is known.
+// Resolved once at start-up and never copied in a cycle: the size difference costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum ArmSpec {
     /// `model = "planar2"`: the paper's arm.

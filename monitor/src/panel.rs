@@ -46,7 +46,7 @@ impl PanelState {
                 let v = e[j].abs();
                 push(&mut self.e_abs[j], if v.is_finite() { v } else { 0.0 });
             }
-            self.last = Some(r.clone());
+            self.last = Some(*r);
         }
         if let Some(l) = latency_us.filter(|l| l.is_finite()) {
             push(&mut self.latency_us, l);

@@ -467,3 +467,38 @@ unsafe impl std::alloc::GlobalAlloc for Counting {
         unsafe { std::alloc::System.realloc(p, l, n) }
     }
 }
+
+/// The repository's root (the parent of this crate).
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// The Python client's venv interpreter (`RAMP_PYTHON` overrides it); fails, naming the script
+/// that makes it, when it is missing: its tests never pass unchecked.
+pub fn venv_python() -> PathBuf {
+    let p = std::env::var_os("RAMP_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("clients/python/.venv/bin/python"));
+    assert!(
+        p.exists(),
+        "{} is missing: run clients/python/setup.sh (it makes the venv with the iceoryx2 \
+         package and Pinocchio)",
+        p.display()
+    );
+    p
+}
+
+/// signals.csv's column names.
+pub fn signal_header(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("signals.csv"))
+        .unwrap()
+        .lines()
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(String::from)
+        .collect()
+}

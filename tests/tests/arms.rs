@@ -16,20 +16,11 @@ use std::process::Command;
 use std::time::Duration;
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
+    repo_root()
 }
 
 fn python() -> PathBuf {
-    let p = root().join("clients/python/.venv/bin/python");
-    assert!(
-        p.exists(),
-        "{} is missing: run clients/python/setup.sh (the venv with Pinocchio)",
-        p.display()
-    );
-    p
+    venv_python()
 }
 
 /// One reduction of one file, as the command line and the library both take it.
@@ -435,14 +426,7 @@ fn a_saturated_torque_and_a_joint_out_of_range_are_flagged_and_counted() {
         };
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let s = summary(&out);
-        let head: Vec<String> = std::fs::read_to_string(out.join("signals.csv"))
-            .unwrap()
-            .lines()
-            .next()
-            .unwrap()
-            .split(',')
-            .map(String::from)
-            .collect();
+        let head = signal_header(&out);
         let rows = signal_rows(&out);
         let body = &rows[..];
         for (key, bit) in [

@@ -13,22 +13,11 @@ use std::time::Duration;
 const SECS: fn(u64) -> Duration = Duration::from_secs;
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
+    repo_root()
 }
 
 fn python() -> PathBuf {
-    let p = std::env::var_os("RAMP_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join("clients/python/.venv/bin/python"));
-    assert!(
-        p.exists(),
-        "{} is missing: run clients/python/setup.sh (it makes the venv with the iceoryx2 package)",
-        p.display()
-    );
-    p
+    venv_python()
 }
 
 fn watcher(dep: &str, secs: f64, dump: &Path) -> Guarded {

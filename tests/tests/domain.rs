@@ -256,14 +256,7 @@ fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
     // Cycles with telemetry (complete), by k.
     let complete = |d: &Path| -> Vec<u64> {
         let rows = signal_rows(d);
-        let head = std::fs::read_to_string(d.join("signals.csv")).unwrap();
-        let cols: Vec<String> = head
-            .lines()
-            .next()
-            .unwrap()
-            .split(',')
-            .map(String::from)
-            .collect();
+        let cols = signal_header(d);
         let qi = cols.iter().position(|c| c == "q1_ref").unwrap();
         let ki = cols.iter().position(|c| c == "k").unwrap();
         rows.iter()
