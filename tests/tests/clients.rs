@@ -106,16 +106,26 @@ fn the_deployment_writes_an_iceoryx2_config_file_that_other_tools_load() {
     assert!(m.status.success(), "{}", String::from_utf8_lossy(&m.stderr));
     // While the deployment is idle its files are gone, the config file with them; a plant that
     // starts writes it again (checked through the Python package's own loader).
+    let paths = || {
+        let o = Command::new(bin("monitor"))
+            .args(["paths", "--deployment", &dep])
+            .output_within(30);
+        let text = String::from_utf8_lossy(&o.stdout).to_string();
+        let cfg = text
+            .lines()
+            .find_map(|l| l.strip_prefix("config "))
+            .unwrap_or_else(|| panic!("no config line in {text}"))
+            .to_string();
+        (text, cfg)
+    };
+    let (_, idle_cfg) = paths();
+    assert!(
+        !Path::new(&idle_cfg).exists(),
+        "{idle_cfg} is there while the deployment is idle"
+    );
     let mut p = spawn_plant(&scen, &["--duration", "3"], SECS(30));
-    let paths = Command::new(bin("monitor"))
-        .args(["paths", "--deployment", &dep])
-        .output_within(30);
-    let text = String::from_utf8_lossy(&paths.stdout).to_string();
-    let cfg = text
-        .lines()
-        .find_map(|l| l.strip_prefix("config "))
-        .unwrap_or_else(|| panic!("no config line in {text}"))
-        .to_string();
+    let (text, cfg) = paths();
+    assert_eq!(cfg, idle_cfg);
     let mut ok = false;
     for _ in 0..100 {
         if Path::new(&cfg).exists() {
@@ -150,4 +160,6 @@ fn the_deployment_writes_an_iceoryx2_config_file_that_other_tools_load() {
     );
     p.signal(libc::SIGTERM);
     assert!(p.wait().status.success());
+    // The plant was the deployment's last process: its config file went with it.
+    assert!(!Path::new(&cfg).exists(), "{cfg} outlived the deployment");
 }

@@ -122,14 +122,59 @@ fn the_readme_table_agrees_with_results_md() {
             (8, "tdc"),
             (9, "adrc"),
         ] {
+            // At the precision the README prints: 0.034 stands for RESULTS.md's 0.0337, and
+            // 0.0002 for 0.0002 only (not 0.0001 or 0.0004).
             let want = num(&cell(&sc, noise, var));
-            let got: f64 = c[col].parse().unwrap();
-            assert!(
-                (got - want).abs() <= 0.0005 + 0.005 * want,
-                "README {sc} {noise} {var}: {got} vs {want}"
+            let decimals = c[col].split_once('.').map_or(0, |(_, d)| d.len());
+            assert_eq!(
+                c[col],
+                format!("{want:.decimals$}"),
+                "README {sc} {noise} {var}: {} vs RESULTS.md's {want}",
+                c[col]
             );
         }
         rows += 1;
     }
     assert_eq!(rows, 6, "the README's results table has six rows");
+}
+
+/// The README's speed figures are BENCHMARKS.md's, at the precision the README prints: the
+/// estimator update of 2 and 7 joints at W = 200 (criterion) and the range of the lockstep
+/// speeds recorded.
+#[test]
+fn the_readme_speed_figures_are_benchmarks_md_s() {
+    let readme = std::fs::read_to_string(root().join("README.md"))
+        .unwrap()
+        .replace('\n', " ");
+    let bench = std::fs::read_to_string(root().join("BENCHMARKS.md")).unwrap();
+    let row = |key: &str| -> f64 {
+        let l = bench
+            .lines()
+            .find(|l| l.starts_with(key))
+            .unwrap_or_else(|| panic!("{key} not in BENCHMARKS.md"));
+        l.split('|')
+            .nth(2)
+            .unwrap()
+            .trim()
+            .trim_end_matches(" µs")
+            .parse()
+            .unwrap()
+    };
+    let two = row("| 2 joints, estimator update, W = 200 |");
+    let seven = row("| 7 joints, estimator update, W = 200 |");
+    let claim = format!("is {two:.1} µs per cycle for 2 joints and {seven:.1} µs for 7 joints");
+    assert!(readme.contains(&claim), "README lacks {claim:?}");
+    let claim7 = format!("7 joints: {seven:.1} µs per cycle for the whole update");
+    assert!(readme.contains(&claim7), "README lacks {claim7:?}");
+    let speeds: Vec<f64> = bench
+        .lines()
+        .filter_map(|l| l.split_once("Lockstep speed of `scenarios/paper-payload-hp30.toml`: "))
+        .filter_map(|(_, r)| r.split_once("× real time")?.0.parse().ok())
+        .collect();
+    assert!(speeds.len() >= 2, "{speeds:?}");
+    let (lo, hi) = speeds
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(*v), b.max(*v)));
+    let claim = format!("at about {lo:.0}–{hi:.0} × real time");
+    assert!(readme.contains(&claim), "README lacks {claim:?}");
 }

@@ -431,9 +431,24 @@ fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
     let cycles = s["cycles"].as_u64().unwrap();
     assert!((1000..30_000).contains(&cycles), "{cycles}");
     assert_eq!(signal_rows(&out).len() as u64, cycles);
-    // The launcher stopped the controller it started: nothing of the run is left running.
+    // The controller ended through its own clean-up (it noticed the death, or the launcher
+    // stopped it): its closing line counts the cycles it ran, at least the 1000 before the
+    // kill, and its pid file is gone. A controller killed or left hanging writes neither.
     let ctrl_log = std::fs::read_to_string(out.join("controller.log")).unwrap();
-    assert!(ctrl_log.contains("controller: "), "{ctrl_log}");
+    let ran: Vec<u64> = ctrl_log
+        .lines()
+        .filter_map(|l| {
+            l.strip_prefix("controller: ")?
+                .strip_suffix(" cycles")?
+                .parse()
+                .ok()
+        })
+        .collect();
+    assert!(
+        matches!(ran.as_slice(), [n] if *n >= 1000),
+        "no closing line of ≥ 1000 cycles: {ctrl_log}"
+    );
+    assert!(!pid_path(&dep, "controller").exists(), "{ctrl_log}");
     assert_eq!(plant_k(&dep), None, "no plant answers any more");
 }
 

@@ -91,17 +91,27 @@ fn another_user_cannot_read_drive_squat_or_redirect_a_running_deployment() {
 
     // Before the run, the other user plants what used to work against the project: a symlink
     // at the old shared path, and 0xff management files under the old predictable prefix.
+    // A trap left by an earlier run of this test that failed (owned by the other user) is
+    // replaced; anything else at that path stops the test rather than skip the check.
     let old = PathBuf::from("/tmp/ramp-iox2");
-    let old_owned_by_us = old.exists();
-    if !old_owned_by_us {
-        let o = as_other(&["mkdir", "-p", "/tmp/ramp-iox2"], SECS(5));
-        assert!(o.status.success());
-        let target = vdir.to_string_lossy().into_owned();
-        let link = format!("/tmp/ramp-iox2/{dep}");
-        assert!(as_other(&["ln", "-s", &target, &link], SECS(5))
-            .status
-            .success());
+    if let Ok(md) = std::fs::symlink_metadata(&old) {
+        assert_eq!(
+            md.uid(),
+            65534,
+            "{} exists and is not this test's trap (owner uid {}): remove it to run the check",
+            old.display(),
+            md.uid()
+        );
+        std::fs::remove_dir_all(&old).unwrap();
     }
+    let _trap = RemoveOnDrop(old.clone());
+    let o = as_other(&["mkdir", "-p", "/tmp/ramp-iox2"], SECS(5));
+    assert!(o.status.success());
+    let target = vdir.to_string_lossy().into_owned();
+    let link = format!("/tmp/ramp-iox2/{dep}");
+    assert!(as_other(&["ln", "-s", &target, &link], SECS(5))
+        .status
+        .success());
     let squat = format!(
         "/dev/shm/ramp_{dep}_0000000000000000000000000000000000000000_node.0_10_0.global_mgmt"
     );
@@ -257,10 +267,16 @@ fn another_user_cannot_read_drive_squat_or_redirect_a_running_deployment() {
     assert!(left.is_empty(), "left behind: {left:?}");
     // The test's own traps go.
     let _ = std::fs::remove_file(&squat);
-    if !old_owned_by_us {
-        let _ = std::fs::remove_dir_all(&old);
-    }
     let _ = std::fs::remove_dir_all("/tmp/ramp-65534");
+}
+
+/// Removes a directory tree when dropped: the trap goes whether the test passes or fails.
+struct RemoveOnDrop(PathBuf);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 #[test]
