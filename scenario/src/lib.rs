@@ -8,6 +8,7 @@
 //! [plant]       # plant::config::PlantConfig
 //! [controller]  # controller::config::ControllerConfig
 //! [rt.plant]    # RtConfig, likewise rt.controller and rt.monitor
+//! [launch]      # children_outlive_monitor = false
 //! [[timeline]]  # { t = 2.0, set = { ZZ1R = 8.0 } }
 //! ```
 //!
@@ -186,7 +187,21 @@ pub struct ScenarioFile<P, C> {
     #[serde(default)]
     pub rt: Option<RtSection>,
     #[serde(default)]
+    pub launch: LaunchSection,
+    #[serde(default)]
     pub timeline: Vec<TimelineEntry>,
+}
+
+/// `[launch]`: how `monitor run` treats the plant and controller it starts.
+#[derive(Debug, Clone, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct LaunchSection {
+    /// Whether the plant and controller go on when `monitor run` is killed by a signal it
+    /// cannot catch (SIGKILL, a crash). Default false: they get SIGTERM from the kernel
+    /// (`PR_SET_PDEATHSIG`) and stop cleanly. True keeps a loop running without its launcher,
+    /// on purpose (stop it with `kill` on the pids in the deployment's directory).
+    #[serde(default)]
+    pub children_outlive_monitor: bool,
 }
 
 fn default_seed() -> u64 {

@@ -502,3 +502,16 @@ pub fn signal_header(dir: &Path) -> Vec<String> {
         .map(String::from)
         .collect()
 }
+
+/// Whether process `pid` runs: it exists and is not a zombie (a child whose parent was killed
+/// is a zombie until whoever adopted it reaps it).
+pub fn running(pid: i32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Err(_) => false,
+        // "pid (comm) S …": the state follows the last ')'.
+        Ok(s) => s
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .is_some_and(|st| st != "Z" && st != "X"),
+    }
+}

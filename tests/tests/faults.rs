@@ -812,3 +812,68 @@ fn a_killed_controller_fails_monitor_run_and_the_safe_torque_holds_to_the_end() 
     eprintln!("plant_k at {:?}", t_kill.elapsed());
     assert_eq!(leftovers(&dep), Vec::<std::path::PathBuf>::new());
 }
+
+/// `monitor run` killed outright (SIGKILL, which it cannot catch): by default its plant and
+/// controller get SIGTERM from the kernel (PR_SET_PDEATHSIG) and stop cleanly, with their
+/// closing lines, within a few seconds; with `[launch] children_outlive_monitor = true` the loop
+/// goes on ticking without its launcher, on purpose.
+#[test]
+fn a_monitor_run_killed_outright_takes_its_loop_down_unless_told_otherwise() {
+    for outlive in [false, true] {
+        let tag = if outlive { "outlive" } else { "pdeath" };
+        let dir = tmp(tag);
+        let dep = deployment(tag);
+        let extra = if outlive {
+            "[launch]\nchildren_outlive_monitor = true\n"
+        } else {
+            ""
+        };
+        let scen = plain_scenario(&dir, "p", &dep, 30.0, extra);
+        let out = dir.join("run");
+        let mut mon = spawn_monitor_run(&scen, &out, SECS(60));
+        wait_for_k_of(&dep, 500, SECS(20), Some(&mut mon));
+        let plant = pid_of(&dep, "plant", SECS(5));
+        let ctrl = pid_of(&dep, "controller", SECS(5));
+        mon.signal(libc::SIGKILL);
+        let _ = mon.wait();
+        let until = std::time::Instant::now() + SECS(10);
+        if !outlive {
+            while (running(plant) || running(ctrl)) && std::time::Instant::now() < until {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            assert!(
+                !running(plant) && !running(ctrl),
+                "the loop outlived its killed launcher (plant {}, controller {})",
+                running(plant),
+                running(ctrl)
+            );
+            let plog = std::fs::read_to_string(out.join("plant.log")).unwrap();
+            assert!(plog.contains("plant: stopped after"), "{plog}");
+            let clog = std::fs::read_to_string(out.join("controller.log")).unwrap();
+            assert!(
+                clog.lines()
+                    .any(|l| l.starts_with("controller: ") && l.ends_with(" cycles")),
+                "{clog}"
+            );
+            assert_eq!(plant_k(&dep), None);
+        } else {
+            // Still ticking a second later, controlled.
+            let k0 = plant_k(&dep).expect("the plant answers");
+            std::thread::sleep(Duration::from_millis(1000));
+            let k1 = plant_k(&dep).expect("the plant answers");
+            assert!(k1 >= k0 + 500, "the plant stalled: k {k0} → {k1}");
+            assert!(running(ctrl), "the controller died with its launcher");
+            for pid in [ctrl, plant] {
+                // SAFETY: signals this test's own children's children, found by their pid files.
+                unsafe { libc::kill(pid, libc::SIGTERM) };
+            }
+            while (running(plant) || running(ctrl)) && std::time::Instant::now() < until {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            assert!(
+                !running(plant) && !running(ctrl),
+                "SIGTERM did not stop the loop"
+            );
+        }
+    }
+}

@@ -41,10 +41,29 @@ pub fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         .parent()
         .map(Path::to_path_buf)
         .ok_or_else(|| anyhow!("no binary folder"))?;
+    let outlive = p.file.launch.children_outlive_monitor;
+    let launcher = std::process::id() as libc::pid_t;
     let spawn = |exe: &str, args: &[&str]| -> Result<std::process::Child> {
         let log = std::fs::File::create(out.join(format!("{exe}.log")))?;
-        std::process::Command::new(bin.join(exe))
-            .args(args)
+        let mut cmd = std::process::Command::new(bin.join(exe));
+        if !outlive {
+            // SAFETY: between fork and exec only async-signal-safe calls: prctl and getppid.
+            unsafe {
+                cmd.pre_exec(move || {
+                    // The kernel sends SIGTERM when this launcher dies, however it dies; the
+                    // child then stops as it does on any SIGTERM, cleaning up.
+                    if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    // The launcher died before the prctl: nobody would send it.
+                    if libc::getppid() != launcher {
+                        return Err(std::io::Error::other("the launcher is gone"));
+                    }
+                    Ok(())
+                });
+            }
+        }
+        cmd.args(args)
             // the children join the same domain (`--iox2-config`)
             .args(deployment::domain_file().into_iter().flat_map(|f| {
                 [
@@ -55,7 +74,9 @@ pub fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
             .stdin(std::process::Stdio::null())
             .stdout(log.try_clone()?)
             .stderr(log)
-            // Own process group: a monitor that dies (or a Ctrl-C to it) does not take the loop down.
+            // Own process group: a Ctrl-C to the monitor's terminal does not reach the loop (the
+            // monitor stops it in order); a monitor killed outright takes it down only through
+            // the death signal above, unless `[launch] children_outlive_monitor = true`.
             .process_group(0)
             .spawn()
             .with_context(|| {
