@@ -1,12 +1,13 @@
 //! End-to-end tests: the real binaries, real iceoryx2 shared memory, a real 1 kHz clock.
 //! Nothing here asserts wall-clock maxima: misses are counted, never required to be zero.
 
-use e2e::{bin, tmp, OutputWithin};
+use e2e::{bin, rt_exclusive, tmp, OutputWithin};
 use std::path::Path;
 use std::process::Command;
 
 #[test]
 fn three_processes_run_a_scenario_with_a_payload_change() {
+    let _rt = rt_exclusive();
     let dir = tmp("payload");
     let dep = format!("e2e{}", std::process::id());
     let scen = dir.join("short-payload.toml");
@@ -281,6 +282,7 @@ fn controller_bode_prints_all_four_families() {
 
 #[test]
 fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_up() {
+    let _rt = rt_exclusive();
     use e2e::Guarded;
     use std::process::Stdio;
     use std::time::Duration;
@@ -495,6 +497,7 @@ fn bench_shape(md: &str) -> Vec<String> {
 
 #[test]
 fn monitor_bench_measures_floors_and_loop_in_one_run() {
+    let _rt = rt_exclusive();
     let dir = tmp("bench");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     let out = dir.join("bench.md");
@@ -571,6 +574,7 @@ fn monitor_bench_measures_floors_and_loop_in_one_run() {
 
 #[test]
 fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
+    let _rt = rt_exclusive();
     // docs/design.md §1: with the timing contract the physics does not depend on scheduling luck. A
     // live run with a miss legitimately departs from the lockstep one, so the test retries
     // until it has a run without misses to compare (this machine stalls now and then); it
