@@ -311,3 +311,52 @@ fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
         "the report says which figures are measured where"
     );
 }
+
+/// `ramp-tunnel` checks its endpoint before it starts: a port already in use (`loop`) and a
+/// peer that never accepts (`remote`) each end it with exit 1 and one line naming the endpoint
+/// and the cause, instead of the tunnel's own error and backtrace.
+#[test]
+fn ramp_tunnel_names_a_busy_port_and_an_unreachable_peer_in_one_line() {
+    let tunnel = tunnel_binary();
+    let dir = tmp("tunnelcheck");
+    let script = repo_root().join("clients/tunnel/ramp-tunnel");
+    let held = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let busy = format!("tcp/{}", held.local_addr().unwrap());
+    // A port that was free a moment ago and is closed now: nothing listens there.
+    let closed = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        format!("tcp/{}", l.local_addr().unwrap())
+    };
+    let remote = dir.join("remote").display().to_string();
+    for (args, endpoint, cause) in [
+        (
+            vec!["loop", "tc", busy.as_str()],
+            &busy,
+            "cannot listen there: Address already in use",
+        ),
+        (
+            vec!["remote", "tc", closed.as_str(), remote.as_str()],
+            &closed,
+            "nothing accepts a connection there within 1 s: Connection refused",
+        ),
+    ] {
+        let o = run(
+            "ramp-tunnel",
+            Command::new(&script)
+                .args(&args)
+                .env("RAMP_TUNNEL", &tunnel)
+                .env("RAMP_BIN", bin_dir())
+                .env("RAMP_TUNNEL_WAIT", "1"),
+            SECS(30),
+        );
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        let lines: Vec<&str> = err.lines().collect();
+        assert_eq!(lines.len(), 1, "{args:?}: {err}");
+        assert!(
+            lines[0].starts_with(&format!("ramp-tunnel: {endpoint}: {cause}")),
+            "{args:?}: {err}"
+        );
+    }
+    drop(held);
+}
