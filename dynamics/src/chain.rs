@@ -135,7 +135,11 @@ impl Inertial {
 
 /// The largest triangle-inequality violation of an inertia that is used as given (with a
 /// warning), as a fraction of its largest principal moment; beyond it the inertia is refused.
-pub const TRIANGLE_TOLERANCE: f64 = 0.05;
+/// Published descriptions break it: PyBullet's xArm6 by 13.5 % (link3), others by a fraction
+/// of a percent. The simulation only needs a positive semi-definite inertia (M(q) stays
+/// positive definite); the inequality tells a physical mass distribution, which a CAD export
+/// or a rounding can miss by that much. Beyond a quarter the numbers are not a body's.
+pub const TRIANGLE_TOLERANCE: f64 = 0.25;
 
 /// How a joint moves its body: about its axis (revolute, continuous) or along it (prismatic).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

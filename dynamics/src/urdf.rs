@@ -850,9 +850,6 @@ impl ChainSpec {
 /// Gravity of a URDF arm unless the scenario says otherwise: 9.81 m/s² along −z of the root.
 pub const DEFAULT_GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
 
-/// The share of [`TRIANGLE_TOLERANCE`] for docs and help texts, in percent.
-pub const TRIANGLE_TOLERANCE_PERCENT: f64 = TRIANGLE_TOLERANCE * 100.0;
-
 /// Generated trees for tests and benchmarks.
 pub mod testing {
     use std::fmt::Write;

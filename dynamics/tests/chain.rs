@@ -323,6 +323,20 @@ fn urdf_edge_cases_are_refused_or_read_as_the_format_says() {
         "{:?}",
         w.warnings
     );
+    // By 13.5 % (PyBullet's xArm6 link3: moments 7.3062e-3, 4.2997e-3, 2.0231e-3 as diagonal):
+    // still used, with the amount in the warning.
+    let w = ChainSpec::parse(&ARM3.replace(
+        r#"ixx="0.004" ixy="0" ixz="0" iyy="0.012" iyz="0" izz="0.012""#,
+        r#"ixx="0.0020231" ixy="0" ixz="0" iyy="0.0042997" iyz="0" izz="0.0073062""#,
+    ))
+    .unwrap();
+    assert!(
+        w.warnings
+            .iter()
+            .any(|x| x.contains("\"c\"") && x.contains("13.46 %")),
+        "{:?}",
+        w.warnings
+    );
     // Not positive semi-definite: refused, naming the link.
     let e = ChainSpec::parse(&ARM3.replace(
         r#"ixx="0.004" ixy="0" ixz="0""#,
