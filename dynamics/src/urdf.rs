@@ -19,9 +19,9 @@
 //!   rule. What is rigidly attached to the root does not move and is left out of the dynamics.
 //! - **Inertias as published.** NaN anywhere is refused, naming the element. A moving link with a
 //!   negative mass or an inertia that is not positive semi-definite is refused; one that breaks
-//!   the triangle inequality by up to [`TRIANGLE_TOLERANCE`] of its largest moment is used as
-//!   given with a warning (Pinocchio and PyBullet accept such files), beyond that refused with
-//!   the amount. Links fixed to the base only warn: they never move.
+//!   the triangle inequality by up to [`crate::chain::TRIANGLE_TOLERANCE`] (25 %) of its
+//!   largest moment is used as given with a warning (Pinocchio and PyBullet accept such files),
+//!   beyond that refused with the amount. Links fixed to the base only warn: they never move.
 //! - **Actuators.** `<limit effort>` is the actuator's rating (the plant saturates at it),
 //!   `<limit lower upper>` the position range (the plant reports leaving it),
 //!   `<dynamics damping friction>` viscous and Coulomb friction, and `armature` (reflected rotor
@@ -29,7 +29,7 @@
 //!
 //! Visuals, collisions and meshes are ignored.
 
-use crate::chain::{Inertial, JointKind, Link, SerialChain, PAYLOAD_PARAMS, TRIANGLE_TOLERANCE};
+use crate::chain::{Inertial, JointKind, Link, SerialChain, PAYLOAD_PARAMS};
 use crate::model::{Manipulator, ParamError};
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 use std::collections::{BTreeMap, HashMap};
