@@ -40,6 +40,7 @@ enum Cmd {
         /// NAME=VALUE pairs, applied all or none.
         #[arg(required = true)]
         pairs: Vec<String>,
+        /// The deployment whose plant is changed.
         #[arg(long, default_value = deployment::DEFAULT_DEPLOYMENT)]
         deployment: String,
         /// How long to wait for the plant's answer, s.
@@ -48,9 +49,12 @@ enum Cmd {
     },
     /// Read parameters of the running plant (all when none is named).
     Get {
+        /// Parameter names (case-insensitive); none: every parameter.
         names: Vec<String>,
+        /// The deployment whose plant is asked.
         #[arg(long, default_value = deployment::DEFAULT_DEPLOYMENT)]
         deployment: String,
+        /// How long to wait for the plant's answer, s.
         #[arg(long, default_value_t = 3.0)]
         timeout: f64,
     },

@@ -70,6 +70,7 @@ enum Cmd {
         /// Cycles per measurement.
         #[arg(long, default_value_t = 5000)]
         cycles: u64,
+        /// The scenario whose plant and controller the loop measurement runs.
         #[arg(long, default_value = "scenarios/paper-payload-hp30.toml")]
         scenario: PathBuf,
         /// Also write the tables to this markdown file.
@@ -81,6 +82,7 @@ enum Cmd {
     },
     /// Where a deployment's files live: its private root directory and shared-memory prefix.
     Paths {
+        /// The deployment whose paths are printed.
         #[arg(long, default_value = deployment::DEFAULT_DEPLOYMENT)]
         deployment: String,
         /// Also write the deployment's iceoryx2 config file now (its processes write it when
@@ -111,6 +113,7 @@ enum Cmd {
         /// Output folder (default: runs/<scenario>-<time>).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Write no PNG plots (the report, signals.csv and the recording are written).
         #[arg(long)]
         no_plots: bool,
     },

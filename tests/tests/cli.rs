@@ -1,0 +1,214 @@
+//! What a user meets at the command line before any loop runs: every command's help, and the
+//! clear error (or exit status) of a request that cannot be served: an unwritable `--out`, a
+//! missing or corrupt recording, a plant that is not there, an attach that finds no plant.
+
+use e2e::*;
+use std::process::Command;
+use std::time::Duration;
+
+const SECS: fn(u64) -> Duration = Duration::from_secs;
+
+/// The subcommands a `--help` lists under "Commands:" (clap's own `help` left out).
+fn subcommands(help: &str) -> Vec<String> {
+    help.lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .map(String::from)
+        .collect()
+}
+
+fn help(args: &[&str]) -> String {
+    let o = run(
+        "--help",
+        Command::new(bin(args[0])).args(&args[1..]).arg("--help"),
+        SECS(20),
+    );
+    assert!(o.status.success(), "{args:?} --help: {:?}", o.status);
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// Every command of the three binaries has help, and every option in it says what it does.
+#[test]
+fn every_command_has_help_and_every_option_a_description() {
+    let mut seen = 0;
+    for exe in ["plant", "controller", "monitor"] {
+        let top = help(&[exe]);
+        let subs = subcommands(&top);
+        assert!(subs.len() >= 2, "{exe}: {subs:?}\n{top}");
+        for sub in subs {
+            let text = help(&[exe, &sub]);
+            assert!(text.contains("Usage:"), "{exe} {sub}: {text}");
+            // An option line is "  -x, --name <V>  what it does", or the flags alone with the
+            // description on the next, more indented line (clap's layout for long texts); one
+            // with neither has no description.
+            let opts: Vec<&str> = text
+                .lines()
+                .skip_while(|l| !l.starts_with("Options:"))
+                .skip(1)
+                .take_while(|l| l.is_empty() || l.starts_with(' '))
+                .filter(|l| !l.trim().is_empty())
+                .collect();
+            for (i, l) in opts.iter().enumerate() {
+                let t = l.trim_start();
+                if !t.starts_with('-') {
+                    continue; // a description line
+                }
+                // clap's own "[default: …]" and "[possible values: …]" describe nothing.
+                let t = t.split(" [").next().unwrap_or(t);
+                let inline = t.split_whitespace().any(|w| {
+                    !w.starts_with('-')
+                        && !w.starts_with('<')
+                        && !w.starts_with('[')
+                        && !w.ends_with(',')
+                        && w.chars().any(|c| c.is_alphabetic())
+                });
+                let indent = |x: &str| x.len() - x.trim_start().len();
+                let below = opts
+                    .get(i + 1)
+                    .is_some_and(|n| !n.trim_start().starts_with('-') && indent(n) > indent(l));
+                assert!(
+                    inline || below,
+                    "{exe} {sub}: option without a description: {l:?}"
+                );
+            }
+            seen += 1;
+        }
+    }
+    assert!(seen >= 14, "only {seen} commands");
+}
+
+#[test]
+fn an_unwritable_out_is_refused_by_name_before_anything_runs() {
+    let scen = repo_root().join("scenarios/paper-nominal-noisefree.toml");
+    for cmd in ["sim", "run"] {
+        let o = run(
+            "monitor",
+            Command::new(bin("monitor"))
+                .args([cmd, "--no-plots"])
+                .arg(&scen)
+                .args(["--out", "/proc/ramp-nowhere/out"]),
+            SECS(60),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{cmd}: {err}");
+        assert!(
+            err.contains("monitor: error: creating /proc/ramp-nowhere/out"),
+            "{cmd}: {err}"
+        );
+    }
+}
+
+#[test]
+fn replay_of_a_missing_or_corrupt_recording_fails_naming_it() {
+    let dir = tmp("badrec");
+    let missing = dir.join("missing");
+    let o = run(
+        "monitor replay",
+        Command::new(bin("monitor")).arg("replay").arg(&missing),
+        SECS(20),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains(&missing.display().to_string()), "{err}");
+    let bad = dir.join("bad");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::write(bad.join("recording.mcap"), b"not an mcap file").unwrap();
+    let o = run(
+        "monitor replay",
+        Command::new(bin("monitor")).arg("replay").arg(&bad),
+        SECS(20),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("monitor: error:") && err.contains("mcap"),
+        "{err}"
+    );
+}
+
+#[test]
+fn plant_set_without_a_plant_and_attach_without_one_say_so() {
+    let dep = deployment("noplant");
+    let o = run(
+        "plant set",
+        Command::new(bin("plant")).args([
+            "set",
+            "--deployment",
+            &dep,
+            "--timeout",
+            "0.5",
+            "ZZ1R=5",
+        ]),
+        SECS(20),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!("no running plant in deployment {dep:?}")),
+        "{err}"
+    );
+    // attach gives up after --wait-plant, says where it looked, writes its report, exits 2.
+    let dir = tmp("noplant");
+    let out = dir.join("att");
+    let o = run(
+        "monitor attach",
+        Command::new(bin("monitor"))
+            .args([
+                "attach",
+                "--no-plots",
+                "--wait-plant",
+                "1",
+                "--deployment",
+                &dep,
+            ])
+            .arg("--out")
+            .arg(&out),
+        SECS(30),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!("no plant in deployment {dep:?} within 1 s")),
+        "{err}"
+    );
+    assert!(out.join("report.txt").exists());
+    assert!(leftovers(&dep).is_empty(), "{:?}", leftovers(&dep));
+}
+
+#[test]
+fn plant_describe_names_each_refusal() {
+    let model = repo_root().join("models/published/ur5.urdf");
+    for (args, want) in [
+        (
+            vec!["--tip", "nowhere"],
+            "tip \"nowhere\" is not a link of the file",
+        ),
+        (
+            vec!["--lock", "j9=0"],
+            "lock \"j9\": no joint of that name in the file",
+        ),
+        (
+            vec!["--lock", "elbow_joint=9"],
+            "lock \"elbow_joint\" = 9: outside the joint's range",
+        ),
+        (
+            vec!["--armature", "0.1,0.1"],
+            "armature: 2 values for a chain of 6 joints",
+        ),
+    ] {
+        let o = run(
+            "plant describe",
+            Command::new(bin("plant"))
+                .args(["describe", "--model"])
+                .arg(&model)
+                .args(&args),
+            SECS(20),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}
