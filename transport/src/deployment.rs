@@ -799,16 +799,51 @@ pub fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
 /// the service (`HangsInCreation`: its static file is in the locked state past iceoryx2's open
 /// timeout), up to 2 s, so a peer that is slow to start (a loaded machine) is waited for instead
 /// of failing the run. Any other error is returned at once.
-fn retry_in_creation<S, E: std::fmt::Debug>(mut f: impl FnMut() -> Result<S, E>) -> Result<S, E> {
+fn retry_in_creation<S, E: InCreation>(mut f: impl FnMut() -> Result<S, E>) -> Result<S, E> {
     let mut tries = 0;
     loop {
         match f() {
-            Err(e) if format!("{e:?}").contains("HangsInCreation") && tries < 40 => {
+            Err(e) if e.in_creation() && tries < 40 => {
                 tries += 1;
                 std::thread::sleep(std::time::Duration::from_millis(50));
             }
             r => return r,
         }
+    }
+}
+
+/// An `open_or_create` error that means "another process is still creating it", by iceoryx2's
+/// own typed variants.
+trait InCreation {
+    fn in_creation(&self) -> bool;
+}
+
+impl InCreation
+    for iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError
+{
+    fn in_creation(&self) -> bool {
+        use iceoryx2::service::builder::publish_subscribe::{
+            PublishSubscribeCreateError as C, PublishSubscribeOpenError as O,
+            PublishSubscribeOpenOrCreateError as E,
+        };
+        matches!(
+            self,
+            E::PublishSubscribeOpenError(O::HangsInCreation)
+                | E::PublishSubscribeCreateError(C::HangsInCreation)
+        )
+    }
+}
+
+impl InCreation for iceoryx2::service::builder::event::EventOpenOrCreateError {
+    fn in_creation(&self) -> bool {
+        use iceoryx2::service::builder::event::{
+            EventCreateError as C, EventOpenError as O, EventOpenOrCreateError as E,
+        };
+        matches!(
+            self,
+            E::EventOpenError(O::HangsInCreation)
+                | E::EventCreateError(C::IsBeingCreatedByAnotherInstance)
+        )
     }
 }
 
