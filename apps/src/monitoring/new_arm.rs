@@ -78,5 +78,13 @@ pub fn scenario_cmd(a: &ScenarioArgs) -> Result<()> {
     for w in &spec.warnings {
         eprintln!("monitor: warning: {w}");
     }
+    if a.chain.armature.is_empty() {
+        // URDF has no rotor inertia; without it a wrist of 1e-4 kg·m² is what the controller
+        // must hold at 1 kHz, and M̄ starts at I (RESULTS.md: the Kinova diverges so).
+        eprintln!(
+            "monitor: warning: no --armature: the scenario simulates the links' inertia only; real \
+             arms add their motors' reflected inertia (MuJoCo Menagerie uses 0.1 kg·m² a joint)"
+        );
+    }
     Ok(())
 }
