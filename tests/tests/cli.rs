@@ -212,3 +212,64 @@ fn plant_describe_names_each_refusal() {
         assert!(err.contains(want), "{args:?}: {err}");
     }
 }
+
+/// A new arm in two commands: `monitor scenario` writes a scenario (model path relative to it)
+/// that `monitor sim` runs as is; it refuses to overwrite, and says when no armature is given.
+#[test]
+fn monitor_scenario_writes_a_scenario_that_runs_as_is() {
+    let dir = tmp("newarm");
+    let out = dir.join("sub").join("ur5.toml");
+    let model = repo_root().join("models/published/ur5.urdf");
+    let gen = |extra: &[&str]| {
+        run(
+            "monitor scenario",
+            Command::new(bin("monitor"))
+                .args(["scenario", "--model"])
+                .arg(&model)
+                .args(["--duration", "3"])
+                .args(extra)
+                .arg("--out")
+                .arg(&out),
+            SECS(30),
+        )
+    };
+    let o = gen(&["--armature", "0.1"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("no --armature"), "{err}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    // The model path is relative to the scenario and leads to the file.
+    let rel = text
+        .lines()
+        .find_map(|l| l.strip_prefix("model = \""))
+        .and_then(|r| r.strip_suffix('"'))
+        .unwrap_or_else(|| panic!("no model line: {text}"));
+    assert!(!rel.starts_with('/'), "{rel}");
+    assert_eq!(
+        std::fs::canonicalize(out.parent().unwrap().join(rel)).unwrap(),
+        std::fs::canonicalize(&model).unwrap()
+    );
+    assert!(text.contains("armature = 0.1"), "{text}");
+    // Not overwritten.
+    let o = gen(&[]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("exists; not overwritten"));
+    let run_dir = dir.join("sim");
+    let o = run(
+        "monitor sim",
+        Command::new(bin("monitor"))
+            .args(["sim", "--no-plots"])
+            .arg(&out)
+            .arg("--out")
+            .arg(&run_dir),
+        SECS(60),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&run_dir);
+    assert_eq!(s["tracking"]["diverged"], false, "{}", s["tracking"]);
+    // Without an armature it still writes, and says what it leaves out.
+    std::fs::remove_file(&out).unwrap();
+    let o = gen(&[]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no --armature"));
+}
