@@ -732,24 +732,24 @@ impl ChainSpec {
             link.body = bodies[i].unwrap_or(Inertial::ZERO);
             out_links.push(link);
             let jt = tree.joint(j);
-            let lim = &jt.limit;
-            let r = range(jt);
-            let positive = |v: f64| (v.is_finite() && v > 0.0).then_some(v);
-            if lim.effort == 0.0 {
+            // The limits the dynamics use (∞ where the file gives none), as the file gave them.
+            let given = |v: f64| v.is_finite().then_some(v);
+            if link.effort.is_infinite() {
                 warnings.push(format!(
                     "joint {:?}: no effort limit in the file; its torque is not saturated",
                     jt.name
                 ));
             }
+            let velocity = jt.limit.velocity;
             joints.push(JointInfo {
                 name: jt.name.clone(),
                 urdf_type: type_name(&jt.joint_type).into(),
                 kind: link.kind,
                 axis: [link.axis[0], link.axis[1], link.axis[2]],
-                lower: r.map(|r| r.0),
-                upper: r.map(|r| r.1),
-                velocity: positive(lim.velocity),
-                effort: positive(lim.effort),
+                lower: given(link.lower),
+                upper: given(link.upper),
+                velocity: (velocity.is_finite() && velocity > 0.0).then_some(velocity),
+                effort: given(link.effort),
                 damping: link.damping,
                 friction: link.friction,
                 armature: link.armature,
@@ -805,27 +805,6 @@ impl ChainSpec {
     /// The mass that moves (every chain body), kg.
     pub fn moving_mass(&self) -> f64 {
         self.bodies.iter().skip(1).map(|b| b.mass_kg).sum()
-    }
-
-    /// The effort limit of each chain joint (∞ where the file gives none).
-    pub fn effort_limits(&self) -> Vec<f64> {
-        self.joints
-            .iter()
-            .map(|j| j.effort.unwrap_or(f64::INFINITY))
-            .collect()
-    }
-
-    /// The position range of each chain joint ((−∞, ∞) where the file gives none).
-    pub fn position_ranges(&self) -> Vec<(f64, f64)> {
-        self.joints
-            .iter()
-            .map(|j| {
-                (
-                    j.lower.unwrap_or(f64::NEG_INFINITY),
-                    j.upper.unwrap_or(f64::INFINITY),
-                )
-            })
-            .collect()
     }
 
     /// The chain with N joints, gravity `g` (base frame), no payload; checked as a whole.
