@@ -11,6 +11,8 @@ use hdrhistogram::Histogram;
 use protocol::WireError;
 use protocol::{Sample, PERIOD_NS};
 use rt::WaitMode;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use transport::deployment::PeerState;
 use transport::ports::ControllerPorts;
 
@@ -45,6 +47,7 @@ pub struct ControllerLoop<const N: usize> {
     pub h_cycle: Histogram<u64>,
     pub cycles: u64,
     last_recv: u64,
+    settings: Option<(crate::settings::SettingsLink<N>, Arc<AtomicU64>)>,
 }
 
 impl<const N: usize> ControllerLoop<N> {
@@ -56,17 +59,46 @@ impl<const N: usize> ControllerLoop<N> {
             h_cycle: monitor::timing::histogram(),
             cycles: 0,
             last_recv: 0,
+            settings: None,
+        }
+    }
+
+    /// Takes settings from the settings thread at each cycle boundary, and keeps `next_k`
+    /// (the k of the next sample it will observe) for the thread's answers.
+    pub fn with_settings(
+        mut self,
+        link: crate::settings::SettingsLink<N>,
+        next_k: Arc<AtomicU64>,
+    ) -> Self {
+        self.settings = Some((link, next_k));
+        self
+    }
+
+    /// Installs settings waiting from the settings thread (at this cycle boundary: before the
+    /// next sample is observed) and acknowledges them with the k they hold from. Allocates
+    /// nothing: the controllers were built on the thread, the replaced ones go back to it.
+    fn take_settings(&mut self) {
+        let Some((link, _)) = &self.settings else {
+            return;
+        };
+        if let Some(mut sw) = link.poll() {
+            let k = self.session.install(&mut sw);
+            // the thread waits for this ack (capacity 1, one switch at a time): it cannot be full
+            let _ = link.acks.try_send((k, sw));
         }
     }
 
     /// Takes every queued sample into the window, in order; only the newest gets a command.
     pub fn receive(&mut self) -> Result<Received, BadSample> {
+        self.take_settings();
         let mut r = Received::default();
         while let Ok(Some(s)) = self.ports.samples.receive() {
             let s = *s;
-            let obs = wire::observation::<N>(&s).map_err(|source| BadSample { k: s.k, source })?;
             let t1 = rt::now_ns();
-            let took = self.session.take(&obs, s.flags);
+            let took = self
+                .session
+                .take_sample(&s)
+                .map_err(|source| BadSample { k: s.k, source })?;
             let est_ns = rt::now_ns() - t1;
             match took {
                 Took::Observed => {}
@@ -77,6 +109,9 @@ impl<const N: usize> ControllerLoop<N> {
                 }
             }
             r.newest = Some((s, t1, est_ns));
+        }
+        if let (Some((_, next_k)), Some(k)) = (&self.settings, self.session.last_k()) {
+            next_k.store(k + 1, Ordering::Relaxed);
         }
         Ok(r)
     }
@@ -130,6 +165,9 @@ impl<const N: usize> ControllerLoop<N> {
     pub fn reset(&mut self) {
         self.session.reset();
         self.last_recv = 0;
+        if let Some((_, next_k)) = &self.settings {
+            next_k.store(0, Ordering::Relaxed);
+        }
     }
 }
 

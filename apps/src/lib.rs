@@ -3,11 +3,13 @@
 //! and each process's loop over its ports ([`plant_loop`], [`params`], [`controller_loop`]),
 //! so the binaries stay parse → build → loop and the loops' cycles can be measured in tests.
 
+pub mod controller_cmd;
 pub mod controller_loop;
 pub mod monitoring;
 pub mod params;
 pub mod plant_cmd;
 pub mod plant_loop;
+pub mod settings;
 
 use rt::{RtOverrides, WaitMode};
 use std::path::PathBuf;

@@ -6,9 +6,10 @@
 //! A tick allocates nothing, locks nothing and logs nothing: a change of parameters arrives
 //! validated from the parameter thread through a bounded channel ([`crate::params`]).
 
-use plant::sim::{ParamSet, PlantSim, TruthState};
+use plant::sim::{ParamSet, PlantSim};
+use plant::tick::{self, Released};
 use plant::{wire, Arm};
-use protocol::{flags, Truth};
+use protocol::flags;
 use rt::WaitMode;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender};
@@ -54,18 +55,6 @@ pub struct PlantLoop<const N: usize> {
     current_k: Arc<AtomicU64>,
 }
 
-/// What the first half of a tick leaves for the second.
-#[derive(Debug, Clone, Copy)]
-pub struct Released<const N: usize> {
-    k: u64,
-    t_k_ns: u64,
-    wake_ns: u64,
-    publish_ns: u64,
-    sample_flags: u32,
-    end_flag: u32,
-    truth: TruthState<N>,
-}
-
 impl<const N: usize> PlantLoop<N> {
     pub fn new(
         sim: PlantSim<Arm<N>, N>,
@@ -94,7 +83,7 @@ impl<const N: usize> PlantLoop<N> {
     }
 
     /// The first half of cycle k: a pending parameter change is installed, the sensors are
-    /// read, sample k is published and the controller notified.
+    /// read ([`tick::release`]), sample k is published and the controller notified.
     pub fn release(&mut self, k: u64, t_k_ns: u64, wake_ns: u64, last: bool) -> Released<N> {
         self.stats.max_wake_ns = self.stats.max_wake_ns.max(wake_ns.saturating_sub(t_k_ns));
         if let Some(p) = &self.params {
@@ -104,33 +93,24 @@ impl<const N: usize> PlantLoop<N> {
             }
         }
         self.current_k.store(k, Ordering::Relaxed);
-        let end_flag = if last { flags::END_OF_RUN } else { 0 };
-        let (m, fl) = self.sim.measure();
-        let state = self.sim.truth();
+        let (mut out, mut r) = tick::release(&mut self.sim, k, t_k_ns, last);
+        r.wake_ns = wake_ns;
         if let Ok(s) = self.ports.samples.loan_uninit() {
-            let mut out = wire::sample(k, t_k_ns, &m, fl | end_flag);
             out.publish_ns = rt::now_ns();
             let _ = s.write_payload(out).send();
         }
         let _ = self.ports.sample_ready.notify();
-        Released {
-            k,
-            t_k_ns,
-            wake_ns,
-            publish_ns: rt::now_ns(),
-            sample_flags: fl,
-            end_flag,
-            truth: state,
-        }
+        r.publish_ns = rt::now_ns();
+        r
     }
 
     /// The second half: command k is waited for until the budget's deadline (the safe torque
-    /// without it), the arm is stepped, truth k is published.
+    /// without it), the arm is stepped and truth k published ([`tick::complete`]).
     pub fn complete(&mut self, r: &Released<N>) {
         let got = self.wait_command(r.k, r.t_k_ns + self.wait.budget_ns);
         let arrival = if got.is_some() { rt::now_ns() } else { 0 };
-        let applied_flags = self.sim.advance(got.as_ref());
-        if applied_flags & flags::MISSED != 0 {
+        let mut t = tick::complete(&mut self.sim, r, got.as_ref(), arrival);
+        if t.flags & flags::MISSED != 0 {
             self.stats.misses += 1;
             self.stats.run += 1;
             self.stats.longest_miss_run = self.stats.longest_miss_run.max(self.stats.run);
@@ -138,22 +118,6 @@ impl<const N: usize> PlantLoop<N> {
             self.stats.run = 0;
         }
         if let Ok(s) = self.ports.truth.loan_uninit() {
-            let mut t = Truth {
-                k: r.k,
-                t_k_ns: r.t_k_ns,
-                wake_ns: r.wake_ns,
-                publish_ns: r.publish_ns,
-                cmd_arrival_ns: arrival,
-                epoch: self.sim.epoch(),
-                misses: self.sim.total_misses(),
-                // The sample's flags about the state at t_k belong to truth k too.
-                flags: applied_flags
-                    | (r.sample_flags & (flags::PARAM_CHANGE | flags::OUT_OF_RANGE))
-                    | r.end_flag,
-                ..Truth::default()
-            };
-            let applied = self.sim.applied_tau();
-            wire::truth(&mut t, &r.truth, &std::array::from_fn(|j| applied[j]));
             t.applied_ns = rt::now_ns();
             let _ = s.write_payload(t).send();
         }

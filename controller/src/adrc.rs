@@ -90,6 +90,14 @@ impl<const N: usize> Eso<N> {
         f
     }
 
+    /// Starts the observer at q, q̇ with disturbance f (a switch from another scheme).
+    pub fn seed(&mut self, q: &[f64; N], qd: &[f64; N], f: &[f64; N]) {
+        for j in 0..N {
+            self.z[j] = Vector3::new(q[j], qd[j], f[j]);
+        }
+        self.primed = true;
+    }
+
     /// The observer's current f̂ (after the last step).
     pub fn disturbance(&self) -> [f64; N] {
         std::array::from_fn(|j| self.z[j][2])

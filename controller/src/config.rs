@@ -1,76 +1,52 @@
-//! The `[controller]` section of a scenario file.
+//! The `[controller]` section of a scenario file: the settings every scheme shares (the law of
+//! eq. (3) and its inputs), and the scheme with its own settings.
 //!
 //! ```toml
 //! [controller]
-//! scheme = "mf"              # mf (the paper) | fd (finite differences) | pid (M̄ = I, N̄ = 0) | computed-torque | tdc | adrc
-//! prefilter = { cutoff_hz = 15, order = 4 }   # low-pass q and τ before the window (default: none)
-//! regressor = "position"     # position (the paper: ∫g″q) | velocity (−∫g′q̇, needs a clean q̇)
+//! # shared by every scheme
+//! gains = { pole = 20.0 }    # or { lambda_d = 60, lambda_p = 1200, lambda_i = 8000 }
+//! torque_limit_nm = 1000.0
+//! integral_limit = 1.0       # rad·s
+//! velocity = { source = "measured" }   # or { source = "differentiator", cutoff_hz = 30, zeta = 0.8 }
+//! initial_m = [1.0, 1.0]     # diagonal of M̄ before the first estimate (and the fixed M̄ of pid, tdc, adrc)
+//!
+//! scheme = "mf"              # mf | fd | pid | computed-torque | tdc | adrc; what follows is mf's
 //! window_s = 0.1             # T; the window has T/Ts intervals
+//! regressor = "position"     # position (the paper: ∫g″q) | velocity (−∫g′q̇, needs a clean q̇)
+//! prefilter = { cutoff_hz = 15, order = 4 }   # low-pass q and τ before the window (default: none)
 //! bank = [ { family = "sin", l = [4, 5, 6, 7, 8, 9, 10, 11, 12] },
 //!          { family = "poly", ab = [[4, 4], [4, 6], [6, 4], [4, 8], [8, 4], [6, 6]] } ]
 //! step_bound = { m = 0.02, n0 = 0.5, n1 = 10.0 }   # per 1 ms cycle
 //! eig_floor = 0.05
 //! max_cond = 1e8
-//! gains = { pole = 20.0 }    # or { lambda_d = 60, lambda_p = 1200, lambda_i = 8000 }
-//! torque_limit_nm = 1000.0
-//! integral_limit = 1.0       # rad·s
-//! velocity = { source = "measured" }   # or { source = "differentiator", cutoff_hz = 30, zeta = 0.8 }
-//! initial_m = [1.0, 1.0]     # diagonal of M̄ before the first window (and of pid's fixed M̄)
+//! n_source = "window"        # window (the paper) | tdc | eso
 //! ```
 //!
-//! `eig_floor` is relative to `initial_m` when that is given: M̄ ⪰ eig_floor · diag(initial_m).
+//! The scheme's own settings are a tagged enum ([`SchemeConfig`], one variant per file in
+//! [`crate::scheme`]): a setting of another scheme is an unknown key, refused with the list of
+//! the ones this scheme takes.
 //!
 //! `initial_m` is a gain scale, not a model: the paper starts from M̄ = I for its arm, whose
 //! inertias are of order 1 kg·m². A 7-joint arm's wrist has inertias of order 0.01 kg·m², and
 //! M̄ = I there multiplies its feedback gains by 100, which at 1 kHz is unstable before the first
 //! estimate. A number per joint of the right order (read off a data sheet, or from a slow
-//! identification run) is enough; the estimator takes over after one window.
+//! identification run) is enough; the estimator takes over after one window. `eig_floor` is
+//! relative to it: M̄ ⪰ eig_floor · diag(initial_m).
 
-use crate::mf::{default_bank, BankEntry};
-use serde::Deserialize;
+pub use crate::scheme::{Scheme, SchemeConfig};
+use serde::{Deserialize, Serialize};
 
-/// Which controller runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Scheme {
-    /// The paper: modulating-function estimation of M̄, N̄ every cycle.
-    #[default]
-    Mf,
-    /// The same estimator fed finite-difference accelerations instead of modulating functions.
-    Fd,
-    /// PID with M̄ = I, N̄ = 0: the model-free bound.
-    Pid,
-    /// Computed torque with a nominal model (the scenario's `[plant]` model): the upper bound.
-    /// Not model-free: the only scheme that reads a model, and only as its configured input.
-    ComputedTorque,
-    /// Time-delay control (Youcef-Toumi and Ito, 1990), a model-free baseline: M̄ is the
-    /// constant diag(initial_m), and the rest of the dynamics is taken from one cycle ago,
-    /// N̄ = τ_{k−1} − M̄ q̈_{k−1}, with τ_{k−1} the controller's own previous command and
-    /// q̈_{k−1} = (q̇_k − q̇_{k−1}) / Ts from the velocity the law uses; `tdc_filter_hz`
-    /// low-passes N̄ (2nd-order Butterworth).
-    Tdc,
-    /// Active disturbance rejection control (Han; Gao 2003), a model-free baseline: M̄ is the
-    /// constant diag(initial_m) and N̄ = −M̄·f̂, f̂ from a linear extended state observer of
-    /// bandwidth `adrc_bandwidth` on the measured q and the applied τ ([`crate::adrc`]).
-    Adrc,
+/// `[controller]`: the shared law settings and the scheme.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ControllerConfig {
+    pub law: LawConfig,
+    pub scheme: SchemeConfig,
 }
 
-/// `[controller]`.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+/// The settings of eq. (3) every scheme shares.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
-pub struct ControllerConfig {
-    #[serde(default)]
-    pub scheme: Scheme,
-    #[serde(default = "default_window")]
-    pub window_s: f64,
-    #[serde(default = "default_bank")]
-    pub bank: Vec<BankEntry>,
-    #[serde(default)]
-    pub step_bound: StepBound,
-    #[serde(default = "default_eig_floor")]
-    pub eig_floor: f64,
-    #[serde(default = "default_max_cond")]
-    pub max_cond: f64,
+pub struct LawConfig {
     #[serde(default)]
     pub gains: GainsConfig,
     #[serde(default = "default_torque_limit")]
@@ -80,65 +56,153 @@ pub struct ControllerConfig {
     #[serde(default)]
     pub velocity: VelocityConfig,
     /// Diagonal of the initial M̄ per joint (default 1 for every joint).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_m: Option<Vec<f64>>,
-    /// Low-pass q and τ before the window; absent: the paper's unfiltered window.
-    #[serde(default)]
-    pub prefilter: Option<Prefilter>,
-    /// `position` (the paper: ∫g″q) or `velocity` (−∫g′q̇ from the law's velocity).
-    #[serde(default)]
-    pub regressor: crate::estimator::Regressor,
-    /// scheme = "mf": where N̄ comes from (the estimated M̄ is used in every case).
-    #[serde(default)]
-    pub n_source: NSource,
-    /// scheme = "adrc" and n_source = "eso": the observer's bandwidth ω_o, rad/s (all three poles at −ω_o).
-    #[serde(default = "d_adrc")]
-    pub adrc_bandwidth: f64,
-    /// scheme = "tdc": cutoff of the low-pass on its N̄, Hz (absent: none).
-    #[serde(default)]
-    pub tdc_filter_hz: Option<f64>,
 }
 
-/// Where the mf scheme's N̄ comes from.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum NSource {
-    /// The paper: N̄0 + N̄1·T of the window fit.
-    #[default]
-    Window,
-    /// Time-delay estimation with the estimated M̄: N̄ = τ_{k−1} − M̄ q̈_{k−1} (q̈ from the
-    /// velocity the law uses; see [`Scheme::Tdc`]).
-    Tdc,
-    /// An extended state observer with the estimated M̄: N̄ = −M̄ f̂ ([`crate::adrc`]).
-    Eso,
-}
+/// The keys of [`LawConfig`]: everything else in `[controller]` belongs to the scheme.
+pub const LAW_KEYS: [&str; 5] = [
+    "gains",
+    "torque_limit_nm",
+    "integral_limit",
+    "velocity",
+    "initial_m",
+];
 
-/// `prefilter = { cutoff_hz = 40, order = 4 }`: a Butterworth low-pass on q and τ, the same on
-/// both so the model still holds ([`crate::filter`]).
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Prefilter {
-    pub cutoff_hz: f64,
-    #[serde(default = "d_order")]
-    pub order: usize,
-}
-
-fn d_adrc() -> f64 {
-    200.0
-}
-
-fn d_order() -> usize {
-    4
-}
-
-impl Default for ControllerConfig {
+impl Default for LawConfig {
     fn default() -> Self {
         toml::from_str("").expect("defaults parse")
     }
 }
 
+impl ControllerConfig {
+    pub fn kind(&self) -> Scheme {
+        self.scheme.kind()
+    }
+
+    /// The law's settings as a TOML table.
+    pub fn law_table(&self) -> toml::Table {
+        toml::Table::try_from(&self.law).unwrap_or_default()
+    }
+
+    /// The paper's scheme's settings, if that is the scheme.
+    pub fn mf(&self) -> Option<&crate::scheme::mf::MfSettings> {
+        match &self.scheme {
+            SchemeConfig::Mf(m) => Some(m),
+            _ => None,
+        }
+    }
+
+    /// The estimation window, s, of a scheme that has one.
+    pub fn window_s(&self) -> Option<f64> {
+        match &self.scheme {
+            SchemeConfig::Mf(m) => Some(m.window_s),
+            SchemeConfig::Fd(f) => Some(f.window_s),
+            _ => None,
+        }
+    }
+
+    /// The whole section as a TOML table (what `controller get` prints and the report lists).
+    pub fn to_table(&self) -> toml::Table {
+        let mut t = toml::Table::try_from(&self.law).unwrap_or_default();
+        t.extend(toml::Table::try_from(&self.scheme).unwrap_or_default());
+        t
+    }
+
+    /// Parses a `[controller]` table.
+    pub fn from_table(mut t: toml::Table) -> Result<Self, String> {
+        let mut law = toml::Table::new();
+        for k in LAW_KEYS {
+            if let Some(v) = t.remove(k) {
+                law.insert(k.to_string(), v);
+            }
+        }
+        t.entry("scheme")
+            .or_insert_with(|| toml::Value::String("mf".into()));
+        let law = LawConfig::deserialize(law).map_err(|e| e.message().to_string())?;
+        let scheme = SchemeConfig::deserialize(t).map_err(|e| {
+            // serde names the scheme's own fields; say that the law's are accepted too
+            let m = e.message().to_string();
+            if m.starts_with("unknown field") {
+                format!("{m} (or one of the law's: {})", LAW_KEYS.join(", "))
+            } else {
+                m
+            }
+        })?;
+        Ok(Self { law, scheme })
+    }
+
+    /// These settings with `overlay` written over them (a `controller set`, a timeline entry).
+    /// A table value merges key by key (`gains.pole = 30` keeps nothing of the old gains but
+    /// what it does not contradict: giving `pole` drops lambda_*). Changing the scheme drops
+    /// every setting of the old one: the new scheme starts from its defaults and the overlay.
+    pub fn overlaid(&self, overlay: &toml::Table) -> Result<Self, String> {
+        let mut t = self.to_table();
+        let new_scheme = overlay.get("scheme").and_then(|v| v.as_str());
+        if new_scheme.is_some_and(|s| s != self.kind().name()) {
+            t.retain(|k, _| LAW_KEYS.contains(&k));
+        }
+        for (k, v) in overlay {
+            merge(&mut t, k, v);
+        }
+        Self::from_table(t)
+    }
+}
+
+impl ControllerConfig {
+    /// [`ControllerConfig::overlaid`] with the overlay as TOML text.
+    pub fn with(&self, text: &str) -> Result<Self, String> {
+        let t: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+        self.overlaid(&t)
+    }
+
+    /// The settings with only the scheme changed (its own settings at their defaults, the
+    /// law's kept).
+    pub fn with_scheme(&self, s: Scheme) -> Self {
+        self.with(&format!("scheme = \"{}\"", s.name()))
+            .unwrap_or_else(|_| self.clone())
+    }
+}
+
+fn merge(t: &mut toml::Table, k: &str, v: &toml::Value) {
+    match (t.get_mut(k), v) {
+        (Some(toml::Value::Table(old)), toml::Value::Table(new)) if k == "gains" => {
+            // pole and lambda_* exclude each other: the overlay's form wins
+            if new.contains_key("pole") {
+                old.retain(|k, _| k == "pole");
+            } else if new.keys().any(|k| k.starts_with("lambda")) {
+                old.remove("pole");
+            }
+            for (k2, v2) in new {
+                old.insert(k2.clone(), v2.clone());
+            }
+        }
+        (Some(toml::Value::Table(old)), toml::Value::Table(new)) => {
+            for (k2, v2) in new {
+                merge(old, k2, v2);
+            }
+        }
+        _ => {
+            t.insert(k.to_string(), v.clone());
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for ControllerConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let t = toml::Table::deserialize(d)?;
+        Self::from_table(t).map_err(serde::de::Error::custom)
+    }
+}
+
+impl Serialize for ControllerConfig {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.to_table().serialize(s)
+    }
+}
+
 /// Bounds of the estimation increase step per 1 ms cycle.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct StepBound {
     #[serde(default = "d_m")]
@@ -160,17 +224,21 @@ impl Default for StepBound {
 }
 
 /// Gains by pole placement or given directly.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Default)]
 #[serde(deny_unknown_fields)]
 pub struct GainsConfig {
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub pole: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub lambda_d: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub lambda_p: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub lambda_i: Option<f64>,
 }
 
 /// Source of ė.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Default)]
 #[serde(deny_unknown_fields, tag = "source", rename_all = "kebab-case")]
 pub enum VelocityConfig {
     /// The plant's measured q̇.
@@ -185,14 +253,18 @@ pub enum VelocityConfig {
     },
 }
 
-fn default_window() -> f64 {
-    0.1
+/// `prefilter = { cutoff_hz = 40, order = 4 }`: a Butterworth low-pass on q and τ, the same on
+/// both so the model still holds ([`crate::filter`]).
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Prefilter {
+    pub cutoff_hz: f64,
+    #[serde(default = "d_order")]
+    pub order: usize,
 }
-fn default_eig_floor() -> f64 {
-    0.05
-}
-fn default_max_cond() -> f64 {
-    1e8
+
+fn d_order() -> usize {
+    4
 }
 fn default_torque_limit() -> f64 {
     1000.0
@@ -214,4 +286,84 @@ fn d_cut() -> f64 {
 }
 fn d_zeta() -> f64 {
     0.8
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(s: &str) -> Result<ControllerConfig, String> {
+        ControllerConfig::from_table(toml::from_str(s).map_err(|e| e.to_string())?)
+    }
+
+    #[test]
+    fn an_empty_section_is_the_papers_scheme_with_defaults() {
+        let c = parse("").unwrap();
+        assert_eq!(c.kind(), Scheme::Mf);
+        assert_eq!(c, ControllerConfig::default());
+    }
+
+    #[test]
+    fn a_setting_of_another_scheme_is_refused_by_name() {
+        let e = parse("scheme = \"tdc\"\nwindow_s = 0.1").unwrap_err();
+        assert!(e.contains("unknown field `window_s`"), "{e}");
+        let e = parse("adrc_bandwidth = 100").unwrap_err();
+        assert!(
+            e.contains("adrc_bandwidth") && e.contains("initial_m"),
+            "{e}"
+        );
+        assert!(parse("scheme = \"adrc\"\nadrc_bandwidth = 100").is_ok());
+        let e = parse("scheme = \"nope\"").unwrap_err();
+        assert!(e.contains("unknown variant `nope`"), "{e}");
+    }
+
+    #[test]
+    fn the_table_round_trips_for_every_scheme() {
+        for s in Scheme::ALL {
+            let c = parse(&format!("scheme = \"{}\"\ninitial_m = [2, 3]", s.name())).unwrap();
+            assert_eq!(c.kind(), s);
+            assert_eq!(ControllerConfig::from_table(c.to_table()).unwrap(), c);
+        }
+    }
+
+    #[test]
+    fn an_overlay_merges_keys_and_a_new_scheme_drops_the_old_ones_settings() {
+        let c =
+            parse("window_s = 0.2\ngains = { lambda_d = 60, lambda_p = 1200, lambda_i = 8000 }")
+                .unwrap();
+        let o: toml::Table = toml::from_str("gains.pole = 30\nstep_bound.m = 0.01").unwrap();
+        let d = c.overlaid(&o).unwrap();
+        assert_eq!(d.law.gains.pole, Some(30.0));
+        assert_eq!(d.law.gains.lambda_d, None);
+        let SchemeConfig::Mf(mf) = &d.scheme else {
+            panic!()
+        };
+        assert_eq!(
+            (mf.window_s, mf.step_bound.m, mf.step_bound.n0),
+            (0.2, 0.01, 0.5)
+        );
+        let o: toml::Table = toml::from_str("scheme = \"tdc\"").unwrap();
+        let t = c.overlaid(&o).unwrap();
+        assert_eq!(t.kind(), Scheme::Tdc);
+        assert_eq!(t.law, c.law);
+        // the same scheme again keeps its settings
+        let o: toml::Table = toml::from_str("scheme = \"mf\"").unwrap();
+        assert_eq!(c.overlaid(&o).unwrap(), c);
+        let o: toml::Table = toml::from_str("scheme = \"tdc\"\nwindow_s = 0.1").unwrap();
+        assert!(c.overlaid(&o).is_err());
+    }
+
+    #[test]
+    fn law_keys_are_the_fields_of_the_law() {
+        let law = LawConfig {
+            initial_m: Some(vec![1.0]),
+            ..LawConfig::default()
+        };
+        let t = toml::Table::try_from(&law).unwrap();
+        let mut keys: Vec<&str> = t.keys().map(String::as_str).collect();
+        let mut want = LAW_KEYS.to_vec();
+        keys.sort();
+        want.sort();
+        assert_eq!(keys, want);
+    }
 }

@@ -1,29 +1,22 @@
 //! One controller cycle: sample k in, command k out (docs/design.md §1, §3–4).
 //!
-//! [`Controller::observe`] takes sample k (sanitizes it, fills gaps, feeds the window and
-//! re-estimates); [`Controller::control`] evaluates eq. (3) at t_k. They are two calls so the
-//! process shell can time the estimate + QR solve apart from the whole cycle; neither reads a
-//! clock, allocates, or can panic on any input.
+//! [`Controller::observe`] takes sample k (sanitizes it, fills gaps, hands it to the scheme's
+//! part, which re-estimates); [`Controller::control`] evaluates eq. (3) at t_k with the part's
+//! M̄ and N̄. They are two calls so the process shell can time the estimate + QR solve apart
+//! from the whole cycle; neither reads a clock, allocates, or can panic on any input.
+//! [`Controller::reconfigured`] builds the controller for new settings (it allocates: call it
+//! outside the cycle) and [`Controller::take_over`] switches to it at a cycle boundary without
+//! a kick.
 
-use crate::adrc::Eso;
-use crate::config::{ControllerConfig, NSource, Scheme, VelocityConfig};
-use crate::estimator::{Estimate, EstimateReport, Estimator, EstimatorSettings};
-use crate::filter::LowPass;
+use crate::config::{ControllerConfig, VelocityConfig};
+use crate::estimator::EstimateReport;
 use crate::law::{AdaptivePid, Gains, LawInput};
-use crate::mf::expand;
+use crate::scheme::{Context, Part, Scheme, Step, Terms};
 use crate::velocity::Differentiator;
-use dynamics::{Arm, Manipulator, Vector};
+use dynamics::Arm;
 use nalgebra::{SMatrix, SVector};
 use protocol::flags;
 use scenario::trajectory::Trajectory;
-
-fn finite_or_zero<const N: usize>(v: SVector<f64, N>) -> SVector<f64, N> {
-    if v.iter().all(|x| x.is_finite()) {
-        v
-    } else {
-        SVector::zeros()
-    }
-}
 
 /// One sample as the controller sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,9 +51,14 @@ pub struct Output<const N: usize> {
 pub enum ControllerError {
     #[error("controller.{key}: {why}")]
     Invalid { key: &'static str, why: String },
+    #[error("controller: {why}")]
+    Settings { why: String },
 }
 
-fn invalid(key: &'static str, why: impl Into<String>) -> ControllerError {
+pub(crate) fn invalid(key: &'static str, why: impl Into<String>) -> ControllerError {
+    if key.is_empty() {
+        return ControllerError::Settings { why: why.into() };
+    }
     ControllerError::Invalid {
         key,
         why: why.into(),
@@ -70,47 +68,36 @@ fn invalid(key: &'static str, why: impl Into<String>) -> ControllerError {
 /// The controller state machine for N joints (1 ≤ N ≤ [`protocol::MAX_JOINTS`]).
 #[derive(Debug, Clone)]
 pub struct Controller<const N: usize> {
-    scheme: Scheme,
+    cfg: ControllerConfig,
     ts: f64,
     traj: Trajectory,
-    est: Estimator<N>,
+    part: Box<dyn Part<N>>,
     law: AdaptivePid<N>,
     diff: Option<Differentiator<N>>,
-    /// The computed-torque baseline's model (None for every model-free scheme).
+    /// The scenario's model (computed torque's input; kept so a switch to it can be made).
     nominal: Option<Arm<N>>,
     last: Option<Observation<N>>,
-    /// M̄ before the first estimate, and pid's fixed M̄.
-    m0: SMatrix<f64, N, N>,
     pending_flags: u32,
     pending_lost: u32,
     /// Samples observed since the last gap (reset by each command).
     after_gap: u32,
     report: EstimateReport,
-    /// Time-delay control: its N̄ filter, and the last command (k, τ).
-    tdc_lp: Option<LowPass<N>>,
+    /// The last command (k, τ) and the terms it used.
     last_cmd: Option<(u64, [f64; N])>,
-    /// The observer of adrc and of n_source = "eso".
-    eso: Option<Eso<N>>,
-    n_source: NSource,
-    /// N̄ from time-delay estimation or the observer (mf with n_source ≠ window).
-    n_direct: Option<SVector<f64, N>>,
+    last_terms: Option<Terms<N>>,
+    /// The law's e, ė and q̈_ref of the last command (for a bumpless switch).
+    last_input: Option<([f64; N], [f64; N], [f64; N])>,
 }
 
 impl<const N: usize> Controller<N> {
-    /// Builds a controller. `nominal` is the model of the computed-torque baseline and is
-    /// required by it alone; the model-free schemes ignore it.
+    /// Builds a controller. `nominal` is the scenario's model: computed torque requires it,
+    /// the model-free schemes never read it (it is kept for a switch to computed torque).
     pub fn new(
         cfg: &ControllerConfig,
         traj: &Trajectory,
         ts: f64,
         nominal: Option<Arm<N>>,
     ) -> Result<Self, ControllerError> {
-        if cfg.scheme == Scheme::ComputedTorque && nominal.is_none() {
-            return Err(invalid(
-                "scheme",
-                "computed-torque needs a nominal model (the scenario's [plant] model)",
-            ));
-        }
         if traj.joints() != N {
             return Err(invalid(
                 "trajectory",
@@ -120,25 +107,9 @@ impl<const N: usize> Controller<N> {
                 ),
             ));
         }
-        if !(cfg.window_s.is_finite() && cfg.window_s > 0.0) {
-            return Err(invalid("window_s", "must be finite and > 0"));
-        }
-        let window = (cfg.window_s / ts).round() as usize;
-        if (window as f64 * ts - cfg.window_s).abs() > 1e-9 {
-            return Err(invalid(
-                "window_s",
-                format!(
-                    "{} s is not a whole number of {} ms periods",
-                    cfg.window_s,
-                    ts * 1e3
-                ),
-            ));
-        }
-        if window > 5000 {
-            return Err(invalid("window_s", "at most 5 s"));
-        }
+        let law_cfg = &cfg.law;
         let mut m0 = SMatrix::<f64, N, N>::identity();
-        if let Some(d) = &cfg.initial_m {
+        if let Some(d) = &law_cfg.initial_m {
             if d.len() != N || !d.iter().all(|v| v.is_finite() && *v > 0.0) {
                 return Err(invalid(
                     "initial_m",
@@ -149,22 +120,16 @@ impl<const N: usize> Controller<N> {
                 m0[(j, j)] = d[j];
             }
         }
-        let bank = expand(&cfg.bank).map_err(|e| invalid("bank", e.to_string()))?;
-        let est = Estimator::<N>::new(EstimatorSettings {
-            window,
-            ts,
-            bank,
-            step_m: cfg.step_bound.m,
-            step_n0: cfg.step_bound.n0,
-            step_n1: cfg.step_bound.n1,
-            eig_floor: cfg.eig_floor,
-            max_cond: cfg.max_cond,
-            joint_scale: cfg.initial_m.clone().unwrap_or_default(),
-            prefilter: cfg.prefilter.map(|p| (p.cutoff_hz, p.order)),
-            regressor: cfg.regressor,
-        })
-        .map_err(|e| invalid("estimator", e.to_string()))?;
-        let g = &cfg.gains;
+        let part = cfg
+            .scheme
+            .build::<N>(&Context {
+                ts,
+                m0: &m0,
+                initial_m: law_cfg.initial_m.as_deref(),
+                nominal: nominal.as_ref(),
+            })
+            .map_err(|e| invalid(e.key, e.why))?;
+        let g = &law_cfg.gains;
         let gains = match (g.pole, g.lambda_d, g.lambda_p, g.lambda_i) {
             (None, None, None, None) => Gains::triple_pole(20.0),
             (Some(p), None, None, None) => Gains::triple_pole(p),
@@ -177,73 +142,137 @@ impl<const N: usize> Controller<N> {
             }
         }
         .map_err(|e| invalid("gains", e.to_string()))?;
-        if !(cfg.torque_limit_nm.is_finite() && cfg.torque_limit_nm > 0.0) {
+        if !(law_cfg.torque_limit_nm.is_finite() && law_cfg.torque_limit_nm > 0.0) {
             return Err(invalid("torque_limit_nm", "must be finite and > 0"));
         }
-        if !(cfg.integral_limit.is_finite() && cfg.integral_limit >= 0.0) {
+        if !(law_cfg.integral_limit.is_finite() && law_cfg.integral_limit >= 0.0) {
             return Err(invalid("integral_limit", "must be finite and >= 0"));
         }
-        let diff = match cfg.velocity {
+        let diff = match law_cfg.velocity {
             VelocityConfig::Measured => None,
             VelocityConfig::Differentiator { cutoff_hz, zeta } => Some(
                 Differentiator::new(cutoff_hz, zeta, ts)
                     .map_err(|e| invalid("velocity", e.to_string()))?,
             ),
         };
-        let tdc_lp = match cfg.tdc_filter_hz {
-            Some(hz) => {
-                Some(LowPass::new(hz, 2, ts).map_err(|e| invalid("tdc_filter_hz", e.to_string()))?)
-            }
-            None => None,
-        };
-        let n_source = if cfg.scheme == Scheme::Mf {
-            cfg.n_source
-        } else {
-            NSource::Window
-        };
-        let eso = if cfg.scheme == Scheme::Adrc || n_source == NSource::Eso {
-            Some(
-                Eso::new(cfg.adrc_bandwidth, ts)
-                    .map_err(|e| invalid("adrc_bandwidth", e.to_string()))?,
-            )
-        } else {
-            None
-        };
         Ok(Self {
-            n_source,
-            n_direct: None,
-            eso,
-            tdc_lp,
-            last_cmd: None,
-            scheme: cfg.scheme,
+            cfg: cfg.clone(),
             ts,
             traj: traj.clone(),
-            est,
-            law: AdaptivePid::new(gains, ts, cfg.torque_limit_nm, cfg.integral_limit),
+            part,
+            law: AdaptivePid::new(gains, ts, law_cfg.torque_limit_nm, law_cfg.integral_limit),
             diff,
             nominal,
             last: None,
-            m0,
             pending_flags: 0,
             pending_lost: 0,
             after_gap: 0,
             report: EstimateReport::default(),
+            last_cmd: None,
+            last_terms: None,
+            last_input: None,
         })
     }
 
+    /// The settings it runs.
+    pub fn settings(&self) -> &ControllerConfig {
+        &self.cfg
+    }
+
+    /// A controller for `cfg` with this one's trajectory, period and model, validated as a
+    /// whole; switch to it with [`Controller::take_over`]. Allocates: not for the cycle.
+    pub fn reconfigured(&self, cfg: &ControllerConfig) -> Result<Self, ControllerError> {
+        Self::new(cfg, &self.traj, self.ts, self.nominal)
+    }
+
+    /// Switches to `next` (built by [`Controller::reconfigured`]) at this cycle boundary,
+    /// bumplessly: it keeps the last sample, the last command and the sample bookkeeping, and
+    /// its part starts from the current M̄ and N̄ ([`Part::start_from`]). Then the integral:
+    /// - a part that carries the terms over (mf, fd) or whose N̄ follows the applied torque
+    ///   (tdc, adrc): the integral term M̄·λi·∫e carries over (scaled to the new λi), and any
+    ///   N̄ the part did not take moves into it;
+    /// - a part whose terms are fixed (pid, computed torque, [`Part::fixed_terms`]): ∫e is set
+    ///   so that the last sample's command under the new settings is the command that was
+    ///   sent (back-calculation), so nothing jumps.
+    ///
+    /// ∫e stays within ±integral_limit. The velocity differentiator carries over when the new
+    /// settings use the same one. After the call `next` holds the replaced controller, to be
+    /// dropped outside the cycle. Allocates nothing.
+    pub fn take_over(&mut self, next: &mut Self) {
+        next.last = self.last;
+        next.last_cmd = self.last_cmd;
+        next.last_input = self.last_input;
+        next.pending_flags = self.pending_flags;
+        next.pending_lost = self.pending_lost;
+        next.after_gap = self.after_gap;
+        next.report = self.report;
+        next.pending_flags |= flags::SETTINGS_CHANGE;
+        if next.cfg.law.velocity == self.cfg.law.velocity {
+            next.diff = self.diff;
+        }
+        // the model as it is now (a parameter change since `next` was built)
+        next.nominal = self.nominal;
+        if let Some(m) = &self.nominal {
+            next.part.set_model(m);
+        }
+        let Some(old) = self.last_terms else {
+            std::mem::swap(self, next);
+            return;
+        };
+        next.part.start_from(&old, self.last.as_ref());
+        let new = next.part.terms();
+        let g = next.law.gains();
+        let mut i = self.law.integral();
+        match (
+            next.part.fixed_terms(),
+            self.last_cmd,
+            self.last_input,
+            new.m_bar.cholesky(),
+        ) {
+            (true, Some((_, tau)), Some((e, ed, qdd)), Some(c)) if g.lambda_i > 0.0 => {
+                // τ = M̄ (a − λi ∫e) + N̄ with a = q̈_ref − λd ė − λp e: solve for ∫e
+                let w = c.solve(&(SVector::from(tau) - new.n_bar));
+                for j in 0..N {
+                    let a = qdd[j] - g.lambda_d * ed[j] - g.lambda_p * e[j];
+                    i[j] = (a - w[j]) / g.lambda_i;
+                }
+            }
+            (_, _, _, c) if g.lambda_i > 0.0 => {
+                let li_old = self.law.gains().lambda_i;
+                for v in i.iter_mut() {
+                    *v *= li_old / g.lambda_i;
+                }
+                // τ has −M̄ λi ∫e + N̄: N̄'s drop ΔN is matched by ∫e += M̄⁻¹ ΔN / λi.
+                if let Some(c) = c {
+                    let d = c.solve(&(old.n_bar - new.n_bar)) / g.lambda_i;
+                    for j in 0..N {
+                        i[j] += d[j];
+                    }
+                }
+            }
+            _ => {}
+        }
+        next.law.set_integral(&i);
+        next.last_terms = Some(new);
+        std::mem::swap(self, next);
+    }
+
     pub fn scheme(&self) -> Scheme {
-        self.scheme
+        self.cfg.kind()
     }
 
-    pub fn estimator(&self) -> &Estimator<N> {
-        &self.est
+    /// The scheme's estimation window, s (None for schemes without one).
+    pub fn window_s(&self) -> Option<f64> {
+        self.part.window_s()
     }
 
-    /// The computed-torque baseline follows a parameter change (lockstep: the plant's new
-    /// parameters; live: the scenario's timeline entry, at the k the plant flags the change).
+    /// The model follows a parameter change (lockstep: the plant's new parameters; live: the
+    /// scenario's timeline entry, at the k the plant flags the change). Only computed torque
+    /// reads it.
     pub fn set_nominal_model(&mut self, m: Arm<N>) {
         if self.nominal.is_some() {
             self.nominal = Some(m);
+            self.part.set_model(&m);
         }
     }
 
@@ -262,9 +291,10 @@ impl<const N: usize> Controller<N> {
             if gap > 0 {
                 fl |= flags::SEQ_GAP;
                 lost = gap.min(u32::MAX as u64) as u32;
-                let fill = gap.min(self.est.settings().window as u64 + 1);
+                // More than the longest window (5 s) of held samples changes nothing more.
+                let fill = gap.min(5001);
                 for _ in 0..fill {
-                    self.est.push_full(&last.q, &last.qd, &last.tau);
+                    self.part.hold(&last);
                     if let Some(d) = self.diff.as_mut() {
                         d.step(&last.q);
                     }
@@ -303,101 +333,17 @@ impl<const N: usize> Controller<N> {
         } else {
             self.after_gap.saturating_add(1)
         };
-        self.report = match self.scheme {
-            Scheme::Mf => {
-                self.est.push_full(&o.q, &o.qd, &o.tau);
-                let rep = self.est.update();
-                let m = self.est.estimate().m;
-                self.n_direct = match self.n_source {
-                    NSource::Window => None,
-                    NSource::Tdc => Some(self.tdc_n(&m, &o, prev.as_ref())),
-                    NSource::Eso => Some(self.eso_n(&m, &o)),
-                };
-                rep
-            }
-            Scheme::Fd => {
-                self.est.push_full(&o.q, &o.qd, &o.tau);
-                self.est.update_fd()
-            }
-            Scheme::Pid => EstimateReport::default(),
-            Scheme::Tdc | Scheme::Adrc => {
-                let m = self.m0;
-                let n = if self.scheme == Scheme::Tdc {
-                    self.tdc_n(&m, &o, prev.as_ref())
-                } else {
-                    self.eso_n(&m, &o)
-                };
-                self.est.set_estimate(Estimate {
-                    m,
-                    n0: n,
-                    n1: SVector::zeros(),
-                });
-                EstimateReport::default()
-            }
-            Scheme::ComputedTorque => {
-                let (q, qd) = (Vector::<N>::from(o.q), Vector::<N>::from(o.qd));
-                // new() refuses computed-torque without a model: the identity is never used.
-                let (m, n) = match &self.nominal {
-                    Some(model) => (model.mass(&q), model.n_vec(&q, &qd)),
-                    None => (SMatrix::identity(), SVector::zeros()),
-                };
-                // N̄0 = N, N̄1 = 0, so N̄ at the current sample is N.
-                self.est.set_estimate(Estimate {
-                    m,
-                    n0: n,
-                    n1: SVector::zeros(),
-                });
-                EstimateReport::default()
-            }
-        };
-        true
-    }
-
-    /// The torque applied over [t_{k−1}, t_k): the command for sample k − 1 when there was
-    /// one, else (after a gap, or before the first command) the measured τ of sample k.
-    fn applied(&self, o: &Observation<N>) -> SVector<f64, N> {
-        match self.last_cmd {
+        let applied = match self.last_cmd {
             Some((k, t)) if k + 1 == o.k => SVector::from(t),
             _ => SVector::from(o.tau),
-        }
-    }
-
-    /// Time-delay estimation, N̄ = τ_{k−1} − M̄ q̈_{k−1} (see [`Scheme::Tdc`]): q̈ is the
-    /// velocity difference over [t_{k−1}, t_k). Zero before the second sample or if not finite.
-    fn tdc_n(
-        &mut self,
-        m: &SMatrix<f64, N, N>,
-        o: &Observation<N>,
-        prev: Option<&Observation<N>>,
-    ) -> SVector<f64, N> {
-        let Some(prev) = prev else {
-            return SVector::zeros();
         };
-        let dt = (o.k - prev.k) as f64 * self.ts;
-        let qdd = SVector::<f64, N>::from_fn(|j, _| (o.qd[j] - prev.qd[j]) / dt);
-        let mut h: [f64; N] = (self.applied(o) - m * qdd).into();
-        if let Some(f) = self.tdc_lp.as_mut() {
-            h = f.step(&h);
-        }
-        finite_or_zero(SVector::from(h))
-    }
-
-    /// The observer's N̄ = −M̄ f̂: advanced over [t_{k−1}, t_k) with q_k and the input
-    /// acceleration M̄⁻¹τ_{k−1} (M̄ is positive definite: the estimator's floor, or initial_m).
-    fn eso_n(&mut self, m: &SMatrix<f64, N, N>, o: &Observation<N>) -> SVector<f64, N> {
-        let tau = self.applied(o);
-        let u: [f64; N] = match m.cholesky() {
-            Some(c) => c.solve(&tau).into(),
-            None => [0.0; N],
-        };
-        let f = match self.eso.as_mut() {
-            Some(eso) => {
-                eso.step(&o.q, &u);
-                eso.disturbance()
-            }
-            None => [0.0; N],
-        };
-        finite_or_zero(-(m * SVector::<f64, N>::from(f)))
+        self.report = self.part.observe(&Step {
+            obs: &o,
+            prev: prev.as_ref(),
+            applied,
+            ts: self.ts,
+        });
+        true
     }
 
     /// Diagnostics (lockstep only, `monitor results`' error split): the law's next evaluation
@@ -425,16 +371,10 @@ impl<const N: usize> Controller<N> {
             e[j] = o.q[j] - r.q[j];
             ed[j] = o.qd[j] - r.qd[j];
         }
-        let (m_bar, n_bar) = match self.scheme {
-            Scheme::Pid => (self.m0, SVector::zeros()),
-            Scheme::Mf | Scheme::Fd => (
-                self.est.estimate().m,
-                self.n_direct.unwrap_or_else(|| self.est.n_now()),
-            ),
-            Scheme::ComputedTorque | Scheme::Tdc | Scheme::Adrc => {
-                (self.est.estimate().m, self.est.estimate().n0)
-            }
-        };
+        let terms = self.part.terms();
+        let (m_bar, n_bar) = (terms.m_bar, terms.n_bar);
+        self.last_terms = Some(terms);
+        self.last_input = Some((e, ed, r.qdd));
         let (mut tau, sat) = self.law.torque(&LawInput {
             e,
             ed,

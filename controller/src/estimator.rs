@@ -88,7 +88,7 @@ pub struct EstimatorSettings {
 /// sensor can use it, which takes q's noise (amplified by the second derivative) out of the
 /// regressor. With the differentiator as its velocity the second form is only a different
 /// filter of the same q.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Regressor {
     #[default]

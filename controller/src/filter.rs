@@ -118,6 +118,11 @@ impl<const N: usize> LowPass<N> {
         out
     }
 
+    /// Every channel at rest at x, as if x had always been the input.
+    pub fn settle(&mut self, x: &[f64; N]) {
+        self.reset_to(x);
+    }
+
     fn reset_to(&mut self, x: &[f64; N]) {
         for (j, v) in x.iter().enumerate() {
             self.rest_channel(j, *v);

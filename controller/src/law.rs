@@ -98,6 +98,16 @@ impl<const N: usize> AdaptivePid<N> {
         self.integral
     }
 
+    /// Sets ∫e (a bumpless switch), clamped to ±integral_limit; a non-finite entry keeps its
+    /// old value.
+    pub fn set_integral(&mut self, i: &[f64; N]) {
+        for j in 0..N {
+            if i[j].is_finite() {
+                self.integral[j] = i[j].clamp(-self.integral_limit, self.integral_limit);
+            }
+        }
+    }
+
     /// τ of eq. (3); `true` in the second place if a torque limit was hit. Never non-finite:
     /// a non-finite input gives τ = N̄ clipped (or 0).
     pub fn torque(&mut self, x: &LawInput<N>) -> ([f64; N], bool) {

@@ -9,11 +9,14 @@ pub mod estimator;
 pub mod filter;
 pub mod law;
 pub mod mf;
+pub mod scheme;
 pub mod session;
+pub mod settings;
 pub mod velocity;
 pub mod wire;
 
 pub use baseline::NominalSchedule;
-pub use config::{ControllerConfig, Scheme};
+pub use config::ControllerConfig;
 pub use cycle::{Controller, Observation, Output};
+pub use scheme::{Scheme, SchemeConfig};
 pub use session::{Session, Took};

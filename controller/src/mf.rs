@@ -196,7 +196,7 @@ impl Weights {
 }
 
 /// One entry of a bank in a config file.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields, tag = "family", rename_all = "lowercase")]
 pub enum BankEntry {
     /// `{ family = "sin", l = [4, 5, 6] }`

@@ -1,16 +1,20 @@
-//! What the controller process does with its sample stream, as a pure state machine: the process
-//! shell and `monitor replay` both drive exactly this, so a replay of a recorded run computes the
-//! same commands bit for bit.
+//! What the controller does with its sample stream, as a pure state machine: the one cycle
+//! driver. The controller process, the lockstep simulation (`monitor sim`, `monitor results`)
+//! and `monitor replay` all drive exactly this, so a replay of a recorded run computes the same
+//! commands bit for bit and the lockstep is the processes' computation by construction.
 //!
-//! Per received sample: recognize a new plant (with `persist`), let the computed-torque baseline
-//! follow a flagged parameter change, observe. [`Session::control`] is then called once for the
-//! newest sample of each batch the process read (it answers the newest of a backlog).
+//! Per received sample: install new settings if any wait (a `controller set`, a timeline
+//! entry: at this cycle boundary, bumplessly), recognize a new plant (with `persist`), let the
+//! model follow a flagged parameter change, observe. [`Session::control`] is then called once
+//! for the newest sample of each batch the process read (it answers the newest of a backlog).
 
 use crate::baseline::NominalSchedule;
-use crate::config::{ControllerConfig, Scheme};
-use crate::cycle::{Controller, Observation, Output};
+use crate::config::ControllerConfig;
+use crate::cycle::{Controller, ControllerError, Observation, Output};
+use crate::settings::Switch;
+use crate::wire::{self, CycleTimes};
 use dynamics::{with_model_params, Arm};
-use protocol::flags;
+use protocol::{flags, Command, Sample, Telemetry, WireError};
 use scenario::{ModelSpec, ScenarioFile, Trajectory};
 use std::path::Path;
 
@@ -29,15 +33,24 @@ pub enum BuildError {
     Controller(#[from] crate::cycle::ControllerError),
 }
 
-/// The computed-torque baseline's model and its timeline, from the scenario's `[plant]` model
-/// (a URDF relative to `base_dir`); None for the model-free schemes, which never read it.
+/// The scenario's model and its timeline, from the `[plant]` model (a URDF relative to
+/// `base_dir`): computed torque's input. A model-free scheme never reads it; for one, a model
+/// that cannot be built is None (a switch to computed torque is then refused), not an error.
 pub fn nominal<const N: usize>(
     sc: &ControllerScenario,
     base_dir: &Path,
 ) -> Result<Option<(Arm<N>, NominalSchedule<N>)>, BuildError> {
-    if sc.controller.scheme != Scheme::ComputedTorque {
-        return Ok(None);
+    match model::<N>(sc, base_dir) {
+        Ok(m) => Ok(Some(m)),
+        Err(e) if sc.controller.kind().needs_model() => Err(e),
+        Err(_) => Ok(None),
     }
+}
+
+fn model<const N: usize>(
+    sc: &ControllerScenario,
+    base_dir: &Path,
+) -> Result<(Arm<N>, NominalSchedule<N>), BuildError> {
     let spec = sc.plant.arm_spec(base_dir)?;
     let base = spec.build::<N>()?;
     let pairs: Vec<(&str, f64)> = sc
@@ -47,9 +60,15 @@ pub fn nominal<const N: usize>(
         .map(|(n, v)| (n.as_str(), *v))
         .collect();
     let (model, _) = with_model_params(&base, &pairs)?;
-    let tl: Vec<Vec<(String, f64)>> = sc.timeline.iter().map(|e| e.pairs()).collect();
+    // Only entries that set plant parameters reach the plant (and are flagged by it).
+    let tl: Vec<Vec<(String, f64)>> = sc
+        .timeline
+        .iter()
+        .filter(|e| !e.set.is_empty())
+        .map(|e| e.pairs())
+        .collect();
     let sched = NominalSchedule::new(model, &tl)?;
-    Ok(Some((model, sched)))
+    Ok((model, sched))
 }
 
 /// A fresh controller for the scenario, as the controller process builds it.
@@ -108,6 +127,47 @@ impl<const N: usize> Session<N> {
         &self.ctrl
     }
 
+    /// The controllers for the current settings overlaid with `overlay` (for
+    /// [`Session::install`]), validated as a whole. Allocates: a process calls it off its cycle
+    /// (the settings thread does the same through [`crate::settings::SettingsDesk`]); it
+    /// changes nothing.
+    pub fn prepare(&self, overlay: &toml::Table) -> Result<Switch<N>, ControllerError> {
+        let cfg = self
+            .ctrl
+            .settings()
+            .overlaid(overlay)
+            .map_err(|why| crate::cycle::invalid("", why))?;
+        let next = self.fresh.reconfigured(&cfg)?;
+        Ok(Switch {
+            fresh: next.clone(),
+            next,
+        })
+    }
+
+    /// Switches to prepared settings at this cycle boundary: the next sample observed is the
+    /// first under them (its k is returned: last k + 1, or 0 before any sample), bumplessly
+    /// ([`Controller::take_over`]). A plant that restarts later starts with them too. After
+    /// the call `sw` holds the replaced controllers, for the caller to drop outside the cycle.
+    /// Allocates nothing.
+    pub fn install(&mut self, sw: &mut Switch<N>) -> u64 {
+        self.ctrl.take_over(&mut sw.next);
+        std::mem::swap(&mut self.fresh, &mut sw.fresh);
+        self.last_k.map_or(0, |k| k + 1)
+    }
+
+    /// [`Session::prepare`] and [`Session::install`] at once (the lockstep's timeline): the k
+    /// the settings hold from.
+    pub fn reconfigure(&mut self, overlay: &toml::Table) -> Result<u64, ControllerError> {
+        let mut sw = self.prepare(overlay)?;
+        Ok(self.install(&mut sw))
+    }
+
+    /// Diagnostics for the lockstep's error split: the law's next evaluation uses this q
+    /// ([`Controller::set_law_q`]). A real-time process never calls it.
+    pub fn set_law_q(&mut self, q: [f64; N]) {
+        self.ctrl.set_law_q(q);
+    }
+
     /// The last k observed.
     pub fn last_k(&self) -> Option<u64> {
         self.last_k
@@ -141,7 +201,7 @@ impl<const N: usize> Session<N> {
             self.reset();
         }
         self.plant_ended |= sample_flags & flags::END_OF_RUN != 0;
-        if sample_flags & flags::PARAM_CHANGE != 0 && self.ctrl.scheme() == Scheme::ComputedTorque {
+        if sample_flags & flags::PARAM_CHANGE != 0 {
             if let Some(m) = self.schedule.as_mut().and_then(|s| s.on_param_change()) {
                 self.ctrl.set_nominal_model(m);
             }
@@ -154,6 +214,24 @@ impl<const N: usize> Session<N> {
     /// Command for the last observed sample.
     pub fn control(&mut self) -> Output<N> {
         self.ctrl.control()
+    }
+
+    /// One sample off the wire: [`Session::take`] of its observation. A sample for another
+    /// joint count is refused (nothing is taken).
+    pub fn take_sample(&mut self, s: &Sample) -> Result<Took, WireError> {
+        let obs = wire::observation::<N>(s)?;
+        Ok(self.take(&obs, s.flags))
+    }
+
+    /// The command and telemetry for the last observed sample, stamped with `times` (the
+    /// process's clock reads; 0 in lockstep). The command's send time is the caller's.
+    pub fn respond(&mut self, times: &CycleTimes) -> (Output<N>, Command, Telemetry) {
+        let out = self.ctrl.control();
+        (
+            out,
+            wire::command(&out, times),
+            wire::telemetry(&out, times),
+        )
     }
 }
 
@@ -214,6 +292,65 @@ mod tests {
                 a.control().tau.map(f64::to_bits),
                 b.control().tau.map(f64::to_bits)
             );
+        }
+    }
+}
+
+#[cfg(test)]
+mod switch_tests {
+    use crate::scheme::hold::tests::{closed_loop, max_e};
+    use protocol::flags;
+
+    /// The largest per-cycle change of τ over `outs[a..b]`.
+    fn max_step(outs: &[crate::Output<2>], a: usize, b: usize) -> f64 {
+        (a + 1..b)
+            .flat_map(|k| (0..2).map(move |j| (k, j)))
+            .map(|(k, j)| (outs[k].tau[j] - outs[k - 1].tau[j]).abs())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn a_switch_holds_from_its_cycle_and_is_flagged_once() {
+        let outs = closed_loop(
+            "",
+            3000,
+            &[(1500, "scheme = \"tdc\"\ninitial_m = [3.0, 0.2]")],
+        );
+        let flagged: Vec<u64> = outs
+            .iter()
+            .filter(|o| o.flags & flags::SETTINGS_CHANGE != 0)
+            .map(|o| o.k)
+            .collect();
+        assert_eq!(flagged, [1500]);
+        assert_ne!(outs[1499].m_bar[(1, 1)], 0.2, "mf's estimate before");
+        assert_eq!(outs[1500].m_bar[(1, 1)], 0.2, "tdc's M̄ from the switch on");
+    }
+
+    #[test]
+    fn switching_schemes_does_not_kick_the_arm() {
+        // mf → tdc → mf and mf → pid → mf: the command's step at each switch is of the order
+        // of its ordinary per-cycle steps, and the tracking error stays small across both.
+        for mid in ["scheme = \"tdc\"", "scheme = \"pid\""] {
+            let back = "scheme = \"mf\"";
+            let base = closed_loop("initial_m = [3.0, 0.2]", 4000, &[]);
+            let outs = closed_loop("initial_m = [3.0, 0.2]", 4000, &[(1500, mid), (2500, back)]);
+            for at in [1500, 2500] {
+                // the step into the switch's cycle, against the same cycle without a switch
+                let (step, ordinary) = (
+                    max_step(&outs, at - 1, at + 1),
+                    max_step(&base, at - 1, at + 1),
+                );
+                eprintln!(
+                    "{mid}: switch at {at}: step {step:.4} Nm, without a switch {ordinary:.4} Nm"
+                );
+                assert!(
+                    step <= 2.0 * ordinary + 0.5,
+                    "{mid}: τ jumps by {step} Nm at the switch (without one: {ordinary} Nm)"
+                );
+            }
+            let (e, e0) = (max_e(&outs, 1000), max_e(&base, 1000));
+            eprintln!("{mid}: max |e| with switches {e}, without {e0}");
+            assert!(e < 0.02, "{mid}: max |e| {e} across the switches");
         }
     }
 }

@@ -60,8 +60,8 @@ fn adrc_and_the_eso_source_give_finite_torques_and_refuse_a_bad_bandwidth() {
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
     for text in [
         "scheme = \"adrc\"\ninitial_m = [6.0, 0.35]",
-        "regressor = \"velocity\"\nwindow_s = 0.05\nn_source = \"eso\"",
-        "regressor = \"velocity\"\nwindow_s = 0.05\nn_source = \"tdc\"",
+        "regressor = \"velocity\"\nwindow_s = 0.05\nn_source = { source = \"eso\" }",
+        "regressor = \"velocity\"\nwindow_s = 0.05\nn_source = { source = \"tdc\" }",
     ] {
         let cfg: ControllerConfig = toml::from_str(text).unwrap();
         let mut c = Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap();

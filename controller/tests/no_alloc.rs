@@ -19,6 +19,13 @@ fn ten_thousand_cycles_allocate_nothing() {
     // the estimators beyond the paper, and time-delay control
     run_cycles("window_s = 0.05\nregressor = \"velocity\"\nprefilter = { cutoff_hz = 15 }");
     run_cycles("scheme = \"tdc\"\ninitial_m = [3.0, 0.2]\ntdc_filter_hz = 50");
+    // every scheme, each switched to another mid-run (the switch itself must not allocate)
+    for s in controller::Scheme::ALL {
+        run_cycles(&format!(
+            "scheme = \"{}\"\ninitial_m = [3.0, 0.2]",
+            s.name()
+        ));
+    }
 }
 
 fn run_cycles(cfg_text: &str) {
@@ -31,12 +38,30 @@ fn run_cycles(cfg_text: &str) {
     let cfg: ControllerConfig = toml::from_str(cfg_text).unwrap();
     let mut ctrl = Controller::new(&cfg, &traj, TS, Some(setup.params.model)).unwrap();
     let new_params = setup.params.with(&[("ZZ1R", 8.0)]).unwrap();
+    // a switch to another scheme at k = 7000, built before counting (as the settings thread
+    // builds it off the cycle); the replaced controller is dropped after counting
+    let other = if ctrl.scheme() == controller::Scheme::Adrc {
+        "mf"
+    } else {
+        "adrc"
+    };
+    let mut next = ctrl
+        .reconfigured(
+            &ctrl
+                .settings()
+                .with(&format!("scheme = \"{other}\""))
+                .unwrap(),
+        )
+        .unwrap();
     ALLOCS.store(0, Ordering::SeqCst);
     COUNTING.store(true, Ordering::SeqCst);
     let mut finite = true;
     for k in 0..10_000u64 {
         if k == 5000 {
             plant.install(new_params);
+        }
+        if k == 7000 {
+            ctrl.take_over(&mut next);
         }
         let (m, _) = plant.measure();
         // every 997th sample is lost and every 1009th is corrupt: the fallbacks must not allocate either
@@ -60,6 +85,7 @@ fn run_cycles(cfg_text: &str) {
         plant.advance(Some(&out.tau));
     }
     COUNTING.store(false, Ordering::SeqCst);
+    drop(next);
     assert_eq!(
         ALLOCS.load(Ordering::SeqCst),
         0,

@@ -32,6 +32,14 @@ impl Change {
     }
 }
 
+/// A switch of the controller's settings, as its telemetry flags it (`SETTINGS_CHANGE` on the
+/// first command under the new settings).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SettingsChange {
+    pub k: u64,
+    pub t: f64,
+}
+
 /// Cycles that carried a flag: how many, and the first.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 pub struct Tally {
@@ -80,6 +88,8 @@ pub struct EventLog {
     pub saturated: Tally,
     /// Cycles with a joint outside its position range (`OUT_OF_RANGE`).
     pub out_of_range: Tally,
+    /// Controller settings switches.
+    pub controller_changes: Vec<SettingsChange>,
     #[serde(skip)]
     epoch: Option<u64>,
     #[serde(skip)]
@@ -126,6 +136,9 @@ impl EventLog {
             self.epoch = None;
         }
         self.see_plant(k, t, c.truth.epoch, c.truth.flags);
+        if let Some(tel) = &c.telemetry {
+            self.see_controller(k, t, tel.flags);
+        }
         extend(
             &mut self.open_silent,
             &mut self.controller_silent,
@@ -140,10 +153,18 @@ impl EventLog {
         let mut log = EventLog::default();
         for r in rows {
             log.see_plant(r.k, r.t, r.epoch, r.flags);
+            log.see_controller(r.k, r.t, r.flags);
             log.last_k = Some(r.k);
         }
         log.close();
         log
+    }
+
+    /// What the controller's side of cycle k says.
+    fn see_controller(&mut self, k: u64, t: f64, fl: u32) {
+        if fl & flags::SETTINGS_CHANGE != 0 {
+            self.controller_changes.push(SettingsChange { k, t });
+        }
     }
 
     /// What the plant's side of cycle k says: its parameter epoch and flags.

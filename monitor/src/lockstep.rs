@@ -1,17 +1,23 @@
 //! The lockstep simulation: plant and controller library code in one process, cycle by cycle
-//! per docs/design.md §1, with no IPC and no waiting. Deterministic for a seed. It drives exactly the
-//! `PlantSim` and `Controller` that the real-time processes drive.
+//! per docs/design.md §1, with no IPC and no waiting. Deterministic for a seed. It steps the
+//! same cycle code the real-time processes step (the plant's tick, the controller's session,
+//! the monitor's row); only the transport (memory instead of iceoryx2) and the clock (none)
+//! differ.
 
+use crate::join::Cycle;
 use crate::scenario::{Built, Prepared};
-use crate::signals::{tri, SignalRow};
-use controller::Observation;
+use crate::signals::{row_of, SignalRow};
+use controller::wire::CycleTimes;
 
 /// What a lockstep run produced.
 #[derive(Debug, Clone)]
 pub struct LockstepRun {
     pub rows: Vec<SignalRow>,
-    /// (k at which the change held, the entry's index) for each timeline entry.
+    /// (k at which the change held, the entry's index) for each timeline entry that sets
+    /// plant parameters.
     pub changes: Vec<(u64, usize)>,
+    /// The same for each entry that sets controller settings.
+    pub controller_changes: Vec<(u64, usize)>,
     /// Cycles simulated.
     pub cycles: u64,
 }
@@ -38,6 +44,7 @@ pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
     let empty = LockstepRun {
         rows: Vec::new(),
         changes: Vec::new(),
+        controller_changes: Vec::new(),
         cycles: 0,
     };
     protocol::with_joints!(p.joints, N => match p.build::<N>() {
@@ -46,76 +53,69 @@ pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
     }, else empty)
 }
 
-/// Runs the plant and controller built for N joints.
+/// Runs the plant and controller built for N joints: each cycle is the plant's
+/// [`plant::tick::release`] and [`plant::tick::complete`] around the controller's
+/// [`controller::Session::take_sample`] and [`controller::Session::respond`], the messages
+/// passed in memory instead of over iceoryx2, and the row built by the live monitor's
+/// [`row_of`]. The timeline's entries are applied at their k: plant parameters installed as the
+/// plant's parameter thread hands them to its loop, controller settings as the controller's
+/// settings thread hands them to its loop.
 pub fn run_built<const N: usize>(p: &Prepared, b: Built<N>, path: NoisePath) -> LockstepRun {
     let mut plant = plant::PlantSim::new(&b.plant);
-    let mut ctrl = b.controller;
+    let mut session = b.session;
     let mut rows = Vec::with_capacity(p.cycles as usize);
     let mut changes = Vec::new();
+    let mut controller_changes = Vec::new();
     let mut next = 0;
     for k in 0..p.cycles {
         while next < p.timeline.len() && p.timeline[next].0 <= k {
-            let pairs: Vec<(&str, f64)> = p.timeline[next]
-                .1
-                .set
-                .iter()
-                .map(|(n, v)| (n.as_str(), *v))
-                .collect();
-            // validated by prepare(): cannot fail here, but never panic on it either
-            if let Ok(params) = plant.params().with(&pairs) {
-                let (_, at) = plant.install(params);
-                changes.push((at, next));
-                ctrl.set_nominal_model(params.model);
+            let entry = &p.timeline[next].1;
+            if !entry.set.is_empty() {
+                let pairs: Vec<(&str, f64)> =
+                    entry.set.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+                // validated by prepare(): cannot fail here, but never panic on it either
+                if let Ok(params) = plant.params().with(&pairs) {
+                    let (_, at) = plant.install(params);
+                    changes.push((at, next));
+                }
+            }
+            if let Some(c) = &entry.controller {
+                // validated by prepare() against the settings in force then
+                if let Ok(at) = session.reconfigure(c) {
+                    controller_changes.push((at, next));
+                }
             }
             next += 1;
         }
-        let (m, pflags) = plant.measure();
-        let truth = plant.truth();
-        ctrl.observe(&Observation {
-            k,
-            q: m.q,
-            qd: m.qd,
-            tau: m.tau,
-        });
+        let (sample, released) =
+            plant::tick::release(&mut plant, k, k * protocol::PERIOD_NS, k + 1 == p.cycles);
+        // the sample's joint count is N: take_sample cannot refuse it
+        let _ = session.take_sample(&sample);
         if path == NoisePath::EstimatorOnly {
-            ctrl.set_law_q(truth.q.into());
+            session.set_law_q(released.truth.q.into());
         }
-        let out = ctrl.control();
-        let applied = plant.advance(Some(&out.tau));
-        let n = out.tau.len();
-        let mut r = SignalRow {
-            k,
-            t: k as f64 * plant::TS,
-            joints: n,
-            cond: out.cond,
-            // The last cycle is the end of the run, as the real plant flags it.
-            flags: out.flags
-                | pflags
-                | applied
-                | if k + 1 == p.cycles {
-                    protocol::flags::END_OF_RUN
-                } else {
-                    0
-                },
-            epoch: plant.epoch(),
-            ..SignalRow::default()
-        };
-        for i in 0..n {
-            r.q[i] = truth.q[i];
-            r.q_ref[i] = out.q_ref[i];
-            r.tau[i] = out.tau[i];
-            r.n_bar[i] = out.n_bar[i];
-            r.n[i] = truth.n[i];
-            for j in i..n {
-                r.m_bar[tri(n, i, j)] = out.m_bar[(i, j)];
-                r.m[tri(n, i, j)] = truth.m[(i, j)];
-            }
-        }
-        rows.push(r);
+        let (_, command, telemetry) = session.respond(&CycleTimes {
+            t_k_ns: sample.t_k_ns,
+            ..CycleTimes::default()
+        });
+        let tau = plant::wire::command_torque::<N>(&command).ok();
+        let truth = plant::tick::complete(&mut plant, &released, tau.as_ref(), 0);
+        rows.push(row_of(
+            &Cycle {
+                truth,
+                sample: Some(sample),
+                command: Some(command),
+                telemetry: Some(telemetry),
+                lost_before: 0,
+                restart: false,
+            },
+            k as f64 * plant::TS,
+        ));
     }
     LockstepRun {
         rows,
         changes,
+        controller_changes,
         cycles: p.cycles,
     }
 }

@@ -67,6 +67,8 @@ pub struct Summary {
     pub worst_sensor_to_actuator: Option<(u64, f64, f64)>,
     pub sequence: Vec<(String, crate::timing::SeqCheck)>,
     pub parameter_changes: Vec<(u64, f64, String)>,
+    /// (k from which they hold, t, the settings in force then) of each controller switch.
+    pub controller_changes: Vec<(u64, f64, String)>,
     pub tracking: Option<TrackingSummary>,
     /// Safe-torque periods, controller silences, restarts and deaths, at their k.
     pub events: Option<crate::events::EventLog>,
@@ -287,6 +289,15 @@ pub fn report_txt(s: &Summary) -> String {
             let _ = writeln!(o, "  k = {k:<8} t = {t:>7.3} s  {what}");
         }
     }
+    if !s.controller_changes.is_empty() {
+        let _ = writeln!(
+            o,
+            "\ncontroller changes (k of the first command under them)"
+        );
+        for (k, t, what) in &s.controller_changes {
+            let _ = writeln!(o, "  k = {k:<8} t = {t:>7.3} s  {what}");
+        }
+    }
     if let Some(ev) = &s.events {
         let _ = writeln!(o, "\nevents (k of the plant's cycles)");
         for p in &ev.safe_torque {
@@ -428,6 +439,7 @@ pub fn summarize(
             .map(|(n, c)| (n.to_string(), *c))
             .collect(),
         parameter_changes: changes,
+        controller_changes: Vec::new(),
         tracking,
         events: None,
         failure: None,

@@ -5,8 +5,7 @@ use crate::lockstep::{self, NoisePath};
 use crate::metrics::{tracking, TrackingSummary};
 use crate::scenario::{prepare_parsed, Scenario};
 use crate::signals::SignalRow;
-use controller::config::NSource;
-use controller::Scheme;
+use controller::{ControllerConfig, Scheme};
 use plant::config::NoiseConfig;
 use scenario::ConfigError;
 use std::fmt::Write as _;
@@ -16,111 +15,99 @@ use std::path::Path;
 /// `hp30+v`: hp30 on the measured velocity as well (the presets' q̇ is noise-free).
 pub const NOISES: [&str; 4] = ["none", "hp30", "hp30+v", "w30"];
 
-/// One controller variant of the study.
+/// One controller variant of the study: a name, what it is, and its `[controller]` settings
+/// (TOML, written over the scenario's law settings: scheme and its own settings, and any law
+/// setting it changes). An mf or fd variant that gives no `window_s` takes the preset's: 0.1 s
+/// without noise, 0.2 s with.
 #[derive(Debug, Clone, Copy)]
 pub struct Variant {
     pub name: &'static str,
-    pub scheme: Scheme,
-    /// Window T, s; None: the preset's (0.1 s without noise, 0.2 s with).
-    pub window_s: Option<f64>,
     pub what: &'static str,
-    /// Velocity from a causal differentiator of the measured q (cutoff Hz) instead of the plant's q̇.
-    pub differentiator_hz: Option<f64>,
-    /// Bank other than the default (docs/design.md §3).
-    pub bank: Option<fn() -> Vec<controller::mf::BankEntry>>,
-    /// Bound of the M̄ step per cycle other than 0.02.
-    pub step_m: Option<f64>,
-    /// Condition-number limit other than 1e8 (above it the previous estimate is kept).
-    pub max_cond: Option<f64>,
-    /// Pre-filter of q and τ (cutoff Hz, order); run without noise too (its cost there is part
-    /// of its claim).
-    pub prefilter: Option<(f64, usize)>,
-    /// M̄ of pid and tdc (the diagonal; None: I).
-    pub initial_m: Option<[f64; 2]>,
-    /// tdc's N̄ low-pass, Hz.
-    pub tdc_filter_hz: Option<f64>,
-    /// The estimator's regressor (the paper's: position).
-    pub regressor: controller::estimator::Regressor,
+    pub controller: &'static str,
     /// Also run without noise (variants that only tune for noise repeat mf there).
     pub noise_free_too: bool,
-    /// mf's N̄ source (the paper's: the window).
-    pub n_source: NSource,
-    /// adrc's observer bandwidth, rad/s.
-    pub adrc_bandwidth: Option<f64>,
+    /// The window, s, whatever `controller` says (the window sweep, the bias runs).
+    pub window_s: Option<f64>,
 }
 
-fn smooth_bank() -> Vec<controller::mf::BankEntry> {
-    use controller::mf::BankEntry;
-    vec![
-        BankEntry::Sin {
-            l: (8..=16).map(f64::from).collect(),
-        },
-        BankEntry::Poly {
-            ab: vec![
-                [6.0, 6.0],
-                [6.0, 8.0],
-                [8.0, 6.0],
-                [6.0, 10.0],
-                [10.0, 6.0],
-                [8.0, 8.0],
-            ],
-        },
-    ]
+impl Variant {
+    /// The variant's settings over `base`'s law settings, for `noise`.
+    pub fn config(&self, base: &ControllerConfig, noise: &str) -> Result<ControllerConfig, String> {
+        let mut t: toml::Table =
+            toml::from_str(self.controller).map_err(|e| format!("variant {}: {e}", self.name))?;
+        let scheme = t.get("scheme").and_then(|v| v.as_str()).unwrap_or("mf");
+        if let Some(w) = self.window_s {
+            t.insert("window_s".into(), toml::Value::Float(w));
+        } else if (scheme == "mf" || scheme == "fd") && !t.contains_key("window_s") {
+            let w = if noise == "none" { 0.1 } else { 0.2 };
+            t.insert("window_s".into(), toml::Value::Float(w));
+        }
+        let mut full = base.law_table();
+        full.extend(t);
+        ControllerConfig::from_table(full).map_err(|e| format!("variant {}: {e}", self.name))
+    }
+
+    /// The scheme it runs.
+    pub fn kind(&self) -> Scheme {
+        self.config(&ControllerConfig::default(), "none")
+            .map(|c| c.kind())
+            .unwrap_or(Scheme::Mf)
+    }
+
+    /// A baseline that brackets the adaptive schemes (pid below, computed torque above).
+    pub fn is_bound(&self) -> bool {
+        matches!(self.kind(), Scheme::Pid | Scheme::ComputedTorque)
+    }
 }
 
-const BASE: Variant = Variant {
-    name: "",
-    scheme: Scheme::Mf,
-    window_s: None,
-    what: "",
-    differentiator_hz: None,
-    bank: None,
-    step_m: None,
-    max_cond: None,
-    prefilter: None,
-    initial_m: None,
-    tdc_filter_hz: None,
-    regressor: controller::estimator::Regressor::Position,
-    noise_free_too: false,
-    n_source: NSource::Window,
-    adrc_bandwidth: None,
-};
+macro_rules! diff {
+    () => {
+        "velocity = { source = \"differentiator\", cutoff_hz = 30, zeta = 0.8 }"
+    };
+}
+macro_rules! smooth_bank {
+    () => {
+        "bank = [ { family = \"sin\", l = [8, 9, 10, 11, 12, 13, 14, 15, 16] }, { family = \"poly\", ab = [[6, 6], [6, 8], [8, 6], [6, 10], [10, 6], [8, 8]] } ]"
+    };
+}
 
-use controller::estimator::Regressor::Velocity;
+macro_rules! v {
+    ($name:expr, $free:expr, $what:expr, $($line:expr),* $(,)?) => {
+        Variant { name: $name, what: $what, noise_free_too: $free, controller: concat!($($line, "\n"),*), window_s: None }
+    };
+}
 
-/// tdc's constant M̄: just below the arm's smallest inertias (M11 ≥ 3.3, M22 = 0.25 kg·m²), the
-/// textbook choice (‖I − M⁻¹M̄‖ < 1); picked as the best of (0.5, 0.05), (1, 0.1), (2, 0.2),
-/// (3, 0.2) × N̄ filter none / 30 / 100 Hz on paper-payload hp30, 3 seeds (no filter was best).
-const TDC_M: [f64; 2] = [3.0, 0.2];
-/// adrc's M̄ and bandwidth: the best of M̄ ∈ (1, 0.1), (3, 0.2), (4, 0.3), (6, 0.35), (8, 0.4)
-/// × ω_o ∈ 50, 100, 150, 200, 300 rad/s on paper-payload hp30, 3 seeds, by mean max |e|
-/// (`cargo run --release -p monitor --example explore`); the same grid picked it with the
-/// differentiator's velocity too.
-const ADRC_M: [f64; 2] = [6.0, 0.35];
+// tdc's constant M̄ = diag(3, 0.2): just below the arm's smallest inertias (M11 ≥ 3.3,
+// M22 = 0.25 kg·m²), the textbook choice (‖I − M⁻¹M̄‖ < 1); picked as the best of (0.5, 0.05),
+// (1, 0.1), (2, 0.2), (3, 0.2) × N̄ filter none / 30 / 100 Hz on paper-payload hp30, 3 seeds (no
+// filter was best). adrc's M̄ = diag(6, 0.35) and bandwidth 100 rad/s: the best of M̄ ∈ (1, 0.1),
+// (3, 0.2), (4, 0.3), (6, 0.35), (8, 0.4) × ω_o ∈ 50, 100, 150, 200, 300 rad/s on paper-payload
+// hp30, 3 seeds, by mean max |e| (`cargo run --release -p monitor --example explore`); the same
+// grid picked it with the differentiator's velocity too.
 
 /// The controllers compared.
 pub const VARIANTS: [Variant; 21] = [
-    Variant { name: "mf", what: "the paper's scheme, default bank, T = 0.1 s (no noise) / 0.2 s (noise)", noise_free_too: true, ..BASE },
-    Variant { name: "mf-v", window_s: Some(0.05), regressor: Velocity, noise_free_too: true, what: "beyond the paper: the M̄ columns from the measured velocity (−∫g′q̇ instead of ∫g″q), T = 0.05 s; needs a velocity sensor (the presets' q̇ is noise-free)", ..BASE },
-    Variant { name: "mf-v-tdc", window_s: Some(0.05), regressor: Velocity, n_source: NSource::Tdc, noise_free_too: true, what: "mf-v's M̄, with N̄ by time-delay estimation (N̄ = τ_{k−1} − M̄ q̈_{k−1}, q̈ from the measured velocity) instead of the window's N̄0 + N̄1·T", ..BASE },
-    Variant { name: "mf-v-fast", window_s: Some(0.05), regressor: Velocity, step_m: Some(0.05), what: "tried: mf-v with a 2.5× looser M̄ step bound (0.05 per cycle): faster re-estimation after a payload step", ..BASE },
-    Variant { name: "mf-lp", window_s: Some(0.1), prefilter: Some((15.0, 4)), noise_free_too: true, what: "beyond the paper, position only: q and τ through the same 15 Hz 4th-order Butterworth before the window, T = 0.1 s", ..BASE },
-    Variant { name: "mf-lp-diff", window_s: Some(0.1), prefilter: Some((15.0, 4)), differentiator_hz: Some(30.0), noise_free_too: true, what: "mf-lp with ė from the 30 Hz differentiator (no velocity sensor at all)", ..BASE },
-    Variant { name: "tdc", scheme: Scheme::Tdc, initial_m: Some(TDC_M), noise_free_too: true, what: "baseline: time-delay control (Youcef-Toumi and Ito 1990), M̄ = diag(3, 0.2), N̄ = τ_{k−1} − M̄ q̈_{k−1} with q̈ from the measured velocity", ..BASE },
-    Variant { name: "adrc", scheme: Scheme::Adrc, initial_m: Some(ADRC_M), adrc_bandwidth: Some(100.0), noise_free_too: true, what: "baseline: active disturbance rejection control (Han; Gao 2003), M̄ = diag(6, 0.35), N̄ = −M̄ f̂ from a linear ESO on q of bandwidth 100 rad/s", ..BASE },
-    Variant { name: "adrc-diff", scheme: Scheme::Adrc, initial_m: Some(ADRC_M), adrc_bandwidth: Some(100.0), differentiator_hz: Some(30.0), noise_free_too: true, what: "adrc with ė from the 30 Hz differentiator (no velocity sensor)", ..BASE },
-    Variant { name: "tdc-diff", scheme: Scheme::Tdc, initial_m: Some(TDC_M), differentiator_hz: Some(30.0), noise_free_too: true, what: "tdc with the velocity of the 30 Hz differentiator (no velocity sensor)", ..BASE },
-    Variant { name: "mf-T0.1", window_s: Some(0.1), what: "the paper's scheme with the paper's own T = 0.1 s under noise too", ..BASE },
-    Variant { name: "mf-diff", noise_free_too: true, differentiator_hz: Some(30.0), what: "mf, but ė from a causal 30 Hz differentiator of the noisy q (the velocity a controller without a velocity sensor has)", ..BASE },
-    Variant { name: "mf-T0.3", window_s: Some(0.3), what: "tried: mf with a longer window T = 0.3 s under noise", ..BASE },
-    Variant { name: "mf-smooth", bank: Some(smooth_bank), what: "tried: mf with higher-order functions (sin^8..16, poly 6–10), stronger low-pass", ..BASE },
-    Variant { name: "mf-slow", step_m: Some(0.005), what: "tried: mf with a 4× tighter M̄ step bound (0.005 per cycle)", ..BASE },
-    Variant { name: "mf-smooth-T0.3", window_s: Some(0.3), bank: Some(smooth_bank), what: "tried: both of the above: higher-order functions and T = 0.3 s", ..BASE },
-    Variant { name: "mf-cond", max_cond: Some(1e3), what: "tried: mf that keeps its previous estimate whenever cond > 1e3 (poorly excited windows)", ..BASE },
-    Variant { name: "mf-diff-cond", differentiator_hz: Some(30.0), max_cond: Some(1e3), what: "tried: mf-diff and mf-cond together", ..BASE },
-    Variant { name: "fd", noise_free_too: true, scheme: Scheme::Fd, what: "same estimator, finite-difference accelerations instead of modulating functions", ..BASE },
-    Variant { name: "computed-torque", noise_free_too: true, scheme: Scheme::ComputedTorque, what: "true model (upper bound)", ..BASE },
-    Variant { name: "pid", noise_free_too: true, scheme: Scheme::Pid, what: "M̄ = I, N̄ = 0 (model-free bound)", ..BASE },
+    v!("mf", true, "the paper's scheme, default bank, T = 0.1 s (no noise) / 0.2 s (noise)", ""),
+    v!("mf-v", true, "beyond the paper: the M̄ columns from the measured velocity (−∫g′q̇ instead of ∫g″q), T = 0.05 s; needs a velocity sensor (the presets' q̇ is noise-free)", "window_s = 0.05", "regressor = \"velocity\""),
+    v!("mf-v-tdc", true, "mf-v's M̄, with N̄ by time-delay estimation (N̄ = τ_{k−1} − M̄ q̈_{k−1}, q̈ from the measured velocity) instead of the window's N̄0 + N̄1·T", "window_s = 0.05", "regressor = \"velocity\"", "n_source = { source = \"tdc\" }"),
+    v!("mf-v-fast", false, "tried: mf-v with a 2.5× looser M̄ step bound (0.05 per cycle): faster re-estimation after a payload step", "window_s = 0.05", "regressor = \"velocity\"", "step_bound = { m = 0.05 }"),
+    v!("mf-lp", true, "beyond the paper, position only: q and τ through the same 15 Hz 4th-order Butterworth before the window, T = 0.1 s", "window_s = 0.1", "prefilter = { cutoff_hz = 15, order = 4 }"),
+    v!("mf-lp-diff", true, "mf-lp with ė from the 30 Hz differentiator (no velocity sensor at all)", "window_s = 0.1", "prefilter = { cutoff_hz = 15, order = 4 }", diff!()),
+    v!("tdc", true, "baseline: time-delay control (Youcef-Toumi and Ito 1990), M̄ = diag(3, 0.2), N̄ = τ_{k−1} − M̄ q̈_{k−1} with q̈ from the measured velocity", "scheme = \"tdc\"", "initial_m = [3.0, 0.2]"),
+    v!("adrc", true, "baseline: active disturbance rejection control (Han; Gao 2003), M̄ = diag(6, 0.35), N̄ = −M̄ f̂ from a linear ESO on q of bandwidth 100 rad/s", "scheme = \"adrc\"", "initial_m = [6.0, 0.35]", "adrc_bandwidth = 100.0"),
+    v!("adrc-diff", true, "adrc with ė from the 30 Hz differentiator (no velocity sensor)", "scheme = \"adrc\"", "initial_m = [6.0, 0.35]", "adrc_bandwidth = 100.0", diff!()),
+    v!("tdc-diff", true, "tdc with the velocity of the 30 Hz differentiator (no velocity sensor)", "scheme = \"tdc\"", "initial_m = [3.0, 0.2]", diff!()),
+    v!("mf-T0.1", false, "the paper's scheme with the paper's own T = 0.1 s under noise too", "window_s = 0.1"),
+    v!("mf-diff", true, "mf, but ė from a causal 30 Hz differentiator of the noisy q (the velocity a controller without a velocity sensor has)", diff!()),
+    v!("mf-T0.3", false, "tried: mf with a longer window T = 0.3 s under noise", "window_s = 0.3"),
+    v!("mf-smooth", false, "tried: mf with higher-order functions (sin^8..16, poly 6–10), stronger low-pass", smooth_bank!()),
+    v!("mf-slow", false, "tried: mf with a 4× tighter M̄ step bound (0.005 per cycle)", "step_bound = { m = 0.005 }"),
+    v!("mf-smooth-T0.3", false, "tried: both of the above: higher-order functions and T = 0.3 s", "window_s = 0.3", smooth_bank!()),
+    v!("mf-cond", false, "tried: mf that keeps its previous estimate whenever cond > 1e3 (poorly excited windows)", "max_cond = 1e3"),
+    v!("mf-diff-cond", false, "tried: mf-diff and mf-cond together", diff!(), "max_cond = 1e3"),
+    v!("fd", true, "same estimator, finite-difference accelerations instead of modulating functions", "scheme = \"fd\""),
+    v!("computed-torque", true, "true model (upper bound)", "scheme = \"computed-torque\""),
+    v!("pid", true, "M̄ = I, N̄ = 0 (model-free bound)", "scheme = \"pid\""),
 ];
 
 /// One run's figures.
@@ -165,41 +152,9 @@ pub fn variant_scenario(
         s.plant.noise.qd = n.clone();
     }
     s.plant.noise.tau = n;
-    s.controller.scheme = v.scheme;
-    s.controller.window_s = v
-        .window_s
-        .unwrap_or(if noise == "none" { 0.1 } else { 0.2 });
-    if let Some(hz) = v.differentiator_hz {
-        s.controller.velocity = controller::config::VelocityConfig::Differentiator {
-            cutoff_hz: hz,
-            zeta: 0.8,
-        };
-    }
-    if let Some(b) = v.bank {
-        s.controller.bank = b();
-    }
-    if let Some(m) = v.step_m {
-        s.controller.step_bound.m = m;
-    }
-    if let Some(c) = v.max_cond {
-        s.controller.max_cond = c;
-    }
-    if let Some((hz, order)) = v.prefilter {
-        s.controller.prefilter = Some(controller::config::Prefilter {
-            cutoff_hz: hz,
-            order,
-        });
-    }
-    if let Some(m) = v.initial_m {
-        s.controller.initial_m = Some(m.to_vec());
-    }
-    if let Some(hz) = v.tdc_filter_hz {
-        s.controller.tdc_filter_hz = Some(hz);
-    }
-    s.controller.regressor = v.regressor;
-    s.controller.n_source = v.n_source;
-    if let Some(w) = v.adrc_bandwidth {
-        s.controller.adrc_bandwidth = w;
+    // The variants are compile-time tables checked by a unit test: cannot fail.
+    if let Ok(c) = v.config(&base.controller, noise) {
+        s.controller = c;
     }
     s
 }
@@ -466,9 +421,9 @@ fn cell_diverged(results: &[RunResult], sc: &str, noise: &str, var: &str) -> (us
 /// Window lengths of the error-against-T figure, s.
 pub const SWEEP_T: [f64; 7] = [0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3];
 /// Regressors of the error-against-T figure.
-pub const SWEEP_REGRESSORS: [(&str, controller::estimator::Regressor); 2] = [
-    ("∫g″q (paper)", controller::estimator::Regressor::Position),
-    ("−∫g′q̇", Velocity),
+pub const SWEEP_REGRESSORS: [(&str, &str); 2] = [
+    ("∫g″q (paper)", "regressor = \"position\""),
+    ("−∫g′q̇", "regressor = \"velocity\""),
 ];
 
 /// What the split says, derived from its rows: per noise, which stage is the largest share of
@@ -682,10 +637,7 @@ pub fn findings(results: &[RunResult]) -> String {
     // White noise, and finite differences, per variant: diverged runs of all.
     for (noise, what) in [("w30", "Under white noise (w30)"), ("hp30", "Under hp30")] {
         let mut parts = Vec::new();
-        for v in VARIANTS
-            .iter()
-            .filter(|v| v.scheme != Scheme::Pid && v.scheme != Scheme::ComputedTorque)
-        {
+        for v in VARIANTS.iter().filter(|v| !v.is_bound()) {
             let (d, n) = scen.iter().fold((0, 0), |acc, sc| {
                 let (d, n) = cell_diverged(results, sc, noise, v.name);
                 (acc.0 + d, acc.1 + n)
@@ -715,10 +667,7 @@ pub fn findings(results: &[RunResult]) -> String {
                 continue;
             };
             let (mut w, mut b) = (Vec::new(), Vec::new());
-            for v in VARIANTS
-                .iter()
-                .filter(|v| v.scheme != Scheme::Pid && v.scheme != Scheme::ComputedTorque)
-            {
+            for v in VARIANTS.iter().filter(|v| !v.is_bound()) {
                 if let Some(m) = cell_mean(results, sc, noise, v.name) {
                     if !(m <= pid) {
                         w.push(format!("`{}`", v.name));
@@ -1041,8 +990,10 @@ pub fn write_study(
         })
         .collect();
     let bias = par_map(&bias_jobs, |&(bi, vi)| {
+        // the noisy case's window: the variant's own, else the preset's 0.2 s
+        let noisy = VARIANTS[vi].config(&bases[bi].1.controller, "hp30");
         let v = Variant {
-            window_s: Some(VARIANTS[vi].window_s.unwrap_or(0.2)),
+            window_s: noisy.ok().and_then(|c| c.window_s()),
             ..VARIANTS[vi]
         };
         run_case(&bases[bi].0, &bases[bi].1, "none", &v, 1, duration)
@@ -1066,9 +1017,10 @@ pub fn write_study(
     let sweep = par_map(&sweep_jobs, |&(ri, noise, ti, seed)| {
         let v = Variant {
             name: "sweep",
+            what: "",
+            controller: SWEEP_REGRESSORS[ri].1,
+            noise_free_too: true,
             window_s: Some(SWEEP_T[ti]),
-            regressor: SWEEP_REGRESSORS[ri].1,
-            ..BASE
         };
         run_case(&bases[0].0, &bases[0].1, noise, &v, seed, duration)
             .map(|r| (ri, noise, ti, r.summary.overall.worst_max()))
@@ -1291,49 +1243,35 @@ scenario's `judge_after_s`.\n\n\
         let path = dir.join(format!("{name}.toml"));
         let base = scenario::Scenario::load(&path)?;
         // A scenario shipped with the velocity regressor is also run with the paper's scheme.
-        let mut cases: Vec<(
-            String,
-            Scheme,
-            Option<f64>,
-            controller::estimator::Regressor,
-        )> = Vec::new();
-        let shipped = base.controller.regressor;
-        if shipped == Velocity {
+        // Each case: a label and the settings written over the shipped ones.
+        let mut cases: Vec<(String, &str)> = Vec::new();
+        let shipped = base.controller.mf().map(|m| (m.regressor, m.window_s));
+        if let Some((controller::estimator::Regressor::Velocity, w)) = shipped {
             cases.push((
                 "mf (paper, T = 0.2 s)".into(),
-                Scheme::Mf,
-                Some(0.2),
-                controller::estimator::Regressor::Position,
+                "regressor = \"position\"\nwindow_s = 0.2",
             ));
-            cases.push((
-                format!("mf-v (as shipped, T = {} s)", base.controller.window_s),
-                Scheme::Mf,
-                None,
-                Velocity,
-            ));
+            cases.push((format!("mf-v (as shipped, T = {w} s)"), ""));
         } else {
-            cases.push(("mf".into(), Scheme::Mf, None, shipped));
+            cases.push(("mf".into(), ""));
         }
-        cases.push(("pid".into(), Scheme::Pid, None, shipped));
+        cases.push(("pid".into(), "scheme = \"pid\""));
         if name.starts_with("published-") {
             // The model-free baselines engineers use, with their defaults, on arms nobody
             // tuned anything for.
-            cases.push(("adrc".into(), Scheme::Adrc, None, shipped));
-            cases.push(("tdc".into(), Scheme::Tdc, None, shipped));
+            cases.push(("adrc".into(), "scheme = \"adrc\""));
+            cases.push(("tdc".into(), "scheme = \"tdc\""));
         }
-        cases.push((
-            "computed-torque".into(),
-            Scheme::ComputedTorque,
-            None,
-            shipped,
-        ));
-        for (label, scheme, window, regressor) in cases {
+        cases.push(("computed-torque".into(), "scheme = \"computed-torque\""));
+        for (label, settings) in cases {
             let mut file = base.clone();
-            file.controller.scheme = scheme;
-            file.controller.regressor = regressor;
-            if let Some(w) = window {
-                file.controller.window_s = w;
-            }
+            let overlay: toml::Table = toml::from_str(settings)
+                .map_err(|e| ConfigError::new(&path, format!("{label}: {e}")))?;
+            file.controller = file
+                .controller
+                .overlaid(&overlay)
+                .map_err(|e| ConfigError::new(&path, format!("{label}: {e}")))?;
+            let scheme = file.controller.kind();
             let p = scenario::prepare_parsed(&path, file)?;
             let run = lockstep::run(&p);
             let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();

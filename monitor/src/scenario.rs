@@ -2,7 +2,7 @@
 //! rejected), the plant and controller built from it, the timeline checked against the plant's
 //! parameter names and physical limits.
 
-use controller::{Controller, ControllerConfig};
+use controller::{Controller, ControllerConfig, NominalSchedule, Session};
 use plant::config::PlantConfig;
 use plant::sim::TS;
 use plant::{Arm, ArmSpec, PlantSetup};
@@ -34,7 +34,9 @@ pub struct Prepared {
 #[derive(Debug, Clone)]
 pub struct Built<const N: usize> {
     pub plant: PlantSetup<Arm<N>, N>,
-    pub controller: Controller<N>,
+    /// The controller as the controller process drives it (model: the plant's, following the
+    /// timeline's parameter changes).
+    pub session: Session<N>,
 }
 
 /// Loads and validates `path`.
@@ -99,9 +101,21 @@ impl Prepared {
             .map_err(|e| err(format!("plant.{e}")))?;
         let plant = PlantSetup::new(&f.plant, arm, &self.traj, f.duration_s, f.seed)
             .map_err(|e| err(e.to_string()))?;
-        let controller = Controller::new(&f.controller, &self.traj, TS, Some(plant.params.model))
+        let model = plant.params.model;
+        let controller = Controller::new(&f.controller, &self.traj, TS, Some(model))
             .map_err(|e| err(e.to_string()))?;
-        Ok(Built { plant, controller })
+        let tl: Vec<Vec<(String, f64)>> = f
+            .timeline
+            .iter()
+            .filter(|e| !e.set.is_empty())
+            .map(|e| e.pairs())
+            .collect();
+        let schedule =
+            NominalSchedule::new(model, &tl).map_err(|e| err(format!("timeline: {e}")))?;
+        Ok(Built {
+            plant,
+            session: Session::new(controller, Some(schedule), false),
+        })
     }
 
     /// Builds the plant and controller (so every error shows now) and replays the timeline on
@@ -110,12 +124,18 @@ impl Prepared {
         let err = |m: String| ConfigError::new(&self.path, m);
         let built = self.build::<N>()?;
         let mut params = built.plant.params;
+        let mut session = built.session;
         let mut timeline = Vec::new();
         for (i, e) in self.file.timeline.iter().enumerate() {
             let pairs: Vec<(&str, f64)> = e.set.iter().map(|(k, v)| (k.as_str(), *v)).collect();
             params = params
                 .with(&pairs)
                 .map_err(|x| err(format!("timeline[{i}].set: {x}")))?;
+            if let Some(c) = &e.controller {
+                session
+                    .reconfigure(c)
+                    .map_err(|x| err(format!("timeline[{i}].{x}")))?;
+            }
             timeline.push(((e.t / TS - 1e-9).ceil().max(0.0) as u64, e.clone()));
         }
         Ok(timeline)

@@ -1,12 +1,13 @@
-//! The scenario's timeline as the launcher applies it to a live plant: entry i (a parameter
-//! set at time t, due at cycle k_i = ⌈t / Ts⌉) is sent through the plant's parameter service
-//! once the plant is close enough to k_i, and its outcome is described for the report.
+//! The scenario's timeline as the launcher applies it to a live loop: entry i (a parameter set
+//! and/or controller settings at time t, due at cycle k_i = ⌈t / Ts⌉) is sent through the
+//! plant's parameter service and the controller's settings service once the plant is close
+//! enough to k_i, and its outcome is described for the report.
 //!
 //! The launcher sees the plant's k about 5 ms late (it polls its subscribers every 5 ms) and the
 //! plant's parameter thread looks every 2 ms, so an entry is sent [`LEAD_CYCLES`] cycles ahead:
 //! the change then holds near t, at the k the plant acknowledges (which the report shows).
 
-use protocol::{read_str, ParamResponse};
+use protocol::{read_str, ParamResponse, SettingsResponse};
 use scenario::TimelineEntry;
 
 /// How many cycles before its k an entry is sent.
@@ -17,23 +18,83 @@ pub fn due(k_now: u64, k_target: u64) -> bool {
     k_now + LEAD_CYCLES >= k_target
 }
 
+/// An answer of the plant or the controller.
+pub trait Acked {
+    const WHO: &'static str;
+    fn accepted(&self) -> bool;
+    fn effective_k(&self) -> u64;
+    fn reason(&self) -> &str;
+}
+
+impl Acked for ParamResponse {
+    const WHO: &'static str = "plant";
+    fn accepted(&self) -> bool {
+        self.accepted == 1
+    }
+    fn effective_k(&self) -> u64 {
+        self.effective_k
+    }
+    fn reason(&self) -> &str {
+        read_str(&self.reason)
+    }
+}
+
+impl Acked for SettingsResponse {
+    const WHO: &'static str = "controller";
+    fn accepted(&self) -> bool {
+        self.accepted == 1
+    }
+    fn effective_k(&self) -> u64 {
+        self.effective_k
+    }
+    fn reason(&self) -> &str {
+        read_str(&self.reason)
+    }
+}
+
 /// What became of a request, as the client knows it.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Sent<'a> {
-    Answered(&'a ParamResponse),
+pub enum Sent<'a, A> {
+    Answered(&'a A),
     Unreachable,
     NotDelivered,
 }
 
-/// The report's line for an entry.
-pub fn describe(e: &TimelineEntry, outcome: Sent<'_>, error: &str) -> String {
-    let head = format!("t = {:.3} s: {:?}", e.t, e.set);
-    match outcome {
-        Sent::Answered(r) if r.accepted == 1 => {
-            format!("{head} accepted, holds from k = {}", r.effective_k)
+/// Settings as one line: `scheme = "tdc"; gains.pole = 15`.
+pub fn one_line(t: &toml::Table) -> String {
+    fn flat(prefix: &str, t: &toml::Table, out: &mut Vec<String>) {
+        for (k, v) in t {
+            let key = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            match v {
+                toml::Value::Table(sub) => flat(&key, sub, out),
+                v => out.push(format!("{key} = {v}")),
+            }
         }
-        Sent::Answered(r) => format!("{head} REJECTED: {}", read_str(&r.reason)),
-        Sent::Unreachable => format!("{head} unknown: plant unreachable"),
+    }
+    let mut out = Vec::new();
+    flat("", t, &mut out);
+    out.join("; ")
+}
+
+/// The report's line for an entry's plant parameters (`A` = [`ParamResponse`]) or controller
+/// settings ([`SettingsResponse`]).
+pub fn describe<A: Acked>(e: &TimelineEntry, outcome: Sent<'_, A>, error: &str) -> String {
+    let head = if A::WHO == "plant" {
+        format!("t = {:.3} s: {:?}", e.t, e.set)
+    } else {
+        let c = e.controller.clone().unwrap_or_default();
+        format!("t = {:.3} s: controller {{ {} }}", e.t, one_line(&c))
+    };
+    match outcome {
+        Sent::Answered(r) if r.accepted() => {
+            format!("{head} accepted, holds from k = {}", r.effective_k())
+        }
+        Sent::Answered(r) => format!("{head} REJECTED: {}", r.reason()),
+        Sent::Unreachable => format!("{head} unknown: {} unreachable", A::WHO),
         Sent::NotDelivered => format!("{head} not delivered: {error}"),
     }
 }
@@ -57,6 +118,7 @@ mod tests {
         let e = TimelineEntry {
             t: 2.0,
             set: [("ZZ1R".to_string(), 8.0)].into_iter().collect(),
+            controller: toml::from_str("scheme = \"tdc\"\ngains.pole = 15").ok(),
         };
         let ok = ParamResponse {
             accepted: 1,
@@ -70,7 +132,20 @@ mod tests {
         let mut no = ParamResponse::default();
         write_str(&mut no.reason, "ZZ1R = -1: inertia");
         assert!(describe(&e, Sent::Answered(&no), "").ends_with("REJECTED: ZZ1R = -1: inertia"));
-        assert!(describe(&e, Sent::Unreachable, "").ends_with("unknown: plant unreachable"));
-        assert!(describe(&e, Sent::NotDelivered, "gone").ends_with("not delivered: gone"));
+        assert!(describe::<ParamResponse>(&e, Sent::Unreachable, "")
+            .ends_with("unknown: plant unreachable"));
+        assert!(describe::<ParamResponse>(&e, Sent::NotDelivered, "gone")
+            .ends_with("not delivered: gone"));
+        let ok = SettingsResponse {
+            accepted: 1,
+            effective_k: 4000,
+            ..SettingsResponse::default()
+        };
+        assert_eq!(
+            describe(&e, Sent::Answered(&ok), ""),
+            "t = 2.000 s: controller { gains.pole = 15; scheme = \"tdc\" } accepted, holds from k = 4000"
+        );
+        assert!(describe::<SettingsResponse>(&e, Sent::Unreachable, "")
+            .ends_with("unknown: controller unreachable"));
     }
 }

@@ -25,7 +25,7 @@ fn run(name: &str) -> (TrackingSummary, TrackingSummary) {
     let track = |scheme: Option<Scheme>| {
         let mut f = scenario::Scenario::load(&path).unwrap();
         if let Some(s) = scheme {
-            f.controller.scheme = s;
+            f.controller = f.controller.with_scheme(s);
         }
         let p = scenario::prepare_parsed(&path, f).unwrap();
         let r = lockstep::run(&p);
@@ -80,8 +80,10 @@ fn noise_free_scenarios_track_well_below_pid() {
 fn paper_scheme(name: &str, noise: Option<&str>) -> TrackingSummary {
     let path = file(name);
     let mut f = scenario::Scenario::load(&path).unwrap();
-    f.controller.regressor = controller::estimator::Regressor::Position;
-    f.controller.window_s = 0.2;
+    f.controller = f
+        .controller
+        .with("regressor = \"position\"\nwindow_s = 0.2")
+        .unwrap();
     if let Some(n) = noise {
         let kind: plant::config::NoiseKindConfig =
             toml::Value::String(n.into()).try_into().unwrap();
@@ -205,7 +207,7 @@ fn the_published_ur5_with_armature_is_tracked_by_computed_torque_then_model_free
     let path = file("published-ur5");
     let track = |scheme: Scheme| {
         let mut f = scenario::Scenario::load(&path).unwrap();
-        f.controller.scheme = scheme;
+        f.controller = f.controller.with_scheme(scheme);
         let p = scenario::prepare_parsed(&path, f).unwrap();
         let r = lockstep::run(&p);
         metrics::tracking(&r.rows, p.file.judge_after_s, &[], 0.004)

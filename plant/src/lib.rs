@@ -8,6 +8,7 @@ pub mod noise;
 pub mod offline;
 pub mod params;
 pub mod sim;
+pub mod tick;
 pub mod wire;
 
 pub use dynamics::{Arm, ArmSpec, Manipulator, Matrix, ParamError, Planar2, Vector};

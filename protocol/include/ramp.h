@@ -11,6 +11,7 @@
 #define RAMP_PARAM_NAME_LEN 24
 #define RAMP_MAX_PARAMS 32
 #define RAMP_REASON_LEN 512
+#define RAMP_SETTINGS_LEN 4096
 #define RAMP_PERIOD_NS 1000000ull
 
 #define RAMP_FLAG_MISSED 0x00000001u
@@ -30,6 +31,7 @@
 #define RAMP_FLAG_TORQUE_LIMIT 0x00008000u
 #define RAMP_FLAG_NON_FINITE_TORQUE 0x00010000u
 #define RAMP_FLAG_M_HELD 0x00020000u
+#define RAMP_FLAG_SETTINGS_CHANGE 0x00040000u
 #define RAMP_FLAG_NO_TELEMETRY 0x01000000u
 
 /* ParamRequest.op */
@@ -206,5 +208,39 @@ _Static_assert(offsetof(ramp_ParamResponse, epoch) == 32, "ramp_ParamResponse.ep
 _Static_assert(offsetof(ramp_ParamResponse, names) == 40, "ramp_ParamResponse.names");
 _Static_assert(offsetof(ramp_ParamResponse, values) == 808, "ramp_ParamResponse.values");
 _Static_assert(offsetof(ramp_ParamResponse, reason) == 1064, "ramp_ParamResponse.reason");
+
+/* iceoryx2 type name: "ramp::SettingsRequest/v1" */
+#define RAMP_TYPE_NAME_SETTINGSREQUEST "ramp::SettingsRequest/v1"
+typedef struct ramp_SettingsRequest {
+    uint32_t op;
+    uint32_t _pad;
+    uint64_t id;
+    uint8_t text[4096];
+} ramp_SettingsRequest;
+_Static_assert(sizeof(ramp_SettingsRequest) == 4112, "ramp_SettingsRequest size");
+_Static_assert(_Alignof(ramp_SettingsRequest) == 8, "ramp_SettingsRequest alignment");
+_Static_assert(offsetof(ramp_SettingsRequest, op) == 0, "ramp_SettingsRequest.op");
+_Static_assert(offsetof(ramp_SettingsRequest, _pad) == 4, "ramp_SettingsRequest._pad");
+_Static_assert(offsetof(ramp_SettingsRequest, id) == 8, "ramp_SettingsRequest.id");
+_Static_assert(offsetof(ramp_SettingsRequest, text) == 16, "ramp_SettingsRequest.text");
+
+/* iceoryx2 type name: "ramp::SettingsResponse/v1" */
+#define RAMP_TYPE_NAME_SETTINGSRESPONSE "ramp::SettingsResponse/v1"
+typedef struct ramp_SettingsResponse {
+    uint32_t accepted;
+    uint32_t known;
+    uint64_t id;
+    uint64_t effective_k;
+    uint8_t reason[512];
+    uint8_t text[4096];
+} ramp_SettingsResponse;
+_Static_assert(sizeof(ramp_SettingsResponse) == 4632, "ramp_SettingsResponse size");
+_Static_assert(_Alignof(ramp_SettingsResponse) == 8, "ramp_SettingsResponse alignment");
+_Static_assert(offsetof(ramp_SettingsResponse, accepted) == 0, "ramp_SettingsResponse.accepted");
+_Static_assert(offsetof(ramp_SettingsResponse, known) == 4, "ramp_SettingsResponse.known");
+_Static_assert(offsetof(ramp_SettingsResponse, id) == 8, "ramp_SettingsResponse.id");
+_Static_assert(offsetof(ramp_SettingsResponse, effective_k) == 16, "ramp_SettingsResponse.effective_k");
+_Static_assert(offsetof(ramp_SettingsResponse, reason) == 24, "ramp_SettingsResponse.reason");
+_Static_assert(offsetof(ramp_SettingsResponse, text) == 536, "ramp_SettingsResponse.text");
 
 #endif /* RAMP_H */

@@ -32,6 +32,8 @@ pub const PARAM_NAME_LEN: usize = 24;
 pub const MAX_PARAMS: usize = 32;
 /// Longest reason text in a response, bytes (UTF-8, zero padded).
 pub const REASON_LEN: usize = 512;
+/// Longest settings text (TOML) in a settings request or response, bytes.
+pub const SETTINGS_LEN: usize = 4096;
 
 /// A message that does not fit the process that received it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -94,6 +96,8 @@ pub mod flags {
     /// Controller: the window did not determine M̄ (its condition above `max_cond`); M̄ was kept
     /// and N̄ re-estimated given it. (ILL_CONDITIONED: not even N̄ could be.)
     pub const M_HELD: u32 = 1 << 17;
+    /// Controller: the first command under new settings (a `controller set`, a timeline entry).
+    pub const SETTINGS_CHANGE: u32 = 1 << 18;
     /// Controller: the raw solve was non-finite; previous estimate kept.
     pub const NON_FINITE_SOLVE: u32 = 1 << 11;
     /// Controller: the bounded increase step clipped at least one parameter this cycle.
@@ -275,6 +279,64 @@ pub struct ParamResponse {
     pub values: [f64; MAX_PARAMS],
     /// Why the request was rejected (empty when accepted).
     pub reason: [u8; REASON_LEN],
+}
+
+/// A settings request to the running controller (CLI / launcher → controller): `Get` the
+/// settings in force, `Set` the TOML keys of `[controller]` in `text` (all or none), or the
+/// `Outcome` of an earlier request by id.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ramp::SettingsRequest/v1")]
+pub struct SettingsRequest {
+    pub op: ParamOp,
+    pub _pad: u32,
+    /// Chosen by the client, unique per request (as [`ParamRequest::id`]).
+    pub id: u64,
+    /// For a set: the keys and values, as TOML (`gains.pole = 30`), UTF-8, zero padded.
+    pub text: [u8; SETTINGS_LEN],
+}
+
+/// The controller's answer.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ramp::SettingsResponse/v1")]
+pub struct SettingsResponse {
+    /// 1 when accepted (a get is always accepted).
+    pub accepted: u32,
+    /// For an outcome query: 1 when the controller has handled that id, 0 when it never saw
+    /// it. 1 for every other answer.
+    pub known: u32,
+    pub id: u64,
+    /// The sample k from which the settings hold (for a get: the next k).
+    pub effective_k: u64,
+    /// Why the request was refused (empty when accepted).
+    pub reason: [u8; REASON_LEN],
+    /// The whole `[controller]` in force after the request, as TOML.
+    pub text: [u8; SETTINGS_LEN],
+}
+
+impl Default for SettingsRequest {
+    fn default() -> Self {
+        Self {
+            op: ParamOp::Get,
+            _pad: 0,
+            id: 0,
+            text: [0; SETTINGS_LEN],
+        }
+    }
+}
+
+impl Default for SettingsResponse {
+    fn default() -> Self {
+        Self {
+            accepted: 0,
+            known: 1,
+            id: 0,
+            effective_k: 0,
+            reason: [0; REASON_LEN],
+            text: [0; SETTINGS_LEN],
+        }
+    }
 }
 
 impl Default for Sample {

@@ -9,7 +9,7 @@
 //! [controller]  # controller::config::ControllerConfig
 //! [rt.plant]    # RtConfig, likewise rt.controller and rt.monitor
 //! [launch]      # children_outlive_monitor = false
-//! [[timeline]]  # { t = 2.0, set = { ZZ1R = 8.0 } }
+//! [[timeline]]  # { t = 2.0, set = { ZZ1R = 8.0 } } or { t = 4.0, controller = { scheme = "tdc" } }
 //! ```
 //!
 //! [`ScenarioFile`] is generic over the `plant` and `controller` sections so that each process
@@ -69,12 +69,17 @@ impl ConfigError {
     }
 }
 
-/// One timed parameter change: at `t` (s from the start) set these plant parameters.
+/// One timed change: at `t` (s from the start) set these plant parameters (`set`, through the
+/// plant's parameter service) and/or these controller settings (`controller`, keys of
+/// `[controller]`, through the controller's settings service). At least one of the two.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TimelineEntry {
     pub t: f64,
+    #[serde(default)]
     pub set: BTreeMap<String, f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<toml::Table>,
 }
 
 /// The `[plant]` section as a process other than the plant reads it: which model, reduced to
@@ -280,10 +285,14 @@ impl<P: DeserializeOwned, C: DeserializeOwned> ScenarioFile<P, C> {
                 ));
             }
             last = e.t;
-            if e.set.is_empty() {
+            let no_settings = e.controller.as_ref().is_none_or(|c| c.is_empty());
+            if e.set.is_empty() && no_settings {
                 return Err(ConfigError::new(
                     path,
-                    format!("timeline[{i}].set: names no parameter"),
+                    format!(
+                        "timeline[{i}]: changes nothing (give set = {{ NAME = value }} and/or \
+                         controller = {{ key = value }})"
+                    ),
                 ));
             }
         }

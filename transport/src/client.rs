@@ -1,9 +1,116 @@
-//! The parameter client shared by `plant set/get` and the launcher's scenario timeline, so a
-//! scripted payload change and a manual one take exactly the same path.
+//! The request clients shared by `plant set/get`, `controller set/get` and the launcher's
+//! scenario timeline, so a scripted change and a manual one take exactly the same path: the
+//! plant's parameter service and the controller's settings service speak the same exchange
+//! (a request with an id, an answer, and an outcome query by id when the answer is late).
 
 use crate::deployment::{self, DeploymentError, Role};
-use protocol::{write_str, ParamOp, ParamRequest, ParamResponse, MAX_PARAMS, PARAM_NAME_LEN};
+use iceoryx2::prelude::ZeroCopySend;
+use protocol::{
+    write_str, ParamOp, ParamRequest, ParamResponse, SettingsRequest, SettingsResponse, MAX_PARAMS,
+    PARAM_NAME_LEN, SETTINGS_LEN,
+};
 use std::time::{Duration, Instant};
+
+/// A request of an id-keyed exchange.
+pub trait Ask: Copy + std::fmt::Debug + ZeroCopySend + 'static {
+    type Answer: Answer;
+    /// The service, and who serves it (for messages).
+    const ROLE: Role;
+    const WHO: &'static str;
+    fn id(&self) -> u64;
+    /// "What became of request `id`?"
+    fn outcome_query(id: u64) -> Self;
+    /// The error when nobody serves the service.
+    fn absent(dep: &str, detail: String) -> DeploymentError;
+}
+
+/// Its answer.
+pub trait Answer: Copy + std::fmt::Debug + ZeroCopySend + 'static {
+    /// For an outcome query: whether the server had seen the id.
+    fn known(&self) -> bool;
+    /// Marks the answer not applied (an outcome query for an id never seen).
+    fn refuse(&mut self);
+}
+
+impl Ask for ParamRequest {
+    type Answer = ParamResponse;
+    const ROLE: Role = Role::Params;
+    const WHO: &'static str = "plant";
+    fn id(&self) -> u64 {
+        self.id
+    }
+    fn outcome_query(id: u64) -> Self {
+        ParamRequest {
+            op: ParamOp::Outcome,
+            id,
+            ..ParamRequest::default()
+        }
+    }
+    fn absent(dep: &str, detail: String) -> DeploymentError {
+        DeploymentError::NoPlant {
+            dep: dep.to_string(),
+            detail,
+        }
+    }
+}
+
+impl Answer for ParamResponse {
+    fn known(&self) -> bool {
+        self.known != 0
+    }
+    fn refuse(&mut self) {
+        self.accepted = 0;
+    }
+}
+
+impl Ask for SettingsRequest {
+    type Answer = SettingsResponse;
+    const ROLE: Role = Role::Settings;
+    const WHO: &'static str = "controller";
+    fn id(&self) -> u64 {
+        self.id
+    }
+    fn outcome_query(id: u64) -> Self {
+        SettingsRequest {
+            op: ParamOp::Outcome,
+            id,
+            ..SettingsRequest::default()
+        }
+    }
+    fn absent(dep: &str, detail: String) -> DeploymentError {
+        DeploymentError::NoController {
+            dep: dep.to_string(),
+            detail,
+        }
+    }
+}
+
+impl Answer for SettingsResponse {
+    fn known(&self) -> bool {
+        self.known != 0
+    }
+    fn refuse(&mut self) {
+        self.accepted = 0;
+    }
+}
+
+/// A settings request: `op` with `text` (TOML keys of `[controller]`, for a set).
+pub fn settings_request(op: ParamOp, text: &str) -> Result<SettingsRequest, DeploymentError> {
+    if text.len() >= SETTINGS_LEN {
+        return Err(DeploymentError::Request(format!(
+            "the settings are {} bytes; at most {} per request",
+            text.len(),
+            SETTINGS_LEN - 1
+        )));
+    }
+    let mut req = SettingsRequest {
+        op,
+        id: new_request_id(),
+        ..SettingsRequest::default()
+    };
+    write_str(&mut req.text, text);
+    Ok(req)
+}
 
 /// Builds a request from names (and values for a set).
 pub fn build(op: ParamOp, pairs: &[(&str, f64)]) -> Result<ParamRequest, DeploymentError> {
@@ -48,64 +155,56 @@ pub fn new_request_id() -> u64 {
     (x ^ (x >> 31)).max(1)
 }
 
-/// What a parameter request came to, as far as the client can know it.
+/// What a request came to, as far as the client can know it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[allow(clippy::large_enum_variant)] // one per request, never in a loop
-pub enum Outcome {
-    /// The plant's own answer (accepted or rejected).
-    Answered(ParamResponse),
-    /// The plant answered neither the request nor the question about it: the change may or may
-    /// not have been applied. Never reported as a failure or a success.
+pub enum Outcome<A> {
+    /// The server's own answer (accepted or rejected).
+    Answered(A),
+    /// The server answered neither the request nor the question about it: the change may or
+    /// may not have been applied. Never reported as a failure or a success.
     Unreachable,
 }
 
-type PendingResponse = iceoryx2::pending_response::PendingResponse<
-    iceoryx2::prelude::ipc::Service,
-    ParamRequest,
-    (),
-    ParamResponse,
-    (),
->;
+type PendingResponse<Q, A> =
+    iceoryx2::pending_response::PendingResponse<iceoryx2::prelude::ipc::Service, Q, (), A, ()>;
 
-/// A connection to the parameter service of one deployment's plant, kept open so a timeline
-/// can send requests without setting up a node each time.
-pub struct ParamClient {
+/// A connection to one deployment's request service (the plant's parameters, the
+/// controller's settings), kept open so a timeline can send requests without setting up a node
+/// each time.
+pub struct Client<Q: Ask> {
     dep: String,
-    client: iceoryx2::port::client::Client<
-        iceoryx2::prelude::ipc::Service,
-        ParamRequest,
-        (),
-        ParamResponse,
-        (),
-    >,
+    client: iceoryx2::port::client::Client<iceoryx2::prelude::ipc::Service, Q, (), Q::Answer, ()>,
     // Declared after the port: fields drop in order, the node last.
     _node: iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
 }
 
-impl ParamClient {
-    /// Opens the plant's parameter service of deployment `dep` (which must exist).
+/// The plant's parameter client.
+pub type ParamClient = Client<ParamRequest>;
+/// The controller's settings client.
+pub type SettingsClient = Client<SettingsRequest>;
+
+impl<Q: Ask> Client<Q> {
+    /// Opens the service of deployment `dep` (which must exist).
     pub fn connect(dep: &str) -> Result<Self, DeploymentError> {
-        let node = deployment::node(dep, "param-client")?;
+        let node = deployment::node(dep, &format!("{}-client", Q::ROLE.suffix()))?;
         let opened = node
-            .service_builder(&deployment::service_name(dep, Role::Params)?)
-            .request_response::<ParamRequest, ParamResponse>()
+            .service_builder(&deployment::service_name(dep, Q::ROLE)?)
+            .request_response::<Q, Q::Answer>()
             .open();
         let svc = match opened {
             Ok(svc) => svc,
             Err(e) => {
-                // No plant: leave nothing of this short-lived client behind.
+                // Nobody serves it: leave nothing of this short-lived client behind.
                 drop(node);
                 let _ = deployment::remove_if_idle(dep);
-                return Err(DeploymentError::NoPlant {
-                    dep: dep.to_string(),
-                    detail: e.to_string(),
-                });
+                return Err(Q::absent(dep, e.to_string()));
             }
         };
         let client = svc
             .client_builder()
             .create()
-            .map_err(|e| DeploymentError::iox("params client", e))?;
+            .map_err(|e| DeploymentError::iox(format!("{} client", Q::ROLE.suffix()), e))?;
         Ok(Self {
             dep: dep.to_string(),
             _node: node,
@@ -113,24 +212,25 @@ impl ParamClient {
         })
     }
 
-    /// Sends `req` and waits up to `timeout` for its answer; when none comes, asks the plant
-    /// what became of `req.id` (waiting up to `max(timeout, 1 s)` for that) before concluding
-    /// anything, so the outcome printed is the plant's true state. `Unreachable` only when the
-    /// plant answered neither.
+    /// Sends `req` and waits up to `timeout` for its answer; when none comes, asks the server
+    /// what became of `req`'s id (waiting up to `max(timeout, 1 s)` for that) before
+    /// concluding anything, so the outcome printed is the server's true state. `Unreachable`
+    /// only when the server answered neither.
     pub fn request_exact(
         &self,
-        req: &ParamRequest,
+        req: &Q,
         timeout: Duration,
-    ) -> Result<Outcome, DeploymentError> {
+    ) -> Result<Outcome<Q::Answer>, DeploymentError> {
         let first = self
             .client
             .send_copy(*req)
             .map_err(|e| DeploymentError::iox("sending the request", e))?;
-        let recv = |p: &PendingResponse| -> Result<Option<ParamResponse>, DeploymentError> {
-            Ok(p.receive()
-                .map_err(|e| DeploymentError::iox("receiving the answer", e))?
-                .map(|r| *r.payload()))
-        };
+        let recv =
+            |p: &PendingResponse<Q, Q::Answer>| -> Result<Option<Q::Answer>, DeploymentError> {
+                Ok(p.receive()
+                    .map_err(|e| DeploymentError::iox("receiving the answer", e))?
+                    .map(|r| *r.payload()))
+            };
         let until = Instant::now() + timeout;
         while Instant::now() <= until {
             if let Some(r) = recv(&first)? {
@@ -138,16 +238,11 @@ impl ParamClient {
             }
             std::thread::sleep(Duration::from_micros(200));
         }
-        // The first request stays pending (its answer may still come) while the plant is asked
-        // what became of its id.
-        let ask = ParamRequest {
-            op: ParamOp::Outcome,
-            id: req.id,
-            ..ParamRequest::default()
-        };
+        // The first request stays pending (its answer may still come) while the server is
+        // asked what became of its id.
         let second = self
             .client
-            .send_copy(ask)
+            .send_copy(Q::outcome_query(req.id()))
             .map_err(|e| DeploymentError::iox("sending the outcome query", e))?;
         let until = Instant::now() + timeout.max(Duration::from_secs(1));
         while Instant::now() <= until {
@@ -155,11 +250,11 @@ impl ParamClient {
                 return Ok(Outcome::Answered(r));
             }
             if let Some(r) = recv(&second)? {
-                // The plant handles requests in order: an id it has not seen when it answers
+                // The server handles requests in order: an id it has not seen when it answers
                 // the question never reached it, so nothing was applied.
                 let mut r = r;
-                if r.known == 0 {
-                    r.accepted = 0;
+                if !r.known() {
+                    r.refuse();
                 }
                 return Ok(Outcome::Answered(r));
             }
@@ -169,11 +264,7 @@ impl ParamClient {
     }
 
     /// Sends `req` and waits up to `timeout` for the answer.
-    pub fn request(
-        &self,
-        req: &ParamRequest,
-        timeout: Duration,
-    ) -> Result<ParamResponse, DeploymentError> {
+    pub fn request(&self, req: &Q, timeout: Duration) -> Result<Q::Answer, DeploymentError> {
         let pending = self
             .client
             .send_copy(*req)
@@ -188,6 +279,7 @@ impl ParamClient {
             }
             if Instant::now() > until {
                 return Err(DeploymentError::Timeout {
+                    who: Q::WHO,
                     dep: self.dep.clone(),
                     secs: timeout.as_secs_f64(),
                 });

@@ -221,6 +221,8 @@ pub enum Role {
     Truth,
     /// CLI / launcher → plant: [`crate::ParamRequest`] / [`crate::ParamResponse`].
     Params,
+    /// CLI / launcher → controller: [`crate::SettingsRequest`] / [`crate::SettingsResponse`].
+    Settings,
     /// Event: the plant published a sample.
     SampleReady,
     /// Event: the controller published a command.
@@ -235,6 +237,7 @@ impl Role {
             Role::Telemetry => "telemetry",
             Role::Truth => "truth",
             Role::Params => "params",
+            Role::Settings => "settings",
             Role::SampleReady => "sample_ready",
             Role::CommandReady => "command_ready",
         }
@@ -268,9 +271,16 @@ pub enum DeploymentError {
     /// No plant serves the deployment's parameters.
     #[error("no running plant in deployment {dep:?} ({detail}); start one with `plant run` or `monitor run`")]
     NoPlant { dep: String, detail: String },
-    /// The plant did not answer in time.
-    #[error("the plant of deployment {dep:?} did not answer within {secs:.1} s")]
-    Timeout { dep: String, secs: f64 },
+    /// No controller serves the deployment's settings.
+    #[error("no running controller in deployment {dep:?} ({detail}); start one with `controller run` or `monitor run`")]
+    NoController { dep: String, detail: String },
+    /// The plant (or controller: `who`) did not answer in time.
+    #[error("the {who} of deployment {dep:?} did not answer within {secs:.1} s")]
+    Timeout {
+        who: &'static str,
+        dep: String,
+        secs: f64,
+    },
 }
 
 impl DeploymentError {

@@ -3,12 +3,16 @@
 
 use anyhow::{anyhow, bail, Result};
 use apps::controller_loop::{ControllerLoop, PlantWatch, Verdict};
+use apps::settings::SettingsThread;
 use apps::RtArgs;
 use clap::{Parser, Subcommand};
 use controller::{session, Session};
+use protocol::ParamOp;
 use protocol::PERIOD_S;
 use scenario::Trajectory;
 use std::path::PathBuf;
+use std::sync::atomic::AtomicU64;
+use std::sync::Arc;
 use transport::deployment;
 use transport::ports::ControllerPorts;
 
@@ -28,6 +32,33 @@ struct Cli {
 enum Cmd {
     /// Run the controller against the plant of a deployment.
     Run(RunArgs),
+    /// Change settings of the running controller: `controller set scheme=tdc gains.pole=15`.
+    /// Keys are those of `[controller]` (dotted for tables); a value that is not TOML is a
+    /// string. Validated as a whole and applied all or none at a cycle boundary, bumplessly;
+    /// a new scheme starts from its defaults. Exit 0 accepted, 1 refused, 3 unknown.
+    Set {
+        /// KEY=VALUE pairs.
+        #[arg(required = true)]
+        pairs: Vec<String>,
+        /// The deployment whose controller is changed.
+        #[arg(long, default_value = deployment::DEFAULT_DEPLOYMENT)]
+        deployment: String,
+        /// How long to wait for the controller's answer, s.
+        #[arg(long, default_value_t = 3.0)]
+        timeout: f64,
+    },
+    /// Print the settings of the running controller (`[controller]` as TOML; only the named
+    /// keys when some are given). Exit 0, 1 for an unknown key, 3 unknown (no answer).
+    Get {
+        /// Keys (dotted for tables: gains.pole); none: every setting.
+        keys: Vec<String>,
+        /// The deployment whose controller is asked.
+        #[arg(long, default_value = deployment::DEFAULT_DEPLOYMENT)]
+        deployment: String,
+        /// How long to wait for the controller's answer, s.
+        #[arg(long, default_value_t = 3.0)]
+        timeout: f64,
+    },
     /// Magnitude response of the second-derivative weights as an FIR filter at 1 ms (paper Fig. 2),
     /// CSV: freq_hz, then one dB column per family.
     Bode {
@@ -72,7 +103,20 @@ fn main() {
         cli.domain.apply().map(|_| 0).map_err(Into::into),
     );
     let r = match cli.cmd {
-        Cmd::Run(a) => run(a),
+        Cmd::Set {
+            pairs,
+            deployment,
+            timeout,
+        } => apps::controller_cmd::settings_cli(&deployment, ParamOp::Set, &pairs, timeout),
+        Cmd::Get {
+            keys,
+            deployment,
+            timeout,
+        } => apps::controller_cmd::settings_cli(&deployment, ParamOp::Get, &keys, timeout),
+        Cmd::Run(a) => run(a).map(|e| match e {
+            Ended::PlantStopped => 0,
+            Ended::PlantDied => 2,
+        }),
         Cmd::Bode {
             family,
             l,
@@ -81,18 +125,12 @@ fn main() {
         } => controller::mf::bode_csv(&family, l, window, step, PERIOD_S)
             .map(|csv| {
                 print!("{csv}");
-                Ended::PlantStopped
+                0
             })
             .map_err(Into::into),
     };
     // docs/design.md §2: a peer that died is said and acted on with a non-zero status (2).
-    apps::exit_with(
-        "controller",
-        r.map(|e| match e {
-            Ended::PlantStopped => 0,
-            Ended::PlantDied => 2,
-        }),
-    );
+    apps::exit_with("controller", r);
 }
 
 type Scenario = session::ControllerScenario;
@@ -125,7 +163,10 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
     } = a;
     let (fresh, schedule) = session::build::<N>(&sc, &traj, &scenario::base_dir(&config))
         .map_err(|e| anyhow!("{}: {e}", config.display()))?;
-    let window_s = fresh.estimator().window_s();
+    let window = fresh
+        .window_s()
+        .map(|w| format!("window {w} s"))
+        .unwrap_or_else(|| "no window".into());
     let dep = deployment::resolve_name(dep, sc.deployment.clone());
     let rtc = sc
         .rt()
@@ -144,14 +185,16 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
     // locked and the scheduling applied (mlockall alone can take tens of ms).
     ports.start_commanding()?;
     eprintln!(
-        "controller: deployment {dep}, {N} joints, scheme {:?}, window {} s, wait={:?}, {}",
-        sc.controller.scheme,
-        window_s,
+        "controller: deployment {dep}, {N} joints, scheme {}, {window}, wait={:?}, {}",
+        sc.controller.kind(),
         rtc.wait,
         rep.summary()
     );
 
-    let mut lp = ControllerLoop::new(Session::new(fresh, schedule, persist), ports);
+    let next_k = Arc::new(AtomicU64::new(0));
+    let (settings, link) = SettingsThread::spawn(&dep, fresh.clone(), next_k.clone())?;
+    let mut lp = ControllerLoop::new(Session::new(fresh, schedule, persist), ports)
+        .with_settings(link, next_k);
     let start = rt::now_ns();
     let mut watch = PlantWatch::new(start);
     let poll_sleep_ns = rtc.poll_sleep_us * 1000;
@@ -214,6 +257,7 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
     }
     // Release our iceoryx2 resources, then remove the deployment's files if we were the last.
     drop(lp);
+    settings.stop();
     deployment::remove_pid_file(&dep, "controller");
     let _ = deployment::remove_if_idle(&dep);
     Ok(ended)

@@ -197,7 +197,10 @@ fn run_n<const N: usize>(a: RunArgs, sc: Scenario, traj: Trajectory, spec: ArmSp
     let mut lp = PlantLoop::new(PlantSim::new(&setup), ports, wait, Some(link), current_k);
     let t0 = rt::now_ns() + 2 * TS_NS;
     let mut k: u64 = 0;
-    while k < cycles && !rt::stop_requested() {
+    // A stop request always ends with one more cycle marked END_OF_RUN (the loop does not
+    // test for it before that cycle): a stop that arrives while a tick sleeps would otherwise
+    // end the run without it, and the controller would take the plant for dead.
+    while k < cycles {
         // Decided before anything of cycle k is published, so sample and truth both carry it.
         let last = k + 1 >= cycles || rt::stop_requested();
         lp.tick(k, t0 + k * TS_NS, last);

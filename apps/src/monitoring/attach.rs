@@ -196,6 +196,86 @@ struct Observed<'a> {
     first_t: Option<f64>,
     /// Scheduling of the peers as the kernel applied it, read at the first cycle.
     sched: Vec<(String, String)>,
+    settings: SettingsReader,
+}
+
+/// Reads the controller's settings after each switch its telemetry flags, on a thread of its
+/// own (a request takes milliseconds; the monitor's loop must keep draining its streams), so
+/// the report can list what each switch switched to.
+struct SettingsReader {
+    tx: Option<std::sync::mpsc::Sender<u64>>,
+    seen: usize,
+    read: Arc<std::sync::Mutex<Vec<(u64, String)>>>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl SettingsReader {
+    fn start(dep: &str) -> Self {
+        let (tx, rx) = std::sync::mpsc::channel::<u64>();
+        let read = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let handle = {
+            let (dep, read) = (dep.to_string(), read.clone());
+            std::thread::spawn(move || {
+                let mut client = None;
+                for k in rx {
+                    if client.is_none() {
+                        client = transport::client::SettingsClient::connect(&dep).ok();
+                    }
+                    let text = match (
+                        client.as_ref(),
+                        transport::client::settings_request(protocol::ParamOp::Get, ""),
+                    ) {
+                        (Some(c), Ok(req)) => match c.request(&req, Duration::from_secs(1)) {
+                            Ok(r) => {
+                                let t: toml::Table =
+                                    toml::from_str(protocol::read_str(&r.text)).unwrap_or_default();
+                                monitor::timeline::one_line(&t)
+                            }
+                            Err(e) => format!("settings not read: {e}"),
+                        },
+                        _ => "settings not read: the controller's settings service is gone".into(),
+                    };
+                    read.lock().map(|mut v| v.push((k, text))).ok();
+                }
+            })
+        };
+        Self {
+            tx: Some(tx),
+            seen: 0,
+            read,
+            handle: Some(handle),
+        }
+    }
+
+    fn see(&mut self, events: &EventLog) {
+        for c in events.controller_changes.iter().skip(self.seen) {
+            if let Some(tx) = &self.tx {
+                let _ = tx.send(c.k);
+            }
+        }
+        self.seen = events.controller_changes.len();
+    }
+
+    /// (k, t, settings) of each switch (waits for the reads still under way: 1 s each at most).
+    fn finish(&mut self, events: &EventLog) -> Vec<(u64, f64, String)> {
+        self.tx = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+        let read = self.read.lock().map(|v| v.clone()).unwrap_or_default();
+        events
+            .controller_changes
+            .iter()
+            .map(|c| {
+                let text = read
+                    .iter()
+                    .find(|(k, _)| *k == c.k)
+                    .map(|(_, t)| t.clone())
+                    .unwrap_or_else(|| "settings not read".into());
+                (c.k, c.t, text)
+            })
+            .collect()
+    }
 }
 
 impl Observed<'_> {
@@ -260,6 +340,7 @@ impl Observed<'_> {
             }
         }
         self.events.see(&c, t);
+        self.settings.see(&self.events);
         self.sink.push(signals::row_of(&c, t), &self.events);
     }
 
@@ -371,6 +452,7 @@ pub fn attach(
         rec_failed: None,
         first_t: None,
         sched: Vec::new(),
+        settings: SettingsReader::start(dep),
     };
     let tty = std::io::stdout().is_terminal() && std::env::var_os("RAMP_PLAIN").is_none();
     // The panel is sized for the arm's joints, so it starts with the first joined row.
@@ -518,6 +600,7 @@ fn report_attached(
     let tracking = (sink.judged > 0).then(|| sink.acc.finish());
     let mut summary = report::summarize(&a.scenario, setup, &obs.timing, changes, tracking);
     summary.budget_us = a.budget_us;
+    summary.controller_changes = obs.settings.finish(&obs.events);
     summary.events = Some(obs.events.clone());
     summary.failure = failed.clone();
     write_reports(&a.out, &summary)?;

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
+use transport::client::Outcome;
 use transport::deployment;
 
 /// `monitor run`: validate, clean stale resources, refuse a live deployment, start plant and
@@ -91,7 +92,8 @@ pub fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         std::cell::RefCell::new(Vec::new());
     rt::install_stop_handler();
 
-    // The timeline goes through the plant's own parameter service, like `plant set`.
+    // The timeline goes through the plant's own parameter service, like `plant set`, and the
+    // controller's settings service, like `controller set`.
     let current_k = Arc::new(AtomicU64::new(0));
     let timeline = p.timeline.clone();
     let acks = Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
@@ -99,40 +101,82 @@ pub fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     let tl_thread = {
         let (dep, ck, acks, over) = (dep.clone(), current_k.clone(), acks.clone(), over.clone());
         std::thread::spawn(move || {
-            // Connect once the plant's parameter service exists, ahead of the first entry.
-            let mut client = None;
+            // Connect once the services exist, ahead of the first entry that needs each.
+            let mut plant = None;
+            let mut ctrl = None;
+            let give_up = || rt::stop_requested() || over.load(Ordering::Relaxed);
             for (k_target, e) in timeline {
-                while client.is_none() && !rt::stop_requested() && !over.load(Ordering::Relaxed) {
-                    client = transport::client::ParamClient::connect(&dep).ok();
-                    if client.is_none() {
-                        std::thread::sleep(Duration::from_millis(20));
+                if !e.set.is_empty() {
+                    while plant.is_none() && !give_up() {
+                        plant = transport::client::ParamClient::connect(&dep).ok();
+                        if plant.is_none() {
+                            std::thread::sleep(Duration::from_millis(20));
+                        }
                     }
                 }
-                let Some(cl) = client.as_ref() else { return };
+                if e.controller.is_some() {
+                    while ctrl.is_none() && !give_up() {
+                        ctrl = transport::client::SettingsClient::connect(&dep).ok();
+                        if ctrl.is_none() {
+                            std::thread::sleep(Duration::from_millis(20));
+                        }
+                    }
+                }
+                if give_up() {
+                    return;
+                }
                 while !monitor::timeline::due(ck.load(Ordering::Relaxed), k_target) {
-                    if rt::stop_requested() || over.load(Ordering::Relaxed) {
+                    if give_up() {
                         return;
                     }
                     std::thread::sleep(Duration::from_micros(500));
                 }
-                let pairs: Vec<(&str, f64)> = e.set.iter().map(|(n, v)| (n.as_str(), *v)).collect();
                 use monitor::timeline::{describe, Sent};
-                let msg = match transport::client::build(ParamOp::Set, &pairs)
-                    .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)))
-                {
-                    Ok(transport::client::Outcome::Answered(r)) => {
-                        describe(&e, Sent::Answered(&r), "")
-                    }
-                    Ok(transport::client::Outcome::Unreachable) => {
-                        describe(&e, Sent::Unreachable, "")
-                    }
-                    Err(x) => describe(&e, Sent::NotDelivered, &x.to_string()),
-                };
-                // On a terminal the live view owns the screen; the report lists every change.
-                if !std::io::stdout().is_terminal() {
-                    eprintln!("monitor: timeline {msg}");
+                let mut msgs = Vec::new();
+                if let (false, Some(cl)) = (e.set.is_empty(), plant.as_ref()) {
+                    let pairs: Vec<(&str, f64)> =
+                        e.set.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+                    msgs.push(
+                        match transport::client::build(ParamOp::Set, &pairs)
+                            .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)))
+                        {
+                            Ok(Outcome::Answered(r)) => describe(&e, Sent::Answered(&r), ""),
+                            Ok(Outcome::Unreachable) => {
+                                describe::<protocol::ParamResponse>(&e, Sent::Unreachable, "")
+                            }
+                            Err(x) => describe::<protocol::ParamResponse>(
+                                &e,
+                                Sent::NotDelivered,
+                                &x.to_string(),
+                            ),
+                        },
+                    );
                 }
-                acks.lock().map(|mut a| a.push(msg)).ok();
+                if let (Some(c), Some(cl)) = (e.controller.as_ref(), ctrl.as_ref()) {
+                    let text = toml::to_string(c).unwrap_or_default();
+                    msgs.push(
+                        match transport::client::settings_request(ParamOp::Set, &text)
+                            .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)))
+                        {
+                            Ok(Outcome::Answered(r)) => describe(&e, Sent::Answered(&r), ""),
+                            Ok(Outcome::Unreachable) => {
+                                describe::<protocol::SettingsResponse>(&e, Sent::Unreachable, "")
+                            }
+                            Err(x) => describe::<protocol::SettingsResponse>(
+                                &e,
+                                Sent::NotDelivered,
+                                &x.to_string(),
+                            ),
+                        },
+                    );
+                }
+                for msg in msgs {
+                    // On a terminal the live view owns the screen; the report lists every change.
+                    if !std::io::stdout().is_terminal() {
+                        eprintln!("monitor: timeline {msg}");
+                    }
+                    acks.lock().map(|mut a| a.push(msg)).ok();
+                }
             }
         })
     };

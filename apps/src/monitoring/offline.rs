@@ -48,6 +48,14 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         .collect();
     let timing = Timing::default();
     let mut summary = report::summarize(&p.name, setup_block(&[]), &timing, changes, Some(s));
+    summary.controller_changes = run
+        .controller_changes
+        .iter()
+        .map(|(k, i)| {
+            let c = p.timeline[*i].1.controller.clone().unwrap_or_default();
+            (*k, *k as f64 * PERIOD_S, monitor::timeline::one_line(&c))
+        })
+        .collect();
     summary.cycles = run.cycles;
     summary.duration_s = run.cycles as f64 * PERIOD_S;
     summary.metrics.clear();

@@ -1,0 +1,111 @@
+//! Active disturbance rejection control (Han; Gao 2003), a model-free baseline: M̄ is the
+//! constant diag(initial_m) and N̄ = −M̄·f̂, f̂ from a linear extended state observer of
+//! bandwidth `adrc_bandwidth` on the measured q and the applied τ ([`crate::adrc`]).
+
+use super::{finite_or_zero, Context, Part, SchemeError, Step, Terms};
+use crate::adrc::{Eso, EsoError};
+use crate::cycle::Observation;
+use crate::estimator::EstimateReport;
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+/// `scheme = "adrc"`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdrcSettings {
+    /// The observer's bandwidth ω_o, rad/s (all three poles at −ω_o).
+    #[serde(default = "d_bandwidth")]
+    pub adrc_bandwidth: f64,
+}
+
+impl Default for AdrcSettings {
+    fn default() -> Self {
+        Self {
+            adrc_bandwidth: d_bandwidth(),
+        }
+    }
+}
+
+pub(crate) fn d_bandwidth() -> f64 {
+    200.0
+}
+
+/// N̄ from the observer (also mf's `n_source = { source = "eso" }`).
+#[derive(Debug, Clone)]
+pub struct Observer<const N: usize> {
+    eso: Eso<N>,
+}
+
+impl<const N: usize> Observer<N> {
+    pub fn new(bandwidth: f64, ts: f64) -> Result<Self, EsoError> {
+        Ok(Self {
+            eso: Eso::new(bandwidth, ts)?,
+        })
+    }
+
+    /// N̄ = −M̄ f̂, the observer advanced over [t_{k−1}, t_k) with q_k and the input
+    /// acceleration M̄⁻¹τ_{k−1} (M̄ is positive definite: the estimator's floor, or initial_m).
+    pub fn n_bar(&mut self, m: &SMatrix<f64, N, N>, s: &Step<N>) -> SVector<f64, N> {
+        let u: [f64; N] = match m.cholesky() {
+            Some(c) => c.solve(&s.applied).into(),
+            None => [0.0; N],
+        };
+        self.eso.step(&s.obs.q, &u);
+        finite_or_zero(-(m * SVector::<f64, N>::from(self.eso.disturbance())))
+    }
+
+    /// The observer continues from the handed-over N̄ (f̂ = −M̄⁻¹N̄) at the last sample.
+    pub fn start_from(&mut self, t: &Terms<N>, last: Option<&Observation<N>>) {
+        let Some(o) = last else { return };
+        let f: [f64; N] = match t.m_bar.cholesky() {
+            Some(c) => (-c.solve(&t.n_bar)).into(),
+            None => [0.0; N],
+        };
+        self.eso.seed(&o.q, &o.qd, &f);
+    }
+}
+
+/// The adrc part.
+#[derive(Debug, Clone)]
+pub struct Adrc<const N: usize> {
+    m: SMatrix<f64, N, N>,
+    obs: Observer<N>,
+    n: SVector<f64, N>,
+}
+
+impl<const N: usize> Adrc<N> {
+    pub fn new(s: &AdrcSettings, cx: &Context<N>) -> Result<Self, SchemeError> {
+        Ok(Self {
+            m: *cx.m0,
+            obs: Observer::new(s.adrc_bandwidth, cx.ts)
+                .map_err(|e| super::bad("adrc_bandwidth", e.to_string()))?,
+            n: SVector::zeros(),
+        })
+    }
+}
+
+impl<const N: usize> Part<N> for Adrc<N> {
+    fn observe(&mut self, s: &Step<N>) -> EstimateReport {
+        self.n = self.obs.n_bar(&self.m, s);
+        EstimateReport::default()
+    }
+
+    fn terms(&self) -> Terms<N> {
+        Terms {
+            m_bar: self.m,
+            n_bar: self.n,
+        }
+    }
+
+    fn start_from(&mut self, t: &Terms<N>, last: Option<&Observation<N>>) {
+        // The observer's f̂ in this scheme's own M̄: N̄ continues unchanged.
+        self.obs.start_from(
+            &Terms {
+                m_bar: self.m,
+                n_bar: t.n_bar,
+            },
+            last,
+        );
+        self.n = t.n_bar;
+    }
+}

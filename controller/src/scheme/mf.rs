@@ -1,0 +1,227 @@
+//! The paper's scheme: M̄, N̄0, N̄1 of τ = M̄ q̈ + N̄0 + N̄1 t re-estimated every cycle over a
+//! sliding window with modulating functions (eq. (9), [`crate::estimator`]); the law uses M̄ and
+//! N̄ = N̄0 + N̄1·T at the newest sample. N̄ may instead come from time-delay estimation or an
+//! extended state observer with the estimated M̄ (`n_source`).
+
+use super::{bad, Context, Part, SchemeError, Step, Terms};
+use crate::config::{Prefilter, StepBound};
+use crate::cycle::Observation;
+use crate::estimator::{Estimate, EstimateReport, Estimator, EstimatorSettings, Regressor};
+use crate::mf::{default_bank, expand, BankEntry};
+use serde::{Deserialize, Serialize};
+
+/// `scheme = "mf"`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MfSettings {
+    /// T, s: the window has T/Ts intervals.
+    #[serde(default = "d_window")]
+    pub window_s: f64,
+    /// The modulating functions.
+    #[serde(default = "default_bank")]
+    pub bank: Vec<BankEntry>,
+    /// Largest change of each estimate per cycle.
+    #[serde(default)]
+    pub step_bound: StepBound,
+    /// Smallest eigenvalue of M̄ relative to diag(initial_m).
+    #[serde(default = "d_eig_floor")]
+    pub eig_floor: f64,
+    /// Above this condition number the window's M̄ is not used.
+    #[serde(default = "d_max_cond")]
+    pub max_cond: f64,
+    /// Low-pass q and τ before the window; absent: the paper's unfiltered window.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prefilter: Option<Prefilter>,
+    /// `position` (the paper: ∫g″q) or `velocity` (−∫g′q̇ from the law's velocity).
+    #[serde(default)]
+    pub regressor: Regressor,
+    /// Where N̄ comes from (the estimated M̄ is used in every case).
+    #[serde(default)]
+    pub n_source: NSource,
+}
+
+impl Default for MfSettings {
+    fn default() -> Self {
+        toml::from_str("").expect("defaults parse")
+    }
+}
+
+/// Where the mf scheme's N̄ comes from: `n_source = { source = "window" }` (the paper: N̄0 +
+/// N̄1·T of the window fit), `{ source = "tdc", filter_hz = 30 }` (time-delay estimation with the
+/// estimated M̄, see [`super::tdc`]) or `{ source = "eso", bandwidth = 200 }` (an extended
+/// state observer with the estimated M̄, see [`super::adrc`]).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize, Default)]
+#[serde(deny_unknown_fields, tag = "source", rename_all = "lowercase")]
+pub enum NSource {
+    #[default]
+    Window,
+    Tdc {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        filter_hz: Option<f64>,
+    },
+    Eso {
+        #[serde(default = "super::adrc::d_bandwidth")]
+        bandwidth: f64,
+    },
+}
+
+fn d_window() -> f64 {
+    0.1
+}
+pub(crate) fn d_eig_floor() -> f64 {
+    0.05
+}
+pub(crate) fn d_max_cond() -> f64 {
+    1e8
+}
+
+/// The window of `window_s` in periods of `ts`, refused unless a whole number of at most 5 s.
+pub(crate) fn window_periods(window_s: f64, ts: f64) -> Result<usize, SchemeError> {
+    if !(window_s.is_finite() && window_s > 0.0) {
+        return Err(bad("window_s", "must be finite and > 0"));
+    }
+    let window = (window_s / ts).round() as usize;
+    if (window as f64 * ts - window_s).abs() > 1e-9 {
+        return Err(bad(
+            "window_s",
+            format!(
+                "{window_s} s is not a whole number of {} ms periods",
+                ts * 1e3
+            ),
+        ));
+    }
+    if window > 5000 {
+        return Err(bad("window_s", "at most 5 s"));
+    }
+    Ok(window)
+}
+
+/// The estimator of `mf` and `fd`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn estimator<const N: usize>(
+    cx: &Context<N>,
+    window_s: f64,
+    bank: &[BankEntry],
+    step: &StepBound,
+    eig_floor: f64,
+    max_cond: f64,
+    prefilter: Option<Prefilter>,
+    regressor: Regressor,
+) -> Result<Estimator<N>, SchemeError> {
+    let window = window_periods(window_s, cx.ts)?;
+    let bank = expand(bank).map_err(|e| bad("bank", e.to_string()))?;
+    Estimator::<N>::new(EstimatorSettings {
+        window,
+        ts: cx.ts,
+        bank,
+        step_m: step.m,
+        step_n0: step.n0,
+        step_n1: step.n1,
+        eig_floor,
+        max_cond,
+        joint_scale: cx.initial_m.map(<[f64]>::to_vec).unwrap_or_default(),
+        prefilter: prefilter.map(|p| (p.cutoff_hz, p.order)),
+        regressor,
+    })
+    .map_err(|e| bad("estimator", e.to_string()))
+}
+
+/// The seed of a window estimator at a switch: M̄ and N̄ as handed over (N̄1 = 0, so N̄ holds
+/// until the window fills; then the estimate moves at most a step bound per cycle from it).
+pub(crate) fn seed<const N: usize>(est: &mut Estimator<N>, t: &Terms<N>) {
+    est.set_estimate(Estimate {
+        m: t.m_bar,
+        n0: t.n_bar,
+        n1: nalgebra::SVector::zeros(),
+    });
+}
+
+/// The other N̄ sources of mf.
+#[derive(Debug, Clone)]
+enum Direct<const N: usize> {
+    Window,
+    Tdc(super::tdc::Tde<N>),
+    Eso(super::adrc::Observer<N>),
+}
+
+/// The mf part.
+#[derive(Debug, Clone)]
+pub struct ModulatingFunctions<const N: usize> {
+    est: Estimator<N>,
+    direct: Direct<N>,
+    n_direct: Option<nalgebra::SVector<f64, N>>,
+}
+
+impl<const N: usize> ModulatingFunctions<N> {
+    pub fn new(s: &MfSettings, cx: &Context<N>) -> Result<Self, SchemeError> {
+        let est = estimator(
+            cx,
+            s.window_s,
+            &s.bank,
+            &s.step_bound,
+            s.eig_floor,
+            s.max_cond,
+            s.prefilter,
+            s.regressor,
+        )?;
+        let direct = match s.n_source {
+            NSource::Window => Direct::Window,
+            NSource::Tdc { filter_hz } => Direct::Tdc(
+                super::tdc::Tde::new(filter_hz, cx.ts)
+                    .map_err(|e| bad("n_source.filter_hz", e.to_string()))?,
+            ),
+            NSource::Eso { bandwidth } => Direct::Eso(
+                super::adrc::Observer::new(bandwidth, cx.ts)
+                    .map_err(|e| bad("n_source.bandwidth", e.to_string()))?,
+            ),
+        };
+        Ok(Self {
+            est,
+            direct,
+            n_direct: None,
+        })
+    }
+}
+
+impl<const N: usize> Part<N> for ModulatingFunctions<N> {
+    fn observe(&mut self, s: &Step<N>) -> EstimateReport {
+        let o = s.obs;
+        self.est.push_full(&o.q, &o.qd, &o.tau);
+        let rep = self.est.update();
+        let m = self.est.estimate().m;
+        self.n_direct = match &mut self.direct {
+            Direct::Window => None,
+            Direct::Tdc(t) => Some(t.n_bar(&m, s)),
+            Direct::Eso(e) => Some(e.n_bar(&m, s)),
+        };
+        rep
+    }
+
+    fn hold(&mut self, last: &Observation<N>) {
+        self.est.push_full(&last.q, &last.qd, &last.tau);
+    }
+
+    fn terms(&self) -> Terms<N> {
+        Terms {
+            m_bar: self.est.estimate().m,
+            n_bar: self.n_direct.unwrap_or_else(|| self.est.n_now()),
+        }
+    }
+
+    fn start_from(&mut self, t: &Terms<N>, last: Option<&Observation<N>>) {
+        seed(&mut self.est, t);
+        match &mut self.direct {
+            Direct::Window => {}
+            Direct::Tdc(d) => d.start_from(t),
+            Direct::Eso(e) => e.start_from(t, last),
+        }
+        self.n_direct = match self.direct {
+            Direct::Window => None,
+            _ => Some(t.n_bar),
+        };
+    }
+
+    fn window_s(&self) -> Option<f64> {
+        Some(self.est.window_s())
+    }
+}

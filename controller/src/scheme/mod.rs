@@ -1,0 +1,213 @@
+//! Controller schemes as parts: each computes, every cycle, the M̄ and N̄ that the shared law of
+//! eq. (3) uses, τ = M̄ (q̈_ref − λd ė − λp e − λi ∫e) + N̄ ([`crate::law`]).
+//!
+//! A scheme is one file here: its settings (a variant of [`SchemeConfig`], so a setting of
+//! another scheme cannot be written) and a [`Part`] built from them. The cycle
+//! ([`crate::cycle::Controller`]) owns what every scheme shares: sanitizing the sample, filling
+//! gaps, the velocity the law uses, the law and its integral, the torque applied over the last
+//! period. Adding a scheme is one new file and one variant here (docs/design.md §11).
+
+pub mod adrc;
+pub mod computed_torque;
+pub mod fd;
+#[cfg(test)]
+pub mod hold;
+pub mod mf;
+pub mod pid;
+pub mod tdc;
+
+use crate::cycle::Observation;
+use crate::estimator::EstimateReport;
+use dynamics::Arm;
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+/// M̄ and N̄ at the newest sample: what the law needs from a scheme.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Terms<const N: usize> {
+    pub m_bar: SMatrix<f64, N, N>,
+    pub n_bar: SVector<f64, N>,
+}
+
+/// Sample k as the cycle hands it to a scheme.
+#[derive(Debug, Clone, Copy)]
+pub struct Step<'a, const N: usize> {
+    /// Sample k, sanitized (finite), with the velocity the law uses.
+    pub obs: &'a Observation<N>,
+    /// The sample before it (None for the first, and after a restart).
+    pub prev: Option<&'a Observation<N>>,
+    /// The torque applied over [t_{k−1}, t_k): the controller's own command for k − 1 when
+    /// there was one, else the measured τ of sample k.
+    pub applied: SVector<f64, N>,
+    /// The sample period, s.
+    pub ts: f64,
+}
+
+/// What a scheme is given when it is built.
+#[derive(Debug, Clone, Copy)]
+pub struct Context<'a, const N: usize> {
+    pub ts: f64,
+    /// diag(initial_m): the M̄ before the first estimate, and the fixed M̄ of pid, tdc and adrc.
+    pub m0: &'a SMatrix<f64, N, N>,
+    /// initial_m as given (None: 1 for every joint).
+    pub initial_m: Option<&'a [f64]>,
+    /// The scenario's model, for the one scheme that reads one (computed torque).
+    pub nominal: Option<&'a Arm<N>>,
+}
+
+/// One controller scheme's state and per-cycle computation. Never allocates, locks, reads a
+/// clock or panics in [`Part::observe`], [`Part::hold`] or [`Part::terms`].
+pub trait Part<const N: usize>: dyn_clone::DynClone + std::fmt::Debug + Send {
+    /// Takes sample k and returns what its estimate did (flags, condition, residual).
+    fn observe(&mut self, s: &Step<N>) -> EstimateReport;
+    /// A lost sample, filled by holding `last` (the window stays evenly spaced in time).
+    fn hold(&mut self, _last: &Observation<N>) {}
+    /// M̄, N̄ at the last observed sample.
+    fn terms(&self) -> Terms<N>;
+    /// Starts from another scheme's terms at a switch (`last`: the last sample), so the switch
+    /// does not kick the arm. A scheme whose M̄ or N̄ is fixed by definition may ignore either.
+    fn start_from(&mut self, _t: &Terms<N>, _last: Option<&Observation<N>>) {}
+    /// Whether M̄ and N̄ are fixed by the scheme's definition (pid, computed torque): at a switch
+    /// to it, the integral takes up the difference instead ([`crate::Controller::take_over`]).
+    fn fixed_terms(&self) -> bool {
+        false
+    }
+    /// The model changed (a timeline's parameter change): computed torque follows it.
+    fn set_model(&mut self, _m: &Arm<N>) {}
+    /// The estimation window, s, for schemes that have one.
+    fn window_s(&self) -> Option<f64> {
+        None
+    }
+}
+
+dyn_clone::clone_trait_object!(<const N: usize> Part<N>);
+
+/// Why a scheme's settings cannot be used: the key and what is wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{key}: {why}")]
+pub struct SchemeError {
+    pub key: &'static str,
+    pub why: String,
+}
+
+pub(crate) fn bad(key: &'static str, why: impl Into<String>) -> SchemeError {
+    SchemeError {
+        key,
+        why: why.into(),
+    }
+}
+
+/// `scheme = "…"` and that scheme's own settings.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(tag = "scheme", rename_all = "kebab-case")]
+pub enum SchemeConfig {
+    /// The paper: modulating-function estimation of M̄, N̄ every cycle.
+    Mf(mf::MfSettings),
+    /// The same estimator fed finite-difference accelerations.
+    Fd(fd::FdSettings),
+    /// PID with M̄ = diag(initial_m), N̄ = 0: the model-free bound.
+    Pid(pid::PidSettings),
+    /// Computed torque with the scenario's model: the upper bound, not model-free.
+    ComputedTorque(computed_torque::ComputedTorqueSettings),
+    /// Time-delay control (Youcef-Toumi and Ito, 1990).
+    Tdc(tdc::TdcSettings),
+    /// Active disturbance rejection control (Han; Gao 2003).
+    Adrc(adrc::AdrcSettings),
+    /// A test-only scheme (the README's "add a scheme" walkthrough, followed).
+    #[cfg(test)]
+    Hold(hold::HoldSettings),
+}
+
+impl Default for SchemeConfig {
+    fn default() -> Self {
+        SchemeConfig::Mf(mf::MfSettings::default())
+    }
+}
+
+/// Which scheme, without its settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scheme {
+    Mf,
+    Fd,
+    Pid,
+    ComputedTorque,
+    Tdc,
+    Adrc,
+    #[cfg(test)]
+    Hold,
+}
+
+impl Scheme {
+    pub const ALL: [Scheme; 6] = [
+        Scheme::Mf,
+        Scheme::Fd,
+        Scheme::Pid,
+        Scheme::ComputedTorque,
+        Scheme::Tdc,
+        Scheme::Adrc,
+    ];
+
+    /// The name in a config file.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scheme::Mf => "mf",
+            Scheme::Fd => "fd",
+            Scheme::Pid => "pid",
+            Scheme::ComputedTorque => "computed-torque",
+            Scheme::Tdc => "tdc",
+            Scheme::Adrc => "adrc",
+            #[cfg(test)]
+            Scheme::Hold => "hold",
+        }
+    }
+
+    /// Whether it reads a model (only computed torque does).
+    pub fn needs_model(self) -> bool {
+        self == Scheme::ComputedTorque
+    }
+}
+
+impl std::fmt::Display for Scheme {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl SchemeConfig {
+    pub fn kind(&self) -> Scheme {
+        match self {
+            SchemeConfig::Mf(_) => Scheme::Mf,
+            SchemeConfig::Fd(_) => Scheme::Fd,
+            SchemeConfig::Pid(_) => Scheme::Pid,
+            SchemeConfig::ComputedTorque(_) => Scheme::ComputedTorque,
+            SchemeConfig::Tdc(_) => Scheme::Tdc,
+            SchemeConfig::Adrc(_) => Scheme::Adrc,
+            #[cfg(test)]
+            SchemeConfig::Hold(_) => Scheme::Hold,
+        }
+    }
+
+    /// The part these settings describe, for N joints.
+    pub fn build<const N: usize>(&self, cx: &Context<N>) -> Result<Box<dyn Part<N>>, SchemeError> {
+        Ok(match self {
+            SchemeConfig::Mf(s) => Box::new(mf::ModulatingFunctions::new(s, cx)?),
+            SchemeConfig::Fd(s) => Box::new(fd::FiniteDifferences::new(s, cx)?),
+            SchemeConfig::Pid(_) => Box::new(pid::Pid::new(cx)),
+            SchemeConfig::ComputedTorque(_) => Box::new(computed_torque::ComputedTorque::new(cx)?),
+            SchemeConfig::Tdc(s) => Box::new(tdc::TimeDelay::new(s, cx)?),
+            SchemeConfig::Adrc(s) => Box::new(adrc::Adrc::new(s, cx)?),
+            #[cfg(test)]
+            SchemeConfig::Hold(s) => Box::new(hold::Hold::new(s, cx)?),
+        })
+    }
+}
+
+/// A vector with every entry finite, or zeros.
+pub(crate) fn finite_or_zero<const N: usize>(v: SVector<f64, N>) -> SVector<f64, N> {
+    if v.iter().all(|x| x.is_finite()) {
+        v
+    } else {
+        SVector::zeros()
+    }
+}

@@ -1,0 +1,94 @@
+//! Time-delay control (Youcef-Toumi and Ito, 1990), a model-free baseline: M̄ is the constant
+//! diag(initial_m), and the rest of the dynamics is taken from one cycle ago,
+//! N̄ = τ_{k−1} − M̄ q̈_{k−1}, with τ_{k−1} the controller's own previous command and
+//! q̈_{k−1} = (q̇_k − q̇_{k−1}) / Ts from the velocity the law uses. `tdc_filter_hz`
+//! low-passes N̄ (2nd-order Butterworth).
+
+use super::{finite_or_zero, Context, Part, SchemeError, Step, Terms};
+use crate::cycle::Observation;
+use crate::estimator::EstimateReport;
+use crate::filter::{FilterError, LowPass};
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+/// `scheme = "tdc"`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct TdcSettings {
+    /// Cutoff of the low-pass on N̄, Hz (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tdc_filter_hz: Option<f64>,
+}
+
+/// Time-delay estimation of N̄ (also mf's `n_source = { source = "tdc" }`).
+#[derive(Debug, Clone)]
+pub struct Tde<const N: usize> {
+    lp: Option<LowPass<N>>,
+}
+
+impl<const N: usize> Tde<N> {
+    pub fn new(filter_hz: Option<f64>, ts: f64) -> Result<Self, FilterError> {
+        Ok(Self {
+            lp: filter_hz.map(|hz| LowPass::new(hz, 2, ts)).transpose()?,
+        })
+    }
+
+    /// N̄ = τ_{k−1} − M̄ q̈_{k−1}; zero before the second sample or if not finite.
+    pub fn n_bar(&mut self, m: &SMatrix<f64, N, N>, s: &Step<N>) -> SVector<f64, N> {
+        let Some(prev) = s.prev else {
+            return SVector::zeros();
+        };
+        let (o, dt) = (s.obs, (s.obs.k - prev.k) as f64 * s.ts);
+        let qdd = SVector::<f64, N>::from_fn(|j, _| (o.qd[j] - prev.qd[j]) / dt);
+        let mut h: [f64; N] = (s.applied - m * qdd).into();
+        if let Some(f) = self.lp.as_mut() {
+            h = f.step(&h);
+        }
+        finite_or_zero(SVector::from(h))
+    }
+
+    /// The filter continues from N̄ (at rest there) instead of restarting at the next value.
+    pub fn start_from(&mut self, t: &Terms<N>) {
+        if let Some(f) = self.lp.as_mut() {
+            f.settle(&t.n_bar.into());
+        }
+    }
+}
+
+/// The tdc part.
+#[derive(Debug, Clone)]
+pub struct TimeDelay<const N: usize> {
+    m: SMatrix<f64, N, N>,
+    tde: Tde<N>,
+    n: SVector<f64, N>,
+}
+
+impl<const N: usize> TimeDelay<N> {
+    pub fn new(s: &TdcSettings, cx: &Context<N>) -> Result<Self, SchemeError> {
+        Ok(Self {
+            m: *cx.m0,
+            tde: Tde::new(s.tdc_filter_hz, cx.ts)
+                .map_err(|e| super::bad("tdc_filter_hz", e.to_string()))?,
+            n: SVector::zeros(),
+        })
+    }
+}
+
+impl<const N: usize> Part<N> for TimeDelay<N> {
+    fn observe(&mut self, s: &Step<N>) -> EstimateReport {
+        self.n = self.tde.n_bar(&self.m, s);
+        EstimateReport::default()
+    }
+
+    fn terms(&self) -> Terms<N> {
+        Terms {
+            m_bar: self.m,
+            n_bar: self.n,
+        }
+    }
+
+    fn start_from(&mut self, t: &Terms<N>, _last: Option<&Observation<N>>) {
+        self.tde.start_from(t);
+        self.n = t.n_bar;
+    }
+}

@@ -1,0 +1,219 @@
+//! Controller settings hot-swapped while the loop runs: `controller set|get` over the
+//! controller's settings service (ids, refusals, exact outcomes, exit codes 0 / 1 / 3) and the
+//! scenario timeline's `controller = { … }` entries, with the switches' k in the report.
+//! Counts and outcomes are asserted, never a wall-clock maximum.
+
+use e2e::*;
+use std::process::{Command, Output};
+use std::time::Duration;
+
+const SECS: fn(u64) -> Duration = Duration::from_secs;
+
+fn ctl(args: &[&str], dep: &str) -> Output {
+    let mut a: Vec<&str> = args.to_vec();
+    a.extend(["--deployment", dep]);
+    run(
+        "controller",
+        Command::new(bin("controller")).args(&a),
+        SECS(20),
+    )
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// The value `controller get KEY` prints.
+fn get(dep: &str, key: &str) -> String {
+    let o = ctl(&["get", key], dep);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .find_map(|l| l.strip_prefix(&format!("{key} = ")).map(str::to_string))
+        .unwrap_or_else(|| panic!("no {key} in {}", text(&o)))
+}
+
+fn pole(dep: &str) -> f64 {
+    get(dep, "gains.pole").parse().unwrap()
+}
+
+#[test]
+fn controller_set_switches_live_refuses_bad_values_and_reports_exact_outcomes() {
+    let dir = tmp("ctlset");
+    let dep = deployment("ctlset");
+    let scen = plain_scenario(&dir, "c", &dep, 120.0, "initial_m = [3.0, 0.2]\n");
+    let mut plant = spawn_plant(&scen, &[], SECS(150));
+    let mut ctrl = spawn_controller(&scen, SECS(150));
+    wait_for_k(&dep, 200, SECS(20));
+    assert_eq!(get(&dep, "scheme"), "\"mf\"");
+
+    // accepted: holds from a k the plant reaches, and the settings say so
+    let o = ctl(&["set", "scheme=tdc", "gains.pole=15"], &dep);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    let k: u64 = out
+        .lines()
+        .find_map(|l| l.strip_prefix("accepted: holds from k = "))
+        .unwrap_or_else(|| panic!("{out}"))
+        .parse()
+        .unwrap();
+    assert!(k > 200, "{out}");
+    assert_eq!(get(&dep, "scheme"), "\"tdc\"");
+    assert_eq!(pole(&dep), 15.0);
+
+    // refused, with the reason, and nothing changed: a setting of another scheme, a NaN gain,
+    // an unknown key, a key that is not one
+    for (args, why) in [
+        (vec!["set", "window_s=0.1"], "unknown field `window_s`"),
+        (vec!["set", "gains.pole=nan"], "gains"),
+        (vec!["set", "nope=1"], "unknown field `nope`"),
+        (vec!["set", "a b=1"], "a key is"),
+    ] {
+        let o = ctl(&args, &dep);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", text(&o));
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(why),
+            "{args:?}: {}",
+            text(&o)
+        );
+        assert_eq!(get(&dep, "scheme"), "\"tdc\"");
+        assert_eq!(pole(&dep), 15.0);
+    }
+    let o = ctl(&["get", "window_s"], &dep);
+    assert_eq!(o.status.code(), Some(1), "tdc has no window: {}", text(&o));
+
+    // requests whose wait runs out (0.2 ms, shorter than the thread's 2 ms look): the outcome
+    // printed is the controller's true state, never a guess
+    let (mut accepted, mut refused, mut unknown) = (0, 0, 0);
+    for i in 0..8 {
+        let want = 14 + i;
+        let bad = i % 3 == 2;
+        let arg = if bad {
+            "gains.pole=-1".to_string()
+        } else {
+            format!("gains.pole={want}")
+        };
+        let before = pole(&dep);
+        let o = ctl(&["set", &arg, "--timeout", "0.0002"], &dep);
+        let after = pole(&dep);
+        match o.status.code() {
+            Some(0) => {
+                accepted += 1;
+                assert_eq!(after, want as f64, "printed accepted: {}", text(&o));
+            }
+            Some(1) => {
+                refused += 1;
+                assert_eq!(
+                    after,
+                    before,
+                    "printed refused, nothing changed: {}",
+                    text(&o)
+                );
+            }
+            Some(3) => unknown += 1,
+            c => panic!("exit {c:?}: {}", text(&o)),
+        }
+    }
+    assert_eq!((accepted, refused, unknown), (6, 2, 0));
+
+    // a stopped controller answers nothing: unknown (3), never a failure or a success
+    ctrl.signal(libc::SIGSTOP);
+    let o = ctl(&["set", "scheme=mf", "--timeout", "0.3"], &dep);
+    ctrl.signal(libc::SIGCONT);
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("unknown"),
+        "{}",
+        text(&o)
+    );
+    // back to the paper's scheme, as a fresh request
+    let o = ctl(&["set", "scheme=mf"], &dep);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert_eq!(get(&dep, "scheme"), "\"mf\"");
+
+    plant.signal(libc::SIGTERM);
+    assert!(plant.wait().status.success());
+    let c = ctrl.wait();
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+    // no controller any more: a clear error, exit 1, and nothing left behind
+    let o = ctl(&["get"], &dep);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("no running controller"),
+        "{}",
+        text(&o)
+    );
+    let left = leftovers(&dep);
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+#[test]
+fn a_timeline_switches_mf_tdc_mf_live_bumplessly_and_the_report_lists_both_switches() {
+    let dir = tmp("ctltl");
+    let dep = deployment("ctltl");
+    let scen = plain_scenario(
+        &dir,
+        "tl",
+        &dep,
+        6.0,
+        "initial_m = [3.0, 0.2]\n\
+         [[timeline]]\nt = 2.0\ncontroller = { scheme = \"tdc\" }\n\
+         [[timeline]]\nt = 4.0\ncontroller = { scheme = \"mf\" }\n",
+    );
+    // a run with a deadline miss departs from the ideal loop: retried, never passed unchecked
+    let mut last = String::new();
+    for attempt in 1..=3 {
+        let out = dir.join(format!("run{attempt}"));
+        let o = spawn_monitor_run(&scen, &out, SECS(90)).wait();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s = summary(&out);
+        let changes = s["controller_changes"].as_array().unwrap().clone();
+        assert_eq!(changes.len(), 2, "{}", s["controller_changes"]);
+        let (k1, k2) = (
+            changes[0][0].as_u64().unwrap(),
+            changes[1][0].as_u64().unwrap(),
+        );
+        assert!(
+            (1990..2100).contains(&k1) && (3990..4100).contains(&k2),
+            "{k1} {k2}"
+        );
+        assert!(
+            changes[0][2].as_str().unwrap().contains("scheme = \"tdc\""),
+            "{}",
+            changes[0]
+        );
+        assert!(
+            changes[1][2].as_str().unwrap().contains("scheme = \"mf\""),
+            "{}",
+            changes[1]
+        );
+        let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
+        assert!(report.contains("controller changes"), "{report}");
+        assert!(
+            report.contains("controller { scheme = \"tdc\" } accepted"),
+            "{report}"
+        );
+        let misses = s["deadline_misses"]["count"].as_u64().unwrap_or(0);
+        let max = s["tracking"]["overall"]["max"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .fold(0.0, f64::max);
+        last = format!("attempt {attempt}: misses {misses}, max |e| {max}");
+        eprintln!("{last}");
+        if misses > 0 {
+            continue;
+        }
+        // mf alone tracks this to about 0.0025 rad; across both switches the error stays
+        // of that order (a kick of the arm would show as tenths)
+        assert!(max < 0.01, "{last}");
+        return;
+    }
+    panic!("every attempt had deadline misses: {last}");
+}
