@@ -55,8 +55,8 @@ impl<const N: usize> ControllerLoop<N> {
         Self {
             session,
             ports,
-            h_estimate: monitor::timing::histogram(),
-            h_cycle: monitor::timing::histogram(),
+            h_estimate: rt::latency::histogram(),
+            h_cycle: rt::latency::histogram(),
             cycles: 0,
             last_recv: 0,
             settings: None,

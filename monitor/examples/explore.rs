@@ -1,7 +1,7 @@
 //! The exploration tool behind the error split: runs a scenario in lockstep over seeds with each given
 //! `[controller]` section (TOML, replacing the file's) and prints mean / worst max |e|, RMS, the
 //! M̄11 90 % time after the first change and the diverged count. The tuning grids quoted in
-//! `monitor/src/results.rs` (tdc, adrc) and the prefilter sweeps were run with it.
+//! `monitor/src/results/mod.rs` (tdc, adrc) and the prefilter sweeps were run with it.
 //!
 //! cargo run --release -p monitor --example explore -- SCENARIO NOISE SEEDS 'toml' ['toml' …]
 //!

@@ -27,24 +27,7 @@ pub const CYCLE: usize = 3;
 pub const INTERARRIVAL: usize = 4;
 pub const FLOOR: usize = 5;
 
-/// The one latency histogram of the project: 1 ns to 60 s, 3 significant digits (every
-/// process's and every report's, so their figures compare).
-pub fn histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds")
-}
-
-/// A latency histogram's closing line in µs: `p50 … p99 … p99.9 … max …` (the processes'
-/// own summaries at exit).
-pub fn quantiles_us(h: &Histogram<u64>) -> String {
-    let us = |v: u64| v as f64 / 1e3;
-    format!(
-        "p50 {:8.2}  p99 {:8.2}  p99.9 {:8.2}  max {:8.2}",
-        us(h.value_at_quantile(0.5)),
-        us(h.value_at_quantile(0.99)),
-        us(h.value_at_quantile(0.999)),
-        us(h.max())
-    )
-}
+pub use rt::latency::{histogram, quantiles_us};
 
 /// One second of a metric, kept compressed (V2 + DEFLATE, a few hundred bytes): a whole
 /// histogram per second would be 200 kB, 1.3 MB/s over the six metrics (the soak test).

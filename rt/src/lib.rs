@@ -4,6 +4,8 @@
 //! Each setting the machine refuses is reported, and the process goes on without it: a run on a
 //! machine without SCHED_FIFO is still a run, and its report says so.
 
+pub mod latency;
+
 use serde::Deserialize;
 
 /// Per-process real-time settings.

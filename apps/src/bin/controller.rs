@@ -249,10 +249,7 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
         ("controller_cycle", &lp.h_cycle),
     ] {
         if !h.is_empty() {
-            eprintln!(
-                "controller: {name:16} µs  {}",
-                monitor::timing::quantiles_us(h)
-            );
+            eprintln!("controller: {name:16} µs  {}", rt::latency::quantiles_us(h));
         }
     }
     // Release our iceoryx2 resources, then remove the deployment's files if we were the last.
