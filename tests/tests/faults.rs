@@ -684,8 +684,16 @@ fn a_seven_joint_urdf_arm_runs_live_with_a_payload_change() {
     let k = changes[0][0].as_u64().unwrap();
     // The timeline sends an entry LEAD_CYCLES ahead of its t (k = 1500); the plant applies it
     // at its next cycle (a clean-clone CI run: k = 1498).
+    // How late after that it holds depends on the host (the launcher's thread and the plant's
+    // parameter thread are not real-time): what is exact is that it holds from the k the
+    // plant acknowledged to the launcher, which the report lists.
     let earliest = 1500 - monitor::timeline::LEAD_CYCLES + 1;
-    assert!((earliest..=1510).contains(&k), "change held from k = {k}");
+    assert!(k >= earliest, "change held from k = {k}");
+    let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
+    assert!(
+        report.contains(&format!("accepted, holds from k = {k}")),
+        "the plant acknowledged another k than {k}: {report}"
+    );
     let header = std::fs::read_to_string(out.join("signals.csv")).unwrap();
     let header = header.lines().next().unwrap().to_string();
     assert!(header.contains("q7") && !header.contains("q8"), "{header}");

@@ -177,6 +177,11 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
     rt::install_stop_handler();
     let mut ports = ControllerPorts::open(&dep)?;
     deployment::write_pid_file(&dep, "controller");
+    // Spawned before the real-time settings are applied, so the settings thread runs at the
+    // normal priority (a thread inherits its creator's policy), as the plant's parameter
+    // thread does: its validation and building must never compete with the cycle.
+    let next_k = Arc::new(AtomicU64::new(0));
+    let (settings, link) = SettingsThread::spawn(&dep, fresh.clone(), next_k.clone())?;
     let rep = rt::apply(&rtc);
     for r in &rep.refused {
         eprintln!("controller: real-time setting refused, going on without it: {r}");
@@ -191,8 +196,6 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
         rep.summary()
     );
 
-    let next_k = Arc::new(AtomicU64::new(0));
-    let (settings, link) = SettingsThread::spawn(&dep, fresh.clone(), next_k.clone())?;
     let mut lp = ControllerLoop::new(Session::new(fresh, schedule, persist), ports)
         .with_settings(link, next_k);
     let start = rt::now_ns();
