@@ -315,15 +315,15 @@ pub fn leftovers(dep: &str) -> Vec<PathBuf> {
     leftovers_in(&root, &prefix)
 }
 
-/// Files under `root` (tokens excepted) and in /dev/shm starting with `prefix`: what a domain
-/// left behind.
+/// Files under `root` (the token and the lock file excepted: they stay with the deployment) and
+/// in /dev/shm starting with `prefix`: what a domain left behind.
 pub fn leftovers_in(root: &Path, prefix: &str) -> Vec<PathBuf> {
     fn walk(d: &Path, out: &mut Vec<PathBuf>) {
         if let Ok(rd) = std::fs::read_dir(d) {
             for e in rd.flatten() {
                 if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
                     walk(&e.path(), out);
-                } else if e.file_name() != "token" {
+                } else if e.file_name() != "token" && e.file_name() != "lock" {
                     out.push(e.path());
                 }
             }

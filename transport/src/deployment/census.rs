@@ -3,6 +3,7 @@
 use super::*;
 #[allow(unused_imports)]
 use iceoryx2::config::Config;
+use iceoryx2::identifiers::UniqueNodeId;
 #[allow(unused_imports)]
 use iceoryx2::node::NodeView;
 #[allow(unused_imports)]
@@ -33,11 +34,31 @@ pub fn remove_pid_file(name: &str, who: &str) {
     }
 }
 
-/// Counts the live and dead nodes of deployment `name`; dead ones are cleaned when `clean` is set.
+/// How long a node must look dead before it is cleaned: a node being created can look dead
+/// for a moment (its monitor token exists before it holds it), and cleaning it then deletes the
+/// resources it is creating under it.
+pub const DEAD_CONFIRM: std::time::Duration = std::time::Duration::from_millis(50);
+
+/// Counts the live and dead nodes of deployment `name`; when `clean` is set, the nodes that
+/// are still dead [`DEAD_CONFIRM`] after they were first seen dead are cleaned.
 pub fn scan_nodes(name: &str, clean: bool) -> Result<NodeCensus, DeploymentError> {
     let cfg = config(name)?;
+    let first = list(name, &cfg, None)?;
+    if !clean || first.dead_ids.is_empty() {
+        return Ok(first);
+    }
+    std::thread::sleep(DEAD_CONFIRM);
+    list(name, &cfg, Some(&first.dead_ids))
+}
+
+/// One listing; dead nodes whose id is in `clean` are cleaned.
+fn list(
+    name: &str,
+    cfg: &Config,
+    clean: Option<&[UniqueNodeId]>,
+) -> Result<NodeCensus, DeploymentError> {
     let mut census = NodeCensus::default();
-    Node::<ipc::Service>::list(&cfg, |state| {
+    Node::<ipc::Service>::list(cfg, |state| {
         match state {
             NodeState::Alive(view) => {
                 let who = view
@@ -49,7 +70,11 @@ pub fn scan_nodes(name: &str, clean: bool) -> Result<NodeCensus, DeploymentError
             }
             NodeState::Dead(view) => {
                 census.dead += 1;
-                if clean && view.try_remove_stale_resources().is_ok() {
+                let id = *view.id();
+                census.dead_ids.push(id);
+                if clean.is_some_and(|c| c.contains(&id))
+                    && view.try_remove_stale_resources().is_ok()
+                {
                     census.cleaned += 1;
                 }
             }
@@ -71,6 +96,8 @@ pub struct NodeCensus {
     /// Names of live nodes.
     pub alive: Vec<String>,
     pub dead: usize,
+    /// Ids of the dead nodes.
+    pub dead_ids: Vec<UniqueNodeId>,
     pub cleaned: usize,
     /// Inaccessible or undefined nodes.
     pub other: usize,

@@ -46,7 +46,8 @@ pub fn resolve_name(cli: Option<String>, scenario: Option<String>) -> String {
 
 /// Overrides the per-user home of deployments.
 pub const RUNTIME_DIR_ENV: &str = "RAMP_RUNTIME_DIR";
-/// Name of the token file in a deployment directory.
+/// Name of the token file in a deployment directory (it stays, as the lock file
+/// [`LOCK_FILE`] does).
 pub const TOKEN_FILE: &str = "token";
 /// Subscriber buffer of every stream (a second of samples), and most subscribers per stream.
 pub const SUBSCRIBER_BUFFER: usize = 1024;
@@ -206,6 +207,15 @@ pub fn config(name: &str) -> Result<Config, DeploymentError> {
     ps.subscriber_max_buffer_size = SUBSCRIBER_BUFFER;
     ps.max_subscribers = MAX_SUBSCRIBERS;
     ps.enable_safe_overflow = true;
+    // iceoryx2 removes the resources of every node it takes for dead whenever a node is
+    // created or dropped and whenever a service is opened. A node in creation in another
+    // process can look dead for a moment (its monitor token exists before it holds it), and that
+    // clean-up then deletes what it is creating: a plant whose streams nobody received, a
+    // monitor that never joined a cycle. The project cleans explicitly instead, in [`node`]
+    // and [`remove_if_idle`], and only nodes still dead [`DEAD_CONFIRM`] later.
+    cfg.global.node.cleanup_dead_nodes_on_creation = false;
+    cfg.global.node.cleanup_dead_nodes_on_destruction = false;
+    cfg.global.service.cleanup_dead_nodes_on_open = false;
     write_config_file(name, &cfg)?;
     Ok(cfg)
 }
@@ -242,6 +252,12 @@ pub fn node(name: &str, node_name: &str) -> Result<Node<ipc::Service>, Deploymen
     let cfg = config(name)?;
     // iceoryx2 logs "No config file was loaded" at Info unless told otherwise.
     set_log_level_from_env_or(LogLevel::Warn);
+    // The dead nodes of crashed peers (their ports hold service slots a restarted peer needs),
+    // cleaned once confirmed dead (see [`config`]: iceoryx2's own clean-up is off).
+    let _ = scan_nodes(name, true);
+    // Shared against [`remove_if_idle`] until the node exists (it is alive to a census from
+    // then on, and so are the ports it creates later).
+    let _lock = lock(name, false);
     let nn = NodeName::new(node_name).map_err(|e| DeploymentError::iox("node name", e))?;
     NodeBuilder::new()
         .config(&cfg)

@@ -276,7 +276,9 @@ pub fn leftover_files(name: &str) -> Vec<PathBuf> {
         for e in rd.flatten() {
             // The entry's own type: a link to a directory is a link, not a directory.
             let Ok(ft) = e.file_type() else { continue };
-            if top && e.file_name().to_string_lossy().starts_with(TOKEN_FILE) {
+            let n = e.file_name();
+            let n = n.to_string_lossy();
+            if top && (n.starts_with(TOKEN_FILE) || n == LOCK_FILE) {
                 continue;
             }
             let owned = e.metadata().map(|m| m.uid() == uid()).unwrap_or(false);
@@ -311,10 +313,18 @@ pub fn leftover_files(name: &str) -> Vec<PathBuf> {
 /// Removes the deployment's leftover files once no node of it is alive: what
 /// [`leftover_files`] lists (ours only, by name, links removed as links), then the empty
 /// `nodes` and `services` directories. The deployment directory and its token stay. Returns what
-/// was removed; does nothing while any node lives.
+/// was removed; does nothing while any node lives, and while any node is in a state the census
+/// cannot read: a node being created is not yet "alive" to it, and removing the service files
+/// it is creating leaves its ports on deleted storage (a `monitor run` started while a
+/// short-lived `plant get` cleaned up saw no cycle at all).
 pub fn remove_if_idle(name: &str) -> Result<Vec<PathBuf>, DeploymentError> {
+    // Exclusive against node creation ([`super::node`]): without it, a census that finds no
+    // node, then a node created with its first files, then the walk below deleted those files
+    // under a live process (a `monitor run` whose ports were gone before its first cycle,
+    // while a short-lived `plant get` cleaned up).
+    let _lock = lock(name, true);
     let census = scan_nodes(name, true)?;
-    if !census.alive.is_empty() {
+    if !census.alive.is_empty() || census.other > 0 {
         return Ok(Vec::new());
     }
     let mut removed = Vec::new();
@@ -328,4 +338,32 @@ pub fn remove_if_idle(name: &str) -> Result<Vec<PathBuf>, DeploymentError> {
         let _ = std::fs::remove_dir(format!("{root}{sub}"));
     }
     Ok(removed)
+}
+
+/// The deployment's lock file, in its root directory (not a leftover).
+pub const LOCK_FILE: &str = "lock";
+
+/// Holds the deployment's lock (`exclusive` for clean-up, shared for node creation) until the
+/// returned file is dropped; None when it cannot be taken (the caller goes on unlocked: the
+/// lock narrows a race, the directory's privacy is what keeps others out).
+pub(crate) fn lock(name: &str, exclusive: bool) -> Option<std::fs::File> {
+    let root = PathBuf::from(root_path(name).trim_end_matches('/'));
+    check_private_dir(&root).ok()?;
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .mode(0o600)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
+        .open(root.join(LOCK_FILE))
+        .ok()?;
+    let op = if exclusive {
+        libc::LOCK_EX
+    } else {
+        libc::LOCK_SH
+    };
+    use std::os::fd::AsRawFd;
+    // SAFETY: flock on a descriptor this function owns; released when the file is closed.
+    let r = unsafe { libc::flock(f.as_raw_fd(), op) };
+    (r == 0).then_some(f)
 }
