@@ -9,6 +9,13 @@ use std::time::Duration;
 
 const SECS: fn(u64) -> Duration = Duration::from_secs;
 
+/// The two tests run one at a time: two live loops side by side on two cores miss deadlines.
+static ONE_LOOP: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_loop() -> std::sync::MutexGuard<'static, ()> {
+    ONE_LOOP.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn ctl(args: &[&str], dep: &str) -> Output {
     let mut a: Vec<&str> = args.to_vec();
     a.extend(["--deployment", dep]);
@@ -44,6 +51,7 @@ fn pole(dep: &str) -> f64 {
 
 #[test]
 fn controller_set_switches_live_refuses_bad_values_and_reports_exact_outcomes() {
+    let _one = one_loop();
     let dir = tmp("ctlset");
     let dep = deployment("ctlset");
     let scen = plain_scenario(&dir, "c", &dep, 120.0, "initial_m = [3.0, 0.2]\n");
@@ -154,6 +162,7 @@ fn controller_set_switches_live_refuses_bad_values_and_reports_exact_outcomes() 
 
 #[test]
 fn a_timeline_switches_mf_tdc_mf_live_bumplessly_and_the_report_lists_both_switches() {
+    let _one = one_loop();
     let dir = tmp("ctltl");
     let dep = deployment("ctltl");
     let scen = plain_scenario(
@@ -165,7 +174,9 @@ fn a_timeline_switches_mf_tdc_mf_live_bumplessly_and_the_report_lists_both_switc
          [[timeline]]\nt = 2.0\ncontroller = { scheme = \"tdc\" }\n\
          [[timeline]]\nt = 4.0\ncontroller = { scheme = \"mf\" }\n",
     );
-    // a run with a deadline miss departs from the ideal loop: retried, never passed unchecked
+    // a run with the safe torque (20 consecutive misses) departs from the controller's
+    // command: retried, never passed unchecked. A single miss holds the last command, which
+    // does not kick the arm, so the bound is checked with such misses too.
     let mut last = String::new();
     for attempt in 1..=3 {
         let out = dir.join(format!("run{attempt}"));
@@ -199,15 +210,19 @@ fn a_timeline_switches_mf_tdc_mf_live_bumplessly_and_the_report_lists_both_switc
             "{report}"
         );
         let misses = s["deadline_misses"]["count"].as_u64().unwrap_or(0);
+        let safe = s["deadline_misses"]["safe_torque_cycles"]
+            .as_u64()
+            .unwrap_or(u64::MAX);
         let max = s["tracking"]["overall"]["max"]
             .as_array()
             .unwrap()
             .iter()
             .map(|v| v.as_f64().unwrap())
             .fold(0.0, f64::max);
-        last = format!("attempt {attempt}: misses {misses}, max |e| {max}");
+        last =
+            format!("attempt {attempt}: misses {misses}, safe-torque cycles {safe}, max |e| {max}");
         eprintln!("{last}");
-        if misses > 0 {
+        if safe > 0 {
             continue;
         }
         // mf alone tracks this to about 0.0025 rad; across both switches the error stays
@@ -215,5 +230,5 @@ fn a_timeline_switches_mf_tdc_mf_live_bumplessly_and_the_report_lists_both_switc
         assert!(max < 0.01, "{last}");
         return;
     }
-    panic!("every attempt had deadline misses: {last}");
+    panic!("every attempt had safe-torque cycles: {last}");
 }
