@@ -137,11 +137,7 @@ impl<const N: usize> Session<N> {
             .settings()
             .overlaid(overlay)
             .map_err(|why| crate::cycle::invalid("", why))?;
-        let next = self.fresh.reconfigured(&cfg)?;
-        Ok(Switch {
-            fresh: next.clone(),
-            next,
-        })
+        Switch::to(&self.fresh, &cfg)
     }
 
     /// Switches to prepared settings at this cycle boundary: the next sample observed is the

@@ -24,6 +24,21 @@ pub struct Switch<const N: usize> {
     pub fresh: Controller<N>,
 }
 
+impl<const N: usize> Switch<N> {
+    /// The controllers for `cfg`, built as `proto` was (trajectory, period, model) and
+    /// validated as a whole. Allocates: never in the cycle.
+    pub fn to(
+        proto: &Controller<N>,
+        cfg: &ControllerConfig,
+    ) -> Result<Self, crate::cycle::ControllerError> {
+        let next = proto.reconfigured(cfg)?;
+        Ok(Self {
+            fresh: next.clone(),
+            next,
+        })
+    }
+}
+
 /// What to do with a request.
 #[derive(Debug)]
 #[allow(clippy::large_enum_variant)] // one per request, on the settings thread
@@ -165,14 +180,8 @@ impl<const N: usize> SettingsDesk<N> {
             return Err("no setting given".into());
         }
         let cfg = self.current.overlaid(&overlay)?;
-        let next = self.proto.reconfigured(&cfg).map_err(|e| e.to_string())?;
-        Ok((
-            cfg,
-            Box::new(Switch {
-                fresh: next.clone(),
-                next,
-            }),
-        ))
+        let switch = Switch::to(&self.proto, &cfg).map_err(|e| e.to_string())?;
+        Ok((cfg, Box::new(switch)))
     }
 
     /// The cycle holds the pending settings from sample `k` on.

@@ -34,9 +34,8 @@ pub fn remove_pid_file(name: &str, who: &str) {
     }
 }
 
-/// How long a node must look dead before it is cleaned: a node being created can look dead
-/// for a moment (its monitor token exists before it holds it), and cleaning it then deletes the
-/// resources it is creating under it.
+/// How long a node must look dead before it is cleaned: a precaution, so that no state a node
+/// passes through for a moment (while it is created or torn down) gets its resources removed.
 pub const DEAD_CONFIRM: std::time::Duration = std::time::Duration::from_millis(50);
 
 /// Counts the live and dead nodes of deployment `name`; when `clean` is set, the nodes that

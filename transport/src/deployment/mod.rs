@@ -208,11 +208,9 @@ pub fn config(name: &str) -> Result<Config, DeploymentError> {
     ps.max_subscribers = MAX_SUBSCRIBERS;
     ps.enable_safe_overflow = true;
     // iceoryx2 removes the resources of every node it takes for dead whenever a node is
-    // created or dropped and whenever a service is opened. A node in creation in another
-    // process can look dead for a moment (its monitor token exists before it holds it), and that
-    // clean-up then deletes what it is creating: a plant whose streams nobody received, a
-    // monitor that never joined a cycle. The project cleans explicitly instead, in [`node`]
-    // and [`remove_if_idle`], and only nodes still dead [`DEAD_CONFIRM`] later.
+    // created or dropped and whenever a service is opened, from whichever process does so.
+    // Here only the project decides what is dead and removes it: in [`node`] and
+    // [`remove_if_idle`], and only nodes seen dead twice, [`DEAD_CONFIRM`] apart.
     cfg.global.node.cleanup_dead_nodes_on_creation = false;
     cfg.global.node.cleanup_dead_nodes_on_destruction = false;
     cfg.global.service.cleanup_dead_nodes_on_open = false;

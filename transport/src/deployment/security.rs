@@ -314,9 +314,7 @@ pub fn leftover_files(name: &str) -> Vec<PathBuf> {
 /// [`leftover_files`] lists (ours only, by name, links removed as links), then the empty
 /// `nodes` and `services` directories. The deployment directory and its token stay. Returns what
 /// was removed; does nothing while any node lives, and while any node is in a state the census
-/// cannot read: a node being created is not yet "alive" to it, and removing the service files
-/// it is creating leaves its ports on deleted storage (a `monitor run` started while a
-/// short-lived `plant get` cleaned up saw no cycle at all).
+/// cannot read (inaccessible or undefined: it cannot be ruled out as live).
 pub fn remove_if_idle(name: &str) -> Result<Vec<PathBuf>, DeploymentError> {
     // Exclusive against node creation ([`super::node`]): without it, a census that finds no
     // node, then a node created with its first files, then the walk below deleted those files
