@@ -8,6 +8,7 @@ use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
+use hdrhistogram::Histogram;
 
 const SECS: fn(u64) -> Duration = Duration::from_secs;
 
@@ -283,26 +284,47 @@ fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
         "from k = {first_far} on the remote monitor saw {n_far} complete cycles, the local one {n_local}"
     );
     eprintln!("remote: {n_far} complete cycles from k = {first_far}; local {n_local} of those");
-    let (s_local, s_far) = (
-        metric(&local, "sensor_to_actuator"),
-        metric(&far, "sensor_to_actuator"),
+    // The same latencies, exactly: every second both monitors saw completely (the same count of
+    // cycles) has the same sensor-to-actuator histogram in both interval logs, since both compute
+    // it from the loop host's timestamps. The remote side misses the loop's first cycles, so the
+    // whole-run histograms differ; the seconds after that must not.
+    let (sec_local, sec_far) = (
+        per_second(&run_out, "sensor_to_actuator"),
+        per_second(&att_out, "sensor_to_actuator"),
     );
-    if s_local["count"] == s_far["count"] {
-        for p in ["min_us", "p50_us", "p99_us", "max_us"] {
-            assert_eq!(
-                s_local[p], s_far[p],
-                "sensor_to_actuator {p} on the same cycles"
-            );
-        }
-    } else {
-        let (a, b) = (
-            s_local["p50_us"].as_f64().unwrap(),
-            s_far["p50_us"].as_f64().unwrap(),
-        );
+    let mut same = 0;
+    for (sec, far_h) in &sec_far {
+        let local_h = sec_local
+            .get(sec)
+            .unwrap_or_else(|| panic!("second {sec} is in the remote log only"));
         assert!(
-            (a - b).abs() <= 0.02 * a,
-            "sensor_to_actuator p50 {a} vs {b}"
+            far_h.len() <= local_h.len(),
+            "second {sec}: the remote monitor saw {} latencies, the local one {}",
+            far_h.len(),
+            local_h.len()
         );
+        if far_h.len() == local_h.len() {
+            assert!(
+                far_h == local_h,
+                "second {sec}: same {} cycles, different histograms (p50 {} vs {} ns)",
+                far_h.len(),
+                far_h.value_at_quantile(0.5),
+                local_h.value_at_quantile(0.5)
+            );
+            same += 1;
+        }
+    }
+    assert!(
+        same >= 2,
+        "only {same} seconds were seen completely on both sides: local {:?}, remote {:?}",
+        sec_local.iter().map(|(s, h)| (*s, h.len())).collect::<Vec<_>>(),
+        sec_far.iter().map(|(s, h)| (*s, h.len())).collect::<Vec<_>>()
+    );
+    eprintln!("{same} seconds with identical latency histograms on both sides");
+    // And each side's summary counts what its interval log holds.
+    for (sum, secs) in [(&local, &sec_local), (&far, &sec_far)] {
+        let total: u64 = secs.values().map(|h| h.len()).sum();
+        assert_eq!(metric(sum, "sensor_to_actuator")["count"], total);
     }
     assert!(
         std::fs::read_to_string(att_out.join("report.txt"))
@@ -310,6 +332,30 @@ fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
             .contains("measured where"),
         "the report says which figures are measured where"
     );
+}
+
+/// A metric's interval log (`NAME.hlog`) as second → histogram.
+fn per_second(dir: &Path, metric: &str) -> std::collections::BTreeMap<u64, Histogram<u64>> {
+    use base64::Engine as _;
+    use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+    let log = std::fs::read(dir.join(format!("{metric}.hlog")))
+        .unwrap_or_else(|e| panic!("{}: {metric}.hlog: {e}", dir.display()));
+    IntervalLogIterator::new(&log)
+        .filter_map(|e| match e {
+            Ok(LogEntry::Interval(i)) => Some(i),
+            Ok(_) => None,
+            Err(e) => panic!("{}: {metric}.hlog does not parse: {e:?}", dir.display()),
+        })
+        .map(|i| {
+            let bytes = base64::engine::general_purpose::STANDARD
+                .decode(i.encoded_histogram())
+                .expect("base64 histogram");
+            let h: Histogram<u64> = hdrhistogram::serialization::Deserializer::new()
+                .deserialize(&mut &bytes[..])
+                .expect("a V2 histogram");
+            (i.start_timestamp().as_secs(), h)
+        })
+        .collect()
 }
 
 /// `ramp-tunnel` checks its endpoint before it starts: a port already in use (`loop`) and a
