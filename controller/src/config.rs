@@ -11,15 +11,15 @@
 //! initial_m = [1.0, 1.0]     # diagonal of M̄ before the first estimate (and the fixed M̄ of pid, tdc, adrc)
 //!
 //! scheme = "mf"              # mf | fd | pid | computed-torque | tdc | adrc; what follows is mf's
-//! window_s = 0.1             # T; the window has T/Ts intervals
-//! regressor = "position"     # position (the paper: ∫g″q) | velocity (−∫g′q̇, needs a clean q̇)
+//! window_s = 0.05            # T; the window has T/Ts intervals (the paper: 0.1)
+//! regressor = "velocity"     # velocity (−∫g′q̇ from the law's q̇) | position (the paper: ∫g″q)
 //! prefilter = { cutoff_hz = 15, order = 4 }   # low-pass q and τ before the window (default: none)
 //! bank = [ { family = "sin", l = [4, 5, 6, 7, 8, 9, 10, 11, 12] },
 //!          { family = "poly", ab = [[4, 4], [4, 6], [6, 4], [4, 8], [8, 4], [6, 6]] } ]
 //! step_bound = { m = 0.02, n0 = 0.5, n1 = 10.0 }   # per 1 ms cycle
 //! eig_floor = 0.05
 //! max_cond = 1e8
-//! n_source = "window"        # window (the paper) | tdc | eso
+//! n_source = { source = "window" }   # the paper | { source = "tdc", filter_hz = 30 } | { source = "eso", bandwidth = 200 }
 //! ```
 //!
 //! The scheme's own settings are a tagged enum ([`SchemeConfig`], one variant per file in

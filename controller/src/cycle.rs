@@ -84,6 +84,9 @@ pub struct Controller<const N: usize> {
     report: EstimateReport,
     /// The last command (k, τ) and the terms it used.
     last_cmd: Option<(u64, [f64; N])>,
+    /// The last sample said the plant did not apply the last command as sent (it clipped it to
+    /// its rating, held an older one or applied the safe torque): the law holds its integral.
+    plant_overrode: bool,
     last_terms: Option<Terms<N>>,
     /// The law's e, ė and q̈_ref of the last command (for a bumpless switch).
     last_input: Option<([f64; N], [f64; N], [f64; N])>,
@@ -169,6 +172,7 @@ impl<const N: usize> Controller<N> {
             after_gap: 0,
             report: EstimateReport::default(),
             last_cmd: None,
+            plant_overrode: false,
             last_terms: None,
             last_input: None,
         })
@@ -201,6 +205,7 @@ impl<const N: usize> Controller<N> {
     pub fn take_over(&mut self, next: &mut Self) {
         next.last = self.last;
         next.last_cmd = self.last_cmd;
+        next.plant_overrode = self.plant_overrode;
         next.last_input = self.last_input;
         next.pending_flags = self.pending_flags;
         next.pending_lost = self.pending_lost;
@@ -280,6 +285,17 @@ impl<const N: usize> Controller<N> {
     /// false). Non-finite entries are replaced by the last good value; missing samples are
     /// filled by holding the last one, so the window stays evenly spaced in time.
     pub fn observe(&mut self, obs: &Observation<N>) -> bool {
+        self.observe_flagged(obs, 0)
+    }
+
+    /// [`Controller::observe`] of a sample that carries the plant's `flags` about the torque
+    /// applied over the interval before it. Where the plant says it did not apply the last
+    /// command as sent ([`flags::SATURATED`]: clipped to the actuator's rating; [`flags::MISSED`]:
+    /// an older command held; [`flags::SAFE_TORQUE`]), the estimator is fed the torque the
+    /// sample measured, not the one requested, and the law holds its integral for the next
+    /// command (no wind-up against a limit the controller does not know).
+    pub fn observe_flagged(&mut self, obs: &Observation<N>, plant_flags: u32) -> bool {
+        let overrode = plant_flags & (flags::SATURATED | flags::MISSED | flags::SAFE_TORQUE) != 0;
         let mut o = *obs;
         let mut fl = 0;
         let mut lost = 0u32;
@@ -333,8 +349,9 @@ impl<const N: usize> Controller<N> {
         } else {
             self.after_gap.saturating_add(1)
         };
+        self.plant_overrode = overrode;
         let applied = match self.last_cmd {
-            Some((k, t)) if k + 1 == o.k => SVector::from(t),
+            Some((k, t)) if k + 1 == o.k && !overrode => SVector::from(t),
             _ => SVector::from(o.tau),
         };
         self.report = self.part.observe(&Step {
@@ -375,13 +392,16 @@ impl<const N: usize> Controller<N> {
         let (m_bar, n_bar) = (terms.m_bar, terms.n_bar);
         self.last_terms = Some(terms);
         self.last_input = Some((e, ed, r.qdd));
-        let (mut tau, sat) = self.law.torque(&LawInput {
-            e,
-            ed,
-            qdd_ref: r.qdd,
-            m_bar,
-            n_bar,
-        });
+        let (mut tau, sat) = self.law.torque_holding(
+            &LawInput {
+                e,
+                ed,
+                qdd_ref: r.qdd,
+                m_bar,
+                n_bar,
+            },
+            self.plant_overrode,
+        );
         let mut fl = self.pending_flags | self.report.flags;
         let lost = self.pending_lost;
         let after_gap = self.after_gap;

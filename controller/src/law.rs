@@ -111,6 +111,14 @@ impl<const N: usize> AdaptivePid<N> {
     /// τ of eq. (3); `true` in the second place if a torque limit was hit. Never non-finite:
     /// a non-finite input gives τ = N̄ clipped (or 0).
     pub fn torque(&mut self, x: &LawInput<N>) -> ([f64; N], bool) {
+        self.torque_holding(x, false)
+    }
+
+    /// [`AdaptivePid::torque`], with the integral held (not advanced) when `hold`: the plant
+    /// reported that it clipped the last torque to its rating, so integrating e further would
+    /// only wind up a demand the actuator cannot deliver (conditional integration, the same rule
+    /// as for the law's own torque limit).
+    pub fn torque_holding(&mut self, x: &LawInput<N>, hold: bool) -> ([f64; N], bool) {
         let g = self.gains;
         let mut next = self.integral;
         for j in 0..N {
@@ -136,7 +144,7 @@ impl<const N: usize> AdaptivePid<N> {
             }
             tau[j] = t.clamp(-self.torque_limit, self.torque_limit);
         }
-        if !saturated && next.iter().all(|v| v.is_finite()) {
+        if !saturated && !hold && next.iter().all(|v| v.is_finite()) {
             self.integral = next;
         }
         (tau, saturated)

@@ -202,7 +202,7 @@ impl<const N: usize> Session<N> {
                 self.ctrl.set_nominal_model(m);
             }
         }
-        self.ctrl.observe(obs);
+        self.ctrl.observe_flagged(obs, sample_flags);
         self.last_k = Some(obs.k);
         took
     }

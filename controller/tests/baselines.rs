@@ -81,3 +81,61 @@ fn adrc_and_the_eso_source_give_finite_torques_and_refuse_a_bad_bandwidth() {
     let err = Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap_err();
     assert!(err.to_string().contains("adrc_bandwidth"), "{err}");
 }
+
+/// A sample that says the plant clipped the last torque to its rating (or held another one)
+/// feeds the scheme the measured torque instead of the command, and the law holds its
+/// integral for that command: no wind-up against a limit the controller does not know.
+#[test]
+fn a_clipped_torque_is_taken_as_measured_and_holds_the_integral() {
+    use protocol::flags;
+    let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
+    let cfg: ControllerConfig = toml::from_str("scheme = \"tdc\"\ninitial_m = [3.0, 0.2]").unwrap();
+    for fl in [flags::SATURATED, flags::MISSED, flags::SAFE_TORQUE] {
+        let mut c = Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap();
+        c.observe(&obs(0, [0.0, 0.0], [7.0, 7.0]));
+        let _ = c.control();
+        // tdc's N̄ = τ_applied − M̄ q̈: with the plant's word that it applied something else, the
+        // measured (2, −1) is what was applied
+        c.observe_flagged(&obs(1, [0.002, -0.001], [2.0, -1.0]), fl);
+        let out = c.control();
+        let want = [2.0 - 3.0 * 0.002 / 1e-3, -1.0 - 0.2 * -0.001 / 1e-3];
+        for j in 0..2 {
+            assert!((out.n_bar[j] - want[j]).abs() < 1e-12, "flag {fl}, joint {j}");
+        }
+    }
+    // pid: constant M̄ and N̄ = 0, so τ moves only with e, ė and ∫e. Two controllers see the
+    // same samples with a constant error; the one told that its torque was clipped keeps ∫e
+    // where it was, so its τ stays put while the other's integral term grows.
+    let cfg: ControllerConfig = toml::from_str("scheme = \"pid\"").unwrap();
+    let (mut free, mut held) = (
+        Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap(),
+        Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap(),
+    );
+    // with M̄ = I and the default triple pole at 20 (λi = 8000): τ_held − τ_free = λi Σ e·Ts
+    // over the earlier flagged samples, exactly what the held integral did not keep
+    let mut sum = 0.0;
+    for k in 0..50 {
+        let r = traj.eval::<2>(k as f64 * 1e-3);
+        let o = Observation {
+            k,
+            q: [r.q[0] + 0.001, r.q[1] - 0.001],
+            qd: r.qd,
+            tau: [0.0, 0.0],
+        };
+        free.observe_flagged(&o, 0);
+        held.observe_flagged(&o, if k > 0 { flags::SATURATED } else { 0 });
+        let (f, h) = (free.control(), held.control());
+        let want = 8000.0 * sum;
+        assert!(
+            (h.tau[0] - f.tau[0] - want).abs() <= 1e-9 * (1.0 + want.abs()),
+            "k = {k}: held {} free {} want a difference of {want}",
+            h.tau[0],
+            f.tau[0]
+        );
+        // each command uses ∫e up to its own sample; the held law does not keep that step
+        if k > 0 {
+            sum += f.e[0] * 1e-3;
+        }
+    }
+    assert!(sum.abs() > 1e-6, "the error was too small to tell: {sum}");
+}

@@ -224,25 +224,53 @@ fn the_published_ur5_with_armature_is_tracked_by_computed_torque_then_model_free
 }
 
 /// Every published arm (`monitor scenario --armature 0.1`, no controller setting but the
-/// scheme): the model-free controller with its defaults never diverges and stays within about
-/// 2× its seed-1 max |e| of RESULTS.md.
+/// scheme), noise-free and with 1 mrad RMS of white noise on q: the model-free controller with
+/// its defaults never diverges and stays within about 2× its seed-1 max |e| of RESULTS.md
+/// ("Other arms"). Where RESULTS.md has it ahead of PID and ADRC on RMS e (every arm but the
+/// Z1 and the xArm7, where ADRC is ahead: a finding, not a bound), it must stay ahead.
 #[test]
 fn every_published_arm_is_tracked_with_the_defaults() {
-    for (name, seed1) in [
-        ("published-franka_panda", 0.0011),
-        ("published-ur5", 0.0015),
-        ("published-ur10", 0.0017),
-        ("published-kinova_j2s6s200", 0.00085),
-        ("published-unitree_z1", 0.0110),
-        ("published-xarm7", 0.0073),
+    // (arm, seed-1 max |e| noise-free, with q noise, ahead of PID and ADRC on RMS)
+    for (name, free, noisy, ahead) in [
+        ("published-franka_panda", 0.00036, 0.00066, true),
+        ("published-ur5", 0.00026, 0.00047, true),
+        ("published-ur10", 0.00029, 0.00081, true),
+        ("published-kinova_j2s6s200", 0.00042, 0.00047, true),
+        ("published-unitree_z1", 0.00945, 0.00943, false),
+        ("published-xarm7", 0.00517, 0.00323, false),
     ] {
         let path = file(name);
-        let p = scenario::prepare(&path).unwrap();
-        let r = lockstep::run(&p);
-        let t = metrics::tracking(&r.rows, p.file.judge_after_s, &[], 0.004);
-        let e = t.overall.worst_max();
-        eprintln!("{name}: max |e| {e:.5} rad");
-        assert!(!t.diverged, "{name} diverged");
-        assert!(e < 2.0 * seed1, "{name}: max |e| {e} ≥ 2 × {seed1}");
+        for (noise, seed1) in [(None, free), (Some(0.001), noisy)] {
+            let track = |scheme: Scheme| {
+                let mut f = scenario::Scenario::load(&path).unwrap();
+                f.controller = f.controller.with_scheme(scheme);
+                if let Some(rms) = noise {
+                    f.plant.noise.q = plant::config::NoiseConfig {
+                        kind: plant::config::NoiseKindConfig::White,
+                        rms: Some(vec![rms; f.trajectory.joints.len()]),
+                        ..Default::default()
+                    };
+                }
+                let p = scenario::prepare_parsed(&path, f).unwrap();
+                let r = lockstep::run(&p);
+                metrics::tracking(&r.rows, p.file.judge_after_s, &[], 0.004)
+            };
+            let t = track(Scheme::Mf);
+            let e = t.overall.worst_max();
+            let rms = t.overall.rms.iter().copied().fold(0.0f64, f64::max);
+            eprintln!("{name} (q noise {noise:?}): max |e| {e:.5} rad, RMS {rms:.6}");
+            assert!(!t.diverged, "{name} diverged");
+            assert!(e < 2.0 * seed1, "{name}: max |e| {e} ≥ 2 × {seed1}");
+            if ahead {
+                for other in [Scheme::Pid, Scheme::Adrc] {
+                    let o = track(other);
+                    let o_rms = o.overall.rms.iter().copied().fold(0.0f64, f64::max);
+                    assert!(
+                        rms < o_rms,
+                        "{name} (q noise {noise:?}): mf RMS {rms} not below {other:?}'s {o_rms}"
+                    );
+                }
+            }
+        }
     }
 }

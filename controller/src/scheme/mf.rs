@@ -32,8 +32,10 @@ pub struct MfSettings {
     /// Low-pass q and τ before the window; absent: the paper's unfiltered window.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub prefilter: Option<Prefilter>,
-    /// `position` (the paper: ∫g″q) or `velocity` (−∫g′q̇ from the law's velocity).
-    #[serde(default)]
+    /// `velocity` (−∫g′q̇ from the law's velocity, the default) or `position` (the paper's
+    /// ∫g″q). The same integral (by parts); see [`d_regressor`] for why the default differs
+    /// from the paper.
+    #[serde(default = "d_regressor")]
     pub regressor: Regressor,
     /// Where N̄ comes from (the estimated M̄ is used in every case).
     #[serde(default)]
@@ -65,8 +67,24 @@ pub enum NSource {
     },
 }
 
+/// T = 0.05 s, half the paper's 0.1 s: over a shorter window the simplified model (constant
+/// M̄, affine N̄) is closer to the arm's, and the velocity regressor keeps a short window usable
+/// under noise. Lockstep, the six published arms of `models/published/` with their generated
+/// scenarios (armature 0.1), noise-free: max |e| 0.0004–0.009 rad at 0.05 s against
+/// 0.0009–0.011 at 0.1 s (RESULTS.md, "Other arms").
 fn d_window() -> f64 {
-    0.1
+    0.05
+}
+
+/// The velocity regressor by default: the paper's position form passes q's noise through g″, and
+/// with 1 mrad of white noise on q the position form diverged on four of the six published arms
+/// (Panda, UR5, UR10, Kinova) where the velocity form tracks within 0.001 rad (RESULTS.md,
+/// "Other arms"). Every arm this stack drives reports q̇ (`velocity = { source = "measured" }`,
+/// the law's default); without a velocity sensor the law's differentiated q̇ is used, and the
+/// velocity form is then a different filter of the same q. `regressor = "position"` is the
+/// paper's scheme exactly, and what the paper's scenarios set.
+fn d_regressor() -> Regressor {
+    Regressor::Velocity
 }
 pub(crate) fn d_eig_floor() -> f64 {
     0.05

@@ -27,7 +27,8 @@ pub const NOISES: [&str; 4] = ["none", "hp30", "hp30+v", "w30"];
 /// One controller variant of the study: a name, what it is, and its `[controller]` settings
 /// (TOML, written over the scenario's law settings: scheme and its own settings, and any law
 /// setting it changes). An mf or fd variant that gives no `window_s` takes the preset's: 0.1 s
-/// without noise, 0.2 s with.
+/// without noise, 0.2 s with; an mf variant that gives no `regressor` has the paper's
+/// (`position`).
 #[derive(Debug, Clone, Copy)]
 pub struct Variant {
     pub name: &'static str,
@@ -44,12 +45,18 @@ impl Variant {
     pub fn config(&self, base: &ControllerConfig, noise: &str) -> Result<ControllerConfig, String> {
         let mut t: toml::Table =
             toml::from_str(self.controller).map_err(|e| format!("variant {}: {e}", self.name))?;
-        let scheme = t.get("scheme").and_then(|v| v.as_str()).unwrap_or("mf");
+        let scheme = t.get("scheme").and_then(|v| v.as_str()).unwrap_or("mf").to_string();
         if let Some(w) = self.window_s {
             t.insert("window_s".into(), toml::Value::Float(w));
         } else if (scheme == "mf" || scheme == "fd") && !t.contains_key("window_s") {
             let w = if noise == "none" { 0.1 } else { 0.2 };
             t.insert("window_s".into(), toml::Value::Float(w));
+        }
+        // The study's mf variants are the paper's scheme and departures from it, named: the
+        // paper's regressor unless a variant says otherwise (the shipped default is the
+        // velocity form).
+        if scheme == "mf" && !t.contains_key("regressor") {
+            t.insert("regressor".into(), toml::Value::String("position".into()));
         }
         let mut full = base.law_table();
         full.extend(t);
