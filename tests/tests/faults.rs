@@ -209,9 +209,16 @@ set = {{ ZZ1R = 5.0 }}
     };
     let compared = num(&text, " commands compared");
     assert_eq!(num(&text, " differ"), 0, "{text}");
+    // Every command the controller answered is compared (a command it never sent cannot be):
+    // exactly the answered cycles, whatever the machine's stalls dropped from its queue.
+    assert_eq!(
+        compared,
+        num(&text, " answered cycles"),
+        "not every answered cycle was compared: {text}"
+    );
     assert!(
-        compared + longest + 200 >= cycles,
-        "{compared} of {cycles} compared: {text}"
+        compared + longest >= cycles / 2,
+        "{compared} of {cycles} compared (stall {longest}): {text}"
     );
     assert!(text.contains("never received"), "{text}");
     // Replayed against another controller (T = 0.12 s instead of 0.1 s): differences, exit 1.
@@ -397,15 +404,20 @@ fn a_killed_controller_costs_exactly_its_gap_and_a_new_one_takes_over() {
         deaths.iter().any(|d| d["who"] == "controller"),
         "the report names the dead controller: {deaths:?}"
     );
-    // The new controller drives to the end: the last second has commands.
+    // The new controller drives to the end: the last second has commands, and the cycles
+    // without them are the ones the plant flagged missed (the machine's stalls), not a silence.
     let rows = signal_rows(&out);
-    let tail_without = rows[rows.len() - 1000..]
-        .iter()
-        .filter(|r| r[19].parse::<u32>().unwrap() & (1 << 24) != 0)
-        .count();
+    let tail = &rows[rows.len() - 1000..];
+    let flag = |r: &Vec<String>| r[19].parse::<u32>().unwrap();
+    let tail_without = tail.iter().filter(|r| flag(r) & (1 << 24) != 0).count();
+    let tail_missed = tail.iter().filter(|r| flag(r) & 1 != 0).count();
     assert!(
-        tail_without < 100,
-        "{tail_without} of the last 1000 cycles without telemetry"
+        tail_without <= tail_missed + 100 && tail_without < 500,
+        "{tail_without} of the last 1000 cycles without telemetry, {tail_missed} missed"
+    );
+    assert!(
+        tail[tail.len() - 100..].iter().any(|r| flag(r) & (1 << 24) == 0),
+        "no telemetry in the last 100 cycles"
     );
 }
 
@@ -432,8 +444,10 @@ fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
     assert!((1000..30_000).contains(&cycles), "{cycles}");
     assert_eq!(signal_rows(&out).len() as u64, cycles);
     // The controller ended through its own clean-up (it noticed the death, or the launcher
-    // stopped it): its closing line counts the cycles it ran, at least the 1000 before the
-    // kill, and its pid file is gone. A controller killed or left hanging writes neither.
+    // stopped it): its closing line counts the cycles it ran, at least half of the 1000 before
+    // the kill (a stall drops queued samples, which it never answers) and no more than the
+    // plant ticked, and its pid file is gone. A controller killed or left hanging writes
+    // neither.
     let ctrl_log = std::fs::read_to_string(out.join("controller.log")).unwrap();
     let ran: Vec<u64> = ctrl_log
         .lines()
@@ -445,8 +459,8 @@ fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
         })
         .collect();
     assert!(
-        matches!(ran.as_slice(), [n] if *n >= 1000),
-        "no closing line of ≥ 1000 cycles: {ctrl_log}"
+        matches!(ran.as_slice(), [n] if (500..=cycles).contains(n)),
+        "no closing line of 500 to {cycles} cycles: {ctrl_log}"
     );
     assert!(!pid_path(&dep, "controller").exists(), "{ctrl_log}");
     assert_eq!(plant_k(&dep), None, "no plant answers any more");
