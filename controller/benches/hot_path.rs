@@ -22,6 +22,7 @@ fn settings(window: usize, bank: Vec<BankEntry>) -> EstimatorSettings {
         step_n1: 10.0,
         eig_floor: 0.05,
         max_cond: 1e8,
+        m_reg: 0.0,
         joint_scale: Vec::new(),
         prefilter: None,
         regressor: Default::default(),

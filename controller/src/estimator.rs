@@ -68,6 +68,9 @@ pub struct EstimatorSettings {
     pub eig_floor: f64,
     /// Above this condition number (of the column-scaled shared regressor) the solve is not used.
     pub max_cond: f64,
+    /// Regularization of M̄ toward the estimate in force, relative to the window's largest
+    /// singular value ([`solve_toward`]); 0: the plain least squares.
+    pub m_reg: f64,
     /// Scale of each joint (the diagonal of the initial M̄; empty: 1 for every joint). The step
     /// bounds are per unit of it: M̄_jl moves by at most step_m·√(s_j s_l) per cycle, N̄0_j and
     /// N̄1_j by step_n0·s_j and step_n1·s_j, so a 0.005 kg·m² wrist and a 1.5 kg·m² shoulder
@@ -458,7 +461,13 @@ impl<const N: usize> Estimator<N> {
     }
 
     fn use_solve(&mut self, sys: &System<N>) -> EstimateReport {
-        let (x, mut rep) = solve_given(sys, self.s.max_cond, &self.weight, Some(&self.est.m));
+        let (x, mut rep) = solve_toward(
+            sys,
+            self.s.max_cond,
+            &self.weight,
+            Some(&self.est.m),
+            self.s.m_reg,
+        );
         if let Some(x) = x {
             rep.flags |= self.bounded_step(&x);
         }
@@ -538,6 +547,22 @@ pub fn solve_given<const N: usize>(
     max_cond: f64,
     weight: &[f64; N],
     m_in_force: Option<&SMatrix<f64, N, N>>,
+) -> (Option<Estimate<N>>, EstimateReport) {
+    solve_toward(sys, max_cond, weight, m_in_force, 0.0)
+}
+
+/// [`solve_given`], with M̄ drawn toward `m_in_force` in the directions the window determines
+/// poorly: the least squares min ‖A M̄ − D‖² + μ‖M̄ − M̄_prev‖² (in the weighted form), with
+/// μ = (`m_reg`·σ_max(A))². In A's singular basis that is entry-wise: a direction pair whose
+/// σ_i² + σ_j² is well above 2μ follows the data, one well below keeps the previous estimate, so
+/// the window's well-excited directions are learned and the others are not overwritten by
+/// noise or model error. `m_reg = 0` is the plain least squares.
+pub fn solve_toward<const N: usize>(
+    sys: &System<N>,
+    max_cond: f64,
+    weight: &[f64; N],
+    m_in_force: Option<&SMatrix<f64, N, N>>,
+    m_reg: f64,
 ) -> (Option<Estimate<N>>, EstimateReport) {
     let mut rep = EstimateReport::default();
     let (f, c) = (sys.rows, N + 2);
@@ -623,8 +648,12 @@ pub fn solve_given<const N: usize>(
     }
     let sw = SMatrix::<f64, N, N>::from_diagonal(&SVector::from(*weight));
     let sw_inv = SMatrix::<f64, N, N>::from_diagonal(&SVector::from(weight.map(|w| 1.0 / w)));
+    let prior = match held {
+        Some(m) if m_reg > 0.0 => Some((sw_inv * m * sw_inv, m_reg)),
+        _ => None,
+    };
     let solved = if rep.cond <= max_cond {
-        symmetric_ls(&(am * sw), &(d * sw_inv)).map(|mt| {
+        symmetric_ls_toward(&(am * sw), &(d * sw_inv), prior.as_ref().map(|(p, r)| (p, *r))).map(|mt| {
             let m = sw * mt * sw;
             (m + m.transpose()) * 0.5
         })
@@ -683,6 +712,16 @@ pub fn symmetric_ls<const N: usize>(
     a: &SMatrix<f64, N, N>,
     d: &SMatrix<f64, N, N>,
 ) -> Option<SMatrix<f64, N, N>> {
+    symmetric_ls_toward(a, d, None)
+}
+
+/// [`symmetric_ls`] plus μ‖M − P‖² with μ = (rel·σ_max)², for a symmetric prior `P` given as
+/// (P, rel): M̃_ij = (σ_i E_ij + σ_j E_ji + 2μ P̃_ij) / (σ_i² + σ_j² + 2μ), P̃ = Vᵀ P V.
+pub fn symmetric_ls_toward<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    d: &SMatrix<f64, N, N>,
+    prior: Option<(&SMatrix<f64, N, N>, f64)>,
+) -> Option<SMatrix<f64, N, N>> {
     let mut u = *a;
     let mut v = SMatrix::<f64, N, N>::identity();
     for _sweep in 0..64 {
@@ -729,14 +768,22 @@ pub fn symmetric_ls<const N: usize>(
         }
     }
     let e = u.transpose() * d * v;
+    let s_max = sigma.iter().copied().fold(0.0f64, f64::max);
+    let (mu2, pt) = match prior {
+        Some((p, rel)) if rel > 0.0 && rel.is_finite() => {
+            let mu = rel * s_max;
+            (2.0 * mu * mu, v.transpose() * p * v)
+        }
+        _ => (0.0, SMatrix::<f64, N, N>::zeros()),
+    };
     let mut mt = SMatrix::<f64, N, N>::zeros();
     for i in 0..N {
         for j in i..N {
-            let den = sigma[i] * sigma[i] + sigma[j] * sigma[j];
+            let den = sigma[i] * sigma[i] + sigma[j] * sigma[j] + mu2;
             if !(den > 0.0) {
                 return None;
             }
-            let x = (sigma[i] * e[(i, j)] + sigma[j] * e[(j, i)]) / den;
+            let x = (sigma[i] * e[(i, j)] + sigma[j] * e[(j, i)] + mu2 * pt[(i, j)]) / den;
             mt[(i, j)] = x;
             mt[(j, i)] = x;
         }

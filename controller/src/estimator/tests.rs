@@ -12,6 +12,7 @@ fn settings(window: usize) -> EstimatorSettings {
         step_n1: 1e9,
         eig_floor: 1e-6,
         max_cond: 1e12,
+        m_reg: 0.0,
         joint_scale: Vec::new(),
         prefilter: None,
         regressor: Default::default(),
@@ -304,6 +305,63 @@ fn symmetric_least_squares_matches_a_brute_force_solve() {
         &SMatrix::<f64, 2, 2>::identity()
     )
     .is_none());
+}
+
+/// The identifiable-subspace update: a window that excites M̄ in one direction only (σ = 1
+/// there, 1e-4 across it) and whose data across it is pure error. The plain least squares
+/// takes the error as M̄; drawn toward the estimate in force, M̄ follows the data along the
+/// excited direction and keeps the previous estimate across it. The same solve with the
+/// regularization brute-forced (the 6-unknown stacked problem plus μ‖M − P‖²) agrees.
+#[test]
+fn a_partly_excited_window_updates_m_only_where_it_is_excited() {
+    let th = 0.3f64;
+    let (c, s) = (th.cos(), th.sin());
+    let u = SMatrix::<f64, 2, 2>::new(c, -s, s, c);
+    let v = SMatrix::<f64, 2, 2>::new(0.8, -0.6, 0.6, 0.8);
+    let a = u * SMatrix::<f64, 2, 2>::from_diagonal(&SVector::from([1.0, 1e-4])) * v.transpose();
+    let m_true = SMatrix::<f64, 2, 2>::new(3.0, 0.4, 0.4, 0.5);
+    // the estimate in force: off by −0.7 along the excited direction and +0.5 across it
+    let prior = m_true - v.column(0) * v.column(0).transpose() * 0.7
+        + v.column(1) * v.column(1).transpose() * 0.5;
+    // the data: A M_true, plus an error of 1e-3 in the direction the window hardly sees
+    let err = u.column(1) * v.column(1).transpose() * 1e-3;
+    let d = a * m_true + err;
+    let plain = symmetric_ls(&a, &d).unwrap();
+    let reg = symmetric_ls_toward(&a, &d, Some((&prior, 1e-2))).unwrap();
+    let (v1, v2) = (v.column(0), v.column(1));
+    let along = |m: &SMatrix<f64, 2, 2>| (v1.transpose() * m * v1)[0];
+    let across = |m: &SMatrix<f64, 2, 2>| (v2.transpose() * m * v2)[0];
+    // excited direction: both recover the truth
+    assert!((along(&plain) - along(&m_true)).abs() < 1e-6, "{plain}");
+    assert!((along(&reg) - along(&m_true)).abs() < 1e-3, "{reg}");
+    assert!((along(&prior) - along(&m_true)).abs() > 0.5);
+    // the other: the plain solve is thrown off by the error (1e-3 / 1e-4 = 10), the
+    // regularized one keeps the prior
+    assert!((across(&plain) - across(&m_true)).abs() > 5.0, "{plain}");
+    // (the error's own share across is σ₂·1e-3/μ = 1e-3)
+    assert!((across(&reg) - across(&prior)).abs() < 2e-3, "{reg} vs {prior}");
+    assert!((across(&prior) - across(&m_true)).abs() > 0.4);
+    // brute force: rows of A M − D and √μ (M − P), M symmetric (3 unknowns)
+    let mu = (1e-2f64 * 1.0).powi(2);
+    let mut big = DMatrix::<f64>::zeros(8, 3);
+    let mut rhs = DVector::<f64>::zeros(8);
+    for i in 0..2 {
+        for j in 0..2 {
+            let row = i * 2 + j;
+            for l in 0..2 {
+                big[(row, sym_index(2, l, j))] += a[(i, l)];
+            }
+            rhs[row] = d[(i, j)];
+            big[(4 + row, sym_index(2, i, j))] += mu.sqrt();
+            rhs[4 + row] = mu.sqrt() * prior[(i, j)];
+        }
+    }
+    let x = big.svd(true, true).solve(&rhs, 1e-300).unwrap();
+    for i in 0..2 {
+        for j in 0..2 {
+            assert!((reg[(i, j)] - x[sym_index(2, i, j)]).abs() < 1e-9, "{reg} vs {x}");
+        }
+    }
 }
 
 #[test]

@@ -46,6 +46,7 @@ impl<const N: usize> FiniteDifferences<N> {
             &s.step_bound,
             s.eig_floor,
             s.max_cond,
+            0.0,
             s.prefilter,
             Regressor::Position,
         )?;

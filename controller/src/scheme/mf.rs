@@ -29,6 +29,11 @@ pub struct MfSettings {
     /// Above this condition number the window's M̄ is not used.
     #[serde(default = "d_max_cond")]
     pub max_cond: f64,
+    /// M̄ is drawn toward the estimate in force in the directions the window determines poorly:
+    /// a direction whose singular value is below `m_reg` × the window's largest keeps the
+    /// previous M̄ ([`crate::estimator::solve_toward`]); 0: the plain least squares.
+    #[serde(default = "d_m_reg")]
+    pub m_reg: f64,
     /// Low-pass q and τ before the window; absent: the paper's unfiltered window.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub prefilter: Option<Prefilter>,
@@ -92,6 +97,15 @@ pub(crate) fn d_eig_floor() -> f64 {
 pub(crate) fn d_max_cond() -> f64 {
     1e8
 }
+/// 0 (the plain least squares) by default. Lockstep, seed 1, `m_reg = 0.01` lowered RMS e on
+/// most published arms (the UR5 4×, the Z1's max |e| 0.0095 → 0.0025 rad) but not on all, and
+/// not monotonically (the UR10: 0.0003 rad at 0, 0.0006 at 0.01, 0.008 at 0.005, 0.04 at 0.1),
+/// and over 10 seeds it raised the paper's payload scenario under hp30 from 0.0038 to 0.0042 rad
+/// mean max |e| (a payload step is learned more slowly where the window sees it poorly).
+/// RESULTS.md has it as the `mf-v-reg` variant and as a row per published arm.
+fn d_m_reg() -> f64 {
+    0.0
+}
 
 /// The window of `window_s` in periods of `ts`, refused unless a whole number of at most 5 s.
 pub(crate) fn window_periods(window_s: f64, ts: f64) -> Result<usize, SchemeError> {
@@ -123,9 +137,13 @@ pub(crate) fn estimator<const N: usize>(
     step: &StepBound,
     eig_floor: f64,
     max_cond: f64,
+    m_reg: f64,
     prefilter: Option<Prefilter>,
     regressor: Regressor,
 ) -> Result<Estimator<N>, SchemeError> {
+    if !(m_reg.is_finite() && m_reg >= 0.0) {
+        return Err(bad("m_reg", "must be finite and ≥ 0"));
+    }
     let window = window_periods(window_s, cx.ts)?;
     let bank = expand(bank).map_err(|e| bad("bank", e.to_string()))?;
     Estimator::<N>::new(EstimatorSettings {
@@ -137,6 +155,7 @@ pub(crate) fn estimator<const N: usize>(
         step_n1: step.n1,
         eig_floor,
         max_cond,
+        m_reg,
         joint_scale: cx.initial_m.map(<[f64]>::to_vec).unwrap_or_default(),
         prefilter: prefilter.map(|p| (p.cutoff_hz, p.order)),
         regressor,
@@ -179,6 +198,7 @@ impl<const N: usize> ModulatingFunctions<N> {
             &s.step_bound,
             s.eig_floor,
             s.max_cond,
+            s.m_reg,
             s.prefilter,
             s.regressor,
         )?;

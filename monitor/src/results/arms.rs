@@ -58,6 +58,7 @@ scenario's `judge_after_s`.\n\n\
                 "regressor = \"position\"\nwindow_s = 0.1",
             ));
             cases.push(("mf (defaults: velocity, T = 0.05 s)".into(), ""));
+            cases.push(("mf (defaults, m_reg = 0.01)".into(), "m_reg = 0.01"));
         } else if let Some((controller::estimator::Regressor::Velocity, w)) = shipped {
             // A scenario shipped with the velocity regressor is also run with the paper's scheme.
             cases.push((

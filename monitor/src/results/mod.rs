@@ -58,6 +58,10 @@ impl Variant {
         if scheme == "mf" && !t.contains_key("regressor") {
             t.insert("regressor".into(), toml::Value::String("position".into()));
         }
+        // Likewise the plain least squares, unless a variant regularizes M̄ itself.
+        if scheme == "mf" && !t.contains_key("m_reg") {
+            t.insert("m_reg".into(), toml::Value::Float(0.0));
+        }
         let mut full = base.law_table();
         full.extend(t);
         ControllerConfig::from_table(full).map_err(|e| format!("variant {}: {e}", self.name))
@@ -102,9 +106,10 @@ macro_rules! v {
 // grid picked it with the differentiator's velocity too.
 
 /// The controllers compared.
-pub const VARIANTS: [Variant; 21] = [
+pub const VARIANTS: [Variant; 22] = [
     v!("mf", true, "the paper's scheme, default bank, T = 0.1 s (no noise) / 0.2 s (noise)", ""),
     v!("mf-v", true, "beyond the paper: the M̄ columns from the measured velocity (−∫g′q̇ instead of ∫g″q), T = 0.05 s; needs a velocity sensor (the presets' q̇ is noise-free)", "window_s = 0.05", "regressor = \"velocity\""),
+    v!("mf-v-reg", true, "mf-v with M̄ drawn toward the estimate in force where the window determines it poorly (m_reg = 0.01; not the default, see controller/src/scheme/mf.rs)", "window_s = 0.05", "regressor = \"velocity\"", "m_reg = 0.01"),
     v!("mf-v-tdc", true, "mf-v's M̄, with N̄ by time-delay estimation (N̄ = τ_{k−1} − M̄ q̈_{k−1}, q̈ from the measured velocity) instead of the window's N̄0 + N̄1·T", "window_s = 0.05", "regressor = \"velocity\"", "n_source = { source = \"tdc\" }"),
     v!("mf-v-fast", false, "tried: mf-v with a 2.5× looser M̄ step bound (0.05 per cycle): faster re-estimation after a payload step", "window_s = 0.05", "regressor = \"velocity\"", "step_bound = { m = 0.05 }"),
     v!("mf-lp", true, "beyond the paper, position only: q and τ through the same 15 Hz 4th-order Butterworth before the window, T = 0.1 s", "window_s = 0.1", "prefilter = { cutoff_hz = 15, order = 4 }"),
