@@ -153,6 +153,26 @@ set = {{ ZZ1R = 5.0 }}
         longest - K + 1,
         "safe torque = run − K + 1"
     );
+    // The 60 ms stall: a silence of about 60 cycles after k = 1900 and before the long one
+    // (SIGSTOP lands within a few ms; a machine stall may lengthen it, not shorten it below the
+    // 60 ms the controller was stopped), with the safe torque from its K-th miss.
+    let short: Vec<_> = silent
+        .iter()
+        .filter(|p| p.0 >= 1900 && p.1 < big.0 && p.2 >= 50)
+        .collect();
+    assert_eq!(short.len(), 1, "the 60 ms stall: {silent:?}");
+    let short = short[0];
+    assert!(short.2 <= 400, "the 60 ms stall silenced {short:?}");
+    let safe_in_short: Vec<_> = safe
+        .iter()
+        .filter(|p| p.0 >= short.0 && p.1 <= short.1 + 1)
+        .collect();
+    assert_eq!(safe_in_short.len(), 1, "{safe:?} in {short:?}");
+    assert!(
+        (short.2 - K + 1..=short.2 - K + 2).contains(&safe_in_short[0].2),
+        "safe torque {:?} = silence {short:?} − K + 1",
+        safe_in_short[0]
+    );
     let safe_total: u64 = safe.iter().map(|p| p.2).sum();
     assert_eq!(dm["safe_torque_cycles"].as_u64().unwrap(), safe_total);
     // Rows without telemetry are there, flagged, with the truth kept.
