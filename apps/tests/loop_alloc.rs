@@ -58,11 +58,22 @@ fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
     let current_k = Arc::new(AtomicU64::new(0));
     // A parameter change (a payload) handed to the loop as the parameter thread hands it: built
     // and validated outside, installed by the tick.
-    let mut change = Some(PlantSim::new(&setup).params().with(&[("ZZ1R", 8.0)]).unwrap());
+    let mut change = Some(
+        PlantSim::new(&setup)
+            .params()
+            .with(&[("ZZ1R", 8.0)])
+            .unwrap(),
+    );
     let (change_tx, changes) = std::sync::mpsc::sync_channel(1);
     let (acks, ack_rx) = std::sync::mpsc::sync_channel(4);
     let link = ParamLink { changes, acks };
-    let mut plant = PlantLoop::new(PlantSim::new(&setup), plant_ports, wait, Some(link), current_k);
+    let mut plant = PlantLoop::new(
+        PlantSim::new(&setup),
+        plant_ports,
+        wait,
+        Some(link),
+        current_k,
+    );
     let cfg: ControllerConfig = toml::from_str("window_s = 0.2").unwrap();
     let ctrl = Controller::<2>::new(&cfg, &traj, TS, None).unwrap();
     let mut ctl = ControllerLoop::new(Session::new(ctrl, None, false), ctrl_ports);
@@ -115,7 +126,9 @@ fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
     let full = ALLOCS.swap(0, Ordering::SeqCst);
     assert_eq!(ctl.cycles, 3500 - (stalled.end - stalled.start));
     let (misses, longest) = (plant.stats.misses, plant.stats.longest_miss_run);
-    let ack = ack_rx.try_recv().expect("the change was installed and acknowledged");
+    let ack = ack_rx
+        .try_recv()
+        .expect("the change was installed and acknowledged");
 
     // The same iceoryx2 calls on the same ports, with default payloads and none of the
     // project's code.
@@ -175,9 +188,19 @@ fn a_plant_tick_and_a_controller_cycle_add_no_allocation_to_iceoryx2s_own() {
          ({:.1} per cycle, from Publisher::loan_uninit)",
         iox as f64 / 3000.0
     );
-    assert_eq!(unanswered, 0, "cycles the controller was not stalled for went unanswered");
-    assert_eq!(misses, (stalled.end - stalled.start), "the stall's misses, exactly");
-    assert!(longest >= 20, "a miss run of {longest}: no safe-torque period");
+    assert_eq!(
+        unanswered, 0,
+        "cycles the controller was not stalled for went unanswered"
+    );
+    assert_eq!(
+        misses,
+        (stalled.end - stalled.start),
+        "the stall's misses, exactly"
+    );
+    assert!(
+        longest >= 20,
+        "a miss run of {longest}: no safe-torque period"
+    );
     assert!(
         (1000..=1001).contains(&ack.1),
         "the change held from k = {}",

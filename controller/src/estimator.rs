@@ -653,7 +653,12 @@ pub fn solve_toward<const N: usize>(
         _ => None,
     };
     let solved = if rep.cond <= max_cond {
-        symmetric_ls_toward(&(am * sw), &(d * sw_inv), prior.as_ref().map(|(p, r)| (p, *r))).map(|mt| {
+        symmetric_ls_toward(
+            &(am * sw),
+            &(d * sw_inv),
+            prior.as_ref().map(|(p, r)| (p, *r)),
+        )
+        .map(|mt| {
             let m = sw * mt * sw;
             (m + m.transpose()) * 0.5
         })

@@ -100,7 +100,10 @@ fn a_clipped_torque_is_taken_as_measured_and_holds_the_integral() {
         let out = c.control();
         let want = [2.0 - 3.0 * 0.002 / 1e-3, -1.0 - 0.2 * -0.001 / 1e-3];
         for j in 0..2 {
-            assert!((out.n_bar[j] - want[j]).abs() < 1e-12, "flag {fl}, joint {j}");
+            assert!(
+                (out.n_bar[j] - want[j]).abs() < 1e-12,
+                "flag {fl}, joint {j}"
+            );
         }
     }
     // pid: constant M̄ and N̄ = 0, so τ moves only with e, ė and ∫e. Two controllers see the

@@ -4,11 +4,11 @@
 //! and its root are held to the deployment's rules: ours, private, never followed through a link.
 
 use e2e::*;
+use hdrhistogram::Histogram;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
-use hdrhistogram::Histogram;
 
 const SECS: fn(u64) -> Duration = Duration::from_secs;
 
@@ -317,8 +317,14 @@ fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
     assert!(
         same >= 2,
         "only {same} seconds were seen completely on both sides: local {:?}, remote {:?}",
-        sec_local.iter().map(|(s, h)| (*s, h.len())).collect::<Vec<_>>(),
-        sec_far.iter().map(|(s, h)| (*s, h.len())).collect::<Vec<_>>()
+        sec_local
+            .iter()
+            .map(|(s, h)| (*s, h.len()))
+            .collect::<Vec<_>>(),
+        sec_far
+            .iter()
+            .map(|(s, h)| (*s, h.len()))
+            .collect::<Vec<_>>()
     );
     eprintln!("{same} seconds with identical latency histograms on both sides");
     // And each side's summary counts what its interval log holds.

@@ -436,7 +436,9 @@ fn a_killed_controller_costs_exactly_its_gap_and_a_new_one_takes_over() {
         "{tail_without} of the last 1000 cycles without telemetry, {tail_missed} missed"
     );
     assert!(
-        tail[tail.len() - 100..].iter().any(|r| flag(r) & (1 << 24) == 0),
+        tail[tail.len() - 100..]
+            .iter()
+            .any(|r| flag(r) & (1 << 24) == 0),
         "no telemetry in the last 100 cycles"
     );
 }

@@ -18,6 +18,10 @@ use transport::deployment;
 
 /// `monitor run`: validate, clean stale resources, refuse a live deployment, start plant and
 /// controller in their own process groups, attach, apply the timeline, stop, clean up.
+/// How long a deployment must be untouched (and without a live node) for `monitor run` to
+/// remove it when it starts ([`deployment::prune`]).
+pub const PRUNE_IDLE: std::time::Duration = std::time::Duration::from_secs(3600);
+
 pub fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
     let p = scenario::prepare(path)?;
     let dep = p
@@ -25,6 +29,16 @@ pub fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         .deployment
         .clone()
         .unwrap_or_else(|| deployment::DEFAULT_DEPLOYMENT.into());
+    // Deployments of this user idle for an hour (every test run, every script leaves one).
+    match deployment::prune(PRUNE_IDLE) {
+        Ok(p) if !p.removed.is_empty() => eprintln!(
+            "monitor: removed {} deployment(s) idle for over an hour under {}",
+            p.removed.len(),
+            deployment::home_path().display()
+        ),
+        Ok(_) => {}
+        Err(e) => eprintln!("monitor: not pruning idle deployments: {e}"),
+    }
     let census = deployment::scan_nodes(&dep, true)?;
     let members = census.loop_members();
     if !members.is_empty() {

@@ -339,7 +339,10 @@ fn a_partly_excited_window_updates_m_only_where_it_is_excited() {
     // regularized one keeps the prior
     assert!((across(&plain) - across(&m_true)).abs() > 5.0, "{plain}");
     // (the error's own share across is σ₂·1e-3/μ = 1e-3)
-    assert!((across(&reg) - across(&prior)).abs() < 2e-3, "{reg} vs {prior}");
+    assert!(
+        (across(&reg) - across(&prior)).abs() < 2e-3,
+        "{reg} vs {prior}"
+    );
     assert!((across(&prior) - across(&m_true)).abs() > 0.4);
     // brute force: rows of A M − D and √μ (M − P), M symmetric (3 unknowns)
     let mu = (1e-2f64 * 1.0).powi(2);
@@ -359,7 +362,10 @@ fn a_partly_excited_window_updates_m_only_where_it_is_excited() {
     let x = big.svd(true, true).solve(&rhs, 1e-300).unwrap();
     for i in 0..2 {
         for j in 0..2 {
-            assert!((reg[(i, j)] - x[sym_index(2, i, j)]).abs() < 1e-9, "{reg} vs {x}");
+            assert!(
+                (reg[(i, j)] - x[sym_index(2, i, j)]).abs() < 1e-9,
+                "{reg} vs {x}"
+            );
         }
     }
 }

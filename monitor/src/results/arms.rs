@@ -111,10 +111,16 @@ scenario's `judge_after_s`.\n\n\
                 let run = lockstep::run(&p);
                 let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
                 let t = tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
-                let (j, max) = t.overall.max.iter().copied().enumerate().fold(
-                    (0, 0.0f64),
-                    |a, (j, v)| if v > a.1 || v.is_nan() { (j, v) } else { a },
-                );
+                let (j, max) =
+                    t.overall
+                        .max
+                        .iter()
+                        .copied()
+                        .enumerate()
+                        .fold(
+                            (0, 0.0f64),
+                            |a, (j, v)| if v > a.1 || v.is_nan() { (j, v) } else { a },
+                        );
                 let rms = t.overall.rms.iter().copied().fold(0.0f64, f64::max);
                 let m_err = if scheme == Scheme::ComputedTorque {
                     "-".to_string()

@@ -45,7 +45,11 @@ impl Variant {
     pub fn config(&self, base: &ControllerConfig, noise: &str) -> Result<ControllerConfig, String> {
         let mut t: toml::Table =
             toml::from_str(self.controller).map_err(|e| format!("variant {}: {e}", self.name))?;
-        let scheme = t.get("scheme").and_then(|v| v.as_str()).unwrap_or("mf").to_string();
+        let scheme = t
+            .get("scheme")
+            .and_then(|v| v.as_str())
+            .unwrap_or("mf")
+            .to_string();
         if let Some(w) = self.window_s {
             t.insert("window_s".into(), toml::Value::Float(w));
         } else if (scheme == "mf" || scheme == "fd") && !t.contains_key("window_s") {

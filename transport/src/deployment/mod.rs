@@ -27,10 +27,12 @@ use std::path::PathBuf;
 
 mod census;
 mod domain;
+mod prune;
 mod security;
 mod services;
 pub use census::*;
 pub use domain::*;
+pub use prune::*;
 pub use security::*;
 pub use services::*;
 

@@ -89,6 +89,15 @@ enum Cmd {
         /// they start), so a tunnel or the iox2 CLI can be pointed at it before the loop runs.
         #[arg(long)]
         write_config: bool,
+        /// Instead: remove every deployment of this user whose nodes are all dead and whose
+        /// directory has not changed for --idle-s (its files, shared memory, token and
+        /// directory); live ones keep everything. `monitor run` does this for an hour's idleness
+        /// when it starts.
+        #[arg(long)]
+        prune: bool,
+        /// With --prune: how long a deployment must have been untouched, s.
+        #[arg(long, default_value_t = 3600, requires = "prune")]
+        idle_s: u64,
     },
     /// (internal) the echoing peer of `monitor bench`.
     #[command(hide = true)]
@@ -136,8 +145,31 @@ fn main() {
             no_plots,
         } => launch::launch(&scenario, out, no_plots).map(|_| 0),
         Cmd::Paths {
+            prune: true,
+            idle_s,
+            ..
+        } => deployment::prune(std::time::Duration::from_secs(idle_s))
+            .map(|p| {
+                for n in &p.removed {
+                    println!("removed {n}");
+                }
+                for n in &p.left {
+                    println!("emptied {n} (something not ours is left in it)");
+                }
+                println!(
+                    "pruned {} deployment(s) of {}; kept {} live, {} touched within {idle_s} s",
+                    p.removed.len(),
+                    deployment::home_path().display(),
+                    p.live.len(),
+                    p.recent.len()
+                );
+                0
+            })
+            .map_err(Into::into),
+        Cmd::Paths {
             deployment,
             write_config,
+            ..
         } => (if write_config {
             deployment::config(&deployment).map(|_| ())
         } else {
