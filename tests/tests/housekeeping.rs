@@ -11,6 +11,8 @@ use std::process::Command;
 use std::time::Duration;
 
 const SECS: fn(u64) -> Duration = Duration::from_secs;
+/// `transport::deployment::RUNTIME_DIR_ENV` (this crate does not depend on transport).
+const RUNTIME_DIR_ENV: &str = "RAMP_RUNTIME_DIR";
 
 fn paths_of(dep: &str) -> String {
     let o = run(
@@ -53,7 +55,7 @@ fn idle_deployments_are_pruned_and_live_ones_keep_everything() {
     std::fs::set_permissions(&home, std::fs::Permissions::from_mode(0o700)).unwrap();
     // SAFETY: this binary has this one test; the variable is set before any thread or child
     // that reads it.
-    unsafe { std::env::set_var(transport_env(), &home) };
+    unsafe { std::env::set_var(RUNTIME_DIR_ENV, &home) };
     let tag = std::process::id();
     let (old, recent, live) = (
         format!("old{tag}"),
@@ -119,8 +121,4 @@ fn idle_deployments_are_pruned_and_live_ones_keep_everything() {
     assert!(!home.join(&live).exists(), "{out}");
     assert!(home.join("not a deployment").is_dir() && home.join("notes.txt").is_file());
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-fn transport_env() -> &'static str {
-    "RAMP_RUNTIME_DIR"
 }

@@ -74,17 +74,19 @@ pub enum NSource {
 
 /// T = 0.05 s, half the paper's 0.1 s: over a shorter window the simplified model (constant
 /// M̄, affine N̄) is closer to the arm's, and the velocity regressor keeps a short window usable
-/// under noise. Lockstep, the six published arms of `models/published/` with their generated
-/// scenarios (armature 0.1), noise-free: max |e| 0.0004–0.009 rad at 0.05 s against
-/// 0.0009–0.011 at 0.1 s (RESULTS.md, "Other arms").
+/// under noise. Lockstep, seed 1, the published arms of `models/published/` with their
+/// generated scenarios (armature 0.1), noise-free, position form: max |e| on the Panda, Z1 and
+/// xArm7 0.00046 / 0.0054 / 0.0034 rad at 0.05 s against 0.0011 / 0.011 / 0.0073 at 0.1 s; the
+/// defaults (velocity form, 0.05 s) 0.00026–0.0095 on all six (RESULTS.md, "Other arms").
 fn d_window() -> f64 {
     0.05
 }
 
 /// The velocity regressor by default: the paper's position form passes q's noise through g″, and
-/// with 1 mrad of white noise on q the position form diverged on four of the six published arms
-/// (Panda, UR5, UR10, Kinova) where the velocity form tracks within 0.001 rad (RESULTS.md,
-/// "Other arms"). Every arm this stack drives reports q̇ (`velocity = { source = "measured" }`,
+/// with 1 mrad of white noise on q the position form drives four of the six published arms
+/// (Panda, UR5, UR10, Kinova) to 0.2–0.4 rad against their actuator limits (it diverged, to
+/// 5–11 rad, before the law held its integral under saturation) where the velocity form tracks
+/// those four within 0.001 rad (RESULTS.md, "Other arms"). Every arm this stack drives reports q̇ (`velocity = { source = "measured" }`,
 /// the law's default); without a velocity sensor the law's differentiated q̇ is used, and the
 /// velocity form is then a different filter of the same q. `regressor = "position"` is the
 /// paper's scheme exactly, and what the paper's scenarios set.
