@@ -4,6 +4,7 @@
 
 pub mod events;
 pub mod join;
+pub mod live_view;
 pub mod liveness;
 pub mod lockstep;
 pub mod metrics;
@@ -14,7 +15,9 @@ pub mod replay;
 pub mod report;
 pub mod results;
 pub mod scenario;
+pub mod schema;
 pub mod signals;
 pub mod sink;
+pub mod tap;
 pub mod timeline;
 pub mod timing;

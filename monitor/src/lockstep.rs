@@ -41,6 +41,12 @@ pub fn run(p: &Prepared) -> LockstepRun {
 
 /// [`run`] with the noise reaching the controller by `path`.
 pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
+    run_observed(p, path, &mut |_| {})
+}
+
+/// [`run_noise`], with every cycle's four messages shown to `observe` as they are made (to
+/// record them: `monitor sim --record`).
+pub fn run_observed(p: &Prepared, path: NoisePath, observe: &mut dyn FnMut(&Cycle)) -> LockstepRun {
     let empty = LockstepRun {
         rows: Vec::new(),
         changes: Vec::new(),
@@ -48,7 +54,7 @@ pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
         cycles: 0,
     };
     protocol::with_joints!(p.joints, N => match p.build::<N>() {
-        Ok(b) => run_built(p, b, path),
+        Ok(b) => run_built(p, b, path, observe),
         Err(_) => empty,
     }, else empty)
 }
@@ -60,7 +66,12 @@ pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
 /// [`row_of`]. The timeline's entries are applied at their k: plant parameters installed as the
 /// plant's parameter thread hands them to its loop, controller settings as the controller's
 /// settings thread hands them to its loop.
-pub fn run_built<const N: usize>(p: &Prepared, b: Built<N>, path: NoisePath) -> LockstepRun {
+pub fn run_built<const N: usize>(
+    p: &Prepared,
+    b: Built<N>,
+    path: NoisePath,
+    observe: &mut dyn FnMut(&Cycle),
+) -> LockstepRun {
     let mut plant = plant::PlantSim::new(&b.plant);
     let mut session = b.session;
     let mut rows = Vec::with_capacity(p.cycles as usize);
@@ -100,17 +111,16 @@ pub fn run_built<const N: usize>(p: &Prepared, b: Built<N>, path: NoisePath) -> 
         });
         let tau = plant::wire::command_torque::<N>(&command).ok();
         let truth = plant::tick::complete(&mut plant, &released, tau.as_ref(), 0);
-        rows.push(row_of(
-            &Cycle {
-                truth,
-                sample: Some(sample),
-                command: Some(command),
-                telemetry: Some(telemetry),
-                lost_before: 0,
-                restart: false,
-            },
-            k as f64 * plant::TS,
-        ));
+        let cycle = Cycle {
+            truth,
+            sample: Some(sample),
+            command: Some(command),
+            telemetry: Some(telemetry),
+            lost_before: 0,
+            restart: false,
+        };
+        observe(&cycle);
+        rows.push(row_of(&cycle, k as f64 * plant::TS));
     }
     LockstepRun {
         rows,

@@ -14,11 +14,12 @@
 //! (It is not always at the start of the span: a controller stopped between observing a sample
 //! and answering it saw that sample, then the gap.)
 
-use crate::recording::{CommandRec, Recording};
+use crate::recording::{Message, Reader, RecordingError};
 use controller::session::{self, ControllerScenario};
 use controller::{wire, Session};
+use protocol::MAX_JOINTS;
 use scenario::Trajectory;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// One differing torque.
@@ -101,17 +102,20 @@ pub enum ReplayError {
     Build(#[from] session::BuildError),
     #[error("{0} joints: this build drives 1 to {max}", max = protocol::MAX_JOINTS)]
     Joints(usize),
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
 }
 
-/// Replays `rec` with the scenario stored in it, or `scenario` = (path, text) instead.
-pub fn replay(
-    rec: &Recording,
-    scenario: Option<(&Path, &str)>,
-) -> Result<ReplayReport, ReplayError> {
+/// Replays the recording at `path` with the scenario stored in it, or `scenario` = (path,
+/// text) instead. The file is read twice, streaming: once for the index of answered cycles and
+/// the scenario, once to drive the controller.
+pub fn replay(file: &Path, scenario: Option<(&Path, &str)>) -> Result<ReplayReport, ReplayError> {
+    let mut rd = Reader::open(file)?;
+    let idx = Index::build(rd.by_ref())?;
     let (path, text) = match scenario {
         Some((p, t)) => (p.to_path_buf(), t.to_string()),
         None => {
-            let (p, t) = rec.scenario.clone().ok_or(ReplayError::NoScenario)?;
+            let (p, t) = rd.scenario.take().ok_or(ReplayError::NoScenario)?;
             (p.into(), t)
         }
     };
@@ -119,114 +123,244 @@ pub fn replay(
     let traj = Trajectory::new(&sc.trajectory)?;
     let dir = scenario::base_dir(&path);
     let n = traj.joints();
+    let second = Reader::open(file)?;
     protocol::with_joints!(n, N => {
         let (c, sched) = session::build::<N>(&sc, &traj, &dir)?;
-        Ok(run(Session::new(c, sched, true), rec))
+        Ok(drive(Session::new(c, sched, true), &idx, second))
     }, else Err(ReplayError::Joints(n)))
 }
 
-/// (run index, k) of each item: the run index grows whenever k does not (a new plant).
-fn keyed<T>(items: &[T], k_of: impl Fn(&T) -> u64) -> Vec<((usize, u64), &T)> {
-    let (mut run, mut last) = (0usize, None::<u64>);
-    items
-        .iter()
-        .map(|x| {
-            let k = k_of(x);
-            if last.is_some_and(|l| k <= l) {
-                run += 1;
-            }
-            last = Some(k);
-            ((run, k), x)
-        })
-        .collect()
+/// Replays in-memory messages (in the order the monitor received them) through `s`.
+pub fn run<const N: usize>(s: Session<N>, msgs: &[Message]) -> ReplayReport {
+    let all = || msgs.iter().cloned().map(Ok);
+    match Index::build(all()) {
+        Ok(idx) => drive(s, &idx, all()),
+        Err(e) => ReplayReport {
+            incomplete: Some(e.to_string()),
+            ..Default::default()
+        },
+    }
 }
 
-/// Drives `s` with the recording's samples.
-pub fn run<const N: usize>(mut s: Session<N>, rec: &Recording) -> ReplayReport {
-    let mut r = ReplayReport::default();
-    let cmds: HashMap<(usize, u64), &CommandRec> =
-        keyed(&rec.commands, |c| c.k).into_iter().collect();
-    // Answered cycles with (samples lost since the previous one, samples received since that
-    // gap); (0, 0) when only the command was recorded.
-    let mut answered: BTreeMap<(usize, u64), (u32, u32)> =
-        cmds.keys().map(|k| (*k, (0, 0))).collect();
-    for (key, t) in keyed(&rec.telemetry, |t| t.k) {
-        answered.insert(key, (t.lost, t.after_gap));
+/// The run a stream's message belongs to: a new one whenever k does not grow (a new plant).
+#[derive(Default)]
+struct RunOf {
+    run: usize,
+    last: Option<u64>,
+}
+
+impl RunOf {
+    fn key(&mut self, k: u64) -> (usize, u64) {
+        if self.last.is_some_and(|l| k <= l) {
+            self.run += 1;
+        }
+        self.last = Some(k);
+        (self.run, k)
     }
-    let mut prev: Option<u64> = None;
-    let mut run_ix = 0usize;
-    for sr in &rec.samples {
-        match prev {
-            None if sr.k != 0 => {
-                r.incomplete = Some(format!(
-                    "the recording starts at k = {}, not at the plant's first sample (k = 0): \
-                     the controller's state before it is unknown",
-                    sr.k
-                ));
-                break;
-            }
-            Some(p) if sr.k <= p => {
-                if sr.k != 0 {
-                    r.incomplete = Some(format!("a new plant run starts at k = {}, not 0", sr.k));
-                    break;
+}
+
+/// What the first pass learns: which cycles the controller answered (one bit per cycle and
+/// run), and, for the few answered after a gap, (samples lost, samples received since).
+#[derive(Default)]
+struct Index {
+    answered: Vec<Vec<u64>>,
+    gaps: BTreeMap<(usize, u64), (u32, u32)>,
+}
+
+impl Index {
+    fn build(
+        msgs: impl Iterator<Item = Result<Message, RecordingError>>,
+    ) -> Result<Self, RecordingError> {
+        let mut ix = Index::default();
+        let (mut cmd_run, mut tel_run) = (RunOf::default(), RunOf::default());
+        for m in msgs {
+            match m? {
+                Message::Command(c) => ix.set(cmd_run.key(c.k)),
+                Message::Telemetry(t) => {
+                    let key = tel_run.key(t.k);
+                    ix.set(key);
+                    if t.lost > 0 {
+                        ix.gaps.insert(key, (t.lost, t.after_gap));
+                    }
                 }
-                run_ix += 1;
-                r.restarts += 1;
-            }
-            Some(p) if sr.k != p + 1 => {
-                r.incomplete = Some(format!(
-                    "samples k = {}..{} are missing from the recording (the monitor fell behind)",
-                    p + 1,
-                    sr.k - 1
-                ));
-                break;
-            }
-            _ => {}
-        }
-        prev = Some(sr.k);
-        // Did the controller see this sample? Not if it is among the `lost` samples just before
-        // the last `after_gap` of the next answered cycle's batch.
-        let key = (run_ix, sr.k);
-        let next = answered.range(key..(run_ix, u64::MAX)).next();
-        if let Some((&(_, ka), &(lost, after))) = next {
-            let resume = (ka + 1).saturating_sub(after as u64);
-            if lost > 0 && sr.k < resume && sr.k >= resume.saturating_sub(lost as u64) {
-                r.unseen += 1;
-                continue;
+                _ => {}
             }
         }
-        let obs = match wire::observation::<N>(&sr.to_sample()) {
-            Ok(o) => o,
+        Ok(ix)
+    }
+
+    fn set(&mut self, (run, k): (usize, u64)) {
+        if self.answered.len() <= run {
+            self.answered.resize_with(run + 1, Vec::new);
+        }
+        let bits = &mut self.answered[run];
+        let w = (k / 64) as usize;
+        if bits.len() <= w {
+            bits.resize(w + 1, 0);
+        }
+        bits[w] |= 1 << (k % 64);
+    }
+
+    fn is_answered(&self, (run, k): (usize, u64)) -> bool {
+        self.answered
+            .get(run)
+            .and_then(|b| b.get((k / 64) as usize))
+            .is_some_and(|w| w & (1 << (k % 64)) != 0)
+    }
+
+    /// The first answered cycle ≥ k of the run.
+    fn next_answered(&self, (run, k): (usize, u64)) -> Option<u64> {
+        let bits = self.answered.get(run)?;
+        let mut w = (k / 64) as usize;
+        let mut word = *bits.get(w)? & (!0u64 << (k % 64));
+        loop {
+            if word != 0 {
+                return Some(w as u64 * 64 + word.trailing_zeros() as u64);
+            }
+            w += 1;
+            word = *bits.get(w)?;
+        }
+    }
+
+    /// Did the controller miss sample k? It did if k is among the `lost` samples just before
+    /// the last `after_gap` of the next answered cycle's batch.
+    fn unseen(&self, (run, k): (usize, u64)) -> bool {
+        let Some(ka) = self.next_answered((run, k)) else {
+            return false;
+        };
+        let Some(&(lost, after)) = self.gaps.get(&(run, ka)) else {
+            return false;
+        };
+        let resume = (ka + 1).saturating_sub(after as u64);
+        k < resume && k >= resume.saturating_sub(lost as u64)
+    }
+}
+
+/// Commands and replayed torques waiting for their partner: a command can precede its
+/// sample in the file (the monitor drains the streams in turn), so both sides wait. Entries
+/// further than this many cycles behind the newest sample are dropped (their partner will not
+/// come: a command whose sample was lost, a torque whose command was), which bounds memory.
+const PENDING_CYCLES: u64 = 10_000;
+
+/// Second pass: drives `s` with the samples, calls `control()` where the process did, and
+/// compares each replayed torque with its recorded command.
+fn drive<const N: usize>(
+    mut s: Session<N>,
+    idx: &Index,
+    msgs: impl Iterator<Item = Result<Message, RecordingError>>,
+) -> ReplayReport {
+    let mut r = ReplayReport::default();
+    let mut sample_run = RunOf::default();
+    let mut cmd_run = RunOf::default();
+    let mut replayed: BTreeMap<(usize, u64), [f64; N]> = BTreeMap::new();
+    let mut recorded: BTreeMap<(usize, u64), [Option<f64>; MAX_JOINTS]> = BTreeMap::new();
+    let mut prev: Option<u64> = None;
+    let compare =
+        |r: &mut ReplayReport, k: u64, rec: &[Option<f64>; MAX_JOINTS], out: &[f64; N]| {
+            r.compared += 1;
+            let mut bad = false;
+            for j in 0..N {
+                if rec[j].map(f64::to_bits) != Some(out[j].to_bits()) {
+                    bad = true;
+                    if r.differ < 10 {
+                        r.first.push(Diff {
+                            k,
+                            joint: j,
+                            recorded: rec[j],
+                            replayed: out[j],
+                        });
+                    }
+                }
+            }
+            r.differ += bad as usize;
+        };
+    for m in msgs {
+        let m = match m {
+            Ok(m) => m,
             Err(e) => {
-                r.incomplete = Some(format!("sample k = {}: {e}", sr.k));
+                r.incomplete = Some(format!("reading the recording: {e}"));
                 break;
             }
         };
-        s.take(&obs, sr.flags);
-        r.samples += 1;
-        if !answered.contains_key(&key) {
-            continue;
-        }
-        let out = s.control();
-        r.controls += 1;
-        let Some(c) = cmds.get(&key) else { continue };
-        r.compared += 1;
-        let mut bad = false;
-        for j in 0..N {
-            let rec_v = c.tau.get(j).copied().flatten();
-            if rec_v.map(f64::to_bits) != Some(out.tau[j].to_bits()) {
-                bad = true;
-                if r.differ < 10 {
-                    r.first.push(Diff {
-                        k: sr.k,
-                        joint: j,
-                        recorded: rec_v,
-                        replayed: out.tau[j],
-                    });
+        match m {
+            Message::Command(c) => {
+                let key = cmd_run.key(c.k);
+                let mut tau = [None; MAX_JOINTS];
+                for (d, v) in tau.iter_mut().zip(&c.tau) {
+                    *d = Some(*v);
+                }
+                match replayed.remove(&key) {
+                    Some(out) => compare(&mut r, c.k, &tau, &out),
+                    None => {
+                        recorded.insert(key, tau);
+                    }
                 }
             }
+            Message::Sample(sr) => {
+                match prev {
+                    None if sr.k != 0 => {
+                        r.incomplete = Some(format!(
+                            "the recording starts at k = {}, not at the plant's first sample (k = 0): \
+                             the controller's state before it is unknown",
+                            sr.k
+                        ));
+                        break;
+                    }
+                    Some(p) if sr.k <= p => {
+                        if sr.k != 0 {
+                            r.incomplete =
+                                Some(format!("a new plant run starts at k = {}, not 0", sr.k));
+                            break;
+                        }
+                        r.restarts += 1;
+                    }
+                    Some(p) if sr.k != p + 1 => {
+                        r.incomplete = Some(format!(
+                            "samples k = {}..{} are missing from the recording (the monitor fell behind)",
+                            p + 1,
+                            sr.k - 1
+                        ));
+                        break;
+                    }
+                    _ => {}
+                }
+                prev = Some(sr.k);
+                let key = sample_run.key(sr.k);
+                if idx.unseen(key) {
+                    r.unseen += 1;
+                    continue;
+                }
+                let obs = match wire::observation::<N>(&sr.to_wire()) {
+                    Ok(o) => o,
+                    Err(e) => {
+                        r.incomplete = Some(format!("sample k = {}: {e}", sr.k));
+                        break;
+                    }
+                };
+                s.take(&obs, sr.flags);
+                r.samples += 1;
+                if !idx.is_answered(key) {
+                    continue;
+                }
+                let out = s.control();
+                r.controls += 1;
+                match recorded.remove(&key) {
+                    Some(tau) => compare(&mut r, sr.k, &tau, &out.tau),
+                    None => {
+                        replayed.insert(key, out.tau);
+                    }
+                }
+                // What waits longer than PENDING_CYCLES will never be matched.
+                let old = (key.0, key.1.saturating_sub(PENDING_CYCLES));
+                while replayed.first_key_value().is_some_and(|(k, _)| *k < old) {
+                    replayed.pop_first();
+                }
+                while recorded.first_key_value().is_some_and(|(k, _)| *k < old) {
+                    recorded.pop_first();
+                }
+            }
+            _ => {}
         }
-        r.differ += bad as usize;
     }
     r
 }
@@ -234,7 +368,7 @@ pub fn run<const N: usize>(mut s: Session<N>, rec: &Recording) -> ReplayReport {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recording::{SampleRec, TelemetryRec};
+    use crate::schema::pb;
     use controller::{Controller, ControllerConfig};
     use protocol::{Command, Sample};
     use scenario::trajectory::TrajectoryConfig;
@@ -264,22 +398,32 @@ mod tests {
     }
 
     /// The process answers its newest sample: telemetry, and the command unless it is lost.
-    fn answer(s: &mut Session<2>, rec: &mut Recording, keep_command: bool) {
+    fn answer(s: &mut Session<2>, rec: &mut Vec<Message>, keep_command: bool) {
         let out = s.control();
-        rec.telemetry.push(TelemetryRec::of(&wire::telemetry(
-            &out,
-            &Default::default(),
-        )));
         if keep_command {
             let c: Command = wire::command(&out, &Default::default());
-            rec.commands.push(CommandRec::of(&c));
+            rec.push(Message::Command(pb::Command::of(&c)));
         }
+        rec.push(Message::Telemetry(pb::Telemetry::of(&wire::telemetry(
+            &out,
+            &Default::default(),
+        ))));
+    }
+
+    fn samples(rec: &[Message]) -> usize {
+        rec.iter()
+            .filter(|m| matches!(m, Message::Sample(_)))
+            .count()
+    }
+
+    fn remove_sample(rec: &mut Vec<Message>, k: u64) {
+        rec.retain(|m| !matches!(m, Message::Sample(s) if s.k == k));
     }
 
     /// A recording made the way the process makes one: batches of samples, the newest answered.
-    fn recorded(batches: &[u64], skip_cmd_at: Option<u64>) -> Recording {
+    fn recorded(batches: &[u64], skip_cmd_at: Option<u64>) -> Vec<Message> {
         let mut s = session("window_s = 0.05");
-        let mut rec = Recording::default();
+        let mut rec = Vec::new();
         let mut k = 0u64;
         for (b, &len) in batches.iter().cycle().take(400).enumerate() {
             for _ in 0..len {
@@ -287,7 +431,7 @@ mod tests {
                 if b == 40 {
                     smp.q[0] = f64::NAN; // a bad sample, recorded as null
                 }
-                rec.samples.push(SampleRec::of(&smp));
+                rec.push(Message::Sample(pb::Sample::of(&smp)));
                 s.take(&wire::observation::<2>(&smp).unwrap(), 0);
                 k += 1;
             }
@@ -296,7 +440,7 @@ mod tests {
         rec
     }
 
-    fn replay_with(rec: &Recording, controller_toml: &str) -> ReplayReport {
+    fn replay_with(rec: &[Message], controller_toml: &str) -> ReplayReport {
         run(session(controller_toml), rec)
     }
 
@@ -307,7 +451,7 @@ mod tests {
         let r = replay_with(&rec, "window_s = 0.05");
         assert!(r.ok(), "{}", r.text());
         assert_eq!((r.compared, r.controls, r.differ), (400, 400, 0));
-        assert_eq!(r.samples, rec.samples.len());
+        assert_eq!(r.samples, samples(&rec));
     }
 
     #[test]
@@ -315,9 +459,9 @@ mod tests {
         // The process: 300 cycles answered one by one, then a stall of 500 samples of which its
         // 64-sample queue kept the newest 64, then one by one again.
         let mut s = session("window_s = 0.05");
-        let mut rec = Recording::default();
+        let mut rec = Vec::new();
         for k in 0..1200u64 {
-            rec.samples.push(SampleRec::of(&sample(k)));
+            rec.push(Message::Sample(pb::Sample::of(&sample(k))));
             let stalled = (300..800).contains(&k);
             // k = 300 was read before the stop (and answered only after it); 301..735 were
             // dropped from the controller's queue
@@ -329,7 +473,13 @@ mod tests {
                 answer(&mut s, &mut rec, true);
             }
         }
-        let t799 = rec.telemetry.iter().find(|t| t.k == 799).unwrap();
+        let t799 = rec
+            .iter()
+            .find_map(|m| match m {
+                Message::Telemetry(t) if t.k == 799 => Some(t.clone()),
+                _ => None,
+            })
+            .unwrap();
         assert_eq!((t799.lost, t799.after_gap), (435, 64));
         let r = replay_with(&rec, "window_s = 0.05");
         assert!(r.ok(), "{}", r.text());
@@ -353,7 +503,7 @@ mod tests {
         assert_eq!(r.compared, 399);
         // a missing sample: incomplete, not "identical"
         let mut rec = recorded(&[1], None);
-        rec.samples.remove(100);
+        remove_sample(&mut rec, 100);
         let r = replay_with(&rec, "window_s = 0.05");
         assert!(!r.ok());
         assert!(
@@ -363,10 +513,77 @@ mod tests {
         );
         // joined mid-run
         let mut rec = recorded(&[1], None);
-        rec.samples.drain(..5);
+        for k in 0..5 {
+            remove_sample(&mut rec, k);
+        }
         assert!(replay_with(&rec, "window_s = 0.05")
             .incomplete
             .unwrap()
             .contains("starts at k = 5"));
+    }
+
+    #[test]
+    fn a_command_written_before_its_sample_is_still_compared() {
+        // The monitor drains the streams in turn, so a whole cycle can fall between its sample
+        // drain and its command drain: the command is then in the file before its sample.
+        let mut rec = recorded(&[1], None);
+        let at = |rec: &[Message], f: &dyn Fn(&Message) -> bool| rec.iter().position(f).unwrap();
+        let c = at(&rec, &|m| matches!(m, Message::Command(c) if c.k == 200));
+        let cmd = rec.remove(c);
+        let smp = at(&rec, &|m| matches!(m, Message::Sample(s) if s.k == 200));
+        rec.insert(smp, cmd);
+        let r = replay_with(&rec, "window_s = 0.05");
+        assert!(r.ok(), "{}", r.text());
+        assert_eq!(r.compared, 400);
+    }
+
+    #[test]
+    fn a_recording_file_replays_through_the_streaming_reader_as_in_memory() {
+        use crate::recording::Recorder;
+        use crate::schema::Wire;
+        let rec = recorded(&[1, 3, 2], None);
+        let dir = std::env::temp_dir().join(format!("replay-file-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.mcap");
+        let mut w = Recorder::create(&path, 0, None).unwrap();
+        let mut s = session("window_s = 0.05");
+        // re-create the wire messages: the sample exactly, the command from its recorded tau
+        for m in &rec {
+            match m {
+                Message::Sample(x) => w.put(&Wire::Sample(x.to_wire())).unwrap(),
+                Message::Command(x) => {
+                    let mut c = Command {
+                        k: x.k,
+                        n: 2,
+                        ..Command::default()
+                    };
+                    c.tau[..2].copy_from_slice(&x.tau);
+                    w.put(&Wire::Command(c)).unwrap();
+                }
+                Message::Telemetry(t) => {
+                    let tel = protocol::Telemetry {
+                        k: t.k,
+                        n: 2,
+                        lost: t.lost,
+                        after_gap: t.after_gap,
+                        ..Default::default()
+                    };
+                    w.put(&Wire::Telemetry(tel)).unwrap();
+                }
+                _ => {}
+            }
+        }
+        w.finish().unwrap();
+        let back = crate::recording::Recording::open(&path).unwrap();
+        assert_eq!(back.messages.len(), rec.len());
+        let idx = Index::build(crate::recording::Reader::open(&path).unwrap()).unwrap();
+        let r = drive(
+            std::mem::replace(&mut s, session("window_s = 0.05")),
+            &idx,
+            crate::recording::Reader::open(&path).unwrap(),
+        );
+        assert!(r.ok(), "{}", r.text());
+        assert_eq!(r.compared, 400);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -11,6 +11,7 @@
 use monitor::events::EventLog;
 use monitor::join::CycleJoiner;
 use monitor::recording::Recorder;
+use monitor::schema::Wire;
 use monitor::signals;
 use monitor::sink::RowSink;
 use monitor::timing::Timing;
@@ -130,14 +131,14 @@ fn three_million_cycles_leave_the_monitors_memory_flat() {
         let (s, c, tel, g) = cycle(k);
         joiner.push_sample(&s);
         joiner.push_command(&c);
-        rec.sample(&s).unwrap();
-        rec.command(&c).unwrap();
+        rec.put(&Wire::Sample(s)).unwrap();
+        rec.put(&Wire::Command(c)).unwrap();
         if let Some(t) = &tel {
             joiner.push_telemetry(t);
-            rec.telemetry(t).unwrap();
+            rec.put(&Wire::Telemetry(*t)).unwrap();
         }
         joiner.push_truth(&g);
-        rec.truth(&g).unwrap();
+        rec.put(&Wire::Truth(g)).unwrap();
         while let Some(cy) = joiner.pop() {
             take(cy, &mut timing, &mut events, &mut sink);
         }

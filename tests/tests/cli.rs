@@ -127,6 +127,34 @@ fn replay_of_a_missing_or_corrupt_recording_fails_naming_it() {
         err.contains("monitor: error:") && err.contains("mcap"),
         "{err}"
     );
+    // A recording of the JSON format of earlier versions: refused, saying so.
+    let old = dir.join("old.mcap");
+    let f = std::io::BufWriter::new(std::fs::File::create(&old).unwrap());
+    let mut w = mcap::Writer::new(f).unwrap();
+    let sid = w.add_schema("ramp.Sample", "jsonschema", b"{}").unwrap();
+    let ch = w
+        .add_channel(sid, "/ramp/samples", "json", &Default::default())
+        .unwrap();
+    let header = mcap::records::MessageHeader {
+        channel_id: ch,
+        sequence: 1,
+        log_time: 0,
+        publish_time: 0,
+    };
+    w.write_to_known_channel(&header, br#"{"k":0}"#).unwrap();
+    w.finish().unwrap();
+    drop(w);
+    let o = run(
+        "monitor replay (old format)",
+        Command::new(bin("monitor")).arg("replay").arg(&old),
+        SECS(20),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("earlier version") && err.contains("old.mcap"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -193,14 +193,18 @@ set = {{ ZZ1R = 5.0 }}
     ] {
         let (schema, enc, msg) = rec.channels.get(t).unwrap_or_else(|| panic!("no {t}"));
         assert!(schema.starts_with("ramp."), "{t}: {schema}");
-        assert_eq!((enc.as_str(), msg.as_str()), ("jsonschema", "json"), "{t}");
+        assert_eq!(
+            (enc.as_str(), msg.as_str()),
+            ("protobuf", "protobuf"),
+            "{t}"
+        );
     }
     assert!(
         rec.samples.iter().map(|x| x.k).eq(0..cycles),
         "samples not one per cycle in order"
     );
     assert!(
-        rec.truth_ks.iter().copied().eq(0..cycles),
+        rec.truth.iter().map(|x| x.k).eq(0..cycles),
         "truth not one per cycle in order"
     );
     assert_eq!(

@@ -8,12 +8,15 @@ use super::offline::{setup_block, write_reports};
 use anyhow::{anyhow, bail, Context, Result};
 use monitor::events::EventLog;
 use monitor::join::{Cycle, CycleJoiner};
+use monitor::live_view::LiveView;
 use monitor::liveness::{Liveness, NodeState, Peer, Verdict};
 use monitor::plots;
-use monitor::recording::Recorder;
+use monitor::recording::{self as recording, Recorder};
 use monitor::report;
+use monitor::schema::Wire;
 use monitor::signals::{self, SignalRow};
 use monitor::sink::RowSink;
+use monitor::tap::Tap;
 use monitor::timing::{Timing, FLOOR};
 use protocol::{PERIOD_NS, PERIOD_S};
 use rt::{self, RtConfig};
@@ -50,6 +53,10 @@ pub struct AttachCli {
     /// and judging time (default: 1000 µs and 0.5 s).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
+    /// Also serve the streams live over the Foxglove WebSocket protocol on HOST:PORT (Foxglove,
+    /// Lichtblick, PlotJuggler); the usual port is 127.0.0.1:8765. Default: off.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub foxglove: Option<String>,
 }
 
 /// Exit status of `monitor attach` when a peer died or no plant came (the report is written).
@@ -66,6 +73,7 @@ pub fn attach_cmd(c: AttachCli) -> Result<i32> {
         wait_plant,
         no_plots,
         scenario,
+        foxglove,
     } = c;
     let out = out.unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("attach-{}", super::offline::stamp()))
@@ -112,6 +120,7 @@ pub fn attach_cmd(c: AttachCli) -> Result<i32> {
             extra_setup: vec![("note".into(), note)],
             record: true,
             scenario_file: scenario,
+            foxglove,
         },
         None,
         None,
@@ -149,6 +158,8 @@ pub struct AttachArgs {
     /// Write `recording.mcap`, with this scenario file stored in it when given.
     pub record: bool,
     pub scenario_file: Option<PathBuf>,
+    /// Serve the live view on this HOST:PORT.
+    pub foxglove: Option<String>,
 }
 
 /// The cyclictest-like timer floor: absolute clock_nanosleep at 1 ms, wake-up latency recorded.
@@ -190,9 +201,10 @@ struct Observed<'a> {
     joiner: CycleJoiner,
     events: EventLog,
     sink: RowSink<std::io::BufWriter<std::fs::File>>,
-    rec: Option<Recorder>,
-    /// The first recording error: recording stops there, never the run; the report says so.
-    rec_failed: Option<String>,
+    /// The recorder thread (recording.mcap and the live view).
+    tap: Option<Tap>,
+    /// Parameter changes handed to the tap so far.
+    changes_sent: usize,
     first_t: Option<f64>,
     /// Scheduling of the peers as the kernel applied it, read at the first cycle.
     sched: Vec<(String, String)>,
@@ -279,13 +291,10 @@ impl SettingsReader {
 }
 
 impl Observed<'_> {
-    /// Records one message; a failure ends the recording.
-    fn record<E: std::fmt::Display>(&mut self, f: impl FnOnce(&mut Recorder) -> Result<(), E>) {
-        if let Some(r) = self.rec.as_mut() {
-            if let Err(e) = f(r) {
-                self.rec_failed = Some(e.to_string());
-                self.rec = None;
-            }
+    /// Hands one message to the recorder thread.
+    fn record(&mut self, w: Wire) {
+        if let Some(t) = self.tap.as_mut() {
+            t.send(w);
         }
     }
 
@@ -301,23 +310,23 @@ impl Observed<'_> {
         while let Ok(Some(s)) = ports.samples.receive() {
             self.timing.seq[0].see(s.k);
             self.joiner.push_sample(&s);
-            self.record(|r| r.sample(&s));
+            self.record(Wire::Sample(*s));
         }
         while let Ok(Some(c)) = ports.commands.receive() {
             self.timing.seq[1].see(c.k);
             self.joiner.push_command(&c);
-            self.record(|r| r.command(&c));
+            self.record(Wire::Command(*c));
         }
         while let Ok(Some(t)) = ports.telemetry.receive() {
             self.timing.seq[2].see(t.k);
             self.joiner.push_telemetry(&t);
-            self.record(|r| r.telemetry(&t));
+            self.record(Wire::Telemetry(*t));
             live.telemetry(now);
         }
         while let Ok(Some(g)) = ports.truth.receive() {
             self.timing.seq[3].see(g.k);
             self.joiner.push_truth(&g);
-            self.record(|r| r.truth(&g));
+            self.record(Wire::Truth(*g));
             live.truth(now, g.flags & protocol::flags::END_OF_RUN != 0);
             if let Some(ck) = current_k {
                 ck.store(g.k, Ordering::Relaxed);
@@ -340,6 +349,12 @@ impl Observed<'_> {
             }
         }
         self.events.see(&c, t);
+        for ch in self.events.changes.iter().skip(self.changes_sent) {
+            if let Some(tap) = self.tap.as_mut() {
+                tap.send(Wire::ParamChange(recording::param_change_of(ch)));
+            }
+        }
+        self.changes_sent = self.events.changes.len();
         self.settings.see(&self.events);
         self.sink.push(signals::row_of(&c, t), &self.events);
     }
@@ -416,6 +431,20 @@ pub fn attach(
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let dep = &a.dep;
     let ports = MonitorPorts::open(dep)?;
+    // Before the loop starts: a port that cannot be served is an error, not a silent run.
+    let live = match &a.foxglove {
+        Some(addr) => {
+            let l = LiveView::start(addr)?;
+            if a.print {
+                eprintln!(
+                    "monitor: live view on ws://{} (Foxglove WebSocket protocol)",
+                    l.addr
+                );
+            }
+            Some(l)
+        }
+        None => None,
+    };
     // Subscribers exist: now the loop may start (launcher), so not one cycle goes unseen.
     if let Some(f) = on_ready {
         f()?;
@@ -424,11 +453,12 @@ pub fn attach(
     let start_wall = std::time::SystemTime::now();
     let start = rt::now_ns();
     let rec_path = a.out.join("recording.mcap");
+    let wall_ns = start_wall
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i128)
+        .unwrap_or(0);
+    let offset_ns = wall_ns - start as i128;
     let rec = if a.record {
-        let wall_ns = start_wall
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos() as i128)
-            .unwrap_or(0);
         let text = match &a.scenario_file {
             Some(p) => Some((
                 p.display().to_string(),
@@ -437,10 +467,14 @@ pub fn attach(
             None => None,
         };
         let sc = text.as_ref().map(|(p, t)| (p.as_str(), t.as_str()));
-        Some(Recorder::create(&rec_path, wall_ns - start as i128, sc)?)
+        Some(Recorder::create(&rec_path, offset_ns, sc)?)
     } else {
         None
     };
+    let tap = (rec.is_some() || live.is_some())
+        .then(|| Tap::start(rec, live, offset_ns))
+        .transpose()
+        .context("starting the recorder thread")?;
     let csv_file = std::fs::File::create(a.out.join("signals.csv")).context("signals.csv")?;
     let mut obs = Observed {
         dep,
@@ -448,8 +482,8 @@ pub fn attach(
         joiner: CycleJoiner::default(),
         events: EventLog::default(),
         sink: RowSink::new(std::io::BufWriter::new(csv_file), a.judge_after_s),
-        rec,
-        rec_failed: None,
+        tap,
+        changes_sent: 0,
         first_t: None,
         sched: Vec::new(),
         settings: SettingsReader::start(dep),
@@ -571,20 +605,42 @@ fn report_attached(
     setup.append(&mut obs.sched);
     setup.push(("monitor timer floor".into(), floor_line));
     setup.push(("deployment".into(), a.dep.clone()));
-    if let Some(r) = obs.rec.take() {
-        match r.finish_with(&obs.events) {
-            Ok(n) => {
+    if let Some(tap) = obs.tap.take() {
+        let tail = recording::events_of(&obs.events)
+            .into_iter()
+            .map(Wire::Event);
+        let t = tap.finish(tail);
+        let dropped = if t.dropped > 0 {
+            format!(", {} NOT recorded (the writer fell behind)", t.dropped)
+        } else {
+            String::new()
+        };
+        match (&t.failed, t.recorded) {
+            (Some(e), _) => setup.push(("recording".into(), format!("FAILED, incomplete: {e}"))),
+            (None, Some(n)) => {
                 let mb = std::fs::metadata(rec_path).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
                 setup.push((
                     "recording".into(),
-                    format!("recording.mcap: {n} messages, {mb:.1} MB"),
+                    format!("recording.mcap: {n} messages, {mb:.1} MB{dropped}"),
                 ));
             }
-            Err(e) => obs.rec_failed = Some(e.to_string()),
+            (None, None) => {}
         }
-    }
-    if let Some(e) = &obs.rec_failed {
-        setup.push(("recording".into(), format!("FAILED, incomplete: {e}")));
+        if let Some(addr) = &a.foxglove {
+            setup.push((
+                "live view".into(),
+                format!(
+                    "Foxglove WebSocket on {addr}: {} messages logged, {} client(s) at the end{}",
+                    t.served,
+                    t.clients,
+                    if t.recorded.is_none() {
+                        dropped
+                    } else {
+                        String::new()
+                    }
+                ),
+            ));
+        }
     }
     setup.push(("join".into(), obs.joiner.stats.describe()));
     let changes: Vec<(u64, f64, String)> = obs

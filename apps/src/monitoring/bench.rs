@@ -582,6 +582,7 @@ pub fn bench_cmd(
             extra_setup: vec![],
             record: false,
             scenario_file: None,
+            foxglove: None,
         };
         attach(&a, None, None, None).map(|x| x.timing)
     };

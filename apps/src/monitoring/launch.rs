@@ -22,7 +22,12 @@ use transport::deployment;
 /// remove it when it starts ([`deployment::prune`]).
 pub const PRUNE_IDLE: std::time::Duration = std::time::Duration::from_secs(3600);
 
-pub fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
+pub fn launch(
+    path: &Path,
+    out: Option<PathBuf>,
+    no_plots: bool,
+    foxglove: Option<String>,
+) -> Result<()> {
     let p = scenario::prepare(path)?;
     let dep = p
         .file
@@ -213,6 +218,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
         extra_setup: vec![("scenario file".into(), cfg.clone())],
         record: true,
         scenario_file: Some(path.to_path_buf()),
+        foxglove,
     };
     let start_loop = || -> Result<()> {
         let plant = spawn(

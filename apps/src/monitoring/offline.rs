@@ -1,8 +1,10 @@
 //! The monitor's commands that need no running loop: `sim` (lockstep), `replay`, `results`,
 //! and what the live commands share with them (report files, the setup block, run folders).
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, bail, Context, Result};
+use monitor::recording::Recorder;
 use monitor::report::{self, Summary};
+use monitor::schema::Wire;
 use monitor::signals::{self, SignalRow};
 use monitor::timing::Timing;
 use monitor::{lockstep, metrics, plots, scenario};
@@ -18,13 +20,65 @@ pub fn stamp() -> String {
 }
 
 /// `monitor sim`: a scenario in lockstep, its report and plots.
-pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool) -> Result<()> {
+pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> Result<()> {
     let p = scenario::prepare(path)?;
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-sim", p.name)));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let mut rec = if record {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        // The lockstep's clock starts at 0: shown at the wall time of the simulation.
+        let wall = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as i128)
+            .unwrap_or(0);
+        let file = out.join("recording.mcap");
+        let r = Recorder::create(&file, wall, Some((&path.display().to_string(), &text)))
+            .with_context(|| format!("creating {}", file.display()))?;
+        Some(r)
+    } else {
+        None
+    };
+    let mut rec_err: Option<String> = None;
     let t0 = std::time::Instant::now();
-    let run = lockstep::run(&p);
+    let run = match rec.as_mut() {
+        None => lockstep::run(&p),
+        Some(r) => lockstep::run_observed(&p, lockstep::NoisePath::Everywhere, &mut |c| {
+            let mut put = |w: Wire| {
+                if rec_err.is_none() {
+                    if let Err(e) = r.put(&w) {
+                        rec_err = Some(e.to_string());
+                    }
+                }
+            };
+            if let Some(s) = c.sample {
+                put(Wire::Sample(s));
+            }
+            if let Some(x) = c.command {
+                put(Wire::Command(x));
+            }
+            if let Some(t) = c.telemetry {
+                put(Wire::Telemetry(t));
+            }
+            put(Wire::Truth(c.truth));
+        }),
+    };
     let wall = t0.elapsed().as_secs_f64();
+    if let Some(mut r) = rec.take() {
+        for (epoch, (k, _)) in (0u64..).zip(&run.changes) {
+            r.put(&Wire::ParamChange(monitor::schema::pb::ParamChange {
+                k: *k,
+                t: *k as f64 * PERIOD_S,
+                from_epoch: epoch,
+                to_epoch: epoch + 1,
+            }))?;
+        }
+        if let Some(e) = rec_err {
+            bail!("recording.mcap: {e}");
+        }
+        let n = r.finish()?;
+        println!("recording.mcap: {n} messages");
+    }
     write_signals(&out, &run.rows)?;
     let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
     let s = metrics::tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
@@ -107,7 +161,6 @@ pub fn replay_cmd(dir: &Path, scenario: Option<&Path>) -> Result<i32> {
     } else {
         dir.to_path_buf()
     };
-    let rec = monitor::recording::Recording::open(&file)?;
     let text = match scenario {
         Some(p) => Some((
             p,
@@ -115,10 +168,21 @@ pub fn replay_cmd(dir: &Path, scenario: Option<&Path>) -> Result<i32> {
         )),
         None => None,
     };
-    let r = monitor::replay::replay(&rec, text.as_ref().map(|(p, t)| (*p, t.as_str())))
+    let r = monitor::replay::replay(&file, text.as_ref().map(|(p, t)| (*p, t.as_str())))
         .map_err(|e| anyhow!("{}: {e}", file.display()))?;
     print!("{}", r.text());
+    if let Some(mb) = peak_memory_mb() {
+        println!("replay: peak memory {mb:.1} MB (VmHWM)");
+    }
     Ok(if r.ok() { 0 } else { 1 })
+}
+
+/// This process's peak resident memory so far, MB (Linux `VmHWM`).
+fn peak_memory_mb() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1e3)
 }
 
 /// `monitor results`: the lockstep study.

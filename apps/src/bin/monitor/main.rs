@@ -33,6 +33,10 @@ enum Cmd {
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
+        /// Also write recording.mcap (the four streams of every cycle, as a live run records
+        /// them, timing fields 0), which `monitor replay` replays.
+        #[arg(long)]
+        record: bool,
     },
     /// Attach to a running plant and controller: live view, then a report.
     Attach(AttachCli),
@@ -125,6 +129,10 @@ enum Cmd {
         /// Write no PNG plots (the report, signals.csv and the recording are written).
         #[arg(long)]
         no_plots: bool,
+        /// Also serve the streams live over the Foxglove WebSocket protocol on HOST:PORT
+        /// (Foxglove, Lichtblick, PlotJuggler); the usual port is 127.0.0.1:8765. Default: off.
+        #[arg(long, value_name = "HOST:PORT")]
+        foxglove: Option<String>,
     },
 }
 
@@ -136,14 +144,16 @@ fn main() {
             scenario,
             out,
             no_plots,
-        } => offline::sim(&scenario, out, no_plots).map(|_| 0),
+            record,
+        } => offline::sim(&scenario, out, no_plots, record).map(|_| 0),
         Cmd::Attach(a) => attach_cmd(a),
         Cmd::Scenario(a) => apps::monitoring::new_arm::scenario_cmd(&a).map(|_| 0),
         Cmd::Run {
             scenario,
             out,
             no_plots,
-        } => launch::launch(&scenario, out, no_plots).map(|_| 0),
+            foxglove,
+        } => launch::launch(&scenario, out, no_plots, foxglove).map(|_| 0),
         Cmd::Paths {
             prune: true,
             idle_s,
