@@ -2,6 +2,7 @@
 
 pub mod attach;
 pub mod bench;
+mod beside;
 pub mod dashboard;
 pub mod launch;
 pub mod new_arm;
