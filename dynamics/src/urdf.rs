@@ -31,9 +31,15 @@
 
 use crate::chain::{Inertial, JointKind, Link, SerialChain, PAYLOAD_PARAMS};
 use crate::model::{Manipulator, ParamError};
-use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+use nalgebra::Vector3;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
+
+mod tree;
+use tree::{
+    armature_of, check_locks, finite, inertial, is_movable, link_body, lock_values, motion, pose,
+    range, type_name, Pose, Tree,
+};
 
 /// Why a URDF cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -164,214 +170,6 @@ pub struct ChainSpec {
     pub warnings: Vec<String>,
 }
 
-fn finite(what: &str, v: &[f64]) -> Result<(), UrdfError> {
-    match v.iter().find(|x| !x.is_finite()) {
-        Some(x) => Err(UrdfError::NonFinite {
-            what: what.to_string(),
-            value: *x,
-        }),
-        None => Ok(()),
-    }
-}
-
-/// A rigid transform: a point x of the child frame is `rot · x + pos` in the parent's.
-#[derive(Debug, Clone, Copy)]
-struct Pose {
-    rot: Matrix3<f64>,
-    pos: Vector3<f64>,
-}
-
-impl Pose {
-    const IDENTITY: Pose = Pose {
-        rot: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
-        pos: Vector3::new(0.0, 0.0, 0.0),
-    };
-    fn then(&self, inner: &Pose) -> Pose {
-        Pose {
-            rot: self.rot * inner.rot,
-            pos: self.rot * inner.pos + self.pos,
-        }
-    }
-}
-
-/// The pose (xyz, rpy) of an element; URDF rpy is fixed-axis roll, pitch, yaw.
-fn pose(p: &urdf_rs::Pose, what: &str) -> Result<Pose, UrdfError> {
-    finite(what, &p.xyz.0)?;
-    finite(what, &p.rpy.0)?;
-    let [r, pi, y] = p.rpy.0;
-    Ok(Pose {
-        rot: *Rotation3::from_euler_angles(r, pi, y).matrix(),
-        pos: Vector3::from(p.xyz.0),
-    })
-}
-
-/// A link's inertial in the link's frame, with NaN refused.
-fn inertial(l: &urdf_rs::Link) -> Result<Inertial, UrdfError> {
-    let i = &l.inertial;
-    let what = format!("link {:?} inertial", l.name);
-    let t = &i.inertia;
-    finite(
-        &what,
-        &[i.mass.value, t.ixx, t.ixy, t.ixz, t.iyy, t.iyz, t.izz],
-    )?;
-    let p = pose(&i.origin, &what)?;
-    let local = Matrix3::new(
-        t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
-    );
-    Ok(Inertial {
-        mass: i.mass.value,
-        com: p.pos,
-        inertia: p.rot * local * p.rot.transpose(),
-    })
-}
-
-fn type_name(t: &urdf_rs::JointType) -> &'static str {
-    use urdf_rs::JointType as T;
-    match t {
-        T::Revolute => "revolute",
-        T::Continuous => "continuous",
-        T::Prismatic => "prismatic",
-        T::Fixed => "fixed",
-        T::Floating => "floating",
-        T::Planar => "planar",
-        T::Spherical => "spherical",
-    }
-}
-
-fn is_movable(t: &urdf_rs::JointType) -> bool {
-    !matches!(t, urdf_rs::JointType::Fixed)
-}
-
-/// The position range a file gives a joint: none for continuous joints, and none where lower
-/// and upper are both 0 (the format's default when `<limit>` is absent).
-fn range(j: &urdf_rs::Joint) -> Option<(f64, f64)> {
-    use urdf_rs::JointType as T;
-    let l = &j.limit;
-    match j.joint_type {
-        T::Revolute | T::Prismatic if !(l.lower == 0.0 && l.upper == 0.0) => {
-            Some((l.lower, l.upper))
-        }
-        _ => None,
-    }
-}
-
-/// The motion of a joint held at `value`, in its own frame.
-fn motion(j: &urdf_rs::Joint, value: f64) -> Pose {
-    use urdf_rs::JointType as T;
-    let axis = Vector3::from(j.axis.xyz.0);
-    if value == 0.0 || axis.norm() < 1e-12 {
-        return Pose::IDENTITY;
-    }
-    let a = axis.normalize();
-    match j.joint_type {
-        T::Revolute | T::Continuous => Pose {
-            rot: *Rotation3::from_axis_angle(&Unit::new_unchecked(a), value).matrix(),
-            pos: Vector3::zeros(),
-        },
-        T::Prismatic => Pose {
-            rot: Matrix3::identity(),
-            pos: a * value,
-        },
-        _ => Pose::IDENTITY,
-    }
-}
-
-/// The file's tree, indexed.
-struct Tree<'a> {
-    robot: &'a urdf_rs::Robot,
-    link: HashMap<&'a str, usize>,
-    /// Child joint indices per link index, in file order.
-    children: Vec<Vec<usize>>,
-    /// The joint whose child a link is.
-    parent: Vec<Option<usize>>,
-    root: usize,
-}
-
-impl<'a> Tree<'a> {
-    fn new(robot: &'a urdf_rs::Robot) -> Result<Self, UrdfError> {
-        let link: HashMap<&str, usize> = robot
-            .links
-            .iter()
-            .enumerate()
-            .map(|(i, l)| (l.name.as_str(), i))
-            .collect();
-        let mut children = vec![Vec::new(); robot.links.len()];
-        let mut parent: Vec<Option<usize>> = vec![None; robot.links.len()];
-        let find = |name: &str, joint: &str| {
-            link.get(name)
-                .copied()
-                .ok_or_else(|| UrdfError::MissingLink {
-                    joint: joint.to_string(),
-                    link: name.to_string(),
-                })
-        };
-        for (ji, j) in robot.joints.iter().enumerate() {
-            let p = find(&j.parent.link, &j.name)?;
-            let c = find(&j.child.link, &j.name)?;
-            if let Some(other) = parent[c] {
-                return Err(UrdfError::SeveralParents(
-                    j.child.link.clone(),
-                    format!("{}, {}", robot.joints[other].name, j.name),
-                ));
-            }
-            parent[c] = Some(ji);
-            children[p].push(ji);
-        }
-        let roots: Vec<usize> = (0..robot.links.len())
-            .filter(|&i| parent[i].is_none())
-            .collect();
-        let root = match roots.as_slice() {
-            [] => return Err(UrdfError::NoRoot),
-            [r] => *r,
-            many => {
-                return Err(UrdfError::SeveralRoots(
-                    many.iter()
-                        .map(|&i| robot.links[i].name.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", "),
-                ))
-            }
-        };
-        let t = Tree {
-            robot,
-            link,
-            children,
-            parent,
-            root,
-        };
-        // Every link reachable from the root (a loop of joints would leave some out).
-        let mut seen = vec![false; robot.links.len()];
-        let mut stack = vec![root];
-        while let Some(l) = stack.pop() {
-            seen[l] = true;
-            stack.extend(t.children[l].iter().map(|&j| t.child(j)));
-        }
-        if let Some(first) = seen.iter().position(|s| !s) {
-            let links: Vec<&str> = (first..robot.links.len())
-                .filter(|&i| !seen[i])
-                .map(|i| robot.links[i].name.as_str())
-                .collect();
-            return Err(UrdfError::Unconnected {
-                root: robot.links[root].name.clone(),
-                links: links.join(", "),
-            });
-        }
-        Ok(t)
-    }
-
-    fn child(&self, j: usize) -> usize {
-        self.link[self.robot.joints[j].child.link.as_str()]
-    }
-
-    fn joint(&self, j: usize) -> &'a urdf_rs::Joint {
-        &self.robot.joints[j]
-    }
-}
-
-fn link_body(b: &Option<Inertial>) -> Inertial {
-    b.unwrap_or(Inertial::ZERO)
-}
-
 impl ChainSpec {
     /// Reads a URDF file and reduces it with the defaults.
     pub fn from_file(path: &Path) -> Result<Self, UrdfError> {
@@ -403,147 +201,13 @@ impl ChainSpec {
 
     pub fn from_robot(robot: &urdf_rs::Robot, opts: &ChainOptions) -> Result<Self, UrdfError> {
         let tree = Tree::new(robot)?;
-        let names = |v: &mut dyn Iterator<Item = &str>| v.collect::<Vec<_>>().join(", ");
-        // The locks name joints of the file, with finite values within their ranges.
-        for (name, &value) in &opts.lock {
-            let Some(j) = robot.joints.iter().find(|j| &j.name == name) else {
-                return Err(UrdfError::UnknownLock {
-                    joint: name.clone(),
-                    known: names(&mut robot.joints.iter().map(|j| j.name.as_str())),
-                });
-            };
-            let bad = |why: String| UrdfError::BadLock {
-                joint: name.clone(),
-                value,
-                why,
-            };
-            if !value.is_finite() {
-                return Err(bad("not a finite number".into()));
-            }
-            use urdf_rs::JointType as T;
-            match j.joint_type {
-                T::Fixed => return Err(bad("a fixed joint has no position to lock".into())),
-                T::Floating | T::Planar | T::Spherical if value != 0.0 => {
-                    return Err(bad(format!(
-                        "a {} joint can only be locked at 0 (its origin)",
-                        type_name(&j.joint_type)
-                    )))
-                }
-                _ => {}
-            }
-            if let Some((lo, hi)) = range(j) {
-                if !(lo - 1e-12..=hi + 1e-12).contains(&value) {
-                    return Err(bad(format!("outside the joint's range [{lo}, {hi}]")));
-                }
-            }
-        }
+        check_locks(robot, opts)?;
         let free = |j: usize| {
             let jt = tree.joint(j);
             is_movable(&jt.joint_type) && !opts.lock.contains_key(&jt.name)
         };
-        // Which subtrees hold a free joint (children after parents in a reverse DFS order).
-        let mut order = Vec::with_capacity(robot.links.len());
-        let mut stack = vec![tree.root];
-        while let Some(l) = stack.pop() {
-            order.push(l);
-            stack.extend(tree.children[l].iter().map(|&j| tree.child(j)));
-        }
-        let mut holds_free = vec![false; robot.links.len()];
-        // The most free joints on one path down from each link.
-        let mut depth = vec![0usize; robot.links.len()];
-        for &l in order.iter().rev() {
-            holds_free[l] = tree.children[l]
-                .iter()
-                .any(|&j| free(j) || holds_free[tree.child(j)]);
-            depth[l] = tree.children[l]
-                .iter()
-                .map(|&j| usize::from(free(j)) + depth[tree.child(j)])
-                .max()
-                .unwrap_or(0);
-        }
-        // The path root → tip, as joint indices.
         let mut warnings = Vec::new();
-        let (tip, path) = match &opts.tip {
-            Some(t) => {
-                let Some(&tl) = tree.link.get(t.as_str()) else {
-                    return Err(UrdfError::UnknownTip {
-                        tip: t.clone(),
-                        known: names(&mut robot.links.iter().map(|l| l.name.as_str())),
-                    });
-                };
-                let mut path = Vec::new();
-                let mut at = tl;
-                while let Some(j) = tree.parent[at] {
-                    path.push(j);
-                    at = tree.link[tree.joint(j).parent.link.as_str()];
-                }
-                path.reverse();
-                (tl, path)
-            }
-            None => {
-                let mut at = tree.root;
-                let mut path = Vec::new();
-                loop {
-                    let live: Vec<usize> = tree.children[at]
-                        .iter()
-                        .copied()
-                        .filter(|&j| free(j) || holds_free[tree.child(j)])
-                        .collect();
-                    match live.as_slice() {
-                        [j] => {
-                            path.push(*j);
-                            at = tree.child(*j);
-                        }
-                        [] => break,
-                        many if !path.iter().any(|&j| free(j)) => {
-                            // Nothing moves yet: a base that carries several limbs (two
-                            // arms, wheels and an arm, legs and an arm). Follow the limb
-                            // with the most joints, the first in the file on a tie.
-                            let best = *many
-                                .iter()
-                                .max_by_key(|&&j| {
-                                    (
-                                        usize::from(free(j)) + depth[tree.child(j)],
-                                        std::cmp::Reverse(j),
-                                    )
-                                })
-                                .expect("many is not empty");
-                            warnings.push(format!(
-                                "link {:?} branches into {} subtrees with movable joints before \
-                                 any joint of the chain (through {}); the chain follows {:?}, \
-                                 the one with the most joints, and the others are locked (name a \
-                                 `tip` to choose)",
-                                robot.links[at].name,
-                                many.len(),
-                                names(&mut many.iter().map(|&j| tree.joint(j).name.as_str())),
-                                tree.joint(best).name
-                            ));
-                            path.push(best);
-                            at = tree.child(best);
-                        }
-                        many => {
-                            warnings.push(format!(
-                                "the chain ends at link {:?}: {} of its child subtrees hold movable \
-                                 joints (through {}); they are locked (name a `tip` to follow one)",
-                                robot.links[at].name,
-                                many.len(),
-                                names(&mut many.iter().map(|&j| tree.joint(j).name.as_str()))
-                            ));
-                            break;
-                        }
-                    }
-                }
-                // End at the last free joint: what lies beyond it is rigid anyway.
-                while let Some(&j) = path.last() {
-                    if free(j) {
-                        break;
-                    }
-                    path.pop();
-                }
-                let tip = path.last().map(|&j| tree.child(j)).unwrap_or(tree.root);
-                (tip, path)
-            }
-        };
+        let (tip, path) = tree.chain_path(opts, &free, &mut warnings)?;
         let chain_joints: Vec<usize> = path.iter().copied().filter(|&j| free(j)).collect();
         for &j in &chain_joints {
             let jt = tree.joint(j);
@@ -568,63 +232,13 @@ impl ChainSpec {
         if chain_joints.len() > protocol::MAX_JOINTS {
             return Err(UrdfError::TooMany(chain_joints.len(), protocol::MAX_JOINTS));
         }
-        let armature: Vec<f64> = match &opts.armature {
-            Armature::None => vec![0.0; chain_joints.len()],
-            Armature::All(a) => vec![*a; chain_joints.len()],
-            Armature::PerJoint(v) if v.len() == chain_joints.len() => v.clone(),
-            Armature::PerJoint(v) => {
-                return Err(UrdfError::Armature(format!(
-                    "{} values for a chain of {} joints",
-                    v.len(),
-                    chain_joints.len()
-                )))
-            }
-        };
-        if let Some(a) = armature.iter().find(|a| !(a.is_finite() && **a >= 0.0)) {
-            return Err(UrdfError::Armature(format!(
-                "{a}: must be finite and >= 0 (kg·m²)"
-            )));
-        }
-        // Lock values of every movable joint that is not a chain joint: explicit, then mimic of
-        // an explicit or defaulted one, then 0 clamped into the range.
+        let armature = armature_of(opts, chain_joints.len())?;
         let chain_index: HashMap<usize, usize> = chain_joints
             .iter()
             .enumerate()
             .map(|(i, &j)| (j, i))
             .collect();
-        let mut lock_value: HashMap<usize, (f64, &'static str)> = HashMap::new();
-        let clamp0 = |j: &urdf_rs::Joint| match range(j) {
-            Some((lo, hi)) => 0.0f64.clamp(lo.min(hi), hi.max(lo)),
-            None => 0.0,
-        };
-        for (ji, j) in robot.joints.iter().enumerate() {
-            if !is_movable(&j.joint_type) || chain_index.contains_key(&ji) {
-                continue;
-            }
-            if let Some(&v) = opts.lock.get(&j.name) {
-                lock_value.insert(ji, (v, "lock"));
-            }
-        }
-        for (ji, j) in robot.joints.iter().enumerate() {
-            if !is_movable(&j.joint_type)
-                || chain_index.contains_key(&ji)
-                || lock_value.contains_key(&ji)
-            {
-                continue;
-            }
-            let mimic = j.mimic.as_ref().and_then(|m| {
-                let mi = robot.joints.iter().position(|x| x.name == m.joint)?;
-                let master = lock_value.get(&mi).map(|v| v.0).or_else(|| {
-                    (!chain_index.contains_key(&mi)).then(|| clamp0(&robot.joints[mi]))
-                })?;
-                let v = m.multiplier.unwrap_or(1.0) * master + m.offset.unwrap_or(0.0);
-                v.is_finite().then_some(v)
-            });
-            match mimic {
-                Some(v) => lock_value.insert(ji, (v, "mimic")),
-                None => lock_value.insert(ji, (clamp0(j), "default")),
-            };
-        }
+        let lock_value = lock_values(robot, &chain_index, opts);
         for &j in &chain_joints {
             if tree.joint(j).mimic.is_some() {
                 warnings.push(format!(
