@@ -7,6 +7,7 @@ pub mod integrator;
 pub mod noise;
 pub mod offline;
 pub mod params;
+pub mod setup;
 pub mod sim;
 pub mod tick;
 pub mod wire;

@@ -10,12 +10,12 @@
 //! The real-time process and the lockstep simulation both drive exactly this, so a real-time run
 //! without misses follows the same trajectory as the lockstep run of the same seed.
 
-use crate::config::{NoiseConfig, PlantConfig};
 use crate::integrator::rk4;
-use crate::noise::{NoiseKind, NoiseSpec, SignalNoise};
-use dynamics::{Arm, Manipulator, Matrix, ParamError, Planar2, Vector};
+use crate::noise::SignalNoise;
+use dynamics::{Manipulator, Matrix, ParamError, Vector};
 use protocol::flags;
-use scenario::trajectory::Trajectory;
+
+pub use crate::setup::{PlantSetup, SetupError};
 
 /// The sample period, s. Fixed at 1 ms: the protocol, the estimator's weights and every report
 /// assume it.
@@ -217,254 +217,6 @@ impl<const N: usize> Actuator<N> {
     }
 }
 
-/// A validated plant, ready to run: what [`PlantSim::new`] takes.
-#[derive(Debug, Clone)]
-pub struct PlantSetup<M, const N: usize> {
-    pub params: ParamSet<M, N>,
-    /// |τ_j| is clipped to effort_j before it is applied (∞: no limit).
-    pub effort: [f64; N],
-    /// Each joint's position range, reported when left ([−∞, ∞]: none).
-    pub range: [[f64; 2]; N],
-    pub noise: [NoiseSpec; 3],
-    pub q0: [f64; N],
-    pub qd0: [f64; N],
-    pub substeps: u32,
-    /// What the plant should say at start-up about its setup (e.g. too few substeps).
-    pub notes: Vec<String>,
-    pub max_misses: u32,
-    pub budget_ns: u64,
-    pub seed: u64,
-}
-
-/// Why a `[plant]` section cannot be used.
-#[derive(Debug, thiserror::Error)]
-pub enum SetupError {
-    #[error("plant.params: {0}")]
-    Param(#[from] ParamError),
-    #[error("plant.{key}: {why}")]
-    Invalid { key: String, why: String },
-}
-
-fn invalid(key: &str, why: impl Into<String>) -> SetupError {
-    SetupError::Invalid {
-        key: key.into(),
-        why: why.into(),
-    }
-}
-
-impl<const N: usize> PlantSetup<Arm<N>, N> {
-    /// Validates a `[plant]` section for `arm` (resolved from its `model`, see
-    /// [`crate::config::PlantConfig::arm_spec`]). The SNR of noise is taken against the reference
-    /// over `duration_s` (q_ref for positions and velocities, the inverse-dynamics torque along
-    /// q_ref for torques).
-    pub fn new(
-        cfg: &PlantConfig,
-        arm: Arm<N>,
-        traj: &Trajectory,
-        duration_s: f64,
-        seed: u64,
-    ) -> Result<Self, SetupError> {
-        if traj.joints() != N {
-            return Err(invalid(
-                "model",
-                format!("the model has {N} joints, the trajectory {}", traj.joints()),
-            ));
-        }
-        let base = ParamSet {
-            model: arm,
-            noise_rms: [[0.0; N]; 3],
-            noisy: [false; 3],
-            safe_damping: cfg.safety.safe_damping,
-        };
-        if !(cfg.safety.safe_damping.is_finite() && cfg.safety.safe_damping >= 0.0) {
-            return Err(invalid("safety.safe_damping", "must be finite and >= 0"));
-        }
-        if cfg.safety.max_misses == 0 {
-            return Err(invalid("safety.max_misses", "must be >= 1"));
-        }
-        if !(1..=100_000).contains(&cfg.safety.budget_us) {
-            return Err(invalid("safety.budget_us", "must be 1..=100000 µs"));
-        }
-        if let Some(s) = cfg.substeps {
-            if !(1..=1000).contains(&s) {
-                return Err(invalid("substeps", "must be 1..=1000"));
-            }
-        }
-        let pairs: Vec<(&str, f64)> = cfg.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-        let mut params = base.with(&pairs)?;
-
-        let vecn =
-            |key: &str, v: &Option<Vec<f64>>, dflt: [f64; N]| -> Result<[f64; N], SetupError> {
-                match v {
-                    None => Ok(dflt),
-                    Some(v) if v.len() == N && v.iter().all(|x| x.is_finite()) => {
-                        Ok(std::array::from_fn(|j| v[j]))
-                    }
-                    Some(v) => Err(invalid(key, format!("needs {N} finite values, got {v:?}"))),
-                }
-            };
-        let r0 = traj.eval::<N>(0.0);
-        let q0 = vecn("q0", &cfg.q0, r0.q)?;
-        let qd0 = vecn("qd0", &cfg.qd0, r0.qd)?;
-
-        // Clean reference signals for the SNR.
-        let steps = (duration_s / TS).round().max(1.0) as usize;
-        let mut acc = [[0.0f64; N]; 3];
-        for i in 0..steps {
-            let r = traj.eval::<N>(i as f64 * TS);
-            let tau = params.model.inverse(
-                &Vector::<N>::from(r.q),
-                &Vector::<N>::from(r.qd),
-                &Vector::<N>::from(r.qdd),
-            );
-            for j in 0..N {
-                acc[0][j] += r.q[j] * r.q[j];
-                acc[1][j] += r.qd[j] * r.qd[j];
-                acc[2][j] += tau[j] * tau[j];
-            }
-        }
-        let clean_rms = acc.map(|a| a.map(|s| (s / steps as f64).sqrt()));
-        let sections = [&cfg.noise.q, &cfg.noise.qd, &cfg.noise.tau];
-        let default_sin = [173.0, 173.0, 211.0];
-        let mut noise = [NoiseSpec {
-            kind: NoiseKind::None,
-            sin_hz: 0.0,
-            hp_hz: 150.0,
-            quantum: 0.0,
-        }; 3];
-        for s in 0..3 {
-            let key = format!("noise.{}", SIGNALS[s].to_lowercase());
-            let (spec, rms) = noise_spec(&key, sections[s], clean_rms[s], default_sin[s])?;
-            noise[s] = spec;
-            params.noise_rms[s] = rms;
-            params.noisy[s] = spec.kind != NoiseKind::None;
-        }
-        // Postures for the stiffness: the start and ten points along the reference.
-        let postures: Vec<Vector<N>> = std::iter::once(Vector::<N>::from(q0))
-            .chain(
-                (0..10).map(|i| Vector::<N>::from(traj.eval::<N>(duration_s * i as f64 / 10.0).q)),
-            )
-            .collect();
-        let stable = crate::integrator::stable_substeps(
-            &params.model,
-            &postures,
-            TS,
-            crate::config::DEFAULT_SUBSTEPS,
-        );
-        let substeps = cfg.substeps.unwrap_or(stable);
-        let mut notes = Vec::new();
-        if substeps < stable {
-            notes.push(format!(
-                "substeps = {substeps} is below the {stable} this arm's damping over its inertia \
-                 needs for RK4 to stay stable; the simulation may blow up (and freeze)"
-            ));
-        }
-        let (lo, hi) = params.model.position_range();
-        let limits = params.model.effort_limits();
-        Ok(Self {
-            params,
-            effort: std::array::from_fn(|j| {
-                if cfg.effort_limit {
-                    limits[j]
-                } else {
-                    f64::INFINITY
-                }
-            }),
-            range: std::array::from_fn(|j| [lo[j], hi[j]]),
-            noise,
-            q0,
-            qd0,
-            substeps,
-            notes,
-            max_misses: cfg.safety.max_misses,
-            budget_ns: cfg.safety.budget_us * 1000,
-            seed,
-        })
-    }
-}
-
-impl PlantSetup<Arm<2>, 2> {
-    /// The paper's planar arm from a `[plant]` section (its `model` must be `planar2`).
-    pub fn planar2(
-        cfg: &PlantConfig,
-        traj: &Trajectory,
-        duration_s: f64,
-        seed: u64,
-    ) -> Result<Self, SetupError> {
-        if !cfg.model.eq_ignore_ascii_case("planar2") {
-            return Err(invalid("model", format!("{:?} is not planar2", cfg.model)));
-        }
-        let arm = Arm::planar2(Planar2::default()).expect("N = 2");
-        Self::new(cfg, arm, traj, duration_s, seed)
-    }
-}
-
-fn noise_spec<const N: usize>(
-    key: &str,
-    c: &NoiseConfig,
-    clean_rms: [f64; N],
-    default_sin: f64,
-) -> Result<(NoiseSpec, [f64; N]), SetupError> {
-    use crate::config::NoiseKindConfig as K;
-    let (kind, preset_snr) = match c.kind {
-        K::None => (NoiseKind::None, None),
-        K::Hp => (NoiseKind::HighPass, None),
-        K::White => (NoiseKind::White, None),
-        K::Hp30 => (NoiseKind::HighPass, Some(30.0)),
-        K::W30 => (NoiseKind::White, Some(30.0)),
-    };
-    let sin_hz = c.sin_hz.unwrap_or(default_sin);
-    if !(sin_hz.is_finite() && sin_hz > 0.0 && sin_hz < 500.0) {
-        return Err(invalid(&format!("{key}.sin_hz"), "must be in (0, 500) Hz"));
-    }
-    if !(c.hp_hz.is_finite() && c.hp_hz > 0.0 && c.hp_hz < 500.0) {
-        return Err(invalid(&format!("{key}.hp_hz"), "must be in (0, 500) Hz"));
-    }
-    if !(c.quantum.is_finite() && c.quantum >= 0.0) {
-        return Err(invalid(
-            &format!("{key}.quantum"),
-            "must be finite and >= 0",
-        ));
-    }
-    let spec = NoiseSpec {
-        kind,
-        sin_hz,
-        hp_hz: c.hp_hz,
-        quantum: c.quantum,
-    };
-    if kind == NoiseKind::None {
-        if c.snr_db.is_some() || c.rms.is_some() {
-            return Err(invalid(key, "kind = \"none\" takes neither snr_db nor rms"));
-        }
-        return Ok((spec, [0.0; N]));
-    }
-    let rms = match (c.snr_db.or(preset_snr), &c.rms) {
-        (Some(_), Some(_)) if c.snr_db.is_some() => {
-            return Err(invalid(key, "give snr_db or rms, not both"))
-        }
-        (_, Some(r)) => {
-            if r.len() != N || !r.iter().all(|x| x.is_finite() && *x >= 0.0) {
-                return Err(invalid(
-                    &format!("{key}.rms"),
-                    format!("needs {N} finite values >= 0, got {r:?}"),
-                ));
-            }
-            std::array::from_fn(|j| r[j])
-        }
-        (Some(snr), None) => {
-            if !(snr.is_finite() && (-20.0..=200.0).contains(&snr)) {
-                return Err(invalid(
-                    &format!("{key}.snr_db"),
-                    format!("must be in [-20, 200] dB, got {snr}"),
-                ));
-            }
-            clean_rms.map(|r| r * 10f64.powf(-snr / 20.0))
-        }
-        (None, None) => return Err(invalid(key, "noise needs snr_db or rms")),
-    };
-    Ok((spec, rms))
-}
-
 /// The simulated robot with its sensors.
 #[derive(Debug, Clone)]
 pub struct PlantSim<M, const N: usize> {
@@ -614,7 +366,8 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
 mod tests {
     use super::*;
     use crate::config::PlantConfig;
-    use scenario::trajectory::TrajectoryConfig;
+    use dynamics::Arm;
+    use scenario::trajectory::{Trajectory, TrajectoryConfig};
 
     fn setup(cfg: &PlantConfig) -> PlantSetup<Arm<2>, 2> {
         let tr = Trajectory::new(&TrajectoryConfig::default()).unwrap();
