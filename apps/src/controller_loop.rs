@@ -8,6 +8,7 @@
 use controller::wire::{self, CycleTimes};
 use controller::{Session, Took};
 use hdrhistogram::Histogram;
+use protocol::liveness::{self, Silence};
 use protocol::WireError;
 use protocol::{Sample, PERIOD_NS};
 use rt::WaitMode;
@@ -16,8 +17,9 @@ use std::sync::Arc;
 use transport::deployment::PeerState;
 use transport::ports::ControllerPorts;
 
-/// How long the sample stream may be silent before the controller asks whether the plant lives.
-pub const SILENCE_NS: u64 = 100 * PERIOD_NS;
+/// How long the sample stream may be silent before the controller asks whether the plant lives
+/// (the loop's shared rule).
+pub use protocol::liveness::SILENCE_NS;
 
 /// A sample the controller refuses to drive (another joint count, a malformed slice).
 #[derive(Debug, thiserror::Error)]
@@ -185,13 +187,12 @@ pub enum Verdict {
     Gone { died: bool },
 }
 
-/// The controller's view of the plant's liveness: fed the sample times, asked about the
-/// plant's node only after [`SILENCE_NS`] of silence (listing nodes is file-system work).
+/// The controller's view of the plant's liveness ([`protocol::liveness`]'s rules): fed the
+/// sample times, asked about the plant's node only after [`SILENCE_NS`] of silence.
 #[derive(Debug, Clone)]
 pub struct PlantWatch {
     pub seen_plant: bool,
-    last_sample_ns: u64,
-    last_check_ns: u64,
+    silence: Silence,
     said_stalled: bool,
 }
 
@@ -199,8 +200,7 @@ impl PlantWatch {
     pub fn new(now_ns: u64) -> Self {
         Self {
             seen_plant: false,
-            last_sample_ns: now_ns,
-            last_check_ns: now_ns,
+            silence: Silence::new(now_ns),
             said_stalled: false,
         }
     }
@@ -209,22 +209,17 @@ impl PlantWatch {
     pub fn heard(&mut self, now_ns: u64) {
         self.seen_plant = true;
         self.said_stalled = false;
-        self.last_sample_ns = now_ns;
+        self.silence.heard(now_ns);
     }
 
     /// How long the stream has been silent.
     pub fn silent_ns(&self, now_ns: u64) -> u64 {
-        now_ns.saturating_sub(self.last_sample_ns)
+        self.silence.silent_ns(now_ns)
     }
 
     /// Whether to ask for the plant's node state now (and if so, marks the question asked).
     pub fn due(&mut self, now_ns: u64) -> bool {
-        let due = now_ns.saturating_sub(self.last_sample_ns) >= SILENCE_NS
-            && now_ns.saturating_sub(self.last_check_ns) >= SILENCE_NS;
-        if due {
-            self.last_check_ns = now_ns;
-        }
-        due
+        self.silence.due(now_ns)
     }
 
     /// The verdict on a silence, from the plant's node state and whether its last sample
@@ -235,7 +230,7 @@ impl PlantWatch {
         }
         if state != PeerState::Alive {
             return Verdict::Gone {
-                died: state == PeerState::Dead || !plant_ended,
+                died: liveness::died(state, plant_ended),
             };
         }
         if self.said_stalled {
@@ -258,18 +253,6 @@ mod tests {
     use super::*;
 
     const MS: u64 = 1_000_000;
-
-    #[test]
-    fn a_silence_is_asked_about_only_after_100_ms_and_then_at_most_every_100_ms() {
-        let mut w = PlantWatch::new(0);
-        w.heard(10 * MS);
-        assert!(!w.due(109 * MS));
-        assert!(w.due(110 * MS));
-        assert!(!w.due(150 * MS), "asked again within 100 ms");
-        assert!(w.due(210 * MS));
-        w.heard(211 * MS);
-        assert!(!w.due(300 * MS));
-    }
 
     #[test]
     fn a_live_silent_plant_is_said_stalled_once_per_silence() {

@@ -5,19 +5,13 @@
 //! The rules:
 //! - A stream is asked about only after [`SILENCE_NS`] of silence, and at most once per
 //!   [`SILENCE_NS`] (listing a domain's nodes is file-system work).
-//! - A plant whose node is gone after its END_OF_RUN cycle ended its run; gone without it, it
-//!   died (its dead node may already have been cleaned up by another process, so "absent" alone
-//!   proves nothing).
+//! - A plant whose node is absent after its END_OF_RUN cycle ended its run; absent without it,
+//!   or dead, it died ([`protocol::liveness::died`], the controller's rule too).
 //! - A peer whose node this domain never showed (a loop on another host, seen through a
 //!   tunnel's mirror) is judged by its streams alone, after [`REMOTE_SILENCE_NS`].
 //! - The controller going is said once; the run goes on (the plant applies the safe torque).
 
-use protocol::PERIOD_NS;
-
-/// How long a stream may be silent before the monitor asks whether its publisher lives.
-pub const SILENCE_NS: u64 = 100 * PERIOD_NS;
-/// Silence after which a peer whose node this domain never showed is taken as gone.
-pub const REMOTE_SILENCE_NS: u64 = 2000 * PERIOD_NS;
+pub use protocol::liveness::{NodeState, REMOTE_SILENCE_NS, SILENCE_NS};
 
 /// A peer of the loop, by its node name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -33,14 +27,6 @@ impl Peer {
             Peer::Controller => "controller",
         }
     }
-}
-
-/// A peer's node as the domain shows it (transport's `PeerState`, without the dependency).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum NodeState {
-    Alive,
-    Dead,
-    Absent,
 }
 
 /// What the monitor concludes.
@@ -160,7 +146,7 @@ impl Liveness {
             return Verdict::Quiet;
         }
         match peer {
-            Peer::Plant if ended => Verdict::PlantEnded,
+            Peer::Plant if !protocol::liveness::died(state, ended) => Verdict::PlantEnded,
             Peer::Plant => Verdict::PlantDied(if state == NodeState::Dead {
                 "its node is dead (killed or crashed)"
             } else {
@@ -232,6 +218,12 @@ mod tests {
             l.judge(110 * MS, Peer::Plant, NodeState::Absent),
             Verdict::PlantEnded
         );
+        // A dead node is a death even after the end (it crashed while ending), as the
+        // controller judges it: the rule is protocol::liveness::died.
+        assert!(matches!(
+            l.judge(110 * MS, Peer::Plant, NodeState::Dead),
+            Verdict::PlantDied(_)
+        ));
         let mut l = local(0);
         assert_eq!(
             l.judge(110 * MS, Peer::Plant, NodeState::Absent),

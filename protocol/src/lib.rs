@@ -20,6 +20,7 @@ pub const PERIOD_NS: u64 = 1_000_000;
 pub const PERIOD_S: f64 = 1e-3;
 
 pub mod layout;
+pub mod liveness;
 
 /// Largest number of joints a message can carry.
 pub const MAX_JOINTS: usize = 8;

@@ -26,7 +26,7 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-use transport::deployment::{self, PeerState};
+use transport::deployment;
 use transport::ports::MonitorPorts;
 
 /// `monitor attach`'s command line.
@@ -348,13 +348,8 @@ pub fn attach(
     // The panel is sized for the arm's joints, so it starts with the first joined row.
     let mut want_dash = tty && a.print;
     let mut dash: Option<dashboard::Dashboard> = None;
-    let node_state = |peer: Peer| -> Result<NodeState> {
-        Ok(match deployment::peer_state(dep, peer.node_name())? {
-            PeerState::Alive => NodeState::Alive,
-            PeerState::Dead => NodeState::Dead,
-            PeerState::Absent => NodeState::Absent,
-        })
-    };
+    let node_state =
+        |peer: Peer| -> Result<NodeState> { Ok(deployment::peer_state(dep, peer.node_name())?) };
     let mut live = Liveness::new(start);
     let (mut last_live, mut last_plain) = (start, start);
     let mut failed: Option<String> = None;

@@ -113,17 +113,9 @@ impl NodeCensus {
     }
 }
 
-/// What iceoryx2 knows of a peer process, by node name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PeerState {
-    /// A node of that name holds its lock: the process lives (it may be stopped or slow).
-    Alive,
-    /// A node of that name exists but its lock is free: the process died without cleaning up
-    /// (SIGKILL, crash).
-    Dead,
-    /// No node of that name: never started, or exited cleanly.
-    Absent,
-}
+/// What iceoryx2 knows of a peer process, by node name (the loop's shared liveness rules:
+/// [`protocol::liveness`]).
+pub use protocol::liveness::NodeState as PeerState;
 
 /// The state of the peer whose node is named `node_name` in deployment `dep`. Lists the
 /// deployment's nodes (file-system work): call it when a stream has gone silent, not per cycle.
