@@ -466,31 +466,6 @@ pub fn read_str(buf: &[u8]) -> &str {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn strings_round_trip_and_truncate_on_char_boundary() {
-        let mut b = [0u8; 6];
-        assert_eq!(write_str(&mut b, "ZZ1R"), 4);
-        assert_eq!(read_str(&b), "ZZ1R");
-        // "aaaaé" is 6 bytes (é = 2 bytes); "aaaaaé" is 7 and must cut before é.
-        write_str(&mut b, "aaaaaé");
-        assert_eq!(read_str(&b), "aaaaa");
-    }
-
-    #[test]
-    fn messages_are_fixed_size_and_8_byte_aligned() {
-        assert_eq!(std::mem::align_of::<Sample>(), 8);
-        assert_eq!(
-            std::mem::size_of::<Sample>(),
-            8 * 3 + 8 + 3 * 8 * MAX_JOINTS
-        );
-        assert_eq!(std::mem::align_of::<Truth>(), 8);
-    }
-}
-
 /// The 64-byte message of `monitor bench`'s transport ping-pong.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[repr(C)]
@@ -567,5 +542,30 @@ mod joints_dispatch {
             };
             assert_eq!(got, want);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn strings_round_trip_and_truncate_on_char_boundary() {
+        let mut b = [0u8; 6];
+        assert_eq!(write_str(&mut b, "ZZ1R"), 4);
+        assert_eq!(read_str(&b), "ZZ1R");
+        // "aaaaé" is 6 bytes (é = 2 bytes); "aaaaaé" is 7 and must cut before é.
+        write_str(&mut b, "aaaaaé");
+        assert_eq!(read_str(&b), "aaaaa");
+    }
+
+    #[test]
+    fn messages_are_fixed_size_and_8_byte_aligned() {
+        assert_eq!(std::mem::align_of::<Sample>(), 8);
+        assert_eq!(
+            std::mem::size_of::<Sample>(),
+            8 * 3 + 8 + 3 * 8 * MAX_JOINTS
+        );
+        assert_eq!(std::mem::align_of::<Truth>(), 8);
     }
 }

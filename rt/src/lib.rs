@@ -356,59 +356,6 @@ pub fn machine_summary() -> Vec<(String, String)> {
     ]
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn integer_overflow_panics_in_the_build_the_tests_run() {
-        // `overflow-checks = true` in the workspace's release profile (the documented build):
-        // an overflow is a bug to be caught, not a wrap to be lived with.
-        let x: u64 = std::hint::black_box(u64::MAX);
-        let r = std::panic::catch_unwind(|| x + std::hint::black_box(1));
-        assert!(r.is_err(), "u64::MAX + 1 wrapped to {:?}", r.ok());
-    }
-
-    #[test]
-    fn out_of_range_priority_is_a_config_error() {
-        let cfg = RtConfig {
-            fifo_priority: Some(120),
-            ..Default::default()
-        };
-        assert_eq!(cfg.validate(), Err(RtConfigError::Priority(120)));
-    }
-
-    #[test]
-    fn overrides_replace_the_file_and_zero_priority_means_sched_other() {
-        let base = RtConfig::plant_default();
-        let o = RtOverrides {
-            fifo_priority: Some(0),
-            cpu: Some(1),
-            wait: Some(WaitMode::Poll),
-        };
-        let c = base.with_overrides(&o).unwrap();
-        assert_eq!(
-            (c.fifo_priority, c.cpu, c.wait),
-            (None, Some(1), WaitMode::Poll)
-        );
-        assert!(c.mlockall, "what is not overridden stays");
-        let bad = RtOverrides {
-            fifo_priority: Some(200),
-            ..Default::default()
-        };
-        assert_eq!(base.with_overrides(&bad), Err(RtConfigError::Priority(200)));
-    }
-
-    #[test]
-    fn sleeping_to_a_past_deadline_returns_at_once() {
-        // A deadline 1 s in the past must not sleep at all: well under the 1 s it would take
-        // if the time were taken as relative.
-        let t = now_ns();
-        sleep_until_ns(t.saturating_sub(1_000_000_000));
-        assert!(now_ns() - t < 500_000_000);
-    }
-}
-
 static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 extern "C" fn on_stop_signal(_sig: libc::c_int) {
@@ -509,5 +456,58 @@ impl std::str::FromStr for WaitMode {
             "sleep-poll" => Ok(Self::SleepPoll),
             _ => Err(format!("unknown wait mode {s:?} (event, poll, sleep-poll)")),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integer_overflow_panics_in_the_build_the_tests_run() {
+        // `overflow-checks = true` in the workspace's release profile (the documented build):
+        // an overflow is a bug to be caught, not a wrap to be lived with.
+        let x: u64 = std::hint::black_box(u64::MAX);
+        let r = std::panic::catch_unwind(|| x + std::hint::black_box(1));
+        assert!(r.is_err(), "u64::MAX + 1 wrapped to {:?}", r.ok());
+    }
+
+    #[test]
+    fn out_of_range_priority_is_a_config_error() {
+        let cfg = RtConfig {
+            fifo_priority: Some(120),
+            ..Default::default()
+        };
+        assert_eq!(cfg.validate(), Err(RtConfigError::Priority(120)));
+    }
+
+    #[test]
+    fn overrides_replace_the_file_and_zero_priority_means_sched_other() {
+        let base = RtConfig::plant_default();
+        let o = RtOverrides {
+            fifo_priority: Some(0),
+            cpu: Some(1),
+            wait: Some(WaitMode::Poll),
+        };
+        let c = base.with_overrides(&o).unwrap();
+        assert_eq!(
+            (c.fifo_priority, c.cpu, c.wait),
+            (None, Some(1), WaitMode::Poll)
+        );
+        assert!(c.mlockall, "what is not overridden stays");
+        let bad = RtOverrides {
+            fifo_priority: Some(200),
+            ..Default::default()
+        };
+        assert_eq!(base.with_overrides(&bad), Err(RtConfigError::Priority(200)));
+    }
+
+    #[test]
+    fn sleeping_to_a_past_deadline_returns_at_once() {
+        // A deadline 1 s in the past must not sleep at all: well under the 1 s it would take
+        // if the time were taken as relative.
+        let t = now_ns();
+        sleep_until_ns(t.saturating_sub(1_000_000_000));
+        assert!(now_ns() - t < 500_000_000);
     }
 }
