@@ -412,3 +412,36 @@ fn ramp_tunnel_names_a_busy_port_and_an_unreachable_peer_in_one_line() {
     }
     drop(held);
 }
+
+#[test]
+fn an_attach_in_another_domain_that_finds_no_plant_names_the_domain_and_the_tunnel() {
+    // What a remote watcher meets when its tunnel never connected: no plant ever appears in its
+    // domain. The failure names the domain it looked in and the likely cause, not an empty run.
+    let dir = tmp("domnoplant");
+    let dep = deployment("domnoplant");
+    let (file, _root, _prefix) = domain_file(&dir, "domnoplant");
+    let out = dir.join("att");
+    let o = monitor(
+        &[
+            "attach",
+            "--no-plots",
+            "--wait-plant",
+            "1",
+            "--deployment",
+            &dep,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &file,
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!("no plant in deployment {dep:?} within 1 s"))
+            && err.contains(&format!("domain of {}", file.display()))
+            && err.contains("tunnel"),
+        "{err}"
+    );
+    let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
+    assert!(report.contains("tunnel"), "{report}");
+}

@@ -395,8 +395,19 @@ pub fn attach(
             }
         }
         if !ending && live.no_plant_within(now, (a.wait_plant_s * 1e9) as u64) {
+            // In another domain (a loop on another host, through a tunnel) the likely cause is
+            // a tunnel that never connected: say where the monitor looked.
+            let hint = match deployment::domain_file() {
+                Some(f) => format!(
+                    " (in the iceoryx2 domain of {}: a loop on another host appears there only \
+                     once a tunnel between the hosts is connected and has mirrored its services; \
+                     check that the tunnel runs at both ends)",
+                    f.display()
+                ),
+                None => String::new(),
+            };
             failed = Some(format!(
-                "no plant in deployment {dep:?} within {} s",
+                "no plant in deployment {dep:?} within {} s{hint}",
                 a.wait_plant_s
             ));
             ending = true;
