@@ -42,6 +42,7 @@ fn monitor(args: &[&str], file: &Path) -> std::process::Output {
 
 #[test]
 fn a_launched_run_and_an_attach_meet_in_the_domain_of_a_config_file() {
+    let _rt = rt_exclusive();
     let dir = tmp("dom");
     let dep = deployment("dom");
     let (file, root, prefix) = domain_file(&dir, "dom");
@@ -186,6 +187,10 @@ fn metric(summary: &serde_json::Value, name: &str) -> serde_json::Value {
 
 #[test]
 fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
+    // Alone in this binary: a loop or two tunnels starting beside it on two cores starve the
+    // tunnels, and zenoh drops what it cannot send (CI, session 9: 98.5 % carried while
+    // another test's loop ran; alone, 5 of 5 runs complete).
+    let _rt = rt_exclusive();
     let tunnel = tunnel_binary();
     let dir = tmp("zenoh");
     let dep = deployment("zen");
@@ -369,6 +374,7 @@ fn per_second(dir: &Path, metric: &str) -> std::collections::BTreeMap<u64, Histo
 /// and the cause, instead of the tunnel's own error and backtrace.
 #[test]
 fn ramp_tunnel_names_a_busy_port_and_an_unreachable_peer_in_one_line() {
+    let _rt = rt_exclusive();
     let tunnel = tunnel_binary();
     let dir = tmp("tunnelcheck");
     let script = repo_root().join("clients/tunnel/ramp-tunnel");
