@@ -367,7 +367,9 @@ fn a_port_already_served_is_refused_before_the_loop_starts() {
 #[test]
 fn a_120_s_recording_replays_identically_in_constant_memory() {
     // The lockstep writes the recording (monitor sim --record: the four streams of every cycle,
-    // as a live run records them); replay streams it twice and reports its peak memory.
+    // as a live run records them); replay streams it twice and reports its peak memory. Not
+    // beside the live runs of this binary: its seconds of full CPU would starve their viewer.
+    let _rt = rt_exclusive();
     let dir = tmp("longrec");
     let scen = scenario(
         &dir,
