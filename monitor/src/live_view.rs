@@ -55,6 +55,10 @@ impl LiveView {
     /// Serves on `addr` (`HOST:PORT`; port 0 picks a free one, see [`LiveView::addr`]).
     pub fn start(addr: &str) -> Result<Self, LiveViewError> {
         let (host, port) = parse_addr(addr)?;
+        // A host name (not an IP address) is shown as the loopback address it usually is.
+        let ip = host
+            .parse()
+            .unwrap_or(std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST));
         let serve = |why: String| LiveViewError::Serve {
             addr: addr.to_string(),
             why,
@@ -84,12 +88,7 @@ impl LiveView {
             .tokio_runtime(runtime.handle())
             .start_blocking()
             .map_err(|e| serve(e.to_string()))?;
-        let addr = SocketAddr::new(
-            addr.rsplit_once(':')
-                .and_then(|(h, _)| h.trim_matches(['[', ']']).parse().ok())
-                .unwrap_or(std::net::Ipv4Addr::LOCALHOST.into()),
-            server.port(),
-        );
+        let addr = SocketAddr::new(ip, server.port());
         Ok(Self {
             _ctx: ctx,
             channels,

@@ -28,8 +28,9 @@ use std::path::Path;
 /// Name of the metadata record holding the scenario.
 pub const SCENARIO_METADATA: &str = "ramp.scenario";
 
-/// zstd level of the chunks. Level 3 keeps up with 4000 messages/s on one core beside a loaded
-/// loop; level 15 fell more than the subscribers' one second behind, and level 9 saved 7 %.
+/// zstd level of the chunks. On these protobuf streams levels 6–15 save 1 % over 3; 17 and 19
+/// save 10–12 % but compress at 2–3 MB/s, about what the 7-joint streams produce (BENCHMARKS.md
+/// "Recording size").
 pub const ZSTD_LEVEL: u32 = 3;
 
 /// Threads zstd compresses a chunk with. 0: on the recorder's own thread, which is already off

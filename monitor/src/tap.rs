@@ -8,7 +8,7 @@
 //! incomplete. A write error ends the recording (never the run), and the live view goes on.
 
 use crate::live_view::LiveView;
-use crate::recording::{Recorder, RecordingError};
+use crate::recording::Recorder;
 use crate::schema::{Encoder, Wire};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 
@@ -48,16 +48,11 @@ fn work(
         recorded: rec.as_ref().map(|_| 0),
         ..TapReport::default()
     };
-    let fail = |rep: &mut TapReport, rec: &mut Option<Recorder>, e: RecordingError| {
-        rep.failed.get_or_insert(e.to_string());
-        *rec = None;
-    };
     for w in rx {
         let e = enc.encode(&w);
-        if let Some(r) = rec.as_mut() {
-            if let Err(err) = r.write(&e) {
-                fail(&mut rep, &mut rec, err);
-            }
+        if let Some(Err(err)) = rec.as_mut().map(|r| r.write(&e)) {
+            rep.failed.get_or_insert(err.to_string());
+            rec = None;
         }
         if let Some(l) = &live {
             l.log(&e);
@@ -67,7 +62,9 @@ fn work(
     if let Some(r) = rec.take() {
         match r.finish() {
             Ok(n) => rep.recorded = Some(n),
-            Err(e) => fail(&mut rep, &mut None, e),
+            Err(e) => {
+                rep.failed.get_or_insert(e.to_string());
+            }
         }
     }
     if let Some(l) = live {

@@ -103,6 +103,22 @@ fn monitor_losses(out: &Path) -> Vec<(String, u64, u64)> {
         .collect()
 }
 
+/// `monitor replay DIR`'s stdout; fails unless it exits 0.
+fn replay_ok(dir: &Path, limit: Duration) -> String {
+    let r = run(
+        "monitor replay",
+        Command::new(bin("monitor")).arg("replay").arg(dir),
+        limit,
+    );
+    let text = String::from_utf8_lossy(&r.stdout).to_string();
+    assert!(
+        r.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    text
+}
+
 /// A truth value carried as f32 equals the CSV's f64 (printed to 9 decimals) within f32
 /// rounding: half an ulp of f32 is |x|·2⁻²⁴, the CSV's rounding 5e-10.
 fn f32_equal(got: f64, csv: f64) -> bool {
@@ -296,17 +312,7 @@ fn a_viewer_that_stops_reading_costs_the_run_nothing() {
         "{report}"
     );
     // The recording is whole: replay compares every answered cycle and finds it identical.
-    let r = run(
-        "monitor replay",
-        Command::new(bin("monitor")).arg("replay").arg(&out),
-        SECS(60),
-    );
-    let text = String::from_utf8_lossy(&r.stdout);
-    assert!(
-        r.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&r.stderr)
-    );
+    let text = replay_ok(&out, SECS(60));
     assert!(text.contains("identical"), "{text}");
     assert!(text.contains("replay: 6000 samples"), "{text}");
     // Every command the controller sent is in the recording: as many compared as answered.
@@ -387,17 +393,7 @@ fn a_120_s_recording_replays_identically_in_constant_memory() {
         SECS(300),
     );
     assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
-    let r = run(
-        "monitor replay",
-        Command::new(bin("monitor")).arg("replay").arg(&out),
-        SECS(300),
-    );
-    let text = String::from_utf8_lossy(&r.stdout);
-    assert!(
-        r.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&r.stderr)
-    );
+    let text = replay_ok(&out, SECS(300));
     assert!(
         text.contains("replay: 120000 samples")
             && text.contains("120000 commands compared, 0 differ"),
