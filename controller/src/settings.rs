@@ -285,6 +285,32 @@ mod tests {
     }
 
     #[test]
+    fn the_last_remembered_outcomes_are_kept_and_older_ones_forgotten() {
+        let mut d = desk();
+        for id in 1..=REMEMBERED as u64 + 1 {
+            let Decision::Reply(r) = d.decide(&req(ParamOp::Set, id, "window_s = -1"), id) else {
+                panic!("a negative window must be refused")
+            };
+            assert_eq!((r.id, r.accepted), (id, 0));
+        }
+        let outcome =
+            |d: &mut SettingsDesk<2>, id| match d.decide(&req(ParamOp::Outcome, id, ""), 9999) {
+                Decision::Reply(r) => r,
+                Decision::Apply(_) => panic!(),
+            };
+        assert_eq!(outcome(&mut d, 1).known, 0, "the oldest is forgotten");
+        let second = outcome(&mut d, 2);
+        assert_eq!((second.known, second.id, second.effective_k), (1, 2, 2));
+        assert_eq!(outcome(&mut d, REMEMBERED as u64 + 1).known, 1);
+        // A repeat of a remembered id gets its first outcome, even if it is valid now.
+        let Decision::Reply(again) = d.decide(&req(ParamOp::Set, 2, "window_s = 0.1"), 10_000)
+        else {
+            panic!("a remembered id must not be applied")
+        };
+        assert_eq!((again.accepted, again.effective_k), (0, 2));
+    }
+
+    #[test]
     fn assignments_quote_words_and_refuse_bad_keys() {
         let t = assignments(&["scheme=tdc".into(), "gains.pole=30".into()]).unwrap();
         assert_eq!(t, "scheme = \"tdc\"\ngains.pole = 30\n");

@@ -254,6 +254,35 @@ mod tests {
     }
 
     #[test]
+    fn the_last_remembered_outcomes_are_kept_and_older_ones_forgotten() {
+        // REMEMBERED + 1 rejected sets (ids 1..): the first is forgotten, the second is the
+        // oldest still known, and a repeat of it is answered, not decided again.
+        let mut d = desk();
+        for id in 1..=REMEMBERED as u64 + 1 {
+            let Decision::Reply(r) = d.decide(&req(ParamOp::Set, id, &[("FV1", -1.0)]), id) else {
+                panic!("a negative friction must be rejected");
+            };
+            assert_eq!((r.id, r.accepted), (id, 0));
+        }
+        let outcome =
+            |d: &mut ParamDesk<_, 2>, id| match d.decide(&req(ParamOp::Outcome, id, &[]), 9999) {
+                Decision::Reply(r) => r,
+                Decision::Apply(_) => panic!(),
+            };
+        assert_eq!(outcome(&mut d, 1).known, 0, "the oldest is forgotten");
+        let second = outcome(&mut d, 2);
+        assert_eq!((second.known, second.id, second.effective_k), (1, 2, 2));
+        let last = outcome(&mut d, REMEMBERED as u64 + 1);
+        assert_eq!((last.known, last.accepted), (1, 0));
+        // A repeated set of a remembered id gets its first outcome, even if it is valid now.
+        let Decision::Reply(again) = d.decide(&req(ParamOp::Set, 2, &[("FV1", 0.4)]), 10_000)
+        else {
+            panic!("a remembered id must not be applied");
+        };
+        assert_eq!((again.accepted, again.effective_k), (0, 2));
+    }
+
+    #[test]
     fn a_get_names_unknown_parameters() {
         let mut d = desk();
         let Decision::Reply(r) =
