@@ -283,11 +283,27 @@ fn controller_bode_prints_all_four_families() {
 #[test]
 fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_up() {
     let _rt = rt_exclusive();
+    // A run in which the plant itself slept through a miss run (the host stalled it) cannot
+    // tell what the kill cost: it is tried again, at most three times, and never passed.
+    let mut why = String::new();
+    for attempt in 1..=3 {
+        match kill_a_monitor_once(attempt) {
+            Ok(()) => return,
+            Err(e) => {
+                eprintln!("attempt {attempt} inconclusive: {e}");
+                why = e;
+            }
+        }
+    }
+    panic!("three runs in a row were stalled by the host: {why}");
+}
+
+fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {
     use e2e::Guarded;
     use std::process::Stdio;
     use std::time::Duration;
-    let dir = tmp("sigkill");
-    let dep = format!("kill{}", std::process::id());
+    let dir = tmp(&format!("sigkill{attempt}"));
+    let dep = format!("kill{}x{attempt}", std::process::id());
     let scen = dir.join("k.toml");
     std::fs::write(
         &scen,
@@ -388,12 +404,30 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
             .unwrap_or_else(|| panic!("no {after:?} in {closing}"))
     };
     let (misses, longest) = (field("cycles: "), field("longest run "));
+    let safe = s["deadline_misses"]["safe_torque_cycles"].as_u64().unwrap();
+    if longest >= 20 || safe > 0 {
+        // The plant's worst wake-up says whether it was on time while it missed: a controller
+        // silenced by the kill leaves an on-time plant without commands; a host stall of the
+        // plant itself makes it wake as late as the run is long.
+        let worst_us: f64 = closing
+            .split("worst wake-up ")
+            .nth(1)
+            .and_then(|r| r.split(' ').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("no worst wake-up in {closing}"));
+        if worst_us >= 1000.0 * (longest.max(20) - 1) as f64 {
+            return Err(format!(
+                "{closing} (the plant itself woke {worst_us} µs late)"
+            ));
+        }
+    }
     assert!(longest < 20, "a run of {longest} missed cycles: {closing}");
-    assert_eq!(s["deadline_misses"]["safe_torque_cycles"].as_u64(), Some(0));
+    assert_eq!(safe, 0, "{}", s["deadline_misses"]);
     assert!(s["events"]["safe_torque"].as_array().unwrap().is_empty());
     eprintln!(
         "plant deadline misses over the run: {misses} (longest run {longest}); second monitor saw {seen} cycles"
     );
+    Ok(())
 }
 
 #[test]

@@ -738,13 +738,15 @@ fn a_seven_joint_urdf_arm_runs_live_with_a_payload_change() {
     let header = header.lines().next().unwrap().to_string();
     assert!(header.contains("q7") && !header.contains("q8"), "{header}");
     assert_eq!(signal_rows(&out).len(), 3000);
-    // Driven, not left to the safe torque (misses are the host's, not asserted in size).
-    assert_eq!(
-        s["deadline_misses"]["safe_torque_cycles"].as_u64(),
-        Some(0),
-        "{}",
-        s["deadline_misses"]
+    // Driven, not left to the safe torque: a host stall can cost a few cycles (a repeat run
+    // had a 24-cycle miss run, 5 of them at the safe torque), a controller that does not drive
+    // the 7-joint samples costs all of them.
+    let dm = &s["deadline_misses"];
+    let (misses, safe) = (
+        dm["count"].as_u64().unwrap(),
+        dm["safe_torque_cycles"].as_u64().unwrap(),
     );
+    assert!(safe <= misses && misses < 750, "{dm}");
     assert!(
         !s["tracking"]["diverged"].as_bool().unwrap_or(true),
         "{}",
