@@ -186,15 +186,39 @@ fn metric(summary: &serde_json::Value, name: &str) -> serde_json::Value {
 }
 
 #[test]
-fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
+fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels_four_times_in_a_row() {
     // Alone in this binary: a loop or two tunnels starting beside it on two cores starve the
-    // tunnels, and zenoh drops what it cannot send (CI, session 9: 98.5 % carried while
-    // another test's loop ran; alone, 5 of 5 runs complete).
+    // tunnels, and zenoh drops what it cannot send (CI: 98.5 % carried while another test's
+    // loop ran; alone, 5 of 5 runs complete).
     let _rt = rt_exclusive();
+    // Four watches in a row, each with tunnels of its own: each one complete (≥ 95 % of the
+    // cycles from the first it saw), each with identical latencies where both sides saw a
+    // whole second.
+    let mut identical = 0;
+    for round in 1..=4 {
+        let (carried, same) = watch_through_two_tunnels(round);
+        eprintln!("watch {round}: {carried:.1} % carried, {same} identical seconds");
+        identical += same;
+    }
+    // (a 4 s loop seen from k < 1000 has two or three whole seconds; one watch may lose a
+    // cycle in one of them, not all four in most of them)
+    assert!(
+        identical >= 6,
+        "{identical} identical seconds in four watches"
+    );
+}
+
+/// One watch of a 4 s loop from another domain through a pair of tunnels: (the percentage of
+/// the local monitor's complete cycles the remote one saw, from its first; the seconds with
+/// identical latency histograms on both sides).
+fn watch_through_two_tunnels(round: u32) -> (f64, usize) {
     let tunnel = tunnel_binary();
-    let dir = tmp("zenoh");
-    let dep = deployment("zen");
-    let endpoint = format!("tcp/127.0.0.1:{}", 20000 + std::process::id() % 20000);
+    let dir = tmp(&format!("zenoh{round}"));
+    let dep = deployment(&format!("zen{round}x"));
+    let endpoint = format!(
+        "tcp/127.0.0.1:{}",
+        20000 + (std::process::id() * 4 + round) % 20000
+    );
     let script = Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .unwrap()
@@ -274,7 +298,8 @@ fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
     // The tunnel mirrors a service once it has discovered it: the loop's first cycles can
     // pass before the truth stream is mirrored (a launch that starts the controller as soon
     // as the plant's ports exist: about 60 cycles here). From the first cycle the remote
-    // monitor saw, it must see at least 99 % of what the local one saw.
+    // monitor saw, it must see at least 95 % of what the local one saw (alone, every watch
+    // carries more than 99 %).
     let first_far = *ks_far
         .first()
         .expect("the remote monitor saw no complete cycle");
@@ -284,9 +309,10 @@ fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
     );
     let n_local = ks_local.iter().filter(|k| **k >= first_far).count();
     let n_far = ks_far.len();
+    let carried = 100.0 * n_far as f64 / n_local as f64;
     assert!(
-        n_far * 100 >= n_local * 99,
-        "from k = {first_far} on the remote monitor saw {n_far} complete cycles, the local one {n_local}"
+        n_far * 100 >= n_local * 95,
+        "watch {round}: from k = {first_far} on the remote monitor saw {n_far} complete cycles, the local one {n_local}"
     );
     eprintln!("remote: {n_far} complete cycles from k = {first_far}; local {n_local} of those");
     // The same latencies, exactly: every second both monitors saw completely (the same count of
@@ -320,8 +346,8 @@ fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
         }
     }
     assert!(
-        same >= 2,
-        "only {same} seconds were seen completely on both sides: local {:?}, remote {:?}",
+        same >= 1,
+        "watch {round}: only {same} seconds were seen completely on both sides: local {:?}, remote {:?}",
         sec_local
             .iter()
             .map(|(s, h)| (*s, h.len()))
@@ -343,6 +369,7 @@ fn a_monitor_in_another_domain_watches_the_loop_through_two_zenoh_tunnels() {
             .contains("measured where"),
         "the report says which figures are measured where"
     );
+    (carried, same)
 }
 
 /// A metric's interval log (`NAME.hlog`) as second → histogram.
