@@ -649,6 +649,7 @@ fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
         SECS(60),
     );
     // Two plants one after the other; each waits for the controller's publisher.
+    let mut answered_in_time = 0;
     for i in 0..2 {
         let p = spawn_plant(&scen, &["--wait-controller", "10"], SECS(30)).wait();
         let err = String::from_utf8_lossy(&p.stderr);
@@ -664,6 +665,7 @@ fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
             misses < 750,
             "plant {i}: {misses} misses of 1500: the controller did not drive it"
         );
+        answered_in_time += 1500 - misses;
     }
     ctrl.signal(libc::SIGTERM);
     let c = ctrl.wait();
@@ -685,7 +687,12 @@ fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
                 .ok()
         })
         .unwrap_or_else(|| panic!("{cerr}"));
-    assert!(cycles >= 2 * 1500 - 2 * 750, "{cycles} cycles: {cerr}");
+    // Every command a plant took in time is one of the controller's cycles (a late one is a
+    // cycle too, and a plant's miss): between the plants' own count and the 3000 samples.
+    assert!(
+        (answered_in_time..=3000).contains(&cycles),
+        "{cycles} cycles, the plants took {answered_in_time} commands in time: {cerr}"
+    );
 }
 
 /// The 7-joint URDF arm through the same three binaries: a payload hot-swap mid-run, 7 joints
