@@ -1,0 +1,234 @@
+//! The machine's floors that `monitor bench` puts beside the loop: the bare transport (a 64-byte
+//! ping-pong between two processes at 1 ms, over iceoryx2 busy-poll and blocking events and over a
+//! Unix datagram socket) and the timer (cyclictest-like, at the plant's SCHED_FIFO priority).
+
+use super::hist;
+use anyhow::{anyhow, bail, Result};
+use hdrhistogram::Histogram;
+use iceoryx2::prelude::*;
+use protocol::{BenchPing, PERIOD_NS};
+use rt::{self, RtConfig};
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use transport::deployment::{self, Role};
+
+/// The peer of the ping-pong (a separate process): echoes every ping.
+pub fn peer(mode: &str, dep: &str, sock: Option<PathBuf>, cycles: u64) -> Result<()> {
+    let _ = rt::apply(&RtConfig {
+        fifo_priority: Some(70),
+        timer_slack_ns: Some(1),
+        ..Default::default()
+    });
+    match mode {
+        "uds" => {
+            let (me, them) = socks(&sock.ok_or_else(|| anyhow!("--sock needed"))?);
+            let s = UnixDatagram::bind(&them)?;
+            s.set_read_timeout(Some(Duration::from_secs(5)))?;
+            let mut buf = [0u8; 64];
+            for _ in 0..cycles {
+                let n = s.recv(&mut buf)?;
+                s.send_to(&buf[..n], &me)?;
+            }
+            Ok(())
+        }
+        "iox-poll" | "iox-event" => {
+            let node = deployment::node(dep, "bench-peer")?;
+            let ping = deployment::pubsub::<BenchPing>(&node, dep, Role::Samples)?;
+            let pong = deployment::pubsub::<BenchPing>(&node, dep, Role::Commands)?;
+            let ev_in = deployment::event(&node, dep, Role::SampleReady)?;
+            let ev_out = deployment::event(&node, dep, Role::CommandReady)?;
+            let sub = ping
+                .subscriber_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let publ = pong
+                .publisher_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let listener = ev_in
+                .listener_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let notifier = ev_out
+                .notifier_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let until = rt::now_ns() + cycles * PERIOD_NS + 10_000_000_000;
+            let mut done = 0;
+            while done < cycles && rt::now_ns() < until {
+                if let Ok(Some(p)) = sub.receive() {
+                    let _ = publ.send_copy(*p);
+                    let _ = notifier.notify();
+                    done += 1;
+                    continue;
+                }
+                if mode == "iox-event" {
+                    // SAFETY: the listener owns the descriptor and outlives this call.
+                    let fd = unsafe { listener.file_descriptor().native_handle() };
+                    if rt::wait_readable_until(fd, rt::now_ns() + PERIOD_NS) == rt::Woke::Readable {
+                        let _ = listener.try_wait(|_| {});
+                    }
+                } else {
+                    std::hint::spin_loop();
+                }
+            }
+            Ok(())
+        }
+        _ => bail!("unknown mode {mode}"),
+    }
+}
+
+fn socks(base: &Path) -> (PathBuf, PathBuf) {
+    (base.with_extension("a"), base.with_extension("b"))
+}
+
+/// Runs one ping-pong: this process pings at 1 ms absolute ticks, records round trips.
+pub(super) fn ping_pong(mode: &str, cycles: u64) -> Result<Histogram<u64>> {
+    let exe = std::env::current_exe()?;
+    let dep = format!("bench{}", std::process::id());
+    let sock = std::env::temp_dir().join(format!("ramp-bench-{}", std::process::id()));
+    let mut h = hist();
+    let _ = rt::apply(&RtConfig {
+        fifo_priority: Some(80),
+        timer_slack_ns: Some(1),
+        ..Default::default()
+    });
+    match mode {
+        "uds" => {
+            let (me, them) = socks(&sock);
+            let _ = std::fs::remove_file(&me);
+            let _ = std::fs::remove_file(&them);
+            let s = UnixDatagram::bind(&me)?;
+            s.set_read_timeout(Some(Duration::from_millis(500)))?;
+            let mut child = std::process::Command::new(&exe)
+                .args([
+                    "bench-peer",
+                    "--mode",
+                    mode,
+                    "--cycles",
+                    &cycles.to_string(),
+                    "--sock",
+                ])
+                .arg(&sock)
+                .spawn()?;
+            let t_wait = rt::now_ns() + 5_000_000_000;
+            while !them.exists() && rt::now_ns() < t_wait {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            let t0 = rt::now_ns() + 5_000_000;
+            let mut buf = [0u8; 64];
+            for k in 0..cycles {
+                let t = t0 + k * PERIOD_NS;
+                rt::sleep_until_ns(t);
+                s.send_to(&[7u8; 64], &them)?;
+                if s.recv(&mut buf).is_ok() {
+                    let _ = h.record(rt::now_ns().saturating_sub(t).max(1));
+                }
+            }
+            let _ = child.wait();
+            let _ = std::fs::remove_file(&me);
+            let _ = std::fs::remove_file(&them);
+        }
+        _ => {
+            let node = deployment::node(&dep, "bench")?;
+            let ping = deployment::pubsub::<BenchPing>(&node, &dep, Role::Samples)?;
+            let pong = deployment::pubsub::<BenchPing>(&node, &dep, Role::Commands)?;
+            let ev_out = deployment::event(&node, &dep, Role::SampleReady)?;
+            let ev_in = deployment::event(&node, &dep, Role::CommandReady)?;
+            let publ = ping
+                .publisher_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let sub = pong
+                .subscriber_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let notifier = ev_out
+                .notifier_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let listener = ev_in
+                .listener_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let mut child = std::process::Command::new(&exe)
+                .args([
+                    "bench-peer",
+                    "--mode",
+                    mode,
+                    "--cycles",
+                    &cycles.to_string(),
+                    "--deployment",
+                    &dep,
+                ])
+                .spawn()?;
+            let t_wait = rt::now_ns() + 5_000_000_000;
+            while (ping.dynamic_config().number_of_subscribers() < 1
+                || pong.dynamic_config().number_of_publishers() < 1)
+                && rt::now_ns() < t_wait
+            {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            std::thread::sleep(Duration::from_millis(50));
+            let t0 = rt::now_ns() + 5_000_000;
+            for k in 0..cycles {
+                let t = t0 + k * PERIOD_NS;
+                rt::sleep_until_ns(t);
+                let _ = publ.send_copy(BenchPing {
+                    seq: k,
+                    t_ns: t,
+                    pad: [0; 6],
+                });
+                let _ = notifier.notify();
+                let deadline = t + 500_000_000;
+                loop {
+                    if let Ok(Some(p)) = sub.receive() {
+                        if p.seq == k {
+                            let _ = h.record(rt::now_ns().saturating_sub(t).max(1));
+                            break;
+                        }
+                        continue;
+                    }
+                    let now = rt::now_ns();
+                    if now > deadline {
+                        break;
+                    }
+                    if mode == "iox-event" {
+                        // High-resolution bounded wait (never iceoryx2's tick-rounded timed_wait).
+                        // SAFETY: the listener owns the descriptor and outlives this call.
+                        let fd = unsafe { listener.file_descriptor().native_handle() };
+                        if rt::wait_readable_until(fd, deadline) == rt::Woke::Readable {
+                            let _ = listener.try_wait(|_| {});
+                        }
+                    } else {
+                        std::hint::spin_loop();
+                    }
+                }
+            }
+            let _ = child.wait();
+            drop((
+                publ, sub, notifier, listener, ping, pong, ev_in, ev_out, node,
+            ));
+            let _ = deployment::remove_if_idle(&dep);
+        }
+    }
+    // Back to SCHED_OTHER for the rest of the run.
+    rt::back_to_sched_other();
+    Ok(h)
+}
+
+pub(super) fn timer_floor(cycles: u64) -> Histogram<u64> {
+    let mut h = hist();
+    let _ = rt::apply(&RtConfig {
+        fifo_priority: Some(80),
+        timer_slack_ns: Some(1),
+        ..Default::default()
+    });
+    rt::timer_floor(PERIOD_NS, |k, lat| {
+        let _ = h.record(lat.max(1));
+        k + 1 < cycles
+    });
+    rt::back_to_sched_other();
+    h
+}
