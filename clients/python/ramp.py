@@ -1,7 +1,7 @@
 """Observe a live ramp deployment from Python with the official iceoryx2 package and ctypes.
 
 The four streams of the loop (samples, commands, telemetry, truth) as plain objects. The layouts
-are those of `docs/wire.md` / `protocol/include/ramp.h` (`ramp::Telemetry/v2`, version 1 of the others); the type names
+are those of `docs/wire.md` / `protocol/include/ramp.h` (`ramp::Telemetry/v3`, version 1 of the others); the type names
 are the versioned ones the Rust side registers (`ramp::Sample/v1`, ...), so iceoryx2 checks them
 when a service is opened. This module only subscribes: it never publishes anything the loop
 reads, and its node is not a member of the loop (`monitor run` does not count it as "in use").
@@ -60,11 +60,12 @@ class Telemetry(ctypes.Structure):
         ("after_gap", U32), ("q_ref", F64 * MAX_JOINTS), ("qd_ref", F64 * MAX_JOINTS),
         ("qdd_ref", F64 * MAX_JOINTS), ("e", F64 * MAX_JOINTS), ("tau", F64 * MAX_JOINTS),
         ("m_bar", F64 * MAT), ("n_bar", F64 * MAX_JOINTS), ("cond", F64), ("residual", F64),
+        ("m_rank", U32), ("reserved", U32),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "ramp::Telemetry/v2"
+        return "ramp::Telemetry/v3"
 
 
 class Truth(ctypes.Structure):

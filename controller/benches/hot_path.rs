@@ -29,12 +29,20 @@ fn settings(window: usize, bank: Vec<BankEntry>) -> EstimatorSettings {
     }
 }
 
-/// Fills an estimator with a smooth, exciting signal.
-fn filled<const N: usize>(e: &mut Estimator<N>, w: usize) {
+/// Fills an estimator with a smooth signal: exciting (each joint at a frequency of its own, so
+/// the window determines every direction of M̄ and the solve runs whole) or not (every joint
+/// at one frequency: M̄ is determined in a few directions only, the solve stops at the QR and
+/// the rank's SVD runs instead).
+fn filled<const N: usize>(e: &mut Estimator<N>, w: usize, exciting: bool) {
     for i in 0..=w + 1 {
         let t = i as f64 * TS;
         let q: [f64; N] = std::array::from_fn(|j| {
-            (3.0 + j as f64) * t + (7.0 + 3.0 * j as f64) * t * t + (11.0 * t + j as f64).sin()
+            let f = if exciting {
+                11.0 + 9.0 * j as f64
+            } else {
+                11.0
+            };
+            (3.0 + j as f64) * t + (7.0 + 3.0 * j as f64) * t * t + (f * t + j as f64).sin()
         });
         let tau: [f64; N] = std::array::from_fn(|j| (13.0 * t + j as f64).cos() * (1.0 + j as f64));
         e.push(&q, &tau);
@@ -115,14 +123,29 @@ fn estimator<const N: usize>(c: &mut Criterion, group: &str) {
     let mut g = c.benchmark_group(group);
     for w in [100usize, 200] {
         let mut e = Estimator::<N>::new(settings(w, default_bank())).unwrap();
-        filled(&mut e, w);
+        filled(&mut e, w, true);
         g.bench_function(format!("fir_bank_W{w}"), |b| {
             b.iter(|| black_box(e.assemble()))
         });
         let sys = e.assemble();
+        // (at 7 joints this window's condition is about 1e11: accepted at 1e12, so the whole
+        // solve runs)
+        let (est, rep) = solve(&sys, 1e12, &[1.0; N]);
+        assert!(
+            est.is_some() && rep.m_rank == N as u32,
+            "not exciting: {rep:?}"
+        );
         g.bench_function(format!("qr_solve_W{w}"), |b| {
             b.iter(|| black_box(solve(black_box(&sys), 1e12, &[1.0; N])))
         });
+        let mut dull = Estimator::<N>::new(settings(w, default_bank())).unwrap();
+        filled(&mut dull, w, false);
+        let sys_dull = dull.assemble();
+        if solve(&sys_dull, 1e8, &[1.0; N]).1.m_rank < N as u32 {
+            g.bench_function(format!("qr_rank_only_W{w}"), |b| {
+                b.iter(|| black_box(solve(black_box(&sys_dull), 1e8, &[1.0; N])))
+            });
+        }
         g.bench_function(format!("update_W{w}"), |b| b.iter(|| black_box(e.update())));
     }
     // The shipped noisy-scenario estimator: velocity regressor, W = 50, and the
@@ -146,7 +169,7 @@ fn estimator<const N: usize>(c: &mut Criterion, group: &str) {
         s.regressor = regressor;
         s.prefilter = prefilter;
         let mut e = Estimator::<N>::new(s).unwrap();
-        filled(&mut e, w);
+        filled(&mut e, w, true);
         let (q, qd, tau) = ([0.1; N], [0.2; N], [0.3; N]);
         g.bench_function(name, |b| {
             b.iter(|| {

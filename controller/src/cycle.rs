@@ -44,6 +44,8 @@ pub struct Output<const N: usize> {
     pub n_bar: SVector<f64, N>,
     pub cond: f64,
     pub residual: f64,
+    /// Directions of M̄ the window determined (the estimator's; 0 for schemes that estimate none).
+    pub m_rank: u32,
 }
 
 /// Why a `[controller]` section cannot be used.
@@ -428,6 +430,7 @@ impl<const N: usize> Controller<N> {
             n_bar,
             cond: self.report.cond,
             residual: self.report.residual,
+            m_rank: self.report.m_rank,
         }
     }
 }

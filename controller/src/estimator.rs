@@ -134,6 +134,11 @@ pub struct EstimateReport {
     pub cond: f64,
     /// ‖A x − b‖ / ‖b‖ of the raw least-squares solution (of the whole stacked system).
     pub residual: f64,
+    /// How many joint-space directions of M̄ the window determines (0..=N): N when the window
+    /// is accepted whole (`cond` ≤ `max_cond`); otherwise the numerical rank, at `max_cond`, of
+    /// the column-scaled q columns once the ∫g, ∫g·s columns are taken out, at most N − 1 (the
+    /// solve is then ILL_CONDITIONED, or M_HELD). 0 while warming up.
+    pub m_rank: u32,
 }
 
 /// The current estimate.
@@ -517,6 +522,7 @@ fn warming_up() -> EstimateReport {
         flags: flags::WARMING_UP,
         cond: 0.0,
         residual: 0.0,
+        m_rank: 0,
     }
 }
 

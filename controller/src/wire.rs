@@ -62,6 +62,7 @@ pub fn telemetry<const N: usize>(out: &Output<N>, t: &CycleTimes) -> Telemetry {
         after_gap: out.after_gap,
         cond: out.cond,
         residual: out.residual,
+        m_rank: out.m_rank,
         ..Telemetry::default()
     };
     for j in 0..N {
@@ -126,6 +127,7 @@ mod tests {
             n_bar: SVector::<f64, 2>::new(-1.0, 1.0),
             cond: 123.0,
             residual: 0.01,
+            m_rank: 1,
         };
         let t = CycleTimes {
             t_k_ns: 1000,
@@ -144,6 +146,7 @@ mod tests {
         let tel = telemetry(&out, &t);
         assert_eq!(tel.cycle_ns, 60, "send − receive = 1160 − 1100");
         assert_eq!((tel.lost, tel.flags, tel.cond), (3, out.flags, 123.0));
+        assert_eq!((tel.residual, tel.m_rank, tel.reserved), (0.01, 1, 0));
         // Row-major with stride MAX_JOINTS: M̄12 at [1], M̄21 at [MAX_JOINTS].
         assert_eq!(
             [

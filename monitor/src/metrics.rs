@@ -71,6 +71,9 @@ pub struct TrackingSummary {
     pub n_err_rms: Vec<f64>,
     /// Non-finite, or |e| above 1 rad after the transient.
     pub diverged: bool,
+    /// Judged cycles with telemetry by the rank of M̄ the estimator's window determined (index 0..=n; all at 0
+    /// for a scheme that estimates no M̄).
+    pub m_rank_cycles: Vec<u64>,
 }
 
 /// ‖M̄ − M‖_F / ‖M‖_F from the upper triangles (off-diagonal entries count twice).
@@ -195,6 +198,7 @@ pub struct TrackingAcc {
     mmax: f64,
     nsq: Vec<f64>,
     mcount: usize,
+    ranks: Vec<u64>,
 }
 
 impl TrackingAcc {
@@ -212,6 +216,7 @@ impl TrackingAcc {
             mmax: 0.0,
             nsq: Vec::new(),
             mcount: 0,
+            ranks: Vec::new(),
         }
     }
 
@@ -254,6 +259,12 @@ impl TrackingAcc {
                 self.nsq[j] += d * d;
             }
             self.mcount += 1;
+            if self.ranks.len() <= joints {
+                self.ranks.resize(joints + 1, 0);
+            }
+            if r.flags & protocol::flags::NO_TELEMETRY == 0 {
+                self.ranks[(r.m_rank as usize).min(joints)] += 1;
+            }
         }
         let prev = self.prev;
         if let Some(c) = self.changes.last_mut() {
@@ -334,6 +345,7 @@ impl TrackingAcc {
             m_rel_err_max: self.mmax,
             n_err_rms: self.nsq.iter().map(|v| (v / cnt).sqrt()).collect(),
             diverged,
+            m_rank_cycles: self.ranks.clone(),
         }
     }
 }

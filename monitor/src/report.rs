@@ -412,6 +412,17 @@ pub fn tracking_txt(tr: &TrackingSummary) -> String {
         tr.m_rel_err_max,
         per(&tr.n_err_rms, 3)
     );
+    let ranks = &tr.m_rank_cycles;
+    let total: u64 = ranks.iter().sum();
+    if ranks.iter().skip(1).any(|c| *c > 0) {
+        let n = ranks.len() - 1;
+        let lowest = ranks.iter().position(|c| *c > 0).unwrap_or(0);
+        let _ = writeln!(
+            o,
+            "  M̄ identified in full (rank {n} of {n}) on {:.1} % of judged cycles; lowest rank {lowest}",
+            100.0 * ranks[n] as f64 / total as f64
+        );
+    }
     o
 }
 

@@ -134,6 +134,7 @@ impl pb::Telemetry {
             n_bar: f32s(&t.n_bar[..n]),
             cond: t.cond as f32,
             residual: t.residual as f32,
+            m_rank: t.m_rank,
         }
     }
 }

@@ -3,7 +3,7 @@
 //!
 //! The joint count n is a run-time value (≤ `MAX_JOINTS`): the columns are generated per joint,
 //! `t, q1..qn, q1_ref..qn_ref, tau1..taun, m11_hat, m12_hat, … mnn_hat (upper triangle),
-//! m11 … mnn, n1_hat..nn_hat, n1..nn, cond, k, flags, epoch`.
+//! m11 … mnn, n1_hat..nn_hat, n1..nn, cond, m_rank, k, flags, epoch`.
 //!
 //! One name per quantity in code: `m_bar`, `n_bar` (the paper's M̄, N̄, as on the wire and in
 //! the controller). The CSV keeps the `_hat` column names users' tools already read.
@@ -44,6 +44,8 @@ pub struct SignalRow {
     /// True N at t_k.
     pub n: [f64; MAX_JOINTS],
     pub cond: f64,
+    /// Directions of M̄ the estimator's window determined (0..=n; 0 without telemetry).
+    pub m_rank: u32,
     /// Controller flags | plant flags.
     pub flags: u32,
     /// Plant parameter epoch.
@@ -64,6 +66,7 @@ impl Default for SignalRow {
             n_bar: [0.0; MAX_JOINTS],
             n: [0.0; MAX_JOINTS],
             cond: 0.0,
+            m_rank: 0,
             flags: 0,
             epoch: 0,
         }
@@ -123,6 +126,7 @@ pub fn row_of(c: &Cycle, t: f64) -> SignalRow {
         r.n_bar[..n].copy_from_slice(&tel.n_bar[..n]);
         SignalRow::set_m_from_wire(&mut r.m_bar, n, &tel.m_bar);
         r.cond = tel.cond;
+        r.m_rank = tel.m_rank;
         r.flags = g.flags | tel.flags;
     }
     r
@@ -143,7 +147,7 @@ pub fn header(n: usize) -> String {
     }
     h.extend((1..=n).map(|j| format!("n{j}_hat")));
     h.extend((1..=n).map(|j| format!("n{j}")));
-    h.extend(["cond", "k", "flags", "epoch"].map(String::from));
+    h.extend(["cond", "m_rank", "k", "flags", "epoch"].map(String::from));
     h.join(",")
 }
 
@@ -164,7 +168,11 @@ pub fn write_row(w: &mut impl Write, r: &SignalRow) -> std::io::Result<()> {
     {
         write!(w, ",{v:.6}")?;
     }
-    writeln!(w, ",{:.4e},{},{},{}", r.cond, r.k, r.flags, r.epoch)
+    writeln!(
+        w,
+        ",{:.4e},{},{},{},{}",
+        r.cond, r.m_rank, r.k, r.flags, r.epoch
+    )
 }
 
 /// Writes rows as CSV (the joint count of the first row; 2 for an empty run).
@@ -253,7 +261,7 @@ pub fn read_csv(text: &str) -> Result<Vec<SignalRow>, CsvError> {
         .find(|&n| header(n) == head)
         .ok_or_else(|| CsvError::Header(head.to_string()))?;
     let tl = n * (n + 1) / 2;
-    let cols = 1 + 3 * n + 2 * tl + 2 * n + 4;
+    let cols = 1 + 3 * n + 2 * tl + 2 * n + 5;
     let mut out = Vec::new();
     for (i, l) in lines.enumerate() {
         let v: Vec<&str> = l.split(',').collect();
@@ -303,13 +311,17 @@ pub fn read_csv(text: &str) -> Result<Vec<SignalRow>, CsvError> {
                 text: v[j].to_string(),
             })
         };
-        r.k = int(c + 1)?;
-        r.flags = u32::try_from(int(c + 2)?).map_err(|_| CsvError::Value {
-            row: i + 1,
-            col: c + 2,
-            text: v[c + 2].to_string(),
-        })?;
-        r.epoch = int(c + 3)?;
+        let int32 = |j: usize| -> Result<u32, CsvError> {
+            u32::try_from(int(j)?).map_err(|_| CsvError::Value {
+                row: i + 1,
+                col: j,
+                text: v[j].to_string(),
+            })
+        };
+        r.m_rank = int32(c + 1)?;
+        r.k = int(c + 2)?;
+        r.flags = int32(c + 3)?;
+        r.epoch = int(c + 4)?;
         out.push(r);
     }
     Ok(out)
@@ -360,10 +372,10 @@ mod tests {
     fn the_two_joint_header_is_the_documented_one() {
         assert_eq!(
             header(2),
-            "t,q1,q2,q1_ref,q2_ref,tau1,tau2,m11_hat,m12_hat,m22_hat,m11,m12,m22,n1_hat,n2_hat,n1,n2,cond,k,flags,epoch"
+            "t,q1,q2,q1_ref,q2_ref,tau1,tau2,m11_hat,m12_hat,m22_hat,m11,m12,m22,n1_hat,n2_hat,n1,n2,cond,m_rank,k,flags,epoch"
         );
-        // 7 joints: 1 + 3·7 + 2·28 + 2·7 + 4 = 96 columns.
-        assert_eq!(header(7).split(',').count(), 96);
+        // 7 joints: 1 + 3·7 + 2·28 + 2·7 + 5 = 97 columns.
+        assert_eq!(header(7).split(',').count(), 97);
     }
 
     #[test]

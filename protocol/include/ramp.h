@@ -83,8 +83,8 @@ _Static_assert(offsetof(ramp_Command, n) == 32, "ramp_Command.n");
 _Static_assert(offsetof(ramp_Command, flags) == 36, "ramp_Command.flags");
 _Static_assert(offsetof(ramp_Command, tau) == 40, "ramp_Command.tau");
 
-/* iceoryx2 type name: "ramp::Telemetry/v2" */
-#define RAMP_TYPE_NAME_TELEMETRY "ramp::Telemetry/v2"
+/* iceoryx2 type name: "ramp::Telemetry/v3" */
+#define RAMP_TYPE_NAME_TELEMETRY "ramp::Telemetry/v3"
 typedef struct ramp_Telemetry {
     uint64_t k;
     uint64_t t_k_ns;
@@ -105,8 +105,10 @@ typedef struct ramp_Telemetry {
     double n_bar[8];
     double cond;
     double residual;
+    uint32_t m_rank;
+    uint32_t reserved;
 } ramp_Telemetry;
-_Static_assert(sizeof(ramp_Telemetry) == 976, "ramp_Telemetry size");
+_Static_assert(sizeof(ramp_Telemetry) == 984, "ramp_Telemetry size");
 _Static_assert(_Alignof(ramp_Telemetry) == 8, "ramp_Telemetry alignment");
 _Static_assert(offsetof(ramp_Telemetry, k) == 0, "ramp_Telemetry.k");
 _Static_assert(offsetof(ramp_Telemetry, t_k_ns) == 8, "ramp_Telemetry.t_k_ns");
@@ -127,6 +129,8 @@ _Static_assert(offsetof(ramp_Telemetry, m_bar) == 384, "ramp_Telemetry.m_bar");
 _Static_assert(offsetof(ramp_Telemetry, n_bar) == 896, "ramp_Telemetry.n_bar");
 _Static_assert(offsetof(ramp_Telemetry, cond) == 960, "ramp_Telemetry.cond");
 _Static_assert(offsetof(ramp_Telemetry, residual) == 968, "ramp_Telemetry.residual");
+_Static_assert(offsetof(ramp_Telemetry, m_rank) == 976, "ramp_Telemetry.m_rank");
+_Static_assert(offsetof(ramp_Telemetry, reserved) == 980, "ramp_Telemetry.reserved");
 
 /* iceoryx2 type name: "ramp::Truth/v1" */
 #define RAMP_TYPE_NAME_TRUTH "ramp::Truth/v1"

@@ -78,6 +78,7 @@ pub fn layouts() -> Vec<TypeLayout> {
             q_ref: "double" j.clone(), qd_ref: "double" j.clone(), qdd_ref: "double" j.clone(),
             e: "double" j.clone(), tau: "double" j.clone(), m_bar: "double" d(MAT),
             n_bar: "double" j.clone(), cond: "double" s(), residual: "double" s(),
+            m_rank: "uint32_t" s(), reserved: "uint32_t" s(),
         ]),
         layout!(Truth, [
             k: "uint64_t" s(), t_k_ns: "uint64_t" s(), wake_ns: "uint64_t" s(),
@@ -206,7 +207,7 @@ mod tests {
                 t.fields.last().unwrap().name
             );
             assert_eq!(t.align, 8, "{}", t.rust);
-            // Versioned: "ramp::Name/vN" (Telemetry is v2: `after_gap` took its padding).
+            // Versioned: "ramp::Name/vN" (Telemetry is v3: v2's `after_gap` took its padding, v3 added `m_rank`).
             let version = t.type_name.rsplit_once("/v").map(|(_, v)| v.parse::<u32>());
             assert!(
                 t.type_name.starts_with("ramp::") && matches!(version, Some(Ok(v)) if v >= 1),

@@ -161,7 +161,7 @@ pub struct Command {
 /// What the controller thought in cycle k (controller → monitor).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("ramp::Telemetry/v2")]
+#[type_name("ramp::Telemetry/v3")]
 pub struct Telemetry {
     pub k: u64,
     pub t_k_ns: u64,
@@ -194,6 +194,12 @@ pub struct Telemetry {
     pub cond: f64,
     /// Relative residual ‖A x − b‖ / ‖b‖ of the raw solve.
     pub residual: f64,
+    /// (v3) How many joint-space directions of M̄ the estimator's window determined, 0..=n: n when
+    /// M̄ was identified in full, fewer when the window excites only some directions (then the
+    /// solve is ILL_CONDITIONED or holds M̄), 0 while warming up and for schemes that estimate no M̄.
+    pub m_rank: u32,
+    /// (v3) Zero; keeps the size a multiple of 8.
+    pub reserved: u32,
 }
 
 /// Ground truth of cycle k (plant → monitor only; the controller never sees it), published once
@@ -391,6 +397,8 @@ impl Default for Telemetry {
             n_bar: [0.0; MAX_JOINTS],
             cond: 0.0,
             residual: 0.0,
+            m_rank: 0,
+            reserved: 0,
         }
     }
 }

@@ -105,6 +105,22 @@ pub fn solve_toward<const N: usize>(
     } else {
         f64::INFINITY
     };
+    // The directions of M̄ the window determines: all N when the whole window is accepted,
+    // else the numerical rank, at max_cond, of the column-scaled q block of R (what the q
+    // columns hold beyond the ∫g, ∫g·s columns). Its SVD is paid only on the cycles that skip
+    // the full solve's.
+    rep.m_rank = if rep.cond <= max_cond {
+        N as u32
+    } else {
+        let mut qs = SMatrix::<f64, N, N>::zeros();
+        for l in 0..N {
+            for i in 0..l {
+                qs[(i, l)] = a[2 + l][2 + i];
+            }
+            qs[(l, l)] = rdiag[2 + l];
+        }
+        numerical_rank(&qs, max_cond).min(N as u32 - 1)
+    };
     // The N̄ block alone: its two columns' condition.
     let (n_hi, n_lo) = (
         rdiag[0].abs().max(rdiag[1].abs()),
@@ -195,24 +211,12 @@ pub fn solve_toward<const N: usize>(
     (Some(est), rep)
 }
 
-/// min ‖A M − D‖_F over symmetric M, for square A: by the SVD A = U Σ Vᵀ (one-sided Jacobi:
-/// A V = U Σ, pairs of columns rotated until orthogonal), M̃ = Vᵀ M V solves the problem
-/// entry-wise, M̃_ij = (σ_i E_ij + σ_j E_ji) / (σ_i² + σ_j²) with E = Uᵀ D V. None if some
-/// σ_i² + σ_j² is zero (M not determined) or the result is not finite.
-pub fn symmetric_ls<const N: usize>(
+/// The SVD A = U Σ Vᵀ of a square matrix by one-sided Jacobi (A V = U Σ: pairs of columns rotated
+/// until orthogonal), as (U, σ, V), U's columns unit (a zero column of U for a zero σ), σ in no
+/// particular order. Allocation-free.
+fn jacobi_svd<const N: usize>(
     a: &SMatrix<f64, N, N>,
-    d: &SMatrix<f64, N, N>,
-) -> Option<SMatrix<f64, N, N>> {
-    symmetric_ls_toward(a, d, None)
-}
-
-/// [`symmetric_ls`] plus μ‖M − P‖² with μ = (rel·σ_max)², for a symmetric prior `P` given as
-/// (P, rel): M̃_ij = (σ_i E_ij + σ_j E_ji + 2μ P̃_ij) / (σ_i² + σ_j² + 2μ), P̃ = Vᵀ P V.
-pub fn symmetric_ls_toward<const N: usize>(
-    a: &SMatrix<f64, N, N>,
-    d: &SMatrix<f64, N, N>,
-    prior: Option<(&SMatrix<f64, N, N>, f64)>,
-) -> Option<SMatrix<f64, N, N>> {
+) -> (SMatrix<f64, N, N>, [f64; N], SMatrix<f64, N, N>) {
     let mut u = *a;
     let mut v = SMatrix::<f64, N, N>::identity();
     for _sweep in 0..64 {
@@ -258,6 +262,42 @@ pub fn symmetric_ls_toward<const N: usize>(
             u.column_mut(p).unscale_mut(s);
         }
     }
+    (u, sigma, v)
+}
+
+/// How many of the square `a`'s singular values are at least its largest / `max_cond` (0 for
+/// a zero or non-finite matrix): its numerical rank at the condition the solve accepts.
+pub fn numerical_rank<const N: usize>(a: &SMatrix<f64, N, N>, max_cond: f64) -> u32 {
+    if !a.iter().all(|x| x.is_finite()) {
+        return 0;
+    }
+    let (_, sigma, _) = jacobi_svd(a);
+    let s_max = sigma.iter().copied().fold(0.0f64, f64::max);
+    if !(s_max > 0.0) {
+        return 0;
+    }
+    sigma.iter().filter(|s| **s * max_cond >= s_max).count() as u32
+}
+
+/// min ‖A M − D‖_F over symmetric M, for square A: by the SVD A = U Σ Vᵀ (one-sided Jacobi:
+/// A V = U Σ, pairs of columns rotated until orthogonal), M̃ = Vᵀ M V solves the problem
+/// entry-wise, M̃_ij = (σ_i E_ij + σ_j E_ji) / (σ_i² + σ_j²) with E = Uᵀ D V. None if some
+/// σ_i² + σ_j² is zero (M not determined) or the result is not finite.
+pub fn symmetric_ls<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    d: &SMatrix<f64, N, N>,
+) -> Option<SMatrix<f64, N, N>> {
+    symmetric_ls_toward(a, d, None)
+}
+
+/// [`symmetric_ls`] plus μ‖M − P‖² with μ = (rel·σ_max)², for a symmetric prior `P` given as
+/// (P, rel): M̃_ij = (σ_i E_ij + σ_j E_ji + 2μ P̃_ij) / (σ_i² + σ_j² + 2μ), P̃ = Vᵀ P V.
+pub fn symmetric_ls_toward<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    d: &SMatrix<f64, N, N>,
+    prior: Option<(&SMatrix<f64, N, N>, f64)>,
+) -> Option<SMatrix<f64, N, N>> {
+    let (u, sigma, v) = jacobi_svd(a);
     let e = u.transpose() * d * v;
     let s_max = sigma.iter().copied().fold(0.0f64, f64::max);
     let (mu2, pt) = match prior {

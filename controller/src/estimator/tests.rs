@@ -707,3 +707,62 @@ fn the_velocity_regressor_recovers_m_where_q_noise_biases_the_paper_s() {
     let filtered = err(&run_physical(Regressor::Position, 0.03, Some((40.0, 4))));
     assert!(filtered < noisy_p / 5.0, "{filtered} vs {noisy_p}");
 }
+
+#[test]
+fn the_numerical_rank_counts_singular_values_within_the_accepted_condition() {
+    let th = 0.7f64;
+    let (c, s) = (th.cos(), th.sin());
+    let rot = SMatrix::<f64, 3, 3>::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+    let other = SMatrix::<f64, 3, 3>::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c);
+    let with =
+        |sig: [f64; 3]| rot * SMatrix::<f64, 3, 3>::from_diagonal(&SVector::from(sig)) * other;
+    assert_eq!(numerical_rank(&with([2.0, 1.0, 0.5]), 1e8), 3);
+    // σ_min / σ_max = 5e-10: below 1 / max_cond at 1e8, within it at 1e10
+    assert_eq!(numerical_rank(&with([2.0, 1e-3, 1e-9]), 1e8), 2);
+    assert_eq!(numerical_rank(&with([2.0, 1e-3, 1e-9]), 1e10), 3);
+    assert_eq!(numerical_rank(&with([2.0, 0.0, 0.0]), 1e8), 1);
+    assert_eq!(numerical_rank(&SMatrix::<f64, 3, 3>::zeros(), 1e8), 0);
+    let mut bad = with([1.0, 1.0, 1.0]);
+    bad[(1, 2)] = f64::NAN;
+    assert_eq!(numerical_rank(&bad, 1e8), 0);
+}
+
+#[test]
+fn a_window_that_excites_one_joint_only_as_an_affine_motion_reports_the_rank_it_determines() {
+    // Three joints; joint 3's ∫g″q column is exactly ∫g·(a + b·s), the span of the N̄ columns,
+    // as a smooth motion's q̈ nearly is over a short window: M̄'s third direction is not
+    // determined, the other two are.
+    let f = 12;
+    let mut sys = System::<3>::zeros(f);
+    for r in 0..f {
+        let x = r as f64 / f as f64;
+        sys.phi[0][r] = 1.0 + 0.1 * x; // ∫g
+        sys.phi[1][r] = 0.3 * x - 0.2 * x * x; // ∫g·s
+        sys.phi[2][r] = (5.0 * x).sin(); // joint 1
+        sys.phi[3][r] = (9.0 * x + 1.0).cos(); // joint 2
+        sys.phi[4][r] = 0.5 * sys.phi[0][r] - 2.0 * sys.phi[1][r]; // joint 3: affine
+        for j in 0..3 {
+            sys.b[j][r] = sys.phi[2 + j][r] + 0.1 * sys.phi[0][r];
+        }
+    }
+    let w = [1.0; 3];
+    let (est, rep) = solve(&sys, 1e8, &w);
+    assert_eq!(rep.m_rank, 2, "{rep:?}");
+    assert!(
+        est.is_none() && rep.flags & flags::ILL_CONDITIONED != 0,
+        "{rep:?}"
+    );
+    // Given the M̄ in force, N̄ is still learned and M̄ held: the rank says how much was seen.
+    let held = SMatrix::<f64, 3, 3>::identity();
+    let (est, rep) = solve_given(&sys, 1e8, &w, Some(&held));
+    assert_eq!(rep.m_rank, 2);
+    assert!(est.is_some() && rep.flags & flags::M_HELD != 0, "{rep:?}");
+    // Joint 3 moving with content of its own: all three determined.
+    for r in 0..f {
+        let x = r as f64 / f as f64;
+        sys.phi[4][r] = (13.0 * x).sin() * x;
+    }
+    let (est, rep) = solve(&sys, 1e8, &w);
+    assert_eq!(rep.m_rank, 3, "{rep:?}");
+    assert!(est.is_some(), "{rep:?}");
+}

@@ -344,6 +344,7 @@ mod tests {
                 m_rel_err_max: 0.2,
                 n_err_rms: vec![0.0, 0.0],
                 diverged: !(max < 1.0),
+                m_rank_cycles: vec![],
             },
             cond_median: 1.0,
             cond_max: 1.0,
