@@ -419,7 +419,8 @@ pub fn tracking_txt(tr: &TrackingSummary) -> String {
         let lowest = ranks.iter().position(|c| *c > 0).unwrap_or(0);
         let _ = writeln!(
             o,
-            "  M̄ identified in full (rank {n} of {n}) on {:.1} % of judged cycles; lowest rank {lowest}",
+            "  M̄ identified in full (rank {n} of {n}) on {} of {total} judged cycles ({:.2} %); lowest rank {lowest}",
+            ranks[n],
             100.0 * ranks[n] as f64 / total as f64
         );
     }
@@ -466,6 +467,39 @@ pub fn metric_names() -> &'static [&'static str] {
 mod tests {
     use super::*;
     use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+
+    #[test]
+    fn the_tracking_text_counts_the_cycles_m_bar_was_identified_in_full() {
+        use crate::signals::SignalRow;
+        let row = |k: u64, rank: u32, telemetry: bool| {
+            let mut r = SignalRow {
+                k,
+                t: k as f64 * 1e-3,
+                m_rank: rank,
+                ..SignalRow::default()
+            };
+            r.m = [1.0; crate::signals::TRI];
+            r.m_bar = r.m;
+            if !telemetry {
+                r.flags |= protocol::flags::NO_TELEMETRY;
+            }
+            r
+        };
+        // 7 at full rank, 2 at rank 1, one without telemetry (not counted)
+        let mut rows: Vec<SignalRow> = (0..7).map(|k| row(k, 2, true)).collect();
+        rows.extend([row(7, 1, true), row(8, 1, true), row(9, 0, false)]);
+        let tr = crate::metrics::tracking(&rows, 0.0, &[], 0.004);
+        assert_eq!(tr.m_rank_cycles, vec![0, 2, 7]);
+        let text = tracking_txt(&tr);
+        assert!(
+            text.contains("M̄ identified in full (rank 2 of 2) on 7 of 9 judged cycles (77.78 %); lowest rank 1"),
+            "{text}"
+        );
+        // a scheme that estimates no M̄ (rank 0 throughout) gets no such line
+        let pid: Vec<SignalRow> = (0..5).map(|k| row(k, 0, true)).collect();
+        let text = tracking_txt(&crate::metrics::tracking(&pid, 0.0, &[], 0.004));
+        assert!(!text.contains("identified"), "{text}");
+    }
 
     #[test]
     fn hgrm_has_the_standard_footer_and_hlog_parses_back() {
