@@ -1,16 +1,16 @@
 //! The exploration tool behind the error split: runs a scenario in lockstep over seeds with each given
 //! `[controller]` section (TOML, replacing the file's) and prints mean / worst max |e|, RMS, the
 //! M̄11 90 % time after the first change and the diverged count. The tuning grids quoted in
-//! `monitor/src/results/mod.rs` (tdc, adrc) and the prefilter sweeps were run with it.
+//! `monitor/src/study/results/mod.rs` (tdc, adrc) and the prefilter sweeps were run with it.
 //!
 //! cargo run --release -p monitor --example explore -- SCENARIO NOISE SEEDS 'toml' ['toml' …]
 //!
 //! NOISE is none | hp30 | w30 (on q and τ). Environment: MODE=est (noise to the estimator only),
 //! ON=q|tau (noise on one signal only), QD=1 (the same noise on q̇), DEBUG=1 (print M̄, N̄ every
 //! 250 ms), NOISETEST=1 (RMS of hp noise through a 40 Hz low-pass, no run).
-use monitor::results::{variant_scenario, VARIANTS};
 use monitor::scenario::{prepare_parsed, Scenario};
-use monitor::{lockstep, metrics::tracking};
+use monitor::study::results::{variant_scenario, VARIANTS};
+use monitor::{metrics::tracking, study::lockstep};
 use std::path::Path;
 
 fn main() {

@@ -4,7 +4,7 @@
 //! The report, `summary.json` and the recording list these; their counts agree with the
 //! timing histograms because both consume the same ordered cycles.
 
-use crate::join::Cycle;
+use crate::cycle::Cycle;
 use protocol::flags;
 use serde::Serialize;
 

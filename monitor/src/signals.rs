@@ -8,7 +8,7 @@
 //! One name per quantity in code: `m_bar`, `n_bar` (the paper's M̄, N̄, as on the wire and in
 //! the controller). The CSV keeps the `_hat` column names users' tools already read.
 
-use crate::join::Cycle;
+use crate::cycle::Cycle;
 use protocol::{flags, MAX_JOINTS};
 use std::io::Write;
 

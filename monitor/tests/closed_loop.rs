@@ -8,7 +8,7 @@
 
 use controller::Scheme;
 use monitor::metrics::{self, TrackingSummary};
-use monitor::{lockstep, scenario};
+use monitor::{scenario, study::lockstep};
 use std::path::{Path, PathBuf};
 
 fn file(name: &str) -> PathBuf {

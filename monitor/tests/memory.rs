@@ -9,11 +9,11 @@
 //! issue's target, 20 MB over an hour.
 
 use monitor::events::EventLog;
-use monitor::join::CycleJoiner;
+use monitor::live::join::CycleJoiner;
+use monitor::live::sink::RowSink;
 use monitor::recording::Recorder;
 use monitor::schema::Wire;
 use monitor::signals;
-use monitor::sink::RowSink;
 use monitor::timing::Timing;
 use protocol::{flags, Command, Sample, Telemetry, Truth};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -101,7 +101,7 @@ fn cycle(k: u64) -> (Sample, Command, Option<Telemetry>, Truth) {
 
 /// What the monitor's attach loop does with each joined cycle.
 fn take(
-    cy: monitor::join::Cycle,
+    cy: monitor::live::join::Cycle,
     timing: &mut Timing,
     events: &mut EventLog,
     sink: &mut RowSink<std::io::Sink>,

@@ -1,6 +1,6 @@
 //! `monitor attach`, and the attach inside `monitor run` and `monitor bench`: joins a running
 //! loop's four streams into cycles in k order, shows them live, judges its peers' liveness
-//! ([`monitor::liveness`]), records, and writes the report. The decisions are the monitor
+//! ([`monitor::live::liveness`]), records, and writes the report. The decisions are the monitor
 //! library's (join, liveness, events, signals, report); this is their wiring to the ports.
 
 use super::beside::{FloorThread, SettingsReader};
@@ -8,16 +8,16 @@ use super::dashboard;
 use super::offline::{setup_block, write_reports};
 use anyhow::{anyhow, bail, Context, Result};
 use monitor::events::EventLog;
-use monitor::join::{Cycle, CycleJoiner};
-use monitor::live_view::LiveView;
-use monitor::liveness::{Liveness, NodeState, Peer, Verdict};
+use monitor::live::join::{Cycle, CycleJoiner};
+use monitor::live::live_view::LiveView;
+use monitor::live::liveness::{Liveness, NodeState, Peer, Verdict};
+use monitor::live::sink::RowSink;
+use monitor::live::tap::Tap;
 use monitor::plots;
 use monitor::recording::{self as recording, Recorder};
 use monitor::report;
 use monitor::schema::Wire;
 use monitor::signals::{self, SignalRow};
-use monitor::sink::RowSink;
-use monitor::tap::Tap;
 use monitor::timing::Timing;
 use protocol::PERIOD_S;
 use rt::{self, RtConfig};

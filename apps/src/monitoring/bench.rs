@@ -194,7 +194,7 @@ pub fn run(
     // Lockstep speed and allocations are measured elsewhere; the lockstep speed here too.
     let p = monitor::scenario::prepare(scenario)?;
     let t0 = std::time::Instant::now();
-    let run = monitor::lockstep::run(&p);
+    let run = monitor::study::lockstep::run(&p);
     let lockstep_x = run.cycles as f64 * PERIOD_S / t0.elapsed().as_secs_f64();
 
     let mut md = String::new();

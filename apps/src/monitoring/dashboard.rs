@@ -4,9 +4,9 @@
 //!
 //! Every joint has a line: its e, M̄_jj against the true M_jj, and a sparkline of |e| over the
 //! last refreshes; below, a sparkline of the sensor-to-actuator latency (the largest of each
-//! second so far). What it shows is `monitor::panel`; this file only draws it.
+//! second so far). What it shows is `monitor::live::panel`; this file only draws it.
 
-use monitor::panel::PanelState;
+use monitor::live::panel::PanelState;
 use monitor::signals::SignalRow;
 use monitor::timing::Timing;
 use ratatui::layout::{Constraint, Layout};

@@ -7,7 +7,7 @@ use monitor::report::{self, Summary};
 use monitor::schema::Wire;
 use monitor::signals::{self, SignalRow};
 use monitor::timing::Timing;
-use monitor::{lockstep, metrics, plots, scenario};
+use monitor::{metrics, plots, scenario, study::lockstep};
 use protocol::PERIOD_S;
 use std::path::{Path, PathBuf};
 
@@ -168,7 +168,7 @@ pub fn replay_cmd(dir: &Path, scenario: Option<&Path>) -> Result<i32> {
         )),
         None => None,
     };
-    let r = monitor::replay::replay(&file, text.as_ref().map(|(p, t)| (*p, t.as_str())))
+    let r = monitor::study::replay::replay(&file, text.as_ref().map(|(p, t)| (*p, t.as_str())))
         .map_err(|e| anyhow!("{}: {e}", file.display()))?;
     print!("{}", r.text());
     if let Some(mb) = peak_memory_mb() {
@@ -193,7 +193,7 @@ pub fn results(
     dir: &Path,
     duration: Option<f64>,
 ) -> Result<()> {
-    let (runs, wall) = monitor::results::write_study(seeds, out, figs, dir, duration)?;
+    let (runs, wall) = monitor::study::results::write_study(seeds, out, figs, dir, duration)?;
     println!("wrote {} ({runs} runs, {wall:.0} s)", out.display());
     Ok(())
 }

@@ -7,7 +7,7 @@
 //! not recorded and counted; the report says how many, and replay will say the recording is
 //! incomplete. A write error ends the recording (never the run), and the live view goes on.
 
-use crate::live_view::LiveView;
+use crate::live::live_view::LiveView;
 use crate::recording::Recorder;
 use crate::schema::{Encoder, Wire};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};

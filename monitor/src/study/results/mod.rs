@@ -1,10 +1,10 @@
 //! `monitor results`: the paper's three scenarios × noise × controllers × seeds in lockstep, and
 //! the table of RESULTS.md with the paper's claims beside each row.
 
-use crate::lockstep::{self, NoisePath};
 use crate::metrics::{tracking, TrackingSummary};
 use crate::scenario::{prepare_parsed, Scenario};
 use crate::signals::SignalRow;
+use crate::study::lockstep::{self, NoisePath};
 use controller::{ControllerConfig, Scheme};
 use plant::config::NoiseConfig;
 use scenario::ConfigError;

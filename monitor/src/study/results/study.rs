@@ -33,7 +33,7 @@ pub fn write_study(
     dir: &Path,
     duration: Option<f64>,
 ) -> Result<(usize, f64), StudyError> {
-    use crate::results as res;
+    use crate::study::results as res;
     use crate::{plots, scenario};
     let io = |what: &Path| {
         let w = what.display().to_string();

@@ -4,7 +4,7 @@
 //! the monitor's row); only the transport (memory instead of iceoryx2) and the clock (none)
 //! differ.
 
-use crate::join::Cycle;
+use crate::cycle::Cycle;
 use crate::scenario::{Built, Prepared};
 use crate::signals::{row_of, SignalRow};
 use controller::wire::CycleTimes;

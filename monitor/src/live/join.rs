@@ -22,24 +22,7 @@ use std::collections::BTreeMap;
 /// How many cycles the plant may move past a cycle before it is emitted incomplete (300 ms).
 pub const DEFAULT_HORIZON: u64 = 300;
 
-/// One joined cycle.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Cycle {
-    pub truth: Truth,
-    pub sample: Option<Sample>,
-    pub command: Option<Command>,
-    pub telemetry: Option<Telemetry>,
-    /// Cycles between the previous emitted one and this one whose truth never arrived.
-    pub lost_before: u64,
-    /// The first cycle of a restarted plant.
-    pub restart: bool,
-}
-
-impl Cycle {
-    pub fn k(&self) -> u64 {
-        self.truth.k
-    }
-}
+pub use crate::cycle::Cycle;
 
 /// What the joiner dropped or noticed, for the report.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
