@@ -82,7 +82,7 @@ class Truth(ctypes.Structure):
 
 
 # Sizes of docs/wire.md: a mismatch means this module and the protocol disagree.
-for _t, _size in ((Sample, 224), (Command, 104), (Telemetry, 976), (Truth, 840)):
+for _t, _size in ((Sample, 224), (Command, 104), (Telemetry, 984), (Truth, 840)):
     assert ctypes.sizeof(_t) == _size, f"{_t.__name__}: {ctypes.sizeof(_t)} bytes, wire says {_size}"
 
 STREAMS = (("samples", Sample), ("commands", Command), ("telemetry", Telemetry), ("truth", Truth))

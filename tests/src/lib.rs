@@ -503,6 +503,15 @@ pub fn signal_header(dir: &Path) -> Vec<String> {
         .collect()
 }
 
+/// The index of signals.csv's column `name` (tests read columns by name, so a column added
+/// elsewhere moves nothing they check).
+pub fn signal_col(dir: &Path, name: &str) -> usize {
+    let h = signal_header(dir);
+    h.iter()
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("no column {name:?} in {}: {h:?}", dir.display()))
+}
+
 /// Whether process `pid` runs: it exists and is not a zombie (a child whose parent was killed
 /// is a zombie until whoever adopted it reaps it).
 pub fn running(pid: i32) -> bool {

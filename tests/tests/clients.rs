@@ -49,6 +49,9 @@ fn the_python_client_sees_every_cycle_of_a_launched_run_as_the_report_does() {
     let scen = plain_scenario(&dir, "py", &dep, 4.0, "");
     let out = dir.join("run");
     let dump = dir.join("dump.jsonl");
+    // The binaries built before the watcher's 30 s wait starts (bin() builds them when stale:
+    // that once took longer than the wait).
+    let _ = bin("monitor");
     // The watcher first (it waits for the deployment), then the run: it must not refuse.
     let mut w = watcher(&dep, 30.0, &dump);
     let m = spawn_monitor_run(&scen, &out, SECS(90)).wait();

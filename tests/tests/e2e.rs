@@ -67,14 +67,20 @@ set = {{ ZZ1R = 8.0 }}
     let cycles = s["cycles"].as_u64().unwrap();
     assert_eq!(cycles, 3000);
     let rows = e2e::signal_rows(&out);
+    let (kc, fc, ec) = (
+        e2e::signal_col(&out, "k"),
+        e2e::signal_col(&out, "flags"),
+        e2e::signal_col(&out, "epoch"),
+    );
+    let m11c = e2e::signal_col(&out, "m11");
     assert_eq!(rows.len() as u64, cycles);
-    assert!(rows.iter().enumerate().all(|(i, r)| r[18] == i.to_string()));
+    assert!(rows.iter().enumerate().all(|(i, r)| r[kc] == i.to_string()));
     // Every cycle either had its command at the plant in time or is a counted miss, and the
     // plant's own count (its log) is the report's.
     let misses = s["deadline_misses"]["count"].as_u64().unwrap();
     let flagged = rows
         .iter()
-        .filter(|r| r[19].parse::<u32>().unwrap() & 1 != 0)
+        .filter(|r| r[fc].parse::<u32>().unwrap() & 1 != 0)
         .count() as u64;
     assert_eq!(
         flagged, misses,
@@ -110,14 +116,14 @@ set = {{ ZZ1R = 8.0 }}
         "acknowledged at k = {acked}"
     );
     let at = acked as usize;
-    let m11 = |i: usize| rows[i][10].parse::<f64>().unwrap();
+    let m11 = |i: usize| rows[i][m11c].parse::<f64>().unwrap();
     assert!(
         (m11(at) - m11(at - 1) - 4.1).abs() < 0.05,
         "true M11 jumps by 8 − 3.9 at k = {acked}"
     );
-    assert_eq!(rows[at - 1][20], "0");
-    assert_eq!(rows[at][20], "1");
-    assert!(rows[..at].iter().all(|r| r[20] == "0") && rows[at..].iter().all(|r| r[20] == "1"));
+    assert_eq!(rows[at - 1][ec], "0");
+    assert_eq!(rows[at][ec], "1");
+    assert!(rows[..at].iter().all(|r| r[ec] == "0") && rows[at..].iter().all(|r| r[ec] == "1"));
 
     // The interval log is readable by HdrHistogram tooling: one interval per second of the run.
     let log = std::fs::read(out.join("sensor_to_actuator.hlog")).unwrap();
@@ -658,9 +664,10 @@ fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
         // A miss changes the applied torque from that cycle on, so the runs are identical up to
         // the first cycle the plant flagged MISSED (bit 0): that prefix is compared, and it
         // must be long enough to mean something.
+        let fc = e2e::signal_col(&live_dir, "flags");
         let first_miss = a
             .iter()
-            .position(|r| r[19].parse::<u32>().unwrap() & 1 != 0)
+            .position(|r| r[fc].parse::<u32>().unwrap() & 1 != 0)
             .unwrap_or(a.len());
         tries.push((misses, first_miss));
         if first_miss < 150 {

@@ -94,9 +94,14 @@ set = {{ ZZ1R = 5.0 }}
     let cycles = s["cycles"].as_u64().unwrap();
     assert_eq!(cycles, 6000);
     assert_eq!(rows.len() as u64, cycles);
+    let (kc, fc, ec) = (
+        e2e::signal_col(&out, "k"),
+        e2e::signal_col(&out, "flags"),
+        e2e::signal_col(&out, "epoch"),
+    );
     for (i, r) in rows.iter().enumerate() {
         assert_eq!(
-            r[18].parse::<u64>().unwrap(),
+            r[kc].parse::<u64>().unwrap(),
             i as u64,
             "row {i} out of order"
         );
@@ -104,8 +109,8 @@ set = {{ ZZ1R = 5.0 }}
     // The epoch column changes exactly at the two changes.
     let steps: Vec<u64> = rows
         .windows(2)
-        .filter(|w| w[0][20] != w[1][20])
-        .map(|w| w[1][18].parse().unwrap())
+        .filter(|w| w[0][ec] != w[1][ec])
+        .map(|w| w[1][kc].parse().unwrap())
         .collect();
     assert_eq!(steps, ch);
     // Interval logs go forward in time.
@@ -178,7 +183,7 @@ set = {{ ZZ1R = 5.0 }}
     // Rows without telemetry are there, flagged, with the truth kept.
     let no_tel = rows
         .iter()
-        .filter(|r| r[19].parse::<u32>().unwrap() & (1 << 24) != 0)
+        .filter(|r| r[fc].parse::<u32>().unwrap() & (1 << 24) != 0)
         .count() as u64;
     assert!(no_tel >= big.2, "{no_tel} rows without telemetry");
 
@@ -432,7 +437,8 @@ fn a_killed_controller_costs_exactly_its_gap_and_a_new_one_takes_over() {
     // without them are the ones the plant flagged missed (the machine's stalls), not a silence.
     let rows = signal_rows(&out);
     let tail = &rows[rows.len() - 1000..];
-    let flag = |r: &Vec<String>| r[19].parse::<u32>().unwrap();
+    let fc = e2e::signal_col(&out, "flags");
+    let flag = |r: &Vec<String>| r[fc].parse::<u32>().unwrap();
     let tail_without = tail.iter().filter(|r| flag(r) & (1 << 24) != 0).count();
     let tail_missed = tail.iter().filter(|r| flag(r) & 1 != 0).count();
     assert!(
