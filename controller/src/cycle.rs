@@ -264,6 +264,12 @@ impl<const N: usize> Controller<N> {
         std::mem::swap(self, next);
     }
 
+    /// Each joint's inertia order as the scheme's own first second of estimates finds it (mf
+    /// only; reported, not applied).
+    pub fn found_scale(&self) -> Option<[f64; N]> {
+        self.part.found_scale()
+    }
+
     pub fn scheme(&self) -> Scheme {
         self.cfg.kind()
     }

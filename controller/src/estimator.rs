@@ -265,7 +265,15 @@ pub struct Estimator<const N: usize> {
     /// (0 without one).
     lp: Option<[LowPass<N>; 3]>,
     delay_s: f64,
+    /// The joint scale found from the windows themselves ([`Estimator::found_scale`]): Σ ln of
+    /// the raw solve's diagonal over full-rank windows, their count, and the updates so far.
+    found: ([f64; N], u32, u32),
 }
+
+/// Updates after the first full window over which [`Estimator::found_scale`] looks (1 s).
+pub const FIND_UPDATES: u32 = 1000;
+/// Full-rank windows [`Estimator::found_scale`] needs before it gives a scale.
+pub const FIND_MIN_WINDOWS: u32 = 50;
 
 impl<const N: usize> Estimator<N> {
     pub fn new(s: EstimatorSettings) -> Result<Self, EstimatorError> {
@@ -356,6 +364,7 @@ impl<const N: usize> Estimator<N> {
             weight: scale,
             lp,
             delay_s,
+            found: ([0.0; N], 0, 0),
             s,
         })
     }
@@ -473,6 +482,18 @@ impl<const N: usize> Estimator<N> {
             Some(&self.est.m),
             self.s.m_reg,
         );
+        if self.found.2 < FIND_UPDATES {
+            self.found.2 += 1;
+            if let Some(x) = &x {
+                let diag_ok = (0..N).all(|j| x.m[(j, j)] > 0.0 && x.m[(j, j)].is_finite());
+                if rep.m_rank == N as u32 && rep.flags & flags::M_HELD == 0 && diag_ok {
+                    for j in 0..N {
+                        self.found.0[j] += x.m[(j, j)].ln();
+                    }
+                    self.found.1 += 1;
+                }
+            }
+        }
         if let Some(x) = x {
             rep.flags |= self.bounded_step(&x);
         }
@@ -509,6 +530,16 @@ impl<const N: usize> Estimator<N> {
             self.est.m = SMatrix::from_fn(|i, j| scaled[(i, j)] * r[i] * r[j]);
         }
         fl
+    }
+
+    /// Each joint's inertia order as the estimator's own first second finds it: the geometric
+    /// mean of the raw solve's diagonal (before the step bound and the floor) over the windows
+    /// that determined M̄ in full, among the first [`FIND_UPDATES`] updates. None until
+    /// [`FIND_MIN_WINDOWS`] such windows were seen. Reported, not applied: the gains, bounds and
+    /// floor still follow `initial_m` (or 1).
+    pub fn found_scale(&self) -> Option<[f64; N]> {
+        let (sum, n, _) = &self.found;
+        (*n >= FIND_MIN_WINDOWS).then(|| sum.map(|s| (s / *n as f64).exp()))
     }
 
     /// Direct access for baselines that set the estimate themselves.

@@ -247,6 +247,13 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
         lp.wait(rtc.wait, poll_sleep_ns);
     };
     eprintln!("controller: {} cycles", lp.cycles);
+    if let Some(s) = lp.session.controller().found_scale() {
+        let s: Vec<String> = s.iter().map(|v| format!("{v:.4}")).collect();
+        eprintln!(
+            "controller: joint scale found by the estimator's first second (kg·m², reported, not applied): {}",
+            s.join(" / ")
+        );
+    }
     for (name, h) in [
         ("estimate_solve", &lp.h_estimate),
         ("controller_cycle", &lp.h_cycle),

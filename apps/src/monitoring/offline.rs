@@ -89,6 +89,18 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
         run.cycles as f64 * PERIOD_S / wall
     );
     print!("{}", report::tracking_txt(&s));
+    if let (Some(found), Some(first)) = (&run.found_scale, run.rows.first()) {
+        let n = first.joints;
+        let f: Vec<String> = found.iter().map(|v| format!("{v:.4}")).collect();
+        let m: Vec<String> = (0..n)
+            .map(|j| format!("{:.4}", first.m[signals::tri(n, j, j)]))
+            .collect();
+        println!(
+            "  joint scale found by the estimator's first second: {} kg·m² (diag M(q0): {}; reported, not applied)",
+            f.join(" / "),
+            m.join(" / ")
+        );
+    }
     let changes: Vec<(u64, f64, String)> = run
         .changes
         .iter()

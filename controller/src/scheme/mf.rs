@@ -241,6 +241,10 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
         self.est.push_full(&last.q, &last.qd, &last.tau);
     }
 
+    fn found_scale(&self) -> Option<[f64; N]> {
+        self.est.found_scale()
+    }
+
     fn terms(&self) -> Terms<N> {
         Terms {
             m_bar: self.est.estimate().m,

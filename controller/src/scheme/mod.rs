@@ -78,6 +78,11 @@ pub trait Part<const N: usize>: dyn_clone::DynClone + std::fmt::Debug + Send {
     fn window_s(&self) -> Option<f64> {
         None
     }
+    /// Each joint's inertia order found from the scheme's own estimates, for schemes that
+    /// estimate M̄ ([`crate::estimator::Estimator::found_scale`]).
+    fn found_scale(&self) -> Option<[f64; N]> {
+        None
+    }
 }
 
 dyn_clone::clone_trait_object!(<const N: usize> Part<N>);

@@ -20,6 +20,9 @@ pub struct LockstepRun {
     pub controller_changes: Vec<(u64, usize)>,
     /// Cycles simulated.
     pub cycles: u64,
+    /// The joint scale the controller found from its own first second of estimates (mf), at
+    /// the end of the run.
+    pub found_scale: Option<Vec<f64>>,
 }
 
 /// Where the measurement noise reaches the controller (the error split of `monitor results`). Only [`NoisePath::Everywhere`] is what a real controller gets.
@@ -52,6 +55,7 @@ pub fn run_observed(p: &Prepared, path: NoisePath, observe: &mut dyn FnMut(&Cycl
         changes: Vec::new(),
         controller_changes: Vec::new(),
         cycles: 0,
+        found_scale: None,
     };
     protocol::with_joints!(p.joints, N => match p.build::<N>() {
         Ok(b) => run_built(p, b, path, observe),
@@ -127,5 +131,6 @@ pub fn run_built<const N: usize>(
         changes,
         controller_changes,
         cycles: p.cycles,
+        found_scale: session.controller().found_scale().map(|s| s.to_vec()),
     }
 }
