@@ -57,12 +57,7 @@ pub fn stable_substeps<M: Manipulator<N>, const N: usize>(
             }
         }
         if jac.iter().all(|x| x.is_finite()) {
-            let r = jac
-                .complex_eigenvalues()
-                .iter()
-                .map(|e| e.norm())
-                .fold(0.0, f64::max);
-            rate = rate.max(r);
+            rate = rate.max(spectral_radius(jac));
         }
     }
     let need = (rate * dt / 1.5).ceil();
@@ -70,6 +65,25 @@ pub fn stable_substeps<M: Manipulator<N>, const N: usize>(
         (need as u32).clamp(floor, 1000)
     } else {
         floor
+    }
+}
+
+/// The spectral radius of `jac`, or an upper bound of it (the largest absolute row sum) when
+/// the Schur iteration does not converge within its limit. nalgebra's `complex_eigenvalues`
+/// iterates without one, and on an undamped arm's near-zero Jacobian (urdf-rs's sample robot)
+/// it never returned; the bound can only ask for more substeps, never fewer.
+fn spectral_radius(jac: nalgebra::DMatrix<f64>) -> f64 {
+    let bound = jac
+        .row_iter()
+        .map(|r| r.iter().map(|x| x.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    match jac.try_schur(f64::EPSILON, 10_000) {
+        Some(s) => s
+            .complex_eigenvalues()
+            .iter()
+            .map(|e| e.norm())
+            .fold(0.0, f64::max),
+        None => bound,
     }
 }
 
