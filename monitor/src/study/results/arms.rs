@@ -42,41 +42,46 @@ file's `<limit effort>`: `saturated` counts the cycles it clipped. max |e| and R
 scenario's `judge_after_s`.\n\n\
 | scenario | joints | q noise | controller | max \\|e\\| (rad) | worst joint | RMS e (rad) | M̄ rel. err | saturated | diverged |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    // (arm, q noise, controller, RMS e) of the published arms, for the findings below
-    let mut scores: Vec<(&str, String, String, f64)> = Vec::new();
+    // Every case first, then the runs on both cores, then the rows in the order of the cases.
+    let mut jobs: Vec<ArmJob> = Vec::new();
     for name in ARM_SCENARIOS {
         let path = dir.join(format!("{name}.toml"));
         let base = scenario::Scenario::load(&path)?;
         let published = name.starts_with("published-");
-        // Each case: a label and the settings written over the shipped ones.
-        let mut cases: Vec<(String, &str)> = Vec::new();
+        // Each case: a label, the settings written over the shipped ones, and whether M̄ is
+        // the scale mf's estimator found in the same case (the baselines' "found scale" rows).
+        let mut cases: Vec<(String, &str, bool)> = Vec::new();
         let shipped = base.controller.mf().map(|m| (m.regressor, m.window_s));
         if published {
             // No controller setting but the scheme: the defaults, and the paper's form.
             cases.push((
                 "mf (paper: position, T = 0.1 s)".into(),
                 "regressor = \"position\"\nwindow_s = 0.1",
+                false,
             ));
-            cases.push(("mf (defaults: velocity, T = 0.05 s)".into(), ""));
-            cases.push(("mf (defaults, m_reg = 0.01)".into(), "m_reg = 0.01"));
+            cases.push((DEFAULTS_LABEL.into(), "", false));
+            cases.push(("mf (defaults, m_reg = 0.01)".into(), "m_reg = 0.01", false));
         } else if let Some((controller::estimator::Regressor::Velocity, w)) = shipped {
             // A scenario shipped with the velocity regressor is also run with the paper's scheme.
             cases.push((
                 "mf (paper, T = 0.2 s)".into(),
                 "regressor = \"position\"\nwindow_s = 0.2",
+                false,
             ));
-            cases.push((format!("mf-v (as shipped, T = {w} s)"), ""));
+            cases.push((format!("mf-v (as shipped, T = {w} s)"), "", false));
         } else {
-            cases.push(("mf".into(), ""));
+            cases.push(("mf".into(), "", false));
         }
-        cases.push(("pid".into(), "scheme = \"pid\""));
+        cases.push(("pid".into(), "scheme = \"pid\"", false));
         if published {
-            // The model-free baselines engineers use, with their defaults, on arms nobody
-            // tuned anything for.
-            cases.push(("adrc".into(), "scheme = \"adrc\""));
-            cases.push(("tdc".into(), "scheme = \"tdc\""));
+            // The model-free baselines engineers use, with their defaults (M̄ = I), on arms
+            // nobody tuned anything for, and pid and adrc again with the scale mf found.
+            cases.push((FOUND_PID.into(), "scheme = \"pid\"", true));
+            cases.push(("adrc".into(), "scheme = \"adrc\"", false));
+            cases.push((FOUND_ADRC.into(), "scheme = \"adrc\"", true));
+            cases.push(("tdc".into(), "scheme = \"tdc\"", false));
         }
-        cases.push(("computed-torque".into(), "scheme = \"computed-torque\""));
+        cases.push(("computed-torque".into(), "scheme = \"computed-torque\"", false));
         // The published arms also with white noise on q (q̇ stays clean, as a velocity sensor's).
         let noises: &[Option<f64>] = if published {
             &[None, Some(ARM_Q_NOISE_RAD)]
@@ -84,7 +89,7 @@ scenario's `judge_after_s`.\n\n\
             &[None]
         };
         for &noise in noises {
-            for (label, settings) in &cases {
+            for (label, settings, found) in &cases {
                 let mut file = base.clone();
                 let overlay: toml::Table = toml::from_str(settings)
                     .map_err(|e| ConfigError::new(&path, format!("{label}: {e}")))?;
@@ -106,52 +111,164 @@ scenario's `judge_after_s`.\n\n\
                     }
                     None => "none".to_string(),
                 };
-                let scheme = file.controller.kind();
-                let p = scenario::prepare_parsed(&path, file)?;
-                let run = lockstep::run(&p);
-                let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
-                let t = tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
-                let (j, max) =
-                    t.overall
-                        .max
-                        .iter()
-                        .copied()
-                        .enumerate()
-                        .fold(
-                            (0, 0.0f64),
-                            |a, (j, v)| if v > a.1 || v.is_nan() { (j, v) } else { a },
-                        );
-                let rms = t.overall.rms.iter().copied().fold(0.0f64, f64::max);
-                let m_err = if scheme == Scheme::ComputedTorque {
-                    "-".to_string()
-                } else {
-                    format!("{:.3}", t.m_rel_err_rms)
-                };
-                let saturated = run
-                    .rows
-                    .iter()
-                    .filter(|r| r.flags & protocol::flags::SATURATED != 0)
-                    .count();
-                if published && scheme != Scheme::ComputedTorque {
-                    let r = if t.diverged { f64::INFINITY } else { rms };
-                    scores.push((name, noise_cell.clone(), label.clone(), r));
-                }
-                md.push_str(&format!(
-                    "| {name} | {} | {noise_cell} | {label} | {max:.5} | {} | {rms:.6} | {m_err} | {saturated} | {} |\n",
-                    p.joints,
-                    j + 1,
-                    if t.diverged { "**yes**" } else { "no" }
-                ));
+                jobs.push(ArmJob {
+                    name,
+                    path: path.clone(),
+                    file,
+                    label: label.clone(),
+                    noise_cell,
+                    found: *found,
+                });
             }
         }
     }
+    // The runs that do not wait for a found scale, then those that do.
+    let mut out: Vec<Option<ArmOutcome>> = par_map(&jobs, |j| {
+        (!j.found).then(|| run_arm_case(&j.path, j.file.clone()))
+    })
+    .into_iter()
+    .map(|r| r.transpose())
+    .collect::<Result<_, _>>()?;
+    let found_of = |j: &ArmJob, out: &[Option<ArmOutcome>]| {
+        jobs.iter()
+            .zip(out)
+            .find(|(d, _)| d.name == j.name && d.noise_cell == j.noise_cell && d.label == DEFAULTS_LABEL)
+            .and_then(|(_, o)| o.as_ref().and_then(|o| o.found_scale.clone()))
+    };
+    let second: Vec<(usize, scenario::Scenario)> = jobs
+        .iter()
+        .enumerate()
+        .filter(|(_, j)| j.found)
+        .filter_map(|(i, j)| {
+            let m = found_of(j, &out)?;
+            let mut file = j.file.clone();
+            file.controller.law.initial_m = Some(m);
+            Some((i, file))
+        })
+        .collect();
+    let later = par_map(&second, |(i, file)| {
+        run_arm_case(&jobs[*i].path, file.clone())
+    });
+    for ((i, _), o) in second.iter().zip(later) {
+        out[*i] = Some(o?);
+    }
+    // (arm, q noise, controller, RMS e) of the published arms, for the findings below
+    let mut scores: Vec<(&str, String, String, f64)> = Vec::new();
+    for (j, o) in jobs.iter().zip(&out) {
+        let published = j.name.starts_with("published-");
+        let Some(o) = o else {
+            md.push_str(&format!(
+                "| {} | - | {} | {} | no scale found | - | - | - | - | - |\n",
+                j.name, j.noise_cell, j.label
+            ));
+            continue;
+        };
+        if published && o.scheme != Scheme::ComputedTorque {
+            let r = if o.diverged { f64::INFINITY } else { o.rms };
+            scores.push((j.name, j.noise_cell.clone(), j.label.clone(), r));
+        }
+        let m_err = if o.scheme == Scheme::ComputedTorque {
+            "-".to_string()
+        } else {
+            format!("{:.3}", o.m_err)
+        };
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {:.5} | {} | {:.6} | {m_err} | {} | {} |\n",
+            j.name,
+            o.joints,
+            j.noise_cell,
+            j.label,
+            o.max,
+            o.worst_joint + 1,
+            o.rms,
+            o.saturated,
+            if o.diverged { "**yes**" } else { "no" }
+        ));
+    }
     md.push_str(&defaults_findings(&scores));
+    md.push_str(&armature_sweep(dir)?);
     Ok(md)
+}
+
+/// The label of mf with its defaults in the arms table.
+const DEFAULTS_LABEL: &str = "mf (defaults: velocity, T = 0.05 s)";
+/// The baselines with M̄ = diag(the scale mf's estimator found in its first second).
+const FOUND_PID: &str = "pid, M̄ = found scale";
+const FOUND_ADRC: &str = "adrc, M̄ = found scale";
+
+/// One run of the arms table.
+struct ArmJob {
+    name: &'static str,
+    path: std::path::PathBuf,
+    file: Scenario,
+    label: String,
+    noise_cell: String,
+    /// M̄ is mf's found scale in the same case, set once that run is done.
+    found: bool,
+}
+
+/// What one run of the arms table gives.
+struct ArmOutcome {
+    scheme: Scheme,
+    joints: usize,
+    max: f64,
+    worst_joint: usize,
+    rms: f64,
+    m_err: f64,
+    saturated: usize,
+    diverged: bool,
+    found_scale: Option<Vec<f64>>,
+}
+
+fn run_arm_case(path: &Path, file: Scenario) -> Result<ArmOutcome, StudyError> {
+    let scheme = file.controller.kind();
+    let p = crate::scenario::prepare_parsed(path, file)?;
+    let run = lockstep::run(&p);
+    let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
+    let t = tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
+    let (worst_joint, max) = t.overall.max.iter().copied().enumerate().fold(
+        (0, 0.0f64),
+        |a, (j, v)| if v > a.1 || v.is_nan() { (j, v) } else { a },
+    );
+    Ok(ArmOutcome {
+        scheme,
+        joints: p.joints,
+        max,
+        worst_joint,
+        rms: t.overall.rms.iter().copied().fold(0.0f64, f64::max),
+        m_err: t.m_rel_err_rms,
+        saturated: run
+            .rows
+            .iter()
+            .filter(|r| r.flags & protocol::flags::SATURATED != 0)
+            .count(),
+        diverged: t.diverged,
+        found_scale: run.found_scale,
+    })
 }
 
 /// Where mf with its defaults is not the best model-free controller on RMS e, arm by arm: the
 /// findings of the published arms, computed from their rows.
 fn defaults_findings(scores: &[(&str, String, String, f64)]) -> String {
+    let mut o = findings_against(
+        scores,
+        "pid, adrc, tdc, all with their defaults: M̄ = I",
+        |l| !l.contains("found scale"),
+    );
+    o.push_str(&findings_against(
+        scores,
+        "pid and adrc with M̄ = the scale mf found in the same case",
+        |l| l.contains("found scale"),
+    ));
+    o
+}
+
+/// [`defaults_findings`] against the baselines whose labels `baseline` accepts.
+fn findings_against(
+    scores: &[(&str, String, String, f64)],
+    what: &str,
+    baseline: impl Fn(&str) -> bool,
+) -> String {
     let defaults = |l: &str| l.starts_with("mf (defaults");
     let mut lose = Vec::new();
     let mut win = 0;
@@ -172,7 +289,7 @@ fn defaults_findings(scores: &[(&str, String, String, f64)]) -> String {
         cases += 1;
         let better: Vec<String> = of_case
             .iter()
-            .filter(|s| !s.2.starts_with("mf") && s.3 < mine.3)
+            .filter(|s| !s.2.starts_with("mf") && baseline(&s.2) && s.3 < mine.3)
             .map(|s| format!("{} {:.6}", s.2, s.3))
             .collect();
         if better.is_empty() {
@@ -186,8 +303,7 @@ fn defaults_findings(scores: &[(&str, String, String, f64)]) -> String {
         }
     }
     let mut o = format!(
-        "\nmf with its defaults has the lowest RMS e of the model-free controllers (pid, adrc, tdc, all with their defaults) \
-in {win} of {cases} published-arm cases."
+        "\nAgainst {what}: mf with its defaults has the lowest RMS e in {win} of {cases} published-arm cases."
     );
     if lose.is_empty() {
         o.push('\n');
@@ -198,6 +314,97 @@ in {win} of {cases} published-arm cases."
         }
     }
     o
+}
+
+/// The rotor inertias of the armature sweep, kg·m² per joint.
+pub const SWEEP_ARMATURES: [f64; 4] = [0.02, 0.1, 0.3, 1.0];
+
+/// The controllers of the armature sweep: a label and the settings over the scenario's.
+const SWEEP_CASES: [(&str, &str); 5] = [
+    ("mf (defaults)", ""),
+    (
+        "mf, N̄ by TDE, 30 Hz",
+        "n_source = { source = \"tdc\", filter_hz = 30 }",
+    ),
+    (
+        "mf, N̄ by TDE, 60 Hz",
+        "n_source = { source = \"tdc\", filter_hz = 60 }",
+    ),
+    ("mf, m_reg = 0.01", "m_reg = 0.01"),
+    ("adrc (M̄ = I)", "scheme = \"adrc\""),
+];
+
+/// The published arms with other rotor inertias than the 0.1 kg·m² of their scenarios,
+/// noise-free: why the defaults are the defaults. The alternatives that do better at 0.1 are
+/// shown where they fail.
+fn armature_sweep(dir: &Path) -> Result<String, StudyError> {
+    let mut jobs = Vec::new();
+    for name in ARM_SCENARIOS.iter().filter(|n| n.starts_with("published-")) {
+        let path = dir.join(format!("{name}.toml"));
+        let base = Scenario::load(&path)?;
+        for a in SWEEP_ARMATURES {
+            for (label, settings) in SWEEP_CASES {
+                let mut file = base.clone();
+                file.plant.armature = Some(scenario::ArmatureConfig::All(a));
+                let overlay: toml::Table = toml::from_str(settings)
+                    .map_err(|e| ConfigError::new(&path, format!("{label}: {e}")))?;
+                file.controller = file
+                    .controller
+                    .overlaid(&overlay)
+                    .map_err(|e| ConfigError::new(&path, format!("{label}: {e}")))?;
+                jobs.push((name, a, path.clone(), file));
+            }
+        }
+    }
+    let out = par_map(&jobs, |(_, _, path, file)| run_arm_case(path, file.clone()))
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut md = String::from(
+        "\n### The same arms with other rotor inertias (noise-free, seed 1)\n\n\
+`armature` adds a reflected rotor inertia to every joint (the scenarios above: 0.1 kg·m²). Each cell is the worst joint's \
+max |e| after `judge_after_s`, rad; **bold**: over 0.005 rad, † diverged. Two ways of learning N̄ faster (time-delay \
+estimation with the estimated M̄, `n_source = { source = \"tdc\" }`) and a regularised M̄ (`m_reg`) beat the defaults on \
+the Z1 and the xArm7 at 0.1 kg·m²; this is why they are not the defaults.\n\n| arm | armature (kg·m²) |",
+    );
+    for (label, _) in SWEEP_CASES {
+        md.push_str(&format!(" {label} |"));
+    }
+    md.push_str("\n|---|---|");
+    md.push_str(&"---|".repeat(SWEEP_CASES.len()));
+    md.push('\n');
+    let per_row = SWEEP_CASES.len();
+    for (row, chunk) in out.chunks(per_row).enumerate() {
+        let (name, a, _, _) = &jobs[row * per_row];
+        md.push_str(&format!("| {} | {a} |", name.trim_start_matches("published-")));
+        for o in chunk {
+            let v = format!("{:.4}{}", o.max, if o.diverged { " †" } else { "" });
+            if o.max > 0.005 || o.diverged {
+                md.push_str(&format!(" **{v}** |"));
+            } else {
+                md.push_str(&format!(" {v} |"));
+            }
+        }
+        md.push('\n');
+    }
+    md.push('\n');
+    for (c, (label, _)) in SWEEP_CASES.iter().enumerate() {
+        let of: Vec<&ArmOutcome> = out.iter().skip(c).step_by(per_row).collect();
+        let under = of.iter().filter(|o| !o.diverged && o.max < 0.005).count();
+        let worst = of.iter().map(|o| o.max).fold(0.0f64, f64::max);
+        let at = |a: f64| {
+            of.iter()
+                .zip(jobs.iter().skip(c).step_by(per_row))
+                .filter(|(_, j)| j.1 == a)
+                .map(|(o, _)| o.max)
+                .fold(0.0f64, f64::max)
+        };
+        md.push_str(&format!(
+            "- {label}: under 0.005 rad in {under} of {} cases; worst {worst:.4} rad (at 0.1 kg·m²: {:.4})\n",
+            of.len(),
+            at(0.1)
+        ));
+    }
+    Ok(md)
 }
 
 /// `p` relative to `base`, for links in RESULTS.md.
