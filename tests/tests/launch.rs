@@ -90,3 +90,45 @@ fn a_plant_and_a_controller_of_different_joint_counts_refuse_to_drive_each_other
         .unwrap_or_else(|| panic!("{perr}"));
     assert_eq!(misses, 1500, "no command may have been taken: {perr}");
 }
+
+/// urdf-rs's sample robot (undamped, no effort limits): `monitor scenario` writes a scenario
+/// for it and `monitor sim` runs it to the end. The plant's substep choice once never returned
+/// on this arm (the Schur iteration of its Jacobian had no limit), so both commands hung at
+/// 100 % CPU; each now has a minute, and the run must have all its cycles.
+#[test]
+fn urdf_rs_sample_robot_gets_a_scenario_and_a_lockstep_run_that_end() {
+    let dir = tmp("urdfsample");
+    let model = repo_root().join("tests/data/urdf-rs-sample.urdf");
+    let scen = dir.join("sample.toml");
+    let o = e2e::Guarded::spawn(
+        "monitor scenario",
+        std::process::Command::new(e2e::bin("monitor"))
+            .args(["scenario", "--armature", "0.1", "--duration", "2", "--model"])
+            .arg(&model)
+            .arg("--out")
+            .arg(&scen)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped()),
+        SECS(60),
+    )
+    .wait();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.join("sim");
+    let o = e2e::Guarded::spawn(
+        "monitor sim",
+        std::process::Command::new(e2e::bin("monitor"))
+            .args(["sim", "--no-plots", "--out"])
+            .arg(&out)
+            .arg(&scen)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped()),
+        SECS(60),
+    )
+    .wait();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = signal_rows(&out);
+    assert_eq!(rows.len(), 2000);
+    let s = summary(&out);
+    assert_eq!(s["cycles"].as_u64(), Some(2000), "{s}");
+    assert_eq!(s["tracking"]["diverged"].as_bool(), Some(false), "{s}");
+}

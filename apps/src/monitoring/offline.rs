@@ -40,29 +40,35 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
         None
     };
     let mut rec_err: Option<String> = None;
+    // signals.csv is written on the other core while the run goes on, in batches of rows.
+    let csv = CsvThread::start(&out.join("signals.csv"))?;
+    let mut batch: Vec<SignalRow> = Vec::with_capacity(CSV_BATCH);
     let t0 = std::time::Instant::now();
-    let run = match rec.as_mut() {
-        None => lockstep::run(&p),
-        Some(r) => lockstep::run_observed(&p, lockstep::NoisePath::Everywhere, &mut |c| {
-            let mut put = |w: Wire| {
-                if rec_err.is_none() {
-                    if let Err(e) = r.put(&w) {
-                        rec_err = Some(e.to_string());
-                    }
+    let run = lockstep::run_observed(&p, lockstep::NoisePath::Everywhere, &mut |c, row| {
+        batch.push(*row);
+        if batch.len() == CSV_BATCH {
+            csv.send(std::mem::replace(&mut batch, Vec::with_capacity(CSV_BATCH)));
+        }
+        let Some(r) = rec.as_mut() else { return };
+        let mut put = |w: Wire| {
+            if rec_err.is_none() {
+                if let Err(e) = r.put(&w) {
+                    rec_err = Some(e.to_string());
                 }
-            };
-            if let Some(s) = c.sample {
-                put(Wire::Sample(s));
             }
-            if let Some(x) = c.command {
-                put(Wire::Command(x));
-            }
-            if let Some(t) = c.telemetry {
-                put(Wire::Telemetry(t));
-            }
-            put(Wire::Truth(c.truth));
-        }),
-    };
+        };
+        if let Some(s) = c.sample {
+            put(Wire::Sample(s));
+        }
+        if let Some(x) = c.command {
+            put(Wire::Command(x));
+        }
+        if let Some(t) = c.telemetry {
+            put(Wire::Telemetry(t));
+        }
+        put(Wire::Truth(c.truth));
+    });
+    csv.send(batch);
     let wall = t0.elapsed().as_secs_f64();
     if let Some(mut r) = rec.take() {
         for (epoch, (k, _)) in (0u64..).zip(&run.changes) {
@@ -79,7 +85,7 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
         let n = r.finish()?;
         println!("recording.mcap: {n} messages");
     }
-    write_signals(&out, &run.rows)?;
+    csv.finish()?;
     let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
     let s = metrics::tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
     println!(
@@ -144,11 +150,64 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     Ok(())
 }
 
-fn write_signals(out: &Path, rows: &[SignalRow]) -> Result<()> {
-    let f = std::fs::File::create(out.join("signals.csv")).context("signals.csv")?;
-    let mut w = std::io::BufWriter::new(f);
-    signals::write_csv(&mut w, rows)?;
-    Ok(())
+/// Rows per batch handed to the CSV thread.
+const CSV_BATCH: usize = 4096;
+
+/// signals.csv written by a thread of its own from batches of rows, in their order.
+struct CsvThread {
+    tx: Option<std::sync::mpsc::SyncSender<Vec<SignalRow>>>,
+    handle: Option<std::thread::JoinHandle<std::io::Result<u64>>>,
+}
+
+impl CsvThread {
+    fn start(path: &Path) -> Result<Self> {
+        let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<SignalRow>>(8);
+        let handle = std::thread::Builder::new()
+            .name("signals.csv".into())
+            .spawn(move || {
+                let mut s = signals::CsvStream::new(std::io::BufWriter::with_capacity(1 << 20, f));
+                let mut failed: Option<std::io::Error> = None;
+                for batch in rx {
+                    if failed.is_some() {
+                        continue; // drain, so the run never blocks on a full channel
+                    }
+                    for r in &batch {
+                        if let Err(e) = s.push(r) {
+                            failed = Some(e);
+                            break;
+                        }
+                    }
+                }
+                if let Some(e) = failed {
+                    return Err(e);
+                }
+                let rows = s.rows;
+                s.finish()?;
+                Ok(rows)
+            })
+            .context("starting the signals.csv thread")?;
+        Ok(Self {
+            tx: Some(tx),
+            handle: Some(handle),
+        })
+    }
+
+    fn send(&self, batch: Vec<SignalRow>) {
+        if let Some(tx) = &self.tx {
+            // the thread only ends when the sender is dropped: a send cannot fail before
+            let _ = tx.send(batch);
+        }
+    }
+
+    /// Waits for the file to be written; its error, if writing failed.
+    fn finish(mut self) -> Result<u64> {
+        self.tx = None;
+        match self.handle.take().map(|h| h.join()) {
+            Some(Ok(r)) => r.context("writing signals.csv"),
+            _ => bail!("the signals.csv thread panicked"),
+        }
+    }
 }
 
 /// `report.txt` and `summary.json` of a run.

@@ -44,12 +44,16 @@ pub fn run(p: &Prepared) -> LockstepRun {
 
 /// [`run`] with the noise reaching the controller by `path`.
 pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
-    run_observed(p, path, &mut |_| {})
+    run_observed(p, path, &mut |_, _| {})
 }
 
-/// [`run_noise`], with every cycle's four messages shown to `observe` as they are made (to
-/// record them: `monitor sim --record`).
-pub fn run_observed(p: &Prepared, path: NoisePath, observe: &mut dyn FnMut(&Cycle)) -> LockstepRun {
+/// [`run_noise`], with every cycle's four messages and its row shown to `observe` as they are
+/// made (to record them, `monitor sim --record`, and to write signals.csv while the run goes on).
+pub fn run_observed(
+    p: &Prepared,
+    path: NoisePath,
+    observe: &mut dyn FnMut(&Cycle, &SignalRow),
+) -> LockstepRun {
     let empty = LockstepRun {
         rows: Vec::new(),
         changes: Vec::new(),
@@ -74,7 +78,7 @@ pub fn run_built<const N: usize>(
     p: &Prepared,
     b: Built<N>,
     path: NoisePath,
-    observe: &mut dyn FnMut(&Cycle),
+    observe: &mut dyn FnMut(&Cycle, &SignalRow),
 ) -> LockstepRun {
     let mut plant = plant::PlantSim::new(&b.plant);
     let mut session = b.session;
@@ -123,8 +127,9 @@ pub fn run_built<const N: usize>(
             lost_before: 0,
             restart: false,
         };
-        observe(&cycle);
-        rows.push(row_of(&cycle, k as f64 * plant::TS));
+        let row = row_of(&cycle, k as f64 * plant::TS);
+        observe(&cycle, &row);
+        rows.push(row);
     }
     LockstepRun {
         rows,
