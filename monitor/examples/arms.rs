@@ -12,7 +12,10 @@ use std::path::Path;
 
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
-    let split = a.iter().position(|s| s == "--").expect("overlays -- scenarios");
+    let split = a
+        .iter()
+        .position(|s| s == "--")
+        .expect("overlays -- scenarios");
     let overlays = &a[..split];
     let files = &a[split + 1..];
     let noise: f64 = std::env::var("NOISE")

@@ -91,6 +91,19 @@ fn a_plant_and_a_controller_of_different_joint_counts_refuse_to_drive_each_other
     assert_eq!(misses, 1500, "no command may have been taken: {perr}");
 }
 
+/// `monitor ARGS…`, stdout and stderr piped, killed (and the test failed) past a minute.
+fn monitor(what: &str, args: &[&std::ffi::OsStr]) -> std::process::Output {
+    e2e::Guarded::spawn(
+        what,
+        std::process::Command::new(e2e::bin("monitor"))
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped()),
+        SECS(60),
+    )
+    .wait()
+}
+
 /// urdf-rs's sample robot (undamped, no effort limits): `monitor scenario` writes a scenario
 /// for it and `monitor sim` runs it to the end. The plant's substep choice once never returned
 /// on this arm (the Schur iteration of its Jacobian had no limit), so both commands hung at
@@ -100,35 +113,64 @@ fn urdf_rs_sample_robot_gets_a_scenario_and_a_lockstep_run_that_end() {
     let dir = tmp("urdfsample");
     let model = repo_root().join("tests/data/urdf-rs-sample.urdf");
     let scen = dir.join("sample.toml");
-    let o = e2e::Guarded::spawn(
+    let o = monitor(
         "monitor scenario",
-        std::process::Command::new(e2e::bin("monitor"))
-            .args(["scenario", "--armature", "0.1", "--duration", "2", "--model"])
-            .arg(&model)
-            .arg("--out")
-            .arg(&scen)
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped()),
-        SECS(60),
-    )
-    .wait();
+        &[
+            "scenario",
+            "--armature",
+            "0.1",
+            "--duration",
+            "2",
+            "--model",
+        ]
+        .map(std::ffi::OsStr::new)
+        .iter()
+        .copied()
+        .chain([model.as_os_str(), "--out".as_ref(), scen.as_os_str()])
+        .collect::<Vec<_>>(),
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = dir.join("sim");
-    let o = e2e::Guarded::spawn(
+    let o = monitor(
         "monitor sim",
-        std::process::Command::new(e2e::bin("monitor"))
-            .args(["sim", "--no-plots", "--out"])
-            .arg(&out)
-            .arg(&scen)
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped()),
-        SECS(60),
-    )
-    .wait();
+        &[
+            "sim".as_ref(),
+            "--no-plots".as_ref(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            scen.as_os_str(),
+        ],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rows = signal_rows(&out);
     assert_eq!(rows.len(), 2000);
     let s = summary(&out);
     assert_eq!(s["cycles"].as_u64(), Some(2000), "{s}");
     assert_eq!(s["tracking"]["diverged"].as_bool(), Some(false), "{s}");
+}
+
+/// signals.csv that cannot be written (it is /dev/full: every write fails with ENOSPC):
+/// `monitor sim` runs to the end without blocking on its CSV thread, then exits non-zero
+/// naming signals.csv, and writes no report as if the run had been recorded.
+#[test]
+fn a_signals_csv_that_cannot_be_written_fails_monitor_sim_after_the_run_without_hanging() {
+    let dir = tmp("csvfull");
+    let out = dir.join("sim");
+    std::fs::create_dir_all(&out).unwrap();
+    std::os::unix::fs::symlink("/dev/full", out.join("signals.csv")).unwrap();
+    let scen = repo_root().join("scenarios/paper-nominal-noisefree.toml");
+    let o = monitor(
+        "monitor sim",
+        &[
+            "sim".as_ref(),
+            "--no-plots".as_ref(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            scen.as_os_str(),
+        ],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("writing signals.csv"), "{err}");
+    assert!(!out.join("summary.json").exists(), "{err}");
 }

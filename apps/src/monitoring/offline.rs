@@ -161,7 +161,8 @@ struct CsvThread {
 
 impl CsvThread {
     fn start(path: &Path) -> Result<Self> {
-        let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let f =
+            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
         let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<SignalRow>>(8);
         let handle = std::thread::Builder::new()
             .name("signals.csv".into())

@@ -81,7 +81,11 @@ scenario's `judge_after_s`.\n\n\
             cases.push((FOUND_ADRC.into(), "scheme = \"adrc\"", true));
             cases.push(("tdc".into(), "scheme = \"tdc\"", false));
         }
-        cases.push(("computed-torque".into(), "scheme = \"computed-torque\"", false));
+        cases.push((
+            "computed-torque".into(),
+            "scheme = \"computed-torque\"",
+            false,
+        ));
         // The published arms also with white noise on q (q̇ stays clean, as a velocity sensor's).
         let noises: &[Option<f64>] = if published {
             &[None, Some(ARM_Q_NOISE_RAD)]
@@ -90,13 +94,7 @@ scenario's `judge_after_s`.\n\n\
         };
         for &noise in noises {
             for (label, settings, found) in &cases {
-                let mut file = base.clone();
-                let overlay: toml::Table = toml::from_str(settings)
-                    .map_err(|e| ConfigError::new(&path, format!("{label}: {e}")))?;
-                file.controller = file
-                    .controller
-                    .overlaid(&overlay)
-                    .map_err(|e| ConfigError::new(&path, format!("{label}: {e}")))?;
+                let mut file = overlaid(&base, &path, label, settings)?;
                 let noise_cell = match noise {
                     Some(rms) => {
                         file.plant.noise.q = plant::config::NoiseConfig {
@@ -132,7 +130,9 @@ scenario's `judge_after_s`.\n\n\
     let found_of = |j: &ArmJob, out: &[Option<ArmOutcome>]| {
         jobs.iter()
             .zip(out)
-            .find(|(d, _)| d.name == j.name && d.noise_cell == j.noise_cell && d.label == DEFAULTS_LABEL)
+            .find(|(d, _)| {
+                d.name == j.name && d.noise_cell == j.noise_cell && d.label == DEFAULTS_LABEL
+            })
             .and_then(|(_, o)| o.as_ref().and_then(|o| o.found_scale.clone()))
     };
     let second: Vec<(usize, scenario::Scenario)> = jobs
@@ -220,16 +220,40 @@ struct ArmOutcome {
     found_scale: Option<Vec<f64>>,
 }
 
+/// `base` with `settings` (TOML) written over its `[controller]`; `label` names the case in an
+/// error.
+fn overlaid(
+    base: &Scenario,
+    path: &Path,
+    label: &str,
+    settings: &str,
+) -> Result<Scenario, StudyError> {
+    let overlay: toml::Table =
+        toml::from_str(settings).map_err(|e| ConfigError::new(path, format!("{label}: {e}")))?;
+    let mut file = base.clone();
+    file.controller = file
+        .controller
+        .overlaid(&overlay)
+        .map_err(|e| ConfigError::new(path, format!("{label}: {e}")))?;
+    Ok(file)
+}
+
 fn run_arm_case(path: &Path, file: Scenario) -> Result<ArmOutcome, StudyError> {
     let scheme = file.controller.kind();
     let p = crate::scenario::prepare_parsed(path, file)?;
     let run = lockstep::run(&p);
     let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
     let t = tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
-    let (worst_joint, max) = t.overall.max.iter().copied().enumerate().fold(
-        (0, 0.0f64),
-        |a, (j, v)| if v > a.1 || v.is_nan() { (j, v) } else { a },
-    );
+    let (worst_joint, max) =
+        t.overall
+            .max
+            .iter()
+            .copied()
+            .enumerate()
+            .fold(
+                (0, 0.0f64),
+                |a, (j, v)| if v > a.1 || v.is_nan() { (j, v) } else { a },
+            );
     Ok(ArmOutcome {
         scheme,
         joints: p.joints,
@@ -344,14 +368,8 @@ fn armature_sweep(dir: &Path) -> Result<String, StudyError> {
         let base = Scenario::load(&path)?;
         for a in SWEEP_ARMATURES {
             for (label, settings) in SWEEP_CASES {
-                let mut file = base.clone();
+                let mut file = overlaid(&base, &path, label, settings)?;
                 file.plant.armature = Some(scenario::ArmatureConfig::All(a));
-                let overlay: toml::Table = toml::from_str(settings)
-                    .map_err(|e| ConfigError::new(&path, format!("{label}: {e}")))?;
-                file.controller = file
-                    .controller
-                    .overlaid(&overlay)
-                    .map_err(|e| ConfigError::new(&path, format!("{label}: {e}")))?;
                 jobs.push((name, a, path.clone(), file));
             }
         }
@@ -375,7 +393,10 @@ the Z1 and the xArm7 at 0.1 kg·m²; this is why they are not the defaults.\n\n|
     let per_row = SWEEP_CASES.len();
     for (row, chunk) in out.chunks(per_row).enumerate() {
         let (name, a, _, _) = &jobs[row * per_row];
-        md.push_str(&format!("| {} | {a} |", name.trim_start_matches("published-")));
+        md.push_str(&format!(
+            "| {} | {a} |",
+            name.trim_start_matches("published-")
+        ));
         for o in chunk {
             let v = format!("{:.4}{}", o.max, if o.diverged { " †" } else { "" });
             if o.max > 0.005 || o.diverged {
