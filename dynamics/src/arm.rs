@@ -107,6 +107,12 @@ impl<const N: usize> Manipulator<N> for Arm<N> {
             Arm::Chain(c) => c.n_vec(q, qd),
         }
     }
+    fn forward(&self, q: &Vector<N>, qd: &Vector<N>, tau: &Vector<N>) -> Vector<N> {
+        match self {
+            Arm::Planar2(p) => vec_n(p.forward(&to2(q), &to2(qd), &to2(tau))),
+            Arm::Chain(c) => c.forward(q, qd, tau),
+        }
+    }
 }
 
 /// The `model = …` of a scenario, resolved before the joint count is known.

@@ -117,6 +117,28 @@ pub fn with_model_params<'a, M: Manipulator<N>, const N: usize>(
     Ok((out, skipped))
 }
 
+/// `m.cholesky().map(|c| c.solve(b))` for a 2 × 2 `m`, nalgebra's operations in nalgebra's
+/// order (so the same bits, signs of zero included: a test holds them equal), without its
+/// generic loops. Only the lower triangle of `m` is read, as nalgebra reads it. The planar
+/// arm's forward dynamics runs it 16 times a cycle, where nalgebra's took a tenth of the
+/// lockstep.
+#[inline]
+pub fn cholesky_solve2(m: &Matrix<2>, b: &Vector<2>) -> Option<Vector<2>> {
+    // nalgebra: a zero pivot, or one whose square root cannot be taken (negative, NaN), fails
+    let root = |v: f64| (v > 0.0).then(|| v.sqrt());
+    let l00 = root(m[(0, 0)])?;
+    let l10 = m[(1, 0)] / l00;
+    // column 1 less l10 × column 0 (an axpy with the factor −l10, scale 1)
+    let l11 = root(-l10 * l10 * 1.0 + 1.0 * m[(1, 1)])?;
+    // L y = b: forward substitution, each solved entry subtracted below it by an axpy
+    let y0 = b[0] / l00;
+    let y1 = (-y0 * l10 * 1.0 + 1.0 * b[1]) / l11;
+    // Lᵀ x = y: back substitution, the dot product of what is below starting from 0
+    let x1 = (y1 - 0.0) / l11;
+    let x0 = (y0 - (0.0 + l10 * x1)) / l00;
+    Some(Vector::<2>::new(x0, x1))
+}
+
 /// sign(x) with sign(0) = 0 (docs/design.md §5).
 #[inline]
 pub fn sign0(x: f64) -> f64 {
@@ -126,5 +148,53 @@ pub fn sign0(x: f64) -> f64 {
         -1.0
     } else {
         0.0
+    }
+}
+
+#[cfg(test)]
+mod cholesky2_tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn bits(v: Option<Vector<2>>) -> Option<[u64; 2]> {
+        v.map(|v| [v[0].to_bits(), v[1].to_bits()])
+    }
+
+    fn nalgebra(m: &Matrix<2>, b: &Vector<2>) -> Option<Vector<2>> {
+        m.cholesky().map(|c| c.solve(b))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(4096))]
+        /// Bit for bit nalgebra's, on definite, indefinite and singular matrices alike.
+        #[test]
+        fn the_2x2_cholesky_solve_is_nalgebras_bit_for_bit(
+            a in -5.0..20.0f64, c in -8.0..8.0f64, d in -5.0..20.0f64, upper in -8.0..8.0f64,
+            b0 in -100.0..100.0f64, b1 in -100.0..100.0f64,
+        ) {
+            let m = Matrix::<2>::new(a, upper, c, d);
+            let b = Vector::<2>::new(b0, b1);
+            prop_assert_eq!(bits(cholesky_solve2(&m, &b)), bits(nalgebra(&m, &b)));
+        }
+    }
+
+    #[test]
+    fn zeros_nans_and_signed_zeros_fail_or_solve_as_nalgebra_does() {
+        let specials = [0.0, -0.0, 1.0, -1.0, f64::NAN, f64::INFINITY, 1e-300, 4.0];
+        for &a in &specials {
+            for &c in &specials {
+                for &d in &specials {
+                    for b in [[0.0, -0.0], [-0.0, 0.0], [1.0, -2.0], [-0.0, -0.0]] {
+                        let m = Matrix::<2>::new(a, 0.5, c, d);
+                        let b = Vector::<2>::from(b);
+                        assert_eq!(
+                            bits(cholesky_solve2(&m, &b)),
+                            bits(nalgebra(&m, &b)),
+                            "{m} {b}"
+                        );
+                    }
+                }
+            }
+        }
     }
 }

@@ -49,6 +49,28 @@ impl Planar2 {
     }
 }
 
+impl Planar2 {
+    /// H(q) from (sin q2, cos q2).
+    #[inline]
+    fn mass_at(&self, (s2, c2): (f64, f64)) -> Matrix<2> {
+        let c = c2 * self.mx2() - s2 * self.my2();
+        let h12 = self.zz2() + self.l * c;
+        Matrix::<2>::new(
+            self.zz1r() + self.zz2() + 2.0 * self.l * c,
+            h12,
+            h12,
+            self.zz2(),
+        )
+    }
+
+    /// C(q, q̇) from (sin q2, cos q2).
+    #[inline]
+    fn coriolis_at(&self, (s2, c2): (f64, f64), qd: &Vector<2>) -> Matrix<2> {
+        let h = self.l * (c2 * self.my2() + s2 * self.mx2());
+        Matrix::<2>::new(-h * qd[1], -h * (qd[0] + qd[1]), h * qd[0], 0.0)
+    }
+}
+
 impl Manipulator<2> for Planar2 {
     fn param_names(&self) -> &'static [&'static str] {
         &PARAM_NAMES
@@ -112,47 +134,32 @@ impl Manipulator<2> for Planar2 {
     }
 
     fn mass(&self, q: &Vector<2>) -> Matrix<2> {
-        let (s2, c2) = q[1].sin_cos();
-        let c = c2 * self.mx2() - s2 * self.my2();
-        let h12 = self.zz2() + self.l * c;
-        Matrix::<2>::new(
-            self.zz1r() + self.zz2() + 2.0 * self.l * c,
-            h12,
-            h12,
-            self.zz2(),
-        )
+        self.mass_at(q[1].sin_cos())
     }
 
     fn coriolis(&self, q: &Vector<2>, qd: &Vector<2>) -> Matrix<2> {
-        let (s2, c2) = q[1].sin_cos();
-        let h = self.l * (c2 * self.my2() + s2 * self.mx2());
-        Matrix::<2>::new(-h * qd[1], -h * (qd[0] + qd[1]), h * qd[0], 0.0)
+        self.coriolis_at(q[1].sin_cos(), qd)
     }
 
     fn gravity(&self, _q: &Vector<2>) -> Vector<2> {
         Vector::<2>::zeros()
     }
 
-    /// q̈ = H⁻¹(τ − C q̇ − τf) in closed form with one sin/cos (the integrator calls this 4× per
-    /// substep); equal to the trait's Cholesky version to rounding.
+    /// The trait's q̈ = M⁻¹ (τ − N) by Cholesky, operation for operation (so bit for bit the
+    /// same: a test holds them equal), with the one sin/cos of q2 shared by M and C, and
+    /// nalgebra's generic C q̇ product and 2 × 2 Cholesky solve written out in its order
+    /// ([`crate::model::cholesky_solve2`]): the integrator calls this 4× per substep.
     fn forward(&self, q: &Vector<2>, qd: &Vector<2>, tau: &Vector<2>) -> Vector<2> {
-        let (s2, c2) = q[1].sin_cos();
-        let c = c2 * self.mx2() - s2 * self.my2();
-        let h = self.l * (c2 * self.my2() + s2 * self.mx2());
-        let (h11, h12, h22) = (
-            self.zz1r() + self.zz2() + 2.0 * self.l * c,
-            self.zz2() + self.l * c,
-            self.zz2(),
+        let sc = q[1].sin_cos();
+        let c = self.coriolis_at(sc, qd);
+        // nalgebra's C q̇: column 0 scaled by q̇1 (alpha = 1), then column 1 by an axpy
+        let cqd = |i: usize| 1.0 * c[(i, 1)] * qd[1] + 1.0 * (1.0 * c[(i, 0)] * qd[0]);
+        let (g, f) = (self.gravity(q), self.friction(qd));
+        let rhs = Vector::<2>::new(
+            tau[0] - ((cqd(0) + g[0]) + f[0]),
+            tau[1] - ((cqd(1) + g[1]) + f[1]),
         );
-        let f = self.friction(qd);
-        // C q̇: (−h q̇2 q̇1 − h (q̇1 + q̇2) q̇2, h q̇1²)
-        let r1 = tau[0] - (-h * qd[1] * qd[0] - h * (qd[0] + qd[1]) * qd[1]) - f[0];
-        let r2 = tau[1] - h * qd[0] * qd[0] - f[1];
-        let det = h11 * h22 - h12 * h12;
-        if !(det > 0.0) {
-            return Vector::<2>::zeros();
-        }
-        Vector::<2>::new((h22 * r1 - h12 * r2) / det, (h11 * r2 - h12 * r1) / det)
+        crate::model::cholesky_solve2(&self.mass_at(sc), &rhs).unwrap_or_else(Vector::<2>::zeros)
     }
 
     fn friction(&self, qd: &Vector<2>) -> Vector<2> {
@@ -177,6 +184,25 @@ mod tests {
     }
 
     proptest! {
+        /// The lockstep's and the live plant's figures rest on these bits.
+        #[test]
+        fn forward_dynamics_is_the_generic_path_bit_for_bit_anywhere(
+            zz1r in 0.5..10.0f64, mx2 in -0.6..0.6f64, my2 in -0.3..0.3f64,
+            fv in prop::sample::select(vec![0.0, 0.01, 1.3]), fc in prop::sample::select(vec![0.0, 0.2]),
+            q1 in -7.0..7.0f64, q2 in -7.0..7.0f64,
+            v1 in prop::sample::select(vec![-3.0, -0.0, 0.0, 1e-9, 2.5]), v2 in -4.0..4.0f64,
+            t1 in -80.0..80.0f64, t2 in -40.0..40.0f64,
+        ) {
+            let m = Planar2 { x: [zz1r, 0.25, mx2, my2, fv, fc, fv, fc], ..Planar2::default() };
+            let (q, qd, tau) = (Vector::<2>::new(q1, q2), Vector::<2>::new(v1, v2), Vector::<2>::new(t1, t2));
+            let generic = match m.mass(&q).cholesky() {
+                Some(ch) => ch.solve(&(tau - m.n_vec(&q, &qd))),
+                None => Vector::<2>::zeros(),
+            };
+            let ours = m.forward(&q, &qd, &tau);
+            prop_assert_eq!([ours[0].to_bits(), ours[1].to_bits()], [generic[0].to_bits(), generic[1].to_bits()]);
+        }
+
         #[test]
         fn mass_is_symmetric_positive_definite(q1 in -10.0..10.0f64, q2 in -10.0..10.0f64) {
             let m = Planar2::default().mass(&Vector::<2>::new(q1, q2));
@@ -202,11 +228,13 @@ mod tests {
     }
 
     #[test]
-    fn closed_form_forward_dynamics_equals_the_generic_cholesky_solve() {
+    fn forward_dynamics_is_the_generic_cholesky_solve_bit_for_bit() {
         let m = Planar2::default();
         for (q, qd, tau) in [
             ([0.3, 1.1], [0.7, -0.4], [2.0, -1.0]),
             ([-2.0, 2.9], [-1.5, 3.0], [0.0, 0.5]),
+            ([1.5338, 2.0522], [0.0069, 0.0492], [44.8, 24.2]),
+            ([0.0, -0.7], [0.0, 0.0], [-55.1, -4.8]),
         ] {
             let (q, qd, tau) = (
                 Vector::<2>::from(q),
@@ -218,7 +246,8 @@ mod tests {
                 .cholesky()
                 .unwrap()
                 .solve(&(tau - m.n_vec(&q, &qd)));
-            assert!((m.forward(&q, &qd, &tau) - generic).norm() < 1e-12);
+            // the same bits: the lockstep and the live plant's figures rest on it
+            assert_eq!(m.forward(&q, &qd, &tau), generic);
         }
     }
 

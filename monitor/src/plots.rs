@@ -180,14 +180,32 @@ fn as_error_row(r: &SignalRow) -> SignalRow {
     x
 }
 
-fn widen(lo: &mut SignalRow, hi: &mut SignalRow, r: &SignalRow) {
-    fn each<const L: usize>(a: &mut [f64; L], b: &mut [f64; L], x: &[f64; L]) {
-        for i in 0..L {
-            a[i] = a[i].min(x[i]);
-            b[i] = b[i].max(x[i]);
-        }
+/// a, b: the elementwise minimum and maximum of themselves and x.
+fn each<const L: usize>(a: &mut [f64; L], b: &mut [f64; L], x: &[f64; L]) {
+    for i in 0..L {
+        a[i] = a[i].min(x[i]);
+        b[i] = b[i].max(x[i]);
     }
-    each(&mut lo.q, &mut hi.q, &r.q);
+}
+
+fn widen(lo: &mut SignalRow, hi: &mut SignalRow, r: &SignalRow) {
+    widen_with(lo, hi, &r.q, r);
+}
+
+/// [`widen`] by `as_error_row(r)`, without making the 1 KB row: its q is e, its q_ref 0 in
+/// every row (nothing to widen).
+fn widen_by_row(lo: &mut SignalRow, hi: &mut SignalRow, r: &SignalRow) {
+    widen_with(lo, hi, &r.e(), r);
+}
+
+/// [`widen`] by r with q in place of r.q.
+fn widen_with(
+    lo: &mut SignalRow,
+    hi: &mut SignalRow,
+    q: &[f64; protocol::MAX_JOINTS],
+    r: &SignalRow,
+) {
+    each(&mut lo.q, &mut hi.q, q);
     each(&mut lo.tau, &mut hi.tau, &r.tau);
     each(&mut lo.m_bar, &mut hi.m_bar, &r.m_bar);
     each(&mut lo.m, &mut hi.m, &r.m);
@@ -214,13 +232,20 @@ impl Envelope {
     }
 
     pub fn push(&mut self, r: &SignalRow) {
-        let x = as_error_row(r);
-        let (lo, hi, n) = self.cur.get_or_insert((x, x, 0));
-        if *n > 0 {
-            widen(lo, hi, &x);
-        }
-        *n += 1;
-        if *n >= self.per {
+        // widened in place: a row is 1 KB, and copying it here was a twentieth of the lockstep
+        let n = match &mut self.cur {
+            Some((lo, hi, n)) => {
+                widen_by_row(lo, hi, r);
+                *n += 1;
+                *n
+            }
+            None => {
+                let x = as_error_row(r);
+                self.cur = Some((x, x, 1));
+                1
+            }
+        };
+        if n >= self.per {
             let (lo, hi, _) = self.cur.take().expect("set above");
             self.buckets.push((lo, hi));
         }

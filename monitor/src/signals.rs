@@ -12,6 +12,8 @@ use crate::cycle::Cycle;
 use protocol::{flags, MAX_JOINTS};
 use std::io::Write;
 
+mod fixed;
+
 /// Entries of the upper triangle of a `MAX_JOINTS × MAX_JOINTS` matrix.
 pub const TRI: usize = MAX_JOINTS * (MAX_JOINTS + 1) / 2;
 
@@ -153,10 +155,19 @@ pub fn header(n: usize) -> String {
 
 /// Writes one row.
 pub fn write_row(w: &mut impl Write, r: &SignalRow) -> std::io::Result<()> {
+    let mut line = Vec::with_capacity(512);
+    format_row(&mut line, r);
+    w.write_all(&line)
+}
+
+/// Appends the CSV line of `r` (its newline included) to `line`: t to 3 places, q and q_ref to
+/// 9, τ, M̄, M, N̄ and N to 6, cond as `{:.4e}`, then m_rank, k, flags and epoch.
+pub fn format_row(line: &mut Vec<u8>, r: &SignalRow) {
     let n = r.joints;
-    write!(w, "{:.3}", r.t)?;
+    fixed::push_fixed(line, r.t, 3);
     for v in r.q[..n].iter().chain(&r.q_ref[..n]) {
-        write!(w, ",{v:.9}")?;
+        line.push(b',');
+        fixed::push_fixed(line, *v, 9);
     }
     let tl = r.tri_len();
     for v in r.tau[..n]
@@ -166,13 +177,17 @@ pub fn write_row(w: &mut impl Write, r: &SignalRow) -> std::io::Result<()> {
         .chain(&r.n_bar[..n])
         .chain(&r.n[..n])
     {
-        write!(w, ",{v:.6}")?;
+        line.push(b',');
+        fixed::push_fixed(line, *v, 6);
     }
-    writeln!(
-        w,
-        ",{:.4e},{},{},{},{}",
-        r.cond, r.m_rank, r.k, r.flags, r.epoch
-    )
+    // cannot fail: a Vec takes every byte
+    let _ = write!(line, ",{:.4e}", r.cond);
+    let mut digits = itoa::Buffer::new();
+    for v in [r.m_rank as u64, r.k, r.flags as u64, r.epoch] {
+        line.push(b',');
+        line.extend_from_slice(digits.format(v).as_bytes());
+    }
+    line.push(b'\n');
 }
 
 /// Writes rows as CSV (the joint count of the first row; 2 for an empty run).
@@ -196,6 +211,8 @@ pub fn write_csv(w: &mut impl Write, rows: &[SignalRow]) -> std::io::Result<()> 
 pub struct CsvStream<W: Write> {
     w: W,
     joints: Option<usize>,
+    /// The line being formatted, kept so a row allocates nothing.
+    line: Vec<u8>,
     pub rows: u64,
 }
 
@@ -204,6 +221,7 @@ impl<W: Write> CsvStream<W> {
         Self {
             w,
             joints: None,
+            line: Vec::with_capacity(1024),
             rows: 0,
         }
     }
@@ -223,7 +241,9 @@ impl<W: Write> CsvStream<W> {
             )));
         }
         self.rows += 1;
-        write_row(&mut self.w, r)
+        self.line.clear();
+        format_row(&mut self.line, r);
+        self.w.write_all(&self.line)
     }
 
     /// Flushes; a run without rows still gets its (2-joint) header, as [`write_csv`] writes it.

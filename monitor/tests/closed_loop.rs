@@ -274,3 +274,41 @@ fn every_published_arm_is_tracked_with_the_defaults() {
         }
     }
 }
+
+/// `monitor sim`'s way through a run: the rows streamed to the live monitor's event log and row
+/// sink, none kept. The observer sees every row the kept run has, in order and equal, and the
+/// sink's summary and the event log are those of the kept rows (the payload scenario: two
+/// parameter changes the tracking summary must place at the same k).
+#[test]
+fn a_streamed_run_keeps_no_rows_and_reports_what_the_kept_rows_report() {
+    use monitor::events::EventLog;
+    use monitor::live::sink::RowSink;
+    let path = file("paper-payload-hp30");
+    let p = scenario::prepare(&path).unwrap();
+    let kept = lockstep::run(&p);
+    let (mut seen, mut events) = (Vec::new(), EventLog::default());
+    let mut sink = RowSink::without_csv(p.file.judge_after_s);
+    let streamed = lockstep::run_streamed(&p, lockstep::NoisePath::Everywhere, &mut |c, r| {
+        events.see(c, r.t);
+        sink.push(r, &events);
+        seen.push(*r);
+    });
+    events.close();
+    assert!(streamed.rows.is_empty());
+    assert_eq!(streamed.cycles, p.cycles);
+    assert_eq!(streamed.changes, kept.changes);
+    // (Debug, not ==: the unused joints' entries are NaN)
+    assert_eq!(seen.len(), kept.rows.len());
+    for (a, b) in seen.iter().zip(&kept.rows) {
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+    let ks: Vec<u64> = kept.changes.iter().map(|c| c.0).collect();
+    assert_eq!(ks.len(), 2);
+    let want = metrics::tracking(&kept.rows, p.file.judge_after_s, &ks, 0.004);
+    assert_eq!(format!("{:?}", sink.acc.finish()), format!("{want:?}"));
+    assert_eq!(
+        format!("{events:?}"),
+        format!("{:?}", EventLog::of_rows(&kept.rows))
+    );
+    assert_eq!(sink.judged, p.cycles);
+}

@@ -113,7 +113,7 @@ fn take(
     );
     let t = timing.t_of(cy.truth.t_k_ns, cy.truth.k);
     events.see(&cy, t);
-    sink.push(signals::row_of(&cy, t), events);
+    sink.push(&signals::row_of(&cy, t), events);
 }
 
 #[test]

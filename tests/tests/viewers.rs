@@ -393,6 +393,16 @@ fn a_120_s_recording_replays_identically_in_constant_memory() {
         SECS(300),
     );
     assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    // The lockstep keeps no rows either (1 KB each: 120 MB here, had it kept them).
+    let sim_out = String::from_utf8_lossy(&s.stdout);
+    let sim_mb: f64 = sim_out
+        .lines()
+        .find_map(|l| l.strip_prefix("sim: peak memory "))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|x| x.parse().ok())
+        .unwrap_or_else(|| panic!("no peak memory line in {sim_out}"));
+    eprintln!("monitor sim --record of 120 s: peak memory {sim_mb:.1} MB");
+    assert!(sim_mb < 80.0, "monitor sim peaked at {sim_mb} MB");
     let text = replay_ok(&out, SECS(300));
     assert!(
         text.contains("replay: 120000 samples")

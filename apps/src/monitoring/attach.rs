@@ -259,7 +259,7 @@ impl Observed<'_> {
         }
         self.changes_sent = self.events.changes.len();
         self.settings.see(&self.events);
-        self.sink.push(signals::row_of(&c, t), &self.events);
+        self.sink.push(&signals::row_of(&c, t), &self.events);
     }
 
     /// Takes every cycle the joiner has completed; true once `duration` s of cycles are in.

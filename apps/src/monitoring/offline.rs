@@ -2,12 +2,13 @@
 //! and what the live commands share with them (report files, the setup block, run folders).
 
 use anyhow::{anyhow, bail, Context, Result};
+use monitor::live::sink::RowSink;
 use monitor::recording::Recorder;
 use monitor::report::{self, Summary};
 use monitor::schema::Wire;
 use monitor::signals::{self, SignalRow};
 use monitor::timing::Timing;
-use monitor::{metrics, plots, scenario, study::lockstep};
+use monitor::{plots, scenario, study::lockstep};
 use protocol::PERIOD_S;
 use std::path::{Path, PathBuf};
 
@@ -40,14 +41,24 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
         None
     };
     let mut rec_err: Option<String> = None;
-    // signals.csv is written on the other core while the run goes on, in batches of rows.
+    // signals.csv is written on the other core while the run goes on, in batches of rows; the
+    // rows also go where a live run's go (the event log, the tracking accumulator, the plots'
+    // envelope), so memory stays constant however long the scenario.
     let csv = CsvThread::start(&out.join("signals.csv"))?;
-    let mut batch: Vec<SignalRow> = Vec::with_capacity(CSV_BATCH);
+    let mut batch = csv.spare();
+    let mut events = monitor::events::EventLog::default();
+    let mut sink = RowSink::without_csv(p.file.judge_after_s);
+    let mut first: Option<SignalRow> = None;
     let t0 = std::time::Instant::now();
-    let run = lockstep::run_observed(&p, lockstep::NoisePath::Everywhere, &mut |c, row| {
+    let run = lockstep::run_streamed(&p, lockstep::NoisePath::Everywhere, &mut |c, row| {
+        events.see(c, row.t);
+        sink.push(row, &events);
+        if first.is_none() {
+            first = Some(*row);
+        }
         batch.push(*row);
         if batch.len() == CSV_BATCH {
-            csv.send(std::mem::replace(&mut batch, Vec::with_capacity(CSV_BATCH)));
+            csv.send(std::mem::replace(&mut batch, csv.spare()));
         }
         let Some(r) = rec.as_mut() else { return };
         let mut put = |w: Wire| {
@@ -69,6 +80,7 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
         put(Wire::Truth(c.truth));
     });
     csv.send(batch);
+    events.close();
     let wall = t0.elapsed().as_secs_f64();
     if let Some(mut r) = rec.take() {
         for (epoch, (k, _)) in (0u64..).zip(&run.changes) {
@@ -87,7 +99,7 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     }
     csv.finish()?;
     let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
-    let s = metrics::tracking(&run.rows, p.file.judge_after_s, &ks, 0.004);
+    let s = sink.acc.finish();
     println!(
         "scenario {} ({} cycles, lockstep {:.0}x real time)",
         p.name,
@@ -95,7 +107,7 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
         run.cycles as f64 * PERIOD_S / wall
     );
     print!("{}", report::tracking_txt(&s));
-    if let (Some(found), Some(first)) = (&run.found_scale, run.rows.first()) {
+    if let (Some(found), Some(first)) = (&run.found_scale, first) {
         let n = first.joints;
         let f: Vec<String> = found.iter().map(|v| format!("{v:.4}")).collect();
         let m: Vec<String> = (0..n)
@@ -131,7 +143,6 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     summary.cycles = run.cycles;
     summary.duration_s = run.cycles as f64 * PERIOD_S;
     summary.metrics.clear();
-    let events = monitor::events::EventLog::of_rows(&run.rows);
     for (what, t) in [
         ("torque saturated", &events.saturated),
         ("out of range", &events.out_of_range),
@@ -144,7 +155,12 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     write_reports(&out, &summary)?;
     if !no_plots {
         let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * PERIOD_S).collect();
-        plots::signal_plots(&out, &p.name, &run.rows, &marks).map_err(|e| anyhow!("plots: {e}"))?;
+        plots::signal_plots(&out, &p.name, &sink.env.rows(), &marks)
+            .map_err(|e| anyhow!("plots: {e}"))?;
+    }
+    // the rows are not kept: this stays flat however long the scenario (tests/tests/viewers.rs)
+    if let Some(mb) = peak_memory_mb() {
+        println!("sim: peak memory {mb:.1} MB (VmHWM)");
     }
     println!("wrote {}", out.display());
     Ok(())
@@ -156,6 +172,9 @@ const CSV_BATCH: usize = 4096;
 /// signals.csv written by a thread of its own from batches of rows, in their order.
 struct CsvThread {
     tx: Option<std::sync::mpsc::SyncSender<Vec<SignalRow>>>,
+    /// Batches written and emptied, for the run to fill again: a fresh 4 MB batch would cost
+    /// the run a page fault every 4 KB.
+    back: std::sync::mpsc::Receiver<Vec<SignalRow>>,
     handle: Option<std::thread::JoinHandle<std::io::Result<u64>>>,
 }
 
@@ -164,21 +183,24 @@ impl CsvThread {
         let f =
             std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
         let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<SignalRow>>(8);
+        let (back_tx, back) = std::sync::mpsc::sync_channel::<Vec<SignalRow>>(8);
         let handle = std::thread::Builder::new()
             .name("signals.csv".into())
             .spawn(move || {
                 let mut s = signals::CsvStream::new(std::io::BufWriter::with_capacity(1 << 20, f));
                 let mut failed: Option<std::io::Error> = None;
-                for batch in rx {
-                    if failed.is_some() {
-                        continue; // drain, so the run never blocks on a full channel
-                    }
-                    for r in &batch {
-                        if let Err(e) = s.push(r) {
-                            failed = Some(e);
-                            break;
+                for mut batch in rx {
+                    if failed.is_none() {
+                        for r in &batch {
+                            if let Err(e) = s.push(r) {
+                                failed = Some(e);
+                                break;
+                            }
                         }
-                    }
+                    } // else drain, so the run never blocks on a full channel
+                    batch.clear();
+                    // the run may have ended and dropped `back`, or have spares enough
+                    let _ = back_tx.try_send(batch);
                 }
                 if let Some(e) = failed {
                     return Err(e);
@@ -190,8 +212,16 @@ impl CsvThread {
             .context("starting the signals.csv thread")?;
         Ok(Self {
             tx: Some(tx),
+            back,
             handle: Some(handle),
         })
+    }
+
+    /// An empty batch: one the thread has written, or a new one.
+    fn spare(&self) -> Vec<SignalRow> {
+        self.back
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(CSV_BATCH))
     }
 
     fn send(&self, batch: Vec<SignalRow>) {

@@ -20,6 +20,16 @@ pub struct RowSink<W: Write> {
     changes_seen: usize,
 }
 
+impl RowSink<std::io::Sink> {
+    /// A sink whose rows are written to signals.csv elsewhere (`monitor sim` writes them on a
+    /// thread of its own).
+    pub fn without_csv(judge_after_s: f64) -> Self {
+        let mut s = Self::new(std::io::sink(), judge_after_s);
+        s.csv = None;
+        s
+    }
+}
+
 impl<W: Write> RowSink<W> {
     pub fn new(csv: W, judge_after_s: f64) -> Self {
         Self {
@@ -33,24 +43,24 @@ impl<W: Write> RowSink<W> {
         }
     }
 
-    /// One row, after `events` has seen its cycle.
-    pub fn push(&mut self, r: SignalRow, events: &EventLog) {
+    /// One row, after `events` has seen its cycle (as [`EventLog::see`] sees it).
+    pub fn push(&mut self, r: &SignalRow, events: &EventLog) {
         // A change the event log registered at this row is announced before the row.
         for c in events.changes.iter().skip(self.changes_seen) {
             self.acc.change(c.k);
         }
         self.changes_seen = events.changes.len();
         if r.flags & protocol::flags::NO_TELEMETRY == 0 {
-            self.acc.push(&r);
+            self.acc.push(r);
             self.judged += 1;
         }
-        self.env.push(&r);
+        self.env.push(r);
         if let Some(w) = self.csv.as_mut() {
-            if let Err(e) = w.push(&r) {
+            if let Err(e) = w.push(r) {
                 self.csv_err = Some(e.to_string());
                 self.csv = None;
             }
         }
-        self.last = Some(r);
+        self.last = Some(*r);
     }
 }

@@ -48,10 +48,37 @@ pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
 }
 
 /// [`run_noise`], with every cycle's four messages and its row shown to `observe` as they are
-/// made (to record them, `monitor sim --record`, and to write signals.csv while the run goes on).
+/// made (to record them, `monitor sim --record`).
 pub fn run_observed(
     p: &Prepared,
     path: NoisePath,
+    observe: &mut dyn FnMut(&Cycle, &SignalRow),
+) -> LockstepRun {
+    run_any(p, path, Rows::Keep, observe)
+}
+
+/// [`run_observed`] keeping no rows (`LockstepRun::rows` is empty): `observe` is where they
+/// go, so a run of hours takes constant memory (`monitor sim`: the live monitor's row sink and
+/// signals.csv). A kept row is 1 KB, 3.6 GB an hour.
+pub fn run_streamed(
+    p: &Prepared,
+    path: NoisePath,
+    observe: &mut dyn FnMut(&Cycle, &SignalRow),
+) -> LockstepRun {
+    run_any(p, path, Rows::Drop, observe)
+}
+
+/// Whether a run keeps its rows in [`LockstepRun::rows`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Rows {
+    Keep,
+    Drop,
+}
+
+fn run_any(
+    p: &Prepared,
+    path: NoisePath,
+    rows: Rows,
     observe: &mut dyn FnMut(&Cycle, &SignalRow),
 ) -> LockstepRun {
     let empty = LockstepRun {
@@ -62,7 +89,7 @@ pub fn run_observed(
         found_scale: None,
     };
     protocol::with_joints!(p.joints, N => match p.build::<N>() {
-        Ok(b) => run_built(p, b, path, observe),
+        Ok(b) => run_built(p, b, path, rows, observe),
         Err(_) => empty,
     }, else empty)
 }
@@ -74,15 +101,19 @@ pub fn run_observed(
 /// [`row_of`]. The timeline's entries are applied at their k: plant parameters installed as the
 /// plant's parameter thread hands them to its loop, controller settings as the controller's
 /// settings thread hands them to its loop.
-pub fn run_built<const N: usize>(
+fn run_built<const N: usize>(
     p: &Prepared,
     b: Built<N>,
     path: NoisePath,
+    keep: Rows,
     observe: &mut dyn FnMut(&Cycle, &SignalRow),
 ) -> LockstepRun {
     let mut plant = plant::PlantSim::new(&b.plant);
     let mut session = b.session;
-    let mut rows = Vec::with_capacity(p.cycles as usize);
+    let mut rows = match keep {
+        Rows::Keep => Vec::with_capacity(p.cycles as usize),
+        Rows::Drop => Vec::new(),
+    };
     let mut changes = Vec::new();
     let mut controller_changes = Vec::new();
     let mut next = 0;
@@ -129,7 +160,9 @@ pub fn run_built<const N: usize>(
         };
         let row = row_of(&cycle, k as f64 * plant::TS);
         observe(&cycle, &row);
-        rows.push(row);
+        if keep == Rows::Keep {
+            rows.push(row);
+        }
     }
     LockstepRun {
         rows,
