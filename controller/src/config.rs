@@ -19,7 +19,7 @@
 //! step_bound = { m = 0.02, n0 = 0.5, n1 = 10.0 }   # per 1 ms cycle
 //! eig_floor = 0.05
 //! max_cond = 1e8
-//! n_source = { source = "window" }   # the paper | { source = "tdc", filter_hz = 30 } | { source = "eso", bandwidth = 200 }
+//! n_source = { source = "window" }   # the paper | { source = "tdc", filter_hz = 30, after_s = 0, m_factor = 1 } | { source = "eso", bandwidth = 200 }
 //! ```
 //!
 //! The scheme's own settings are a tagged enum ([`SchemeConfig`], one variant per file in

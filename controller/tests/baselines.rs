@@ -142,3 +142,66 @@ fn a_clipped_torque_is_taken_as_measured_and_holds_the_integral() {
     }
     assert!(sum.abs() > 1e-6, "the error was too small to tell: {sum}");
 }
+
+/// mf with `n_source = { source = "tdc", after_s, m_factor }`: the window's N̄ and M̄ until
+/// after_s, exactly as with the window source; from then on N̄ = τ_applied − m_factor·M̄ q̈ and
+/// the law's M̄ is m_factor·M̄. Out-of-range values are refused by name.
+#[test]
+fn mf_takes_the_tde_n_only_after_its_delay_and_with_its_m_factor() {
+    let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
+    let base = "regressor = \"velocity\"\nwindow_s = 0.02\n";
+    let make = |n_source: &str| {
+        let cfg: ControllerConfig = toml::from_str(&format!("{base}{n_source}")).unwrap();
+        Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap()
+    };
+    let mut window = make("");
+    let mut tde = make("n_source = { source = \"tdc\", after_s = 0.04, m_factor = 0.5 }");
+    let (mut prev_qd, mut prev_tau) = ([0.0, 0.0], [0.0, 0.0]);
+    let mut switched = 0;
+    for k in 0..80u64 {
+        let x = k as f64 * 1e-3;
+        let o = Observation {
+            k,
+            q: [(3.0 * x).sin(), (5.0 * x).cos()],
+            qd: [3.0 * (3.0 * x).cos(), -5.0 * (5.0 * x).sin()],
+            tau: [(7.0 * x).sin(), 0.5 * (2.0 * x).cos()],
+        };
+        window.observe(&o);
+        tde.observe(&o);
+        let (w, t) = (window.control(), tde.control());
+        if k < 40 {
+            // before after_s: the window source's N̄ and M̄, to the bit
+            assert_eq!(t.n_bar, w.n_bar, "k = {k}");
+            assert_eq!(t.m_bar, w.m_bar, "k = {k}");
+        } else {
+            switched += 1;
+            assert_eq!(t.m_bar, w.m_bar * 0.5, "k = {k}");
+            for j in 0..2 {
+                let qdd = (o.qd[j] - prev_qd[j]) / 1e-3;
+                let m_qdd: f64 = (0..2)
+                    .map(|l| t.m_bar[(j, l)] * (o.qd[l] - prev_qd[l]) / 1e-3)
+                    .sum();
+                let want = prev_tau[j] - m_qdd;
+                assert!(
+                    (t.n_bar[j] - want).abs() < 1e-9 * (1.0 + want.abs()),
+                    "k = {k}, joint {j}: {} vs {want} (q̈ {qdd})",
+                    t.n_bar[j]
+                );
+            }
+        }
+        prev_qd = o.qd;
+        prev_tau = [t.tau[0], t.tau[1]];
+    }
+    assert_eq!(switched, 40);
+    for (bad, key) in [
+        ("after_s = -1.0", "after_s"),
+        ("after_s = 1e9", "after_s"),
+        ("m_factor = 0.0", "m_factor"),
+        ("m_factor = 1.5", "m_factor"),
+    ] {
+        let cfg: ControllerConfig =
+            toml::from_str(&format!("{base}n_source = {{ source = \"tdc\", {bad} }}")).unwrap();
+        let err = Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap_err();
+        assert!(err.to_string().contains(key), "{bad}: {err}");
+    }
+}

@@ -65,6 +65,17 @@ pub enum NSource {
     Tdc {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         filter_hz: Option<f64>,
+        /// The window's N̄ until this long after the start (or a switch to mf), then the
+        /// TDE's (default 0: from the start). Time-delay estimation is stable only while M̄
+        /// stays below about 2 M, which M̄ = initial_m before the first estimates need not be.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        after_s: Option<f64>,
+        /// While the TDE's N̄ is in force, the law and the TDE use this times the estimated M̄
+        /// (default 1; 0 < m_factor ≤ 1). Below 1 it widens that stability margin (0.5: M̄ up
+        /// to 4 M), the classic choice of an inertia below the arm's for time-delay control;
+        /// the telemetry's M̄ is then the scaled one the law used.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        m_factor: Option<f64>,
     },
     Eso {
         #[serde(default = "super::adrc::d_bandwidth")]
@@ -179,7 +190,8 @@ pub(crate) fn seed<const N: usize>(est: &mut Estimator<N>, t: &Terms<N>) {
 #[derive(Debug, Clone)]
 enum Direct<const N: usize> {
     Window,
-    Tdc(super::tdc::Tde<N>),
+    /// The estimator, the cycle from which its N̄ is used, M̄'s factor then.
+    Tdc(super::tdc::Tde<N>, u64, f64),
     Eso(super::adrc::Observer<N>),
 }
 
@@ -189,6 +201,8 @@ pub struct ModulatingFunctions<const N: usize> {
     est: Estimator<N>,
     direct: Direct<N>,
     n_direct: Option<nalgebra::SVector<f64, N>>,
+    /// Cycles observed since the start (or the switch to this part).
+    cycles: u64,
 }
 
 impl<const N: usize> ModulatingFunctions<N> {
@@ -206,10 +220,26 @@ impl<const N: usize> ModulatingFunctions<N> {
         )?;
         let direct = match s.n_source {
             NSource::Window => Direct::Window,
-            NSource::Tdc { filter_hz } => Direct::Tdc(
-                super::tdc::Tde::new(filter_hz, cx.ts)
-                    .map_err(|e| bad("n_source.filter_hz", e.to_string()))?,
-            ),
+            NSource::Tdc {
+                filter_hz,
+                after_s,
+                m_factor,
+            } => {
+                let after = after_s.unwrap_or(0.0);
+                if !(after.is_finite() && (0.0..=3600.0).contains(&after)) {
+                    return Err(bad("n_source.after_s", "must be 0..=3600 s"));
+                }
+                let factor = m_factor.unwrap_or(1.0);
+                if !(factor > 0.0 && factor <= 1.0) {
+                    return Err(bad("n_source.m_factor", "must be in (0, 1]"));
+                }
+                Direct::Tdc(
+                    super::tdc::Tde::new(filter_hz, cx.ts)
+                        .map_err(|e| bad("n_source.filter_hz", e.to_string()))?,
+                    (after / cx.ts).round() as u64,
+                    factor,
+                )
+            }
             NSource::Eso { bandwidth } => Direct::Eso(
                 super::adrc::Observer::new(bandwidth, cx.ts)
                     .map_err(|e| bad("n_source.bandwidth", e.to_string()))?,
@@ -219,19 +249,25 @@ impl<const N: usize> ModulatingFunctions<N> {
             est,
             direct,
             n_direct: None,
+            cycles: 0,
         })
     }
 }
 
 impl<const N: usize> Part<N> for ModulatingFunctions<N> {
     fn observe(&mut self, s: &Step<N>) -> EstimateReport {
+        self.cycles = self.cycles.saturating_add(1);
         let o = s.obs;
         self.est.push_full(&o.q, &o.qd, &o.tau);
         let rep = self.est.update();
         let m = self.est.estimate().m;
         self.n_direct = match &mut self.direct {
             Direct::Window => None,
-            Direct::Tdc(t) => Some(t.n_bar(&m, s)),
+            Direct::Tdc(t, from, beta) => {
+                // run from the start, so its filter is settled when it takes over
+                let n = t.n_bar(&(m * *beta), s);
+                (self.cycles > *from).then_some(n)
+            }
             Direct::Eso(e) => Some(e.n_bar(&m, s)),
         };
         rep
@@ -246,8 +282,12 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
     }
 
     fn terms(&self) -> Terms<N> {
+        let beta = match (&self.direct, self.n_direct) {
+            (Direct::Tdc(_, _, b), Some(_)) => *b,
+            _ => 1.0,
+        };
         Terms {
-            m_bar: self.est.estimate().m,
+            m_bar: self.est.estimate().m * beta,
             n_bar: self.n_direct.unwrap_or_else(|| self.est.n_now()),
         }
     }
@@ -256,11 +296,12 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
         seed(&mut self.est, t);
         match &mut self.direct {
             Direct::Window => {}
-            Direct::Tdc(d) => d.start_from(t),
+            Direct::Tdc(d, _, _) => d.start_from(t),
             Direct::Eso(e) => e.start_from(t, last),
         }
+        self.cycles = 0;
         self.n_direct = match self.direct {
-            Direct::Window => None,
+            Direct::Window | Direct::Tdc(_, 1.., _) => None,
             _ => Some(t.n_bar),
         };
     }

@@ -344,7 +344,7 @@ fn findings_against(
 pub const SWEEP_ARMATURES: [f64; 4] = [0.02, 0.1, 0.3, 1.0];
 
 /// The controllers of the armature sweep: a label and the settings over the scenario's.
-const SWEEP_CASES: [(&str, &str); 5] = [
+const SWEEP_CASES: [(&str, &str); 6] = [
     ("mf (defaults)", ""),
     (
         "mf, N̄ by TDE, 30 Hz",
@@ -355,6 +355,10 @@ const SWEEP_CASES: [(&str, &str); 5] = [
         "n_source = { source = \"tdc\", filter_hz = 60 }",
     ),
     ("mf, m_reg = 0.01", "m_reg = 0.01"),
+    (
+        "mf, N̄ by TDE, 30 Hz, after 1 s, M̄ × 0.5",
+        "n_source = { source = \"tdc\", filter_hz = 30, after_s = 1.0, m_factor = 0.5 }",
+    ),
     ("adrc (M̄ = I)", "scheme = \"adrc\""),
 ];
 
@@ -382,7 +386,9 @@ fn armature_sweep(dir: &Path) -> Result<String, StudyError> {
 `armature` adds a reflected rotor inertia to every joint (the scenarios above: 0.1 kg·m²). Each cell is the worst joint's \
 max |e| after `judge_after_s`, rad; **bold**: over 0.005 rad, † diverged. Two ways of learning N̄ faster (time-delay \
 estimation with the estimated M̄, `n_source = { source = \"tdc\" }`) and a regularised M̄ (`m_reg`) beat the defaults on \
-the Z1 and the xArm7 at 0.1 kg·m²; this is why they are not the defaults.\n\n| arm | armature (kg·m²) |",
+the Z1 and the xArm7 at 0.1 kg·m²; this is why they are not the defaults. The TDE N̄ that waits for the estimates \
+(`after_s`) with half the estimated M̄ (`m_factor`) is not the default for another reason, the paper's arm under \
+hp30 (README, \"The baselines with the found scale\").\n\n| arm | armature (kg·m²) |",
     );
     for (label, _) in SWEEP_CASES {
         md.push_str(&format!(" {label} |"));
