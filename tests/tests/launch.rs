@@ -104,6 +104,20 @@ fn monitor(what: &str, args: &[&std::ffi::OsStr]) -> std::process::Output {
     .wait()
 }
 
+/// `monitor sim --no-plots --out OUT SCENARIO`, as [`monitor`] runs it.
+fn monitor_sim(out: &std::path::Path, scen: &std::path::Path) -> std::process::Output {
+    monitor(
+        "monitor sim",
+        &[
+            "sim".as_ref(),
+            "--no-plots".as_ref(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            scen.as_os_str(),
+        ],
+    )
+}
+
 /// urdf-rs's sample robot (undamped, no effort limits): `monitor scenario` writes a scenario
 /// for it and `monitor sim` runs it to the end. The plant's substep choice once never returned
 /// on this arm (the Schur iteration of its Jacobian had no limit), so both commands hung at
@@ -131,16 +145,7 @@ fn urdf_rs_sample_robot_gets_a_scenario_and_a_lockstep_run_that_end() {
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = dir.join("sim");
-    let o = monitor(
-        "monitor sim",
-        &[
-            "sim".as_ref(),
-            "--no-plots".as_ref(),
-            "--out".as_ref(),
-            out.as_os_str(),
-            scen.as_os_str(),
-        ],
-    );
+    let o = monitor_sim(&out, &scen);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rows = signal_rows(&out);
     assert_eq!(rows.len(), 2000);
@@ -159,16 +164,7 @@ fn a_signals_csv_that_cannot_be_written_fails_monitor_sim_after_the_run_without_
     std::fs::create_dir_all(&out).unwrap();
     std::os::unix::fs::symlink("/dev/full", out.join("signals.csv")).unwrap();
     let scen = repo_root().join("scenarios/paper-nominal-noisefree.toml");
-    let o = monitor(
-        "monitor sim",
-        &[
-            "sim".as_ref(),
-            "--no-plots".as_ref(),
-            "--out".as_ref(),
-            out.as_os_str(),
-            scen.as_os_str(),
-        ],
-    );
+    let o = monitor_sim(&out, &scen);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("writing signals.csv"), "{err}");

@@ -370,6 +370,16 @@ fn a_port_already_served_is_refused_before_the_loop_starts() {
     drop(taken);
 }
 
+/// The MB of the line `WHO: peak memory N MB (VmHWM)` that `monitor sim` and `monitor replay`
+/// print; the test fails without it.
+fn peak_memory_mb(text: &str, who: &str) -> f64 {
+    text.lines()
+        .find_map(|l| l.strip_prefix(&format!("{who}: peak memory ")))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|x| x.parse().ok())
+        .unwrap_or_else(|| panic!("no {who} peak memory line in {text}"))
+}
+
 #[test]
 fn a_120_s_recording_replays_identically_in_constant_memory() {
     // The lockstep writes the recording (monitor sim --record: the four streams of every cycle,
@@ -394,13 +404,7 @@ fn a_120_s_recording_replays_identically_in_constant_memory() {
     );
     assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
     // The lockstep keeps no rows either (1 KB each: 120 MB here, had it kept them).
-    let sim_out = String::from_utf8_lossy(&s.stdout);
-    let sim_mb: f64 = sim_out
-        .lines()
-        .find_map(|l| l.strip_prefix("sim: peak memory "))
-        .and_then(|l| l.split_whitespace().next())
-        .and_then(|x| x.parse().ok())
-        .unwrap_or_else(|| panic!("no peak memory line in {sim_out}"));
+    let sim_mb = peak_memory_mb(&String::from_utf8_lossy(&s.stdout), "sim");
     eprintln!("monitor sim --record of 120 s: peak memory {sim_mb:.1} MB");
     assert!(sim_mb < 80.0, "monitor sim peaked at {sim_mb} MB");
     let text = replay_ok(&out, SECS(300));
@@ -409,12 +413,7 @@ fn a_120_s_recording_replays_identically_in_constant_memory() {
             && text.contains("120000 commands compared, 0 differ"),
         "{text}"
     );
-    let mb: f64 = text
-        .lines()
-        .find_map(|l| l.strip_prefix("replay: peak memory "))
-        .and_then(|l| l.split_whitespace().next())
-        .and_then(|x| x.parse().ok())
-        .unwrap_or_else(|| panic!("no peak memory line in {text}"));
+    let mb = peak_memory_mb(&text, "replay");
     let size = std::fs::metadata(out.join("recording.mcap")).unwrap().len() as f64 / 1e6;
     eprintln!("120 s recording: {size:.1} MB; replay peak memory {mb:.1} MB");
     assert!(mb < 80.0, "replay peaked at {mb} MB");

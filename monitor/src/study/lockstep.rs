@@ -44,22 +44,13 @@ pub fn run(p: &Prepared) -> LockstepRun {
 
 /// [`run`] with the noise reaching the controller by `path`.
 pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
-    run_observed(p, path, &mut |_, _| {})
+    run_any(p, path, Rows::Keep, &mut |_, _| {})
 }
 
-/// [`run_noise`], with every cycle's four messages and its row shown to `observe` as they are
-/// made (to record them, `monitor sim --record`).
-pub fn run_observed(
-    p: &Prepared,
-    path: NoisePath,
-    observe: &mut dyn FnMut(&Cycle, &SignalRow),
-) -> LockstepRun {
-    run_any(p, path, Rows::Keep, observe)
-}
-
-/// [`run_observed`] keeping no rows (`LockstepRun::rows` is empty): `observe` is where they
-/// go, so a run of hours takes constant memory (`monitor sim`: the live monitor's row sink and
-/// signals.csv). A kept row is 1 KB, 3.6 GB an hour.
+/// [`run_noise`] keeping no rows (`LockstepRun::rows` is empty): every cycle's four messages
+/// and its row are shown to `observe` as they are made, and go no further. So a run of hours
+/// takes constant memory (`monitor sim`: the live monitor's row sink, signals.csv, `--record`);
+/// a kept row is 1 KB, 3.6 GB an hour.
 pub fn run_streamed(
     p: &Prepared,
     path: NoisePath,
