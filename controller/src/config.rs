@@ -19,7 +19,7 @@
 //! step_bound = { m = 0.02, n0 = 0.5, n1 = 10.0 }   # per 1 ms cycle
 //! eig_floor = 0.05
 //! max_cond = 1e8
-//! n_source = { source = "window" }   # the paper | { source = "tdc", filter_hz = 30, after_s = 0, m_factor = 1 } | { source = "eso", bandwidth = 200 }
+//! n_source = { source = "tdc", filter_hz = 40, after_s = 1, m_factor = 0.5 }   # the default | { source = "window" } (the paper) | { source = "eso", bandwidth = 200 }
 //! ```
 //!
 //! The scheme's own settings are a tagged enum ([`SchemeConfig`], one variant per file in
@@ -134,7 +134,9 @@ impl ControllerConfig {
 
     /// These settings with `overlay` written over them (a `controller set`, a timeline entry).
     /// A table value merges key by key (`gains.pole = 30` keeps nothing of the old gains but
-    /// what it does not contradict: giving `pole` drops lambda_*). Changing the scheme drops
+    /// what it does not contradict: giving `pole` drops lambda_*), except a tagged choice that
+    /// names its `source` (`n_source = { source = "tdc", filter_hz = 30 }`, `velocity = {
+    /// source = … }`), which replaces the old value whole; `n_source.filter_hz = 60` merges. Changing the scheme drops
     /// every setting of the old one: the new scheme starts from its defaults and the overlay.
     pub fn overlaid(&self, overlay: &toml::Table) -> Result<Self, String> {
         let mut t = self.to_table();
@@ -177,7 +179,9 @@ fn merge(t: &mut toml::Table, k: &str, v: &toml::Value) {
                 old.insert(k2.clone(), v2.clone());
             }
         }
-        (Some(toml::Value::Table(old)), toml::Value::Table(new)) => {
+        // a tagged choice that names its variant (`n_source = { source = "tdc", … }`) is
+        // that value whole: nothing of the old variant's settings carries over
+        (Some(toml::Value::Table(old)), toml::Value::Table(new)) if !new.contains_key("source") => {
             for (k2, v2) in new {
                 merge(old, k2, v2);
             }
@@ -351,6 +355,50 @@ mod tests {
         assert_eq!(c.overlaid(&o).unwrap(), c);
         let o: toml::Table = toml::from_str("scheme = \"tdc\"\nwindow_s = 0.1").unwrap();
         assert!(c.overlaid(&o).is_err());
+    }
+
+    #[test]
+    fn an_overlay_naming_a_source_replaces_the_choice_and_one_without_merges_into_it() {
+        use crate::scheme::mf::NSource;
+        let n_source = |c: &ControllerConfig| match &c.scheme {
+            SchemeConfig::Mf(m) => m.n_source,
+            _ => panic!("not mf"),
+        };
+        let c = parse("").unwrap();
+        assert_eq!(n_source(&c), NSource::DEFAULT);
+        // a value that names its source is that value, as in a file
+        let d = c
+            .with("n_source = { source = \"tdc\", filter_hz = 30 }")
+            .unwrap();
+        let file = parse("n_source = { source = \"tdc\", filter_hz = 30 }").unwrap();
+        assert_eq!(d, file);
+        assert_eq!(
+            n_source(&d),
+            NSource::Tdc {
+                filter_hz: Some(30.0),
+                after_s: None,
+                m_factor: None
+            }
+        );
+        let w = c.with("n_source = { source = \"window\" }").unwrap();
+        assert_eq!(n_source(&w), NSource::Window {});
+        // a key of the choice in force merges into it
+        let e = c.with("n_source.filter_hz = 60").unwrap();
+        let NSource::Tdc {
+            filter_hz,
+            after_s,
+            m_factor,
+        } = n_source(&e)
+        else {
+            panic!()
+        };
+        assert_eq!(
+            (filter_hz, after_s, m_factor),
+            (Some(60.0), Some(1.0), Some(0.5))
+        );
+        // a setting of another source is refused, in a file and in an overlay
+        assert!(parse("n_source = { source = \"window\", filter_hz = 40 }").is_err());
+        assert!(w.with("n_source.filter_hz = 60").is_err());
     }
 
     #[test]

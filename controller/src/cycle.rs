@@ -40,7 +40,10 @@ pub struct Output<const N: usize> {
     pub qd_ref: [f64; N],
     pub qdd_ref: [f64; N],
     pub e: [f64; N],
+    /// The scheme's M̄ estimate ([`crate::scheme::Part::reported_m`]); the law's own M̄ differs
+    /// only under mf's TDE N̄ with `m_factor` < 1 (m_factor times this).
     pub m_bar: SMatrix<f64, N, N>,
+    /// The N̄ the law used.
     pub n_bar: SVector<f64, N>,
     pub cond: f64,
     pub residual: f64,
@@ -432,7 +435,7 @@ impl<const N: usize> Controller<N> {
             qd_ref: r.qd,
             qdd_ref: r.qdd,
             e,
-            m_bar,
+            m_bar: self.part.reported_m(),
             n_bar,
             cond: self.report.cond,
             residual: self.report.residual,

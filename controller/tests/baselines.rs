@@ -145,16 +145,18 @@ fn a_clipped_torque_is_taken_as_measured_and_holds_the_integral() {
 
 /// mf with `n_source = { source = "tdc", after_s, m_factor }`: the window's N̄ and M̄ until
 /// after_s, exactly as with the window source; from then on N̄ = τ_applied − m_factor·M̄ q̈ and
-/// the law's M̄ is m_factor·M̄. Out-of-range values are refused by name.
+/// the law's M̄ is m_factor·M̄ (τ − N̄ is m_factor times the window source's), while the
+/// reported M̄ stays the estimate. Out-of-range values are refused by name.
 #[test]
 fn mf_takes_the_tde_n_only_after_its_delay_and_with_its_m_factor() {
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
-    let base = "regressor = \"velocity\"\nwindow_s = 0.02\n";
+    // (no torque limit in reach: the two laws hold their integrals alike)
+    let base = "regressor = \"velocity\"\nwindow_s = 0.02\ntorque_limit_nm = 1e9\n";
     let make = |n_source: &str| {
         let cfg: ControllerConfig = toml::from_str(&format!("{base}{n_source}")).unwrap();
         Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap()
     };
-    let mut window = make("");
+    let mut window = make("n_source = { source = \"window\" }");
     let mut tde = make("n_source = { source = \"tdc\", after_s = 0.04, m_factor = 0.5 }");
     let (mut prev_qd, mut prev_tau) = ([0.0, 0.0], [0.0, 0.0]);
     let mut switched = 0;
@@ -175,11 +177,17 @@ fn mf_takes_the_tde_n_only_after_its_delay_and_with_its_m_factor() {
             assert_eq!(t.m_bar, w.m_bar, "k = {k}");
         } else {
             switched += 1;
-            assert_eq!(t.m_bar, w.m_bar * 0.5, "k = {k}");
+            // the same data, so the same estimate; the law uses half of it
+            assert_eq!(t.m_bar, w.m_bar, "k = {k}");
             for j in 0..2 {
+                let (law_t, law_w) = (t.tau[j] - t.n_bar[j], w.tau[j] - w.n_bar[j]);
+                assert!(
+                    (law_t - 0.5 * law_w).abs() < 1e-9 * (1.0 + law_w.abs()),
+                    "k = {k}, joint {j}: M̄u {law_t} vs half the window's {law_w}"
+                );
                 let qdd = (o.qd[j] - prev_qd[j]) / 1e-3;
                 let m_qdd: f64 = (0..2)
-                    .map(|l| t.m_bar[(j, l)] * (o.qd[l] - prev_qd[l]) / 1e-3)
+                    .map(|l| 0.5 * t.m_bar[(j, l)] * (o.qd[l] - prev_qd[l]) / 1e-3)
                     .sum();
                 let want = prev_tau[j] - m_qdd;
                 assert!(

@@ -226,18 +226,19 @@ fn the_published_ur5_with_armature_is_tracked_by_computed_torque_then_model_free
 /// Every published arm (`monitor scenario --armature 0.1`, no controller setting but the
 /// scheme), noise-free and with 1 mrad RMS of white noise on q: the model-free controller with
 /// its defaults never diverges and stays within about 2× its seed-1 max |e| of RESULTS.md
-/// ("Other arms"). Where RESULTS.md has it ahead of PID and ADRC on RMS e (every arm but the
+/// ("Other arms"), and under the targets of the defaults (0.005 rad noise-free, 0.01 rad with
+/// the noise). Where RESULTS.md has it ahead of PID and ADRC on RMS e (every arm but the
 /// Z1 and the xArm7, where ADRC is ahead: a finding, not a bound), it must stay ahead.
 #[test]
 fn every_published_arm_is_tracked_with_the_defaults() {
     // (arm, seed-1 max |e| noise-free, with q noise, ahead of PID and ADRC on RMS)
     for (name, free, noisy, ahead) in [
-        ("published-franka_panda", 0.00036, 0.00066, true),
-        ("published-ur5", 0.00026, 0.00047, true),
-        ("published-ur10", 0.00029, 0.00081, true),
-        ("published-kinova_j2s6s200", 0.00042, 0.00047, true),
-        ("published-unitree_z1", 0.00945, 0.00943, false),
-        ("published-xarm7", 0.00517, 0.00323, false),
+        ("published-franka_panda", 0.00047, 0.00089, true),
+        ("published-ur5", 0.00027, 0.00061, true),
+        ("published-ur10", 0.00055, 0.00061, true),
+        ("published-kinova_j2s6s200", 0.00042, 0.00077, true),
+        ("published-unitree_z1", 0.00214, 0.00255, false),
+        ("published-xarm7", 0.00294, 0.00254, false),
     ] {
         let path = file(name);
         for (noise, seed1) in [(None, free), (Some(0.001), noisy)] {
@@ -261,6 +262,12 @@ fn every_published_arm_is_tracked_with_the_defaults() {
             eprintln!("{name} (q noise {noise:?}): max |e| {e:.5} rad, RMS {rms:.6}");
             assert!(!t.diverged, "{name} diverged");
             assert!(e < 2.0 * seed1, "{name}: max |e| {e} ≥ 2 × {seed1}");
+            // The targets the defaults are chosen for: 0.005 rad noise-free, 0.01 with noise.
+            let target = if noise.is_some() { 0.01 } else { 0.005 };
+            assert!(
+                e < target,
+                "{name} (q noise {noise:?}): max |e| {e} ≥ {target}"
+            );
             if ahead {
                 for other in [Scheme::Pid, Scheme::Adrc] {
                     let o = track(other);

@@ -186,9 +186,10 @@ pub struct Telemetry {
     /// e = q_measured − q_ref.
     pub e: [f64; MAX_JOINTS],
     pub tau: [f64; MAX_JOINTS],
-    /// Estimated M̄, row-major, stride MAX_JOINTS.
+    /// Estimated M̄, row-major, stride MAX_JOINTS (the scheme's estimate; under mf's time-delay
+    /// N̄ the law uses `m_factor` times it).
     pub m_bar: [f64; MAT],
-    /// Estimated N̄ at the current sample (N̄0 + N̄1·T).
+    /// The N̄ the law used at the current sample (the window's N̄0 + N̄1·T, or the scheme's).
     pub n_bar: [f64; MAX_JOINTS],
     /// Condition number estimate of the column-scaled LS matrix.
     pub cond: f64,

@@ -56,13 +56,16 @@ impl Default for MfSettings {
 /// Where the mf scheme's N̄ comes from: `n_source = { source = "window" }` (the paper: N̄0 +
 /// N̄1·T of the window fit), `{ source = "tdc", filter_hz = 30 }` (time-delay estimation with the
 /// estimated M̄, see [`super::tdc`]) or `{ source = "eso", bandwidth = 200 }` (an extended
-/// state observer with the estimated M̄, see [`super::adrc`]).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize, Default)]
+/// state observer with the estimated M̄, see [`super::adrc`]). The default is
+/// [`NSource::DEFAULT`], a TDE N̄ that takes over after one second.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, tag = "source", rename_all = "lowercase")]
 pub enum NSource {
-    #[default]
-    Window,
+    /// (A struct variant, so that a setting of another source is refused here too.)
+    Window {},
     Tdc {
+        /// The low-pass on the TDE's N̄, Hz. Absent here and below: no filter, after_s 0,
+        /// m_factor 1 (plain time-delay estimation), not [`NSource::DEFAULT`]'s values.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         filter_hz: Option<f64>,
         /// The window's N̄ until this long after the start (or a switch to mf), then the
@@ -72,8 +75,8 @@ pub enum NSource {
         after_s: Option<f64>,
         /// While the TDE's N̄ is in force, the law and the TDE use this times the estimated M̄
         /// (default 1; 0 < m_factor ≤ 1). Below 1 it widens that stability margin (0.5: M̄ up
-        /// to 4 M), the classic choice of an inertia below the arm's for time-delay control;
-        /// the telemetry's M̄ is then the scaled one the law used.
+        /// to 4 M), the classic choice of an inertia below the arm's for time-delay control.
+        /// The telemetry's M̄ stays the estimate ([`Part::reported_m`]), not the law's.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         m_factor: Option<f64>,
     },
@@ -81,6 +84,35 @@ pub enum NSource {
         #[serde(default = "super::adrc::d_bandwidth")]
         bandwidth: f64,
     },
+}
+
+impl NSource {
+    /// The default: `{ source = "tdc", filter_hz = 40, after_s = 1, m_factor = 0.5 }`, the
+    /// window's N̄ for the first second, then time-delay estimation with half the estimated M̄.
+    ///
+    /// Why: on an arm nobody tuned anything for, the window's N̄ (the paper's) lags where every
+    /// joint turns at once, and the xArm7 and the Unitree Z1 (armature 0.1) reached 0.0052 and
+    /// 0.0095 rad max |e| noise-free with it. With this source, lockstep, seed 1, the six
+    /// published arms at armature 0.02, 0.1, 0.3 and 1 kg·m², noise-free and with 1 mrad of
+    /// white noise on q: max |e| under 0.005 rad in all 48 cases, worst 0.0036 rad (the window's
+    /// N̄: 20 of 24 noise-free cases). The neighbours are less robust: 50 Hz reached 0.0051 on
+    /// the Z1 at 0.3, 60 Hz 0.12 rad on the Panda at 0.02, m_factor 0.6 at 40 Hz 0.040 on the
+    /// xArm7 at 0.02 (M̄ overestimated past TDE's 2 M/f margin); 30 Hz is slower (RMS e up to
+    /// 1.5× on the xArm7). It costs the paper's 2-joint arm under its 30 dB noise, where the
+    /// window's N̄ averages the noise better (RESULTS.md's `mf-v-tde` variant), so the paper's
+    /// scenarios name `{ source = "window" }`, the paper's own estimator. RESULTS.md ("Other
+    /// arms") has the window's N̄ beside it on every published arm.
+    pub const DEFAULT: NSource = NSource::Tdc {
+        filter_hz: Some(40.0),
+        after_s: Some(1.0),
+        m_factor: Some(0.5),
+    };
+}
+
+impl Default for NSource {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
 }
 
 /// T = 0.05 s, half the paper's 0.1 s: over a shorter window the simplified model (constant
@@ -219,7 +251,7 @@ impl<const N: usize> ModulatingFunctions<N> {
             s.regressor,
         )?;
         let direct = match s.n_source {
-            NSource::Window => Direct::Window,
+            NSource::Window {} => Direct::Window,
             NSource::Tdc {
                 filter_hz,
                 after_s,
@@ -290,6 +322,10 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
             m_bar: self.est.estimate().m * beta,
             n_bar: self.n_direct.unwrap_or_else(|| self.est.n_now()),
         }
+    }
+
+    fn reported_m(&self) -> nalgebra::SMatrix<f64, N, N> {
+        self.est.estimate().m
     }
 
     fn start_from(&mut self, t: &Terms<N>, last: Option<&Observation<N>>) {

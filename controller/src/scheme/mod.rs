@@ -64,6 +64,12 @@ pub trait Part<const N: usize>: dyn_clone::DynClone + std::fmt::Debug + Send {
     fn hold(&mut self, _last: &Observation<N>) {}
     /// M̄, N̄ at the last observed sample.
     fn terms(&self) -> Terms<N>;
+    /// The M̄ telemetry reports beside M(q): the scheme's estimate of the arm's inertia. The
+    /// law's M̄ ([`Part::terms`]) unless the scheme uses a scaled one (mf's TDE N̄ source with
+    /// `m_factor` < 1).
+    fn reported_m(&self) -> SMatrix<f64, N, N> {
+        self.terms().m_bar
+    }
     /// Starts from another scheme's terms at a switch (`last`: the last sample), so the switch
     /// does not kick the arm. A scheme whose M̄ or N̄ is fixed by definition may ignore either.
     fn start_from(&mut self, _t: &Terms<N>, _last: Option<&Observation<N>>) {}

@@ -56,16 +56,22 @@ scenario's `judge_after_s`.\n\n\
             // No controller setting but the scheme: the defaults, and the paper's form.
             cases.push((
                 "mf (paper: position, T = 0.1 s)".into(),
-                "regressor = \"position\"\nwindow_s = 0.1",
+                "regressor = \"position\"\nwindow_s = 0.1\nn_source = { source = \"window\" }",
                 false,
             ));
             cases.push((DEFAULTS_LABEL.into(), "", false));
+            // The defaults with the paper's N̄ instead of the time-delay one.
+            cases.push((
+                "mf (velocity, T = 0.05 s, N̄ of the window)".into(),
+                "n_source = { source = \"window\" }",
+                false,
+            ));
             cases.push(("mf (defaults, m_reg = 0.01)".into(), "m_reg = 0.01", false));
         } else if let Some((controller::estimator::Regressor::Velocity, w)) = shipped {
             // A scenario shipped with the velocity regressor is also run with the paper's scheme.
             cases.push((
                 "mf (paper, T = 0.2 s)".into(),
-                "regressor = \"position\"\nwindow_s = 0.2",
+                "regressor = \"position\"\nwindow_s = 0.2\nn_source = { source = \"window\" }",
                 false,
             ));
             cases.push((format!("mf-v (as shipped, T = {w} s)"), "", false));
@@ -191,7 +197,7 @@ scenario's `judge_after_s`.\n\n\
 }
 
 /// The label of mf with its defaults in the arms table.
-const DEFAULTS_LABEL: &str = "mf (defaults: velocity, T = 0.05 s)";
+const DEFAULTS_LABEL: &str = "mf (defaults: velocity, T = 0.05 s, N̄ by TDE after 1 s)";
 /// The baselines with M̄ = diag(the scale mf's estimator found in its first second).
 const FOUND_PID: &str = "pid, M̄ = found scale";
 const FOUND_ADRC: &str = "adrc, M̄ = found scale";
@@ -356,8 +362,8 @@ const SWEEP_CASES: [(&str, &str); 6] = [
     ),
     ("mf, m_reg = 0.01", "m_reg = 0.01"),
     (
-        "mf, N̄ by TDE, 30 Hz, after 1 s, M̄ × 0.5",
-        "n_source = { source = \"tdc\", filter_hz = 30, after_s = 1.0, m_factor = 0.5 }",
+        "mf, N̄ of the window (the paper's)",
+        "n_source = { source = \"window\" }",
     ),
     ("adrc (M̄ = I)", "scheme = \"adrc\""),
 ];
@@ -384,11 +390,11 @@ fn armature_sweep(dir: &Path) -> Result<String, StudyError> {
     let mut md = String::from(
         "\n### The same arms with other rotor inertias (noise-free, seed 1)\n\n\
 `armature` adds a reflected rotor inertia to every joint (the scenarios above: 0.1 kg·m²). Each cell is the worst joint's \
-max |e| after `judge_after_s`, rad; **bold**: over 0.005 rad, † diverged. Two ways of learning N̄ faster (time-delay \
-estimation with the estimated M̄, `n_source = { source = \"tdc\" }`) and a regularised M̄ (`m_reg`) beat the defaults on \
-the Z1 and the xArm7 at 0.1 kg·m²; this is why they are not the defaults. The TDE N̄ that waits for the estimates \
-(`after_s`) with half the estimated M̄ (`m_factor`) is not the default for another reason, the paper's arm under \
-hp30 (README, \"The baselines with the found scale\").\n\n| arm | armature (kg·m²) |",
+max |e| after `judge_after_s`, rad; **bold**: over 0.005 rad, † diverged. The defaults' N̄ is the window's for the first \
+second, then time-delay estimation (TDE) with half the estimated M̄, low-passed at 40 Hz (`controller/src/scheme/mf.rs`, \
+`NSource::DEFAULT`). Beside it: the window's N̄ all along (the paper's, and the default before), TDE from the start with the \
+whole estimated M̄ (`n_source = { source = \"tdc\", filter_hz }`: faster at 0.1 kg·m², unstable where M̄ overshoots past \
+twice the arm's), a regularised M̄ (`m_reg`) and adrc.\n\n| arm | armature (kg·m²) |",
     );
     for (label, _) in SWEEP_CASES {
         md.push_str(&format!(" {label} |"));

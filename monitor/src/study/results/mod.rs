@@ -27,8 +27,8 @@ pub const NOISES: [&str; 4] = ["none", "hp30", "hp30+v", "w30"];
 /// One controller variant of the study: a name, what it is, and its `[controller]` settings
 /// (TOML, written over the scenario's law settings: scheme and its own settings, and any law
 /// setting it changes). An mf or fd variant that gives no `window_s` takes the preset's: 0.1 s
-/// without noise, 0.2 s with; an mf variant that gives no `regressor` has the paper's
-/// (`position`).
+/// without noise, 0.2 s with; an mf variant that gives no `regressor`, `m_reg` or `n_source`
+/// has the paper's (`position`, 0, `window`).
 #[derive(Debug, Clone, Copy)]
 pub struct Variant {
     pub name: &'static str,
@@ -62,9 +62,15 @@ impl Variant {
         if scheme == "mf" && !t.contains_key("regressor") {
             t.insert("regressor".into(), toml::Value::String("position".into()));
         }
-        // Likewise the plain least squares, unless a variant regularizes M̄ itself.
+        // Likewise the plain least squares, unless a variant regularizes M̄ itself, and the
+        // window's N̄ (the shipped default is a time-delay N̄), unless a variant names another.
         if scheme == "mf" && !t.contains_key("m_reg") {
             t.insert("m_reg".into(), toml::Value::Float(0.0));
+        }
+        if scheme == "mf" && !t.contains_key("n_source") {
+            let mut w = toml::Table::new();
+            w.insert("source".into(), toml::Value::String("window".into()));
+            t.insert("n_source".into(), toml::Value::Table(w));
         }
         let mut full = base.law_table();
         full.extend(t);
@@ -110,11 +116,12 @@ macro_rules! v {
 // grid picked it with the differentiator's velocity too.
 
 /// The controllers compared.
-pub const VARIANTS: [Variant; 22] = [
+pub const VARIANTS: [Variant; 23] = [
     v!("mf", true, "the paper's scheme, default bank, T = 0.1 s (no noise) / 0.2 s (noise)", ""),
     v!("mf-v", true, "beyond the paper: the M̄ columns from the measured velocity (−∫g′q̇ instead of ∫g″q), T = 0.05 s; needs a velocity sensor (the presets' q̇ is noise-free)", "window_s = 0.05", "regressor = \"velocity\""),
     v!("mf-v-reg", true, "mf-v with M̄ drawn toward the estimate in force where the window determines it poorly (m_reg = 0.01; not the default, see controller/src/scheme/mf.rs)", "window_s = 0.05", "regressor = \"velocity\"", "m_reg = 0.01"),
     v!("mf-v-tdc", true, "mf-v's M̄, with N̄ by time-delay estimation (N̄ = τ_{k−1} − M̄ q̈_{k−1}, q̈ from the measured velocity) instead of the window's N̄0 + N̄1·T", "window_s = 0.05", "regressor = \"velocity\"", "n_source = { source = \"tdc\" }"),
+    v!("mf-v-tde", true, "mf-v with the shipped default N̄: the window's for 1 s, then time-delay estimation low-passed at 40 Hz with half the estimated M̄ (controller/src/scheme/mf.rs, NSource::DEFAULT)", "window_s = 0.05", "regressor = \"velocity\"", "n_source = { source = \"tdc\", filter_hz = 40, after_s = 1.0, m_factor = 0.5 }"),
     v!("mf-v-fast", false, "tried: mf-v with a 2.5× looser M̄ step bound (0.05 per cycle): faster re-estimation after a payload step", "window_s = 0.05", "regressor = \"velocity\"", "step_bound = { m = 0.05 }"),
     v!("mf-lp", true, "beyond the paper, position only: q and τ through the same 15 Hz 4th-order Butterworth before the window, T = 0.1 s", "window_s = 0.1", "prefilter = { cutoff_hz = 15, order = 4 }"),
     v!("mf-lp-diff", true, "mf-lp with ė from the 30 Hz differentiator (no velocity sensor at all)", "window_s = 0.1", "prefilter = { cutoff_hz = 15, order = 4 }", diff!()),
