@@ -120,7 +120,8 @@ impl Default for NSource {
 /// under noise. Lockstep, seed 1, the published arms of `models/published/` with their
 /// generated scenarios (armature 0.1), noise-free, position form: max |e| on the Panda, Z1 and
 /// xArm7 0.00046 / 0.0054 / 0.0034 rad at 0.05 s against 0.0011 / 0.011 / 0.0073 at 0.1 s; the
-/// defaults (velocity form, 0.05 s) 0.00026–0.0095 on all six (RESULTS.md, "Other arms").
+/// velocity form at 0.05 s with the window's N̄ 0.00026–0.0095 on all six, with the defaults'
+/// time-delay N̄ 0.00027–0.0029 (RESULTS.md, "Other arms").
 fn d_window() -> f64 {
     0.05
 }
@@ -142,8 +143,10 @@ pub(crate) fn d_eig_floor() -> f64 {
 pub(crate) fn d_max_cond() -> f64 {
     1e8
 }
-/// 0 (the plain least squares) by default. Lockstep, seed 1, `m_reg = 0.01` lowered RMS e on
-/// most published arms (the UR5 4×, the Z1's max |e| 0.0095 → 0.0025 rad) but not on all, and
+/// 0 (the plain least squares) by default. Lockstep, seed 1, with the window's N̄, `m_reg = 0.01`
+/// lowered RMS e on most published arms (the UR5 4×, the Z1's max |e| 0.0095 → 0.0025 rad; with
+/// the default time-delay N̄ it changes the Z1 by < 3 %, and it reaches 0.36 rad at armature
+/// 0.02, RESULTS.md's sweep) but not on all, and
 /// not monotonically (the UR10: 0.0003 rad at 0, 0.0006 at 0.01, 0.008 at 0.005, 0.04 at 0.1),
 /// and over 10 seeds it raised the paper's payload scenario under hp30 from 0.0038 to 0.0042 rad
 /// mean max |e| (a payload step is learned more slowly where the window sees it poorly).
