@@ -136,8 +136,9 @@ impl ControllerConfig {
     /// A table value merges key by key (`gains.pole = 30` keeps nothing of the old gains but
     /// what it does not contradict: giving `pole` drops lambda_*), except a tagged choice that
     /// names its `source` (`n_source = { source = "tdc", filter_hz = 30 }`, `velocity = {
-    /// source = … }`), which replaces the old value whole; `n_source.filter_hz = 60` merges. Changing the scheme drops
-    /// every setting of the old one: the new scheme starts from its defaults and the overlay.
+    /// source = … }`), which replaces the old value whole; `n_source.filter_hz = 60` merges.
+    /// Changing the scheme drops every setting of the old one: the new scheme starts from its
+    /// defaults and the overlay.
     pub fn overlaid(&self, overlay: &toml::Table) -> Result<Self, String> {
         let mut t = self.to_table();
         let new_scheme = overlay.get("scheme").and_then(|v| v.as_str());

@@ -225,8 +225,13 @@ pub(crate) fn seed<const N: usize>(est: &mut Estimator<N>, t: &Terms<N>) {
 #[derive(Debug, Clone)]
 enum Direct<const N: usize> {
     Window,
-    /// The estimator, the cycle from which its N̄ is used, M̄'s factor then.
-    Tdc(super::tdc::Tde<N>, u64, f64),
+    Tdc {
+        tde: super::tdc::Tde<N>,
+        /// The cycle after which its N̄ is used.
+        from: u64,
+        /// M̄'s factor from then on.
+        m_factor: f64,
+    },
     Eso(super::adrc::Observer<N>),
 }
 
@@ -268,12 +273,12 @@ impl<const N: usize> ModulatingFunctions<N> {
                 if !(factor > 0.0 && factor <= 1.0) {
                     return Err(bad("n_source.m_factor", "must be in (0, 1]"));
                 }
-                Direct::Tdc(
-                    super::tdc::Tde::new(filter_hz, cx.ts)
+                Direct::Tdc {
+                    tde: super::tdc::Tde::new(filter_hz, cx.ts)
                         .map_err(|e| bad("n_source.filter_hz", e.to_string()))?,
-                    (after / cx.ts).round() as u64,
-                    factor,
-                )
+                    from: (after / cx.ts).round() as u64,
+                    m_factor: factor,
+                }
             }
             NSource::Eso { bandwidth } => Direct::Eso(
                 super::adrc::Observer::new(bandwidth, cx.ts)
@@ -298,9 +303,13 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
         let m = self.est.estimate().m;
         self.n_direct = match &mut self.direct {
             Direct::Window => None,
-            Direct::Tdc(t, from, beta) => {
+            Direct::Tdc {
+                tde,
+                from,
+                m_factor,
+            } => {
                 // run from the start, so its filter is settled when it takes over
-                let n = t.n_bar(&(m * *beta), s);
+                let n = tde.n_bar(&(m * *m_factor), s);
                 (self.cycles > *from).then_some(n)
             }
             Direct::Eso(e) => Some(e.n_bar(&m, s)),
@@ -317,12 +326,12 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
     }
 
     fn terms(&self) -> Terms<N> {
-        let beta = match (&self.direct, self.n_direct) {
-            (Direct::Tdc(_, _, b), Some(_)) => *b,
+        let factor = match (&self.direct, self.n_direct) {
+            (Direct::Tdc { m_factor, .. }, Some(_)) => *m_factor,
             _ => 1.0,
         };
         Terms {
-            m_bar: self.est.estimate().m * beta,
+            m_bar: self.est.estimate().m * factor,
             n_bar: self.n_direct.unwrap_or_else(|| self.est.n_now()),
         }
     }
@@ -335,12 +344,12 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
         seed(&mut self.est, t);
         match &mut self.direct {
             Direct::Window => {}
-            Direct::Tdc(d, _, _) => d.start_from(t),
+            Direct::Tdc { tde, .. } => tde.start_from(t),
             Direct::Eso(e) => e.start_from(t, last),
         }
         self.cycles = 0;
         self.n_direct = match self.direct {
-            Direct::Window | Direct::Tdc(_, 1.., _) => None,
+            Direct::Window | Direct::Tdc { from: 1.., .. } => None,
             _ => Some(t.n_bar),
         };
     }
