@@ -19,7 +19,7 @@
 //! step_bound = { m = 0.02, n0 = 0.5, n1 = 10.0 }   # per 1 ms cycle
 //! eig_floor = 0.05
 //! max_cond = 1e8
-//! n_source = { source = "tdc", filter_hz = 40, after_s = 1, m_factor = 0.5 }   # the default | { source = "window" } (the paper) | { source = "eso", bandwidth = 200 }
+//! n_source = { source = "tdc", filter_hz = 40, after_s = 1, m_factor = "auto" }   # the default | { source = "window" } (the paper) | { source = "eso", bandwidth = 200 }
 //! ```
 //!
 //! The scheme's own settings are a tagged enum ([`SchemeConfig`], one variant per file in
@@ -395,7 +395,11 @@ mod tests {
         };
         assert_eq!(
             (filter_hz, after_s, m_factor),
-            (Some(60.0), Some(1.0), Some(0.5))
+            (
+                Some(60.0),
+                Some(1.0),
+                Some(crate::scheme::mf::MFactor::Auto)
+            )
         );
         // a setting of another source is refused, in a file and in an overlay
         assert!(parse("n_source = { source = \"window\", filter_hz = 40 }").is_err());

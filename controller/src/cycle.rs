@@ -268,9 +268,16 @@ impl<const N: usize> Controller<N> {
     }
 
     /// Each joint's inertia order as the scheme's own first second of estimates finds it (mf
-    /// only; reported, not applied).
+    /// only). It sets mf's `m_factor = "auto"` ([`Controller::m_factor`]); the gains, bounds
+    /// and floor still follow `initial_m` (or 1).
     pub fn found_scale(&self) -> Option<[f64; N]> {
         self.part.found_scale()
+    }
+
+    /// The factor on the estimated M̄ under mf's time-delay N̄ (None for other schemes and
+    /// sources, and before `m_factor = "auto"` is decided).
+    pub fn m_factor(&self) -> Option<f64> {
+        self.part.m_factor()
     }
 
     pub fn scheme(&self) -> Scheme {

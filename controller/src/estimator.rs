@@ -535,11 +535,24 @@ impl<const N: usize> Estimator<N> {
     /// Each joint's inertia order as the estimator's own first second finds it: the geometric
     /// mean of the raw solve's diagonal (before the step bound and the floor) over the windows
     /// that determined M̄ in full, among the first [`FIND_UPDATES`] updates. None until
-    /// [`FIND_MIN_WINDOWS`] such windows were seen. Reported, not applied: the gains, bounds and
-    /// floor still follow `initial_m` (or 1).
+    /// [`FIND_MIN_WINDOWS`] such windows were seen. It sets mf's `m_factor = "auto"`
+    /// ([`Estimator::floor_margin`]); the gains, bounds and floor still follow `initial_m` (or 1).
     pub fn found_scale(&self) -> Option<[f64; N]> {
         let (sum, n, _) = &self.found;
         (*n >= FIND_MIN_WINDOWS).then(|| sum.map(|s| (s / *n as f64).exp()))
+    }
+
+    /// The smallest joint's found inertia over the eigenvalue floor's bound on it: min_j F_j /
+    /// (eig_floor·s_j), F the [`Estimator::found_scale`], s the joint scale (`initial_m`, or
+    /// 1). Below 1 the floor alone holds some joint's M̄ above its inertia. None until the scale
+    /// is found.
+    pub fn floor_margin(&self) -> Option<f64> {
+        let f = self.found_scale()?;
+        Some(
+            (0..N)
+                .map(|j| f[j] / (self.s.eig_floor * self.weight[j]))
+                .fold(f64::INFINITY, f64::min),
+        )
     }
 
     /// Direct access for baselines that set the estimate themselves.

@@ -225,26 +225,27 @@ fn the_published_ur5_with_armature_is_tracked_by_computed_torque_then_model_free
 
 /// Every published arm (`monitor scenario --armature 0.1`, no controller setting but the
 /// scheme), noise-free and with 1 mrad RMS of white noise on q: the model-free controller with
-/// its defaults never diverges and stays within about 2× its seed-1 max |e| of RESULTS.md
-/// ("Other arms"), and under the targets of the defaults (0.005 rad noise-free, 0.01 rad with
-/// the noise). Where RESULTS.md has it ahead of PID and ADRC on RMS e (every arm but the
-/// Z1 and the xArm7, where ADRC is ahead: a finding, not a bound), it must stay ahead.
+/// its defaults never diverges, stays within about 2× its seed-1 max |e| of RESULTS.md ("Other
+/// arms") and under the targets of the defaults (0.005 rad noise-free, 0.01 rad with the
+/// noise), and has a lower RMS e than PID and ADRC with M̄ = diag(the scale mf found in the same
+/// run), as RESULTS.md has it on every arm.
 #[test]
 fn every_published_arm_is_tracked_with_the_defaults() {
-    // (arm, seed-1 max |e| noise-free, with q noise, ahead of PID and ADRC on RMS)
-    for (name, free, noisy, ahead) in [
-        ("published-franka_panda", 0.00047, 0.00089, true),
-        ("published-ur5", 0.00027, 0.00061, true),
-        ("published-ur10", 0.00055, 0.00061, true),
-        ("published-kinova_j2s6s200", 0.00042, 0.00077, true),
-        ("published-unitree_z1", 0.00214, 0.00255, false),
-        ("published-xarm7", 0.00294, 0.00254, false),
+    // (arm, seed-1 max |e| noise-free, with q noise)
+    for (name, free, noisy) in [
+        ("published-franka_panda", 0.00019, 0.00049),
+        ("published-ur5", 0.00008, 0.00044),
+        ("published-ur10", 0.00024, 0.00058),
+        ("published-kinova_j2s6s200", 0.00019, 0.00045),
+        ("published-unitree_z1", 0.00097, 0.00126),
+        ("published-xarm7", 0.00207, 0.00154),
     ] {
         let path = file(name);
         for (noise, seed1) in [(None, free), (Some(0.001), noisy)] {
-            let track = |scheme: Scheme| {
+            let track = |scheme: Scheme, initial_m: Option<Vec<f64>>| {
                 let mut f = scenario::Scenario::load(&path).unwrap();
                 f.controller = f.controller.with_scheme(scheme);
+                f.controller.law.initial_m = initial_m;
                 if let Some(rms) = noise {
                     f.plant.noise.q = plant::config::NoiseConfig {
                         kind: plant::config::NoiseKindConfig::White,
@@ -254,11 +255,12 @@ fn every_published_arm_is_tracked_with_the_defaults() {
                 }
                 let p = scenario::prepare_parsed(&path, f).unwrap();
                 let r = lockstep::run(&p);
-                metrics::tracking(&r.rows, p.file.judge_after_s, &[], 0.004)
+                let t = metrics::tracking(&r.rows, p.file.judge_after_s, &[], 0.004);
+                let rms = t.overall.rms.iter().copied().fold(0.0f64, f64::max);
+                (t, rms, r.found_scale)
             };
-            let t = track(Scheme::Mf);
+            let (t, rms, found) = track(Scheme::Mf, None);
             let e = t.overall.worst_max();
-            let rms = t.overall.rms.iter().copied().fold(0.0f64, f64::max);
             eprintln!("{name} (q noise {noise:?}): max |e| {e:.5} rad, RMS {rms:.6}");
             assert!(!t.diverged, "{name} diverged");
             assert!(e < 2.0 * seed1, "{name}: max |e| {e} ≥ 2 × {seed1}");
@@ -268,15 +270,13 @@ fn every_published_arm_is_tracked_with_the_defaults() {
                 e < target,
                 "{name} (q noise {noise:?}): max |e| {e} ≥ {target}"
             );
-            if ahead {
-                for other in [Scheme::Pid, Scheme::Adrc] {
-                    let o = track(other);
-                    let o_rms = o.overall.rms.iter().copied().fold(0.0f64, f64::max);
-                    assert!(
-                        rms < o_rms,
-                        "{name} (q noise {noise:?}): mf RMS {rms} not below {other:?}'s {o_rms}"
-                    );
-                }
+            let found = found.unwrap_or_else(|| panic!("{name}: no scale found"));
+            for other in [Scheme::Pid, Scheme::Adrc] {
+                let (_, o_rms, _) = track(other, Some(found.clone()));
+                assert!(
+                    rms < o_rms,
+                    "{name} (q noise {noise:?}): mf RMS {rms} not below {other:?}'s {o_rms} with the found scale"
+                );
             }
         }
     }

@@ -2,7 +2,8 @@
 //! mean of the raw solve's diagonal over the windows that determined M̄ in full), against the
 //! true diagonal of M(q0), on every shipped arm: the paper's, the hand-written 3-joint, Panda and
 //! UR5 models, and the six published descriptions (armature 0.1 per joint, as they ship), each
-//! with the controller its scenario ships (mf). Reported, not yet applied to the gains.
+//! with the controller its scenario ships (mf). It sets mf's default `m_factor` (the second
+//! test); the gains, step bounds and floor still follow `initial_m`.
 //!
 //! The hand-written UR5 is run with armature 0.1 as well. Without it, its last two wrist joints
 //! (0.0038 and 0.00013 kg·m² about their axes, beside 2.6 at the shoulder) are found at ×2.1
@@ -67,4 +68,48 @@ fn the_found_scale_is_within_a_factor_2_of_diag_m_q0_on_every_shipped_arm() {
     }
     eprintln!("worst: ×{:.2} at {}", worst.0, worst.1);
     assert!(outside.is_empty(), "{outside:#?}");
+}
+
+/// mf's default `m_factor = "auto"` is decided from the found scale when the time-delay N̄ takes
+/// over (1 s): 1 on the published arms as they ship (armature 0.1: every joint's found inertia
+/// well above the eigenvalue floor's 0.05 kg·m²), 0.5 on the same arms at armature 0.02 (a
+/// wrist then near the floor), and none for the paper's window N̄.
+#[test]
+fn the_default_m_factor_follows_the_found_scale() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .join("scenarios");
+    let run = |name: &str, armature: Option<f64>| {
+        let path = dir.join(format!("{name}.toml"));
+        let mut f = scenario::Scenario::load(&path).unwrap();
+        f.duration_s = 1.2;
+        f.judge_after_s = 0.5;
+        if let Some(a) = armature {
+            f.plant.armature = Some(::scenario::ArmatureConfig::All(a));
+        }
+        lockstep::run(&scenario::prepare_parsed(&path, f).unwrap())
+    };
+    for name in ["published-franka_panda", "published-xarm7", "published-ur5"] {
+        let shipped = run(name, None);
+        let found = shipped.found_scale.clone().expect(name);
+        let margin = found.iter().fold(f64::INFINITY, |m, f| m.min(f / 0.05));
+        assert!(margin >= 2.0, "{name}: margin {margin} ({found:?})");
+        assert_eq!(shipped.m_factor, Some(1.0), "{name} as shipped");
+        let light = run(name, Some(0.02));
+        let found = light.found_scale.clone().expect(name);
+        let margin = found.iter().fold(f64::INFINITY, |m, f| m.min(f / 0.05));
+        assert!(margin <= 1.0, "{name} at 0.02: margin {margin} ({found:?})");
+        assert_eq!(light.m_factor, Some(0.5), "{name} at armature 0.02");
+    }
+    // before the TDE takes over nothing is decided; the paper's window N̄ has no factor
+    let mut early = run("published-ur5", None);
+    assert!(early.m_factor.is_some());
+    let path = dir.join("published-ur5.toml");
+    let mut f = scenario::Scenario::load(&path).unwrap();
+    f.duration_s = 0.9;
+    f.judge_after_s = 0.5;
+    early = lockstep::run(&scenario::prepare_parsed(&path, f).unwrap());
+    assert_eq!(early.m_factor, None, "decided before after_s");
+    assert_eq!(run("paper-nominal-noisefree", None).m_factor, None);
 }

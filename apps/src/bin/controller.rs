@@ -250,9 +250,12 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
     if let Some(s) = lp.session.controller().found_scale() {
         let s: Vec<String> = s.iter().map(|v| format!("{v:.4}")).collect();
         eprintln!(
-            "controller: joint scale found by the estimator's first second (kg·m², reported, not applied): {}",
+            "controller: joint scale found by the estimator's first second (kg·m²): {}",
             s.join(" / ")
         );
+    }
+    if let Some(f) = lp.session.controller().m_factor() {
+        eprintln!("controller: time-delay N̄: the law's M̄ is {f:.3} × the estimate");
     }
     for (name, h) in [
         ("estimate_solve", &lp.h_estimate),

@@ -114,10 +114,13 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
             .map(|j| format!("{:.4}", first.m[signals::tri(n, j, j)]))
             .collect();
         println!(
-            "  joint scale found by the estimator's first second: {} kg·m² (diag M(q0): {}; reported, not applied)",
+            "  joint scale found by the estimator's first second: {} kg·m² (diag M(q0): {})",
             f.join(" / "),
             m.join(" / ")
         );
+    }
+    if let Some(f) = run.m_factor {
+        println!("  time-delay N̄: the law's M̄ is {f:.3} × the estimate");
     }
     let changes: Vec<(u64, f64, String)> = run
         .changes

@@ -73,12 +73,14 @@ pub enum NSource {
         /// stays below about 2 M, which M̄ = initial_m before the first estimates need not be.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         after_s: Option<f64>,
-        /// While the TDE's N̄ is in force, the law and the TDE use this times the estimated M̄
-        /// (default 1; 0 < m_factor ≤ 1). Below 1 it widens that stability margin (0.5: M̄ up
-        /// to 4 M), the classic choice of an inertia below the arm's for time-delay control.
-        /// The telemetry's M̄ stays the estimate ([`Part::reported_m`]), not the law's.
+        /// While the TDE's N̄ is in force, the law and the TDE use this times the estimated M̄:
+        /// a number in (0, 1] (default 1), or `"auto"`, chosen from the joint scale the
+        /// estimator found when the TDE takes over ([`auto_m_factor`]). Below 1 it widens
+        /// TDE's stability margin (0.5: M̄ up to 4 M), the classic choice of an inertia below
+        /// the arm's for time-delay control, and softens the loop by as much. The telemetry's
+        /// M̄ stays the estimate ([`Part::reported_m`]), not the law's.
         #[serde(default, skip_serializing_if = "Option::is_none")]
-        m_factor: Option<f64>,
+        m_factor: Option<MFactor>,
     },
     Eso {
         #[serde(default = "super::adrc::d_bandwidth")]
@@ -87,26 +89,96 @@ pub enum NSource {
 }
 
 impl NSource {
-    /// The default: `{ source = "tdc", filter_hz = 40, after_s = 1, m_factor = 0.5 }`, the
-    /// window's N̄ for the first second, then time-delay estimation with half the estimated M̄.
+    /// The default: `{ source = "tdc", filter_hz = 40, after_s = 1, m_factor = "auto" }`, the
+    /// window's N̄ for the first second, then time-delay estimation with the estimated M̄ times
+    /// a factor between 0.5 and 1 chosen from the joint scale found in that second
+    /// ([`auto_m_factor`]).
     ///
-    /// Why: on an arm nobody tuned anything for, the window's N̄ (the paper's) lags where every
-    /// joint turns at once, and the xArm7 and the Unitree Z1 (armature 0.1) reached 0.0052 and
-    /// 0.0095 rad max |e| noise-free with it. With this source, lockstep, seed 1, the six
-    /// published arms at armature 0.02, 0.1, 0.3 and 1 kg·m², noise-free and with 1 mrad of
-    /// white noise on q: max |e| under 0.005 rad in all 48 cases, worst 0.0036 rad (the window's
-    /// N̄: 20 of 24 noise-free cases). The neighbours are less robust: 50 Hz reached 0.0051 on
-    /// the Z1 at 0.3, 60 Hz 0.12 rad on the Panda at 0.02, m_factor 0.6 at 40 Hz 0.040 on the
-    /// xArm7 at 0.02 (M̄ overestimated past TDE's 2 M/f margin); 30 Hz is slower (RMS e up to
-    /// 1.5× on the xArm7). It costs the paper's 2-joint arm under its 30 dB noise, where the
-    /// window's N̄ averages the noise better (RESULTS.md's `mf-v-tde` variant), so the paper's
-    /// scenarios name `{ source = "window" }`, the paper's own estimator. RESULTS.md ("Other
-    /// arms") has the window's N̄ beside it on every published arm.
+    /// Why the TDE: on an arm nobody tuned anything for, the window's N̄ (the paper's) lags where
+    /// every joint turns at once, and the xArm7 and the Unitree Z1 (armature 0.1) reached 0.0052
+    /// and 0.0095 rad max |e| noise-free with it. Why 40 Hz: with the fixed factor 0.5, 50 Hz
+    /// reached 0.0051 on the Z1 at armature 0.3 and 60 Hz 0.12 rad on the Panda at 0.02; 30 Hz
+    /// is slower (RMS e up to 1.5× on the xArm7). Why the factor is chosen: a fixed 0.5 is
+    /// robust at every armature (the six published arms at 0.02, 0.1, 0.3 and 1 kg·m²,
+    /// noise-free and with 1 mrad of white noise on q: max |e| under 0.005 rad in all 48 cases)
+    /// but halves the loop's stiffness, and at armature 0.1 it lost to ADRC with the same
+    /// found scale on RMS e on the Z1 and the xArm7; a fixed 1 beats ADRC there but
+    /// limit-cycles on the Panda and the xArm7 at 0.02 (0.040 and 0.045 rad noise-free, at 30
+    /// Hz). `"auto"` is 1 where the found scale is well above the eigenvalue floor and 0.5
+    /// where it is not: lockstep, seed 1, the same 48 cases reach 0.0027 rad at worst, and at
+    /// armature 0.1 the lowest RMS e against PID and ADRC with the found scale on every arm
+    /// (RESULTS.md, "Other arms"). It costs the paper's 2-joint arm under its 30 dB noise,
+    /// where the window's N̄ averages the noise better (RESULTS.md's `mf-v-tde` variant), so
+    /// the paper's scenarios name `{ source = "window" }`, the paper's own estimator.
     pub const DEFAULT: NSource = NSource::Tdc {
         filter_hz: Some(40.0),
         after_s: Some(1.0),
-        m_factor: Some(0.5),
+        m_factor: Some(MFactor::Auto),
     };
+}
+
+/// `n_source.m_factor`: a fixed factor in (0, 1] or `"auto"` ([`auto_m_factor`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MFactor {
+    Fixed(f64),
+    Auto,
+}
+
+impl Serialize for MFactor {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            MFactor::Fixed(v) => s.serialize_f64(*v),
+            MFactor::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for MFactor {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = MFactor;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number in (0, 1] or \"auto\"")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<MFactor, E> {
+                Ok(MFactor::Fixed(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<MFactor, E> {
+                Ok(MFactor::Fixed(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<MFactor, E> {
+                Ok(MFactor::Fixed(v as f64))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<MFactor, E> {
+                match v {
+                    "auto" => Ok(MFactor::Auto),
+                    _ => Err(E::invalid_value(serde::de::Unexpected::Str(v), &self)),
+                }
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// The factor of `m_factor = "auto"`, from the estimator's [`Estimator::floor_margin`] r (the
+/// smallest joint's found inertia over the eigenvalue floor's bound on it, min_j F_j /
+/// (eig_floor·s_j)) when the TDE takes over: r/2, kept in [0.5, 1].
+///
+/// Why: the floor holds M̄ ⪰ eig_floor·diag(s) whatever the window says (s = `initial_m`, 1 by
+/// default), and TDE is stable only while the law's M̄ stays below 2 M. On a light joint (a
+/// wrist at low armature) the floor itself can bring the estimate near the joint's inertia,
+/// and a factor f keeps f·eig_floor·s_j at half of F_j or less when f ≤ r/2: the margin of 4
+/// that the fixed 0.5 gives M̄ = M. Where every joint is well above the floor (r ≥ 2) the law
+/// uses the estimate itself, the loop as stiff as its gains say. Never below 0.5, the fixed
+/// factor measured robust at armature 0.02 to 1; without a found scale (fewer than
+/// [`crate::estimator::FIND_MIN_WINDOWS`] full-rank windows by then, or `after_s` below a
+/// second) 0.5.
+pub fn auto_m_factor(floor_margin: Option<f64>) -> f64 {
+    match floor_margin {
+        Some(r) if r.is_finite() && r > 0.0 => (0.5 * r).clamp(0.5, 1.0),
+        _ => 0.5,
+    }
 }
 
 impl Default for NSource {
@@ -121,7 +193,7 @@ impl Default for NSource {
 /// generated scenarios (armature 0.1), noise-free, position form: max |e| on the Panda, Z1 and
 /// xArm7 0.00046 / 0.0054 / 0.0034 rad at 0.05 s against 0.0011 / 0.011 / 0.0073 at 0.1 s; the
 /// velocity form at 0.05 s with the window's N̄ 0.00026–0.0095 on all six, with the defaults'
-/// time-delay N̄ 0.00027–0.0029 (RESULTS.md, "Other arms").
+/// time-delay N̄ 0.00008–0.0021 (RESULTS.md, "Other arms").
 fn d_window() -> f64 {
     0.05
 }
@@ -145,8 +217,8 @@ pub(crate) fn d_max_cond() -> f64 {
 }
 /// 0 (the plain least squares) by default. Lockstep, seed 1, with the window's N̄, `m_reg = 0.01`
 /// lowered RMS e on most published arms (the UR5 4×, the Z1's max |e| 0.0095 → 0.0025 rad; with
-/// the default time-delay N̄ it changes the Z1 by < 3 %, and it reaches 0.36 rad at armature
-/// 0.02, RESULTS.md's sweep) but not on all, and
+/// the default time-delay N̄ it lowers the xArm7's and raises the Z1's, 0.00097 → 0.0016 rad,
+/// and it reaches 0.38 rad at armature 0.02, RESULTS.md's sweep) but not on all, and
 /// not monotonically (the UR10: 0.0003 rad at 0, 0.0006 at 0.01, 0.008 at 0.005, 0.04 at 0.1),
 /// and over 10 seeds it raised the paper's payload scenario under hp30 from 0.0038 to 0.0042 rad
 /// mean max |e| (a payload step is learned more slowly where the window sees it poorly).
@@ -231,6 +303,8 @@ enum Direct<const N: usize> {
         from: u64,
         /// M̄'s factor from then on.
         m_factor: f64,
+        /// `m_factor = "auto"` not yet decided: [`auto_m_factor`] when the TDE takes over.
+        auto: bool,
     },
     Eso(super::adrc::Observer<N>),
 }
@@ -269,15 +343,20 @@ impl<const N: usize> ModulatingFunctions<N> {
                 if !(after.is_finite() && (0.0..=3600.0).contains(&after)) {
                     return Err(bad("n_source.after_s", "must be 0..=3600 s"));
                 }
-                let factor = m_factor.unwrap_or(1.0);
+                let (factor, auto) = match m_factor.unwrap_or(MFactor::Fixed(1.0)) {
+                    MFactor::Fixed(f) => (f, false),
+                    // until it is decided, the TDE runs (to settle its filter) with the floor
+                    MFactor::Auto => (auto_m_factor(None), true),
+                };
                 if !(factor > 0.0 && factor <= 1.0) {
-                    return Err(bad("n_source.m_factor", "must be in (0, 1]"));
+                    return Err(bad("n_source.m_factor", "must be in (0, 1] or \"auto\""));
                 }
                 Direct::Tdc {
                     tde: super::tdc::Tde::new(filter_hz, cx.ts)
                         .map_err(|e| bad("n_source.filter_hz", e.to_string()))?,
                     from: (after / cx.ts).round() as u64,
                     m_factor: factor,
+                    auto,
                 }
             }
             NSource::Eso { bandwidth } => Direct::Eso(
@@ -307,7 +386,12 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
                 tde,
                 from,
                 m_factor,
+                auto,
             } => {
+                if *auto && self.cycles > *from {
+                    *m_factor = auto_m_factor(self.est.floor_margin());
+                    *auto = false;
+                }
                 // run from the start, so its filter is settled when it takes over
                 let n = tde.n_bar(&(m * *m_factor), s);
                 (self.cycles > *from).then_some(n)
@@ -323,6 +407,17 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
 
     fn found_scale(&self) -> Option<[f64; N]> {
         self.est.found_scale()
+    }
+
+    fn m_factor(&self) -> Option<f64> {
+        match &self.direct {
+            Direct::Tdc {
+                m_factor,
+                auto: false,
+                ..
+            } => Some(*m_factor),
+            _ => None,
+        }
     }
 
     fn terms(&self) -> Terms<N> {
@@ -356,5 +451,58 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
 
     fn window_s(&self) -> Option<f64> {
         Some(self.est.window_s())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auto_m_factor_is_half_the_floor_margin_kept_in_half_to_one() {
+        for (margin, want) in [
+            (Some(10.0), 1.0),
+            (Some(2.0), 1.0),
+            (Some(1.6), 0.8),
+            (Some(1.0), 0.5),
+            (Some(0.3), 0.5),
+            (None, 0.5),
+            (Some(f64::NAN), 0.5),
+            (Some(f64::INFINITY), 0.5),
+            (Some(-1.0), 0.5),
+            (Some(0.0), 0.5),
+        ] {
+            assert_eq!(auto_m_factor(margin), want, "{margin:?}");
+        }
+    }
+
+    #[test]
+    fn m_factor_is_a_number_or_auto_and_nothing_else() {
+        let parse = |v: &str| {
+            toml::from_str::<MfSettings>(&format!(
+                "n_source = {{ source = \"tdc\", m_factor = {v} }}"
+            ))
+        };
+        let factor = |v: &str| match parse(v).unwrap().n_source {
+            NSource::Tdc { m_factor, .. } => m_factor,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(factor("\"auto\""), Some(MFactor::Auto));
+        assert_eq!(factor("0.5"), Some(MFactor::Fixed(0.5)));
+        assert_eq!(factor("1"), Some(MFactor::Fixed(1.0)));
+        for bad in ["\"Auto\"", "\"found\"", "true", "[0.5]"] {
+            let e = parse(bad).unwrap_err().to_string();
+            assert!(e.contains("a number in (0, 1] or \"auto\""), "{bad}: {e}");
+        }
+        // the default is auto, and it round-trips through its TOML form
+        assert_eq!(MfSettings::default().n_source, NSource::DEFAULT);
+        let text = toml::to_string(&MfSettings::default()).unwrap();
+        assert!(text.contains("m_factor = \"auto\""), "{text}");
+        assert_eq!(
+            toml::from_str::<MfSettings>(&text).unwrap(),
+            MfSettings::default()
+        );
+        let fixed = toml::to_string(&parse("0.25").unwrap()).unwrap();
+        assert!(fixed.contains("m_factor = 0.25"), "{fixed}");
     }
 }

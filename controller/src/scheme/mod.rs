@@ -89,6 +89,11 @@ pub trait Part<const N: usize>: dyn_clone::DynClone + std::fmt::Debug + Send {
     fn found_scale(&self) -> Option<[f64; N]> {
         None
     }
+    /// The factor the law applies to the estimated M̄ while a time-delay N̄ is in force (mf's
+    /// `n_source.m_factor`, once decided), for schemes that scale it.
+    fn m_factor(&self) -> Option<f64> {
+        None
+    }
 }
 
 dyn_clone::clone_trait_object!(<const N: usize> Part<N>);

@@ -23,6 +23,8 @@ pub struct LockstepRun {
     /// The joint scale the controller found from its own first second of estimates (mf), at
     /// the end of the run.
     pub found_scale: Option<Vec<f64>>,
+    /// The factor mf's time-delay N̄ applies to the estimated M̄ (`m_factor`, as decided).
+    pub m_factor: Option<f64>,
 }
 
 /// Where the measurement noise reaches the controller (the error split of `monitor results`). Only [`NoisePath::Everywhere`] is what a real controller gets.
@@ -78,6 +80,7 @@ fn run_any(
         controller_changes: Vec::new(),
         cycles: 0,
         found_scale: None,
+        m_factor: None,
     };
     protocol::with_joints!(p.joints, N => match p.build::<N>() {
         Ok(b) => run_built(p, b, path, rows, observe),
@@ -161,5 +164,6 @@ fn run_built<const N: usize>(
         controller_changes,
         cycles: p.cycles,
         found_scale: session.controller().found_scale().map(|s| s.to_vec()),
+        m_factor: session.controller().m_factor(),
     }
 }

@@ -66,6 +66,12 @@ scenario's `judge_after_s`.\n\n\
                 "n_source = { source = \"window\" }",
                 false,
             ));
+            // The defaults with a fixed factor on M̄ under the TDE instead of the found one.
+            cases.push((
+                "mf (defaults, m_factor = 0.5 fixed)".into(),
+                "n_source.m_factor = 0.5",
+                false,
+            ));
             cases.push(("mf (defaults, m_reg = 0.01)".into(), "m_reg = 0.01", false));
         } else if let Some((controller::estimator::Regressor::Velocity, w)) = shipped {
             // A scenario shipped with the velocity regressor is also run with the paper's scheme.
@@ -347,19 +353,13 @@ fn findings_against(
 }
 
 /// The rotor inertias of the armature sweep, kg·m² per joint.
-pub const SWEEP_ARMATURES: [f64; 4] = [0.02, 0.1, 0.3, 1.0];
+pub const SWEEP_ARMATURES: [f64; 5] = [0.02, 0.05, 0.1, 0.3, 1.0];
 
 /// The controllers of the armature sweep: a label and the settings over the scenario's.
 const SWEEP_CASES: [(&str, &str); 6] = [
     ("mf (defaults)", ""),
-    (
-        "mf, N̄ by TDE, 30 Hz",
-        "n_source = { source = \"tdc\", filter_hz = 30 }",
-    ),
-    (
-        "mf, N̄ by TDE, 60 Hz",
-        "n_source = { source = \"tdc\", filter_hz = 60 }",
-    ),
+    ("mf, m_factor = 0.5 fixed", "n_source.m_factor = 0.5"),
+    ("mf, m_factor = 1 fixed", "n_source.m_factor = 1.0"),
     ("mf, m_reg = 0.01", "m_reg = 0.01"),
     (
         "mf, N̄ of the window (the paper's)",
@@ -391,10 +391,12 @@ fn armature_sweep(dir: &Path) -> Result<String, StudyError> {
         "\n### The same arms with other rotor inertias (noise-free, seed 1)\n\n\
 `armature` adds a reflected rotor inertia to every joint (the scenarios above: 0.1 kg·m²). Each cell is the worst joint's \
 max |e| after `judge_after_s`, rad; **bold**: over 0.005 rad, † diverged. The defaults' N̄ is the window's for the first \
-second, then time-delay estimation (TDE) with half the estimated M̄, low-passed at 40 Hz (`controller/src/scheme/mf.rs`, \
-`NSource::DEFAULT`). Beside it: the window's N̄ all along (the paper's, and the default before), TDE from the start with the \
-whole estimated M̄ (`n_source = { source = \"tdc\", filter_hz }`: faster at 0.1 kg·m², unstable where M̄ overshoots past \
-twice the arm's), a regularised M̄ (`m_reg`) and adrc.\n\n| arm | armature (kg·m²) |",
+second, then time-delay estimation (TDE) low-passed at 40 Hz, with the estimated M̄ times a factor chosen from the joint \
+scale found in that second (`m_factor = \"auto\"`: 1 where every joint's found inertia is at least twice the eigenvalue \
+floor's bound on it, down to 0.5 where it is not; `controller/src/scheme/mf.rs`, `NSource::DEFAULT`, `auto_m_factor`). \
+Beside it: the same with a fixed factor of 0.5 (robust, but the loop half as stiff) and of 1 (stiffer, unstable where the \
+floor or an overshoot holds M̄ past twice a light joint's inertia), a regularised M̄ (`m_reg`), the window's N̄ all along \
+(the paper's) and adrc.\n\n| arm | armature (kg·m²) |",
     );
     for (label, _) in SWEEP_CASES {
         md.push_str(&format!(" {label} |"));
