@@ -103,9 +103,10 @@ impl NSource {
     /// noise-free and with 1 mrad of white noise on q: max |e| under 0.005 rad in all 48 cases)
     /// but halves the loop's stiffness, and at armature 0.1 it lost to ADRC with the same
     /// found scale on RMS e on the Z1 and the xArm7; a fixed 1 beats ADRC there but
-    /// limit-cycles on the Panda and the xArm7 at 0.02 (0.040 and 0.045 rad noise-free, at 30
-    /// Hz). `"auto"` is 1 where the found scale is well above the eigenvalue floor and 0.5
-    /// where it is not: lockstep, seed 1, the same 48 cases reach 0.0027 rad at worst, and at
+    /// limit-cycles on the Panda, the Z1 and the xArm7 at 0.02 (0.061, 0.016 and 0.035 rad
+    /// noise-free, RESULTS.md's armature sweep). `"auto"` is 1 where the found scale is well
+    /// above the eigenvalue floor and 0.5 where it is not: lockstep, seed 1, the same 48
+    /// cases reach 0.0027 rad at worst, and at
     /// armature 0.1 the lowest RMS e against PID and ADRC with the found scale on every arm
     /// (RESULTS.md, "Other arms"). It costs the paper's 2-joint arm under its 30 dB noise,
     /// where the window's N̄ averages the noise better (RESULTS.md's `mf-v-tde` variant), so
