@@ -259,7 +259,8 @@ pub struct Estimator<const N: usize> {
     /// Step bound of each M̄ entry, and of each joint's N̄0, N̄1.
     step_m: SMatrix<f64, N, N>,
     step_n: [(f64, f64); N],
-    /// Equation weight per joint: 1 / joint_scale (module docs of [`solve`]).
+    /// The joint scale s_j (`initial_m`, or 1): joint j's equations weigh 1/s_j (module docs
+    /// of [`solve`]), and it scales the floor.
     weight: [f64; N],
     /// The pre-filter of q, q̇ and τ (the same filter on each), and its delay at DC in seconds
     /// (0 without one).

@@ -80,10 +80,10 @@ fn the_default_m_factor_follows_the_found_scale() {
         .parent()
         .unwrap()
         .join("scenarios");
-    let run = |name: &str, armature: Option<f64>| {
+    let run = |name: &str, armature: Option<f64>, duration_s: f64| {
         let path = dir.join(format!("{name}.toml"));
         let mut f = scenario::Scenario::load(&path).unwrap();
-        f.duration_s = 1.2;
+        f.duration_s = duration_s;
         f.judge_after_s = 0.5;
         if let Some(a) = armature {
             f.plant.armature = Some(::scenario::ArmatureConfig::All(a));
@@ -91,25 +91,23 @@ fn the_default_m_factor_follows_the_found_scale() {
         lockstep::run(&scenario::prepare_parsed(&path, f).unwrap())
     };
     for name in ["published-franka_panda", "published-xarm7", "published-ur5"] {
-        let shipped = run(name, None);
+        let shipped = run(name, None, 1.2);
         let found = shipped.found_scale.clone().expect(name);
         let margin = found.iter().fold(f64::INFINITY, |m, f| m.min(f / 0.05));
         assert!(margin >= 2.0, "{name}: margin {margin} ({found:?})");
         assert_eq!(shipped.m_factor, Some(1.0), "{name} as shipped");
-        let light = run(name, Some(0.02));
+        let light = run(name, Some(0.02), 1.2);
         let found = light.found_scale.clone().expect(name);
         let margin = found.iter().fold(f64::INFINITY, |m, f| m.min(f / 0.05));
         assert!(margin <= 1.0, "{name} at 0.02: margin {margin} ({found:?})");
         assert_eq!(light.m_factor, Some(0.5), "{name} at armature 0.02");
     }
     // before the TDE takes over nothing is decided; the paper's window N̄ has no factor
-    let mut early = run("published-ur5", None);
-    assert!(early.m_factor.is_some());
-    let path = dir.join("published-ur5.toml");
-    let mut f = scenario::Scenario::load(&path).unwrap();
-    f.duration_s = 0.9;
-    f.judge_after_s = 0.5;
-    early = lockstep::run(&scenario::prepare_parsed(&path, f).unwrap());
-    assert_eq!(early.m_factor, None, "decided before after_s");
-    assert_eq!(run("paper-nominal-noisefree", None).m_factor, None);
+    assert!(run("published-ur5", None, 1.2).m_factor.is_some());
+    assert_eq!(
+        run("published-ur5", None, 0.9).m_factor,
+        None,
+        "decided before after_s"
+    );
+    assert_eq!(run("paper-nominal-noisefree", None, 1.2).m_factor, None);
 }

@@ -173,8 +173,8 @@ impl<'de> Deserialize<'de> for MFactor {
 /// that the fixed 0.5 gives M̄ = M. Where every joint is well above the floor (r ≥ 2) the law
 /// uses the estimate itself, the loop as stiff as its gains say. Never below 0.5, the fixed
 /// factor measured robust at armature 0.02 to 1; without a found scale (fewer than
-/// [`crate::estimator::FIND_MIN_WINDOWS`] full-rank windows by then, or `after_s` below a
-/// second) 0.5.
+/// [`crate::estimator::FIND_MIN_WINDOWS`] full-rank windows by then, as with `after_s = 0`)
+/// 0.5. With `after_s` under a second the scale is that of the windows seen so far.
 pub fn auto_m_factor(floor_margin: Option<f64>) -> f64 {
     match floor_margin {
         Some(r) if r.is_finite() && r > 0.0 => (0.5 * r).clamp(0.5, 1.0),
@@ -346,7 +346,8 @@ impl<const N: usize> ModulatingFunctions<N> {
                 }
                 let (factor, auto) = match m_factor.unwrap_or(MFactor::Fixed(1.0)) {
                     MFactor::Fixed(f) => (f, false),
-                    // until it is decided, the TDE runs (to settle its filter) with the floor
+                    // until it is decided, the TDE runs (to settle its filter) with the rule's
+                    // lowest factor, 0.5
                     MFactor::Auto => (auto_m_factor(None), true),
                 };
                 if !(factor > 0.0 && factor <= 1.0) {
