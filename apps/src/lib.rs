@@ -107,6 +107,7 @@ impl ChainArgs {
                 [a] => dynamics::Armature::All(*a),
                 many => dynamics::Armature::PerJoint(many.to_vec()),
             },
+            mass_scale: None,
         })
     }
 }

@@ -12,8 +12,18 @@ if ! python3 -m venv --help >/dev/null 2>&1 || ! python3 -c 'import ensurepip' 2
   exit 1
 fi
 [ -x .venv/bin/python ] || python3 -m venv .venv
-.venv/bin/python -c 'import iceoryx2' 2>/dev/null || .venv/bin/pip install -q 'iceoryx2==0.10.0'
-.venv/bin/python -c 'import pinocchio' 2>/dev/null || .venv/bin/pip install -q 'pin==4.1.0'
-.venv/bin/python -c 'import mcap, mcap_protobuf, websockets, google.protobuf' 2>/dev/null \
-  || .venv/bin/pip install -q 'mcap==1.6.0' 'mcap-protobuf-support==0.6.0' 'websockets==17.4' 'protobuf==7.37.0'
+# The pins, checked on every run: an existing venv with another version of any of them is
+# brought to the pin (pip's own check: `pip install` of a satisfied pin does nothing).
+pins=('iceoryx2==0.10.0' 'pin==4.1.0' 'mcap==1.6.0' 'mcap-protobuf-support==0.6.0' 'websockets==17.4' 'protobuf==7.37.0')
+if ! .venv/bin/python - "${pins[@]}" <<'PY' 2>/dev/null
+import sys
+from importlib.metadata import version
+for p in sys.argv[1:]:
+    name, want = p.split("==")
+    if version(name) != want:
+        sys.exit(1)
+PY
+then
+  .venv/bin/pip install -q "${pins[@]}"
+fi
 .venv/bin/python -c 'import iceoryx2, pinocchio; print("iceoryx2", "and pinocchio", pinocchio.__version__, "for Python ready in", __import__("sys").prefix)'

@@ -5,10 +5,10 @@
 //! [controller]
 //! # shared by every scheme
 //! gains = { pole = 20.0 }    # or { lambda_d = 60, lambda_p = 1200, lambda_i = 8000 }
-//! torque_limit_nm = 1000.0
+//! torque_limit_nm = 300.0    # default: the description's effort ratings, else 1000 rad/s² × the found scale
 //! integral_limit = 1.0       # rad·s
 //! velocity = { source = "measured" }   # or { source = "differentiator", cutoff_hz = 30, zeta = 0.8 }
-//! initial_m = [1.0, 1.0]     # diagonal of M̄ before the first estimate (and the fixed M̄ of pid, tdc, adrc)
+//! initial_m = [4.0, 0.25]    # each joint's inertia scale; default: found by commissioning
 //!
 //! scheme = "mf"              # mf | fd | pid | computed-torque | tdc | adrc; what follows is mf's
 //! window_s = 0.05            # T; the window has T/Ts intervals (the paper: 0.1)
@@ -17,7 +17,7 @@
 //! bank = [ { family = "sin", l = [4, 5, 6, 7, 8, 9, 10, 11, 12] },
 //!          { family = "poly", ab = [[4, 4], [4, 6], [6, 4], [4, 8], [8, 4], [6, 6]] } ]
 //! step_bound = { m = 0.02, n0 = 0.5, n1 = 10.0 }   # per 1 ms cycle
-//! eig_floor = 0.05
+//! eig_floor = 0.25           # M̄ ⪰ eig_floor · diag(scale)
 //! max_cond = 1e8
 //! n_source = { source = "tdc", filter_hz = 40, after_s = 1, m_factor = "auto" }   # the default | { source = "window" } (the paper) | { source = "eso", bandwidth = 200 }
 //! ```
@@ -26,12 +26,13 @@
 //! [`crate::scheme`]): a setting of another scheme is an unknown key, refused with the list of
 //! the ones this scheme takes.
 //!
-//! `initial_m` is a gain scale, not a model: the paper starts from M̄ = I for its arm, whose
-//! inertias are of order 1 kg·m². A 7-joint arm's wrist has inertias of order 0.01 kg·m², and
-//! M̄ = I there multiplies its feedback gains by 100, which at 1 kHz is unstable before the first
-//! estimate. A number per joint of the right order (read off a data sheet, or from a slow
-//! identification run) is enough; the estimator takes over after one window. `eig_floor` is
-//! relative to it: M̄ ⪰ eig_floor · diag(initial_m).
+//! Nothing with a unit is fixed here. `initial_m` is each joint's inertia scale, a gain scale
+//! rather than a model: it sets the M̄ before the first estimate (and the fixed M̄ of pid, tdc
+//! and adrc), and the estimator's floor (M̄ ⪰ eig_floor · diag(scale)), step bounds and
+//! equation weights are per unit of it. Joint inertias of real arms span six decades, so by
+//! default it is found: the loop starts with a few milliseconds of commissioning
+//! ([`crate::commission`]) that measures 1/(M⁻¹)_jj of every joint from its response to small
+//! coded torque probes, then closes. Given, it skips commissioning.
 
 pub use crate::scheme::{Scheme, SchemeConfig};
 use serde::{Deserialize, Serialize};
@@ -49,8 +50,11 @@ pub struct ControllerConfig {
 pub struct LawConfig {
     #[serde(default)]
     pub gains: GainsConfig,
-    #[serde(default = "default_torque_limit")]
-    pub torque_limit_nm: f64,
+    /// One limit for every joint, N·m; absent: each joint's effort rating from the
+    /// description, or [`crate::commission::LIMIT_PER_SCALE`] × its found scale where the
+    /// description has none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque_limit_nm: Option<f64>,
     #[serde(default = "default_integral_limit")]
     pub integral_limit: f64,
     #[serde(default)]
@@ -271,9 +275,6 @@ pub struct Prefilter {
 fn d_order() -> usize {
     4
 }
-fn default_torque_limit() -> f64 {
-    1000.0
-}
 fn default_integral_limit() -> f64 {
     1.0
 }
@@ -410,6 +411,7 @@ mod tests {
     fn law_keys_are_the_fields_of_the_law() {
         let law = LawConfig {
             initial_m: Some(vec![1.0]),
+            torque_limit_nm: Some(100.0),
             ..LawConfig::default()
         };
         let t = toml::Table::try_from(&law).unwrap();

@@ -8,6 +8,7 @@
 //! outside the cycle) and [`Controller::take_over`] switches to it at a cycle boundary without
 //! a kick.
 
+use crate::commission::{Found, ScaleFinder, LIMIT_PER_SCALE};
 use crate::config::{ControllerConfig, VelocityConfig};
 use crate::estimator::EstimateReport;
 use crate::law::{AdaptivePid, Gains, LawInput};
@@ -95,6 +96,19 @@ pub struct Controller<const N: usize> {
     last_terms: Option<Terms<N>>,
     /// The law's e, ė and q̈_ref of the last command (for a bumpless switch).
     last_input: Option<([f64; N], [f64; N], [f64; N])>,
+    /// Each joint's inertia scale: `initial_m` as given, or what commissioning found (None
+    /// while it runs).
+    scale: Option<[f64; N]>,
+    /// Commissioning, while it runs ([`crate::commission`]).
+    finder: Option<ScaleFinder<N>>,
+    /// What commissioning found, once it has.
+    commissioned: Option<Found<N>>,
+    /// The description's effort ratings (∞ where it has none, or without a description).
+    effort: [f64; N],
+    /// The torque applied over the last period, and the acceleration it gave
+    /// ((q̇_k − q̇_{k−1})/Ts; 0 before the second sample and after a gap).
+    applied: [f64; N],
+    accel: [f64; N],
 }
 
 impl<const N: usize> Controller<N> {
@@ -128,6 +142,20 @@ impl<const N: usize> Controller<N> {
                 m0[(j, j)] = d[j];
             }
         }
+        let effort: [f64; N] = match &nominal {
+            Some(m) => {
+                use dynamics::Manipulator;
+                m.effort_limits().into()
+            }
+            None => [f64::INFINITY; N],
+        };
+        let scale: Option<[f64; N]> = law_cfg
+            .initial_m
+            .as_ref()
+            .map(|d| std::array::from_fn(|j| d[j]));
+        // computed torque has its model; every other scheme finds the scale it is not given
+        let finder =
+            (scale.is_none() && !cfg.kind().needs_model()).then(|| ScaleFinder::new(ts, &effort));
         let part = cfg
             .scheme
             .build::<N>(&Context {
@@ -150,8 +178,10 @@ impl<const N: usize> Controller<N> {
             }
         }
         .map_err(|e| invalid("gains", e.to_string()))?;
-        if !(law_cfg.torque_limit_nm.is_finite() && law_cfg.torque_limit_nm > 0.0) {
-            return Err(invalid("torque_limit_nm", "must be finite and > 0"));
+        if let Some(l) = law_cfg.torque_limit_nm {
+            if !(l.is_finite() && l > 0.0) {
+                return Err(invalid("torque_limit_nm", "must be finite and > 0"));
+            }
         }
         if !(law_cfg.integral_limit.is_finite() && law_cfg.integral_limit >= 0.0) {
             return Err(invalid("integral_limit", "must be finite and >= 0"));
@@ -163,12 +193,18 @@ impl<const N: usize> Controller<N> {
                     .map_err(|e| invalid("velocity", e.to_string()))?,
             ),
         };
+        let mut law = AdaptivePid::new(gains, ts, f64::INFINITY, law_cfg.integral_limit);
+        law.set_torque_limits(&torque_limits(
+            law_cfg.torque_limit_nm,
+            &effort,
+            scale.as_ref(),
+        ));
         Ok(Self {
             cfg: cfg.clone(),
             ts,
             traj: traj.clone(),
             part,
-            law: AdaptivePid::new(gains, ts, law_cfg.torque_limit_nm, law_cfg.integral_limit),
+            law,
             diff,
             nominal,
             last: None,
@@ -180,6 +216,12 @@ impl<const N: usize> Controller<N> {
             plant_overrode: false,
             last_terms: None,
             last_input: None,
+            scale,
+            finder,
+            commissioned: None,
+            effort,
+            applied: [0.0; N],
+            accel: [0.0; N],
         })
     }
 
@@ -195,11 +237,14 @@ impl<const N: usize> Controller<N> {
     }
 
     /// Switches to `next` (built by [`Controller::reconfigured`]) at this cycle boundary,
-    /// bumplessly: it keeps the last sample, the last command and the sample bookkeeping, and
-    /// its part starts from the current M̄ and N̄ ([`Part::start_from`]). Then the integral:
-    /// - a part that carries the terms over (mf, fd) or whose N̄ follows the applied torque
-    ///   (tdc, adrc): the integral term M̄·λi·∫e carries over (scaled to the new λi), and any
-    ///   N̄ the part did not take moves into it;
+    /// bumplessly: it keeps the last sample, the last command and the sample bookkeeping, the
+    /// inertia scale (found or given, unless the change names `initial_m`), and its part
+    /// starts from the current inertia estimate and N̄ ([`Part::start_from`]). Then the
+    /// integral:
+    /// - a part whose law M̄ is the one in force (mf, fd, adrc): the integral term M̄·λi·∫e
+    ///   carries over (scaled to the new λi), and any N̄ the part did not take moves into it;
+    /// - a part whose law M̄ differs from the one in force (tdc's factor): ∫e carries over and
+    ///   its N̄ starts at τ − M̄ (a − λi ∫e), so the last sample's command continues;
     /// - a part whose terms are fixed (pid, computed torque, [`Part::fixed_terms`]): ∫e is set
     ///   so that the last sample's command under the new settings is the command that was
     ///   sent (back-calculation), so nothing jumps.
@@ -217,8 +262,29 @@ impl<const N: usize> Controller<N> {
         next.after_gap = self.after_gap;
         next.report = self.report;
         next.pending_flags |= flags::SETTINGS_CHANGE;
+        next.applied = self.applied;
+        next.accel = self.accel;
+        next.effort = self.effort;
         if next.cfg.law.velocity == self.cfg.law.velocity {
             next.diff = self.diff;
+        }
+        // The scale carries over (found or given) unless the change names initial_m itself;
+        // commissioning still running goes on under the new settings.
+        let named =
+            next.cfg.law.initial_m.is_some() && next.cfg.law.initial_m != self.cfg.law.initial_m;
+        if !named {
+            next.finder = self.finder;
+            next.commissioned = self.commissioned;
+            next.scale = self.scale;
+            if let Some(s) = self.scale {
+                next.part.set_scale(&s);
+            }
+        }
+        next.law.set_torque_limits(&next.limits());
+        if next.finder.is_some() {
+            next.last_terms = self.last_terms;
+            std::mem::swap(self, next);
+            return;
         }
         // the model as it is now (a parameter change since `next` was built)
         next.nominal = self.nominal;
@@ -229,10 +295,21 @@ impl<const N: usize> Controller<N> {
             std::mem::swap(self, next);
             return;
         };
-        next.part.start_from(&old, self.last.as_ref());
-        let new = next.part.terms();
+        // A switch starts from the inertia estimate in force (the scheme's own, before any
+        // factor it applies in its law: mf's m_factor, tdc's), unless the change names
+        // initial_m; the new scheme applies its own factor to it.
+        let handed = Terms {
+            m_bar: match (named, next.scale) {
+                (true, Some(s)) => SMatrix::from_diagonal(&SVector::from(s)),
+                _ => self.part.reported_m(),
+            },
+            n_bar: old.n_bar,
+        };
+        next.part.start_from(&handed, self.last.as_ref());
+        let mut new = next.part.terms();
         let g = next.law.gains();
         let mut i = self.law.integral();
+        let li_old = self.law.gains().lambda_i;
         match (
             next.part.fixed_terms(),
             self.last_cmd,
@@ -247,8 +324,33 @@ impl<const N: usize> Controller<N> {
                     i[j] = (a - w[j]) / g.lambda_i;
                 }
             }
+            (false, Some((_, tau)), Some((e, ed, qdd)), _)
+                if new.m_bar != old.m_bar && g.lambda_i > 0.0 =>
+            {
+                // The law's M̄ changes (a scheme that applies its own factor to the handed
+                // estimate): ∫e carries over, and N̄ starts where the last command continues,
+                // N̄ = τ − M̄ (a − λi ∫e). A scheme whose N̄ follows the applied torque (tdc)
+                // then continues from it; otherwise M̄'s change times the demanded
+                // acceleration would kick the arm.
+                for v in i.iter_mut() {
+                    *v *= li_old / g.lambda_i;
+                }
+                let v = SVector::<f64, N>::from_fn(|j, _| {
+                    qdd[j] - g.lambda_d * ed[j] - g.lambda_p * e[j] - g.lambda_i * i[j]
+                });
+                let n_bar = SVector::from(tau) - new.m_bar * v;
+                if n_bar.iter().all(|x| x.is_finite()) {
+                    next.part.start_from(
+                        &Terms {
+                            m_bar: handed.m_bar,
+                            n_bar,
+                        },
+                        self.last.as_ref(),
+                    );
+                    new = next.part.terms();
+                }
+            }
             (_, _, _, c) if g.lambda_i > 0.0 => {
-                let li_old = self.law.gains().lambda_i;
                 for v in i.iter_mut() {
                     *v *= li_old / g.lambda_i;
                 }
@@ -265,6 +367,44 @@ impl<const N: usize> Controller<N> {
         next.law.set_integral(&i);
         next.last_terms = Some(new);
         std::mem::swap(self, next);
+    }
+
+    /// What commissioning found (None while it runs, and when the scale was given).
+    pub fn commissioned(&self) -> Option<&Found<N>> {
+        self.commissioned.as_ref()
+    }
+
+    /// Whether commissioning is still running (the loop not closed yet).
+    pub fn commissioning(&self) -> bool {
+        self.finder.is_some()
+    }
+
+    /// Each joint's inertia scale in force: `initial_m`, or what commissioning found.
+    pub fn scale(&self) -> Option<[f64; N]> {
+        self.scale
+    }
+
+    /// The plant does not saturate at the description's ratings (`[plant] effort_limit =
+    /// false`): neither does the default torque limit.
+    pub fn ignore_effort_ratings(&mut self) {
+        self.effort = [f64::INFINITY; N];
+        self.law.set_torque_limits(&self.limits());
+        if let Some(f) = self.finder.as_mut() {
+            *f = ScaleFinder::new(self.ts, &self.effort);
+        }
+    }
+
+    /// The torque limit in force per joint, N·m (∞: none).
+    pub fn torque_limits(&self) -> [f64; N] {
+        self.law.torque_limits()
+    }
+
+    fn limits(&self) -> [f64; N] {
+        torque_limits(
+            self.cfg.law.torque_limit_nm,
+            &self.effort,
+            self.scale.as_ref(),
+        )
     }
 
     /// Each joint's inertia order as the scheme's own first second of estimates finds it (mf
@@ -372,6 +512,14 @@ impl<const N: usize> Controller<N> {
             Some((k, t)) if k + 1 == o.k && !overrode => SVector::from(t),
             _ => SVector::from(o.tau),
         };
+        self.applied = applied.into();
+        self.accel = match prev {
+            Some(p) if lost == 0 => std::array::from_fn(|j| (o.qd[j] - p.qd[j]) / self.ts),
+            _ => [0.0; N],
+        };
+        if let Some(f) = self.finder.as_mut() {
+            f.observe(o.k, &o.qd, &self.applied);
+        }
         self.report = self.part.observe(&Step {
             obs: &o,
             prev: prev.as_ref(),
@@ -405,6 +553,9 @@ impl<const N: usize> Controller<N> {
         for j in 0..N {
             e[j] = o.q[j] - r.q[j];
             ed[j] = o.qd[j] - r.qd[j];
+        }
+        if let Some(out) = self.commission(&o, &r, &e, &ed) {
+            return out;
         }
         let terms = self.part.terms();
         let (m_bar, n_bar) = (terms.m_bar, terms.n_bar);
@@ -447,6 +598,98 @@ impl<const N: usize> Controller<N> {
             cond: self.report.cond,
             residual: self.report.residual,
             m_rank: self.report.m_rank,
+        }
+    }
+}
+
+/// The law's torque limit per joint: `torque_limit_nm` where given; else the description's
+/// effort rating; else [`LIMIT_PER_SCALE`] × the joint's scale; else none.
+fn torque_limits<const N: usize>(
+    given: Option<f64>,
+    effort: &[f64; N],
+    scale: Option<&[f64; N]>,
+) -> [f64; N] {
+    std::array::from_fn(|j| match (given, scale) {
+        (Some(l), _) => l,
+        _ if effort[j].is_finite() && effort[j] > 0.0 => effort[j],
+        (None, Some(s)) => LIMIT_PER_SCALE * s[j],
+        (None, None) => f64::INFINITY,
+    })
+}
+
+impl<const N: usize> Controller<N> {
+    /// While commissioning runs: its command for the last sample (flagged
+    /// [`flags::COMMISSIONING`]). On the sample where it finishes, the part takes the found
+    /// scale and starts from the finder's hold, and None is returned: the law commands it.
+    fn commission(
+        &mut self,
+        o: &Observation<N>,
+        r: &scenario::trajectory::Reference<N>,
+        e: &[f64; N],
+        ed: &[f64; N],
+    ) -> Option<Output<N>> {
+        let f = self.finder.as_mut()?;
+        let g = self.law.gains();
+        // commissioning holds the arm where it is (it brakes its velocity); the reference is
+        // the law's to follow once the loop closes, from wherever the arm started
+        let demand: [f64; N] = std::array::from_fn(|j| -g.lambda_d * o.qd[j]);
+        match f.command(o.k, &demand) {
+            Some(mut tau) => {
+                let lim = self.law.torque_limits();
+                let mut fl = self.pending_flags | flags::COMMISSIONING;
+                for j in 0..N {
+                    if !tau[j].is_finite() {
+                        tau[j] = 0.0;
+                        fl |= flags::NON_FINITE_TORQUE;
+                    }
+                    if tau[j].abs() > lim[j] {
+                        fl |= flags::TORQUE_LIMIT;
+                    }
+                    tau[j] = tau[j].clamp(-lim[j], lim[j]);
+                }
+                let terms = Terms {
+                    m_bar: SMatrix::from_diagonal(&SVector::from(f.candidate())),
+                    n_bar: SVector::from(f.base()),
+                };
+                let (lost, after_gap) = (self.pending_lost, self.after_gap);
+                (self.pending_flags, self.pending_lost, self.after_gap) = (0, 0, 0);
+                self.last_terms = Some(terms);
+                self.last_input = Some((*e, *ed, r.qdd));
+                self.last_cmd = Some((o.k, tau));
+                Some(Output {
+                    k: o.k,
+                    tau,
+                    flags: fl,
+                    lost,
+                    after_gap,
+                    q_ref: r.q,
+                    qd_ref: r.qd,
+                    qdd_ref: r.qdd,
+                    e: *e,
+                    m_bar: terms.m_bar,
+                    n_bar: terms.n_bar,
+                    cond: 0.0,
+                    residual: 0.0,
+                    m_rank: 0,
+                })
+            }
+            None => {
+                let found = *f.found()?;
+                let n_bar = f.handover_n();
+                self.finder = None;
+                self.commissioned = Some(found);
+                self.scale = Some(found.scale);
+                self.part.set_scale(&found.scale);
+                self.part.start_from(
+                    &Terms {
+                        m_bar: found.m,
+                        n_bar,
+                    },
+                    Some(o),
+                );
+                self.law.set_torque_limits(&self.limits());
+                None
+            }
         }
     }
 }

@@ -303,9 +303,7 @@ impl<const N: usize> Estimator<N> {
             }
             _ => return Err(EstimatorError::BadSetting("joint_scale")),
         };
-        let step_m = SMatrix::<f64, N, N>::from_fn(|j, l| s.step_m * (scale[j] * scale[l]).sqrt());
-        let step_n: [(f64, f64); N] =
-            std::array::from_fn(|j| (s.step_n0 * scale[j], s.step_n1 * scale[j]));
+        let (step_m, step_n) = step_bounds(&s, &scale);
         let funcs = s.bank.len();
         if funcs < N + 2 {
             return Err(EstimatorError::Underdetermined {
@@ -556,10 +554,36 @@ impl<const N: usize> Estimator<N> {
         )
     }
 
+    /// Sets the joint scale s (commissioning found it after the estimator was built): the
+    /// equation weights, the step bounds and the floor follow it, and M̄ restarts at diag(s).
+    /// Allocates nothing. Non-finite or non-positive entries leave everything as it was.
+    pub fn set_joint_scale(&mut self, scale: &[f64; N]) {
+        if !scale.iter().all(|v| v.is_finite() && *v > 0.0) {
+            return;
+        }
+        (self.step_m, self.step_n) = step_bounds(&self.s, scale);
+        self.weight = *scale;
+        self.est.m = SMatrix::from_diagonal(&SVector::from(*scale));
+    }
+
     /// Direct access for baselines that set the estimate themselves.
     pub fn set_estimate(&mut self, e: Estimate<N>) {
         self.est = e;
     }
+}
+
+/// The step bounds of settings `s` at joint scale `scale`: δ_m·√(s_j s_l) on M̄_jl, δ_n0·s_j
+/// and δ_n1·s_j on joint j's N̄0 and N̄1 (a torque over an inertia is an acceleration, so the
+/// settings are per unit of the joint's scale).
+#[allow(clippy::type_complexity)]
+fn step_bounds<const N: usize>(
+    s: &EstimatorSettings,
+    scale: &[f64; N],
+) -> (SMatrix<f64, N, N>, [(f64, f64); N]) {
+    (
+        SMatrix::<f64, N, N>::from_fn(|j, l| s.step_m * (scale[j] * scale[l]).sqrt()),
+        std::array::from_fn(|j| (s.step_n0 * scale[j], s.step_n1 * scale[j])),
+    )
 }
 
 fn warming_up() -> EstimateReport {

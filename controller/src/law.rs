@@ -74,7 +74,8 @@ pub struct LawInput<const N: usize> {
 pub struct AdaptivePid<const N: usize> {
     gains: Gains,
     ts: f64,
-    torque_limit: f64,
+    /// Per joint, N·m (N on a prismatic joint).
+    torque_limit: [f64; N],
     integral_limit: f64,
     integral: [f64; N],
 }
@@ -84,7 +85,7 @@ impl<const N: usize> AdaptivePid<N> {
         Self {
             gains,
             ts,
-            torque_limit,
+            torque_limit: [torque_limit; N],
             integral_limit,
             integral: [0.0; N],
         }
@@ -92,6 +93,22 @@ impl<const N: usize> AdaptivePid<N> {
 
     pub fn gains(&self) -> Gains {
         self.gains
+    }
+
+    /// Each joint's torque limit (a non-finite or non-positive entry: no limit on that joint).
+    pub fn set_torque_limits(&mut self, limits: &[f64; N]) {
+        for j in 0..N {
+            let l = limits[j];
+            self.torque_limit[j] = if l.is_finite() && l > 0.0 {
+                l
+            } else {
+                f64::INFINITY
+            };
+        }
+    }
+
+    pub fn torque_limits(&self) -> [f64; N] {
+        self.torque_limit
     }
 
     pub fn integral(&self) -> [f64; N] {
@@ -139,10 +156,10 @@ impl<const N: usize> AdaptivePid<N> {
             } else {
                 0.0
             };
-            if t.abs() > self.torque_limit {
+            if t.abs() > self.torque_limit[j] {
                 saturated = true;
             }
-            tau[j] = t.clamp(-self.torque_limit, self.torque_limit);
+            tau[j] = t.clamp(-self.torque_limit[j], self.torque_limit[j]);
         }
         if !saturated && !hold && next.iter().all(|v| v.is_finite()) {
             self.integral = next;

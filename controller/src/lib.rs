@@ -3,6 +3,7 @@
 
 pub mod adrc;
 pub mod baseline;
+pub mod commission;
 pub mod config;
 pub mod cycle;
 pub mod estimator;

@@ -78,12 +78,15 @@ pub fn build<const N: usize>(
     base_dir: &Path,
 ) -> Result<(Controller<N>, Option<NominalSchedule<N>>), BuildError> {
     let nominal = nominal::<N>(sc, base_dir)?;
-    let ctrl = Controller::new(
+    let mut ctrl = Controller::new(
         &sc.controller,
         traj,
         protocol::PERIOD_S,
         nominal.as_ref().map(|n| n.0),
     )?;
+    if !sc.plant.effort_limit {
+        ctrl.ignore_effort_ratings();
+    }
     Ok((ctrl, nominal.map(|n| n.1)))
 }
 

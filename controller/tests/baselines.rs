@@ -15,7 +15,16 @@ fn obs(k: u64, qd: [f64; 2], tau: [f64; 2]) -> Observation<2> {
 #[test]
 fn tdc_takes_n_from_its_own_last_command_and_the_velocity_difference() {
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
-    let cfg: ControllerConfig = toml::from_str("scheme = \"tdc\"\ninitial_m = [3.0, 0.2]").unwrap();
+    // tdc_m_factor = 1: M̄ is initial_m itself (the default factor 0.5 halves it, below)
+    let cfg: ControllerConfig =
+        toml::from_str("scheme = \"tdc\"\ninitial_m = [3.0, 0.2]\ntdc_m_factor = 1.0").unwrap();
+    let halved: ControllerConfig =
+        toml::from_str("scheme = \"tdc\"\ninitial_m = [3.0, 0.2]").unwrap();
+    let mut h = Controller::<2>::new(&halved, &traj, 1e-3, None).unwrap();
+    h.observe(&obs(0, [0.0, 0.0], [7.0, 7.0]));
+    let out = h.control();
+    // the estimate it was given is what telemetry reports; the law uses half of it
+    assert_eq!((out.m_bar[(0, 0)], out.m_bar[(1, 1)]), (3.0, 0.2));
     let mut c = Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap();
     c.observe(&obs(0, [0.0, 0.0], [7.0, 7.0]));
     let first = c.control();
@@ -89,7 +98,8 @@ fn adrc_and_the_eso_source_give_finite_torques_and_refuse_a_bad_bandwidth() {
 fn a_clipped_torque_is_taken_as_measured_and_holds_the_integral() {
     use protocol::flags;
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
-    let cfg: ControllerConfig = toml::from_str("scheme = \"tdc\"\ninitial_m = [3.0, 0.2]").unwrap();
+    let cfg: ControllerConfig =
+        toml::from_str("scheme = \"tdc\"\ninitial_m = [3.0, 0.2]\ntdc_m_factor = 1.0").unwrap();
     for fl in [flags::SATURATED, flags::MISSED, flags::SAFE_TORQUE] {
         let mut c = Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap();
         c.observe(&obs(0, [0.0, 0.0], [7.0, 7.0]));
@@ -109,7 +119,8 @@ fn a_clipped_torque_is_taken_as_measured_and_holds_the_integral() {
     // pid: constant M̄ and N̄ = 0, so τ moves only with e, ė and ∫e. Two controllers see the
     // same samples with a constant error; the one told that its torque was clipped keeps ∫e
     // where it was, so its τ stays put while the other's integral term grows.
-    let cfg: ControllerConfig = toml::from_str("scheme = \"pid\"").unwrap();
+    // (initial_m given: M̄ = I from the first sample, no commissioning)
+    let cfg: ControllerConfig = toml::from_str("scheme = \"pid\"\ninitial_m = [1.0, 1.0]").unwrap();
     let (mut free, mut held) = (
         Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap(),
         Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap(),
@@ -151,7 +162,9 @@ fn a_clipped_torque_is_taken_as_measured_and_holds_the_integral() {
 fn mf_takes_the_tde_n_only_after_its_delay_and_with_its_m_factor() {
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
     // (no torque limit in reach: the two laws hold their integrals alike)
-    let base = "regressor = \"velocity\"\nwindow_s = 0.02\ntorque_limit_nm = 1e9\n";
+    // (initial_m given: no commissioning; these samples do not answer its probes)
+    let base =
+        "regressor = \"velocity\"\nwindow_s = 0.02\ntorque_limit_nm = 1e9\ninitial_m = [1.0, 1.0]\n";
     let make = |n_source: &str| {
         let cfg: ControllerConfig = toml::from_str(&format!("{base}{n_source}")).unwrap();
         Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap()

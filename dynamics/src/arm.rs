@@ -120,8 +120,8 @@ impl<const N: usize> Manipulator<N> for Arm<N> {
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum ArmSpec {
-    /// `model = "planar2"`: the paper's arm.
-    Planar2,
+    /// `model = "planar2"`: the paper's arm (its parameters, `mass_scale` applied).
+    Planar2(Planar2),
     /// `model = "models/NAME.urdf"`: a serial chain, gravity in its base frame.
     Urdf {
         path: PathBuf,
@@ -141,6 +141,8 @@ pub enum ArmError {
     PlanarGravity,
     #[error("tip, lock and armature apply to URDF models; the planar arm takes `params`")]
     PlanarOptions,
+    #[error("mass_scale must be finite and > 0, got {0}")]
+    MassScale(f64),
     #[error("the model has {got} joints; this build drives 1 to {max}")]
     Joints { got: usize, max: usize },
 }
@@ -154,21 +156,32 @@ impl ArmSpec {
         gravity: Option<[f64; 3]>,
         opts: &ChainOptions,
     ) -> Result<Self, ArmError> {
+        let scale = opts.mass_scale.unwrap_or(1.0);
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(ArmError::MassScale(scale));
+        }
         if model.eq_ignore_ascii_case("planar2") {
-            return match (gravity, opts.is_default()) {
+            let geometry_only = ChainOptions {
+                mass_scale: None,
+                ..opts.clone()
+            };
+            return match (gravity, geometry_only.is_default()) {
                 (Some(_), _) => Err(ArmError::PlanarGravity),
                 (None, false) => Err(ArmError::PlanarOptions),
-                (None, true) => Ok(ArmSpec::Planar2),
+                (None, true) => Ok(ArmSpec::Planar2(Planar2::default().scaled(scale))),
             };
         }
         if !model.to_ascii_lowercase().ends_with(".urdf") {
             return Err(ArmError::Unknown(model.to_string()));
         }
         let path = base_dir.join(model);
-        let spec = ChainSpec::load(&path, opts).map_err(|err| ArmError::Urdf {
+        let mut spec = ChainSpec::load(&path, opts).map_err(|err| ArmError::Urdf {
             path: path.display().to_string(),
             err,
         })?;
+        if scale != 1.0 {
+            spec.scale_masses(scale);
+        }
         Ok(ArmSpec::Urdf {
             path,
             spec,
@@ -178,7 +191,7 @@ impl ArmSpec {
 
     pub fn joints(&self) -> usize {
         match self {
-            ArmSpec::Planar2 => 2,
+            ArmSpec::Planar2(_) => 2,
             ArmSpec::Urdf { spec, .. } => spec.joints(),
         }
     }
@@ -186,7 +199,7 @@ impl ArmSpec {
     /// A short name for reports: "planar2" or the URDF's robot name.
     pub fn label(&self) -> String {
         match self {
-            ArmSpec::Planar2 => "planar2".into(),
+            ArmSpec::Planar2(_) => "planar2".into(),
             ArmSpec::Urdf { spec, .. } => spec.name.clone(),
         }
     }
@@ -198,7 +211,7 @@ impl ArmSpec {
             max: protocol::MAX_JOINTS,
         };
         match self {
-            ArmSpec::Planar2 => Arm::planar2(Planar2::default()).ok_or_else(wrong),
+            ArmSpec::Planar2(p) => Arm::planar2(*p).ok_or_else(wrong),
             ArmSpec::Urdf {
                 path,
                 spec,

@@ -35,6 +35,15 @@ impl Default for Planar2 {
 }
 
 impl Planar2 {
+    /// The same arm with every mass-like parameter (ZZ1R, ZZ2, MX2, MY2 and the frictions FV,
+    /// FC) multiplied by `s`; L is a length and stays.
+    pub fn scaled(mut self, s: f64) -> Self {
+        for x in self.x.iter_mut() {
+            *x *= s;
+        }
+        self
+    }
+
     fn zz1r(&self) -> f64 {
         self.x[0]
     }

@@ -103,6 +103,10 @@ pub struct ChainOptions {
     /// Joints held at a position (rad or m).
     pub lock: BTreeMap<String, f64>,
     pub armature: Armature,
+    /// Every mass, inertia, armature, damping, friction and effort rating multiplied by this
+    /// (None: 1). The same arm in other units: under τ·s it moves exactly as the original
+    /// under τ, which is how a scale-free controller is checked ([`scale_link`]).
+    pub mass_scale: Option<f64>,
 }
 
 impl ChainOptions {
@@ -416,6 +420,23 @@ impl ChainSpec {
         self.links.len()
     }
 
+    /// Multiplies every mass-like quantity by `s` ([`scale_link`]), in the chain and in what it
+    /// reports of the file (joint damping, friction, armature, effort; body masses).
+    pub fn scale_masses(&mut self, s: f64) {
+        for l in self.links.iter_mut() {
+            scale_link(l, s);
+        }
+        for j in self.joints.iter_mut() {
+            j.damping *= s;
+            j.friction *= s;
+            j.armature *= s;
+            j.effort = j.effort.map(|e| e * s);
+        }
+        for b in self.bodies.iter_mut() {
+            b.mass_kg *= s;
+        }
+    }
+
     /// The mass that moves (every chain body), kg.
     pub fn moving_mass(&self) -> f64 {
         self.bodies.iter().skip(1).map(|b| b.mass_kg).sum()
@@ -438,6 +459,18 @@ impl ChainSpec {
         chain.validate()?;
         Ok(chain)
     }
+}
+
+/// `link` with every mass-like quantity multiplied by `s` (`mass_scale`): the body's mass and
+/// inertia, the armature, damping, friction and effort rating. The joint's geometry and range
+/// are lengths and angles, and stay.
+pub fn scale_link(link: &mut Link, s: f64) {
+    link.body.mass *= s;
+    link.body.inertia *= s;
+    link.armature *= s;
+    link.damping *= s;
+    link.friction *= s;
+    link.effort *= s;
 }
 
 /// Gravity of a URDF arm unless the scenario says otherwise: 9.81 m/s² along −z of the root.

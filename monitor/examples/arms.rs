@@ -39,6 +39,27 @@ fn main() {
                 if let Ok(arm) = std::env::var("ARMATURE") {
                     s.plant.armature = Some(scenario::ArmatureConfig::All(arm.parse().unwrap()));
                 }
+                if let Ok(m) = std::env::var("SCALE") {
+                    let m: f64 = m.parse().unwrap();
+                    s.plant.mass_scale = Some(m);
+                    if let Some(scenario::ArmatureConfig::All(a)) = s.plant.armature {
+                        // armature 0.1·s: the same arm in other units
+                        s.plant.armature = Some(scenario::ArmatureConfig::All(a));
+                    }
+                }
+                if let Ok(sw) = std::env::var("SWITCH") {
+                    // SWITCH="a,b": scheme a at 1 s, b at 1.5 s
+                    let (a, b) = sw.split_once(',').unwrap();
+                    for (t, name) in [(1.0, a), (1.5, b)] {
+                        s.timeline.push(scenario::TimelineEntry {
+                            t,
+                            set: Default::default(),
+                            controller: Some(
+                                toml::from_str(&format!("scheme = \"{name}\"")).unwrap(),
+                            ),
+                        });
+                    }
+                }
                 let table: toml::Table = toml::from_str(over).unwrap();
                 s.controller = s.controller.overlaid(&table).unwrap();
                 if let Some(rms) = n {
@@ -57,8 +78,71 @@ fn main() {
                     .iter()
                     .filter(|r| r.flags & protocol::flags::SATURATED != 0)
                     .count();
+                let first = run
+                    .rows
+                    .iter()
+                    .filter(|r| r.k <= 1000)
+                    .map(|r| (0..r.joints).fold(0.0f64, |m, j| m.max((r.q[j] - r.q_ref[j]).abs())))
+                    .fold(0.0f64, f64::max);
+                let sat1 = run
+                    .rows
+                    .iter()
+                    .filter(|r| r.k <= 1000 && r.flags & protocol::flags::SATURATED != 0)
+                    .count();
+                let comm = run
+                    .rows
+                    .iter()
+                    .filter(|r| r.flags & protocol::flags::COMMISSIONING != 0)
+                    .count();
+                if std::env::var("TRACE").is_ok() {
+                    for c in run
+                        .rows
+                        .chunks(std::env::var("TRACE").unwrap().parse().unwrap_or(25))
+                        .skip(
+                            std::env::var("SKIP")
+                                .ok()
+                                .and_then(|v| v.parse().ok())
+                                .unwrap_or(0),
+                        )
+                        .take(48)
+                    {
+                        let m = c
+                            .iter()
+                            .map(|r| {
+                                (0..r.joints)
+                                    .fold(0.0f64, |m, j| m.max((r.q[j] - r.q_ref[j]).abs()))
+                            })
+                            .fold(0.0f64, f64::max);
+                        let t = c
+                            .iter()
+                            .map(|r| (0..r.joints).fold(0.0f64, |m, j| m.max(r.tau[j].abs())))
+                            .fold(0.0f64, f64::max);
+                        let r = &c[0];
+                        if std::env::var("TAU").is_ok() {
+                            println!(
+                                "  tau {:?}",
+                                &r.tau[..r.joints]
+                                    .iter()
+                                    .map(|v| format!("{v:.3}"))
+                                    .collect::<Vec<_>>()
+                            );
+                        }
+                        println!(
+                            "  k {:5} max|e| {m:.5} max|tau| {t:.3} flags {:#x} mbar_diag {:?}",
+                            r.k,
+                            r.flags,
+                            (0..r.joints)
+                                .map(|j| format!(
+                                    "{:.3}/{:.3}",
+                                    r.m_bar[monitor::signals::tri(r.joints, j, j)],
+                                    r.m[monitor::signals::tri(r.joints, j, j)]
+                                ))
+                                .collect::<Vec<_>>()
+                        );
+                    }
+                }
                 println!(
-                    "{:28} {:6} {:50} max {:.5} rms {:.6} merr {:.3} sat {sat}{}",
+                    "{:28} {:6} {:30} max {:.5} rms {:.6} first {first:.4} sat1 {sat1} comm {comm} merr {:.3} sat {sat}{}",
                     base.name.clone().unwrap_or_default(),
                     n.map(|v| format!("{v}")).unwrap_or("none".into()),
                     over.replace('\n', "; "),

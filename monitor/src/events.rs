@@ -74,9 +74,22 @@ pub struct Death {
     pub how: String,
 }
 
+/// The controller's commissioning: the cycles before it closed the loop
+/// (`controller::commission`), and the diagonal of the M̄ it closed it with.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Commissioning {
+    pub start_k: u64,
+    pub end_k: u64,
+    pub cycles: u64,
+    /// diag M̄ of the first closed-loop cycle (empty until one is seen).
+    pub scale: Vec<f64>,
+}
+
 /// The log of a run.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct EventLog {
+    /// Each commissioning of a controller (one per controller start).
+    pub commissioning: Vec<Commissioning>,
     pub changes: Vec<Change>,
     pub safe_torque: Vec<Period>,
     /// Cycles without the controller's telemetry and command (stalled, dead, or not started).
@@ -138,6 +151,12 @@ impl EventLog {
         self.see_plant(k, t, c.truth.epoch, c.truth.flags);
         if let Some(tel) = &c.telemetry {
             self.see_controller(k, t, tel.flags);
+            let n = (tel.n as usize).min(protocol::MAX_JOINTS);
+            self.see_commissioning(k, tel.flags, || {
+                (0..n)
+                    .map(|j| tel.m_bar[j * protocol::MAX_JOINTS + j])
+                    .collect()
+            });
         }
         extend(
             &mut self.open_silent,
@@ -154,6 +173,11 @@ impl EventLog {
         for r in rows {
             log.see_plant(r.k, r.t, r.epoch, r.flags);
             log.see_controller(r.k, r.t, r.flags);
+            log.see_commissioning(r.k, r.flags, || {
+                (0..r.joints)
+                    .map(|j| r.m_bar[crate::signals::tri(r.joints, j, j)])
+                    .collect()
+            });
             log.last_k = Some(r.k);
         }
         log.close();
@@ -164,6 +188,26 @@ impl EventLog {
     fn see_controller(&mut self, k: u64, t: f64, fl: u32) {
         if fl & flags::SETTINGS_CHANGE != 0 {
             self.controller_changes.push(SettingsChange { k, t });
+        }
+    }
+
+    /// Commissioning cycles extend the open one (or start one); the first cycle after them
+    /// gives its M̄ diagonal.
+    fn see_commissioning(&mut self, k: u64, fl: u32, diag: impl FnOnce() -> Vec<f64>) {
+        let on = fl & flags::COMMISSIONING != 0;
+        match self.commissioning.last_mut() {
+            Some(c) if on && c.scale.is_empty() && k > c.end_k => {
+                c.end_k = k;
+                c.cycles += 1;
+            }
+            Some(c) if !on && c.scale.is_empty() => c.scale = diag(),
+            _ if on => self.commissioning.push(Commissioning {
+                start_k: k,
+                end_k: k,
+                cycles: 1,
+                scale: Vec::new(),
+            }),
+            _ => {}
         }
     }
 

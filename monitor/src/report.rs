@@ -299,6 +299,22 @@ pub fn report_txt(s: &Summary) -> String {
         }
     }
     if let Some(ev) = &s.events {
+        for c in &ev.commissioning {
+            let scale: Vec<String> = c.scale.iter().map(|v| format!("{v:.4}")).collect();
+            let _ = writeln!(
+                o,
+                "\ncommissioning (the controller finds each joint's inertia scale before it closes the loop)\n  \
+                 k = {} .. {} ({} cycles of coded torque probes and a gravity hold); closed the loop with diag M̄ = {}",
+                c.start_k,
+                c.end_k,
+                c.cycles,
+                if scale.is_empty() {
+                    "(not closed)".to_string()
+                } else {
+                    scale.join(" / ")
+                }
+            );
+        }
         let _ = writeln!(o, "\nevents (k of the plant's cycles)");
         for p in &ev.safe_torque {
             let _ = writeln!(

@@ -102,8 +102,11 @@ impl Prepared {
         let plant = PlantSetup::new(&f.plant, arm, &self.traj, f.duration_s, f.seed)
             .map_err(|e| err(e.to_string()))?;
         let model = plant.params.model;
-        let controller = Controller::new(&f.controller, &self.traj, TS, Some(model))
+        let mut controller = Controller::new(&f.controller, &self.traj, TS, Some(model))
             .map_err(|e| err(e.to_string()))?;
+        if !f.plant.effort_limit {
+            controller.ignore_effort_ratings();
+        }
         let tl: Vec<Vec<(String, f64)>> = f
             .timeline
             .iter()

@@ -9,6 +9,7 @@
 //! lock = { finger_joint1 = 0.04 }      # URDF: joints held at a position (others off the chain: 0)
 //! armature = 0.1                       # URDF: reflected rotor inertia, kg·m² (or one per joint)
 //! effort_limit = true                  # URDF: saturate the torque at <limit effort>
+//! mass_scale = 1.0                     # every mass, inertia, armature, friction, effort × this
 //! params = { ZZ1R = 3.9, L = 1.0 }     # overrides of the paper's values
 //! q0 = [0.0, 0.0]                      # default: where the reference starts
 //! qd0 = [0.0, 0.0]
@@ -48,6 +49,11 @@ pub struct PlantConfig {
     /// Saturate each applied torque at the URDF's `<limit effort>` (flagged, counted).
     #[serde(default = "yes")]
     pub effort_limit: bool,
+    /// The same arm in other units: every mass, inertia, armature, damping, friction and
+    /// effort rating of the description (the planar arm: ZZ1R … FC2) times this. `params`,
+    /// payloads and the timeline's values are taken as written, not scaled.
+    #[serde(default)]
+    pub mass_scale: Option<f64>,
     #[serde(default)]
     pub params: BTreeMap<String, f64>,
     #[serde(default)]
@@ -73,6 +79,7 @@ impl Default for PlantConfig {
             lock: BTreeMap::new(),
             armature: None,
             effort_limit: true,
+            mass_scale: None,
             params: BTreeMap::new(),
             q0: None,
             qd0: None,
@@ -97,7 +104,7 @@ impl PlantConfig {
             &self.model,
             base_dir,
             self.gravity,
-            &scenario::chain_options(&self.tip, &self.lock, &self.armature),
+            &scenario::chain_options(&self.tip, &self.lock, &self.armature, self.mass_scale),
         )
     }
 }

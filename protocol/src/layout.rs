@@ -162,6 +162,7 @@ pub fn flag_list() -> Vec<(&'static str, u32)> {
         ("NON_FINITE_TORQUE", NON_FINITE_TORQUE),
         ("M_HELD", M_HELD),
         ("SETTINGS_CHANGE", SETTINGS_CHANGE),
+        ("COMMISSIONING", COMMISSIONING),
         ("NO_TELEMETRY", NO_TELEMETRY),
     ]
 }

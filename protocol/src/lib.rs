@@ -99,6 +99,9 @@ pub mod flags {
     pub const M_HELD: u32 = 1 << 17;
     /// Controller: the first command under new settings (a `controller set`, a timeline entry).
     pub const SETTINGS_CHANGE: u32 = 1 << 18;
+    /// Controller: commissioning, the loop not closed yet: the command is the scale finder's
+    /// hold and probe (`controller::commission`), not the law's.
+    pub const COMMISSIONING: u32 = 1 << 19;
     /// Controller: the raw solve was non-finite; previous estimate kept.
     pub const NON_FINITE_SOLVE: u32 = 1 << 11;
     /// Controller: the bounded increase step clipped at least one parameter this cycle.

@@ -100,6 +100,13 @@ pub struct ModelSpec {
     pub lock: BTreeMap<String, f64>,
     #[serde(default)]
     pub armature: Option<ArmatureConfig>,
+    /// Every mass-like quantity of the description times this (the plant's `mass_scale`).
+    #[serde(default)]
+    pub mass_scale: Option<f64>,
+    /// Whether the plant saturates at the description's effort ratings (the plant's
+    /// `effort_limit`; the controller's default torque limit follows it).
+    #[serde(default = "yes")]
+    pub effort_limit: bool,
     #[serde(flatten)]
     pub rest: toml::Table,
 }
@@ -111,7 +118,7 @@ impl ModelSpec {
             &self.model,
             base_dir,
             self.gravity,
-            &chain_options(&self.tip, &self.lock, &self.armature),
+            &chain_options(&self.tip, &self.lock, &self.armature, self.mass_scale),
         )
     }
 }
@@ -124,11 +131,12 @@ pub enum ArmatureConfig {
     PerJoint(Vec<f64>),
 }
 
-/// How the `[plant]` keys `tip`, `lock` and `armature` reduce a URDF tree.
+/// How the `[plant]` keys `tip`, `lock`, `armature` and `mass_scale` reduce a description.
 pub fn chain_options(
     tip: &Option<String>,
     lock: &BTreeMap<String, f64>,
     armature: &Option<ArmatureConfig>,
+    mass_scale: Option<f64>,
 ) -> dynamics::ChainOptions {
     dynamics::ChainOptions {
         tip: tip.clone(),
@@ -138,11 +146,16 @@ pub fn chain_options(
             Some(ArmatureConfig::All(a)) => dynamics::Armature::All(*a),
             Some(ArmatureConfig::PerJoint(v)) => dynamics::Armature::PerJoint(v.clone()),
         },
+        mass_scale,
     }
 }
 
 fn default_model() -> String {
     "planar2".into()
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl TimelineEntry {

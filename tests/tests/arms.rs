@@ -402,6 +402,9 @@ fn a_saturated_torque_and_a_joint_out_of_range_are_flagged_and_counted() {
     let text = shipped
         .replace("../models/arm3.urdf", "arm3-cut.urdf")
         .replace("effort_limit = false", "effort_limit = true")
+        // the controller's own limit above the cut rating (by default it takes the rating
+        // and clips first): the plant clips, and says so
+        .replace("[controller]", "[controller]\ntorque_limit_nm = 1000.0")
         .replace(
             "duration_s = 8.0",
             &format!("duration_s = 2.0\ndeployment = \"{dep}\""),

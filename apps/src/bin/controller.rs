@@ -247,6 +247,28 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
         lp.wait(rtc.wait, poll_sleep_ns);
     };
     eprintln!("controller: {} cycles", lp.cycles);
+    if let Some(f) = lp.session.controller().commissioned() {
+        let s: Vec<String> = f.scale.iter().map(|v| format!("{v:.4}")).collect();
+        let p: Vec<String> = f.peak_probe.iter().map(|v| format!("{v:.3}")).collect();
+        eprintln!(
+            "controller: commissioning: {} cycles ({} blocks of coded torque probes, peak {} N·m{}); closed the loop with diag M̄ = {} kg·m²",
+            f.cycles,
+            f.blocks,
+            p.join(" / "),
+            if f.unmeasured > 0 {
+                format!(", {} joints not measured: bounded from the probe", f.unmeasured)
+            } else {
+                String::new()
+            },
+            s.join(" / ")
+        );
+    } else if let Some(s) = lp.session.controller().scale() {
+        let s: Vec<String> = s.iter().map(|v| format!("{v:.4}")).collect();
+        eprintln!(
+            "controller: inertia scale given (initial_m): {} kg·m²",
+            s.join(" / ")
+        );
+    }
     if let Some(s) = lp.session.controller().found_scale() {
         let s: Vec<String> = s.iter().map(|v| format!("{v:.4}")).collect();
         eprintln!(

@@ -1,5 +1,5 @@
 //! Active disturbance rejection control (Han; Gao 2003), a model-free baseline: M̄ is the
-//! constant diag(initial_m) and N̄ = −M̄·f̂, f̂ from a linear extended state observer of
+//! constant scale (found or given, or the estimate in force at a switch) and N̄ = −M̄·f̂, f̂ from a linear extended state observer of
 //! bandwidth `adrc_bandwidth` on the measured q and the applied τ ([`crate::adrc`]).
 
 use super::{finite_or_zero, Context, Part, SchemeError, Step, Terms};
@@ -85,6 +85,10 @@ impl<const N: usize> Adrc<N> {
 }
 
 impl<const N: usize> Part<N> for Adrc<N> {
+    fn set_scale(&mut self, scale: &[f64; N]) {
+        self.m = SMatrix::from_diagonal(&SVector::from(*scale));
+    }
+
     fn observe(&mut self, s: &Step<N>) -> EstimateReport {
         self.n = self.obs.n_bar(&self.m, s);
         EstimateReport::default()
@@ -98,7 +102,10 @@ impl<const N: usize> Part<N> for Adrc<N> {
     }
 
     fn start_from(&mut self, t: &Terms<N>, last: Option<&Observation<N>>) {
-        // The observer's f̂ in this scheme's own M̄: N̄ continues unchanged.
+        // M̄ continues as the one in force; the observer's f̂ in it: N̄ continues unchanged.
+        if let Some(m) = super::usable_m(&t.m_bar) {
+            self.m = m;
+        }
         self.obs.start_from(
             &Terms {
                 m_bar: self.m,

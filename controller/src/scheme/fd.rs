@@ -76,6 +76,10 @@ impl<const N: usize> Part<N> for FiniteDifferences<N> {
         seed(&mut self.est, t);
     }
 
+    fn set_scale(&mut self, scale: &[f64; N]) {
+        self.est.set_joint_scale(scale);
+    }
+
     fn window_s(&self) -> Option<f64> {
         Some(self.est.window_s())
     }

@@ -23,7 +23,8 @@ pub struct MfSettings {
     /// Largest change of each estimate per cycle.
     #[serde(default)]
     pub step_bound: StepBound,
-    /// Smallest eigenvalue of M̄ relative to diag(initial_m).
+    /// Smallest eigenvalue of M̄ relative to diag(scale), the scale `initial_m` or what
+    /// commissioning measured (0.25: a quarter of each joint's inertia).
     #[serde(default = "d_eig_floor")]
     pub eig_floor: f64,
     /// Above this condition number the window's M̄ is not used.
@@ -211,7 +212,7 @@ fn d_regressor() -> Regressor {
     Regressor::Velocity
 }
 pub(crate) fn d_eig_floor() -> f64 {
-    0.05
+    0.25
 }
 pub(crate) fn d_max_cond() -> f64 {
     1e8
@@ -409,6 +410,10 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
 
     fn found_scale(&self) -> Option<[f64; N]> {
         self.est.found_scale()
+    }
+
+    fn set_scale(&mut self, scale: &[f64; N]) {
+        self.est.set_joint_scale(scale);
     }
 
     fn m_factor(&self) -> Option<f64> {

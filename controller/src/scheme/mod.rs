@@ -47,7 +47,8 @@ pub struct Step<'a, const N: usize> {
 #[derive(Debug, Clone, Copy)]
 pub struct Context<'a, const N: usize> {
     pub ts: f64,
-    /// diag(initial_m): the M̄ before the first estimate, and the fixed M̄ of pid, tdc and adrc.
+    /// diag(initial_m) (I without one, until commissioning sets the scale): the M̄ before the
+    /// first estimate, and the fixed M̄ of pid, tdc and adrc.
     pub m0: &'a SMatrix<f64, N, N>,
     /// initial_m as given (None: 1 for every joint).
     pub initial_m: Option<&'a [f64]>,
@@ -78,6 +79,10 @@ pub trait Part<const N: usize>: dyn_clone::DynClone + std::fmt::Debug + Send {
     fn fixed_terms(&self) -> bool {
         false
     }
+    /// Each joint's inertia scale, found by commissioning ([`crate::commission`]) after the
+    /// part was built without one: what `initial_m` would have given (the fixed M̄ of pid, tdc
+    /// and adrc; the estimator's start, floor, step bounds and weights). Allocates nothing.
+    fn set_scale(&mut self, _scale: &[f64; N]) {}
     /// The model changed (a timeline's parameter change): computed torque follows it.
     fn set_model(&mut self, _m: &Arm<N>) {}
     /// The estimation window, s, for schemes that have one.
@@ -121,7 +126,7 @@ pub enum SchemeConfig {
     Mf(mf::MfSettings),
     /// The same estimator fed finite-difference accelerations.
     Fd(fd::FdSettings),
-    /// PID with M̄ = diag(initial_m), N̄ = 0: the model-free bound.
+    /// PID with M̄ = the scale (found or given), N̄ = 0: the model-free bound.
     Pid(pid::PidSettings),
     /// Computed torque with the scenario's model: the upper bound, not model-free.
     ComputedTorque(computed_torque::ComputedTorqueSettings),
@@ -217,6 +222,13 @@ impl SchemeConfig {
             SchemeConfig::Hold(s) => Box::new(hold::Hold::new(s, cx)?),
         })
     }
+}
+
+/// The M̄ a switch hands over, if a fixed-M̄ scheme can use it: finite, symmetric positive
+/// definite (its Cholesky factor exists).
+pub(crate) fn usable_m<const N: usize>(m: &SMatrix<f64, N, N>) -> Option<SMatrix<f64, N, N>> {
+    let sym = (m + m.transpose()) * 0.5;
+    (sym.iter().all(|v| v.is_finite()) && sym.cholesky().is_some()).then_some(sym)
 }
 
 /// A vector with every entry finite, or zeros.

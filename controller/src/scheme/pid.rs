@@ -1,5 +1,5 @@
-//! PID: eq. (3) with M̄ = diag(initial_m) and N̄ = 0, the model-free bound the adaptive schemes
-//! must beat.
+//! PID: eq. (3) with a fixed M̄ and N̄ = 0, the model-free bound the adaptive schemes must beat.
+//! M̄ is diag(initial_m), or the scale commissioning found, or at a switch the M̄ in force.
 
 use super::{Context, Part, Step, Terms};
 use crate::estimator::EstimateReport;
@@ -24,6 +24,10 @@ impl<const N: usize> Pid<N> {
 }
 
 impl<const N: usize> Part<N> for Pid<N> {
+    fn set_scale(&mut self, scale: &[f64; N]) {
+        self.m = SMatrix::from_diagonal(&SVector::from(*scale));
+    }
+
     fn observe(&mut self, _s: &Step<N>) -> EstimateReport {
         EstimateReport::default()
     }
@@ -37,5 +41,12 @@ impl<const N: usize> Part<N> for Pid<N> {
 
     fn fixed_terms(&self) -> bool {
         true
+    }
+
+    /// M̄ continues as the one in force (the integral takes up the rest).
+    fn start_from(&mut self, t: &Terms<N>, _last: Option<&crate::cycle::Observation<N>>) {
+        if let Some(m) = super::usable_m(&t.m_bar) {
+            self.m = m;
+        }
     }
 }

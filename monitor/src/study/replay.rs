@@ -376,7 +376,9 @@ mod tests {
     /// A fresh session of the 2-joint controller with the `[controller]` TOML given.
     fn session(controller_toml: &str) -> Session<2> {
         let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
-        let cfg: ControllerConfig = toml::from_str(controller_toml).unwrap();
+        // the scale given: these synthetic samples do not answer commissioning's probes
+        let cfg: ControllerConfig =
+            toml::from_str(&format!("initial_m = [1.0, 1.0]\n{controller_toml}")).unwrap();
         Session::new(
             Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap(),
             None,

@@ -33,13 +33,12 @@ pub fn arms_section(dir: &Path) -> Result<String, StudyError> {
         "\n## Other arms: URDF models, n joints (lockstep, seed 1)\n\n\
 The same binaries and the same model-free controller on the arms of `models/` (gravity 9.81 m/s² along −z). \
 The hand-written arms' scenarios set `initial_m`, the order of each joint's inertia (a gain scale, see `controller/src/config.rs`), \
-and the eigenvalue floor below the lightest joint; `pid` uses that M̄ with N̄ = 0 (with the paper's M̄ = I the wrist joints \
-of these arms, 0.0001–0.03 kg·m², are unstable at 1 kHz). The `published-*` scenarios are what `monitor scenario --armature 0.1` \
-writes for the descriptions in `models/published/`: no controller setting but the scheme (M̄ starts at I), a reference about \
-each joint's mid-range posture. Every scheme runs there with its defaults (pid, adrc and tdc with M̄ = I, the same scale mf starts from), \
-noise-free and with 1 mrad RMS of white noise on q (q̇ clean, as a velocity sensor's). The plant saturates each torque at the \
-file's `<limit effort>`: `saturated` counts the cycles it clipped. max |e| and RMS are the worst joint's, after the \
-scenario's `judge_after_s`.\n\n\
+which skips commissioning; `pid` uses that M̄ with N̄ = 0. The `published-*` scenarios are what `monitor scenario --armature 0.1` \
+writes for the descriptions in `models/published/`: no controller setting but the scheme, a reference about each joint's \
+mid-range posture. Every scheme runs there with its defaults: each finds every joint's inertia scale by commissioning \
+before it closes the loop (`controller/src/commission.rs`), noise-free and with 1 mrad RMS of white noise on q (q̇ clean, \
+as a velocity sensor's). The plant saturates each torque at the file's `<limit effort>`: `saturated` counts the cycles it \
+clipped. max |e| and RMS are the worst joint's, after the scenario's `judge_after_s`.\n\n\
 | scenario | joints | q noise | controller | max \\|e\\| (rad) | worst joint | RMS e (rad) | M̄ rel. err | saturated | diverged |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     // Every case first, then the runs on both cores, then the rows in the order of the cases.
@@ -48,56 +47,39 @@ scenario's `judge_after_s`.\n\n\
         let path = dir.join(format!("{name}.toml"));
         let base = scenario::Scenario::load(&path)?;
         let published = name.starts_with("published-");
-        // Each case: a label, the settings written over the shipped ones, and whether M̄ is
-        // the scale mf's estimator found in the same case (the baselines' "found scale" rows).
-        let mut cases: Vec<(String, &str, bool)> = Vec::new();
+        // Each case: a label and the settings written over the shipped ones.
+        let mut cases: Vec<(String, &str)> = Vec::new();
         let shipped = base.controller.mf().map(|m| (m.regressor, m.window_s));
         if published {
             // No controller setting but the scheme: the defaults, and the paper's form.
             cases.push((
                 "mf (paper: position, T = 0.1 s)".into(),
                 "regressor = \"position\"\nwindow_s = 0.1\nn_source = { source = \"window\" }",
-                false,
             ));
-            cases.push((DEFAULTS_LABEL.into(), "", false));
+            cases.push((DEFAULTS_LABEL.into(), ""));
             // The defaults with the paper's N̄ instead of the time-delay one.
             cases.push((
                 "mf (velocity, T = 0.05 s, N̄ of the window)".into(),
                 "n_source = { source = \"window\" }",
-                false,
             ));
-            // The defaults with a fixed factor on M̄ under the TDE instead of the found one.
-            cases.push((
-                "mf (defaults, m_factor = 0.5 fixed)".into(),
-                "n_source.m_factor = 0.5",
-                false,
-            ));
-            cases.push(("mf (defaults, m_reg = 0.01)".into(), "m_reg = 0.01", false));
         } else if let Some((controller::estimator::Regressor::Velocity, w)) = shipped {
             // A scenario shipped with the velocity regressor is also run with the paper's scheme.
             cases.push((
                 "mf (paper, T = 0.2 s)".into(),
                 "regressor = \"position\"\nwindow_s = 0.2\nn_source = { source = \"window\" }",
-                false,
             ));
-            cases.push((format!("mf-v (as shipped, T = {w} s)"), "", false));
+            cases.push((format!("mf-v (as shipped, T = {w} s)"), ""));
         } else {
-            cases.push(("mf".into(), "", false));
+            cases.push(("mf".into(), ""));
         }
-        cases.push(("pid".into(), "scheme = \"pid\"", false));
+        cases.push(("pid".into(), "scheme = \"pid\""));
         if published {
-            // The model-free baselines engineers use, with their defaults (M̄ = I), on arms
-            // nobody tuned anything for, and pid and adrc again with the scale mf found.
-            cases.push((FOUND_PID.into(), "scheme = \"pid\"", true));
-            cases.push(("adrc".into(), "scheme = \"adrc\"", false));
-            cases.push((FOUND_ADRC.into(), "scheme = \"adrc\"", true));
-            cases.push(("tdc".into(), "scheme = \"tdc\"", false));
+            // The model-free baselines engineers use, with their defaults, on arms nobody tuned
+            // anything for: each finds the same scale by commissioning, as mf does.
+            cases.push(("adrc".into(), "scheme = \"adrc\""));
+            cases.push(("tdc".into(), "scheme = \"tdc\""));
         }
-        cases.push((
-            "computed-torque".into(),
-            "scheme = \"computed-torque\"",
-            false,
-        ));
+        cases.push(("computed-torque".into(), "scheme = \"computed-torque\""));
         // The published arms also with white noise on q (q̇ stays clean, as a velocity sensor's).
         let noises: &[Option<f64>] = if published {
             &[None, Some(ARM_Q_NOISE_RAD)]
@@ -105,15 +87,11 @@ scenario's `judge_after_s`.\n\n\
             &[None]
         };
         for &noise in noises {
-            for (label, settings, found) in &cases {
+            for (label, settings) in &cases {
                 let mut file = overlaid(&base, &path, label, settings)?;
                 let noise_cell = match noise {
                     Some(rms) => {
-                        file.plant.noise.q = plant::config::NoiseConfig {
-                            kind: plant::config::NoiseKindConfig::White,
-                            rms: Some(vec![rms; file.trajectory.joints.len()]),
-                            ..Default::default()
-                        };
+                        file.plant.noise.q = white_q_noise(rms, file.trajectory.joints.len());
                         format!("{} mrad", rms * 1e3)
                     }
                     None if base.plant.noise.q.kind != plant::config::NoiseKindConfig::None => {
@@ -127,54 +105,17 @@ scenario's `judge_after_s`.\n\n\
                     file,
                     label: label.clone(),
                     noise_cell,
-                    found: *found,
                 });
             }
         }
     }
-    // The runs that do not wait for a found scale, then those that do.
-    let mut out: Vec<Option<ArmOutcome>> = par_map(&jobs, |j| {
-        (!j.found).then(|| run_arm_case(&j.path, j.file.clone()))
-    })
-    .into_iter()
-    .map(|r| r.transpose())
-    .collect::<Result<_, _>>()?;
-    let found_of = |j: &ArmJob, out: &[Option<ArmOutcome>]| {
-        jobs.iter()
-            .zip(out)
-            .find(|(d, _)| {
-                d.name == j.name && d.noise_cell == j.noise_cell && d.label == DEFAULTS_LABEL
-            })
-            .and_then(|(_, o)| o.as_ref().and_then(|o| o.found_scale.clone()))
-    };
-    let second: Vec<(usize, scenario::Scenario)> = jobs
-        .iter()
-        .enumerate()
-        .filter(|(_, j)| j.found)
-        .filter_map(|(i, j)| {
-            let m = found_of(j, &out)?;
-            let mut file = j.file.clone();
-            file.controller.law.initial_m = Some(m);
-            Some((i, file))
-        })
-        .collect();
-    let later = par_map(&second, |(i, file)| {
-        run_arm_case(&jobs[*i].path, file.clone())
-    });
-    for ((i, _), o) in second.iter().zip(later) {
-        out[*i] = Some(o?);
-    }
+    let out: Vec<ArmOutcome> = par_map(&jobs, |j| run_arm_case(&j.path, j.file.clone()))
+        .into_iter()
+        .collect::<Result<_, _>>()?;
     // (arm, q noise, controller, RMS e) of the published arms, for the findings below
     let mut scores: Vec<(&str, String, String, f64)> = Vec::new();
     for (j, o) in jobs.iter().zip(&out) {
         let published = j.name.starts_with("published-");
-        let Some(o) = o else {
-            md.push_str(&format!(
-                "| {} | - | {} | {} | no scale found | - | - | - | - | - |\n",
-                j.name, j.noise_cell, j.label
-            ));
-            continue;
-        };
         if published && o.scheme != Scheme::ComputedTorque {
             let r = if o.diverged { f64::INFINITY } else { o.rms };
             scores.push((j.name, j.noise_cell.clone(), j.label.clone(), r));
@@ -204,9 +145,15 @@ scenario's `judge_after_s`.\n\n\
 
 /// The label of mf with its defaults in the arms table.
 const DEFAULTS_LABEL: &str = "mf (defaults: velocity, T = 0.05 s, N̄ by TDE after 1 s)";
-/// The baselines with M̄ = diag(the scale mf's estimator found in its first second).
-const FOUND_PID: &str = "pid, M̄ = found scale";
-const FOUND_ADRC: &str = "adrc, M̄ = found scale";
+
+/// White noise of `rms` rad on q of every joint (q̇ stays clean, as a velocity sensor's).
+pub(crate) fn white_q_noise(rms: f64, joints: usize) -> plant::config::NoiseConfig {
+    plant::config::NoiseConfig {
+        kind: plant::config::NoiseKindConfig::White,
+        rms: Some(vec![rms; joints]),
+        ..Default::default()
+    }
+}
 
 /// One run of the arms table.
 struct ArmJob {
@@ -215,26 +162,32 @@ struct ArmJob {
     file: Scenario,
     label: String,
     noise_cell: String,
-    /// M̄ is mf's found scale in the same case, set once that run is done.
-    found: bool,
 }
 
 /// What one run of the arms table gives.
-struct ArmOutcome {
-    scheme: Scheme,
-    joints: usize,
-    max: f64,
-    worst_joint: usize,
-    rms: f64,
-    m_err: f64,
-    saturated: usize,
-    diverged: bool,
-    found_scale: Option<Vec<f64>>,
+pub struct ArmOutcome {
+    pub scheme: Scheme,
+    pub joints: usize,
+    /// The worst joint's max |e| after `judge_after_s`, rad.
+    pub max: f64,
+    pub worst_joint: usize,
+    /// The worst joint's RMS e after `judge_after_s`, rad.
+    pub rms: f64,
+    pub m_err: f64,
+    /// Cycles the plant clipped a torque to its rating.
+    pub saturated: usize,
+    pub diverged: bool,
+    /// max |e| over the first second (k ≤ 1000), every joint, rad.
+    pub first_max: f64,
+    /// Saturated cycles in the first second.
+    pub first_saturated: usize,
+    /// Cycles of commissioning (the loop not closed yet).
+    pub commissioning: usize,
 }
 
 /// `base` with `settings` (TOML) written over its `[controller]`; `label` names the case in an
 /// error.
-fn overlaid(
+pub(crate) fn overlaid(
     base: &Scenario,
     path: &Path,
     label: &str,
@@ -250,7 +203,8 @@ fn overlaid(
     Ok(file)
 }
 
-fn run_arm_case(path: &Path, file: Scenario) -> Result<ArmOutcome, StudyError> {
+/// One lockstep run of `file` (its paths relative to `path`), seed as the file says.
+pub fn run_arm_case(path: &Path, file: Scenario) -> Result<ArmOutcome, StudyError> {
     let scheme = file.controller.kind();
     let p = crate::scenario::prepare_parsed(path, file)?;
     let run = lockstep::run(&p);
@@ -279,24 +233,33 @@ fn run_arm_case(path: &Path, file: Scenario) -> Result<ArmOutcome, StudyError> {
             .filter(|r| r.flags & protocol::flags::SATURATED != 0)
             .count(),
         diverged: t.diverged,
-        found_scale: run.found_scale,
+        first_max: run
+            .rows
+            .iter()
+            .filter(|r| r.k <= 1000)
+            .map(|r| (0..r.joints).fold(0.0f64, |m, j| m.max((r.q[j] - r.q_ref[j]).abs())))
+            .fold(0.0f64, |m, v| if v.is_nan() { f64::NAN } else { m.max(v) }),
+        first_saturated: run
+            .rows
+            .iter()
+            .filter(|r| r.k <= 1000 && r.flags & protocol::flags::SATURATED != 0)
+            .count(),
+        commissioning: run
+            .rows
+            .iter()
+            .filter(|r| r.flags & protocol::flags::COMMISSIONING != 0)
+            .count(),
     })
 }
 
 /// Where mf with its defaults is not the best model-free controller on RMS e, arm by arm: the
 /// findings of the published arms, computed from their rows.
 fn defaults_findings(scores: &[(&str, String, String, f64)]) -> String {
-    let mut o = findings_against(
+    findings_against(
         scores,
-        "pid, adrc, tdc, all with their defaults: M̄ = I",
-        |l| !l.contains("found scale"),
-    );
-    o.push_str(&findings_against(
-        scores,
-        "pid and adrc with M̄ = the scale mf found in the same case",
-        |l| l.contains("found scale"),
-    ));
-    o
+        "pid, adrc and tdc, each with its defaults (the scale found by commissioning)",
+        |_| true,
+    )
 }
 
 /// [`defaults_findings`] against the baselines whose labels `baseline` accepts.
@@ -353,19 +316,19 @@ fn findings_against(
 }
 
 /// The rotor inertias of the armature sweep, kg·m² per joint.
-pub const SWEEP_ARMATURES: [f64; 5] = [0.02, 0.05, 0.1, 0.3, 1.0];
+pub const SWEEP_ARMATURES: [f64; 5] = [0.0, 0.02, 0.1, 0.3, 1.0];
 
 /// The controllers of the armature sweep: a label and the settings over the scenario's.
 const SWEEP_CASES: [(&str, &str); 6] = [
     ("mf (defaults)", ""),
-    ("mf, m_factor = 0.5 fixed", "n_source.m_factor = 0.5"),
-    ("mf, m_factor = 1 fixed", "n_source.m_factor = 1.0"),
-    ("mf, m_reg = 0.01", "m_reg = 0.01"),
     (
         "mf, N̄ of the window (the paper's)",
         "n_source = { source = \"window\" }",
     ),
-    ("adrc (M̄ = I)", "scheme = \"adrc\""),
+    ("pid", "scheme = \"pid\""),
+    ("adrc", "scheme = \"adrc\""),
+    ("tdc", "scheme = \"tdc\""),
+    ("computed-torque", "scheme = \"computed-torque\""),
 ];
 
 /// The published arms with other rotor inertias than the 0.1 kg·m² of their scenarios,
@@ -388,15 +351,11 @@ fn armature_sweep(dir: &Path) -> Result<String, StudyError> {
         .into_iter()
         .collect::<Result<Vec<_>, _>>()?;
     let mut md = String::from(
-        "\n### The same arms with other rotor inertias (noise-free, seed 1)\n\n\
-`armature` adds a reflected rotor inertia to every joint (the scenarios above: 0.1 kg·m²). Each cell is the worst joint's \
-max |e| after `judge_after_s`, rad; **bold**: over 0.005 rad, † diverged. The defaults' N̄ is the window's for the first \
-second, then time-delay estimation (TDE) low-passed at 40 Hz, with the estimated M̄ times a factor chosen from the joint \
-scale found in that second (`m_factor = \"auto\"`: 1 where every joint's found inertia is at least twice the eigenvalue \
-floor's bound on it, down to 0.5 where it is not; `controller/src/scheme/mf.rs`, `NSource::DEFAULT`, `auto_m_factor`). \
-Beside it: the same with a fixed factor of 0.5 (robust, but the loop half as stiff) and of 1 (stiffer, unstable where the \
-floor or an overshoot holds M̄ past twice a light joint's inertia), a regularised M̄ (`m_reg`), the window's N̄ all along \
-(the paper's) and adrc.\n\n| arm | armature (kg·m²) |",
+        "\n### The same arms with other rotor inertias, and bare (noise-free, seed 1)\n\n\
+`armature` adds a reflected rotor inertia to every joint (the scenarios above: 0.1 kg·m²); 0 is the description as its maker \
+publishes it, with the wrist's bare link inertias. Each cell is the worst joint's max |e| after `judge_after_s`, rad; \
+**bold**: over 0.005 rad, † diverged. Every controller runs with its defaults: the scale each finds by commissioning \
+(`controller/src/commission.rs`), no setting per arm.\n\n| arm | armature (kg·m²) |",
     );
     for (label, _) in SWEEP_CASES {
         md.push_str(&format!(" {label} |"));
@@ -426,19 +385,40 @@ floor or an overshoot holds M̄ past twice a light joint's inertia), a regularis
         let of: Vec<&ArmOutcome> = out.iter().skip(c).step_by(per_row).collect();
         let under = of.iter().filter(|o| !o.diverged && o.max < 0.005).count();
         let worst = of.iter().map(|o| o.max).fold(0.0f64, f64::max);
-        let at = |a: f64| {
-            of.iter()
-                .zip(jobs.iter().skip(c).step_by(per_row))
-                .filter(|(_, j)| j.1 == a)
-                .map(|(o, _)| o.max)
-                .fold(0.0f64, f64::max)
-        };
         md.push_str(&format!(
-            "- {label}: under 0.005 rad in {under} of {} cases; worst {worst:.4} rad (at 0.1 kg·m²: {:.4})\n",
+            "- {label}: under 0.005 rad in {under} of {} cases; worst {worst:.4} rad\n",
             of.len(),
-            at(0.1)
         ));
     }
+    // where computed torque tracks, does mf (defaults, column 0) too?
+    let ct = SWEEP_CASES.len() - 1;
+    let mut feasible = 0;
+    let mut missed = Vec::new();
+    for (row, chunk) in out.chunks(per_row).enumerate() {
+        let (name, a, _, _) = &jobs[row * per_row];
+        if chunk[ct].diverged || chunk[ct].max >= 0.005 {
+            continue;
+        }
+        feasible += 1;
+        if chunk[0].diverged || chunk[0].max >= 0.005 {
+            missed.push(format!(
+                "{} at {a} kg·m² ({:.4} rad, computed torque {:.5})",
+                name.trim_start_matches("published-"),
+                chunk[0].max,
+                chunk[ct].max
+            ));
+        }
+    }
+    md.push_str(&format!(
+        "\nWhere computed torque with the true model is under 0.005 rad ({feasible} of {} cases), mf with its defaults is too in {} of them{}",
+        out.len() / per_row,
+        feasible - missed.len(),
+        if missed.is_empty() {
+            ".\n".to_string()
+        } else {
+            format!("; not in: {}.\n", missed.join("; "))
+        }
+    ));
     Ok(md)
 }
 

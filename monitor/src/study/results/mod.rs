@@ -13,10 +13,12 @@ use std::path::Path;
 
 mod arms;
 mod findings;
+mod scale;
 mod study;
 mod tables;
 pub use arms::*;
 pub use findings::*;
+pub use scale::*;
 pub use study::*;
 pub use tables::*;
 
