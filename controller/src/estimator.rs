@@ -509,15 +509,31 @@ impl<const N: usize> Estimator<N> {
             }
             *cur += step.clamp(-d, d);
         };
+        // The bounds are per unit of each joint's scale, or of its current inertia estimate
+        // where that has grown past the scale: a joint whose inertia grows along the motion
+        // (a base joint as the arm reaches out: the bare Kinova's, 0.003 → 0.15 kg·m²) is
+        // followed at the same relative rate.
+        let grow: [f64; N] = std::array::from_fn(|j| {
+            let g = self.est.m[(j, j)] / self.weight[j];
+            if g.is_finite() {
+                g.max(1.0)
+            } else {
+                1.0
+            }
+        });
         for j in 0..N {
             for l in j..N {
                 let mut v = self.est.m[(j, l)];
-                clip(&mut v, x.m[(j, l)], self.step_m[(j, l)]);
+                clip(
+                    &mut v,
+                    x.m[(j, l)],
+                    self.step_m[(j, l)] * (grow[j] * grow[l]).sqrt(),
+                );
                 self.est.m[(j, l)] = v;
                 self.est.m[(l, j)] = v;
             }
-            clip(&mut self.est.n0[j], x.n0[j], self.step_n[j].0);
-            clip(&mut self.est.n1[j], x.n1[j], self.step_n[j].1);
+            clip(&mut self.est.n0[j], x.n0[j], self.step_n[j].0 * grow[j]);
+            clip(&mut self.est.n1[j], x.n1[j], self.step_n[j].1 * grow[j]);
         }
         // The floor acts on S^-1/2 M̄ S^-1/2 (S = diag(joint_scale)): M̄ ⪰ eig_floor·S. Shifting
         // the unscaled spectrum would lift a 0.005 kg·m² wrist by whatever the shoulder's

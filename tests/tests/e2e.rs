@@ -686,3 +686,109 @@ fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
     }
     panic!("no live run with 150 cycles before its first miss in 8 tries (misses, first miss): {tries:?}");
 }
+
+/// The same 7-joint arm in other units runs live as three processes with the defaults, as the
+/// lockstep runs it: the published Panda at s = 0.01 (its moving mass 0.17 kg) and s = 100
+/// (1 700 kg), `[plant] mass_scale`, no controller setting but the scheme. Commissioning,
+/// estimator and law are the same code either way, so a run without a deadline miss is the
+/// lockstep's, every column of `signals.csv` to the printed digit (misses: the prefix before
+/// the first; the test retries, and fails when it cannot get 500 clean cycles: past the
+/// commissioning, the first window and 400 cycles of estimates).
+#[test]
+fn a_light_and_a_heavy_copy_of_a_seven_joint_arm_run_live_as_in_lockstep() {
+    let _rt = rt_exclusive();
+    let root = e2e::repo_root();
+    let shipped =
+        std::fs::read_to_string(root.join("scenarios/published-franka_panda.toml")).unwrap();
+    let urdf = root.join("models/published/franka_panda.urdf");
+    for s in [0.01, 100.0] {
+        let dir = tmp(&format!("scaled-{s}"));
+        let dep = format!("sc{}{}", std::process::id(), (s * 100.0) as u64);
+        let text = shipped
+            .replace(
+                "model = \"../models/published/franka_panda.urdf\"",
+                &format!(
+                    "model = {:?}\nmass_scale = {s:?}",
+                    urdf.display().to_string()
+                ),
+            )
+            .replace(
+                "duration_s = 8",
+                &format!("duration_s = 2\ndeployment = \"{dep}\""),
+            );
+        assert!(
+            text.contains("mass_scale"),
+            "the scenario's model line moved"
+        );
+        let scen = dir.join("scaled.toml");
+        std::fs::write(&scen, text).unwrap();
+        let sim = Command::new(bin("monitor"))
+            .args(["sim", "--no-plots"])
+            .arg(&scen)
+            .arg("--out")
+            .arg(dir.join("sim"))
+            .output_within(300);
+        assert!(
+            sim.status.success(),
+            "{}",
+            String::from_utf8_lossy(&sim.stderr)
+        );
+        let read = |p: &Path| -> Vec<Vec<String>> {
+            std::fs::read_to_string(p.join("signals.csv"))
+                .unwrap()
+                .lines()
+                .skip(1)
+                .map(|l| l.split(',').map(String::from).collect())
+                .collect()
+        };
+        let b = read(&dir.join("sim"));
+        let report = std::fs::read_to_string(dir.join("sim/report.txt")).unwrap();
+        assert!(report.contains("commissioning"), "{report}");
+        let mut tries = Vec::new();
+        let mut compared = None;
+        for attempt in 0..8 {
+            let live_dir = dir.join(format!("live{attempt}"));
+            let live = Command::new(bin("monitor"))
+                .args(["run", "--no-plots"])
+                .arg(&scen)
+                .arg("--out")
+                .arg(&live_dir)
+                .output_within(120);
+            assert!(
+                live.status.success(),
+                "{}",
+                String::from_utf8_lossy(&live.stderr)
+            );
+            let a = read(&live_dir);
+            assert_eq!(a.len(), b.len());
+            let fc = e2e::signal_col(&live_dir, "flags");
+            let first_miss = a
+                .iter()
+                .position(|r| r[fc].parse::<u32>().unwrap() & 1 != 0)
+                .unwrap_or(a.len());
+            tries.push(first_miss);
+            if first_miss < 500 {
+                continue;
+            }
+            for (ra, rb) in a[..first_miss].iter().zip(&b) {
+                assert_eq!(ra, rb, "s = {s}, at t = {}", ra[0]);
+            }
+            let live_report = std::fs::read_to_string(live_dir.join("report.txt")).unwrap();
+            let line = |r: &str| {
+                r.lines()
+                    .skip_while(|l| !l.starts_with("commissioning"))
+                    .nth(1)
+                    .unwrap_or("")
+                    .to_string()
+            };
+            // the same commissioning, in the same words
+            assert_eq!(line(&live_report), line(&report), "s = {s}");
+            compared = Some(first_miss);
+            break;
+        }
+        let n = compared.unwrap_or_else(|| {
+            panic!("s = {s}: no live run with 500 cycles before its first miss: {tries:?}")
+        });
+        eprintln!("s = {s}: compared {n} of {} cycles", b.len());
+    }
+}
