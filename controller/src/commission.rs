@@ -18,8 +18,8 @@
 //!   y_j = Σ_k a_jk d_jk / Σ_k d_jk²   (d_jk = the probe applied, k over the block),
 //!
 //! is (M⁻¹)_jj whatever the other joints' probes, the gravity pull and the coupling do, as long
-//! as they are constant over the block. 1/(M⁻¹)_jj ≤ M_jj is the joint's inertia with the
-//! others free: the conservative scale. The amplitudes start tiny (1e-6 N·m, or 1e-6 of a
+//! as they are constant over the block; the same fit gives the off-diagonal (M⁻¹)_ji, and the
+//! loop closes with the inverse of the whole measured M⁻¹. The amplitudes start tiny (1e-6 N·m, or 1e-6 of a
 //! joint's effort rating where the description gives one), grow by at most ×30 a block while
 //! the response is not yet measured above its noise, and jump to the amplitude that gives a
 //! response of [`TARGET_RAD_S2`] once it is. A joint is done when a block at the amplitude it
@@ -36,9 +36,9 @@
 //! joint by 0.5·30·(0.008 s)² ≈ 1e-3 rad, and the next half of the code brings it back. The
 //! target is that high for dry friction: a probe of a few times a joint's friction reads it as
 //! a heavier joint (at 10 rad/s², the xArm7's wrist was found ×4.9 its inertia; at 30, +12 %).
-//! Noise-free, the finder is done after two to four blocks (32–64 cycles on the published
-//! arms, 16–24 on the paper's); under velocity noise it averages more blocks, at most
-//! [`MAX_BLOCKS`].
+//! Noise-free, the finder is done after two to four blocks (24–48 cycles on the published
+//! arms and the paper's, RESULTS.md's scale section); under velocity noise it averages more
+//! blocks, at most [`MAX_BLOCKS`].
 //!
 //! Pure: no clock, no allocation, no panic; non-finite inputs are skipped.
 

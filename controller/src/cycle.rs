@@ -105,10 +105,8 @@ pub struct Controller<const N: usize> {
     commissioned: Option<Found<N>>,
     /// The description's effort ratings (∞ where it has none, or without a description).
     effort: [f64; N],
-    /// The torque applied over the last period, and the acceleration it gave
-    /// ((q̇_k − q̇_{k−1})/Ts; 0 before the second sample and after a gap).
+    /// The torque applied over the last period (commissioning's input).
     applied: [f64; N],
-    accel: [f64; N],
 }
 
 impl<const N: usize> Controller<N> {
@@ -221,7 +219,6 @@ impl<const N: usize> Controller<N> {
             commissioned: None,
             effort,
             applied: [0.0; N],
-            accel: [0.0; N],
         })
     }
 
@@ -263,7 +260,6 @@ impl<const N: usize> Controller<N> {
         next.report = self.report;
         next.pending_flags |= flags::SETTINGS_CHANGE;
         next.applied = self.applied;
-        next.accel = self.accel;
         next.effort = self.effort;
         if next.cfg.law.velocity == self.cfg.law.velocity {
             next.diff = self.diff;
@@ -513,10 +509,6 @@ impl<const N: usize> Controller<N> {
             _ => SVector::from(o.tau),
         };
         self.applied = applied.into();
-        self.accel = match prev {
-            Some(p) if lost == 0 => std::array::from_fn(|j| (o.qd[j] - p.qd[j]) / self.ts),
-            _ => [0.0; N],
-        };
         if let Some(f) = self.finder.as_mut() {
             f.observe(o.k, &o.qd, &self.applied);
         }

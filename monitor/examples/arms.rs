@@ -41,11 +41,8 @@ fn main() {
                 }
                 if let Ok(m) = std::env::var("SCALE") {
                     let m: f64 = m.parse().unwrap();
+                    // the armature is scaled with the rest (mass_scale)
                     s.plant.mass_scale = Some(m);
-                    if let Some(scenario::ArmatureConfig::All(a)) = s.plant.armature {
-                        // armature 0.1·s: the same arm in other units
-                        s.plant.armature = Some(scenario::ArmatureConfig::All(a));
-                    }
                 }
                 if let Ok(sw) = std::env::var("SWITCH") {
                     // SWITCH="a,b": scheme a at 1 s, b at 1.5 s
