@@ -2,8 +2,19 @@
 //! protobuf compiler in Rust, so no `protoc` is needed: the Rust types by prost-build, and the
 //! encoded `FileDescriptorSet` that MCAP and the Foxglove protocol carry as the schema.
 
+//!
+//! With the `mujoco` feature it also puts libmujoco's directory into the run path of what is
+//! linked here, as dynamics/build.rs does for the other crates.
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("cargo:rerun-if-changed=proto/ramp.proto");
+    println!("cargo::rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
+    if std::env::var_os("CARGO_FEATURE_MUJOCO").is_some() {
+        if let Some(dir) = std::env::var_os("MUJOCO_DYNAMIC_LINK_DIR") {
+            let dir = std::fs::canonicalize(&dir).unwrap_or_else(|_| dir.into());
+            println!("cargo::rustc-link-arg=-Wl,-rpath,{}", dir.display());
+        }
+    }
     let fds = protox::Compiler::new(["proto"])?
         .include_imports(true)
         .include_source_info(false)

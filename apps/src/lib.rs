@@ -88,6 +88,47 @@ pub struct ChainArgs {
     /// per chain joint "A1,…,An".
     #[arg(long, value_delimiter = ',')]
     pub armature: Vec<f64>,
+    /// What steps the arm: "builtin" or "mujoco" (default: MuJoCo for an MJCF file, built-in
+    /// for a URDF). MuJoCo needs a build with `--features mujoco`.
+    #[arg(long)]
+    pub engine: Option<String>,
+}
+
+/// Whether a description file is MJCF (MuJoCo's XML) rather than URDF, by its extension.
+pub fn is_mjcf(path: &std::path::Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("xml") || e.eq_ignore_ascii_case("mjcf"))
+}
+
+/// A URDF or MJCF file resolved as `[plant]` would resolve it (relative to the working
+/// directory), with `gravity` given or the description's.
+pub fn arm_of(
+    path: &std::path::Path,
+    chain: &ChainArgs,
+    gravity: Option<[f64; 3]>,
+) -> anyhow::Result<dynamics::ArmSpec> {
+    let opts = chain.options()?;
+    dynamics::ArmSpec::resolve(
+        &path.to_string_lossy(),
+        std::path::Path::new(""),
+        gravity,
+        &opts,
+        chain.engine.as_deref(),
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// The chain a URDF or MJCF file reduces to.
+pub fn chain_of(
+    path: &std::path::Path,
+    opts: &dynamics::ChainOptions,
+) -> anyhow::Result<dynamics::ChainSpec> {
+    match dynamics::ArmSpec::resolve(&path.to_string_lossy(), std::path::Path::new(""), None, opts, None)
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+    {
+        dynamics::ArmSpec::Urdf { spec, .. } => Ok(spec),
+        dynamics::ArmSpec::Planar2(_) => anyhow::bail!("{}: not a description file", path.display()),
+    }
 }
 
 impl ChainArgs {

@@ -63,7 +63,8 @@ pub struct SimArgs {
     /// Torque file: CSV with a header `t,tau1..taun` and one row per 1 ms period.
     #[arg(long)]
     pub torque: PathBuf,
-    /// The paper's arm ("planar2", the default) or a URDF file of a serial arm.
+    /// The paper's arm ("planar2", the default), a URDF file of a serial arm, or an MJCF file
+    /// (stepped by MuJoCo unless `--engine builtin`).
     #[arg(long, default_value = "planar2")]
     pub model: String,
     /// Initial joint positions "q1,…,qn", rad (default zeros).
@@ -72,11 +73,13 @@ pub struct SimArgs {
     /// Initial joint velocities "qd1,…,qdn", rad/s (default zeros).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub qd0: Option<Vec<f64>>,
-    /// RK4 steps per 1 ms period (1 to 1000; default: 4, or more where the arm's damping over
-    /// its inertia needs them for RK4 to stay stable, as the plant chooses).
+    /// Integrator steps per 1 ms period (1 to 1000; default: 4 RK4 steps, or more where the
+    /// arm's damping over its inertia needs them for RK4 to stay stable, as the plant chooses;
+    /// an MJCF file in MuJoCo: its own timestep split to divide 1 ms).
     #[arg(long)]
     pub substeps: Option<u32>,
-    /// Gravity in the URDF's base frame "gx,gy,gz", m/s² (default 0,0,-9.81).
+    /// Gravity in the description's base frame "gx,gy,gz", m/s² (default: URDF 0,0,-9.81,
+    /// MJCF the file's).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub gravity: Option<Vec<f64>>,
     /// NAME=VALUE parameter overrides (planar2: ZZ1R, FV1, …; URDF arms: payload.*).
@@ -89,7 +92,7 @@ pub struct SimArgs {
 /// `plant describe`'s arguments.
 #[derive(clap::Args, Debug, Clone)]
 pub struct DescribeArgs {
-    /// A URDF file.
+    /// A URDF file, or an MJCF file.
     #[arg(long)]
     pub model: PathBuf,
     #[command(flatten)]
@@ -99,11 +102,14 @@ pub struct DescribeArgs {
     pub json: bool,
 }
 
-/// `plant describe`: the chain a URDF reduces to, its locked joints, merged bodies, warnings.
+/// `plant describe`: the chain a URDF or MJCF file reduces to, its locked joints, merged
+/// bodies, warnings, and the engine that steps it.
 pub fn describe(a: &DescribeArgs) -> Result<()> {
-    let spec = dynamics::ChainSpec::load(&a.model, &a.chain.options()?)
-        .map_err(|e| anyhow!("{}: {e}", a.model.display()))?;
-    let d = plant::describe::Description::of(&spec);
+    let arm = crate::arm_of(&a.model, &a.chain, None)?;
+    let dynamics::ArmSpec::Urdf { spec, engine, gravity, .. } = &arm else {
+        bail!("{}: not a description file", a.model.display());
+    };
+    let d = plant::describe::Description::of(spec).on(engine, *gravity);
     if a.json {
         println!("{}", serde_json::to_string_pretty(&d)?);
     } else {
@@ -116,6 +122,7 @@ fn run_sim<M: dynamics::Manipulator<N>, const N: usize>(
     a: &SimArgs,
     text: &str,
     model: M,
+    engine: &dynamics::Engine,
 ) -> Result<()> {
     let mut model = model;
     let names = a
@@ -145,16 +152,34 @@ fn run_sim<M: dynamics::Manipulator<N>, const N: usize>(
     if !(1..=1000).contains(&substeps) {
         bail!("--substeps must be 1..=1000");
     }
-    if substeps < stable {
-        eprintln!(
-            "plant: warning: --substeps {substeps} is below the {stable} this arm's damping over \
-             its inertia needs for RK4 to stay stable"
-        );
+    match engine {
+        dynamics::Engine::BuiltIn => {
+            if substeps < stable {
+                eprintln!(
+                    "plant: warning: --substeps {substeps} is below the {stable} this arm's damping \
+                     over its inertia needs for RK4 to stay stable"
+                );
+            }
+            print!(
+                "{}",
+                plant::offline::simulate(&model, q0, qd0, &rows, TS, substeps)
+            );
+        }
+        #[cfg(feature = "mujoco")]
+        dynamics::Engine::Mujoco(p) => {
+            // An MJCF file steps at its own split unless --substeps says; a URDF at RK4's.
+            let n = match (a.substeps, p.from_urdf()) {
+                (Some(s), _) => s,
+                (None, true) => substeps,
+                (None, false) => 0,
+            };
+            let mut sim = dynamics::mujoco::MjSim::<N>::new(p, &q0.into(), &qd0.into(), n);
+            if let Some(payload) = model.payload() {
+                sim.set_payload(&payload);
+            }
+            print!("{}", plant::offline::simulate_by(q0.into(), qd0.into(), &rows, TS, |tau| sim.step(tau)));
+        }
     }
-    print!(
-        "{}",
-        plant::offline::simulate(&model, q0, qd0, &rows, TS, substeps)
-    );
     Ok(())
 }
 
@@ -191,27 +216,23 @@ pub fn simulate(a: &SimArgs) -> Result<()> {
         if !a.chain.options()?.is_default() {
             bail!("--tip, --lock and --armature apply to URDF arms");
         }
-        return run_sim(a, &text, Planar2::default());
+        return run_sim(a, &text, Planar2::default(), &dynamics::Engine::BuiltIn);
     }
-    let spec = dynamics::ChainSpec::load(std::path::Path::new(&a.model), &a.chain.options()?)
-        .map_err(|e| anyhow!("{}: {e}", a.model))?;
-    for w in &spec.warnings {
-        eprintln!("plant: warning: {w}");
-    }
-    let g: [f64; 3] = match &a.gravity {
-        None => dynamics::DEFAULT_GRAVITY,
-        Some(v) if v.len() == 3 => [v[0], v[1], v[2]],
+    let g: Option<[f64; 3]> = match &a.gravity {
+        None => None,
+        Some(v) if v.len() == 3 => Some([v[0], v[1], v[2]]),
         Some(v) => bail!("--gravity takes three numbers gx,gy,gz, got {}", v.len()),
     };
-    macro_rules! joints {
-        ($($n:literal),*) => {
-            match spec.joints() {
-                $($n => run_sim(a, &text, spec.build::<$n>(g)?),)*
-                n => Err(dynamics::UrdfError::TooMany(n, protocol::MAX_JOINTS).into()),
-            }
-        };
+    let arm = crate::arm_of(std::path::Path::new(&a.model), &a.chain, g)?;
+    if let dynamics::ArmSpec::Urdf { spec, .. } = &arm {
+        for w in &spec.warnings {
+            eprintln!("plant: warning: {w}");
+        }
     }
-    joints!(1, 2, 3, 4, 5, 6, 7, 8)
+    let engine = arm.engine();
+    let n = arm.joints();
+    protocol::with_joints!(n, N => run_sim(a, &text, arm.build::<N>()?, &engine),
+        else Err(dynamics::UrdfError::TooMany(n, protocol::MAX_JOINTS).into()))
 }
 
 #[cfg(test)]

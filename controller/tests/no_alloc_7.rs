@@ -21,6 +21,7 @@ fn seven_joint_cycles_allocate_nothing() {
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios"),
         None,
         &Default::default(),
+        None,
     )
     .unwrap();
     let arm = spec.build::<7>().unwrap();

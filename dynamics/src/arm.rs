@@ -68,6 +68,12 @@ impl<const N: usize> Manipulator<N> for Arm<N> {
             Arm::Chain(c) => c.mass(q),
         }
     }
+    fn payload(&self) -> Option<[f64; 10]> {
+        match self {
+            Arm::Planar2(_) => None,
+            Arm::Chain(c) => Some(c.payload),
+        }
+    }
     fn effort_limits(&self) -> Vector<N> {
         match self {
             Arm::Planar2(_) => Vector::<N>::repeat(f64::INFINITY),
@@ -115,6 +121,43 @@ impl<const N: usize> Manipulator<N> for Arm<N> {
     }
 }
 
+/// What steps the plant: the built-in RK4 over the chain's own dynamics, or MuJoCo over the
+/// description it compiled (the `mujoco` feature, [`crate::mujoco`]).
+#[derive(Debug, Clone, Default)]
+pub enum Engine {
+    #[default]
+    BuiltIn,
+    #[cfg(feature = "mujoco")]
+    Mujoco(std::sync::Arc<crate::mujoco::Prepared>),
+}
+
+impl PartialEq for Engine {
+    fn eq(&self, other: &Self) -> bool {
+        match (self, other) {
+            (Engine::BuiltIn, Engine::BuiltIn) => true,
+            #[cfg(feature = "mujoco")]
+            (Engine::Mujoco(a), Engine::Mujoco(b)) => std::sync::Arc::ptr_eq(a, b),
+            #[cfg(feature = "mujoco")]
+            _ => false,
+        }
+    }
+}
+
+impl Engine {
+    /// "built-in" or "MuJoCo 3.17.0".
+    pub fn label(&self) -> String {
+        match self {
+            Engine::BuiltIn => "built-in".into(),
+            #[cfg(feature = "mujoco")]
+            Engine::Mujoco(_) => format!("MuJoCo {}", crate::mujoco::VERSION),
+        }
+    }
+}
+
+/// What a build without the `mujoco` feature says of a MuJoCo model.
+pub const NO_MUJOCO: &str = "the MuJoCo engine is not in this build: run clients/mujoco/install.sh, \
+     then build with `cargo build --release --features mujoco`";
+
 /// The `model = …` of a scenario, resolved before the joint count is known.
 // Resolved once at start-up and never copied in a cycle: the size difference costs nothing.
 #[allow(clippy::large_enum_variant)]
@@ -122,19 +165,25 @@ impl<const N: usize> Manipulator<N> for Arm<N> {
 pub enum ArmSpec {
     /// `model = "planar2"`: the paper's arm (its parameters, `mass_scale` applied).
     Planar2(Planar2),
-    /// `model = "models/NAME.urdf"`: a serial chain, gravity in its base frame.
+    /// `model = "models/NAME.urdf"` (or an MJCF `.xml`, read by MuJoCo): a serial chain,
+    /// gravity in its base frame, and the engine that steps it.
     Urdf {
         path: PathBuf,
         spec: ChainSpec,
         gravity: [f64; 3],
+        engine: Engine,
     },
 }
 
 /// Why a `model` cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ArmError {
-    #[error("model {0:?}: expected \"planar2\" or the path of a .urdf file")]
+    #[error("model {0:?}: expected \"planar2\", or the path of a .urdf or MJCF .xml file")]
     Unknown(String),
+    #[error("model {path}: {why}")]
+    Mujoco { path: String, why: String },
+    #[error("engine {0:?}: expected \"builtin\" or \"mujoco\"")]
+    UnknownEngine(String),
     #[error("model {path}: {err}")]
     Urdf { path: String, err: UrdfError },
     #[error("gravity: the planar arm is horizontal (no gravity term); remove `gravity`")]
@@ -150,12 +199,22 @@ pub enum ArmError {
 impl ArmSpec {
     /// Resolves `model` (a URDF path relative to `base_dir`, the scenario file's directory),
     /// reduced to a chain as `opts` say.
+    ///
+    /// `engine` ("builtin" or "mujoco"; None: MuJoCo for an MJCF file, built-in otherwise)
+    /// picks what steps the plant.
     pub fn resolve(
         model: &str,
         base_dir: &Path,
         gravity: Option<[f64; 3]>,
         opts: &ChainOptions,
+        engine: Option<&str>,
     ) -> Result<Self, ArmError> {
+        let mujoco = match engine {
+            None => None,
+            Some(e) if e.eq_ignore_ascii_case("builtin") => Some(false),
+            Some(e) if e.eq_ignore_ascii_case("mujoco") => Some(true),
+            Some(e) => return Err(ArmError::UnknownEngine(e.to_string())),
+        };
         let scale = opts.mass_scale.unwrap_or(1.0);
         if !(scale.is_finite() && scale > 0.0) {
             return Err(ArmError::MassScale(scale));
@@ -168,10 +227,18 @@ impl ArmSpec {
             return match (gravity, geometry_only.is_default()) {
                 (Some(_), _) => Err(ArmError::PlanarGravity),
                 (None, false) => Err(ArmError::PlanarOptions),
+                (None, true) if mujoco == Some(true) => Err(ArmError::Mujoco {
+                    path: model.into(),
+                    why: "the paper's planar arm runs in the built-in engine only".into(),
+                }),
                 (None, true) => Ok(ArmSpec::Planar2(Planar2::default().scaled(scale))),
             };
         }
-        if !model.to_ascii_lowercase().ends_with(".urdf") {
+        let lower = model.to_ascii_lowercase();
+        if lower.ends_with(".xml") || lower.ends_with(".mjcf") {
+            return Self::resolve_mjcf(&base_dir.join(model), gravity, opts, mujoco != Some(false));
+        }
+        if !lower.ends_with(".urdf") {
             return Err(ArmError::Unknown(model.to_string()));
         }
         let path = base_dir.join(model);
@@ -182,11 +249,87 @@ impl ArmSpec {
         if scale != 1.0 {
             spec.scale_masses(scale);
         }
+        let gravity = gravity.unwrap_or(DEFAULT_GRAVITY);
+        let engine = if mujoco == Some(true) {
+            Self::urdf_in_mujoco(&path, &spec, gravity)?
+        } else {
+            Engine::BuiltIn
+        };
         Ok(ArmSpec::Urdf {
             path,
             spec,
-            gravity: gravity.unwrap_or(DEFAULT_GRAVITY),
+            gravity,
+            engine,
         })
+    }
+
+    #[cfg(feature = "mujoco")]
+    fn urdf_in_mujoco(path: &Path, spec: &ChainSpec, gravity: [f64; 3]) -> Result<Engine, ArmError> {
+        crate::mujoco::prepare_urdf(path, spec, gravity)
+            .map(|p| Engine::Mujoco(std::sync::Arc::new(p)))
+            .map_err(|e| ArmError::Mujoco {
+                path: path.display().to_string(),
+                why: e.to_string(),
+            })
+    }
+    #[cfg(not(feature = "mujoco"))]
+    fn urdf_in_mujoco(path: &Path, _: &ChainSpec, _: [f64; 3]) -> Result<Engine, ArmError> {
+        Err(ArmError::Mujoco {
+            path: path.display().to_string(),
+            why: NO_MUJOCO.into(),
+        })
+    }
+
+    /// An MJCF file: MuJoCo compiles it, the chain is read from the compiled model; `mujoco`
+    /// false runs that chain in the built-in engine instead.
+    #[cfg(feature = "mujoco")]
+    fn resolve_mjcf(
+        path: &Path,
+        gravity: Option<[f64; 3]>,
+        opts: &ChainOptions,
+        mujoco: bool,
+    ) -> Result<Self, ArmError> {
+        let err = |why: String| ArmError::Mujoco {
+            path: path.display().to_string(),
+            why,
+        };
+        let (spec, mut prep) = crate::mujoco::prepare_mjcf(path, opts).map_err(|e| err(e.to_string()))?;
+        if let Some(g) = gravity {
+            crate::urdf::finite_gravity(&g).map_err(|e| err(e.to_string()))?;
+            prep.set_gravity(g);
+        }
+        let gravity = prep.gravity();
+        let engine = if mujoco {
+            Engine::Mujoco(std::sync::Arc::new(prep))
+        } else {
+            Engine::BuiltIn
+        };
+        Ok(ArmSpec::Urdf {
+            path: path.to_path_buf(),
+            spec,
+            gravity,
+            engine,
+        })
+    }
+    #[cfg(not(feature = "mujoco"))]
+    fn resolve_mjcf(
+        path: &Path,
+        _: Option<[f64; 3]>,
+        _: &ChainOptions,
+        _: bool,
+    ) -> Result<Self, ArmError> {
+        Err(ArmError::Mujoco {
+            path: path.display().to_string(),
+            why: NO_MUJOCO.into(),
+        })
+    }
+
+    /// What steps this arm.
+    pub fn engine(&self) -> Engine {
+        match self {
+            ArmSpec::Planar2(_) => Engine::BuiltIn,
+            ArmSpec::Urdf { engine, .. } => engine.clone(),
+        }
     }
 
     pub fn joints(&self) -> usize {
@@ -216,6 +359,7 @@ impl ArmSpec {
                 path,
                 spec,
                 gravity,
+                ..
             } => spec
                 .build::<N>(*gravity)
                 .map(Arm::Chain)

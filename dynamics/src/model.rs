@@ -54,6 +54,11 @@ pub trait Manipulator<const N: usize>: Copy + Send + std::fmt::Debug {
             Vector::<N>::repeat(f64::INFINITY),
         )
     }
+    /// The payload on the last link, [mass, com x y z, ixx iyy izz ixy ixz iyz] (None: the
+    /// model has no payload parameters).
+    fn payload(&self) -> Option<[f64; 10]> {
+        None
+    }
     /// Q(q), gravity torques.
     fn gravity(&self, q: &Vector<N>) -> Vector<N>;
     /// τf(q̇), friction torques.

@@ -473,6 +473,11 @@ pub fn scale_link(link: &mut Link, s: f64) {
     link.effort *= s;
 }
 
+/// A gravity vector's check (every component finite).
+pub fn finite_gravity(g: &[f64; 3]) -> Result<(), UrdfError> {
+    finite("gravity", g)
+}
+
 /// Gravity of a URDF arm unless the scenario says otherwise: 9.81 m/s² along −z of the root.
 pub const DEFAULT_GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
 

@@ -100,7 +100,8 @@ impl Prepared {
             .build::<N>()
             .map_err(|e| err(format!("plant.{e}")))?;
         let plant = PlantSetup::new(&f.plant, arm, &self.traj, f.duration_s, f.seed)
-            .map_err(|e| err(e.to_string()))?;
+            .map_err(|e| err(e.to_string()))?
+            .on(self.arm.engine(), &f.plant);
         let model = plant.params.model;
         let mut controller = Controller::new(&f.controller, &self.traj, TS, Some(model))
             .map_err(|e| err(e.to_string()))?;

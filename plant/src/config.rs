@@ -3,7 +3,8 @@
 //!
 //! ```toml
 //! [plant]
-//! model = "planar2"                    # or "models/ur5.urdf" (relative to the scenario)
+//! model = "planar2"                    # or "models/ur5.urdf", or an MJCF "….xml" (relative to the scenario)
+//! engine = "mujoco"                    # or "builtin" (default: MuJoCo for MJCF, built-in otherwise)
 //! gravity = [0.0, 0.0, -9.81]          # URDF arms only (the default)
 //! tip = "tool0"                        # URDF: the link the chain ends at (default: found)
 //! lock = { finger_joint1 = 0.04 }      # URDF: joints held at a position (others off the chain: 0)
@@ -33,6 +34,10 @@ pub struct PlantConfig {
     /// `"planar2"` (the paper's arm) or the path of a URDF file, relative to the scenario.
     #[serde(default = "default_model")]
     pub model: String,
+    /// What steps the arm: "builtin" (RK4 over the chain's own dynamics) or "mujoco" (MuJoCo,
+    /// the `mujoco` build feature). Default: MuJoCo for an MJCF file, built-in otherwise.
+    #[serde(default)]
+    pub engine: Option<String>,
     /// Gravity in the base frame, m/s² (URDF arms only; default 9.81 along −z).
     #[serde(default)]
     pub gravity: Option<[f64; 3]>,
@@ -74,6 +79,7 @@ impl Default for PlantConfig {
     fn default() -> Self {
         Self {
             model: default_model(),
+            engine: None,
             gravity: None,
             tip: None,
             lock: BTreeMap::new(),
@@ -105,6 +111,7 @@ impl PlantConfig {
             base_dir,
             self.gravity,
             &scenario::chain_options(&self.tip, &self.lock, &self.armature, self.mass_scale),
+            self.engine.as_deref(),
         )
     }
 }

@@ -4,7 +4,8 @@
 //! JSON keys: `robot`, `root`, `tip`, `joints[]` (`name`, `type`, `axis`, `lower`, `upper`,
 //! `velocity`, `effort` where the file gives them, `damping`, `friction`, `armature`),
 //! `locked[]` (`name`, `type`, `value`, `how`), `bodies[]` (`joint`, `links`, `mass_kg`),
-//! `mass_kg` (the moving mass), `base_mass_kg`, `warnings[]`.
+//! `mass_kg` (the moving mass), `base_mass_kg`, `warnings[]`, `engine` (`name`, `integrator`,
+//! `steps_per_ms`, `joint_limits`, `contact_geoms`, `gravity`, `notes[]`).
 
 use dynamics::ChainSpec;
 use serde::Serialize;
@@ -58,9 +59,45 @@ pub struct Description {
     pub mass_kg: f64,
     pub base_mass_kg: f64,
     pub warnings: Vec<String>,
+    pub engine: EngineRow,
+}
+
+/// What steps the arm.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct EngineRow {
+    /// "built-in" or "MuJoCo 3.17.0".
+    pub name: String,
+    pub integrator: String,
+    /// Integrator steps a 1 ms period (None: the built-in plant picks RK4's from stability).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steps_per_ms: Option<u32>,
+    /// Whether the joints' ranges are enforced (MuJoCo's limit constraints) or only reported.
+    pub joint_limits: bool,
+    pub contact_geoms: usize,
+    pub gravity: [f64; 3],
+    pub notes: Vec<String>,
 }
 
 impl Description {
+    /// The description with what steps it: `engine`, under `gravity`.
+    pub fn on(mut self, engine: &dynamics::Engine, gravity: [f64; 3]) -> Self {
+        self.engine.gravity = gravity;
+        #[cfg(feature = "mujoco")]
+        if let dynamics::Engine::Mujoco(p) = engine {
+            self.engine = EngineRow {
+                name: engine.label(),
+                integrator: p.integrator.into(),
+                steps_per_ms: (!p.from_urdf()).then_some(p.substeps),
+                joint_limits: p.limits,
+                contact_geoms: p.contacts,
+                gravity,
+                notes: p.notes.clone(),
+            };
+        }
+        let _ = engine;
+        self
+    }
+
     pub fn of(spec: &ChainSpec) -> Self {
         Self {
             robot: spec.name.clone(),
@@ -104,6 +141,15 @@ impl Description {
             mass_kg: spec.moving_mass(),
             base_mass_kg: spec.bodies.first().map_or(0.0, |b| b.mass_kg),
             warnings: spec.warnings.clone(),
+            engine: EngineRow {
+                name: "built-in".into(),
+                integrator: "RK4".into(),
+                steps_per_ms: None,
+                joint_limits: false,
+                contact_geoms: 0,
+                gravity: dynamics::DEFAULT_GRAVITY,
+                notes: Vec::new(),
+            },
         }
     }
 
@@ -168,6 +214,22 @@ impl Description {
                 b.mass_kg,
                 b.links.join(", ")
             );
+        }
+        let e = &self.engine;
+        let _ = writeln!(
+            o,
+            "\nengine {}: {}{}, joint limits {}, {} contact geom(s), gravity [{} {} {}]",
+            e.name,
+            e.integrator,
+            e.steps_per_ms.map_or(String::new(), |n| format!(" ({n} step(s) a 1 ms period)")),
+            if e.joint_limits { "enforced" } else { "reported only" },
+            e.contact_geoms,
+            e.gravity[0],
+            e.gravity[1],
+            e.gravity[2]
+        );
+        for n in &e.notes {
+            let _ = writeln!(o, "  {n}");
         }
         let _ = writeln!(o, "\nwarnings");
         if self.warnings.is_empty() {

@@ -91,7 +91,43 @@ pub fn initial<const N: usize>(
     }
 }
 
-/// Integrates `model` over the torque rows; returns the CSV text.
+/// Steps any engine over the torque rows (`step` applies one row for one period and returns
+/// the state at its end); returns the CSV text.
+pub fn simulate_by<const N: usize>(
+    q: Vector<N>,
+    qd: Vector<N>,
+    torques: &[Vec<f64>],
+    ts: f64,
+    mut step: impl FnMut(&Vector<N>) -> (Vector<N>, Vector<N>),
+) -> String {
+    let mut out = state_header(N);
+    push_row(&mut out, 0.0, &q, &qd);
+    for (i, row) in torques.iter().enumerate() {
+        let (q, qd) = step(&Vector::<N>::from_column_slice(row));
+        push_row(&mut out, (i + 1) as f64 * ts, &q, &qd);
+    }
+    out
+}
+
+fn state_header(n: usize) -> String {
+    let mut out = std::iter::once("t".to_string())
+        .chain((1..=n).map(|j| format!("q{j}")))
+        .chain((1..=n).map(|j| format!("qd{j}")))
+        .collect::<Vec<_>>()
+        .join(",");
+    out.push('\n');
+    out
+}
+
+fn push_row<const N: usize>(out: &mut String, t: f64, q: &Vector<N>, qd: &Vector<N>) {
+    let _ = write!(out, "{t:.6}");
+    for v in q.iter().chain(qd.iter()) {
+        let _ = write!(out, ",{v:.15e}");
+    }
+    out.push('\n');
+}
+
+/// Integrates `model` over the torque rows with RK4; returns the CSV text.
 pub fn simulate<M: Manipulator<N>, const N: usize>(
     model: &M,
     mut q: Vector<N>,
@@ -100,26 +136,10 @@ pub fn simulate<M: Manipulator<N>, const N: usize>(
     ts: f64,
     substeps: u32,
 ) -> String {
-    let mut out = std::iter::once("t".to_string())
-        .chain((1..=N).map(|j| format!("q{j}")))
-        .chain((1..=N).map(|j| format!("qd{j}")))
-        .collect::<Vec<_>>()
-        .join(",");
-    out.push('\n');
-    let push = |out: &mut String, t: f64, q: &Vector<N>, qd: &Vector<N>| {
-        let _ = write!(out, "{t:.6}");
-        for v in q.iter().chain(qd.iter()) {
-            let _ = write!(out, ",{v:.15e}");
-        }
-        out.push('\n');
-    };
-    push(&mut out, 0.0, &q, &qd);
-    for (i, row) in torques.iter().enumerate() {
-        let tau = Vector::<N>::from_column_slice(row);
-        rk4(model, &mut q, &mut qd, &tau, ts, substeps);
-        push(&mut out, (i + 1) as f64 * ts, &q, &qd);
-    }
-    out
+    simulate_by(q, qd, torques, ts, |tau| {
+        rk4(model, &mut q, &mut qd, tau, ts, substeps);
+        (q, qd)
+    })
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@
 use crate::config::{NoiseConfig, PlantConfig};
 use crate::noise::{NoiseKind, NoiseSpec};
 use crate::sim::{ParamSet, SIGNALS, TS};
-use dynamics::{Arm, Manipulator, ParamError, Planar2, Vector};
+use dynamics::{Arm, Engine, Manipulator, ParamError, Planar2, Vector};
 use scenario::trajectory::Trajectory;
 
 /// A validated plant, ready to run: what [`PlantSim::new`] takes.
@@ -25,6 +25,8 @@ pub struct PlantSetup<M, const N: usize> {
     pub max_misses: u32,
     pub budget_ns: u64,
     pub seed: u64,
+    /// What steps the arm ([`Self::on`]; default the built-in RK4).
+    pub engine: Engine,
 }
 
 /// Why a `[plant]` section cannot be used.
@@ -170,7 +172,35 @@ impl<const N: usize> PlantSetup<Arm<N>, N> {
             max_misses: cfg.safety.max_misses,
             budget_ns: cfg.safety.budget_us * 1000,
             seed,
+            engine: Engine::BuiltIn,
         })
+    }
+
+    /// This setup stepped by `engine` (the arm's, [`dynamics::ArmSpec::engine`]). An MJCF file
+    /// in MuJoCo steps at its own timestep split to divide 1 ms, unless `substeps` is given in
+    /// `cfg`; a URDF in MuJoCo keeps the RK4 substeps found here.
+    pub fn on(mut self, engine: Engine, cfg: &PlantConfig) -> Self {
+        #[cfg(feature = "mujoco")]
+        if let Engine::Mujoco(p) = &engine {
+            if !p.from_urdf() && cfg.substeps.is_none() {
+                self.substeps = p.substeps;
+                // The RK4 stability note is about the built-in integrator.
+                self.notes.retain(|n| !n.contains("RK4"));
+            }
+            self.notes.extend(p.notes.iter().cloned());
+            self.notes.push(format!(
+                "engine: MuJoCo {} ({}, {} step(s) of {:.4} ms a period; joint limits {}; {} contact geom(s))",
+                dynamics::mujoco::VERSION,
+                p.integrator,
+                self.substeps,
+                TS * 1e3 / self.substeps as f64,
+                if p.limits { "in force" } else { "off" },
+                p.contacts
+            ));
+        }
+        let _ = cfg;
+        self.engine = engine;
+        self
     }
 }
 

@@ -233,6 +233,9 @@ pub struct PlantSim<M, const N: usize> {
     pending_flags: u32,
     effort: [f64; N],
     range: [[f64; 2]; N],
+    /// MuJoCo stepping the arm instead of RK4 over `params.model` (None: built-in).
+    #[cfg(feature = "mujoco")]
+    mujoco: Option<Box<dynamics::mujoco::MjSim<N>>>,
 }
 
 impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
@@ -262,7 +265,32 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
             pending_flags: 0,
             effort: setup.effort,
             range: setup.range,
+            #[cfg(feature = "mujoco")]
+            mujoco: match &setup.engine {
+                dynamics::Engine::Mujoco(p) => {
+                    let mut mj = dynamics::mujoco::MjSim::new(
+                        p,
+                        &Vector::<N>::from(setup.q0),
+                        &Vector::<N>::from(setup.qd0),
+                        setup.substeps,
+                    );
+                    if let Some(payload) = setup.params.model.payload() {
+                        mj.set_payload(&payload);
+                    }
+                    Some(Box::new(mj))
+                }
+                dynamics::Engine::BuiltIn => None,
+            },
         }
+    }
+
+    /// "built-in" or "MuJoCo 3.17.0".
+    pub fn engine_label(&self) -> String {
+        #[cfg(feature = "mujoco")]
+        if self.mujoco.is_some() {
+            return format!("MuJoCo {}", dynamics::mujoco::VERSION);
+        }
+        "built-in".into()
     }
 
     /// The sequence number of the next sample.
@@ -282,6 +310,10 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
     /// Installs an accepted parameter set; it holds from sample k on. Returns (epoch, k).
     pub fn install(&mut self, p: ParamSet<M, N>) -> (u64, u64) {
         self.params = p;
+        #[cfg(feature = "mujoco")]
+        if let (Some(mj), Some(payload)) = (self.mujoco.as_mut(), p.model.payload()) {
+            mj.set_payload(&payload);
+        }
         for s in 0..3 {
             for j in 0..N {
                 self.sensors[s][j].set_rms(p.noise_rms[s][j]);
@@ -319,6 +351,17 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
 
     /// The truth at t_k.
     pub fn truth(&self) -> TruthState<N> {
+        #[cfg(feature = "mujoco")]
+        if let Some(mj) = &self.mujoco {
+            let (m, n) = mj.truth();
+            return TruthState {
+                q: self.q,
+                qd: self.qd,
+                tau: self.tau_applied,
+                m,
+                n,
+            };
+        }
         TruthState {
             q: self.q,
             qd: self.qd,
@@ -343,6 +386,30 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
             }
         }
         self.tau_applied = Vector::<N>::from(tau);
+        self.integrate();
+        // A state that blew up cannot be simulated on; freeze the robot rather than emit NaN.
+        if !(self.q.iter().all(|v| v.is_finite()) && self.qd.iter().all(|v| v.is_finite())) {
+            self.q = self.q.map(|v| if v.is_finite() { v } else { 0.0 });
+            self.qd = Vector::<N>::zeros();
+            #[cfg(feature = "mujoco")]
+            if let Some(mj) = self.mujoco.as_mut() {
+                mj.set_state(&self.q, &self.qd);
+            }
+        }
+        self.k += 1;
+        self.pending_flags |= fl;
+        fl
+    }
+}
+
+impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
+    /// One period with `tau_applied` held: MuJoCo's step, or RK4 over the model.
+    fn integrate(&mut self) {
+        #[cfg(feature = "mujoco")]
+        if let Some(mj) = self.mujoco.as_mut() {
+            (self.q, self.qd) = mj.step(&self.tau_applied);
+            return;
+        }
         rk4(
             &self.params.model,
             &mut self.q,
@@ -351,14 +418,6 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
             TS,
             self.substeps,
         );
-        // A state that blew up cannot be simulated on; freeze the robot rather than emit NaN.
-        if !(self.q.iter().all(|v| v.is_finite()) && self.qd.iter().all(|v| v.is_finite())) {
-            self.q = self.q.map(|v| if v.is_finite() { v } else { 0.0 });
-            self.qd = Vector::<N>::zeros();
-        }
-        self.k += 1;
-        self.pending_flags |= fl;
-        fl
     }
 }
 

@@ -119,6 +119,7 @@ impl ModelSpec {
             base_dir,
             self.gravity,
             &chain_options(&self.tip, &self.lock, &self.armature, self.mass_scale),
+            self.rest.get("engine").and_then(|v| v.as_str()),
         )
     }
 }

@@ -133,7 +133,8 @@ fn run_n<const N: usize>(a: RunArgs, sc: Scenario, traj: Trajectory, spec: ArmSp
         .build::<N>()
         .map_err(|e| anyhow!("{}: plant.{e}", a.config.display()))?;
     let setup = PlantSetup::new(&sc.plant, arm, &traj, sc.duration_s, sc.seed)
-        .map_err(|e| anyhow!("{}: {e}", a.config.display()))?;
+        .map_err(|e| anyhow!("{}: {e}", a.config.display()))?
+        .on(spec.engine(), &sc.plant);
     for n in &setup.notes {
         eprintln!("plant: warning: {n}");
     }

@@ -1,13 +1,13 @@
-//! `monitor scenario`: a ready scenario for a URDF arm ([`scenario::generate`]), checked the way
+//! `monitor scenario`: a ready scenario for a URDF or MJCF arm ([`scenario::generate`]), checked the way
 //! `monitor run` will check it before it is written.
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 
 /// `monitor scenario`'s arguments.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ScenarioArgs {
-    /// A URDF file.
+    /// A URDF file, or an MJCF file (run in MuJoCo).
     #[arg(long)]
     pub model: PathBuf,
     #[command(flatten)]
@@ -26,8 +26,8 @@ pub struct ScenarioArgs {
 
 pub fn scenario_cmd(a: &ScenarioArgs) -> Result<()> {
     let opts = a.chain.options()?;
-    let spec = dynamics::ChainSpec::load(&a.model, &opts)
-        .map_err(|e| anyhow!("{}: {e}", a.model.display()))?;
+    let spec = crate::chain_of(&a.model, &opts)?;
+    let mjcf = crate::is_mjcf(&a.model);
     let name = a
         .out
         .as_ref()
@@ -78,7 +78,7 @@ pub fn scenario_cmd(a: &ScenarioArgs) -> Result<()> {
     for w in &spec.warnings {
         eprintln!("monitor: warning: {w}");
     }
-    if a.chain.armature.is_empty() {
+    if a.chain.armature.is_empty() && !mjcf {
         // URDF has no rotor inertia; without it a wrist of 1e-4 kg·m² is what the controller
         // must hold at 1 kHz, and M̄ starts at I (RESULTS.md: the Kinova diverges so).
         eprintln!(

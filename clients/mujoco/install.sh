@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# MuJoCo for the plant's `engine = "mujoco"`: the official `mujoco` wheel from the Python registry
+# ships libmujoco.so; this takes that library (and nothing else) out of the wheel into
+# ~/.cache/ramp/mujoco-$VERSION/lib, with the `libmujoco.so` link the Rust binding links against,
+# and points the repository's `.mujoco` at it (`.cargo/config.toml` sets MUJOCO_DYNAMIC_LINK_DIR
+# to `.mujoco/lib`). Then `cargo build --release --features mujoco` builds the engine in.
+#
+# The version is the one the Rust binding (mujoco-rs 7.0.0+mj-3.17.0) was generated for.
+set -euo pipefail
+VERSION=3.17.0
+here="$(cd "$(dirname "$0")" && pwd)"
+repo="$(cd "$here/../.." && pwd)"
+cache="${RAMP_CACHE:-$HOME/.cache/ramp}/mujoco-$VERSION"
+lib="$cache/lib"
+
+if [[ ! -f "$lib/libmujoco.so.$VERSION" ]]; then
+  command -v python3 >/dev/null || { echo "install.sh: python3 is needed to fetch the mujoco wheel" >&2; exit 1; }
+  tmp="$(mktemp -d)"
+  trap 'rm -rf "$tmp"' EXIT
+  # The manylinux wheel for this machine's Python; --no-deps: the library needs nothing else.
+  python3 -m pip download --quiet --no-deps --only-binary=:all: "mujoco==$VERSION" -d "$tmp"
+  whl="$(ls "$tmp"/mujoco-"$VERSION"-*.whl)"
+  mkdir -p "$lib"
+  python3 - "$whl" "$lib" "$VERSION" <<'PY'
+import sys, zipfile, os
+whl, lib, version = sys.argv[1:]
+name = f"mujoco/libmujoco.so.{version}"
+with zipfile.ZipFile(whl) as z:
+    data = z.read(name)
+tmp = os.path.join(lib, f".libmujoco.so.{version}.part")
+with open(tmp, "wb") as f:
+    f.write(data)
+os.chmod(tmp, 0o755)
+os.replace(tmp, os.path.join(lib, f"libmujoco.so.{version}"))
+PY
+fi
+ln -sfn "libmujoco.so.$VERSION" "$lib/libmujoco.so"
+ln -sfn "$cache" "$repo/.mujoco"
+echo "mujoco $VERSION: $lib/libmujoco.so.$VERSION (linked from $repo/.mujoco)"

@@ -1,0 +1,88 @@
+//! MuJoCo's compiled model against the chain converted from it, and a URDF through MuJoCo's
+//! import against the built-in chain: M(q) and N(q, q̇) at random states.
+#![cfg(feature = "mujoco")]
+
+use dynamics::mujoco::{prepare_mjcf, prepare_urdf, MjSim};
+use dynamics::{ChainOptions, ChainSpec, Manipulator, Vector};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A deterministic pseudo-random stream in [-1, 1).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+}
+
+/// The largest relative difference of M and N over 20 random states. MuJoCo's N holds the
+/// viscous damping (in qfrc_passive) but not the dry friction, which is a constraint force
+/// there: the chain's Coulomb term is left out of its side.
+fn compare<const N: usize>(chain: &ChainSpec, sim: &mut MjSim<N>, gravity: [f64; 3]) -> (f64, f64) {
+    let c = chain.build::<N>(gravity).unwrap();
+    let mut rng = Lcg(7);
+    let (mut em, mut en) = (0.0f64, 0.0f64);
+    for _ in 0..20 {
+        let q = Vector::<N>::from_fn(|_, _| rng.next() * 1.5);
+        let qd = Vector::<N>::from_fn(|_, _| rng.next() * 2.0);
+        sim.set_state(&q, &qd);
+        let (m, n) = sim.truth();
+        let coulomb = Vector::<N>::from_fn(|i, _| c.links[i].friction * dynamics::sign0(qd[i]));
+        let (mc, nc) = (c.mass(&q), c.n_vec(&q, &qd) - coulomb);
+        em = em.max((m - mc).abs().max() / mc.abs().max());
+        en = en.max((n - nc).abs().max() / nc.abs().max().max(1e-300));
+    }
+    (em, en)
+}
+
+#[test]
+fn menagerie_chains_equal_mujoco_to_rounding() {
+    for f in ["panda_nohand", "wx250s", "so101", "omy_3m", "flexiv_rizon4s"] {
+        let path = root().join(format!("models/menagerie/{f}.xml"));
+        let (chain, prep) = prepare_mjcf(&path, &ChainOptions::default()).unwrap();
+        let prep = Arc::new(prep);
+        let g = prep.gravity();
+        let n = chain.joints();
+        let (em, en) = protocol::with_joints!(n, N => {
+            let mut s = MjSim::<N>::new(&prep, &Vector::zeros(), &Vector::zeros(), 0);
+            compare::<N>(&chain, &mut s, g)
+        }, else panic!("{n}"));
+        println!("{f}: {n} joints, substeps {}, {}, M {em:.2e} N {en:.2e}; {:?}", prep.substeps, prep.integrator, prep.notes);
+        assert!(em < 1e-9 && en < 1e-9, "{f}: M {em:e} N {en:e}");
+    }
+}
+
+/// The six published URDFs through MuJoCo's own URDF import, reduced to the chain the built-in
+/// engine reduces them to, with armature 0.1: M and N at 20 random states to 1e-9 relative.
+#[test]
+fn published_urdfs_in_mujoco_equal_the_built_in_chain() {
+    let dir = root().join("models/published");
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "urdf"))
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 6, "{names:?}");
+    for path in names {
+        let opts = ChainOptions {
+            armature: dynamics::Armature::All(0.1),
+            ..ChainOptions::default()
+        };
+        let chain = ChainSpec::load(&path, &opts).unwrap();
+        let g = dynamics::DEFAULT_GRAVITY;
+        let prep = Arc::new(prepare_urdf(&path, &chain, g).unwrap());
+        let n = chain.joints();
+        let (em, en) = protocol::with_joints!(n, N => {
+            let mut s = MjSim::<N>::new(&prep, &Vector::zeros(), &Vector::zeros(), 4);
+            compare::<N>(&chain, &mut s, g)
+        }, else panic!("{n}"));
+        println!("{}: {n} joints, M {em:.2e} N {en:.2e}; {:?}", path.display(), prep.notes);
+        assert!(em < 1e-9 && en < 1e-9, "{}: M {em:e} N {en:e}", path.display());
+    }
+}
