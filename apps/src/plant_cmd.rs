@@ -174,8 +174,9 @@ fn run_sim<M: dynamics::Manipulator<N>, const N: usize>(
                 (None, false) => 0,
             };
             let mut sim = dynamics::mujoco::MjSim::<N>::new(p, &q0.into(), &qd0.into(), n);
-            if let Some(payload) = model.payload() {
-                sim.set_payload(&payload);
+            if let Some(c) = model.chain() {
+                sim.set_payload(&c.payload);
+                sim.set_joints(&c.links);
             }
             print!("{}", plant::offline::simulate_by(q0.into(), qd0.into(), &rows, TS, |tau| sim.step(tau)));
         }

@@ -14,14 +14,17 @@ cache="${RAMP_CACHE:-$HOME/.cache/ramp}/mujoco-$VERSION"
 lib="$cache/lib"
 
 if [[ ! -f "$lib/libmujoco.so.$VERSION" ]]; then
-  command -v python3 >/dev/null || { echo "install.sh: python3 is needed to fetch the mujoco wheel" >&2; exit 1; }
+  # pip: the Python client's venv's (clients/python/setup.sh), else the system's.
+  py=python3
+  [[ -x "$repo/clients/python/.venv/bin/python" ]] && py="$repo/clients/python/.venv/bin/python"
+  "$py" -m pip --version >/dev/null 2>&1 || { echo "install.sh: pip is needed to fetch the mujoco wheel (run clients/python/setup.sh first, or install python3-pip)" >&2; exit 1; }
   tmp="$(mktemp -d)"
   trap 'rm -rf "$tmp"' EXIT
   # The manylinux wheel for this machine's Python; --no-deps: the library needs nothing else.
-  python3 -m pip download --quiet --no-deps --only-binary=:all: "mujoco==$VERSION" -d "$tmp"
+  "$py" -m pip download --quiet --no-deps --only-binary=:all: "mujoco==$VERSION" -d "$tmp"
   whl="$(ls "$tmp"/mujoco-"$VERSION"-*.whl)"
   mkdir -p "$lib"
-  python3 - "$whl" "$lib" "$VERSION" <<'PY'
+  "$py" - "$whl" "$lib" "$VERSION" <<'PY'
 import sys, zipfile, os
 whl, lib, version = sys.argv[1:]
 name = f"mujoco/libmujoco.so.{version}"

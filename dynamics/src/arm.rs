@@ -68,10 +68,10 @@ impl<const N: usize> Manipulator<N> for Arm<N> {
             Arm::Chain(c) => c.mass(q),
         }
     }
-    fn payload(&self) -> Option<[f64; 10]> {
+    fn chain(&self) -> Option<&SerialChain<N>> {
         match self {
             Arm::Planar2(_) => None,
-            Arm::Chain(c) => Some(c.payload),
+            Arm::Chain(c) => Some(c),
         }
     }
     fn effort_limits(&self) -> Vector<N> {

@@ -189,6 +189,47 @@ pub const PAYLOAD_PARAMS: [&str; 10] = [
     "payload.iyz",
 ];
 
+/// Every hot-swappable parameter of a chain of up to 8 joints: the payload, then each joint's
+/// viscous damping (N·m·s/rad), dry friction (N·m) and armature (kg·m²), `joint<j>.damping`,
+/// `joint<j>.friction`, `joint<j>.armature` (j from 1). A chain of N joints has the first
+/// 10 + 3 N.
+pub const CHAIN_PARAMS: [&str; 10 + 3 * 8] = [
+    "payload.mass",
+    "payload.com_x",
+    "payload.com_y",
+    "payload.com_z",
+    "payload.ixx",
+    "payload.iyy",
+    "payload.izz",
+    "payload.ixy",
+    "payload.ixz",
+    "payload.iyz",
+    "joint1.damping",
+    "joint1.friction",
+    "joint1.armature",
+    "joint2.damping",
+    "joint2.friction",
+    "joint2.armature",
+    "joint3.damping",
+    "joint3.friction",
+    "joint3.armature",
+    "joint4.damping",
+    "joint4.friction",
+    "joint4.armature",
+    "joint5.damping",
+    "joint5.friction",
+    "joint5.armature",
+    "joint6.damping",
+    "joint6.friction",
+    "joint6.armature",
+    "joint7.damping",
+    "joint7.friction",
+    "joint7.armature",
+    "joint8.damping",
+    "joint8.friction",
+    "joint8.armature",
+];
+
 /// An N-joint serial chain on a fixed base.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SerialChain<const N: usize> {
@@ -405,21 +446,52 @@ impl<const N: usize> SerialChain<N> {
 
 impl<const N: usize> Manipulator<N> for SerialChain<N> {
     fn param_names(&self) -> &'static [&'static str] {
-        &PAYLOAD_PARAMS
+        &CHAIN_PARAMS[..PAYLOAD_PARAMS.len() + 3 * N.min(8)]
     }
 
     fn param(&self, index: usize) -> f64 {
-        self.payload.get(index).copied().unwrap_or(f64::NAN)
+        let np = PAYLOAD_PARAMS.len();
+        if index < np {
+            return self.payload[index];
+        }
+        let (j, what) = ((index - np) / 3, (index - np) % 3);
+        match (self.links.get(j), what) {
+            (Some(l), 0) => l.damping,
+            (Some(l), 1) => l.friction,
+            (Some(l), _) => l.armature,
+            (None, _) => f64::NAN,
+        }
     }
 
     fn set_param_unchecked(&mut self, index: usize, value: f64) {
-        if let Some(p) = self.payload.get_mut(index) {
-            *p = value;
+        let np = PAYLOAD_PARAMS.len();
+        if index < np {
+            self.payload[index] = value;
+            return;
+        }
+        let (j, what) = ((index - np) / 3, (index - np) % 3);
+        if let Some(l) = self.links.get_mut(j) {
+            match what {
+                0 => l.damping = value,
+                1 => l.friction = value,
+                _ => l.armature = value,
+            }
         }
     }
 
     fn validate(&self) -> Result<(), ParamError> {
         payload_inertial(&self.payload).check("payload")?;
+        for (j, l) in self.links.iter().enumerate() {
+            for (what, v) in [("damping", l.damping), ("friction", l.friction), ("armature", l.armature)] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(ParamError::OutOfRange {
+                        name: format!("joint{}.{what}", j + 1),
+                        value: v,
+                        why: "must be finite and >= 0".into(),
+                    });
+                }
+            }
+        }
         for (i, l) in self.links.iter().enumerate() {
             l.body.check(&format!("link {}", i + 1))?;
         }

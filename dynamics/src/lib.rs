@@ -14,7 +14,9 @@ pub mod planar2;
 pub mod urdf;
 
 pub use arm::{Arm, ArmError, ArmSpec, Engine, NO_MUJOCO};
-pub use chain::{Inertial, JointKind, Link, SerialChain, PAYLOAD_PARAMS, TRIANGLE_TOLERANCE};
+pub use chain::{
+    Inertial, JointKind, Link, SerialChain, CHAIN_PARAMS, PAYLOAD_PARAMS, TRIANGLE_TOLERANCE,
+};
 pub use model::{sign0, with_model_params, Manipulator, Matrix, ParamError, Vector};
 pub use planar2::Planar2;
 pub use urdf::{

@@ -54,9 +54,9 @@ pub trait Manipulator<const N: usize>: Copy + Send + std::fmt::Debug {
             Vector::<N>::repeat(f64::INFINITY),
         )
     }
-    /// The payload on the last link, [mass, com x y z, ixx iyy izz ixy ixz iyz] (None: the
-    /// model has no payload parameters).
-    fn payload(&self) -> Option<[f64; 10]> {
+    /// The serial chain this model is (None: another kind of model): what an engine other
+    /// than the built-in one reads the hot-swapped parameters from.
+    fn chain(&self) -> Option<&crate::chain::SerialChain<N>> {
         None
     }
     /// Q(q), gravity torques.

@@ -1001,6 +1001,23 @@ impl<const N: usize> MjSim<N> {
         (self.m, self.n)
     }
 
+    /// Each chain joint's damping, dry friction (frictionloss) and armature, as the chain has
+    /// them (its `joint<j>.*` parameters).
+    pub fn set_joints(&mut self, links: &[Link; N]) {
+        let m = self.model.m_mut();
+        let nv = m.nv as usize;
+        let (d, f, a) = (
+            arr_mut(m.dof_damping, nv),
+            arr_mut(m.dof_frictionloss, nv),
+            arr_mut(m.dof_armature, nv),
+        );
+        for (i, l) in links.iter().enumerate() {
+            let k = self.prep.dof_adr[i];
+            (d[k], f[k], a[k]) = (l.damping, l.friction, l.armature);
+        }
+        self.evaluate();
+    }
+
     /// A payload on the last chain body: [mass, com x y z, ixx iyy izz ixy ixz iyz] in the
     /// chain's last joint frame (the chain's `payload.*`), merged with the body's own mass
     /// properties into MuJoCo's body_mass, body_ipos, body_iquat and body_inertia.
@@ -1050,5 +1067,36 @@ impl<const N: usize> MjSim<N> {
         for i in 0..N {
             f[self.prep.dof_adr[i]] = applied[i];
         }
+    }
+}
+
+/// MuJoCo's own heap use, for allocation tests: from [`count_allocations`] on, every
+/// `mju_malloc` (MuJoCo's allocator, which Rust's global allocator does not see) is counted.
+pub mod testing {
+    use super::ffi;
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    static MJ_ALLOCS: AtomicU64 = AtomicU64::new(0);
+
+    unsafe extern "C" fn counting_malloc(n: usize) -> *mut std::ffi::c_void {
+        MJ_ALLOCS.fetch_add(1, Ordering::Relaxed);
+        // MuJoCo's default: 64-byte aligned blocks.
+        unsafe { libc::aligned_alloc(64, n.div_ceil(64).max(1) * 64) }
+    }
+    unsafe extern "C" fn plain_free(p: *mut std::ffi::c_void) {
+        unsafe { libc::free(p) }
+    }
+
+    /// Routes MuJoCo's allocations through a counter (frees stay the C library's `free`).
+    pub fn count_allocations() {
+        unsafe {
+            ffi::mju_user_malloc = Some(counting_malloc);
+            ffi::mju_user_free = Some(plain_free);
+        }
+    }
+
+    /// MuJoCo's allocations since [`count_allocations`].
+    pub fn allocations() -> u64 {
+        MJ_ALLOCS.load(Ordering::Relaxed)
     }
 }

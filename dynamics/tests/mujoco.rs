@@ -86,3 +86,61 @@ fn published_urdfs_in_mujoco_equal_the_built_in_chain() {
         assert!(em < 1e-9 && en < 1e-9, "{}: M {em:e} N {en:e}", path.display());
     }
 }
+
+/// A payload and joint parameters hot-swapped into MuJoCo's model give the M and N of the
+/// chain with the same parameters: 2 kg at 5 cm with its inertia on the Panda's last body,
+/// joint 2's armature +0.5 and joint 7's damping ×3.
+#[test]
+fn hot_swapped_parameters_reach_mujocos_model() {
+    let path = root().join("models/menagerie/panda_nohand.xml");
+    let (chain, prep) = prepare_mjcf(&path, &ChainOptions::default()).unwrap();
+    let prep = Arc::new(prep);
+    let g = prep.gravity();
+    let mut c = chain.build::<7>(g).unwrap();
+    let names = c.param_names();
+    for (name, v) in [
+        ("payload.mass", 2.0),
+        ("payload.com_x", 0.01),
+        ("payload.com_z", 0.05),
+        ("payload.ixx", 0.003),
+        ("payload.iyy", 0.002),
+        ("payload.izz", 0.001),
+        ("payload.ixy", 0.0002),
+        ("joint2.armature", 0.6),
+        ("joint7.damping", 3.0),
+    ] {
+        let i = names.iter().position(|n| *n == name).unwrap();
+        c.set_param_unchecked(i, v);
+    }
+    c.validate().unwrap();
+    let mut s = MjSim::<7>::new(&prep, &Vector::zeros(), &Vector::zeros(), 0);
+    let before = {
+        s.set_state(&Vector::repeat(0.3), &Vector::zeros());
+        s.truth().0
+    };
+    s.set_payload(&c.payload);
+    s.set_joints(&c.links);
+    let mut spec = chain.clone();
+    spec.links = c.links.to_vec();
+    let (em, en) = {
+        // compare() builds the chain from a spec: carry the payload in by hand
+        let mut rng = Lcg(11);
+        let (mut em, mut en) = (0.0f64, 0.0f64);
+        for _ in 0..20 {
+            let q = Vector::<7>::from_fn(|_, _| rng.next() * 1.5);
+            let qd = Vector::<7>::from_fn(|_, _| rng.next() * 2.0);
+            s.set_state(&q, &qd);
+            let (m, n) = s.truth();
+            let coulomb = Vector::<7>::from_fn(|i, _| c.links[i].friction * dynamics::sign0(qd[i]));
+            let (mc, nc) = (c.mass(&q), c.n_vec(&q, &qd) - coulomb);
+            em = em.max((m - mc).abs().max() / mc.abs().max());
+            en = en.max((n - nc).abs().max() / nc.abs().max());
+        }
+        (em, en)
+    };
+    s.set_state(&Vector::repeat(0.3), &Vector::zeros());
+    let after = s.truth().0;
+    println!("payload and joints: M {em:.2e} N {en:.2e}; M22 {:.4} → {:.4}", before[(1, 1)], after[(1, 1)]);
+    assert!(after[(1, 1)] > before[(1, 1)] + 0.5, "the armature did not reach MuJoCo");
+    assert!(em < 1e-9 && en < 1e-9, "M {em:e} N {en:e}");
+}

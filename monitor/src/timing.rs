@@ -3,7 +3,9 @@
 //! (docs/design.md §1), so a stall shows up in full and cannot hide (no coordinated omission).
 //!
 //! Metrics: `wakeup` (plant wake − t_k), `sensor_to_actuator` (command k at the plant − t_k),
-//! `estimate_solve` and `controller_cycle` (the controller's own timers), `sample_interarrival`
+//! `estimate_solve` and `controller_cycle` (the controller's own timers), `plant_step` (the
+//! plant's integration of one period, from the command's arrival to the torque applied: MuJoCo's
+//! or the built-in engine's steps), `sample_interarrival`
 //! (between consecutive samples at the controller), and `timer_floor` (a cyclictest-like thread in
 //! the monitor: the machine's own floor in the same run).
 
@@ -12,11 +14,12 @@ use protocol::{flags, Telemetry, Truth};
 use serde::Serialize;
 
 /// The metrics, in report order.
-pub const METRICS: [&str; 6] = [
+pub const METRICS: [&str; 7] = [
     "wakeup",
     "sensor_to_actuator",
     "estimate_solve",
     "controller_cycle",
+    "plant_step",
     "sample_interarrival",
     "timer_floor",
 ];
@@ -24,8 +27,9 @@ pub const WAKEUP: usize = 0;
 pub const S2A: usize = 1;
 pub const ESTIMATE: usize = 2;
 pub const CYCLE: usize = 3;
-pub const INTERARRIVAL: usize = 4;
-pub const FLOOR: usize = 5;
+pub const PLANT_STEP: usize = 4;
+pub const INTERARRIVAL: usize = 5;
+pub const FLOOR: usize = 6;
 
 pub use rt::latency::{histogram, quantiles_us};
 
@@ -275,6 +279,9 @@ impl Timing {
         } else {
             cmd_send_ns
         };
+        if truth.cmd_arrival_ns != 0 && truth.applied_ns >= truth.cmd_arrival_ns {
+            self.metrics[PLANT_STEP].record(t, truth.applied_ns - truth.cmd_arrival_ns);
+        }
         match arrival {
             Some(a) => {
                 let ns = a.saturating_sub(truth.t_k_ns);

@@ -274,8 +274,9 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
                         &Vector::<N>::from(setup.qd0),
                         setup.substeps,
                     );
-                    if let Some(payload) = setup.params.model.payload() {
-                        mj.set_payload(&payload);
+                    if let Some(c) = setup.params.model.chain() {
+                        mj.set_payload(&c.payload);
+                        mj.set_joints(&c.links);
                     }
                     Some(Box::new(mj))
                 }
@@ -311,8 +312,9 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
     pub fn install(&mut self, p: ParamSet<M, N>) -> (u64, u64) {
         self.params = p;
         #[cfg(feature = "mujoco")]
-        if let (Some(mj), Some(payload)) = (self.mujoco.as_mut(), p.model.payload()) {
-            mj.set_payload(&payload);
+        if let (Some(mj), Some(c)) = (self.mujoco.as_mut(), p.model.chain()) {
+            mj.set_payload(&c.payload);
+            mj.set_joints(&c.links);
         }
         for s in 0..3 {
             for j in 0..N {

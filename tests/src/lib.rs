@@ -27,6 +27,10 @@ pub fn bin(name: &str) -> PathBuf {
         // The same packages and feature unification as `cargo test --workspace`, so after the
         // test build this is a cache hit, not a rebuild with other features.
         c.args(["build", "--workspace", "--bins", "--tests"]);
+        // The README's test command builds with the MuJoCo engine; so does this.
+        if cfg!(feature = "mujoco") {
+            c.args(["--features", "mujoco"]);
+        }
         if release {
             c.arg("--release");
         }

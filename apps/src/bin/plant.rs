@@ -136,7 +136,9 @@ fn run_n<const N: usize>(a: RunArgs, sc: Scenario, traj: Trajectory, spec: ArmSp
         .map_err(|e| anyhow!("{}: {e}", a.config.display()))?
         .on(spec.engine(), &sc.plant);
     for n in &setup.notes {
-        eprintln!("plant: warning: {n}");
+        // The engine's account of itself is information; the rest (too few substeps) warns.
+        let what = if n.contains("below the") { "warning: " } else { "" };
+        eprintln!("plant: {what}{n}");
     }
     let dep = deployment::resolve_name(a.deployment, sc.deployment.clone());
     let rtc = sc

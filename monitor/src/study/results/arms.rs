@@ -147,7 +147,7 @@ clipped. max |e| and RMS are the worst joint's, after the scenario's `judge_afte
 const DEFAULTS_LABEL: &str = "mf (defaults: velocity, T = 0.05 s, N̄ by TDE after 1 s)";
 
 /// White noise of `rms` rad on q of every joint (q̇ stays clean, as a velocity sensor's).
-pub(crate) fn white_q_noise(rms: f64, joints: usize) -> plant::config::NoiseConfig {
+pub fn white_q_noise(rms: f64, joints: usize) -> plant::config::NoiseConfig {
     plant::config::NoiseConfig {
         kind: plant::config::NoiseKindConfig::White,
         rms: Some(vec![rms; joints]),
@@ -187,7 +187,7 @@ pub struct ArmOutcome {
 
 /// `base` with `settings` (TOML) written over its `[controller]`; `label` names the case in an
 /// error.
-pub(crate) fn overlaid(
+pub fn overlaid(
     base: &Scenario,
     path: &Path,
     label: &str,

@@ -13,11 +13,13 @@ use std::path::Path;
 
 mod arms;
 mod findings;
+mod mujoco;
 mod scale;
 mod study;
 mod tables;
 pub use arms::*;
 pub use findings::*;
+pub use mujoco::*;
 pub use scale::*;
 pub use study::*;
 pub use tables::*;
