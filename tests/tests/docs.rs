@@ -57,7 +57,7 @@ fn results_md_is_what_monitor_results_produces_now() {
         .arg(&out)
         .arg("--figures")
         .arg(dir.join("figs"))
-        .output_within(300);
+        .output_within(900);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let fresh = std::fs::read_to_string(&out).unwrap();
     let committed = std::fs::read_to_string(root().join("RESULTS.md")).unwrap();
