@@ -8,6 +8,7 @@ fn main() {
     }
     if let Some(dir) = std::env::var_os("MUJOCO_DYNAMIC_LINK_DIR") {
         let dir = std::fs::canonicalize(&dir).unwrap_or_else(|_| dir.into());
-        println!("cargo::rustc-link-arg=-Wl,-rpath,{}", dir.display());
+        // $ORIGIN first: a copy of the binaries with libmujoco beside them runs anywhere.
+        println!("cargo::rustc-link-arg=-Wl,-rpath,$ORIGIN:{}", dir.display());
     }
 }

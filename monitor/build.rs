@@ -12,7 +12,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if std::env::var_os("CARGO_FEATURE_MUJOCO").is_some() {
         if let Some(dir) = std::env::var_os("MUJOCO_DYNAMIC_LINK_DIR") {
             let dir = std::fs::canonicalize(&dir).unwrap_or_else(|_| dir.into());
-            println!("cargo::rustc-link-arg=-Wl,-rpath,{}", dir.display());
+            // $ORIGIN first: a copy of the binaries with libmujoco beside them runs anywhere.
+        println!("cargo::rustc-link-arg=-Wl,-rpath,$ORIGIN:{}", dir.display());
         }
     }
     let fds = protox::Compiler::new(["proto"])?

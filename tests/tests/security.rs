@@ -40,6 +40,15 @@ fn public_bins(dir: &Path) -> PathBuf {
         std::fs::copy(bin(b), &to).unwrap();
         std::fs::set_permissions(&to, std::fs::Permissions::from_mode(0o755)).unwrap();
     }
+    // A MuJoCo build finds libmujoco beside the binaries first ($ORIGIN in their run path): the
+    // install's copy is under root's home, which the other user cannot enter.
+    if cfg!(feature = "mujoco") {
+        let lib = "libmujoco.so.3.17.0";
+        let from = std::fs::canonicalize(e2e::repo_root().join(".mujoco/lib").join(lib))
+            .expect("clients/mujoco/install.sh has not run");
+        std::fs::copy(from, d.join(lib)).unwrap();
+        std::fs::set_permissions(d.join(lib), std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
     d
 }
 
