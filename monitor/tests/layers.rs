@@ -24,19 +24,61 @@ fn layer(rel: &Path) -> &'static str {
     }
 }
 
-/// What `text` names of the crate's layers (`crate::live…`, `crate::study…`), comments aside.
+/// What `text` names of the crate's layers (`crate::live…`, `crate::study…`, and inside a
+/// group `crate::{…, study::…}`, over several lines too), comments aside.
 fn uses(text: &str) -> Vec<&'static str> {
+    let code: String = text
+        .lines()
+        .map(|l| l.split("//").next().unwrap_or(""))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let ident = |c: char| c.is_alphanumeric() || c == '_';
+    let names = |path: &str, l: &str| {
+        path.match_indices(l).any(|(i, _)| {
+            let before = path[..i].trim_end();
+            let after = &path[i + l.len()..];
+            (before.is_empty() || before.ends_with('{') || before.ends_with(','))
+                && !after.starts_with(ident)
+        })
+    };
     let mut found = Vec::new();
-    for line in text.lines() {
-        let code = line.split("//").next().unwrap_or("");
-        for l in ["live", "study"] {
-            let pat = format!("crate::{l}");
-            if code.match_indices(&pat).any(|(i, _)| {
-                !code[i + pat.len()..].starts_with(|c: char| c.is_alphanumeric() || c == '_')
-            }) && !found.contains(&l)
-            {
-                found.push(l);
-            }
+    for l in ["live", "study"] {
+        let direct = format!("crate::{l}");
+        let hit = code
+            .match_indices(&direct)
+            .any(|(i, _)| !code[i + direct.len()..].starts_with(ident))
+            || code.match_indices("crate::{").any(|(i, _)| {
+                // the group's top level: up to its matching brace
+                let rest = &code[i + "crate::{".len()..];
+                let (mut depth, mut end) = (1, rest.len());
+                for (j, c) in rest.char_indices() {
+                    match c {
+                        '{' => depth += 1,
+                        '}' => {
+                            depth -= 1;
+                            if depth == 0 {
+                                end = j;
+                                break;
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+                let group = &rest[..end];
+                let mut top = String::new();
+                let mut d = 0;
+                for c in group.chars() {
+                    match c {
+                        '{' => d += 1,
+                        '}' => d -= 1,
+                        _ if d == 0 => top.push(c),
+                        _ => {}
+                    }
+                }
+                top.split(',').any(|item| names(item.trim(), l))
+            });
+        if hit {
+            found.push(l);
         }
     }
     found
@@ -77,6 +119,9 @@ fn the_check_sees_a_use_across_layers() {
     );
     assert!(uses("// crate::study in a comment").is_empty());
     assert!(uses("use crate::studying;").is_empty());
+    assert_eq!(uses("use crate::{signals::Row, study::lockstep};"), vec!["study"]);
+    assert_eq!(uses("use crate::{\n    live::tap,\n    report,\n};"), vec!["live"]);
+    assert!(uses("use crate::{signals::{study_x, Row}, report};").is_empty());
     assert_eq!(layer(Path::new("live/tap.rs")), "live");
     assert_eq!(layer(Path::new("study/results/mod.rs")), "study");
     assert_eq!(layer(Path::new("signals.rs")), "shared");

@@ -502,6 +502,29 @@ mod tests {
         assert_eq!(a.total_misses(), 3);
     }
 
+    /// The actuator delivers at most its rating: a command beyond it moves the arm exactly as
+    /// the rating itself does, the applied and the measured torque are the clipped ones, and
+    /// the cycle is flagged; within the rating nothing changes.
+    #[test]
+    fn torque_beyond_the_rating_is_clipped_applied_measured_and_flagged() {
+        let mut s = setup(&PlantConfig::default());
+        s.effort = [1.0, 0.5];
+        let (mut over, mut at) = (PlantSim::new(&s), PlantSim::new(&s));
+        for _ in 0..50 {
+            over.measure();
+            at.measure();
+            let fl = over.advance(Some(&[5.0, -3.0]));
+            assert_ne!(fl & flags::SATURATED, 0);
+            assert_eq!(at.advance(Some(&[1.0, -0.5])) & flags::SATURATED, 0);
+            assert_eq!(over.applied_tau(), Vector::<2>::new(1.0, -0.5));
+        }
+        let (m, fl) = over.measure();
+        assert_eq!(m.tau, [1.0, -0.5]);
+        assert_ne!(fl & flags::SATURATED, 0, "the sample after a clipped interval carries it");
+        assert_eq!(over.truth().q, at.truth().q, "the clipped command moved the arm differently");
+        assert!(over.truth().q[0] != s.q0[0], "the arm did not move");
+    }
+
     #[test]
     fn measured_torque_is_the_one_of_the_previous_interval() {
         let s = setup(&PlantConfig::default());

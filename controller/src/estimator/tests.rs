@@ -221,15 +221,19 @@ fn factorized_equals_stacked<const N: usize>() {
         .amax()
         .max((x.n0 - y.n0).amax())
         .max((x.n1 - y.n1).amax());
+    // 8 joints: 10 unknowns per joint from 15 functions, the solution is not unique and only
+    // the residual (checked above) and the symmetry (below) are defined.
     let tol = match N {
-        0..=3 => 1e-9,
-        4..=7 => 1e-4,
-        _ => return, // 8 joints, 10 unknowns per joint from 15 functions: only the residual is defined
+        0..=3 => Some(1e-9),
+        4..=7 => Some(1e-4),
+        _ => None,
     };
-    assert!(
-        diff <= tol * scale,
-        "N={N}: factorized and stacked differ by {diff} (scale {scale})"
-    );
+    if let Some(tol) = tol {
+        assert!(
+            diff <= tol * scale,
+            "N={N}: factorized and stacked differ by {diff} (scale {scale})"
+        );
+    }
     assert!(x.m == x.m.transpose());
 }
 
