@@ -143,9 +143,15 @@ fn the_readme_table_agrees_with_results_md() {
 /// speeds recorded.
 #[test]
 fn the_readme_speed_figures_are_benchmarks_md_s() {
-    let readme = std::fs::read_to_string(root().join("README.md"))
-        .unwrap()
-        .replace('\n', " ");
+    // The README and its guides (docs/*.md): a figure may stand in either.
+    let mut readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    for e in std::fs::read_dir(root().join("docs")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "md") {
+            readme.push_str(&std::fs::read_to_string(&p).unwrap());
+        }
+    }
+    let readme = readme.replace('\n', " ");
     let bench = std::fs::read_to_string(root().join("BENCHMARKS.md")).unwrap();
     let row = |key: &str| -> f64 {
         let l = bench
