@@ -29,6 +29,13 @@ pub fn settings_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Re
     let _ = deployment::remove_if_idle(dep);
     let resp = match outcome? {
         Outcome::Answered(r) => r,
+        Outcome::Asked(r) => {
+            eprintln!(
+                "controller: no answer within {timeout} s; the outcome below is the controller's, asked by the \
+                 request's id"
+            );
+            r
+        }
         Outcome::Unreachable => {
             eprintln!(
                 "controller: unknown: controller unreachable (no answer to the request nor to the \

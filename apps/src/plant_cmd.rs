@@ -33,6 +33,13 @@ pub fn param_cli(dep: &str, op: ParamOp, args: &[String], timeout: f64) -> Resul
     let _ = deployment::remove_if_idle(dep);
     let resp = match outcome? {
         Outcome::Answered(r) => r,
+        Outcome::Asked(r) => {
+            eprintln!(
+                "plant: no answer within {timeout} s; the outcome below is the plant's, asked by the \
+                 request's id"
+            );
+            r
+        }
         Outcome::Unreachable => {
             eprintln!(
                 "plant: unknown: plant unreachable (no answer to the request nor to the question \

@@ -551,7 +551,7 @@ fn a_parameter_request_that_times_out_reports_the_plants_true_state() {
             .parse()
             .unwrap()
     };
-    let (mut accepted, mut rejected, mut unknown) = (0, 0, 0);
+    let (mut accepted, mut rejected, mut unknown, mut asked) = (0, 0, 0, 0);
     for i in 0..15 {
         // Valid values alternate with invalid ones (friction must be >= 0).
         let v = if i % 3 == 2 {
@@ -574,6 +574,10 @@ fn a_parameter_request_that_times_out_reports_the_plants_true_state() {
             SECS(10),
         );
         let after = get();
+        // The client waited 0.2 ms, then asked the plant for the outcome of its id.
+        if String::from_utf8_lossy(&o.stderr).contains("asked by the request's id") {
+            asked += 1;
+        }
         match o.status.code() {
             Some(0) => {
                 accepted += 1;
@@ -588,7 +592,10 @@ fn a_parameter_request_that_times_out_reports_the_plants_true_state() {
             c => panic!("exit {c:?}: {}", String::from_utf8_lossy(&o.stderr)),
         }
     }
-    eprintln!("accepted {accepted}, rejected {rejected}, unknown {unknown}");
+    eprintln!("accepted {accepted}, rejected {rejected}, unknown {unknown}, asked {asked}");
+    // The plant's parameter thread looks every 2 ms: most answers cannot come within 0.2 ms,
+    // so a client that ignored --timeout (never asking) fails here.
+    assert!(asked >= 5, "the outcome query ran for {asked} of 15 timed-out requests");
     assert_eq!(accepted, 10, "every valid request was applied and said so");
     assert_eq!(rejected, 5);
     plant.signal(libc::SIGTERM);

@@ -97,7 +97,7 @@ fn controller_set_switches_live_refuses_bad_values_and_reports_exact_outcomes() 
 
     // requests whose wait runs out (0.2 ms, shorter than the thread's 2 ms look): the outcome
     // printed is the controller's true state, never a guess
-    let (mut accepted, mut refused, mut unknown) = (0, 0, 0);
+    let (mut accepted, mut refused, mut unknown, mut asked) = (0, 0, 0, 0);
     for i in 0..8 {
         let want = 14 + i;
         let bad = i % 3 == 2;
@@ -109,6 +109,9 @@ fn controller_set_switches_live_refuses_bad_values_and_reports_exact_outcomes() 
         let before = pole(&dep);
         let o = ctl(&["set", &arg, "--timeout", "0.0002"], &dep);
         let after = pole(&dep);
+        if String::from_utf8_lossy(&o.stderr).contains("asked by the request's id") {
+            asked += 1;
+        }
         match o.status.code() {
             Some(0) => {
                 accepted += 1;
@@ -128,6 +131,8 @@ fn controller_set_switches_live_refuses_bad_values_and_reports_exact_outcomes() 
         }
     }
     assert_eq!((accepted, refused, unknown), (6, 2, 0));
+    // most answers cannot come within 0.2 ms: a client that ignored --timeout never asks
+    assert!(asked >= 3, "the outcome query ran for {asked} of 8 timed-out requests");
 
     // a stopped controller answers nothing: unknown (3), never a failure or a success
     ctrl.signal(libc::SIGSTOP);

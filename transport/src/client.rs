@@ -159,8 +159,11 @@ pub fn new_request_id() -> u64 {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[allow(clippy::large_enum_variant)] // one per request, never in a loop
 pub enum Outcome<A> {
-    /// The server's own answer (accepted or rejected).
+    /// The server's own answer (accepted or rejected), within the timeout.
     Answered(A),
+    /// No answer within the timeout, so the server was asked what became of the request's id;
+    /// this is what it said (or the request's own answer, come while it was being asked).
+    Asked(A),
     /// The server answered neither the request nor the question about it: the change may or
     /// may not have been applied. Never reported as a failure or a success.
     Unreachable,
@@ -247,7 +250,7 @@ impl<Q: Ask> Client<Q> {
         let until = Instant::now() + timeout.max(Duration::from_secs(1));
         while Instant::now() <= until {
             if let Some(r) = recv(&first)? {
-                return Ok(Outcome::Answered(r));
+                return Ok(Outcome::Asked(r));
             }
             if let Some(r) = recv(&second)? {
                 // The server handles requests in order: an id it has not seen when it answers
@@ -256,7 +259,7 @@ impl<Q: Ask> Client<Q> {
                 if !r.known() {
                     r.refuse();
                 }
-                return Ok(Outcome::Answered(r));
+                return Ok(Outcome::Asked(r));
             }
             std::thread::sleep(Duration::from_micros(200));
         }

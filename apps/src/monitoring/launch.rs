@@ -159,7 +159,9 @@ pub fn launch(
                         match transport::client::build(ParamOp::Set, &pairs)
                             .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)))
                         {
-                            Ok(Outcome::Answered(r)) => describe(&e, Sent::Answered(&r), ""),
+                            Ok(Outcome::Answered(r) | Outcome::Asked(r)) => {
+                                describe(&e, Sent::Answered(&r), "")
+                            }
                             Ok(Outcome::Unreachable) => {
                                 describe::<protocol::ParamResponse>(&e, Sent::Unreachable, "")
                             }
@@ -177,7 +179,9 @@ pub fn launch(
                         match transport::client::settings_request(ParamOp::Set, &text)
                             .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)))
                         {
-                            Ok(Outcome::Answered(r)) => describe(&e, Sent::Answered(&r), ""),
+                            Ok(Outcome::Answered(r) | Outcome::Asked(r)) => {
+                                describe(&e, Sent::Answered(&r), "")
+                            }
                             Ok(Outcome::Unreachable) => {
                                 describe::<protocol::SettingsResponse>(&e, Sent::Unreachable, "")
                             }
