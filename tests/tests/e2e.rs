@@ -109,10 +109,11 @@ set = {{ ZZ1R = 8.0 }}
     let changes = s["parameter_changes"].as_array().unwrap();
     assert_eq!(changes.len(), 1);
     assert_eq!(changes[0][0].as_u64().unwrap(), acked);
-    // Sent 4 cycles ahead of t = 1 s: it holds at or after k = 996 (exactly when depends on
-    // scheduling, so only the order is checked), inside the run.
+    // Sent 4 cycles ahead of t = 1 s: it holds at or after k = 996, and the plant's parameter
+    // thread (it looks every 2 ms) hands it to the loop within a few cycles; 250 cycles leave
+    // room for a host stall, not for a change that waits for something else.
     assert!(
-        (996..cycles).contains(&acked),
+        (996..1250).contains(&acked) && acked < cycles,
         "acknowledged at k = {acked}"
     );
     let at = acked as usize;
@@ -289,8 +290,8 @@ fn controller_bode_prints_all_four_families() {
 #[test]
 fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_up() {
     let _rt = rt_exclusive();
-    // A run in which the plant itself slept through a miss run (the host stalled it) cannot
-    // tell what the kill cost: it is tried again, at most three times, and never passed.
+    // A run with a miss run longer than 5 cycles cannot tell what the kill cost from what the
+    // host did: it is tried again, at most three times, and never passed.
     let mut why = String::new();
     for attempt in 1..=3 {
         match kill_a_monitor_once(attempt) {
@@ -301,7 +302,7 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
             }
         }
     }
-    panic!("three runs in a row were stalled by the host: {why}");
+    panic!("three runs in a row had a miss run longer than 5 cycles: {why}");
 }
 
 fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {
@@ -393,9 +394,9 @@ fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {
         0,
         "no truth lost while attached"
     );
-    // The kill cost the loop nothing: the controller was never silent long enough for the
-    // safe torque (K = 20 missed cycles in a row) at any time of the run, the kill included
-    // (the plant's own count, from its closing line), nor while the second monitor watched.
+    // The kill cost the loop nothing: the controller was never silent for more than 5 cycles
+    // in a row at any time of the run, the kill included (the plant's own count, from its
+    // closing line), nor while the second monitor watched, so no safe torque either.
     // Single misses are the machine's (counted, not required to be zero).
     let closing = plant_err
         .lines()
@@ -411,23 +412,26 @@ fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {
     };
     let (misses, longest) = (field("cycles: "), field("longest run "));
     let safe = s["deadline_misses"]["safe_torque_cycles"].as_u64().unwrap();
-    if longest >= 20 || safe > 0 {
-        // The plant's worst wake-up says whether it was on time while it missed: a controller
-        // silenced by the kill leaves an on-time plant without commands; a host stall of the
-        // plant itself makes it wake as late as the run is long.
+    // More than 5 missed cycles in a row is a silent controller, not the machine's single
+    // misses: the kill's if it happens every time, a host stall if not (the plant's worst
+    // wake-up says whether it stalled the plant too). Either way this run cannot pass; three
+    // in a row fail the test.
+    if longest > 5 || safe > 0 {
         let worst_us: f64 = closing
             .split("worst wake-up ")
             .nth(1)
             .and_then(|r| r.split(' ').next())
             .and_then(|n| n.parse().ok())
             .unwrap_or_else(|| panic!("no worst wake-up in {closing}"));
-        if worst_us >= 1000.0 * (longest.max(20) - 1) as f64 {
-            return Err(format!(
-                "{closing} (the plant itself woke {worst_us} µs late)"
-            ));
-        }
+        let whose = if worst_us >= 1000.0 * (longest - 1) as f64 {
+            "the plant itself woke late"
+        } else {
+            "the plant was on time: the controller was silent"
+        };
+        return Err(format!(
+            "a run of {longest} missed cycles, {safe} safe-torque cycles ({whose}, worst wake-up {worst_us} µs): {closing}"
+        ));
     }
-    assert!(longest < 20, "a run of {longest} missed cycles: {closing}");
     assert_eq!(safe, 0, "{}", s["deadline_misses"]);
     assert!(s["events"]["safe_torque"].as_array().unwrap().is_empty());
     eprintln!(

@@ -85,8 +85,10 @@ set = {{ ZZ1R = 5.0 }}
         .map(|c| c[0].as_u64().unwrap())
         .collect();
     assert_eq!(ch.len(), 2, "changes {ch:?}");
+    // Each sent 4 cycles ahead of its t (2 s, 5 s) and handed to the loop by the plant's
+    // parameter thread within a few cycles; 250 leave room for a host stall.
     assert!(
-        ch[0] >= 1990 && ch[0] < ch[1] && ch[1] >= 4990,
+        (1990..2250).contains(&ch[0]) && (4990..5250).contains(&ch[1]),
         "changes {ch:?}"
     );
     // One signals row per cycle, in k order.
@@ -245,9 +247,13 @@ set = {{ ZZ1R = 5.0 }}
         num(&text, " answered cycles"),
         "not every answered cycle was compared: {text}"
     );
+    // Everything but the two stalls' silences is compared (50 cycles of slack for the
+    // machine's own misses).
     assert!(
-        compared + longest >= cycles / 2,
-        "{compared} of {cycles} compared (stall {longest}): {text}"
+        compared + big.2 + short.2 + 50 >= cycles,
+        "{compared} of {cycles} compared (silences {} and {} cycles): {text}",
+        big.2,
+        short.2
     );
     assert!(text.contains("never received"), "{text}");
     // Replayed against another controller (T = 0.12 s instead of 0.1 s): differences, exit 1.
@@ -442,7 +448,7 @@ fn a_killed_controller_costs_exactly_its_gap_and_a_new_one_takes_over() {
     let tail_without = tail.iter().filter(|r| flag(r) & (1 << 24) != 0).count();
     let tail_missed = tail.iter().filter(|r| flag(r) & 1 != 0).count();
     assert!(
-        tail_without <= tail_missed + 100 && tail_without < 500,
+        tail_without <= tail_missed + 5,
         "{tail_without} of the last 1000 cycles without telemetry, {tail_missed} missed"
     );
     assert!(
@@ -476,9 +482,9 @@ fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
     assert!((1000..30_000).contains(&cycles), "{cycles}");
     assert_eq!(signal_rows(&out).len() as u64, cycles);
     // The controller ended through its own clean-up (it noticed the death, or the launcher
-    // stopped it): its closing line counts the cycles it ran, at least half of the 1000 before
-    // the kill (a stall drops queued samples, which it never answers) and no more than the
-    // plant ticked, and its pid file is gone. A controller killed or left hanging writes
+    // stopped it): its closing line counts the cycles it ran, at least every cycle whose
+    // command reached the plant in time and no more than the plant ticked, and its pid file
+    // is gone. A controller killed or left hanging writes
     // neither.
     let ctrl_log = std::fs::read_to_string(out.join("controller.log")).unwrap();
     let ran: Vec<u64> = ctrl_log
@@ -490,9 +496,14 @@ fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
                 .ok()
         })
         .collect();
+    let fc = e2e::signal_col(&out, "flags");
+    let answered = signal_rows(&out)
+        .iter()
+        .filter(|r| r[fc].parse::<u32>().unwrap() & 1 == 0)
+        .count() as u64;
     assert!(
-        matches!(ran.as_slice(), [n] if (500..=cycles).contains(n)),
-        "no closing line of 500 to {cycles} cycles: {ctrl_log}"
+        matches!(ran.as_slice(), [n] if (answered..=cycles).contains(n)),
+        "no closing line of {answered} to {cycles} cycles: {ctrl_log}"
     );
     assert!(!pid_path(&dep, "controller").exists(), "{ctrl_log}");
     assert_eq!(plant_k(&dep), None, "no plant answers any more");

@@ -6,8 +6,12 @@
 //! Built with `--features mujoco` (the README's test command); without it, the one test here
 //! checks that a MuJoCo model is refused with the install command.
 
-use e2e::{bin, tmp, OutputWithin};
-use std::path::{Path, PathBuf};
+#[cfg(feature = "mujoco")]
+use e2e::tmp;
+use e2e::{bin, OutputWithin};
+#[cfg(feature = "mujoco")]
+use std::path::Path;
+use std::path::PathBuf;
 use std::process::Command;
 
 fn root() -> PathBuf {
