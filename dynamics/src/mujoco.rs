@@ -633,11 +633,18 @@ fn finish(
         )));
     }
     let njnt = mm.njnt as usize;
-    let by_name = |name: &str| (0..njnt).find(|&j| model.name(ffi::mjtObj::mjOBJ_JOINT, j) == name);
-    let js: Vec<usize> = keep
-        .iter()
-        .map(|k| by_name(k).ok_or_else(|| model_err(format!("joint {k:?} lost in the reduction"))))
-        .collect::<Result<_, _>>()?;
+    // Every joint left is a chain joint, compiled in tree order, which is the chain's order
+    // along its path (names are checked where the file gives them; unnamed joints are allowed).
+    let js: Vec<usize> = (0..njnt).collect();
+    for (j, k) in js.iter().zip(keep) {
+        let got = model.name(ffi::mjtObj::mjOBJ_JOINT, *j);
+        if got != *k {
+            return Err(model_err(format!(
+                "the reduced model's joint {} is {got:?}, the chain's {k:?}",
+                j + 1
+            )));
+        }
+    }
     let scale = opts.mass_scale.unwrap_or(1.0);
     {
         let m = model.m_mut();

@@ -144,3 +144,36 @@ fn hot_swapped_parameters_reach_mujocos_model() {
     assert!(after[(1, 1)] > before[(1, 1)] + 0.5, "the armature did not reach MuJoCo");
     assert!(em < 1e-9 && en < 1e-9, "M {em:e} N {en:e}");
 }
+
+/// Joints without names, a welded body between two moving ones, a joint away from its body's
+/// origin and a non-zero reference posture: the chain still equals MuJoCo.
+#[test]
+fn unnamed_joints_welded_bodies_and_offsets_are_read_as_mujoco_compiles_them() {
+    let xml = r#"<mujoco><option timestep="0.0005"/><worldbody>
+      <body pos="0 0 0.1"><joint axis="0 0 1" ref="0.3"/>
+        <inertial mass="2" pos="0.1 0 0" diaginertia="0.02 0.03 0.04"/>
+        <body name="bracket" pos="0.2 0 0" euler="0.3 0 0">
+          <inertial mass="0.5" pos="0 0.05 0" diaginertia="0.001 0.002 0.002"/>
+          <body pos="0 0 0.1" quat="0.9 0.1 0.2 0.3"><joint axis="0 1 0" pos="0.05 0 0" armature="0.2" damping="0.7"/>
+            <inertial mass="1" pos="0.2 0 0" quat="1 0.2 0 0" diaginertia="0.01 0.02 0.025"/>
+            <body pos="0.3 0 0"><joint type="slide" axis="1 0 0"/>
+              <inertial mass="0.3" pos="0 0 0" diaginertia="0.001 0.001 0.001"/>
+            </body>
+          </body>
+        </body>
+      </body></worldbody></mujoco>"#;
+    let dir = std::env::temp_dir().join(format!("ramp-mj-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("unnamed.xml");
+    std::fs::write(&path, xml).unwrap();
+    let (chain, prep) = prepare_mjcf(&path, &ChainOptions::default()).unwrap();
+    assert_eq!(chain.joints(), 3);
+    assert_eq!(prep.substeps, 2, "0.5 ms divides 1 ms");
+    let prep = Arc::new(prep);
+    let g = prep.gravity();
+    let mut s = MjSim::<3>::new(&prep, &Vector::zeros(), &Vector::zeros(), 0);
+    let (em, en) = compare::<3>(&chain, &mut s, g);
+    println!("unnamed: M {em:.2e} N {en:.2e}");
+    assert!(em < 1e-9 && en < 1e-9, "M {em:e} N {en:e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
