@@ -27,11 +27,13 @@ fn paths_of(dep: &str) -> String {
         .expect("a prefix line")
 }
 
-/// Sets every file and directory under `dir` two hours back.
+/// Sets every file and directory under `dir` two hours back. A live deployment writes its
+/// files by rename (a `.token.<pid>.<tag>` that is gone a moment later): `touch -c` passes over
+/// a file that vanished between `find` listing it and `touch` reaching it.
 fn age(dir: &Path) {
     let o = Command::new("find")
         .arg(dir)
-        .args(["-exec", "touch", "-h", "-d", "2 hours ago", "{}", "+"])
+        .args(["-exec", "touch", "-c", "-h", "-d", "2 hours ago", "{}", "+"])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
