@@ -13,7 +13,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if let Some(dir) = std::env::var_os("MUJOCO_DYNAMIC_LINK_DIR") {
             let dir = std::fs::canonicalize(&dir).unwrap_or_else(|_| dir.into());
             // $ORIGIN first: a copy of the binaries with libmujoco beside them runs anywhere.
-        println!("cargo::rustc-link-arg=-Wl,-rpath,$ORIGIN:{}", dir.display());
+            println!("cargo::rustc-link-arg=-Wl,-rpath,$ORIGIN:{}", dir.display());
         }
     }
     let fds = protox::Compiler::new(["proto"])?

@@ -123,11 +123,19 @@ pub fn chain_of(
     path: &std::path::Path,
     opts: &dynamics::ChainOptions,
 ) -> anyhow::Result<dynamics::ChainSpec> {
-    match dynamics::ArmSpec::resolve(&path.to_string_lossy(), std::path::Path::new(""), None, opts, None)
-        .map_err(|e| anyhow::anyhow!("{e}"))?
+    match dynamics::ArmSpec::resolve(
+        &path.to_string_lossy(),
+        std::path::Path::new(""),
+        None,
+        opts,
+        None,
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))?
     {
         dynamics::ArmSpec::Urdf { spec, .. } => Ok(spec),
-        dynamics::ArmSpec::Planar2(_) => anyhow::bail!("{}: not a description file", path.display()),
+        dynamics::ArmSpec::Planar2(_) => {
+            anyhow::bail!("{}: not a description file", path.display())
+        }
     }
 }
 

@@ -113,7 +113,13 @@ pub struct DescribeArgs {
 /// bodies, warnings, and the engine that steps it.
 pub fn describe(a: &DescribeArgs) -> Result<()> {
     let arm = crate::arm_of(&a.model, &a.chain, None)?;
-    let dynamics::ArmSpec::Urdf { spec, engine, gravity, .. } = &arm else {
+    let dynamics::ArmSpec::Urdf {
+        spec,
+        engine,
+        gravity,
+        ..
+    } = &arm
+    else {
         bail!("{}: not a description file", a.model.display());
     };
     let d = plant::describe::Description::of(spec).on(engine, *gravity);
@@ -185,7 +191,10 @@ fn run_sim<M: dynamics::Manipulator<N>, const N: usize>(
                 sim.set_payload(&c.payload);
                 sim.set_joints(&c.links);
             }
-            print!("{}", plant::offline::simulate_by(q0.into(), qd0.into(), &rows, TS, |tau| sim.step(tau)));
+            print!(
+                "{}",
+                plant::offline::simulate_by(q0.into(), qd0.into(), &rows, TS, |tau| sim.step(tau))
+            );
         }
     }
     Ok(())

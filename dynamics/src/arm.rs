@@ -155,7 +155,8 @@ impl Engine {
 }
 
 /// What a build without the `mujoco` feature says of a MuJoCo model.
-pub const NO_MUJOCO: &str = "the MuJoCo engine is not in this build: run clients/mujoco/install.sh, \
+pub const NO_MUJOCO: &str =
+    "the MuJoCo engine is not in this build: run clients/mujoco/install.sh, \
      then build with `cargo build --release --features mujoco`";
 
 /// The `model = …` of a scenario, resolved before the joint count is known.
@@ -264,7 +265,11 @@ impl ArmSpec {
     }
 
     #[cfg(feature = "mujoco")]
-    fn urdf_in_mujoco(path: &Path, spec: &ChainSpec, gravity: [f64; 3]) -> Result<Engine, ArmError> {
+    fn urdf_in_mujoco(
+        path: &Path,
+        spec: &ChainSpec,
+        gravity: [f64; 3],
+    ) -> Result<Engine, ArmError> {
         crate::mujoco::prepare_urdf(path, spec, gravity)
             .map(|p| Engine::Mujoco(std::sync::Arc::new(p)))
             .map_err(|e| ArmError::Mujoco {
@@ -293,7 +298,8 @@ impl ArmSpec {
             path: path.display().to_string(),
             why,
         };
-        let (spec, mut prep) = crate::mujoco::prepare_mjcf(path, opts).map_err(|e| err(e.to_string()))?;
+        let (spec, mut prep) =
+            crate::mujoco::prepare_mjcf(path, opts).map_err(|e| err(e.to_string()))?;
         if let Some(g) = gravity {
             crate::urdf::finite_gravity(&g).map_err(|e| err(e.to_string()))?;
             prep.set_gravity(g);

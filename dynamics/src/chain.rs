@@ -175,19 +175,17 @@ pub struct Link {
     pub upper: f64,
 }
 
-/// Hot-swappable parameters of a chain: a payload rigidly fixed to the last link's frame.
-pub const PAYLOAD_PARAMS: [&str; 10] = [
-    "payload.mass",
-    "payload.com_x",
-    "payload.com_y",
-    "payload.com_z",
-    "payload.ixx",
-    "payload.iyy",
-    "payload.izz",
-    "payload.ixy",
-    "payload.ixz",
-    "payload.iyz",
-];
+/// The payload's parameters (a body rigidly fixed to the last link's frame): the first ten of
+/// [`CHAIN_PARAMS`].
+pub const PAYLOAD_PARAMS: [&str; 10] = {
+    let mut p = [""; 10];
+    let mut i = 0;
+    while i < 10 {
+        p[i] = CHAIN_PARAMS[i];
+        i += 1;
+    }
+    p
+};
 
 /// Every hot-swappable parameter of a chain of up to 8 joints: the payload, then each joint's
 /// viscous damping (N·m·s/rad), dry friction (N·m) and armature (kg·m²), `joint<j>.damping`,
@@ -482,7 +480,11 @@ impl<const N: usize> Manipulator<N> for SerialChain<N> {
     fn validate(&self) -> Result<(), ParamError> {
         payload_inertial(&self.payload).check("payload")?;
         for (j, l) in self.links.iter().enumerate() {
-            for (what, v) in [("damping", l.damping), ("friction", l.friction), ("armature", l.armature)] {
+            for (what, v) in [
+                ("damping", l.damping),
+                ("friction", l.friction),
+                ("armature", l.armature),
+            ] {
                 if !(v.is_finite() && v >= 0.0) {
                     return Err(ParamError::OutOfRange {
                         name: format!("joint{}.{what}", j + 1),

@@ -296,7 +296,7 @@ const PERIOD: f64 = protocol::PERIOD_S;
 
 struct Tree {
     parent: Vec<usize>,
-    /// The hinge or slide joint of each body (None: welded), or the refusal.
+    /// The first joint of each body (None: welded to its parent).
     joint: Vec<Option<usize>>,
     children: Vec<Vec<usize>>,
 }
@@ -304,7 +304,10 @@ struct Tree {
 fn tree_of(m: &Model) -> Result<Tree, MjError> {
     let mm = m.m();
     let nb = mm.nbody as usize;
-    let parent: Vec<usize> = arr(mm.body_parentid, nb).iter().map(|&p| p as usize).collect();
+    let parent: Vec<usize> = arr(mm.body_parentid, nb)
+        .iter()
+        .map(|&p| p as usize)
+        .collect();
     let jntnum = arr(mm.body_jntnum, nb);
     let jntadr = arr(mm.body_jntadr, nb);
     let jtype = arr(mm.jnt_type, mm.njnt as usize);
@@ -335,11 +338,9 @@ fn tree_of(m: &Model) -> Result<Tree, MjError> {
     })
 }
 
-fn is_moving(m: &Model, t: &Tree, b: usize) -> bool {
-    t.joint[b].is_some() && {
-        let _ = m;
-        true
-    } || t.children[b].iter().any(|&c| is_moving(m, t, c))
+/// Whether body `b` or anything below it has a joint.
+fn is_moving(t: &Tree, b: usize) -> bool {
+    t.joint[b].is_some() || t.children[b].iter().any(|&c| is_moving(t, c))
 }
 
 /// The bodies from the world to the tip, world excluded.
@@ -349,15 +350,23 @@ fn chain_path(m: &Model, t: &Tree, tip: Option<&str>) -> Result<Vec<usize>, MjEr
         Some(name) => (1..nb)
             .find(|&b| m.name(ffi::mjtObj::mjOBJ_BODY, b) == name)
             .ok_or_else(|| {
-                let known: Vec<String> = (1..nb).map(|b| m.name(ffi::mjtObj::mjOBJ_BODY, b)).collect();
-                model_err(format!("tip {name:?} is not a body of the file (bodies: {})", known.join(", ")))
+                let known: Vec<String> = (1..nb)
+                    .map(|b| m.name(ffi::mjtObj::mjOBJ_BODY, b))
+                    .collect();
+                model_err(format!(
+                    "tip {name:?} is not a body of the file (bodies: {})",
+                    known.join(", ")
+                ))
             })?,
         None => {
             // Walk while exactly one child subtree moves; stop at the last moving joint.
             let (mut b, mut last) = (0usize, 0usize);
             loop {
-                let moving: Vec<usize> =
-                    t.children[b].iter().copied().filter(|&c| is_moving(m, t, c)).collect();
+                let moving: Vec<usize> = t.children[b]
+                    .iter()
+                    .copied()
+                    .filter(|&c| is_moving(t, c))
+                    .collect();
                 if moving.len() != 1 {
                     break;
                 }
@@ -391,7 +400,11 @@ pub fn prepare_mjcf(path: &Path, opts: &ChainOptions) -> Result<(ChainSpec, Prep
 /// A URDF in MuJoCo, reduced to the chain the built-in engine reduces it to (`chain`, by joint
 /// name): its visuals and collisions stripped (no contacts, as in the built-in plant), joint
 /// limits off, RK4, and the chain's armature, damping and friction written into the model.
-pub fn prepare_urdf(path: &Path, chain: &ChainSpec, gravity: [f64; 3]) -> Result<Prepared, MjError> {
+pub fn prepare_urdf(
+    path: &Path,
+    chain: &ChainSpec,
+    gravity: [f64; 3],
+) -> Result<Prepared, MjError> {
     check_version()?;
     if let Some(l) = chain.locked.iter().find(|l| l.value != 0.0) {
         return Err(model_err(format!(
@@ -407,7 +420,7 @@ pub fn prepare_urdf(path: &Path, chain: &ChainSpec, gravity: [f64; 3]) -> Result
     let mut spec = Spec::parse_text(&text, path)?;
     let full = spec.compile(path)?;
     let opts = ChainOptions::default();
-    let (mj_chain, mut prep) = build(path, spec, full, &opts, Some(chain))?;
+    let (_, mut prep) = build(path, spec, full, &opts, Some(chain))?;
     // The chain's own values (scaled, armature chosen) in force, by chain order.
     let m = prep.model.m_mut();
     for (i, l) in chain.links.iter().enumerate() {
@@ -418,14 +431,14 @@ pub fn prepare_urdf(path: &Path, chain: &ChainSpec, gravity: [f64; 3]) -> Result
     }
     m.opt.gravity = gravity;
     m.opt.integrator = ffi::mjtIntegrator::mjINT_RK4 as i32;
-    m.opt.disableflags |= ffi::mjtDisableBit::mjDSBL_LIMIT as i32 | ffi::mjtDisableBit::mjDSBL_CONTACT as i32;
+    m.opt.disableflags |=
+        ffi::mjtDisableBit::mjDSBL_LIMIT as i32 | ffi::mjtDisableBit::mjDSBL_CONTACT as i32;
     prep.integrator = "RK4";
     prep.limits = false;
     prep.contacts = 0;
     prep.from_urdf = true;
     // The period's split is the built-in plant's (MjSim::new takes it), not a file timestep.
     prep.notes.retain(|n| !n.contains("timestep"));
-    let _ = mj_chain;
     Ok(prep)
 }
 
@@ -453,14 +466,20 @@ fn strip_elements(text: &str, tag: &str) -> String {
     while let Some(i) = rest.find(&open) {
         // `<visual>` or `<visual ...>`, not `<visualization>`.
         let after = rest[i + open.len()..].chars().next();
-        if !matches!(after, Some('>') | Some(' ') | Some('\n') | Some('\t') | Some('/') | Some('\r')) {
+        if !matches!(
+            after,
+            Some('>') | Some(' ') | Some('\n') | Some('\t') | Some('/') | Some('\r')
+        ) {
             out.push_str(&rest[..i + open.len()]);
             rest = &rest[i + open.len()..];
             continue;
         }
         out.push_str(&rest[..i]);
         let tail = &rest[i..];
-        let self_closing = tail.find('>').map(|g| tail[..g].ends_with('/')).unwrap_or(false);
+        let self_closing = tail
+            .find('>')
+            .map(|g| tail[..g].ends_with('/'))
+            .unwrap_or(false);
         rest = if self_closing {
             &tail[tail.find('>').unwrap() + 1..]
         } else {
@@ -526,7 +545,10 @@ fn build(
     for (name, &value) in &opts.lock {
         if !(0..njnt).any(|j| &jname(j) == name) {
             let known: Vec<String> = (0..njnt).map(jname).collect();
-            return Err(model_err(format!("lock {name:?}: no joint of that name in the file (joints: {})", known.join(", "))));
+            return Err(model_err(format!(
+                "lock {name:?}: no joint of that name in the file (joints: {})",
+                known.join(", ")
+            )));
         }
         if value != 0.0 {
             return Err(model_err(format!(
@@ -555,11 +577,16 @@ fn build(
         arr(fm.actuator_trnid, 2 * nu),
         arr(fm.actuator_gear, 6 * nu),
     );
-    let (flim, frange) = (arr(fm.actuator_forcelimited, nu), arr(fm.actuator_forcerange, 2 * nu));
+    let (flim, frange) = (
+        arr(fm.actuator_forcelimited, nu),
+        arr(fm.actuator_forcerange, 2 * nu),
+    );
     for (i, &j) in chain_joints.iter().enumerate() {
         if limited[j] {
             effort[i] = (-frc[2 * j]).min(frc[2 * j + 1]).abs();
-        } else if let Some(a) = (0..nu).find(|&a| trntype[a] == ffi::mjtTrn::mjTRN_JOINT as i32 && trnid[2 * a] as usize == j) {
+        } else if let Some(a) = (0..nu)
+            .find(|&a| trntype[a] == ffi::mjtTrn::mjTRN_JOINT as i32 && trnid[2 * a] as usize == j)
+        {
             if flim[a] {
                 effort[i] = (-frange[2 * a]).min(frange[2 * a + 1]).abs() * gear[6 * a].abs();
             }
@@ -577,7 +604,9 @@ fn build(
     spec.delete_all(ffi::mjtObj::mjOBJ_KEY)?;
     let joints = spec.elements(ffi::mjtObj::mjOBJ_JOINT);
     if joints.len() != njnt {
-        return Err(model_err("the parsed and the compiled model disagree on the joints"));
+        return Err(model_err(
+            "the parsed and the compiled model disagree on the joints",
+        ));
     }
     let mut locked = Vec::new();
     for (j, &e) in joints.iter().enumerate() {
@@ -586,7 +615,11 @@ fn build(
                 name: jname(j),
                 urdf_type: mj_type(jtype[j]).into(),
                 value: 0.0,
-                how: if opts.lock.contains_key(&jname(j)) { "lock".into() } else { "off the chain".into() },
+                how: if opts.lock.contains_key(&jname(j)) {
+                    "lock".into()
+                } else {
+                    "off the chain".into()
+                },
             });
             spec.delete(e)?;
         }
@@ -597,7 +630,11 @@ fn build(
         notes.push(format!(
             "{} joint(s) off the chain welded at their reference posture{}",
             locked.len(),
-            if te + eq > 0 { format!("; {te} tendon(s) and {eq} equality constraint(s) removed with them") } else { String::new() }
+            if te + eq > 0 {
+                format!("; {te} tendon(s) and {eq} equality constraint(s) removed with them")
+            } else {
+                String::new()
+            }
         ));
     }
     drop(full);
@@ -663,7 +700,9 @@ fn finish(
                 Armature::None => arm[d] *= scale,
                 Armature::All(a) => arm[d] = *a,
                 Armature::PerJoint(v) => {
-                    let a = *v.get(i).ok_or_else(|| model_err(format!("armature: {} values for {n} joints", v.len())))?;
+                    let a = *v.get(i).ok_or_else(|| {
+                        model_err(format!("armature: {} values for {n} joints", v.len()))
+                    })?;
                     arm[d] = a;
                 }
             }
@@ -700,7 +739,9 @@ fn finish(
         ffi::mj_kinematics(model.ptr(), data.ptr());
     }
     let nb = mm.nbody as usize;
-    let v3 = |p: *mut f64, i: usize| Vector3::from_column_slice(&arr(p, 3 * nb.max(njnt))[3 * i..3 * i + 3]);
+    let v3 = |p: *mut f64, i: usize| {
+        Vector3::from_column_slice(&arr(p, 3 * nb.max(njnt))[3 * i..3 * i + 3])
+    };
     let m3 = |p: *mut f64, i: usize| Matrix3::from_row_slice(&arr(p, 9 * nb)[9 * i..9 * i + 9]);
     let jbody = arr(mm.jnt_bodyid, njnt);
     let chain_bodies: Vec<usize> = js.iter().map(|&j| jbody[j] as usize).collect();
@@ -717,15 +758,26 @@ fn finish(
     };
     let jtype = arr(mm.jnt_type, njnt);
     let (jrange, jlim) = (arr(mm.jnt_range, 2 * njnt), arr(mm.jnt_limited, njnt));
-    let (qpos0, qadr, dadr) = (arr(mm.qpos0, n), arr(mm.jnt_qposadr, njnt), arr(mm.jnt_dofadr, njnt));
-    let (arm, damp, fl) = (arr(mm.dof_armature, n), arr(mm.dof_damping, n), arr(mm.dof_frictionloss, n));
+    let (qpos0, qadr, dadr) = (
+        arr(mm.qpos0, n),
+        arr(mm.jnt_qposadr, njnt),
+        arr(mm.jnt_dofadr, njnt),
+    );
+    let (arm, damp, fl) = (
+        arr(mm.dof_armature, n),
+        arr(mm.dof_damping, n),
+        arr(mm.dof_frictionloss, n),
+    );
     let stiff = arr(mm.jnt_stiffness, njnt);
     let bmass = arr(mm.body_mass, nb);
     let binertia = arr(mm.body_inertia, 3 * nb);
     let mut frames: Vec<(Matrix3<f64>, Vector3<f64>)> = Vec::with_capacity(n);
     for (i, &j) in js.iter().enumerate() {
         let b = chain_bodies[i];
-        frames.push((m3(d.xmat, b), Vector3::from_column_slice(&arr(d.xanchor, 3 * njnt)[3 * j..3 * j + 3])));
+        frames.push((
+            m3(d.xmat, b),
+            Vector3::from_column_slice(&arr(d.xanchor, 3 * njnt)[3 * j..3 * j + 3]),
+        ));
     }
     let mut bodies = vec![Inertial::ZERO; n];
     let mut body_names: Vec<Vec<String>> = vec![Vec::new(); n + 1];
@@ -740,7 +792,10 @@ fn finish(
             Some(i) => {
                 let (r, o) = frames[i];
                 let ri = m3(d.ximat, b);
-                let ig = ri * Matrix3::from_diagonal(&Vector3::from_column_slice(&binertia[3 * b..3 * b + 3])) * ri.transpose();
+                let ig =
+                    ri * Matrix3::from_diagonal(&Vector3::from_column_slice(
+                        &binertia[3 * b..3 * b + 3],
+                    )) * ri.transpose();
                 let part = Inertial {
                     mass: bmass[b],
                     com: r.transpose() * (v3(d.xipos, b) - o),
@@ -760,9 +815,18 @@ fn finish(
     let mut warnings = Vec::new();
     for (i, &j) in js.iter().enumerate() {
         let (r, o) = frames[i];
-        let (rp, op) = if i == 0 { (Matrix3::identity(), Vector3::zeros()) } else { frames[i - 1] };
-        let axis = r.transpose() * Vector3::from_column_slice(&arr(d.xaxis, 3 * njnt)[3 * j..3 * j + 3]);
-        let kind = if jtype[j] == ffi::mjtJoint::mjJNT_SLIDE as i32 { JointKind::Prismatic } else { JointKind::Revolute };
+        let (rp, op) = if i == 0 {
+            (Matrix3::identity(), Vector3::zeros())
+        } else {
+            frames[i - 1]
+        };
+        let axis =
+            r.transpose() * Vector3::from_column_slice(&arr(d.xaxis, 3 * njnt)[3 * j..3 * j + 3]);
+        let kind = if jtype[j] == ffi::mjtJoint::mjJNT_SLIDE as i32 {
+            JointKind::Prismatic
+        } else {
+            JointKind::Revolute
+        };
         let q0 = qpos0[qadr[j] as usize];
         let (lower, upper) = if jlim[j] {
             (jrange[2 * j] - q0, jrange[2 * j + 1] - q0)
@@ -818,11 +882,15 @@ fn finish(
         });
     }
     let last_body = chain_bodies[n - 1];
-    let last_joint_pos = Vector3::from_column_slice(&arr(mm.jnt_pos, 3 * njnt)[3 * js[n - 1]..3 * js[n - 1] + 3]);
+    let last_joint_pos =
+        Vector3::from_column_slice(&arr(mm.jnt_pos, 3 * njnt)[3 * js[n - 1]..3 * js[n - 1] + 3]);
     let ngeom = mm.ngeom as usize;
     let (ct, ca) = (arr(mm.geom_contype, ngeom), arr(mm.geom_conaffinity, ngeom));
     let contacts = (0..ngeom).filter(|&g| ct[g] != 0 || ca[g] != 0).count();
-    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let chain = ChainSpec {
         name,
         joint_names: keep.to_vec(),
@@ -914,7 +982,11 @@ impl<const N: usize> MjSim<N> {
     pub fn new(prep: &Arc<Prepared>, q0: &Vector<N>, qd0: &Vector<N>, substeps: u32) -> Self {
         assert_eq!(prep.dof_adr.len(), N, "MjSim: joint count");
         let mut model = prep.model.clone();
-        let substeps = if substeps == 0 { prep.substeps } else { substeps };
+        let substeps = if substeps == 0 {
+            prep.substeps
+        } else {
+            substeps
+        };
         model.m_mut().opt.timestep = PERIOD / substeps as f64;
         let data = Data::new(&model);
         let b = prep.last_body;
@@ -924,7 +996,9 @@ impl<const N: usize> MjSim<N> {
         let own = (
             arr(mm.body_mass, nb)[b],
             g3(mm.body_ipos),
-            arr(mm.body_iquat, 4 * nb)[4 * b..4 * b + 4].try_into().unwrap(),
+            arr(mm.body_iquat, 4 * nb)[4 * b..4 * b + 4]
+                .try_into()
+                .unwrap(),
             g3(mm.body_inertia),
         );
         let mut s = Self {
@@ -1030,7 +1104,9 @@ impl<const N: usize> MjSim<N> {
     /// properties into MuJoCo's body_mass, body_ipos, body_iquat and body_inertia.
     pub fn set_payload(&mut self, p: &[f64; 10]) {
         let (mass, ipos, iquat, inertia) = self.own;
-        let q = UnitQuaternion::from_quaternion(Quaternion::new(iquat[0], iquat[1], iquat[2], iquat[3]));
+        let q = UnitQuaternion::from_quaternion(Quaternion::new(
+            iquat[0], iquat[1], iquat[2], iquat[3],
+        ));
         let r = q.to_rotation_matrix().into_inner();
         let own = Inertial {
             mass,
@@ -1060,7 +1136,11 @@ impl<const N: usize> MjSim<N> {
         arr_mut(m.body_ipos, 3 * nb)[3 * b..3 * b + 3].copy_from_slice(all.com.as_slice());
         arr_mut(m.body_iquat, 4 * nb)[4 * b..4 * b + 4].copy_from_slice(&[qn.w, qn.i, qn.j, qn.k]);
         let e = eig.eigenvalues;
-        arr_mut(m.body_inertia, 3 * nb)[3 * b..3 * b + 3].copy_from_slice(&[e[0].max(0.0), e[1].max(0.0), e[2].max(0.0)]);
+        arr_mut(m.body_inertia, 3 * nb)[3 * b..3 * b + 3].copy_from_slice(&[
+            e[0].max(0.0),
+            e[1].max(0.0),
+            e[2].max(0.0),
+        ]);
         // mj_setConst recomputes the model's derived constants at the reference posture, in
         // this data: the state is put back after it.
         let (q, qd) = self.state();

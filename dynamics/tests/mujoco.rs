@@ -15,7 +15,10 @@ fn root() -> PathBuf {
 struct Lcg(u64);
 impl Lcg {
     fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     }
 }
@@ -42,7 +45,13 @@ fn compare<const N: usize>(chain: &ChainSpec, sim: &mut MjSim<N>, gravity: [f64;
 
 #[test]
 fn menagerie_chains_equal_mujoco_to_rounding() {
-    for f in ["panda_nohand", "wx250s", "so101", "omy_3m", "flexiv_rizon4s"] {
+    for f in [
+        "panda_nohand",
+        "wx250s",
+        "so101",
+        "omy_3m",
+        "flexiv_rizon4s",
+    ] {
         let path = root().join(format!("models/menagerie/{f}.xml"));
         let (chain, prep) = prepare_mjcf(&path, &ChainOptions::default()).unwrap();
         let prep = Arc::new(prep);
@@ -52,7 +61,10 @@ fn menagerie_chains_equal_mujoco_to_rounding() {
             let mut s = MjSim::<N>::new(&prep, &Vector::zeros(), &Vector::zeros(), 0);
             compare::<N>(&chain, &mut s, g)
         }, else panic!("{n}"));
-        println!("{f}: {n} joints, substeps {}, {}, M {em:.2e} N {en:.2e}; {:?}", prep.substeps, prep.integrator, prep.notes);
+        println!(
+            "{f}: {n} joints, substeps {}, {}, M {em:.2e} N {en:.2e}; {:?}",
+            prep.substeps, prep.integrator, prep.notes
+        );
         assert!(em < 1e-9 && en < 1e-9, "{f}: M {em:e} N {en:e}");
     }
 }
@@ -82,8 +94,16 @@ fn published_urdfs_in_mujoco_equal_the_built_in_chain() {
             let mut s = MjSim::<N>::new(&prep, &Vector::zeros(), &Vector::zeros(), 4);
             compare::<N>(&chain, &mut s, g)
         }, else panic!("{n}"));
-        println!("{}: {n} joints, M {em:.2e} N {en:.2e}; {:?}", path.display(), prep.notes);
-        assert!(em < 1e-9 && en < 1e-9, "{}: M {em:e} N {en:e}", path.display());
+        println!(
+            "{}: {n} joints, M {em:.2e} N {en:.2e}; {:?}",
+            path.display(),
+            prep.notes
+        );
+        assert!(
+            em < 1e-9 && en < 1e-9,
+            "{}: M {em:e} N {en:e}",
+            path.display()
+        );
     }
 }
 
@@ -140,8 +160,15 @@ fn hot_swapped_parameters_reach_mujocos_model() {
     };
     s.set_state(&Vector::repeat(0.3), &Vector::zeros());
     let after = s.truth().0;
-    println!("payload and joints: M {em:.2e} N {en:.2e}; M22 {:.4} → {:.4}", before[(1, 1)], after[(1, 1)]);
-    assert!(after[(1, 1)] > before[(1, 1)] + 0.5, "the armature did not reach MuJoCo");
+    println!(
+        "payload and joints: M {em:.2e} N {en:.2e}; M22 {:.4} → {:.4}",
+        before[(1, 1)],
+        after[(1, 1)]
+    );
+    assert!(
+        after[(1, 1)] > before[(1, 1)] + 0.5,
+        "the armature did not reach MuJoCo"
+    );
     assert!(em < 1e-9 && en < 1e-9, "M {em:e} N {en:e}");
 }
 

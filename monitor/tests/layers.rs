@@ -119,8 +119,14 @@ fn the_check_sees_a_use_across_layers() {
     );
     assert!(uses("// crate::study in a comment").is_empty());
     assert!(uses("use crate::studying;").is_empty());
-    assert_eq!(uses("use crate::{signals::Row, study::lockstep};"), vec!["study"]);
-    assert_eq!(uses("use crate::{\n    live::tap,\n    report,\n};"), vec!["live"]);
+    assert_eq!(
+        uses("use crate::{signals::Row, study::lockstep};"),
+        vec!["study"]
+    );
+    assert_eq!(
+        uses("use crate::{\n    live::tap,\n    report,\n};"),
+        vec!["live"]
+    );
     assert!(uses("use crate::{signals::{study_x, Row}, report};").is_empty());
     assert_eq!(layer(Path::new("live/tap.rs")), "live");
     assert_eq!(layer(Path::new("study/results/mod.rs")), "study");

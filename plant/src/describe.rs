@@ -221,8 +221,13 @@ impl Description {
             "\nengine {}: {}{}, joint limits {}, {} contact geom(s), gravity [{} {} {}]",
             e.name,
             e.integrator,
-            e.steps_per_ms.map_or(String::new(), |n| format!(" ({n} step(s) a 1 ms period)")),
-            if e.joint_limits { "enforced" } else { "reported only" },
+            e.steps_per_ms
+                .map_or(String::new(), |n| format!(" ({n} step(s) a 1 ms period)")),
+            if e.joint_limits {
+                "enforced"
+            } else {
+                "reported only"
+            },
             e.contact_geoms,
             e.gravity[0],
             e.gravity[1],

@@ -520,8 +520,16 @@ mod tests {
         }
         let (m, fl) = over.measure();
         assert_eq!(m.tau, [1.0, -0.5]);
-        assert_ne!(fl & flags::SATURATED, 0, "the sample after a clipped interval carries it");
-        assert_eq!(over.truth().q, at.truth().q, "the clipped command moved the arm differently");
+        assert_ne!(
+            fl & flags::SATURATED,
+            0,
+            "the sample after a clipped interval carries it"
+        );
+        assert_eq!(
+            over.truth().q,
+            at.truth().q,
+            "the clipped command moved the arm differently"
+        );
         assert!(over.truth().q[0] != s.q0[0], "the arm did not move");
     }
 

@@ -37,11 +37,9 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn a_mujoco_plant_cycle_allocates_nothing() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let text =
-        std::fs::read_to_string(root.join("scenarios/menagerie-panda_nohand.toml")).unwrap();
+    let text = std::fs::read_to_string(root.join("scenarios/menagerie-panda_nohand.toml")).unwrap();
     let sc: toml::Table = toml::from_str(&text).unwrap();
-    let traj: scenario::trajectory::TrajectoryConfig =
-        sc["trajectory"].clone().try_into().unwrap();
+    let traj: scenario::trajectory::TrajectoryConfig = sc["trajectory"].clone().try_into().unwrap();
     let traj = scenario::trajectory::Trajectory::new(&traj).unwrap();
     let mut pc: PlantConfig = sc["plant"].clone().try_into().unwrap();
     pc.noise.q.kind = plant::config::NoiseKindConfig::Hp30;

@@ -606,7 +606,10 @@ fn a_parameter_request_that_times_out_reports_the_plants_true_state() {
     eprintln!("accepted {accepted}, rejected {rejected}, unknown {unknown}, asked {asked}");
     // The plant's parameter thread looks every 2 ms: most answers cannot come within 0.2 ms,
     // so a client that ignored --timeout (never asking) fails here.
-    assert!(asked >= 5, "the outcome query ran for {asked} of 15 timed-out requests");
+    assert!(
+        asked >= 5,
+        "the outcome query ran for {asked} of 15 timed-out requests"
+    );
     assert_eq!(accepted, 10, "every valid request was applied and said so");
     assert_eq!(rejected, 5);
     plant.signal(libc::SIGTERM);

@@ -27,7 +27,10 @@ fn without_the_feature_an_mjcf_model_names_the_install_command() {
         .output_within(60);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
-    assert!(err.contains("clients/mujoco/install.sh") && err.contains("--features mujoco"), "{err}");
+    assert!(
+        err.contains("clients/mujoco/install.sh") && err.contains("--features mujoco"),
+        "{err}"
+    );
 }
 
 /// A torque file of `n` joints, 1 s: 2 N·m sines, a phase per joint.
@@ -76,7 +79,12 @@ fn simulate(model: &Path, torque: &Path, extra: &[&str]) -> Vec<Vec<f64>> {
 #[test]
 fn the_two_engines_agree_on_published_urdfs() {
     let dir = tmp("mj-engines");
-    for (name, n) in [("ur5", 6), ("ur10", 6), ("kinova_j2s6s200", 6), ("franka_panda", 7)] {
+    for (name, n) in [
+        ("ur5", 6),
+        ("ur10", 6),
+        ("kinova_j2s6s200", 6),
+        ("franka_panda", 7),
+    ] {
         let model = root().join(format!("models/published/{name}.urdf"));
         let tau = torque_file(&dir, n);
         let a = simulate(&model, &tau, &["--armature", "0.1"]);
@@ -111,14 +119,27 @@ fn mjcf_files_go_where_urdf_files_go() {
     let d: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let joints = d["joints"].as_array().unwrap();
     assert_eq!(joints.len(), 6);
-    assert!(joints.iter().all(|j| j["effort"] == 35.0 && j["armature"] == 0.1 && j["friction"] == 0.1), "{joints:?}");
-    let locked: Vec<&str> = d["locked"].as_array().unwrap().iter().map(|l| l["name"].as_str().unwrap()).collect();
+    assert!(
+        joints
+            .iter()
+            .all(|j| j["effort"] == 35.0 && j["armature"] == 0.1 && j["friction"] == 0.1),
+        "{joints:?}"
+    );
+    let locked: Vec<&str> = d["locked"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["name"].as_str().unwrap())
+        .collect();
     assert_eq!(locked, ["left_finger", "right_finger"]);
     assert_eq!(d["engine"]["name"], "MuJoCo 3.17.0");
     assert_eq!(d["engine"]["integrator"], "implicitfast");
     assert_eq!(d["engine"]["steps_per_ms"], 1);
     let notes = d["engine"]["notes"].to_string();
-    assert!(notes.contains("7 actuator(s) are removed") && notes.contains("1 equality"), "{notes}");
+    assert!(
+        notes.contains("7 actuator(s) are removed") && notes.contains("1 equality"),
+        "{notes}"
+    );
     // simulate: one row per period, finite
     let tau = torque_file(&dir, 6);
     let rows = simulate(&model, &tau, &[]);
@@ -134,7 +155,10 @@ fn mjcf_files_go_where_urdf_files_go() {
         .output_within(60);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = std::fs::read_to_string(&scen).unwrap();
-    assert!(text.contains("wx250s.xml") && text.contains("scheme = \"mf\""), "{text}");
+    assert!(
+        text.contains("wx250s.xml") && text.contains("scheme = \"mf\""),
+        "{text}"
+    );
 }
 
 /// A malformed MJCF, a free joint, a ball joint on the chain, an unknown engine and a lock
@@ -196,7 +220,10 @@ fn bad_mjcf_descriptions_are_refused_before_anything_starts() {
         .output_within(60);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
-    assert!(err.contains("malformed.xml") && err.contains("could not load"), "{err}");
+    assert!(
+        err.contains("malformed.xml") && err.contains("could not load"),
+        "{err}"
+    );
     assert!(!out.exists(), "a refused scenario left {}", out.display());
 }
 
@@ -213,9 +240,12 @@ fn sim_max(dir: &Path, name: &str, text: &str) -> (f64, bool) {
         .arg("--out")
         .arg(&out)
         .output_within(300);
-    assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        o.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let s = e2e::summary(&out);
     let t = &s["tracking"];
     let max = t["overall"]["max"]
         .as_array()
@@ -235,20 +265,36 @@ fn sim_max(dir: &Path, name: &str, text: &str) -> (f64, bool) {
 fn the_controller_tracks_the_menagerie_arms_in_mujoco_with_its_defaults() {
     let dir = tmp("mj-track");
     let mut feasible = 0;
-    for arm in ["panda_nohand", "wx250s", "so101", "omy_3m", "flexiv_rizon4s"] {
-        let shipped = std::fs::read_to_string(root().join(format!("scenarios/menagerie-{arm}.toml"))).unwrap();
+    for arm in [
+        "panda_nohand",
+        "wx250s",
+        "so101",
+        "omy_3m",
+        "flexiv_rizon4s",
+    ] {
+        let shipped =
+            std::fs::read_to_string(root().join(format!("scenarios/menagerie-{arm}.toml")))
+                .unwrap();
         let model = root().join(format!("models/menagerie/{arm}.xml"));
         let base = shipped.replace(
             &format!("model = \"../models/menagerie/{arm}.xml\""),
             &format!("model = {:?}", model.display().to_string()),
         );
-        assert!(base.contains(&model.display().to_string()), "{arm}: the scenario's model line moved");
+        assert!(
+            base.contains(&model.display().to_string()),
+            "{arm}: the scenario's model line moved"
+        );
         let n = base.matches("[[trajectory.joints]]").count();
         for noise in [false, true] {
             let with_noise = |t: &str| {
                 if noise {
                     let rms = vec!["0.001"; n].join(", ");
-                    t.replace("[controller]", &format!("[plant.noise.q]\nkind = \"white\"\nrms = [{rms}]\n\n[controller]"))
+                    t.replace(
+                        "[controller]",
+                        &format!(
+                            "[plant.noise.q]\nkind = \"white\"\nrms = [{rms}]\n\n[controller]"
+                        ),
+                    )
                 } else {
                     t.to_string()
                 }
@@ -261,11 +307,17 @@ fn the_controller_tracks_the_menagerie_arms_in_mujoco_with_its_defaults() {
             assert!(!mf_div && mf.is_finite(), "{arm} ({tag}): mf diverged");
             if ct < 0.005 && !ct_div {
                 feasible += 1;
-                assert!(mf < 0.005, "{arm} ({tag}): mf {mf} where computed torque {ct}");
+                assert!(
+                    mf < 0.005,
+                    "{arm} ({tag}): mf {mf} where computed torque {ct}"
+                );
             }
         }
     }
-    assert!(feasible >= 5, "computed torque tracked only {feasible} of 10 cases");
+    assert!(
+        feasible >= 5,
+        "computed torque tracked only {feasible} of 10 cases"
+    );
 }
 
 /// The Menagerie Panda live as three processes, with a 2 kg payload sent to the running plant
@@ -286,7 +338,10 @@ fn the_menagerie_panda_runs_live_in_mujoco_as_in_lockstep() {
         .replace("model = \"../models/menagerie/panda_nohand.xml\"", &format!("model = {:?}", model.display().to_string()))
         .replace("duration_s = 8.0", &format!("duration_s = 3.0\ndeployment = \"{dep}\""))
         + "\n[[timeline]]\nt = 1.5\nset = { \"payload.mass\" = 2.0, \"payload.com_z\" = 0.05, \"payload.ixx\" = 0.002, \"payload.iyy\" = 0.002, \"payload.izz\" = 0.002 }\n";
-    assert!(text.contains(&dep) && text.contains(&model.display().to_string()), "the scenario's lines moved");
+    assert!(
+        text.contains(&dep) && text.contains(&model.display().to_string()),
+        "the scenario's lines moved"
+    );
     let scen = dir.join("panda.toml");
     std::fs::write(&scen, &text).unwrap();
     let sim = Command::new(bin("monitor"))
@@ -295,16 +350,12 @@ fn the_menagerie_panda_runs_live_in_mujoco_as_in_lockstep() {
         .arg("--out")
         .arg(dir.join("sim"))
         .output_within(300);
-    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
-    let read = |p: &Path| -> Vec<Vec<String>> {
-        std::fs::read_to_string(p.join("signals.csv"))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| l.split(',').map(String::from).collect())
-            .collect()
-    };
-    let b = read(&dir.join("sim"));
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let b = e2e::signal_rows(&dir.join("sim"));
     assert_eq!(b.len(), 3000);
     let mut tries = Vec::new();
     for attempt in 0..8 {
@@ -315,8 +366,12 @@ fn the_menagerie_panda_runs_live_in_mujoco_as_in_lockstep() {
             .arg("--out")
             .arg(&live_dir)
             .output_within(120);
-        assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
-        let a = read(&live_dir);
+        assert!(
+            live.status.success(),
+            "{}",
+            String::from_utf8_lossy(&live.stderr)
+        );
+        let a = e2e::signal_rows(&live_dir);
         assert_eq!(a.len(), b.len());
         let report = std::fs::read_to_string(live_dir.join("report.txt")).unwrap();
         // the change, acknowledged with its k (the launcher sends it at 1.5 s by its own clock:
@@ -329,7 +384,10 @@ fn the_menagerie_panda_runs_live_in_mujoco_as_in_lockstep() {
             .and_then(|l| l.split_whitespace().next())
             .and_then(|k| k.parse().ok())
             .unwrap_or_else(|| panic!("no acknowledged change in {report}"));
-        assert!((1450..1600).contains(&ack), "change acknowledged at k = {ack}");
+        assert!(
+            (1450..1600).contains(&ack),
+            "change acknowledged at k = {ack}"
+        );
         let fc = e2e::signal_col(&live_dir, "flags");
         let first_miss = a
             .iter()
@@ -352,14 +410,25 @@ fn the_menagerie_panda_runs_live_in_mujoco_as_in_lockstep() {
         assert!(count >= first_miss as u64, "{step}");
         println!("{step}");
         // tracked through the payload: the worst error after the change
-        let s: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(live_dir.join("summary.json")).unwrap()).unwrap();
-        let max = s["tracking"]["overall"]["max"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).fold(0.0, f64::max);
+        let s = e2e::summary(&live_dir);
+        let max = s["tracking"]["overall"]["max"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .fold(0.0, f64::max);
         assert!(max < 0.005, "max |e| {max} through the payload");
         // replay: every answered command again
-        let o = Command::new(bin("monitor")).arg("replay").arg(&live_dir).output_within(120);
+        let o = Command::new(bin("monitor"))
+            .arg("replay")
+            .arg(&live_dir)
+            .output_within(120);
         let out = String::from_utf8_lossy(&o.stdout);
-        assert!(o.status.success(), "replay: {out}{}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            o.status.success(),
+            "replay: {out}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
         let num = |key: &str| -> u64 {
             out.split(key)
                 .next()

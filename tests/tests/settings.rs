@@ -132,7 +132,10 @@ fn controller_set_switches_live_refuses_bad_values_and_reports_exact_outcomes() 
     }
     assert_eq!((accepted, refused, unknown), (6, 2, 0));
     // most answers cannot come within 0.2 ms: a client that ignored --timeout never asks
-    assert!(asked >= 3, "the outcome query ran for {asked} of 8 timed-out requests");
+    assert!(
+        asked >= 3,
+        "the outcome query ran for {asked} of 8 timed-out requests"
+    );
 
     // a stopped controller answers nothing: unknown (3), never a failure or a success
     ctrl.signal(libc::SIGSTOP);

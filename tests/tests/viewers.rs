@@ -306,7 +306,10 @@ fn a_viewer_that_stops_reading_costs_the_run_nothing() {
     }
     let sum = summary(&out);
     eprintln!("misses with a stalled viewer: {}", sum["deadline_misses"]);
-    assert!(!sum["deadline_misses"].is_null(), "no deadline_misses in summary.json");
+    assert!(
+        !sum["deadline_misses"].is_null(),
+        "no deadline_misses in summary.json"
+    );
     let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
     assert!(
         !report.contains("NOT recorded") && !report.contains("FAILED"),

@@ -137,7 +137,11 @@ fn run_n<const N: usize>(a: RunArgs, sc: Scenario, traj: Trajectory, spec: ArmSp
         .on(spec.engine(), &sc.plant);
     for n in &setup.notes {
         // The engine's account of itself is information; the rest (too few substeps) warns.
-        let what = if n.contains("below the") { "warning: " } else { "" };
+        let what = if n.contains("below the") {
+            "warning: "
+        } else {
+            ""
+        };
         eprintln!("plant: {what}{n}");
     }
     let dep = deployment::resolve_name(a.deployment, sc.deployment.clone());

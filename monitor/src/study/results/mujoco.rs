@@ -5,7 +5,13 @@ use super::arms::{overlaid, run_arm_case, white_q_noise, ArmOutcome, ARM_Q_NOISE
 use super::*;
 
 /// The Menagerie arms shipped under `models/menagerie/`, by their generated scenarios.
-pub const MENAGERIE_ARMS: [&str; 5] = ["panda_nohand", "wx250s", "so101", "omy_3m", "flexiv_rizon4s"];
+pub const MENAGERIE_ARMS: [&str; 5] = [
+    "panda_nohand",
+    "wx250s",
+    "so101",
+    "omy_3m",
+    "flexiv_rizon4s",
+];
 
 /// The schemes of the table: a label and the settings over the scenario's.
 const CASES: [(&str, &str); 5] = [
@@ -43,7 +49,13 @@ pub fn mujoco_section(dir: &Path) -> Result<String, StudyError> {
                 if let Some(rms) = noise {
                     file.plant.noise.q = white_q_noise(rms, file.trajectory.joints.len());
                 }
-                jobs.push(Job { arm, path: path.clone(), file, label, noise });
+                jobs.push(Job {
+                    arm,
+                    path: path.clone(),
+                    file,
+                    label,
+                    noise,
+                });
             }
         }
     }
@@ -64,7 +76,9 @@ are the worst joint's after 1 s; `saturated` counts the cycles the plant clipped
     );
     let (mut feasible, mut tracked, mut misses) = (0, 0, Vec::new());
     for (i, (j, o)) in jobs.iter().zip(&out).enumerate() {
-        let noise = j.noise.map_or("none".to_string(), |r| format!("{} mrad", r * 1e3));
+        let noise = j
+            .noise
+            .map_or("none".to_string(), |r| format!("{} mrad", r * 1e3));
         md.push_str(&format!(
             "| {} | {} | {noise} | {} | {:.5} | {} | {:.6} | {} | {} |\n",
             j.arm,
