@@ -240,3 +240,194 @@ fn a_timeline_switches_mf_tdc_mf_live_bumplessly_and_the_report_lists_both_switc
     }
     panic!("every attempt had safe-torque cycles: {last}");
 }
+
+/// A scenario from `scenarios/`, shortened to 2.5 s (or its own timeline and a second), on a
+/// deployment of its own, with timeline entries that switch the scheme: `(t, scheme)`. With
+/// `own_at`, the file's own entries move to those k, in order.
+fn switching_scenario(
+    dir: &std::path::Path,
+    arm: &str,
+    switches: &[(f64, &str)],
+    own_at: Option<&[u64]>,
+    dep: &str,
+    name: &str,
+) -> std::path::PathBuf {
+    let root = repo_root();
+    let mut file: toml::Table = toml::from_str(
+        &std::fs::read_to_string(root.join(format!("scenarios/{arm}.toml"))).unwrap(),
+    )
+    .unwrap();
+    let t = |e: &toml::Value| {
+        e["t"]
+            .as_float()
+            .unwrap_or_else(|| e["t"].as_integer().unwrap() as f64)
+    };
+    let mut timeline = file
+        .remove("timeline")
+        .and_then(|t| t.as_array().cloned())
+        .unwrap_or_default();
+    let last = timeline.iter().map(t).fold(1.5, f64::max);
+    if let Some(ks) = own_at {
+        assert_eq!(ks.len(), timeline.len(), "{arm}: the file's own changes");
+        for (e, k) in timeline.iter_mut().zip(ks) {
+            e.as_table_mut()
+                .unwrap()
+                .insert("t".into(), toml::Value::Float(*k as f64 * 1e-3));
+        }
+    }
+    file.insert(
+        "duration_s".into(),
+        toml::Value::Float(2.5f64.max(last + 1.0)),
+    );
+    file.insert("deployment".into(), toml::Value::String(dep.into()));
+    let plant = file["plant"].as_table_mut().unwrap();
+    if let Some(toml::Value::String(m)) = plant.get("model").cloned() {
+        if m != "planar2" {
+            let abs = root.join("scenarios").join(m);
+            plant.insert(
+                "model".into(),
+                toml::Value::String(abs.display().to_string()),
+            );
+        }
+    }
+    for (at, scheme) in switches {
+        timeline.push(
+            toml::from_str(&format!(
+                "t = {at:?}\ncontroller = {{ scheme = \"{scheme}\" }}"
+            ))
+            .unwrap(),
+        );
+    }
+    timeline.sort_by(|a, b| t(a).total_cmp(&t(b)));
+    file.insert("timeline".into(), toml::Value::Array(timeline));
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, toml::to_string(&file).unwrap()).unwrap();
+    path
+}
+
+fn worst_max(s: &serde_json::Value) -> f64 {
+    s["tracking"]["overall"]["max"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .fold(0.0, f64::max)
+}
+
+/// `monitor sim` of `scen` into `out`: its summary.
+fn lockstep(scen: &std::path::Path, out: &std::path::Path) -> serde_json::Value {
+    let sim = Command::new(bin("monitor"))
+        .args(["sim", "--no-plots"])
+        .arg(scen)
+        .arg("--out")
+        .arg(out)
+        .output_within(300);
+    assert!(sim.status.success(), "{}", text(&sim));
+    summary(out)
+}
+
+#[test]
+fn switches_to_tdc_and_adrc_and_back_run_live_as_in_lockstep_on_two_arms() {
+    // The contract of a switch: it starts from the M̄ in force (found by commissioning, no
+    // initial_m given) and stays within 0.05 rad with at most 20 saturated cycles, in the
+    // lockstep at t = 1 s and 1.5 s and live. A live switch holds from the k the controller
+    // acknowledges (a few cycles after t): the lockstep with the switches at those k must
+    // compute exactly the live rows.
+    let _one = one_loop();
+    let dir = tmp("ctlsw");
+    for arm in ["paper-payload-noisefree", "published-ur10"] {
+        for via in ["tdc", "adrc"] {
+            let case = format!("{arm}-{via}");
+            let dep = format!("sw{}{}", std::process::id(), &via[..1]);
+            let planned = [(1.0, via), (1.5, "mf")];
+            let scen = switching_scenario(&dir, arm, &planned, None, &dep, &case);
+            let s = lockstep(&scen, &dir.join(format!("{case}-sim")));
+            let (max, sat) = (
+                worst_max(&s),
+                s["events"]["saturated"]["cycles"].as_u64().unwrap(),
+            );
+            eprintln!("{case}: lockstep at 1 s / 1.5 s: max |e| {max:.5}, {sat} saturated");
+            assert!(
+                max < 0.05 && sat <= 20,
+                "{case}: {max} rad, {sat} saturated"
+            );
+            assert_eq!(s["controller_changes"].as_array().unwrap().len(), 2);
+            // a live run that misses before the second switch has settled has nothing exact to
+            // compare there: retried, and failed rather than passed unchecked
+            let mut tries = Vec::new();
+            let mut done = false;
+            for attempt in 0..6 {
+                let live_dir = dir.join(format!("{case}-live{attempt}"));
+                let o = spawn_monitor_run(&scen, &live_dir, SECS(120)).wait();
+                assert!(o.status.success(), "{}", text(&o));
+                let live = summary(&live_dir);
+                let (lmax, lsat) = (
+                    worst_max(&live),
+                    live["events"]["saturated"]["cycles"].as_u64().unwrap(),
+                );
+                let changes = live["controller_changes"].as_array().unwrap();
+                assert_eq!(changes.len(), 2, "{}", live["controller_changes"]);
+                let ks: Vec<u64> = changes.iter().map(|c| c[0].as_u64().unwrap()).collect();
+                assert!(
+                    (996..1250).contains(&ks[0]) && (1496..1750).contains(&ks[1]),
+                    "{case}: switches acknowledged at {ks:?}"
+                );
+                let got = signal_rows(&live_dir);
+                let fc = signal_col(&live_dir, "flags");
+                let first_miss = got
+                    .iter()
+                    .position(|r| r[fc].parse::<u32>().unwrap() & protocol::flags::MISSED != 0)
+                    .unwrap_or(got.len());
+                tries.push((first_miss, ks.clone()));
+                if live["deadline_misses"]["safe_torque_cycles"].as_u64() != Some(0)
+                    || first_miss < ks[1] as usize + 200
+                {
+                    continue;
+                }
+                assert!(
+                    lmax < 0.05 && lsat <= 20,
+                    "{case} live: {lmax} rad, {lsat} saturated"
+                );
+                let at_k: Vec<(f64, &str)> =
+                    vec![(ks[0] as f64 * 1e-3, via), (ks[1] as f64 * 1e-3, "mf")];
+                let own: Vec<u64> = live["parameter_changes"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|c| c[0].as_u64().unwrap())
+                    .collect();
+                let same =
+                    switching_scenario(&dir, arm, &at_k, Some(&own), &dep, &format!("{case}-at-k"));
+                let want_dir = dir.join(format!("{case}-sim-at-k"));
+                let w = lockstep(&same, &want_dir);
+                let wk: Vec<u64> = w["controller_changes"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|c| c[0].as_u64().unwrap())
+                    .collect();
+                assert_eq!(wk, ks, "{case}: the lockstep's switches");
+                let want = signal_rows(&want_dir);
+                assert_eq!(got.len(), want.len(), "{case}: rows");
+                for (a, b) in got[..first_miss].iter().zip(&want) {
+                    assert_eq!(a, b, "{case}: live and lockstep differ at t = {}", a[0]);
+                }
+                if first_miss == got.len() {
+                    assert_eq!(lmax, worst_max(&w), "{case}");
+                }
+                eprintln!(
+                    "{case}: live, switches at k = {ks:?}: max |e| {lmax:.5}, {lsat} saturated; \
+                     the lockstep's rows over {first_miss} of {} cycles",
+                    got.len()
+                );
+                done = true;
+                break;
+            }
+            assert!(
+                done,
+                "{case}: no live run without safe torque reached 200 cycles past its second \
+                 switch before a miss: {tries:?}"
+            );
+        }
+    }
+}
