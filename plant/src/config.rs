@@ -21,7 +21,8 @@
 //! [plant.safety]
 //! budget_us = 1000                     # command k must arrive before t_k + budget
 //! max_misses = 20                      # consecutive misses before the safe torque
-//! safe_damping = 5.0                   # safe torque τ = −D q̇, Nm·s/rad
+//! safe_damping = 5.0                   # safe torque τ = −D q̇, Nm·s/rad, every joint
+//!                                      # (default: D_j = M_jj(q0) / 0.05 s, from the arm)
 //! ```
 
 use serde::Deserialize;
@@ -200,8 +201,10 @@ pub struct SafetyConfig {
     pub budget_us: u64,
     #[serde(default = "default_max_misses")]
     pub max_misses: u32,
-    #[serde(default = "default_damping")]
-    pub safe_damping: f64,
+    /// D of the safe torque τ = −D q̇, Nm·s/rad, one value for every joint. Absent: each
+    /// joint's own, [`crate::setup::SAFE_BRAKE_TIME_S`] of its inertia at q0.
+    #[serde(default)]
+    pub safe_damping: Option<f64>,
 }
 
 impl Default for SafetyConfig {
@@ -209,7 +212,7 @@ impl Default for SafetyConfig {
         Self {
             budget_us: default_budget(),
             max_misses: default_max_misses(),
-            safe_damping: default_damping(),
+            safe_damping: None,
         }
     }
 }
@@ -219,7 +222,4 @@ fn default_budget() -> u64 {
 }
 fn default_max_misses() -> u32 {
     20
-}
-fn default_damping() -> f64 {
-    5.0
 }

@@ -8,6 +8,19 @@ use crate::sim::{ParamSet, SIGNALS, TS};
 use dynamics::{Arm, Engine, Manipulator, ParamError, Planar2, Vector};
 use scenario::trajectory::Trajectory;
 
+/// The time constant of the default safe torque: D_j = M_jj(q0) / this, so a joint alone
+/// comes to rest in about this time, whatever the arm's scale. 50 ms is a drive's dynamic
+/// brake: it stops a joint within a few tenths of a second without chattering (D·Ts/M = 0.02,
+/// far inside the discrete damper's stability bound of 1).
+pub const SAFE_BRAKE_TIME_S: f64 = 0.05;
+
+/// The default safe-torque damping of each joint: its own inertia at `q0` over
+/// [`SAFE_BRAKE_TIME_S`].
+pub fn safe_damping_of<M: Manipulator<N>, const N: usize>(model: &M, q0: &[f64; N]) -> [f64; N] {
+    let m = model.mass(&Vector::<N>::from(*q0));
+    std::array::from_fn(|j| m[(j, j)].max(0.0) / SAFE_BRAKE_TIME_S)
+}
+
 /// A validated plant, ready to run: what [`PlantSim::new`] takes.
 #[derive(Debug, Clone)]
 pub struct PlantSetup<M, const N: usize> {
@@ -67,10 +80,12 @@ impl<const N: usize> PlantSetup<Arm<N>, N> {
             model: arm,
             noise_rms: [[0.0; N]; 3],
             noisy: [false; 3],
-            safe_damping: cfg.safety.safe_damping,
+            safe_damping: [0.0; N],
         };
-        if !(cfg.safety.safe_damping.is_finite() && cfg.safety.safe_damping >= 0.0) {
-            return Err(invalid("safety.safe_damping", "must be finite and >= 0"));
+        if let Some(d) = cfg.safety.safe_damping {
+            if !(d.is_finite() && d >= 0.0) {
+                return Err(invalid("safety.safe_damping", "must be finite and >= 0"));
+            }
         }
         if cfg.safety.max_misses == 0 {
             return Err(invalid("safety.max_misses", "must be >= 1"));
@@ -99,6 +114,10 @@ impl<const N: usize> PlantSetup<Arm<N>, N> {
         let r0 = traj.eval::<N>(0.0);
         let q0 = vecn("q0", &cfg.q0, r0.q)?;
         let qd0 = vecn("qd0", &cfg.qd0, r0.qd)?;
+        params.safe_damping = match cfg.safety.safe_damping {
+            Some(d) => [d; N],
+            None => safe_damping_of(&params.model, &q0),
+        };
 
         // Clean reference signals for the SNR.
         let steps = (duration_s / TS).round().max(1.0) as usize;

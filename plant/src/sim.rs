@@ -35,8 +35,8 @@ pub struct ParamSet<M, const N: usize> {
     pub noise_rms: [[f64; N]; 3],
     /// Which signals have a noise kind other than none (setting an RMS there is refused).
     pub noisy: [bool; 3],
-    /// D of the safe torque τ = −D q̇, Nm·s/rad.
-    pub safe_damping: f64,
+    /// D of the safe torque τ = −D q̇ per joint, Nm·s/rad.
+    pub safe_damping: [f64; N],
 }
 
 impl<M: Manipulator<N>, const N: usize> ParamSet<M, N> {
@@ -53,7 +53,9 @@ impl<M: Manipulator<N>, const N: usize> ParamSet<M, N> {
                 v.push(format!("{s}_NOISE_RMS{}", j + 1));
             }
         }
-        v.push("SAFE_D".into());
+        for j in 0..N {
+            v.push(format!("SAFE_D{}", j + 1));
+        }
         v
     }
 
@@ -62,8 +64,8 @@ impl<M: Manipulator<N>, const N: usize> ParamSet<M, N> {
         if let Some(i) = self.model.param_index(name) {
             return Some(self.model.param(i));
         }
-        if name.eq_ignore_ascii_case("SAFE_D") {
-            return Some(self.safe_damping);
+        if let Some(j) = parse_safe_d::<N>(name) {
+            return Some(self.safe_damping[j]);
         }
         let (s, j) = parse_noise_name::<N>(name)?;
         Some(self.noise_rms[s][j])
@@ -82,7 +84,7 @@ impl<M: Manipulator<N>, const N: usize> ParamSet<M, N> {
             }
             if let Some(i) = out.model.param_index(name) {
                 out.model.set_param_unchecked(i, value);
-            } else if name.eq_ignore_ascii_case("SAFE_D") {
+            } else if name.eq_ignore_ascii_case("SAFE_D") || parse_safe_d::<N>(name).is_some() {
                 if value < 0.0 {
                     return Err(ParamError::OutOfRange {
                         name: name.into(),
@@ -90,7 +92,10 @@ impl<M: Manipulator<N>, const N: usize> ParamSet<M, N> {
                         why: "damping must be >= 0".into(),
                     });
                 }
-                out.safe_damping = value;
+                match parse_safe_d::<N>(name) {
+                    Some(j) => out.safe_damping[j] = value,
+                    None => out.safe_damping = [value; N],
+                }
             } else if let Some((s, j)) = parse_noise_name::<N>(name) {
                 if value < 0.0 {
                     return Err(ParamError::OutOfRange {
@@ -138,6 +143,16 @@ fn parse_noise_name<const N: usize>(name: &str) -> Option<(usize, usize)> {
     None
 }
 
+/// `SAFE_D<j>` (1-based, case-insensitive) → joint index.
+fn parse_safe_d<const N: usize>(name: &str) -> Option<usize> {
+    let rest = name
+        .get(..6)?
+        .eq_ignore_ascii_case("SAFE_D")
+        .then(|| &name[6..])?;
+    let j: usize = rest.parse().ok()?;
+    (1..=N).contains(&j).then(|| j - 1)
+}
+
 /// What the sensors report at t_k.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Measurement<const N: usize> {
@@ -182,7 +197,7 @@ impl<const N: usize> Actuator<N> {
         &mut self,
         cmd: Option<&[f64; N]>,
         qd_meas: &[f64; N],
-        safe_damping: f64,
+        safe_damping: &[f64; N],
     ) -> ([f64; N], u32) {
         let mut fl = 0;
         match cmd {
@@ -204,7 +219,7 @@ impl<const N: usize> Actuator<N> {
                 } else {
                     0.0
                 };
-                tau[j] = -safe_damping * v;
+                tau[j] = -safe_damping[j] * v;
             }
             (tau, fl | flags::SAFE_TORQUE)
         } else {
@@ -378,7 +393,7 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
     pub fn advance(&mut self, cmd: Option<&[f64; N]>) -> u32 {
         let (mut tau, mut fl) =
             self.actuator
-                .decide(cmd, &self.last_qd_meas, self.params.safe_damping);
+                .decide(cmd, &self.last_qd_meas, &self.params.safe_damping);
         // The actuator delivers at most its rating, whatever was asked (the safe torque too).
         for j in 0..N {
             let lim = self.effort[j];
@@ -485,20 +500,54 @@ mod tests {
     }
 
     #[test]
+    fn the_default_safe_damping_is_each_joints_inertia_over_the_brake_time() {
+        // The independent expectation: the planar arm's M(q0) in closed form (dynamics'
+        // planar tests), over 50 ms; a heavier copy of the arm gets a proportionally stiffer brake.
+        let s = setup(&PlantConfig::default());
+        let m = s.params.model.mass(&Vector::<2>::from(s.q0));
+        for j in 0..2 {
+            assert_eq!(s.params.safe_damping[j], m[(j, j)] / 0.05);
+        }
+        assert!(s.params.safe_damping[0] > 4.0 * s.params.safe_damping[1]);
+        let heavy = s
+            .params
+            .with(&[("ZZ1R", 10.0 * s.params.get("ZZ1R").unwrap())])
+            .unwrap();
+        assert_eq!(
+            heavy.safe_damping, s.params.safe_damping,
+            "set at start, not followed"
+        );
+        let mut cfg = PlantConfig::default();
+        cfg.safety.safe_damping = Some(5.0);
+        assert_eq!(setup(&cfg).params.safe_damping, [5.0, 5.0]);
+        cfg.safety.safe_damping = Some(-1.0);
+        let tr = Trajectory::new(&TrajectoryConfig::default()).unwrap();
+        assert!(PlantSetup::planar2(&cfg, &tr, 8.0, 1).is_err());
+        // SAFE_D sets every joint, SAFE_D<j> one
+        let p = s.params.with(&[("SAFE_D", 3.0)]).unwrap();
+        assert_eq!(p.safe_damping, [3.0, 3.0]);
+        let p = p.with(&[("safe_d2", 7.0)]).unwrap();
+        assert_eq!((p.get("SAFE_D1"), p.get("SAFE_D2")), (Some(3.0), Some(7.0)));
+        assert!(p.with(&[("SAFE_D3", 1.0)]).is_err(), "no third joint");
+        assert!(p.with(&[("SAFE_D1", -1.0)]).is_err());
+        assert!(p.names().contains(&"SAFE_D2".to_string()));
+    }
+
+    #[test]
     fn misses_hold_then_fall_back_to_safe_torque_then_resume() {
         let mut a = Actuator::<2>::new(3);
         let qd = [1.0, -2.0];
-        assert_eq!(a.decide(Some(&[5.0, 6.0]), &qd, 2.0), ([5.0, 6.0], 0));
-        assert_eq!(a.decide(None, &qd, 2.0), ([5.0, 6.0], flags::MISSED));
+        assert_eq!(a.decide(Some(&[5.0, 6.0]), &qd, &[2.0; 2]), ([5.0, 6.0], 0));
+        assert_eq!(a.decide(None, &qd, &[2.0; 2]), ([5.0, 6.0], flags::MISSED));
         assert_eq!(
-            a.decide(Some(&[f64::NAN, 0.0]), &qd, 2.0),
+            a.decide(Some(&[f64::NAN, 0.0]), &qd, &[2.0; 2]),
             ([5.0, 6.0], flags::MISSED | flags::BAD_COMMAND)
         );
         assert_eq!(
-            a.decide(None, &qd, 2.0),
+            a.decide(None, &qd, &[2.0; 2]),
             ([-2.0, 4.0], flags::MISSED | flags::SAFE_TORQUE)
         );
-        assert_eq!(a.decide(Some(&[1.0, 1.0]), &qd, 2.0), ([1.0, 1.0], 0));
+        assert_eq!(a.decide(Some(&[1.0, 1.0]), &qd, &[2.0; 2]), ([1.0, 1.0], 0));
         assert_eq!(a.total_misses(), 3);
     }
 

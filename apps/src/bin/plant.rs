@@ -195,6 +195,22 @@ fn run_n<const N: usize>(a: RunArgs, sc: Scenario, traj: Trajectory, spec: ArmSp
         rtc.wait,
         rep.summary()
     );
+    eprintln!(
+        "plant: safe torque after {} consecutive misses: τ = −D q̇, D = {} N·m·s/rad{}",
+        setup.max_misses,
+        setup
+            .params
+            .safe_damping
+            .iter()
+            .map(|d| format!("{d:.4}"))
+            .collect::<Vec<_>>()
+            .join(" / "),
+        if sc.plant.safety.safe_damping.is_none() {
+            " (each joint's inertia at q0 over 50 ms)"
+        } else {
+            ""
+        }
+    );
 
     let wait = CommandWait {
         mode: rtc.wait,

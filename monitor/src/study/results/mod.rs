@@ -16,12 +16,14 @@ mod findings;
 mod mujoco;
 mod scale;
 mod study;
+mod switches;
 mod tables;
 pub use arms::*;
 pub use findings::*;
 pub use mujoco::*;
 pub use scale::*;
 pub use study::*;
+pub use switches::*;
 pub use tables::*;
 
 /// Noise settings of the study.

@@ -356,6 +356,7 @@ The condition number is max|r_ii| / min|r_ii| of the column-scaled QR (a lower b
     }
     md.push_str(&arms_section(dir)?);
     md.push_str(&scale_section(dir)?);
+    md.push_str(&switch_section(dir)?);
     md.push_str(&mujoco_section(dir)?);
     std::fs::write(out, md).map_err(io(out))?;
     Ok((results.len(), wall))
