@@ -4,11 +4,13 @@
 //! answered only once the cycle has installed it, with the k it holds from. The replaced
 //! controllers come back to be dropped here. As with the plant's parameters, there is no
 //! time-out on the hand-over: a set is either installed at the cycle's next boundary or, if the
-//! cycle stops first, reported as not applied.
+//! cycle stops first, reported as not applied. Each installed set is then published on the
+//! deployment's settings-change stream (its k and the TOML it named), which the monitor
+//! reports and records, so that `monitor replay` installs it at the same k.
 
 use controller::settings::{Decision, SettingsDesk, Switch};
 use controller::Controller;
-use protocol::{SettingsRequest, SettingsResponse};
+use protocol::{SettingsChange, SettingsRequest, SettingsResponse};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::sync::Arc;
@@ -86,8 +88,20 @@ fn serve<const N: usize>(
         .server_builder()
         .create()
         .map_err(|e| DeploymentError::iox(format!("settings server of {dep:?}"), e))?;
+    let changes_svc = deployment::pubsub::<SettingsChange>(&node, dep, Role::SettingsChanges)?;
+    let changes = changes_svc
+        .publisher_builder()
+        .create()
+        .map_err(|e| DeploymentError::iox(format!("settings change publisher of {dep:?}"), e))?;
     deployment::secure(dep)?;
     let stopped = "the controller's cycle has stopped";
+    let publish = |k: u64, req: &SettingsRequest| {
+        if let Ok(out) = changes.loan_uninit() {
+            let _ = out
+                .write_payload(SettingsChange { k, text: req.text })
+                .send();
+        }
+    };
     while running.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(2));
         while let Ok(Some(req)) = server.receive() {
@@ -101,10 +115,16 @@ fn serve<const N: usize>(
                         loop {
                             match ack_rx.recv_timeout(Duration::from_millis(100)) {
                                 // the replaced controllers are dropped here, off the cycle
-                                Ok((k, _old)) => break desk.applied(k),
+                                Ok((k, _old)) => {
+                                    publish(k, req.payload());
+                                    break desk.applied(k);
+                                }
                                 Err(_) if running.load(Ordering::Relaxed) => continue,
                                 Err(_) => match ack_rx.try_recv() {
-                                    Ok((k, _old)) => break desk.applied(k),
+                                    Ok((k, _old)) => {
+                                        publish(k, req.payload());
+                                        break desk.applied(k);
+                                    }
                                     Err(_) => break desk.not_applied(stopped, k),
                                 },
                             }

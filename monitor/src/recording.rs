@@ -2,7 +2,7 @@
 //! standard container that Foxglove, PlotJuggler, the `mcap` CLI and Python's `mcap` read.
 //!
 //! One channel per stream (`/ramp/samples`, `/ramp/commands`, `/ramp/telemetry`, `/ramp/truth`)
-//! plus `/ramp/param_changes` and `/ramp/events`; the messages are protobuf ([`crate::schema`],
+//! plus `/ramp/param_changes`, `/ramp/events` and `/ramp/settings_changes` (what replay installs); the messages are protobuf ([`crate::schema`],
 //! `proto/ramp.proto`), each channel's schema the `FileDescriptorSet` of that file. What replay
 //! needs is exact; telemetry and truth are `float` (see the `.proto`).
 //!
@@ -57,8 +57,8 @@ pub enum RecordingError {
 /// The streaming writer.
 pub struct Recorder {
     w: mcap::Writer<BufWriter<File>>,
-    ch: [u16; 6],
-    seq: [u32; 6],
+    ch: [u16; TOPICS.len()],
+    seq: [u32; TOPICS.len()],
     enc: Encoder,
     pub messages: u64,
 }
@@ -82,7 +82,7 @@ impl Recorder {
             .profile("")
             .library("ramp monitor")
             .create(BufWriter::with_capacity(1 << 20, file))?;
-        let mut ch = [0u16; 6];
+        let mut ch = [0u16; TOPICS.len()];
         for i in 0..TOPICS.len() {
             let sid = w.add_schema(SCHEMAS[i], ENCODING, schema::FILE_DESCRIPTOR_SET)?;
             ch[i] = w.add_channel(sid, TOPICS[i], ENCODING, &BTreeMap::new())?;
@@ -99,7 +99,7 @@ impl Recorder {
         Ok(Self {
             w,
             ch,
-            seq: [0; 6],
+            seq: [0; TOPICS.len()],
             enc: Encoder::new(offset_ns),
             messages: 0,
         })
@@ -199,6 +199,7 @@ pub enum Message {
     Truth(pb::Truth),
     ParamChange(pb::ParamChange),
     Event(pb::Event),
+    SettingsChange(pb::SettingsChange),
 }
 
 /// Reads a recording record by record from any `Read`, one decompressed chunk in memory at a
@@ -313,7 +314,8 @@ impl<R: Read> Reader<R> {
                         2 => Message::Telemetry(decode(w, i, &data)?),
                         3 => Message::Truth(decode(w, i, &data)?),
                         4 => Message::ParamChange(decode(w, i, &data)?),
-                        _ => Message::Event(decode(w, i, &data)?),
+                        5 => Message::Event(decode(w, i, &data)?),
+                        _ => Message::SettingsChange(decode(w, i, &data)?),
                     }));
                 }
                 _ => {}
@@ -349,6 +351,7 @@ pub struct Recording {
     pub truth: Vec<pb::Truth>,
     pub param_changes: Vec<pb::ParamChange>,
     pub events: Vec<pb::Event>,
+    pub settings_changes: Vec<pb::SettingsChange>,
     /// Channel topic → (schema name, schema encoding, message encoding).
     pub channels: BTreeMap<String, (String, String, String)>,
     /// Every message in file order.
@@ -369,6 +372,7 @@ impl Recording {
                 Message::Truth(x) => r.truth.push(x.clone()),
                 Message::ParamChange(x) => r.param_changes.push(*x),
                 Message::Event(x) => r.events.push(x.clone()),
+                Message::SettingsChange(x) => r.settings_changes.push(x.clone()),
             }
             r.messages.push(m);
         }

@@ -24,23 +24,25 @@ pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "
 pub const ENCODING: &str = "protobuf";
 
 /// The stream topics, in channel order.
-pub const TOPICS: [&str; 6] = [
+pub const TOPICS: [&str; 7] = [
     "/ramp/samples",
     "/ramp/commands",
     "/ramp/telemetry",
     "/ramp/truth",
     "/ramp/param_changes",
     "/ramp/events",
+    "/ramp/settings_changes",
 ];
 
 /// The message type of each topic (the protobuf full name, which is the schema name).
-pub const SCHEMAS: [&str; 6] = [
+pub const SCHEMAS: [&str; 7] = [
     "ramp.Sample",
     "ramp.Command",
     "ramp.Telemetry",
     "ramp.Truth",
     "ramp.ParamChange",
     "ramp.Event",
+    "ramp.SettingsChange",
 ];
 
 fn joints(n: u32) -> usize {
@@ -162,6 +164,17 @@ impl pb::Truth {
     }
 }
 
+impl pb::SettingsChange {
+    /// The wire's change (its text up to the first zero byte).
+    pub fn of(c: &protocol::SettingsChange) -> Self {
+        Self {
+            k: c.k,
+            t: c.k as f64 * protocol::PERIOD_S,
+            text: protocol::read_str(&c.text).to_string(),
+        }
+    }
+}
+
 /// A message on its way to the recording and the live view, as the monitor received it.
 #[derive(Debug, Clone)]
 pub enum Wire {
@@ -171,6 +184,7 @@ pub enum Wire {
     Truth(Truth),
     ParamChange(pb::ParamChange),
     Event(pb::Event),
+    SettingsChange(pb::SettingsChange),
 }
 
 /// One encoded message: its topic (index into [`TOPICS`]), its MCAP log and publish times (wall
@@ -268,6 +282,10 @@ impl Encoder {
             Wire::Event(e) => {
                 let log = self.log_of_k(e.k, 0);
                 self.put(e, 5, log, log)
+            }
+            Wire::SettingsChange(c) => {
+                let log = self.log_of_k(c.k, 0);
+                self.put(c, 6, log, log)
             }
         }
     }

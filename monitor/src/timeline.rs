@@ -80,6 +80,38 @@ pub fn one_line(t: &toml::Table) -> String {
     out.join("; ")
 }
 
+/// The report's controller changes: each switch the telemetry flagged (k, t: the first
+/// command under the new settings), with the settings the controller published for it
+/// ([`one_line`] of its TOML): the last published change that holds from k or before and is
+/// not taken by an earlier switch. Where none was received (a monitor that attached after it, a
+/// controller of an earlier version) the line says so.
+pub fn controller_changes(
+    flagged: &[crate::events::SettingsChange],
+    published: &[(u64, String)],
+) -> Vec<(u64, f64, String)> {
+    let mut published: Vec<&(u64, String)> = published.iter().collect();
+    published.sort_by_key(|(k, _)| *k);
+    let mut next = 0;
+    flagged
+        .iter()
+        .map(|c| {
+            let mut found = None;
+            while next < published.len() && published[next].0 <= c.k {
+                found = Some(&published[next].1);
+                next += 1;
+            }
+            let text = match found {
+                Some(t) => match toml::from_str::<toml::Table>(t) {
+                    Ok(table) => one_line(&table),
+                    Err(e) => format!("settings not readable: {e}"),
+                },
+                None => "settings not received".to_string(),
+            };
+            (c.k, c.t, text)
+        })
+        .collect()
+}
+
 /// The report's line for an entry's plant parameters (`A` = [`ParamResponse`]) or controller
 /// settings ([`SettingsResponse`]).
 pub fn describe<A: Acked>(e: &TimelineEntry, outcome: Sent<'_, A>, error: &str) -> String {
@@ -103,6 +135,41 @@ pub fn describe<A: Acked>(e: &TimelineEntry, outcome: Sent<'_, A>, error: &str) 
 mod tests {
     use super::*;
     use protocol::write_str;
+
+    #[test]
+    fn controller_changes_take_the_published_settings_of_their_k() {
+        use crate::events::SettingsChange;
+        let flagged = [
+            SettingsChange { k: 1002, t: 1.002 },
+            SettingsChange { k: 1500, t: 1.5 },
+            SettingsChange { k: 2000, t: 2.0 },
+        ];
+        let published = [
+            (1500, "scheme = \"mf\"\n".to_string()),
+            (1002, "scheme = \"tdc\"\n[gains]\npole = 15.0\n".to_string()),
+            (2000, "scheme = [".to_string()),
+        ];
+        let c = controller_changes(&flagged, &published);
+        assert_eq!(
+            c[0],
+            (1002, 1.002, "gains.pole = 15.0; scheme = \"tdc\"".into())
+        );
+        assert_eq!(c[1], (1500, 1.5, "scheme = \"mf\"".into()));
+        assert!(c[2].2.starts_with("settings not readable"), "{}", c[2].2);
+        let c = controller_changes(&flagged[..1], &[]);
+        assert_eq!(c[0].2, "settings not received");
+        // a switch answered a few cycles after the k it holds from takes that change; one
+        // published after its k is not its own
+        let c = controller_changes(
+            &flagged[..2],
+            &[
+                (999, "scheme = \"tdc\"".into()),
+                (1501, "scheme = \"pid\"".into()),
+            ],
+        );
+        assert_eq!(c[0].2, "scheme = \"tdc\"");
+        assert_eq!(c[1].2, "settings not received");
+    }
 
     #[test]
     fn an_entry_is_sent_four_cycles_ahead() {

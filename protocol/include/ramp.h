@@ -248,4 +248,15 @@ _Static_assert(offsetof(ramp_SettingsResponse, effective_k) == 16, "ramp_Setting
 _Static_assert(offsetof(ramp_SettingsResponse, reason) == 24, "ramp_SettingsResponse.reason");
 _Static_assert(offsetof(ramp_SettingsResponse, text) == 536, "ramp_SettingsResponse.text");
 
+/* iceoryx2 type name: "ramp::SettingsChange/v1" */
+#define RAMP_TYPE_NAME_SETTINGSCHANGE "ramp::SettingsChange/v1"
+typedef struct ramp_SettingsChange {
+    uint64_t k;
+    uint8_t text[4096];
+} ramp_SettingsChange;
+_Static_assert(sizeof(ramp_SettingsChange) == 4104, "ramp_SettingsChange size");
+_Static_assert(_Alignof(ramp_SettingsChange) == 8, "ramp_SettingsChange alignment");
+_Static_assert(offsetof(ramp_SettingsChange, k) == 0, "ramp_SettingsChange.k");
+_Static_assert(offsetof(ramp_SettingsChange, text) == 8, "ramp_SettingsChange.text");
+
 #endif /* RAMP_H */

@@ -107,6 +107,9 @@ pub fn layouts() -> Vec<TypeLayout> {
             effective_k: "uint64_t" s(), reason: "uint8_t" d(REASON_LEN),
             text: "uint8_t" d(SETTINGS_LEN),
         ]),
+        layout!(SettingsChange, [
+            k: "uint64_t" s(), text: "uint8_t" d(SETTINGS_LEN),
+        ]),
     ]
 }
 

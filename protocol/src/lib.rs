@@ -326,6 +326,29 @@ pub struct SettingsResponse {
     pub text: [u8; SETTINGS_LEN],
 }
 
+/// A settings change as the controller installed it (controller → monitor): the TOML the set
+/// named (not the whole `[controller]`: a change that does not name `initial_m` keeps the M̄ in
+/// force), holding from sample k. The monitor records it, so that `monitor replay` installs
+/// the same change at the same k.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("ramp::SettingsChange/v1")]
+pub struct SettingsChange {
+    /// The first sample k observed under the new settings.
+    pub k: u64,
+    /// The keys and values of the set, as TOML, UTF-8, zero padded.
+    pub text: [u8; SETTINGS_LEN],
+}
+
+impl Default for SettingsChange {
+    fn default() -> Self {
+        Self {
+            k: 0,
+            text: [0; SETTINGS_LEN],
+        }
+    }
+}
+
 impl Default for SettingsRequest {
     fn default() -> Self {
         Self {

@@ -431,3 +431,105 @@ fn switches_to_tdc_and_adrc_and_back_run_live_as_in_lockstep_on_two_arms() {
         }
     }
 }
+
+/// `monitor replay DIR`: its exit status and stdout.
+fn replay(dir: &std::path::Path) -> (bool, String) {
+    let r = run(
+        "monitor replay",
+        Command::new(bin("monitor")).arg("replay").arg(dir),
+        SECS(120),
+    );
+    (
+        r.status.success(),
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&r.stdout),
+            String::from_utf8_lossy(&r.stderr)
+        ),
+    )
+}
+
+/// The count `replay: … {n} {what}` of a replay's first line.
+fn replay_count(text: &str, what: &str) -> u64 {
+    let line = text.lines().next().unwrap_or("");
+    line.split(", ")
+        .find_map(|part| {
+            part.trim()
+                .strip_suffix(what)?
+                .split_whitespace()
+                .last()?
+                .parse()
+                .ok()
+        })
+        .unwrap_or_else(|| panic!("no {what:?} in {line:?}"))
+}
+
+#[test]
+fn a_run_with_scheme_switches_and_a_gain_change_replays_bit_exact_live_and_lockstep() {
+    // The recording holds each settings change as the controller installed it (its k and the
+    // TOML it named) and replay installs it there: every command of the run is recomputed,
+    // through the switches, bit for bit. The report names each change in the same words live
+    // and in lockstep.
+    let _one = one_loop();
+    let dir = tmp("ctlreplay");
+    let dep = deployment("ctlreplay");
+    let scen = plain_scenario(
+        &dir,
+        "replayed",
+        &dep,
+        3.5,
+        "[[timeline]]\nt = 1.0\ncontroller = { scheme = \"tdc\" }\n\
+         [[timeline]]\nt = 2.0\ncontroller = { scheme = \"mf\", gains = { pole = 15.0 } }\n\
+         [[timeline]]\nt = 2.8\ncontroller = { gains = { pole = 25.0 } }\n",
+    );
+    let sim_dir = dir.join("sim");
+    let o = Command::new(bin("monitor"))
+        .args(["sim", "--no-plots", "--record"])
+        .arg(&scen)
+        .arg("--out")
+        .arg(&sim_dir)
+        .output_within(300);
+    assert!(o.status.success(), "{}", text(&o));
+    let (ok, out) = replay(&sim_dir);
+    assert!(ok, "{out}");
+    assert!(out.contains("replay: identical"), "{out}");
+    assert_eq!(replay_count(&out, "commands compared"), 3500, "{out}");
+    assert_eq!(replay_count(&out, "settings changes"), 3, "{out}");
+    let words = |d: &std::path::Path| -> Vec<String> {
+        summary(d)["controller_changes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c[2].as_str().unwrap().to_string())
+            .collect()
+    };
+    let want = words(&sim_dir);
+    assert_eq!(
+        want,
+        [
+            "scheme = \"tdc\"",
+            "gains.pole = 15.0; scheme = \"mf\"",
+            "gains.pole = 25.0"
+        ]
+    );
+    let live_dir = dir.join("live");
+    let o = spawn_monitor_run(&scen, &live_dir, SECS(90)).wait();
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(words(&live_dir), want, "the same words live");
+    let (ok, out) = replay(&live_dir);
+    assert!(ok, "{out}");
+    assert!(out.contains("replay: identical"), "{out}");
+    assert_eq!(replay_count(&out, "settings changes"), 3, "{out}");
+    let answered = replay_count(&out, "answered cycles");
+    // every answered cycle whose command the monitor recorded is compared
+    let rec = monitor::recording::Recording::open(&live_dir.join("recording.mcap")).unwrap();
+    assert_eq!(
+        replay_count(&out, "commands compared"),
+        rec.commands.len() as u64,
+        "{out}"
+    );
+    assert!(answered >= 3400, "{out}");
+    assert_eq!(rec.settings_changes.len(), 3);
+    let left = leftovers(&dep);
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

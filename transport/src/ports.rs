@@ -12,7 +12,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use protocol::{Command, Sample, Telemetry, Truth};
+use protocol::{Command, Sample, SettingsChange, Telemetry, Truth};
 use rt::WaitMode;
 
 /// A subscriber of a deployment stream.
@@ -200,17 +200,20 @@ impl ControllerPorts {
     }
 }
 
-/// The monitor's ports: a subscriber on each of the four streams, a second deep.
+/// The monitor's ports: a subscriber on each of the four streams, a second deep, and one on
+/// the controller's settings changes.
 pub struct MonitorPorts {
     pub samples: Sub<Sample>,
     pub commands: Sub<Command>,
     pub telemetry: Sub<Telemetry>,
     pub truth: Sub<Truth>,
+    pub settings_changes: Sub<SettingsChange>,
     _services: (
         PubSub<Sample>,
         PubSub<Command>,
         PubSub<Telemetry>,
         PubSub<Truth>,
+        PubSub<SettingsChange>,
     ),
     _node: Node<ipc::Service>,
 }
@@ -223,22 +226,30 @@ impl MonitorPorts {
         let c = deployment::pubsub::<Command>(&node, dep, Role::Commands)?;
         let t = deployment::pubsub::<Telemetry>(&node, dep, Role::Telemetry)?;
         let g = deployment::pubsub::<Truth>(&node, dep, Role::Truth)?;
-        fn sub<T: std::fmt::Debug + ZeroCopySend>(
+        let x = deployment::pubsub::<SettingsChange>(&node, dep, Role::SettingsChanges)?;
+        fn sub_of<T: std::fmt::Debug + ZeroCopySend>(
             dep: &str,
             svc: &PubSub<T>,
             what: &str,
+            buffer: usize,
         ) -> Result<Sub<T>, DeploymentError> {
             svc.subscriber_builder()
-                .buffer_size(MONITOR_BUFFER)
+                .buffer_size(buffer)
                 .create()
                 .map_err(|e| port_err(dep, what, e))
         }
         let ports = Self {
-            samples: sub(dep, &s, "sample subscriber")?,
-            commands: sub(dep, &c, "command subscriber")?,
-            telemetry: sub(dep, &t, "telemetry subscriber")?,
-            truth: sub(dep, &g, "truth subscriber")?,
-            _services: (s, c, t, g),
+            samples: sub_of(dep, &s, "sample subscriber", MONITOR_BUFFER)?,
+            commands: sub_of(dep, &c, "command subscriber", MONITOR_BUFFER)?,
+            telemetry: sub_of(dep, &t, "telemetry subscriber", MONITOR_BUFFER)?,
+            truth: sub_of(dep, &g, "truth subscriber", MONITOR_BUFFER)?,
+            settings_changes: sub_of(
+                dep,
+                &x,
+                "settings change subscriber",
+                deployment::SETTINGS_CHANGE_BUFFER,
+            )?,
+            _services: (s, c, t, g, x),
             _node: node,
         };
         deployment::secure(dep)?;

@@ -3,7 +3,7 @@
 //! ([`monitor::live::liveness`]), records, and writes the report. The decisions are the monitor
 //! library's (join, liveness, events, signals, report); this is their wiring to the ports.
 
-use super::beside::{FloorThread, SettingsReader};
+use super::beside::FloorThread;
 use super::dashboard;
 use super::offline::{setup_block, write_reports};
 use anyhow::{anyhow, bail, Context, Result};
@@ -190,7 +190,8 @@ struct Observed<'a> {
     first_t: Option<f64>,
     /// Scheduling of the peers as the kernel applied it, read at the first cycle.
     sched: Vec<(String, String)>,
-    settings: SettingsReader,
+    /// (k, TOML) of each settings change the controller published.
+    settings: Vec<(u64, String)>,
 }
 
 impl Observed<'_> {
@@ -226,6 +227,11 @@ impl Observed<'_> {
             self.record(Wire::Telemetry(*t));
             live.telemetry(now);
         }
+        while let Ok(Some(x)) = ports.settings_changes.receive() {
+            let change = monitor::schema::pb::SettingsChange::of(&x);
+            self.settings.push((change.k, change.text.clone()));
+            self.record(Wire::SettingsChange(change));
+        }
         while let Ok(Some(g)) = ports.truth.receive() {
             self.timing.seq[3].see(g.k);
             self.joiner.push_truth(&g);
@@ -258,7 +264,6 @@ impl Observed<'_> {
             }
         }
         self.changes_sent = self.events.changes.len();
-        self.settings.see(&self.events);
         self.sink.push(&signals::row_of(&c, t), &self.events);
     }
 
@@ -342,7 +347,7 @@ pub fn attach(
         changes_sent: 0,
         first_t: None,
         sched: Vec::new(),
-        settings: SettingsReader::start(dep),
+        settings: Vec::new(),
     };
     let tty = std::io::stdout().is_terminal() && std::env::var_os("RAMP_PLAIN").is_none();
     // The panel is sized for the arm's joints, so it starts with the first joined row.
@@ -518,7 +523,8 @@ fn report_attached(
     let tracking = (sink.judged > 0).then(|| sink.acc.finish());
     let mut summary = report::summarize(&a.scenario, setup, &obs.timing, changes, tracking);
     summary.budget_us = a.budget_us;
-    summary.controller_changes = obs.settings.finish(&obs.events);
+    summary.controller_changes =
+        monitor::timeline::controller_changes(&obs.events.controller_changes, &obs.settings);
     summary.events = Some(obs.events.clone());
     summary.failure = failed.clone();
     write_reports(&a.out, &summary)?;

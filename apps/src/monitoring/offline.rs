@@ -82,7 +82,23 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     csv.send(batch);
     events.close();
     let wall = t0.elapsed().as_secs_f64();
+    // each controller change as the controller process publishes it: the TOML it named
+    let published: Vec<(u64, String)> = run
+        .controller_changes
+        .iter()
+        .map(|(k, i)| {
+            let c = p.timeline[*i].1.controller.clone().unwrap_or_default();
+            (*k, toml::to_string(&c).unwrap_or_default())
+        })
+        .collect();
     if let Some(mut r) = rec.take() {
+        for (k, text) in &published {
+            r.put(&Wire::SettingsChange(monitor::schema::pb::SettingsChange {
+                k: *k,
+                t: *k as f64 * PERIOD_S,
+                text: text.clone(),
+            }))?;
+        }
         for (epoch, (k, _)) in (0u64..).zip(&run.changes) {
             r.put(&Wire::ParamChange(monitor::schema::pb::ParamChange {
                 k: *k,
@@ -135,14 +151,8 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
         .collect();
     let timing = Timing::default();
     let mut summary = report::summarize(&p.name, setup_block(&[]), &timing, changes, Some(s));
-    summary.controller_changes = run
-        .controller_changes
-        .iter()
-        .map(|(k, i)| {
-            let c = p.timeline[*i].1.controller.clone().unwrap_or_default();
-            (*k, *k as f64 * PERIOD_S, monitor::timeline::one_line(&c))
-        })
-        .collect();
+    summary.controller_changes =
+        monitor::timeline::controller_changes(&events.controller_changes, &published);
     summary.cycles = run.cycles;
     summary.duration_s = run.cycles as f64 * PERIOD_S;
     summary.metrics.clear();

@@ -8,6 +8,12 @@
 //! that cannot be replayed exactly says why instead of comparing: it starts after the plant's
 //! k = 0 (an attach to a running loop), or samples are missing from it (the monitor fell behind).
 //!
+//! Controller settings changes (`controller set`, the timeline's `controller = { … }`) are
+//! installed at the k the controller installed them, from the recording's
+//! `/ramp/settings_changes`. A recording whose telemetry flags a switch that it holds no change
+//! for (made before that channel existed, or by a monitor that attached after the switch) is
+//! replayed up to that switch and says so.
+//!
 //! Samples the controller itself never saw (its 64-sample queue overflowed during a stall: the
 //! oldest are dropped) are skipped: the telemetry of the next answered cycle says how many were
 //! lost (`lost`) and how many it received after that gap (`after_gap`), which places the gap.
@@ -45,6 +51,8 @@ pub struct ReplayReport {
     pub first: Vec<Diff>,
     /// Plant restarts the session followed.
     pub restarts: usize,
+    /// Controller settings changes installed at their k.
+    pub settings_changes: usize,
     /// Recorded samples the controller never received (its queue overflowed), skipped.
     pub unseen: usize,
     /// Why the replay stopped before the end, if it did.
@@ -59,8 +67,8 @@ impl ReplayReport {
 
     pub fn text(&self) -> String {
         let mut s = format!(
-            "replay: {} samples ({} the controller never received), {} answered cycles, {} commands compared, {} differ, {} plant restarts\n",
-            self.samples, self.unseen, self.controls, self.compared, self.differ, self.restarts
+            "replay: {} samples ({} the controller never received), {} answered cycles, {} commands compared, {} differ, {} plant restarts, {} settings changes\n",
+            self.samples, self.unseen, self.controls, self.compared, self.differ, self.restarts, self.settings_changes
         );
         for d in &self.first {
             s.push_str(&format!(
@@ -165,6 +173,10 @@ impl RunOf {
 struct Index {
     answered: Vec<Vec<u64>>,
     gaps: BTreeMap<(usize, u64), (u32, u32)>,
+    /// (run, k) → the TOML of the settings change that holds from sample k.
+    settings: BTreeMap<(usize, u64), String>,
+    /// The first switch the telemetry flags with no recorded change at or before it.
+    missing_settings: Option<(usize, u64)>,
 }
 
 impl Index {
@@ -173,6 +185,8 @@ impl Index {
     ) -> Result<Self, RecordingError> {
         let mut ix = Index::default();
         let (mut cmd_run, mut tel_run) = (RunOf::default(), RunOf::default());
+        let mut sample_run = RunOf::default();
+        let mut flagged = Vec::new();
         for m in msgs {
             match m? {
                 Message::Command(c) => ix.set(cmd_run.key(c.k)),
@@ -182,9 +196,36 @@ impl Index {
                     if t.lost > 0 {
                         ix.gaps.insert(key, (t.lost, t.after_gap));
                     }
+                    if t.flags & protocol::flags::SETTINGS_CHANGE != 0 {
+                        flagged.push(key);
+                    }
+                }
+                Message::Sample(x) => {
+                    sample_run.key(x.k);
+                }
+                // published a few cycles after its k: it belongs to the plant run of the
+                // samples around it
+                Message::SettingsChange(c) => {
+                    ix.settings.insert((sample_run.run, c.k), c.text);
                 }
                 _ => {}
             }
+        }
+        // every flagged switch needs a change at or before it, after the previous switch
+        let mut after: Option<(usize, u64)> = None;
+        for key in flagged {
+            let from = after.map_or((key.0, 0), |a| {
+                if a.0 == key.0 {
+                    (a.0, a.1 + 1)
+                } else {
+                    (key.0, 0)
+                }
+            });
+            if ix.settings.range(from..=key).next().is_none() {
+                ix.missing_settings = Some(key);
+                break;
+            }
+            after = Some(key);
         }
         Ok(ix)
     }
@@ -326,6 +367,25 @@ fn drive<const N: usize>(
                 }
                 prev = Some(sr.k);
                 let key = sample_run.key(sr.k);
+                if idx.missing_settings == Some(key) {
+                    r.incomplete = Some(format!(
+                        "the controller's settings changed at k = {} and the recording holds no \
+                         such change (recorded before settings changes were, or by a monitor \
+                         attached after it): replayed up to there",
+                        sr.k
+                    ));
+                    break;
+                }
+                if let Some(text) = idx.settings.get(&key) {
+                    let installed = toml::from_str::<toml::Table>(text)
+                        .map_err(|e| e.to_string())
+                        .and_then(|t| s.reconfigure(&t).map_err(|e| e.to_string()));
+                    if let Err(e) = installed {
+                        r.incomplete = Some(format!("the settings change at k = {}: {e}", sr.k));
+                        break;
+                    }
+                    r.settings_changes += 1;
+                }
                 if idx.unseen(key) {
                     r.unseen += 1;
                     continue;
@@ -522,6 +582,100 @@ mod tests {
             .incomplete
             .unwrap()
             .contains("starts at k = 5"));
+    }
+
+    /// A recording with settings changes as the process makes one: at `at` the cycle installs
+    /// `text` (a `controller set`) before observing that sample, and the settings thread
+    /// publishes the change a few cycles later, after the samples of k.
+    fn recorded_with_changes(changes: &[(u64, &str)], publish: bool) -> Vec<Message> {
+        let mut s = session("window_s = 0.05");
+        let mut rec = Vec::new();
+        let mut late = Vec::new();
+        for k in 0..600u64 {
+            if let Some((_, text)) = changes.iter().find(|(at, _)| *at == k) {
+                let at = s.reconfigure(&toml::from_str(text).unwrap()).unwrap();
+                assert_eq!(at, k);
+                late.push((
+                    k + 3,
+                    pb::SettingsChange {
+                        k,
+                        t: k as f64 * 1e-3,
+                        text: text.to_string(),
+                    },
+                ));
+            }
+            let smp = sample(k);
+            rec.push(Message::Sample(pb::Sample::of(&smp)));
+            s.take(&wire::observation::<2>(&smp).unwrap(), 0);
+            answer(&mut s, &mut rec, true);
+            if publish {
+                while let Some(i) = late.iter().position(|(when, _)| *when == k) {
+                    rec.push(Message::SettingsChange(late.remove(i).1));
+                }
+            }
+        }
+        rec
+    }
+
+    #[test]
+    fn settings_changes_are_installed_at_their_k_and_a_recording_without_them_says_so() {
+        let changes = [
+            (150, "scheme = \"tdc\""),
+            (300, "gains.pole = 15.0"),
+            (450, "scheme = \"mf\""),
+        ];
+        let rec = recorded_with_changes(&changes, true);
+        let r = replay_with(&rec, "window_s = 0.05");
+        assert!(r.ok(), "{}", r.text());
+        assert_eq!((r.compared, r.settings_changes), (600, 3));
+        // the independent check that the changes matter: the commands differ from k = 150 on
+        // when they are not installed
+        let mut plain = rec.clone();
+        plain.retain(|m| !matches!(m, Message::SettingsChange(_)));
+        let r = replay_with(&plain, "window_s = 0.05");
+        assert!(!r.ok());
+        assert_eq!(r.compared, 150, "{}", r.text());
+        assert!(
+            r.incomplete
+                .as_deref()
+                .unwrap()
+                .contains("settings changed at k = 150"),
+            "{}",
+            r.text()
+        );
+        // one change of three lost: replayed up to it
+        let mut two = rec.clone();
+        two.retain(|m| !matches!(m, Message::SettingsChange(c) if c.k == 300));
+        let r = replay_with(&two, "window_s = 0.05");
+        assert_eq!(
+            (r.compared, r.differ, r.settings_changes),
+            (300, 0, 1),
+            "{}",
+            r.text()
+        );
+        assert!(
+            r.incomplete.as_deref().unwrap().contains("k = 300"),
+            "{}",
+            r.text()
+        );
+        // a change the replay cannot install is reported, not skipped
+        let mut bad = rec;
+        for m in bad.iter_mut() {
+            if let Message::SettingsChange(c) = m {
+                if c.k == 300 {
+                    c.text = "gains.pole = -1.0".into();
+                }
+            }
+        }
+        let r = replay_with(&bad, "window_s = 0.05");
+        assert!(
+            r.incomplete
+                .as_deref()
+                .unwrap()
+                .contains("the settings change at k = 300"),
+            "{}",
+            r.text()
+        );
     }
 
     #[test]

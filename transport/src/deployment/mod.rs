@@ -54,6 +54,9 @@ pub const TOKEN_FILE: &str = "token";
 /// Subscriber buffer of every stream (a second of samples), and most subscribers per stream.
 pub const SUBSCRIBER_BUFFER: usize = 1024;
 pub const MAX_SUBSCRIBERS: usize = 8;
+/// Settings changes a subscriber keeps queued: a change is 4 KiB and a person or a timeline
+/// makes a few a second at most, so a monitor that looks every 5 ms never loses one.
+pub const SETTINGS_CHANGE_BUFFER: usize = 16;
 /// The deployment's iceoryx2 config file, in its root directory.
 pub const CONFIG_FILE: &str = "iceoryx2.toml";
 
@@ -72,6 +75,8 @@ pub enum Role {
     Params,
     /// CLI / launcher → controller: [`crate::SettingsRequest`] / [`crate::SettingsResponse`].
     Settings,
+    /// controller → monitor: [`crate::SettingsChange`], each settings change as installed.
+    SettingsChanges,
     /// Event: the plant published a sample.
     SampleReady,
     /// Event: the controller published a command.
@@ -87,6 +92,7 @@ impl Role {
             Role::Truth => "truth",
             Role::Params => "params",
             Role::Settings => "settings",
+            Role::SettingsChanges => "settings_changes",
             Role::SampleReady => "sample_ready",
             Role::CommandReady => "command_ready",
         }

@@ -29,11 +29,16 @@ pub fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
     dep: &str,
     role: Role,
 ) -> Result<PubSub<T>, DeploymentError> {
+    // the settings changes are 4 KiB each and rare: a second of them is never needed
+    let buffer = match role {
+        Role::SettingsChanges => SETTINGS_CHANGE_BUFFER,
+        _ => SUBSCRIBER_BUFFER,
+    };
     let name = service_name(dep, role)?;
     retry_in_creation(|| {
         node.service_builder(&name)
             .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_buffer_size(buffer)
             .enable_safe_overflow(true)
             .max_subscribers(MAX_SUBSCRIBERS)
             .open_or_create()

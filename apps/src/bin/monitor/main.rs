@@ -33,8 +33,9 @@ enum Cmd {
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
-        /// Also write recording.mcap (the four streams of every cycle, as a live run records
-        /// them, timing fields 0), which `monitor replay` replays.
+        /// Also write recording.mcap (the four streams of every cycle and the settings
+        /// changes, as a live run records them, timing fields 0), which `monitor replay`
+        /// replays.
         #[arg(long)]
         record: bool,
     },
