@@ -187,7 +187,7 @@ fn run_sim<M: dynamics::Manipulator<N>, const N: usize>(
                 (None, false) => 0,
             };
             let mut sim = dynamics::mujoco::MjSim::<N>::new(p, &q0.into(), &qd0.into(), n);
-            if let Some(c) = model.chain() {
+            if let Some(c) = dynamics::arm::chain_of(&model) {
                 sim.set_payload(&c.payload);
                 sim.set_joints(&c.links);
             }

@@ -34,6 +34,7 @@
 //! ([`crate::commission`]) that measures 1/(M⁻¹)_jj of every joint from its response to small
 //! coded torque probes, then closes. Given, it skips commissioning.
 
+pub use crate::scheme::shared::{Prefilter, StepBound};
 pub use crate::scheme::{Scheme, SchemeConfig};
 use serde::{Deserialize, Serialize};
 
@@ -210,28 +211,6 @@ impl Serialize for ControllerConfig {
     }
 }
 
-/// Bounds of the estimation increase step per 1 ms cycle.
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct StepBound {
-    #[serde(default = "d_m")]
-    pub m: f64,
-    #[serde(default = "d_n0")]
-    pub n0: f64,
-    #[serde(default = "d_n1")]
-    pub n1: f64,
-}
-
-impl Default for StepBound {
-    fn default() -> Self {
-        Self {
-            m: d_m(),
-            n0: d_n0(),
-            n1: d_n1(),
-        }
-    }
-}
-
 /// Gains by pole placement or given directly.
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Default)]
 #[serde(deny_unknown_fields)]
@@ -262,30 +241,8 @@ pub enum VelocityConfig {
     },
 }
 
-/// `prefilter = { cutoff_hz = 40, order = 4 }`: a Butterworth low-pass on q and τ, the same on
-/// both so the model still holds ([`crate::filter`]).
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Prefilter {
-    pub cutoff_hz: f64,
-    #[serde(default = "d_order")]
-    pub order: usize,
-}
-
-fn d_order() -> usize {
-    4
-}
 fn default_integral_limit() -> f64 {
     1.0
-}
-fn d_m() -> f64 {
-    0.02
-}
-fn d_n0() -> f64 {
-    0.5
-}
-fn d_n1() -> f64 {
-    10.0
 }
 fn d_cut() -> f64 {
     30.0
@@ -325,7 +282,7 @@ mod tests {
 
     #[test]
     fn the_table_round_trips_for_every_scheme() {
-        for s in Scheme::ALL {
+        for &s in Scheme::ALL {
             let c = parse(&format!("scheme = \"{}\"\ninitial_m = [2, 3]", s.name())).unwrap();
             assert_eq!(c.kind(), s);
             assert_eq!(ControllerConfig::from_table(c.to_table()).unwrap(), c);

@@ -19,14 +19,7 @@ use nalgebra::{SMatrix, SVector};
 use protocol::flags;
 use scenario::trajectory::Trajectory;
 
-/// One sample as the controller sees it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Observation<const N: usize> {
-    pub k: u64,
-    pub q: [f64; N],
-    pub qd: [f64; N],
-    pub tau: [f64; N],
-}
+pub use crate::observation::Observation;
 
 /// Command k and everything telemetry reports about it.
 #[derive(Debug, Clone, Copy, PartialEq)]

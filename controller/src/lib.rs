@@ -10,6 +10,7 @@ pub mod estimator;
 pub mod filter;
 pub mod law;
 pub mod mf;
+pub mod observation;
 pub mod scheme;
 pub mod session;
 pub mod settings;

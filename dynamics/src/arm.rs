@@ -34,6 +34,17 @@ fn mat_n<const N: usize>(m: Matrix<2>) -> Matrix<N> {
     Matrix::<N>::from_fn(|i, j| m.get((i, j)).copied().unwrap_or(0.0))
 }
 
+/// The serial chain a model is (an [`Arm::Chain`] or a [`SerialChain`] itself), or None:
+/// what an engine other than the built-in one reads the hot-swapped parameters from.
+pub fn chain_of<M: Manipulator<N>, const N: usize>(m: &M) -> Option<&SerialChain<N>> {
+    let any = m.as_any();
+    match any.downcast_ref::<Arm<N>>() {
+        Some(Arm::Chain(c)) => Some(c),
+        Some(Arm::Planar2(_)) => None,
+        None => any.downcast_ref::<SerialChain<N>>(),
+    }
+}
+
 impl<const N: usize> Manipulator<N> for Arm<N> {
     fn param_names(&self) -> &'static [&'static str] {
         match self {
@@ -66,12 +77,6 @@ impl<const N: usize> Manipulator<N> for Arm<N> {
         match self {
             Arm::Planar2(p) => mat_n(p.mass(&to2(q))),
             Arm::Chain(c) => c.mass(q),
-        }
-    }
-    fn chain(&self) -> Option<&SerialChain<N>> {
-        match self {
-            Arm::Planar2(_) => None,
-            Arm::Chain(c) => Some(c),
         }
     }
     fn effort_limits(&self) -> Vector<N> {

@@ -29,7 +29,7 @@ pub enum ParamError {
 }
 
 /// An n-joint rigid-body model.
-pub trait Manipulator<const N: usize>: Copy + Send + std::fmt::Debug {
+pub trait Manipulator<const N: usize>: Copy + Send + std::fmt::Debug + 'static {
     /// The model's parameter names, in a stable order.
     fn param_names(&self) -> &'static [&'static str];
     /// The value of a parameter by index into [`Self::param_names`].
@@ -54,10 +54,13 @@ pub trait Manipulator<const N: usize>: Copy + Send + std::fmt::Debug {
             Vector::<N>::repeat(f64::INFINITY),
         )
     }
-    /// The serial chain this model is (None: another kind of model): what an engine other
-    /// than the built-in one reads the hot-swapped parameters from.
-    fn chain(&self) -> Option<&crate::chain::SerialChain<N>> {
-        None
+    /// The model as `Any`, so that an engine other than the built-in one can ask whether it is
+    /// a serial chain ([`crate::arm::chain_of`]) without this trait naming every kind of model.
+    fn as_any(&self) -> &dyn std::any::Any
+    where
+        Self: Sized,
+    {
+        self
     }
     /// Q(q), gravity torques.
     fn gravity(&self, q: &Vector<N>) -> Vector<N>;

@@ -1,5 +1,5 @@
 //! The `[plant]` section of a scenario file, parsed with unknown keys rejected, then validated
-//! into a [`crate::sim::PlantSetup`].
+//! into a [`crate::setup::PlantSetup`].
 //!
 //! ```toml
 //! [plant]

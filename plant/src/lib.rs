@@ -6,6 +6,7 @@ pub mod describe;
 pub mod integrator;
 pub mod noise;
 pub mod offline;
+pub mod param_set;
 pub mod params;
 pub mod setup;
 pub mod sim;
@@ -13,4 +14,6 @@ pub mod tick;
 pub mod wire;
 
 pub use dynamics::{Arm, ArmSpec, Manipulator, Matrix, ParamError, Planar2, Vector};
-pub use sim::{Measurement, ParamSet, PlantSetup, PlantSim, TruthState, TS, TS_NS};
+pub use param_set::ParamSet;
+pub use setup::{PlantSetup, SetupError};
+pub use sim::{Measurement, PlantSim, TruthState, TS, TS_NS};

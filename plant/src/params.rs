@@ -172,7 +172,7 @@ impl<M: Manipulator<N>, const N: usize> ParamDesk<M, N> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::PlantSetup;
+    use crate::setup::PlantSetup;
     use scenario::Trajectory;
 
     fn desk() -> ParamDesk<dynamics::Arm<2>, 2> {

@@ -4,8 +4,9 @@
 
 use crate::config::{NoiseConfig, PlantConfig};
 use crate::noise::{NoiseKind, NoiseSpec};
-use crate::sim::{ParamSet, SIGNALS, TS};
+use crate::param_set::{ParamSet, SIGNALS};
 use dynamics::{Arm, Engine, Manipulator, ParamError, Planar2, Vector};
+use protocol::PERIOD_S as TS;
 use scenario::trajectory::Trajectory;
 
 /// The time constant of the default safe torque: D_j = M_jj(q0) / this, so a joint alone

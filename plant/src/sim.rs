@@ -12,146 +12,17 @@
 
 use crate::integrator::rk4;
 use crate::noise::SignalNoise;
-use dynamics::{Manipulator, Matrix, ParamError, Vector};
+use dynamics::{Manipulator, Matrix, Vector};
 use protocol::flags;
 
-pub use crate::setup::{PlantSetup, SetupError};
+pub use crate::param_set::{ParamSet, SIGNALS};
+use crate::setup::PlantSetup;
 
 /// The sample period, s. Fixed at 1 ms: the protocol, the estimator's weights and every report
 /// assume it.
 pub const TS: f64 = protocol::PERIOD_S;
 /// The sample period, ns.
 pub const TS_NS: u64 = protocol::PERIOD_NS;
-
-/// Measured signals, in the order of [`ParamSet::noise_rms`].
-pub const SIGNALS: [&str; 3] = ["Q", "QD", "TAU"];
-
-/// Everything that can be hot-swapped: the model's parameters, each signal's noise RMS per
-/// joint, and the safe-torque damping.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ParamSet<M, const N: usize> {
-    pub model: M,
-    /// σ of q, q̇, τ per joint.
-    pub noise_rms: [[f64; N]; 3],
-    /// Which signals have a noise kind other than none (setting an RMS there is refused).
-    pub noisy: [bool; 3],
-    /// D of the safe torque τ = −D q̇ per joint, Nm·s/rad.
-    pub safe_damping: [f64; N],
-}
-
-impl<M: Manipulator<N>, const N: usize> ParamSet<M, N> {
-    /// Every parameter name, model first (start-up and CLI use only: allocates).
-    pub fn names(&self) -> Vec<String> {
-        let mut v: Vec<String> = self
-            .model
-            .param_names()
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        for s in SIGNALS {
-            for j in 0..N {
-                v.push(format!("{s}_NOISE_RMS{}", j + 1));
-            }
-        }
-        for j in 0..N {
-            v.push(format!("SAFE_D{}", j + 1));
-        }
-        v
-    }
-
-    /// The value of a named parameter (names are case-insensitive).
-    pub fn get(&self, name: &str) -> Option<f64> {
-        if let Some(i) = self.model.param_index(name) {
-            return Some(self.model.param(i));
-        }
-        if let Some(j) = parse_safe_d::<N>(name) {
-            return Some(self.safe_damping[j]);
-        }
-        let (s, j) = parse_noise_name::<N>(name)?;
-        Some(self.noise_rms[s][j])
-    }
-
-    /// A copy with all `pairs` applied, or the reason none can be: an unknown name, a non-finite
-    /// or out-of-range value, or a model that fails its physical check.
-    pub fn with(&self, pairs: &[(&str, f64)]) -> Result<Self, ParamError> {
-        let mut out = *self;
-        for &(name, value) in pairs {
-            if !value.is_finite() {
-                return Err(ParamError::NonFinite {
-                    name: name.to_string(),
-                    value,
-                });
-            }
-            if let Some(i) = out.model.param_index(name) {
-                out.model.set_param_unchecked(i, value);
-            } else if name.eq_ignore_ascii_case("SAFE_D") || parse_safe_d::<N>(name).is_some() {
-                if value < 0.0 {
-                    return Err(ParamError::OutOfRange {
-                        name: name.into(),
-                        value,
-                        why: "damping must be >= 0".into(),
-                    });
-                }
-                match parse_safe_d::<N>(name) {
-                    Some(j) => out.safe_damping[j] = value,
-                    None => out.safe_damping = [value; N],
-                }
-            } else if let Some((s, j)) = parse_noise_name::<N>(name) {
-                if value < 0.0 {
-                    return Err(ParamError::OutOfRange {
-                        name: name.into(),
-                        value,
-                        why: "an RMS must be >= 0".into(),
-                    });
-                }
-                if !out.noisy[s] && value > 0.0 {
-                    return Err(ParamError::OutOfRange {
-                        name: name.into(),
-                        value,
-                        why: format!(
-                            "noise kind of {} is none; choose hp or white in the config",
-                            SIGNALS[s].to_lowercase()
-                        ),
-                    });
-                }
-                out.noise_rms[s][j] = value;
-            } else {
-                return Err(ParamError::Unknown(
-                    name.to_string(),
-                    self.names().join(", "),
-                ));
-            }
-        }
-        out.model.validate()?;
-        Ok(out)
-    }
-}
-
-fn parse_noise_name<const N: usize>(name: &str) -> Option<(usize, usize)> {
-    let upper = name.to_ascii_uppercase();
-    for (s, sig) in SIGNALS.iter().enumerate() {
-        if let Some(rest) = upper
-            .strip_prefix(sig)
-            .and_then(|r| r.strip_prefix("_NOISE_RMS"))
-        {
-            let j: usize = rest.parse().ok()?;
-            if (1..=N).contains(&j) {
-                return Some((s, j - 1));
-            }
-        }
-    }
-    None
-}
-
-/// `SAFE_D<j>` (1-based, case-insensitive) → joint index.
-fn parse_safe_d<const N: usize>(name: &str) -> Option<usize> {
-    let rest = name
-        .get(..6)?
-        .eq_ignore_ascii_case("SAFE_D")
-        .then(|| &name[6..])?;
-    let j: usize = rest.parse().ok()?;
-    (1..=N).contains(&j).then(|| j - 1)
-}
 
 /// What the sensors report at t_k.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -289,7 +160,7 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
                         &Vector::<N>::from(setup.qd0),
                         setup.substeps,
                     );
-                    if let Some(c) = setup.params.model.chain() {
+                    if let Some(c) = dynamics::arm::chain_of(&setup.params.model) {
                         mj.set_payload(&c.payload);
                         mj.set_joints(&c.links);
                     }
@@ -327,7 +198,7 @@ impl<M: Manipulator<N>, const N: usize> PlantSim<M, N> {
     pub fn install(&mut self, p: ParamSet<M, N>) -> (u64, u64) {
         self.params = p;
         #[cfg(feature = "mujoco")]
-        if let (Some(mj), Some(c)) = (self.mujoco.as_mut(), p.model.chain()) {
+        if let (Some(mj), Some(c)) = (self.mujoco.as_mut(), dynamics::arm::chain_of(&p.model)) {
             mj.set_payload(&c.payload);
             mj.set_joints(&c.links);
         }
@@ -443,6 +314,7 @@ mod tests {
     use super::*;
     use crate::config::PlantConfig;
     use dynamics::Arm;
+    use dynamics::ParamError;
     use scenario::trajectory::{Trajectory, TrajectoryConfig};
 
     fn setup(cfg: &PlantConfig) -> PlantSetup<Arm<2>, 2> {

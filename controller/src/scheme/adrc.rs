@@ -2,9 +2,9 @@
 //! constant scale (found or given, or the estimate in force at a switch) and N̄ = −M̄·f̂, f̂ from a linear extended state observer of
 //! bandwidth `adrc_bandwidth` on the measured q and the applied τ ([`crate::adrc`]).
 
-use super::{finite_or_zero, Context, Part, SchemeError, Step, Terms};
-use crate::adrc::{Eso, EsoError};
-use crate::cycle::Observation;
+use super::shared::{d_bandwidth, Observer};
+use super::{Context, Part, SchemeError, Step, Terms};
+use crate::observation::Observation;
 use crate::estimator::EstimateReport;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
@@ -26,44 +26,6 @@ impl Default for AdrcSettings {
     }
 }
 
-pub(crate) fn d_bandwidth() -> f64 {
-    200.0
-}
-
-/// N̄ from the observer (also mf's `n_source = { source = "eso" }`).
-#[derive(Debug, Clone)]
-pub struct Observer<const N: usize> {
-    eso: Eso<N>,
-}
-
-impl<const N: usize> Observer<N> {
-    pub fn new(bandwidth: f64, ts: f64) -> Result<Self, EsoError> {
-        Ok(Self {
-            eso: Eso::new(bandwidth, ts)?,
-        })
-    }
-
-    /// N̄ = −M̄ f̂, the observer advanced over [t_{k−1}, t_k) with q_k and the input
-    /// acceleration M̄⁻¹τ_{k−1} (M̄ is positive definite: the estimator's floor, or initial_m).
-    pub fn n_bar(&mut self, m: &SMatrix<f64, N, N>, s: &Step<N>) -> SVector<f64, N> {
-        let u: [f64; N] = match m.cholesky() {
-            Some(c) => c.solve(&s.applied).into(),
-            None => [0.0; N],
-        };
-        self.eso.step(&s.obs.q, &u);
-        finite_or_zero(-(m * SVector::<f64, N>::from(self.eso.disturbance())))
-    }
-
-    /// The observer continues from the handed-over N̄ (f̂ = −M̄⁻¹N̄) at the last sample.
-    pub fn start_from(&mut self, t: &Terms<N>, last: Option<&Observation<N>>) {
-        let Some(o) = last else { return };
-        let f: [f64; N] = match t.m_bar.cholesky() {
-            Some(c) => (-c.solve(&t.n_bar)).into(),
-            None => [0.0; N],
-        };
-        self.eso.seed(&o.q, &o.qd, &f);
-    }
-}
 
 /// The adrc part.
 #[derive(Debug, Clone)]
@@ -114,5 +76,14 @@ impl<const N: usize> Part<N> for Adrc<N> {
             last,
         );
         self.n = t.n_bar;
+    }
+}
+
+impl super::Settings for AdrcSettings {
+    fn build<const N: usize>(
+        &self,
+        cx: &super::Context<N>,
+    ) -> Result<Box<dyn super::Part<N>>, super::SchemeError> {
+        Ok(Box::new(Adrc::new(self, cx)?))
     }
 }

@@ -56,7 +56,7 @@ impl<const N: usize> Part<N> for ComputedTorque<N> {
         true
     }
 
-    fn start_from(&mut self, _t: &Terms<N>, last: Option<&crate::cycle::Observation<N>>) {
+    fn start_from(&mut self, _t: &Terms<N>, last: Option<&crate::observation::Observation<N>>) {
         if let Some(o) = last {
             let (q, qd) = (Vector::<N>::from(o.q), Vector::<N>::from(o.qd));
             self.terms = Terms {
@@ -68,5 +68,16 @@ impl<const N: usize> Part<N> for ComputedTorque<N> {
 
     fn set_model(&mut self, m: &Arm<N>) {
         self.model = *m;
+    }
+}
+
+impl super::Settings for ComputedTorqueSettings {
+    const NEEDS_MODEL: bool = true;
+
+    fn build<const N: usize>(
+        &self,
+        cx: &super::Context<N>,
+    ) -> Result<Box<dyn super::Part<N>>, super::SchemeError> {
+        Ok(Box::new(ComputedTorque::new(cx)?))
     }
 }

@@ -2,10 +2,10 @@
 //! joint at points spread through the window with q̈ = (q_{i+1} − 2q_i + q_{i−1}) / Ts² from
 //! the measured q ([`crate::estimator::Estimator::update_fd`]): what modulating functions buy.
 
-use super::mf::{d_eig_floor, d_max_cond, estimator, seed};
+use super::shared::{d_eig_floor, d_max_cond, estimator, seed};
 use super::{Context, Part, SchemeError, Step, Terms};
-use crate::config::{Prefilter, StepBound};
-use crate::cycle::Observation;
+use super::shared::{Prefilter, StepBound};
+use crate::observation::Observation;
 use crate::estimator::{EstimateReport, Estimator, Regressor};
 use crate::mf::default_bank;
 use serde::{Deserialize, Serialize};
@@ -82,5 +82,14 @@ impl<const N: usize> Part<N> for FiniteDifferences<N> {
 
     fn window_s(&self) -> Option<f64> {
         Some(self.est.window_s())
+    }
+}
+
+impl super::Settings for FdSettings {
+    fn build<const N: usize>(
+        &self,
+        cx: &super::Context<N>,
+    ) -> Result<Box<dyn super::Part<N>>, super::SchemeError> {
+        Ok(Box::new(FiniteDifferences::new(self, cx)?))
     }
 }

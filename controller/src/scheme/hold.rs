@@ -4,7 +4,7 @@
 //! [`super::SchemeConfig`]; its test runs it in closed loop against the plant library.
 
 use super::{bad, Context, Part, SchemeError, Step, Terms};
-use crate::cycle::Observation;
+use crate::observation::Observation;
 use crate::estimator::EstimateReport;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
@@ -135,5 +135,14 @@ pub(crate) mod tests {
         let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
         let e = Controller::<2>::new(&bad, &traj, 1e-3, None).unwrap_err();
         assert!(e.to_string().contains("lag_s"), "{e}");
+    }
+}
+
+impl super::Settings for HoldSettings {
+    fn build<const N: usize>(
+        &self,
+        cx: &super::Context<N>,
+    ) -> Result<Box<dyn super::Part<N>>, super::SchemeError> {
+        Ok(Box::new(Hold::new(self, cx)?))
     }
 }

@@ -3,11 +3,12 @@
 //! N̄ = N̄0 + N̄1·T at the newest sample. N̄ may instead come from time-delay estimation or an
 //! extended state observer with the estimated M̄ (`n_source`).
 
+use super::shared::{d_eig_floor, d_max_cond, estimator, seed};
 use super::{bad, Context, Part, SchemeError, Step, Terms};
-use crate::config::{Prefilter, StepBound};
-use crate::cycle::Observation;
-use crate::estimator::{Estimate, EstimateReport, Estimator, EstimatorSettings, Regressor};
-use crate::mf::{default_bank, expand, BankEntry};
+use super::shared::{Prefilter, StepBound};
+use crate::observation::Observation;
+use crate::estimator::{EstimateReport, Estimator, Regressor};
+use crate::mf::{default_bank, BankEntry};
 use serde::{Deserialize, Serialize};
 
 /// `scheme = "mf"`.
@@ -56,8 +57,8 @@ impl Default for MfSettings {
 
 /// Where the mf scheme's N̄ comes from: `n_source = { source = "window" }` (the paper: N̄0 +
 /// N̄1·T of the window fit), `{ source = "tdc", filter_hz = 30 }` (time-delay estimation with the
-/// estimated M̄, see [`super::tdc`]) or `{ source = "eso", bandwidth = 200 }` (an extended
-/// state observer with the estimated M̄, see [`super::adrc`]). The default is
+/// estimated M̄, see [`super::shared::Tde`]) or `{ source = "eso", bandwidth = 200 }` (an extended
+/// state observer with the estimated M̄, see [`super::shared::Observer`]). The default is
 /// [`NSource::DEFAULT`], a TDE N̄ that takes over after one second.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, tag = "source", rename_all = "lowercase")]
@@ -84,7 +85,7 @@ pub enum NSource {
         m_factor: Option<MFactor>,
     },
     Eso {
-        #[serde(default = "super::adrc::d_bandwidth")]
+        #[serde(default = "super::shared::d_bandwidth")]
         bandwidth: f64,
     },
 }
@@ -211,12 +212,6 @@ fn d_window() -> f64 {
 fn d_regressor() -> Regressor {
     Regressor::Velocity
 }
-pub(crate) fn d_eig_floor() -> f64 {
-    0.25
-}
-pub(crate) fn d_max_cond() -> f64 {
-    1e8
-}
 /// 0 (the plain least squares) by default. Lockstep, seed 1, with the window's N̄, `m_reg = 0.01`
 /// lowered RMS e on most published arms (the UR5 4×, the Z1's max |e| 0.0095 → 0.0025 rad; with
 /// the default time-delay N̄ it lowers the xArm7's and raises the Z1's, 0.00097 → 0.0016 rad,
@@ -229,78 +224,12 @@ fn d_m_reg() -> f64 {
     0.0
 }
 
-/// The window of `window_s` in periods of `ts`, refused unless a whole number of at most 5 s.
-pub(crate) fn window_periods(window_s: f64, ts: f64) -> Result<usize, SchemeError> {
-    if !(window_s.is_finite() && window_s > 0.0) {
-        return Err(bad("window_s", "must be finite and > 0"));
-    }
-    let window = (window_s / ts).round() as usize;
-    if (window as f64 * ts - window_s).abs() > 1e-9 {
-        return Err(bad(
-            "window_s",
-            format!(
-                "{window_s} s is not a whole number of {} ms periods",
-                ts * 1e3
-            ),
-        ));
-    }
-    if window > 5000 {
-        return Err(bad("window_s", "at most 5 s"));
-    }
-    Ok(window)
-}
-
-/// The estimator of `mf` and `fd`.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn estimator<const N: usize>(
-    cx: &Context<N>,
-    window_s: f64,
-    bank: &[BankEntry],
-    step: &StepBound,
-    eig_floor: f64,
-    max_cond: f64,
-    m_reg: f64,
-    prefilter: Option<Prefilter>,
-    regressor: Regressor,
-) -> Result<Estimator<N>, SchemeError> {
-    if !(m_reg.is_finite() && m_reg >= 0.0) {
-        return Err(bad("m_reg", "must be finite and ≥ 0"));
-    }
-    let window = window_periods(window_s, cx.ts)?;
-    let bank = expand(bank).map_err(|e| bad("bank", e.to_string()))?;
-    Estimator::<N>::new(EstimatorSettings {
-        window,
-        ts: cx.ts,
-        bank,
-        step_m: step.m,
-        step_n0: step.n0,
-        step_n1: step.n1,
-        eig_floor,
-        max_cond,
-        m_reg,
-        joint_scale: cx.initial_m.map(<[f64]>::to_vec).unwrap_or_default(),
-        prefilter: prefilter.map(|p| (p.cutoff_hz, p.order)),
-        regressor,
-    })
-    .map_err(|e| bad("estimator", e.to_string()))
-}
-
-/// The seed of a window estimator at a switch: M̄ and N̄ as handed over (N̄1 = 0, so N̄ holds
-/// until the window fills; then the estimate moves at most a step bound per cycle from it).
-pub(crate) fn seed<const N: usize>(est: &mut Estimator<N>, t: &Terms<N>) {
-    est.set_estimate(Estimate {
-        m: t.m_bar,
-        n0: t.n_bar,
-        n1: nalgebra::SVector::zeros(),
-    });
-}
-
 /// The other N̄ sources of mf.
 #[derive(Debug, Clone)]
 enum Direct<const N: usize> {
     Window,
     Tdc {
-        tde: super::tdc::Tde<N>,
+        tde: super::shared::Tde<N>,
         /// The cycle after which its N̄ is used.
         from: u64,
         /// M̄'s factor from then on.
@@ -308,7 +237,7 @@ enum Direct<const N: usize> {
         /// `m_factor = "auto"` not yet decided: [`auto_m_factor`] when the TDE takes over.
         auto: bool,
     },
-    Eso(super::adrc::Observer<N>),
+    Eso(super::shared::Observer<N>),
 }
 
 /// The mf part.
@@ -355,7 +284,7 @@ impl<const N: usize> ModulatingFunctions<N> {
                     return Err(bad("n_source.m_factor", "must be in (0, 1] or \"auto\""));
                 }
                 Direct::Tdc {
-                    tde: super::tdc::Tde::new(filter_hz, cx.ts)
+                    tde: super::shared::Tde::new(filter_hz, cx.ts)
                         .map_err(|e| bad("n_source.filter_hz", e.to_string()))?,
                     from: (after / cx.ts).round() as u64,
                     m_factor: factor,
@@ -363,7 +292,7 @@ impl<const N: usize> ModulatingFunctions<N> {
                 }
             }
             NSource::Eso { bandwidth } => Direct::Eso(
-                super::adrc::Observer::new(bandwidth, cx.ts)
+                super::shared::Observer::new(bandwidth, cx.ts)
                     .map_err(|e| bad("n_source.bandwidth", e.to_string()))?,
             ),
         };
@@ -458,6 +387,16 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
 
     fn window_s(&self) -> Option<f64> {
         Some(self.est.window_s())
+    }
+}
+
+
+impl super::Settings for MfSettings {
+    fn build<const N: usize>(
+        &self,
+        cx: &super::Context<N>,
+    ) -> Result<Box<dyn super::Part<N>>, super::SchemeError> {
+        Ok(Box::new(ModulatingFunctions::new(self, cx)?))
     }
 }
 

@@ -1,23 +1,17 @@
 //! Controller schemes as parts: each computes, every cycle, the M̄ and N̄ that the shared law of
 //! eq. (3) uses, τ = M̄ (q̈_ref − λd ė − λp e − λi ∫e) + N̄ ([`crate::law`]).
 //!
-//! A scheme is one file here: its settings (a variant of [`SchemeConfig`], so a setting of
-//! another scheme cannot be written) and a [`Part`] built from them. The cycle
+//! A scheme is one file here: its settings (implementing [`Settings`]) and a [`Part`] built
+//! from them, declared by one line of [`schemes!`](SchemeConfig). The cycle
 //! ([`crate::cycle::Controller`]) owns what every scheme shares: sanitizing the sample, filling
 //! gaps, the velocity the law uses, the law and its integral, the torque applied over the last
-//! period. Adding a scheme is one new file and one variant here (docs/design.md §11).
+//! period. Adding a scheme is one new file and one line in the `schemes!` list here
+//! (docs/design.md §11); what several schemes share is in [`shared`], not in each other.
 
-pub mod adrc;
-pub mod computed_torque;
-pub mod fd;
-#[cfg(test)]
-pub mod hold;
-pub mod mf;
-pub mod pid;
-pub mod tdc;
+pub mod shared;
 
-use crate::cycle::Observation;
 use crate::estimator::EstimateReport;
+use crate::observation::Observation;
 use dynamics::Arm;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
@@ -118,25 +112,82 @@ pub(crate) fn bad(key: &'static str, why: impl Into<String>) -> SchemeError {
     }
 }
 
-/// `scheme = "…"` and that scheme's own settings.
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
-#[serde(tag = "scheme", rename_all = "kebab-case")]
-pub enum SchemeConfig {
+/// What each scheme's settings type provides beside its [`Part`]: the part they build.
+pub trait Settings {
+    /// Whether the scheme reads the scenario's model (only computed torque does).
+    const NEEDS_MODEL: bool = false;
+    /// The part these settings describe, for N joints.
+    fn build<const N: usize>(&self, cx: &Context<N>) -> Result<Box<dyn Part<N>>, SchemeError>;
+}
+
+/// The schemes, declared once: each line is a scheme's variant, its module (one file here, with
+/// its settings type implementing [`Settings`]) and its name in a config file. From it follow
+/// the modules, [`SchemeConfig`] (`scheme = "…"` and that scheme's own settings, so a setting of
+/// another scheme cannot be written), [`Scheme`] (which one, without its settings),
+/// [`Scheme::ALL`], the names, the kinds and the build.
+macro_rules! schemes {
+    ($( $(#[doc = $doc:literal])* $(#[cfg($cfg:meta)])? $variant:ident($module:ident::$settings:ident) = $name:literal, )*) => {
+        $( $(#[cfg($cfg)])? pub mod $module; )*
+
+        /// `scheme = "…"` and that scheme's own settings.
+        #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+        #[serde(tag = "scheme")]
+        pub enum SchemeConfig {
+            $( $(#[doc = $doc])* $(#[cfg($cfg)])? #[serde(rename = $name)] $variant($module::$settings), )*
+        }
+
+        /// Which scheme, without its settings.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+        pub enum Scheme {
+            $( $(#[doc = $doc])* $(#[cfg($cfg)])? #[serde(rename = $name)] $variant, )*
+        }
+
+        impl Scheme {
+            /// Every scheme, in declaration order.
+            pub const ALL: &'static [Scheme] = &[ $( $(#[cfg($cfg)])? Scheme::$variant, )* ];
+
+            /// The name in a config file.
+            pub fn name(self) -> &'static str {
+                match self { $( $(#[cfg($cfg)])? Scheme::$variant => $name, )* }
+            }
+
+            /// Whether it reads a model ([`Settings::NEEDS_MODEL`]).
+            pub fn needs_model(self) -> bool {
+                match self {
+                    $( $(#[cfg($cfg)])? Scheme::$variant => <$module::$settings as Settings>::NEEDS_MODEL, )*
+                }
+            }
+        }
+
+        impl SchemeConfig {
+            pub fn kind(&self) -> Scheme {
+                match self { $( $(#[cfg($cfg)])? SchemeConfig::$variant(_) => Scheme::$variant, )* }
+            }
+
+            /// The part these settings describe, for N joints.
+            pub fn build<const N: usize>(&self, cx: &Context<N>) -> Result<Box<dyn Part<N>>, SchemeError> {
+                match self { $( $(#[cfg($cfg)])? SchemeConfig::$variant(s) => Settings::build(s, cx), )* }
+            }
+        }
+    };
+}
+
+schemes! {
     /// The paper: modulating-function estimation of M̄, N̄ every cycle.
-    Mf(mf::MfSettings),
+    Mf(mf::MfSettings) = "mf",
     /// The same estimator fed finite-difference accelerations.
-    Fd(fd::FdSettings),
+    Fd(fd::FdSettings) = "fd",
     /// PID with M̄ = the scale (found or given), N̄ = 0: the model-free bound.
-    Pid(pid::PidSettings),
+    Pid(pid::PidSettings) = "pid",
     /// Computed torque with the scenario's model: the upper bound, not model-free.
-    ComputedTorque(computed_torque::ComputedTorqueSettings),
+    ComputedTorque(computed_torque::ComputedTorqueSettings) = "computed-torque",
     /// Time-delay control (Youcef-Toumi and Ito, 1990).
-    Tdc(tdc::TdcSettings),
+    Tdc(tdc::TdcSettings) = "tdc",
     /// Active disturbance rejection control (Han; Gao 2003).
-    Adrc(adrc::AdrcSettings),
+    Adrc(adrc::AdrcSettings) = "adrc",
     /// A test-only scheme (the README's "add a scheme" walkthrough, followed).
     #[cfg(test)]
-    Hold(hold::HoldSettings),
+    Hold(hold::HoldSettings) = "hold",
 }
 
 impl Default for SchemeConfig {
@@ -145,82 +196,9 @@ impl Default for SchemeConfig {
     }
 }
 
-/// Which scheme, without its settings.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Scheme {
-    Mf,
-    Fd,
-    Pid,
-    ComputedTorque,
-    Tdc,
-    Adrc,
-    #[cfg(test)]
-    Hold,
-}
-
-impl Scheme {
-    pub const ALL: [Scheme; 6] = [
-        Scheme::Mf,
-        Scheme::Fd,
-        Scheme::Pid,
-        Scheme::ComputedTorque,
-        Scheme::Tdc,
-        Scheme::Adrc,
-    ];
-
-    /// The name in a config file.
-    pub fn name(self) -> &'static str {
-        match self {
-            Scheme::Mf => "mf",
-            Scheme::Fd => "fd",
-            Scheme::Pid => "pid",
-            Scheme::ComputedTorque => "computed-torque",
-            Scheme::Tdc => "tdc",
-            Scheme::Adrc => "adrc",
-            #[cfg(test)]
-            Scheme::Hold => "hold",
-        }
-    }
-
-    /// Whether it reads a model (only computed torque does).
-    pub fn needs_model(self) -> bool {
-        self == Scheme::ComputedTorque
-    }
-}
-
 impl std::fmt::Display for Scheme {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
-    }
-}
-
-impl SchemeConfig {
-    pub fn kind(&self) -> Scheme {
-        match self {
-            SchemeConfig::Mf(_) => Scheme::Mf,
-            SchemeConfig::Fd(_) => Scheme::Fd,
-            SchemeConfig::Pid(_) => Scheme::Pid,
-            SchemeConfig::ComputedTorque(_) => Scheme::ComputedTorque,
-            SchemeConfig::Tdc(_) => Scheme::Tdc,
-            SchemeConfig::Adrc(_) => Scheme::Adrc,
-            #[cfg(test)]
-            SchemeConfig::Hold(_) => Scheme::Hold,
-        }
-    }
-
-    /// The part these settings describe, for N joints.
-    pub fn build<const N: usize>(&self, cx: &Context<N>) -> Result<Box<dyn Part<N>>, SchemeError> {
-        Ok(match self {
-            SchemeConfig::Mf(s) => Box::new(mf::ModulatingFunctions::new(s, cx)?),
-            SchemeConfig::Fd(s) => Box::new(fd::FiniteDifferences::new(s, cx)?),
-            SchemeConfig::Pid(_) => Box::new(pid::Pid::new(cx)),
-            SchemeConfig::ComputedTorque(_) => Box::new(computed_torque::ComputedTorque::new(cx)?),
-            SchemeConfig::Tdc(s) => Box::new(tdc::TimeDelay::new(s, cx)?),
-            SchemeConfig::Adrc(s) => Box::new(adrc::Adrc::new(s, cx)?),
-            #[cfg(test)]
-            SchemeConfig::Hold(s) => Box::new(hold::Hold::new(s, cx)?),
-        })
     }
 }
 

@@ -44,9 +44,18 @@ impl<const N: usize> Part<N> for Pid<N> {
     }
 
     /// M̄ continues as the one in force (the integral takes up the rest).
-    fn start_from(&mut self, t: &Terms<N>, _last: Option<&crate::cycle::Observation<N>>) {
+    fn start_from(&mut self, t: &Terms<N>, _last: Option<&crate::observation::Observation<N>>) {
         if let Some(m) = super::usable_m(&t.m_bar) {
             self.m = m;
         }
+    }
+}
+
+impl super::Settings for PidSettings {
+    fn build<const N: usize>(
+        &self,
+        cx: &super::Context<N>,
+    ) -> Result<Box<dyn super::Part<N>>, super::SchemeError> {
+        Ok(Box::new(Pid::new(cx)))
     }
 }

@@ -5,10 +5,10 @@
 //! q̈_{k−1} = (q̇_k − q̇_{k−1}) / Ts from the velocity the law uses. `tdc_filter_hz`
 //! low-passes N̄ (2nd-order Butterworth).
 
-use super::{finite_or_zero, Context, Part, SchemeError, Step, Terms};
-use crate::cycle::Observation;
+use super::shared::Tde;
+use super::{Context, Part, SchemeError, Step, Terms};
+use crate::observation::Observation;
 use crate::estimator::EstimateReport;
-use crate::filter::{FilterError, LowPass};
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -30,41 +30,6 @@ pub struct TdcSettings {
 /// the Z1 and the xArm7 (armature 0.1) at 0.03–0.1 rad max |e|; 0.5 tracks them (RESULTS.md,
 /// "Other arms").
 pub const D_M_FACTOR: f64 = 0.5;
-
-/// Time-delay estimation of N̄ (also mf's `n_source = { source = "tdc" }`).
-#[derive(Debug, Clone)]
-pub struct Tde<const N: usize> {
-    lp: Option<LowPass<N>>,
-}
-
-impl<const N: usize> Tde<N> {
-    pub fn new(filter_hz: Option<f64>, ts: f64) -> Result<Self, FilterError> {
-        Ok(Self {
-            lp: filter_hz.map(|hz| LowPass::new(hz, 2, ts)).transpose()?,
-        })
-    }
-
-    /// N̄ = τ_{k−1} − M̄ q̈_{k−1}; zero before the second sample or if not finite.
-    pub fn n_bar(&mut self, m: &SMatrix<f64, N, N>, s: &Step<N>) -> SVector<f64, N> {
-        let Some(prev) = s.prev else {
-            return SVector::zeros();
-        };
-        let (o, dt) = (s.obs, (s.obs.k - prev.k) as f64 * s.ts);
-        let qdd = SVector::<f64, N>::from_fn(|j, _| (o.qd[j] - prev.qd[j]) / dt);
-        let mut h: [f64; N] = (s.applied - m * qdd).into();
-        if let Some(f) = self.lp.as_mut() {
-            h = f.step(&h);
-        }
-        finite_or_zero(SVector::from(h))
-    }
-
-    /// The filter continues from N̄ (at rest there) instead of restarting at the next value.
-    pub fn start_from(&mut self, t: &Terms<N>) {
-        if let Some(f) = self.lp.as_mut() {
-            f.settle(&t.n_bar.into());
-        }
-    }
-}
 
 /// The tdc part.
 #[derive(Debug, Clone)]
@@ -120,5 +85,14 @@ impl<const N: usize> Part<N> for TimeDelay<N> {
         }
         self.tde.start_from(t);
         self.n = t.n_bar;
+    }
+}
+
+impl super::Settings for TdcSettings {
+    fn build<const N: usize>(
+        &self,
+        cx: &super::Context<N>,
+    ) -> Result<Box<dyn super::Part<N>>, super::SchemeError> {
+        Ok(Box::new(TimeDelay::new(self, cx)?))
     }
 }

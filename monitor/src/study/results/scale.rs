@@ -45,7 +45,8 @@ pub fn scaled_scenario(
     let mut file = Scenario::load(&path)?;
     // every controller setting at its default, but the scheme
     let scheme = Scheme::ALL
-        .into_iter()
+        .iter()
+        .copied()
         .find(|k| k.name() == scheme)
         .ok_or_else(|| ConfigError::new(&path, format!("no scheme {scheme:?}")))?;
     file.controller = ControllerConfig::default().with_scheme(scheme);
