@@ -537,3 +537,60 @@ static RT_EXCLUSIVE: std::sync::Mutex<()> = std::sync::Mutex::new(());
 pub fn rt_exclusive() -> std::sync::MutexGuard<'static, ()> {
     RT_EXCLUSIVE.lock().unwrap_or_else(|p| p.into_inner())
 }
+
+/// A report.txt without what only a live run measures: the setup lines of the processes and
+/// the monitor (scheduling, deployment, recording, join, the timer floor, the domain), the
+/// timing table's rows, the worst sensor-to-actuator line, the timer floor's overruns and the
+/// launcher's timeline section. What is left is what the cycles themselves say: the run's
+/// length, misses, sequence counts, changes, commissioning, events and tracking.
+pub fn report_without_timing(text: &str) -> String {
+    const LIVE_ONLY: [&str; 8] = [
+        "scenario file",
+        "plant scheduling",
+        "controller scheduling",
+        "monitor timer floor",
+        "deployment",
+        "recording",
+        "join",
+        "iceoryx2 domain",
+    ];
+    let mut out = Vec::new();
+    let mut section = "";
+    for line in text.lines() {
+        if !line.starts_with(' ') && !line.is_empty() {
+            section = if line.starts_with("timing") {
+                "timing"
+            } else if line.starts_with("timeline as sent") {
+                "timeline"
+            } else {
+                "other"
+            };
+        }
+        let body = line.trim_start();
+        let keep = match section {
+            "timeline" => false,
+            "timing" => {
+                !line.starts_with("  ")
+                    || body.starts_with("metric")
+                    || body.starts_with("measured where")
+            }
+            _ => {
+                !LIVE_ONLY
+                    .iter()
+                    .any(|k| line.starts_with(&format!("  {k} ")))
+                    && !line.starts_with("worst sensor-to-actuator")
+            }
+        };
+        if keep {
+            let l = match line.find("; the timer floor overran") {
+                Some(i) => &line[..i],
+                None => line,
+            };
+            out.push(l.trim_end().to_string());
+        }
+    }
+    while out.last().is_some_and(|l| l.is_empty()) {
+        out.pop();
+    }
+    out.join("\n")
+}

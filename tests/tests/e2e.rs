@@ -643,9 +643,11 @@ fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
             .collect()
     };
     let b = read(&dir.join("sim"));
+    let sim_report = std::fs::read_to_string(dir.join("sim/report.txt")).unwrap();
     let mut tries = Vec::new();
-    // The window is 0.1 s, so from cycle 100 on the estimator's output is compared too; on a
-    // host that misses a deadline every few hundred cycles, 150 clean cycles is what can be had.
+    // A run without a single miss is compared whole: every row (past the window's first
+    // estimates and the switch of the default N̄ to time-delay estimation at 1 s) and the
+    // report, which the live monitor and `monitor sim` assemble from the same cycles.
     for attempt in 0..8 {
         let live_dir = dir.join(format!("live{attempt}"));
         let live = Command::new(bin("monitor"))
@@ -665,30 +667,31 @@ fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
         let misses = s["deadline_misses"]["count"].as_u64().unwrap();
         let a = read(&live_dir);
         assert_eq!(a.len(), b.len());
-        // A miss changes the applied torque from that cycle on, so the runs are identical up to
-        // the first cycle the plant flagged MISSED (bit 0): that prefix is compared, and it
-        // must be long enough to mean something.
+        // A miss changes the applied torque from that cycle on: such a run is not compared.
         let fc = e2e::signal_col(&live_dir, "flags");
         let first_miss = a
             .iter()
             .position(|r| r[fc].parse::<u32>().unwrap() & 1 != 0)
             .unwrap_or(a.len());
         tries.push((misses, first_miss));
-        if first_miss < 150 {
+        if misses > 0 || first_miss < a.len() {
             continue;
         }
         // Same seed, same code, same commands: every column agrees to the printed digit, the
         // controller's (q_ref, M̄, N̄, cond, flags) as well as the plant's.
-        for (ra, rb) in a[..first_miss].iter().zip(&b) {
+        for (ra, rb) in a.iter().zip(&b) {
             assert_eq!(ra, rb, "at t = {}", ra[0]);
         }
-        eprintln!(
-            "compared {first_miss} of {} cycles (misses in the run: {misses})",
-            a.len()
+        let live_report = std::fs::read_to_string(live_dir.join("report.txt")).unwrap();
+        assert_eq!(
+            e2e::report_without_timing(&live_report),
+            e2e::report_without_timing(&sim_report),
+            "the live report and monitor sim's differ beyond timing"
         );
+        eprintln!("compared all {} cycles and the report", a.len());
         return;
     }
-    panic!("no live run with 150 cycles before its first miss in 8 tries (misses, first miss): {tries:?}");
+    panic!("no live run without a miss in 8 tries (misses, first miss): {tries:?}");
 }
 
 /// The same 7-joint arm in other units runs live as three processes with the defaults, as the

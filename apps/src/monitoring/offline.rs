@@ -49,10 +49,25 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     let mut events = monitor::events::EventLog::default();
     let mut sink = RowSink::without_csv(p.file.judge_after_s);
     let mut first: Option<SignalRow> = None;
+    // the streams as a live monitor counts them: every message of every cycle arrives
+    let mut seq = Timing::default().seq;
     let t0 = std::time::Instant::now();
     let run = lockstep::run_streamed(&p, lockstep::NoisePath::Everywhere, &mut |c, row| {
         events.see(c, row.t);
         sink.push(row, &events);
+        for (i, k) in [
+            c.sample.map(|x| x.k),
+            c.command.map(|x| x.k),
+            c.telemetry.map(|x| x.k),
+            Some(c.truth.k),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            if let Some(k) = k {
+                seq[i].see(k);
+            }
+        }
         if first.is_none() {
             first = Some(*row);
         }
@@ -149,7 +164,10 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
             )
         })
         .collect();
-    let timing = Timing::default();
+    let timing = Timing {
+        seq,
+        ..Timing::default()
+    };
     let mut summary = report::summarize(&p.name, setup_block(&[]), &timing, changes, Some(s));
     summary.controller_changes =
         monitor::timeline::controller_changes(&events.controller_changes, &published);
