@@ -55,8 +55,8 @@ fn check(name: &str, bound: f64, vs_pid: f64) -> TrackingSummary {
 #[test]
 fn noise_free_scenarios_track_well_below_pid() {
     // seed-1 max |e|: nominal 0.0025, initial condition 0.0022 (after 1 s), payload 0.0094
-    // (0.0058 before the factorized solve of session 3: the same least squares, other rounding;
-    // this single-run maximum is that fragile, RESULTS.md); PID without a model: 0.034 / 0.056 / 0.142.
+    // (a single-run maximum: another rounding of the same least squares moves it to about
+    // 0.006, RESULTS.md); PID without a model: 0.034 / 0.056 / 0.142.
     // PID has the scale commissioning found (not M̄ = I): 0.019 / 0.032 / 0.023 at seed 1.
     // The paper's form noise-free at seed 1: nominal 0.0043 (the independent reference
     // simulation of docs/design.md: 0.0020; its payload 0.0047, initial condition 0.0050).

@@ -657,11 +657,11 @@ fn an_observer_alive_before_monitor_run_does_not_make_it_refuse() {
     assert!(summary(&dir.join("watch"))["cycles"].as_u64().unwrap() > 500);
 }
 
-/// Found by this test (session 2): a second plant started within 100 ms of the first one's end
-/// got no commands (1499 of 1500 misses): the controller had not yet noticed the first plant's
-/// end, took the new k = 0 samples as stale and kept answering k = 1499. Now a sample after the
-/// plant's last one (END_OF_RUN), or with k not after the last k, is a new plant: with
-/// `--persist` the controller starts afresh on it (before: only after 100 ms of silence).
+/// A second plant started within 100 ms of the first one's end must get its commands: a sample
+/// after the plant's last one (END_OF_RUN), or with k not after the last k, is a new plant, and
+/// with `--persist` the controller starts afresh on it at once. A controller that waited for
+/// 100 ms of silence instead would take the new k = 0 samples as stale and keep answering the
+/// old k (1499 of 1500 misses).
 #[test]
 fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
     let dir = tmp("persist");
