@@ -15,7 +15,7 @@ use crate::settings::Switch;
 use crate::wire::{self, CycleTimes};
 use dynamics::{with_model_params, Arm};
 use protocol::{flags, Command, Sample, Telemetry, WireError};
-use scenario::{ModelSpec, ScenarioFile, Trajectory};
+use scenario::{ModelSpec, ScenarioFile, TimelineEntry, Trajectory};
 use std::path::Path;
 
 /// The controller's view of a scenario file: `[plant]` only for the baseline's model.
@@ -29,17 +29,20 @@ pub enum BuildError {
     Model(#[from] dynamics::ArmError),
     #[error("the computed-torque baseline's parameters: {0}")]
     Params(#[from] dynamics::ParamError),
+    /// A timeline entry's plant parameters, replayed on the model.
+    #[error("timeline: {0}")]
+    Timeline(dynamics::ParamError),
     #[error(transparent)]
     Controller(#[from] crate::cycle::ControllerError),
 }
 
-/// The scenario's model and its timeline, from the `[plant]` model (a URDF relative to
-/// `base_dir`): computed torque's input. A model-free scheme never reads it; for one, a model
+/// The scenario's model, from the `[plant]` model (a URDF relative to `base_dir`) and its
+/// parameters: computed torque's input. A model-free scheme never reads it; for one, a model
 /// that cannot be built is None (a switch to computed torque is then refused), not an error.
 pub fn nominal<const N: usize>(
     sc: &ControllerScenario,
     base_dir: &Path,
-) -> Result<Option<(Arm<N>, NominalSchedule<N>)>, BuildError> {
+) -> Result<Option<Arm<N>>, BuildError> {
     match model::<N>(sc, base_dir) {
         Ok(m) => Ok(Some(m)),
         Err(e) if sc.controller.kind().needs_model() => Err(e),
@@ -47,10 +50,7 @@ pub fn nominal<const N: usize>(
     }
 }
 
-fn model<const N: usize>(
-    sc: &ControllerScenario,
-    base_dir: &Path,
-) -> Result<(Arm<N>, NominalSchedule<N>), BuildError> {
+fn model<const N: usize>(sc: &ControllerScenario, base_dir: &Path) -> Result<Arm<N>, BuildError> {
     let spec = sc.plant.arm_spec(base_dir)?;
     let base = spec.build::<N>()?;
     let pairs: Vec<(&str, f64)> = sc
@@ -59,16 +59,7 @@ fn model<const N: usize>(
         .iter()
         .map(|(n, v)| (n.as_str(), *v))
         .collect();
-    let (model, _) = with_model_params(&base, &pairs)?;
-    // Only entries that set plant parameters reach the plant (and are flagged by it).
-    let tl: Vec<Vec<(String, f64)>> = sc
-        .timeline
-        .iter()
-        .filter(|e| !e.set.is_empty())
-        .map(|e| e.pairs())
-        .collect();
-    let sched = NominalSchedule::new(model, &tl)?;
-    Ok((model, sched))
+    Ok(with_model_params(&base, &pairs)?.0)
 }
 
 /// A fresh controller for the scenario, as the controller process builds it.
@@ -77,17 +68,43 @@ pub fn build<const N: usize>(
     traj: &Trajectory,
     base_dir: &Path,
 ) -> Result<(Controller<N>, Option<NominalSchedule<N>>), BuildError> {
-    let nominal = nominal::<N>(sc, base_dir)?;
-    let mut ctrl = Controller::new(
+    let model = nominal::<N>(sc, base_dir)?;
+    build_for(
         &sc.controller,
         traj,
-        protocol::PERIOD_S,
-        nominal.as_ref().map(|n| n.0),
-    )?;
-    if !sc.plant.effort_limit {
+        model,
+        &sc.timeline,
+        sc.plant.effort_limit,
+    )
+}
+
+/// The controller and its model's schedule for a model already built: the one place a
+/// controller is made from a scenario's sections, by the controller process ([`build`]) and by
+/// the lockstep (with the plant's own model). Only timeline entries that set plant parameters
+/// reach the plant (and are flagged by it), so only they move the schedule.
+pub fn build_for<const N: usize>(
+    cfg: &ControllerConfig,
+    traj: &Trajectory,
+    model: Option<Arm<N>>,
+    timeline: &[TimelineEntry],
+    effort_limit: bool,
+) -> Result<(Controller<N>, Option<NominalSchedule<N>>), BuildError> {
+    let mut ctrl = Controller::new(cfg, traj, protocol::PERIOD_S, model)?;
+    if !effort_limit {
         ctrl.ignore_effort_ratings();
     }
-    Ok((ctrl, nominal.map(|n| n.1)))
+    let schedule = match model {
+        Some(m) => {
+            let tl: Vec<Vec<(String, f64)>> = timeline
+                .iter()
+                .filter(|e| !e.set.is_empty())
+                .map(|e| e.pairs())
+                .collect();
+            Some(NominalSchedule::new(m, &tl).map_err(BuildError::Timeline)?)
+        }
+        None => None,
+    };
+    Ok((ctrl, schedule))
 }
 
 /// What [`Session::take`] did with a sample.

@@ -2,7 +2,7 @@
 //! rejected), the plant and controller built from it, the timeline checked against the plant's
 //! parameter names and physical limits.
 
-use controller::{Controller, ControllerConfig, NominalSchedule, Session};
+use controller::{ControllerConfig, Session};
 use plant::config::PlantConfig;
 use plant::sim::TS;
 use plant::{Arm, ArmSpec, PlantSetup};
@@ -102,23 +102,17 @@ impl Prepared {
         let plant = PlantSetup::new(&f.plant, arm, &self.traj, f.duration_s, f.seed)
             .map_err(|e| err(e.to_string()))?
             .on(self.arm.engine(), &f.plant);
-        let model = plant.params.model;
-        let mut controller = Controller::new(&f.controller, &self.traj, TS, Some(model))
-            .map_err(|e| err(e.to_string()))?;
-        if !f.plant.effort_limit {
-            controller.ignore_effort_ratings();
-        }
-        let tl: Vec<Vec<(String, f64)>> = f
-            .timeline
-            .iter()
-            .filter(|e| !e.set.is_empty())
-            .map(|e| e.pairs())
-            .collect();
-        let schedule =
-            NominalSchedule::new(model, &tl).map_err(|e| err(format!("timeline: {e}")))?;
+        let (controller, schedule) = controller::session::build_for(
+            &f.controller,
+            &self.traj,
+            Some(plant.params.model),
+            &f.timeline,
+            f.plant.effort_limit,
+        )
+        .map_err(|e| err(e.to_string()))?;
         Ok(Built {
             plant,
-            session: Session::new(controller, Some(schedule), false),
+            session: Session::new(controller, schedule, false),
         })
     }
 

@@ -34,6 +34,8 @@ const K: u64 = 20;
 
 #[test]
 fn a_stalled_controller_leaves_a_report_in_k_order_with_exactly_the_scenarios_changes() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("stall");
     let dep = deployment("stall");
     let scen = scenario(
@@ -277,6 +279,8 @@ set = {{ ZZ1R = 5.0 }}
 
 #[test]
 fn a_plant_alone_ticks_to_its_end_in_every_wait_mode() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("alone");
     for wait in ["event", "sleep-poll", "poll"] {
         let dep = deployment(&format!("alone{}", wait.len()));
@@ -345,6 +349,8 @@ fn a_plant_alone_ticks_to_its_end_in_every_wait_mode() {
 
 #[test]
 fn sigterm_ends_each_process_cleanly_with_and_without_peers() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("term");
     let dep = deployment("term");
     let scen = plain_scenario(&dir, "t", &dep, 60.0, "");
@@ -377,6 +383,8 @@ fn sigterm_ends_each_process_cleanly_with_and_without_peers() {
 
 #[test]
 fn a_killed_controller_costs_exactly_its_gap_and_a_new_one_takes_over() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("ckill");
     let dep = deployment("ckill");
     let scen = scenario(
@@ -461,6 +469,8 @@ fn a_killed_controller_costs_exactly_its_gap_and_a_new_one_takes_over() {
 
 #[test]
 fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("pkill");
     let dep = deployment("pkill");
     let scen = plain_scenario(&dir, "p", &dep, 30.0, "");
@@ -511,6 +521,8 @@ fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
 
 #[test]
 fn a_killed_plant_ends_monitor_attach_with_a_report_and_a_failure() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("pkilla");
     let dep = deployment("pkilla");
     let scen = plain_scenario(&dir, "p", &dep, 30.0, "");
@@ -544,6 +556,8 @@ fn a_killed_plant_ends_monitor_attach_with_a_report_and_a_failure() {
 
 #[test]
 fn a_parameter_request_that_times_out_reports_the_plants_true_state() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("ptimeout");
     let dep = deployment("ptime");
     let scen = plain_scenario(&dir, "p", &dep, 60.0, "");
@@ -618,6 +632,8 @@ fn a_parameter_request_that_times_out_reports_the_plants_true_state() {
 
 #[test]
 fn sigint_to_monitor_run_stops_the_loop_at_once_and_writes_the_report() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("runint");
     let dep = deployment("runint");
     let scen = plain_scenario(&dir, "r", &dep, 60.0, "");
@@ -640,6 +656,8 @@ fn sigint_to_monitor_run_stops_the_loop_at_once_and_writes_the_report() {
 
 #[test]
 fn an_observer_alive_before_monitor_run_does_not_make_it_refuse() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("observer");
     let dep = deployment("obs");
     let scen = plain_scenario(&dir, "o", &dep, 1.0, "");
@@ -664,6 +682,8 @@ fn an_observer_alive_before_monitor_run_does_not_make_it_refuse() {
 /// old k (1499 of 1500 misses).
 #[test]
 fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("persist");
     let dep = deployment("persist");
     let scen = plain_scenario(&dir, "p", &dep, 1.5, "");
@@ -726,6 +746,8 @@ fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
 /// on the wire and in signals.csv, one row per cycle, the change acknowledged once.
 #[test]
 fn a_seven_joint_urdf_arm_runs_live_with_a_payload_change() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("panda");
     let dep = deployment("panda");
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -790,6 +812,8 @@ fn a_seven_joint_urdf_arm_runs_live_with_a_payload_change() {
 
 #[test]
 fn monitor_run_refuses_a_deployment_with_a_live_loop_and_cleans_up_after_a_dead_one() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     let dir = tmp("refuse");
     let dep = deployment("refuse");
     let long = plain_scenario(&dir, "long", &dep, 60.0, "");
@@ -843,6 +867,8 @@ fn monitor_run_refuses_a_deployment_with_a_live_loop_and_cleans_up_after_a_dead_
 
 #[test]
 fn a_killed_controller_fails_monitor_run_and_the_safe_torque_holds_to_the_end() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     // `monitor run` exited 0 with its controller SIGKILLed 1.3 s in. Now the launcher
     // sees its child die, ends the run at once, names it, and fails; the report accounts for
     // every cycle: one row per cycle, the silence from the kill to the end, and the safe
@@ -903,6 +929,8 @@ fn a_killed_controller_fails_monitor_run_and_the_safe_torque_holds_to_the_end() 
 /// goes on ticking without its launcher, on purpose.
 #[test]
 fn a_monitor_run_killed_outright_takes_its_loop_down_unless_told_otherwise() {
+    // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
+    let _rt = rt_exclusive();
     for outlive in [false, true] {
         let tag = if outlive { "outlive" } else { "pdeath" };
         let dir = tmp(tag);
