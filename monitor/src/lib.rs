@@ -20,6 +20,7 @@ pub mod report;
 pub mod scenario;
 pub mod schema;
 pub mod signals;
+pub mod sink;
 pub mod timeline;
 pub mod timing;
 

@@ -13,6 +13,8 @@ use protocol::{flags, MAX_JOINTS};
 use std::io::Write;
 
 mod fixed;
+mod writer;
+pub use writer::{CsvThread, LIVE_CSV_BATCH, SIM_CSV_BATCH};
 
 /// Entries of the upper triangle of a `MAX_JOINTS × MAX_JOINTS` matrix.
 pub const TRI: usize = MAX_JOINTS * (MAX_JOINTS + 1) / 2;

@@ -293,12 +293,12 @@ fn every_published_arm_is_tracked_with_the_defaults() {
 #[test]
 fn a_streamed_run_keeps_no_rows_and_reports_what_the_kept_rows_report() {
     use monitor::events::EventLog;
-    use monitor::live::sink::RowSink;
+    use monitor::sink::RowSink;
     let path = file("paper-payload-hp30");
     let p = scenario::prepare(&path).unwrap();
     let kept = lockstep::run(&p);
     let (mut seen, mut events) = (Vec::new(), EventLog::default());
-    let mut sink = RowSink::without_csv(p.file.judge_after_s);
+    let mut sink = RowSink::new(p.file.judge_after_s);
     let streamed = lockstep::run_streamed(&p, lockstep::NoisePath::Everywhere, &mut |c, r| {
         events.see(c, r.t);
         sink.push(r, &events);

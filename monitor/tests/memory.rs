@@ -10,10 +10,11 @@
 
 use monitor::events::EventLog;
 use monitor::live::join::CycleJoiner;
-use monitor::live::sink::RowSink;
 use monitor::recording::Recorder;
 use monitor::schema::Wire;
 use monitor::signals;
+use monitor::signals::{CsvThread, LIVE_CSV_BATCH};
+use monitor::sink::RowSink;
 use monitor::timing::Timing;
 use protocol::{flags, Command, Sample, Telemetry, Truth};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -104,7 +105,8 @@ fn take(
     cy: monitor::live::join::Cycle,
     timing: &mut Timing,
     events: &mut EventLog,
-    sink: &mut RowSink<std::io::Sink>,
+    sink: &mut RowSink,
+    csv: &mut CsvThread,
 ) {
     timing.add_cycle(
         &cy.truth,
@@ -113,7 +115,9 @@ fn take(
     );
     let t = timing.t_of(cy.truth.t_k_ns, cy.truth.k);
     events.see(&cy, t);
-    sink.push(&signals::row_of(&cy, t), events);
+    let row = signals::row_of(&cy, t);
+    sink.push(&row, events);
+    csv.push(row);
 }
 
 #[test]
@@ -123,7 +127,9 @@ fn three_million_cycles_leave_the_monitors_memory_flat() {
     let mut joiner = CycleJoiner::default();
     let mut timing = Timing::default();
     let mut events = EventLog::default();
-    let mut sink = RowSink::new(std::io::sink(), 0.5);
+    let mut sink = RowSink::new(0.5);
+    // signals.csv as the live monitor writes it (to /dev/null: the memory, not the disk)
+    let mut csv = CsvThread::start(std::path::Path::new("/dev/null"), LIVE_CSV_BATCH).unwrap();
     let mut rec = Recorder::create(&dir.join("r.mcap"), 0, Some(("s.toml", "x = 1"))).unwrap();
     let total: u64 = 3_000_000;
     let mut live_at = Vec::new();
@@ -140,21 +146,22 @@ fn three_million_cycles_leave_the_monitors_memory_flat() {
         joiner.push_truth(&g);
         rec.put(&Wire::Truth(g)).unwrap();
         while let Some(cy) = joiner.pop() {
-            take(cy, &mut timing, &mut events, &mut sink);
+            take(cy, &mut timing, &mut events, &mut sink, &mut csv);
         }
         if k.is_multiple_of(500_000) || k + 1 == total {
             live_at.push((k, LIVE.load(Ordering::Relaxed)));
         }
     }
     for cy in joiner.flush() {
-        take(cy, &mut timing, &mut events, &mut sink);
+        take(cy, &mut timing, &mut events, &mut sink, &mut csv);
     }
     let summary = sink.acc.finish();
     let interval_bytes: usize = timing.metrics.iter().map(|m| m.interval_bytes()).sum();
     eprintln!("live heap bytes at k: {live_at:?}; interval logs hold {interval_bytes} bytes");
     // everything went through
     assert_eq!(timing.cycles, total);
-    assert_eq!(sink.csv.as_ref().map(|c| c.rows), Some(total));
+    assert_eq!(sink.rows, total);
+    assert_eq!(csv.finish().unwrap(), total);
     assert_eq!(events.changes.len(), 4, "a change every 700 s");
     assert_eq!(summary.changes.len(), 4);
     assert!(sink.env.rows().len() <= 4 * 1000 + 2);

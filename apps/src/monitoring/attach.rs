@@ -6,18 +6,19 @@
 use super::beside::FloorThread;
 use super::dashboard;
 use super::offline::{setup_block, write_reports};
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, Context, Result};
 use monitor::events::EventLog;
 use monitor::live::join::{Cycle, CycleJoiner};
 use monitor::live::live_view::LiveView;
 use monitor::live::liveness::{Liveness, NodeState, Peer, Verdict};
-use monitor::live::sink::RowSink;
 use monitor::live::tap::Tap;
 use monitor::plots;
 use monitor::recording::{self as recording, Recorder};
 use monitor::report;
 use monitor::schema::Wire;
 use monitor::signals::{self, SignalRow};
+use monitor::signals::{CsvThread, LIVE_CSV_BATCH};
+use monitor::sink::RowSink;
 use monitor::timing::Timing;
 use protocol::PERIOD_S;
 use rt::{self, RtConfig};
@@ -182,7 +183,9 @@ struct Observed<'a> {
     timing: Timing,
     joiner: CycleJoiner,
     events: EventLog,
-    sink: RowSink<std::io::BufWriter<std::fs::File>>,
+    sink: RowSink,
+    /// signals.csv, written on a thread of its own.
+    csv: Option<CsvThread>,
     /// The recorder thread (recording.mcap and the live view).
     tap: Option<Tap>,
     /// Parameter changes handed to the tap so far.
@@ -264,7 +267,11 @@ impl Observed<'_> {
             }
         }
         self.changes_sent = self.events.changes.len();
-        self.sink.push(&signals::row_of(&c, t), &self.events);
+        let row = signals::row_of(&c, t);
+        self.sink.push(&row, &self.events);
+        if let Some(csv) = self.csv.as_mut() {
+            csv.push(row);
+        }
     }
 
     /// Takes every cycle the joiner has completed; true once `duration` s of cycles are in.
@@ -336,13 +343,15 @@ pub fn attach(
         .then(|| Tap::start(rec, live, offset_ns))
         .transpose()
         .context("starting the recorder thread")?;
-    let csv_file = std::fs::File::create(a.out.join("signals.csv")).context("signals.csv")?;
+    let csv =
+        CsvThread::start(&a.out.join("signals.csv"), LIVE_CSV_BATCH).context("signals.csv")?;
     let mut obs = Observed {
         dep,
         timing: Timing::default(),
         joiner: CycleJoiner::default(),
         events: EventLog::default(),
-        sink: RowSink::new(std::io::BufWriter::new(csv_file), a.judge_after_s),
+        sink: RowSink::new(a.judge_after_s),
+        csv: Some(csv),
         tap,
         changes_sent: 0,
         first_t: None,
@@ -529,13 +538,8 @@ fn report_attached(
     summary.failure = failed.clone();
     write_reports(&a.out, &summary)?;
     report::write_histograms(&a.out, &obs.timing, start_wall)?;
-    if let Some(w) = sink.csv.take() {
-        if let Err(e) = w.finish() {
-            sink.csv_err.get_or_insert(e.to_string());
-        }
-    }
-    if let Some(e) = &sink.csv_err {
-        bail!("signals.csv: {e}");
+    if let Some(csv) = obs.csv.take() {
+        csv.finish().context("signals.csv")?;
     }
     if !a.no_plots {
         plots::signal_plots(&a.out, &a.scenario, &sink.env.rows(), &marks)

@@ -2,11 +2,12 @@
 //! and what the live commands share with them (report files, the setup block, run folders).
 
 use anyhow::{anyhow, bail, Context, Result};
-use monitor::live::sink::RowSink;
 use monitor::recording::Recorder;
 use monitor::report::{self, Summary};
 use monitor::schema::Wire;
 use monitor::signals::{self, SignalRow};
+use monitor::signals::{CsvThread, SIM_CSV_BATCH};
+use monitor::sink::RowSink;
 use monitor::timing::Timing;
 use monitor::{plots, scenario, study::lockstep};
 use protocol::PERIOD_S;
@@ -44,10 +45,11 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     // signals.csv is written on the other core while the run goes on, in batches of rows; the
     // rows also go where a live run's go (the event log, the tracking accumulator, the plots'
     // envelope), so memory stays constant however long the scenario.
-    let csv = CsvThread::start(&out.join("signals.csv"))?;
-    let mut batch = csv.spare();
+    let csv_path = out.join("signals.csv");
+    let mut csv = CsvThread::start(&csv_path, SIM_CSV_BATCH)
+        .with_context(|| format!("creating {}", csv_path.display()))?;
     let mut events = monitor::events::EventLog::default();
-    let mut sink = RowSink::without_csv(p.file.judge_after_s);
+    let mut sink = RowSink::new(p.file.judge_after_s);
     let mut first: Option<SignalRow> = None;
     // the streams as a live monitor counts them: every message of every cycle arrives
     let mut seq = Timing::default().seq;
@@ -71,10 +73,7 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
         if first.is_none() {
             first = Some(*row);
         }
-        batch.push(*row);
-        if batch.len() == CSV_BATCH {
-            csv.send(std::mem::replace(&mut batch, csv.spare()));
-        }
+        csv.push(*row);
         let Some(r) = rec.as_mut() else { return };
         let mut put = |w: Wire| {
             if rec_err.is_none() {
@@ -94,7 +93,6 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
         }
         put(Wire::Truth(c.truth));
     });
-    csv.send(batch);
     events.close();
     let wall = t0.elapsed().as_secs_f64();
     // each controller change as the controller process publishes it: the TOML it named
@@ -128,7 +126,7 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
         let n = r.finish()?;
         println!("recording.mcap: {n} messages");
     }
-    csv.finish()?;
+    csv.finish().context("writing signals.csv")?;
     let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
     let s = sink.acc.finish();
     println!(
@@ -195,81 +193,6 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     }
     println!("wrote {}", out.display());
     Ok(())
-}
-
-/// Rows per batch handed to the CSV thread.
-const CSV_BATCH: usize = 4096;
-
-/// signals.csv written by a thread of its own from batches of rows, in their order.
-struct CsvThread {
-    tx: Option<std::sync::mpsc::SyncSender<Vec<SignalRow>>>,
-    /// Batches written and emptied, for the run to fill again: a fresh 4 MB batch would cost
-    /// the run a page fault every 4 KB.
-    back: std::sync::mpsc::Receiver<Vec<SignalRow>>,
-    handle: Option<std::thread::JoinHandle<std::io::Result<u64>>>,
-}
-
-impl CsvThread {
-    fn start(path: &Path) -> Result<Self> {
-        let f =
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<SignalRow>>(8);
-        let (back_tx, back) = std::sync::mpsc::sync_channel::<Vec<SignalRow>>(8);
-        let handle = std::thread::Builder::new()
-            .name("signals.csv".into())
-            .spawn(move || {
-                let mut s = signals::CsvStream::new(std::io::BufWriter::with_capacity(1 << 20, f));
-                let mut failed: Option<std::io::Error> = None;
-                for mut batch in rx {
-                    if failed.is_none() {
-                        for r in &batch {
-                            if let Err(e) = s.push(r) {
-                                failed = Some(e);
-                                break;
-                            }
-                        }
-                    } // else drain, so the run never blocks on a full channel
-                    batch.clear();
-                    // the run may have ended and dropped `back`, or have spares enough
-                    let _ = back_tx.try_send(batch);
-                }
-                if let Some(e) = failed {
-                    return Err(e);
-                }
-                let rows = s.rows;
-                s.finish()?;
-                Ok(rows)
-            })
-            .context("starting the signals.csv thread")?;
-        Ok(Self {
-            tx: Some(tx),
-            back,
-            handle: Some(handle),
-        })
-    }
-
-    /// An empty batch: one the thread has written, or a new one.
-    fn spare(&self) -> Vec<SignalRow> {
-        self.back
-            .try_recv()
-            .unwrap_or_else(|_| Vec::with_capacity(CSV_BATCH))
-    }
-
-    fn send(&self, batch: Vec<SignalRow>) {
-        if let Some(tx) = &self.tx {
-            // the thread only ends when the sender is dropped: a send cannot fail before
-            let _ = tx.send(batch);
-        }
-    }
-
-    /// Waits for the file to be written; its error, if writing failed.
-    fn finish(mut self) -> Result<u64> {
-        self.tx = None;
-        match self.handle.take().map(|h| h.join()) {
-            Some(Ok(r)) => r.context("writing signals.csv"),
-            _ => bail!("the signals.csv thread panicked"),
-        }
-    }
 }
 
 /// `report.txt` and `summary.json` of a run.
