@@ -184,3 +184,153 @@ fn the_readme_speed_figures_are_benchmarks_md_s() {
     let claim = format!("at about {lo:.0}–{hi:.0} × real time");
     assert!(readme.contains(&claim), "README lacks {claim:?}");
 }
+
+/// The commands the README and the guides show: (binary, subcommand, flags), from every
+/// `plant|controller|monitor SUB … --flag …` in a fenced code block or an inline code span, up
+/// to a comment, a pipe or the next command.
+fn shown_commands(text: &str) -> Vec<(String, String, Vec<String>)> {
+    let mut code: Vec<String> = Vec::new();
+    let mut fenced = false;
+    for line in text.lines() {
+        if line.trim_start().starts_with("```") {
+            fenced = !fenced;
+            continue;
+        }
+        if fenced {
+            code.push(line.to_string());
+        } else {
+            // the inline spans: every other piece between backticks
+            code.extend(line.split('`').skip(1).step_by(2).map(String::from));
+        }
+    }
+    let mut out = Vec::new();
+    for span in &code {
+        let words: Vec<&str> = span.split_whitespace().collect();
+        let is_bin = |w: &str| {
+            let name = w.rsplit('/').next().unwrap_or(w);
+            ["plant", "controller", "monitor"].contains(&name)
+        };
+        for (i, w) in words.iter().enumerate() {
+            if !is_bin(w) {
+                continue;
+            }
+            let name = w.rsplit('/').next().unwrap_or(w);
+            let Some(sub) = words.get(i + 1) else {
+                continue;
+            };
+            if !sub.chars().all(|c| c.is_ascii_lowercase() || c == '-') {
+                continue;
+            }
+            let mut flags = Vec::new();
+            for f in &words[i + 2..] {
+                if f.starts_with('#') || *f == "|" || *f == "&" || *f == "&&" || is_bin(f) {
+                    break;
+                }
+                let f = f.trim_start_matches('[');
+                if let Some(flag) = f.strip_prefix("--") {
+                    let flag: String = flag
+                        .chars()
+                        .take_while(|c| c.is_ascii_alphanumeric() || *c == '-')
+                        .collect();
+                    if !flag.is_empty() {
+                        flags.push(format!("--{flag}"));
+                    }
+                }
+            }
+            out.push((name.to_string(), sub.to_string(), flags));
+        }
+    }
+    out
+}
+
+#[test]
+fn every_command_and_flag_the_docs_show_is_in_its_help() {
+    // A renamed subcommand or flag fails here: each `plant|controller|monitor SUB --flag` of the
+    // README and docs/*.md is checked against `BIN SUB --help` of the binaries built now.
+    let mut texts = vec![(
+        "README.md".to_string(),
+        std::fs::read_to_string(root().join("README.md")).unwrap(),
+    )];
+    for e in std::fs::read_dir(root().join("docs")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "md") {
+            let name = p.file_name().unwrap().to_string_lossy().to_string();
+            texts.push((name, std::fs::read_to_string(&p).unwrap()));
+        }
+    }
+    let mut subs: std::collections::BTreeMap<String, String> = Default::default();
+    for b in ["plant", "controller", "monitor"] {
+        let o = Command::new(bin(b)).arg("--help").output_within(30);
+        subs.insert(
+            b.to_string(),
+            String::from_utf8_lossy(&o.stdout).to_string(),
+        );
+    }
+    let mut helps: std::collections::BTreeMap<(String, String), String> = Default::default();
+    let (mut checked, mut flags_checked) = (0, 0);
+    let mut wrong = Vec::new();
+    for (file, text) in &texts {
+        for (b, sub, flags) in shown_commands(text) {
+            // a word after the binary's name that is not one of its subcommands is prose
+            // ("the monitor process"): skipped, unless it carries flags
+            let listed = subs[&b]
+                .lines()
+                .any(|l| l.trim_start().split_whitespace().next() == Some(sub.as_str()));
+            if !listed {
+                if !flags.is_empty() {
+                    wrong.push(format!("{file}: `{b} {sub}` is not a subcommand of {b}"));
+                }
+                continue;
+            }
+            let help = helps.entry((b.clone(), sub.clone())).or_insert_with(|| {
+                let o = Command::new(bin(&b))
+                    .args([sub.as_str(), "--help"])
+                    .output_within(30);
+                String::from_utf8_lossy(&o.stdout).to_string()
+            });
+            checked += 1;
+            for f in flags {
+                flags_checked += 1;
+                // the whole flag, not a prefix of a longer one
+                let whole = help.match_indices(&f).any(|(i, _)| {
+                    !help[i + f.len()..]
+                        .starts_with(|c: char| c.is_ascii_alphanumeric() || c == '-')
+                });
+                if !whole {
+                    wrong.push(format!("{file}: `{b} {sub} {f}`: no such flag"));
+                }
+            }
+        }
+    }
+    assert!(
+        checked > 30 && flags_checked > 40,
+        "{checked} commands, {flags_checked} flags: the check read nothing"
+    );
+    assert!(wrong.is_empty(), "{wrong:#?}");
+}
+
+#[test]
+fn the_command_check_reads_flags_and_stops_at_comments() {
+    let c = shown_commands(
+        "run `./target/release/monitor sim S.toml --out D --record # not --this` and",
+    );
+    assert_eq!(
+        c,
+        [(
+            "monitor".into(),
+            "sim".into(),
+            vec!["--out".into(), "--record".into()]
+        )]
+    );
+    let c = shown_commands("```\nmonitor attach [--deployment D] [--duration S] | x --y\n```");
+    assert_eq!(c[0].2, ["--deployment", "--duration"]);
+    assert_eq!(
+        shown_commands("`plant set ZZ1R=8 --timeout 0.0001`")[0].2,
+        ["--timeout"]
+    );
+    // prose is not a command, and a span ends a command
+    assert!(shown_commands("when the plant died within `--wait-plant` seconds").is_empty());
+    let c = shown_commands("every `monitor run`, and `monitor sim --record`");
+    assert_eq!(c[0].2, Vec::<String>::new());
+    assert_eq!(c[1].2, ["--record"]);
+}
