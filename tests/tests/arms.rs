@@ -117,8 +117,9 @@ fn compare<const N: usize>(c: &Case, spec: &ChainSpec, refj: &serde_json::Value)
             a_ref.abs().max(),
         ));
     }
+    // docs/arms.md: "below 1e-14 relative" (the worst seen 3.2e-15, on arm3's q̈)
     assert!(
-        worst[0] < 1e-10 && worst[1] < 1e-10 && worst[2] < 1e-8,
+        worst[0] < 1e-14 && worst[1] < 1e-14 && worst[2] < 1e-14,
         "{} {:?}: ΔM {:.1e} ΔN {:.1e} Δq̈ {:.1e} (relative)",
         c.file,
         c.args,
@@ -225,8 +226,9 @@ fn check(c: &Case) {
         "{}: the arm barely moved ({travel} rad)",
         c.file
     );
+    // docs/arms.md: "within 1e-13 rad" (the worst seen 6.4e-14, the Kinova)
     assert!(
-        dq < 1e-9,
+        dq < 1e-13,
         "{} {:?}: q differs from Pinocchio's by {dq:.1e} rad over 0.5 s",
         c.file,
         c.args
