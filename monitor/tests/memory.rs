@@ -5,8 +5,11 @@
 //! signals.csv) and the streaming recorder. A global allocator counts the live heap bytes.
 //!
 //! What may grow is the one compressed histogram per metric and second of the interval logs
-//! (a few hundred bytes each): the test measures the growth over the run and bounds it by the
-//! issue's target, 20 MB over an hour.
+//! (a few hundred bytes each): the test measures the heap's growth over the run and asserts that
+//! the interval logs account for it: at most 1.5 × their growth (their vectors' spare capacity)
+//! plus 512 KB (the recording's chunk index); a leak of one byte a cycle, 2.5 MB over the
+//! measured 2500 s, fails it. And it stays under 8 MB an hour. The signals.csv writer's
+//! batches are counted apart: how many there are depends on how far its thread lagged.
 
 use monitor::events::EventLog;
 use monitor::live::join::CycleJoiner;
@@ -149,7 +152,11 @@ fn three_million_cycles_leave_the_monitors_memory_flat() {
             take(cy, &mut timing, &mut events, &mut sink, &mut csv);
         }
         if k.is_multiple_of(500_000) || k + 1 == total {
-            live_at.push((k, LIVE.load(Ordering::Relaxed)));
+            // the heap less the signals.csv writer's batches, whose count depends on how far
+            // its thread lagged at some point (bounded, recycled: BENCHMARKS.md)
+            let held: usize = timing.metrics.iter().map(|m| m.interval_bytes()).sum();
+            let live = LIVE.load(Ordering::Relaxed) - csv.batch_bytes() as isize;
+            live_at.push((k, live, held));
         }
     }
     for cy in joiner.flush() {
@@ -167,8 +174,8 @@ fn three_million_cycles_leave_the_monitors_memory_flat() {
     assert!(sink.env.rows().len() <= 4 * 1000 + 2);
     assert!(!events.safe_torque.is_empty());
     // Growth from the first minute-equivalent (k = 500 000 is 8 min in) to the end (50 min):
-    let first = live_at[1].1;
-    let last = live_at.last().unwrap().1;
+    let (first, first_logs) = (live_at[1].1, live_at[1].2);
+    let (last, last_logs) = (live_at.last().unwrap().1, live_at.last().unwrap().2);
     let per_hour = (last - first) as f64 / ((total - live_at[1].0) as f64 / 3_600_000.0);
     eprintln!(
         "growth {:.2} MB over {:.0} s: {:.2} MB per hour",
@@ -176,13 +183,20 @@ fn three_million_cycles_leave_the_monitors_memory_flat() {
         (total - live_at[1].0) as f64 / 1e3,
         per_hour / 1e6
     );
+    // what grew is the interval logs' compressed seconds, not rows or anything per cycle
+    let grown = (last - first) as f64;
+    let logs = (last_logs - first_logs) as f64;
+    eprintln!("of which the interval logs {:.2} MB", logs / 1e6);
     assert!(
-        per_hour < 20e6,
+        grown <= 1.5 * logs + 524_288.0,
+        "the heap grew by {grown} bytes, the interval logs by {logs}: something else grows"
+    );
+    assert!(
+        per_hour < 8e6,
         "the monitor grows by {:.1} MB per hour",
         per_hour / 1e6
     );
-    // and the growth is the interval logs' compressed seconds, not rows
-    assert!(interval_bytes < 20_000_000);
+    assert!(interval_bytes == last_logs && interval_bytes < 8_000_000);
     rec.finish().unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -391,41 +391,57 @@ fn a_120_s_recording_replays_identically_in_constant_memory() {
     // beside the live runs of this binary: its seconds of full CPU would starve their viewer.
     let _rt = rt_exclusive();
     let dir = tmp("longrec");
-    let scen = scenario(
-        &dir,
-        "long",
-        "duration_s = 120.0\n[plant]\n[plant.noise.q]\nkind = \"hp30\"\n[controller]\n",
-    );
-    let out = dir.join("sim");
-    let s = run(
-        "monitor sim --record",
-        Command::new(bin("monitor"))
-            .args(["sim", "--no-plots", "--record"])
-            .arg(&scen)
-            .arg("--out")
-            .arg(&out),
-        SECS(300),
-    );
-    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
-    // The lockstep keeps no rows either (1 KB each: 120 MB here, had it kept them).
-    let sim_mb = peak_memory_mb(&String::from_utf8_lossy(&s.stdout), "sim");
-    eprintln!("monitor sim --record of 120 s: peak memory {sim_mb:.1} MB");
-    assert!(sim_mb < 80.0, "monitor sim peaked at {sim_mb} MB");
-    let text = replay_ok(&out, SECS(300));
+    // The same scenario for 30 s and for 120 s: constant memory is the same peak for both,
+    // while the file (and the rows, 1 KB each) grow fourfold.
+    let record = |secs: u32| {
+        let scen = scenario(
+            &dir,
+            &format!("long{secs}"),
+            &format!(
+                "duration_s = {secs}.0\n[plant]\n[plant.noise.q]\nkind = \"hp30\"\n[controller]\n"
+            ),
+        );
+        let out = dir.join(format!("sim{secs}"));
+        let s = run(
+            "monitor sim --record",
+            Command::new(bin("monitor"))
+                .args(["sim", "--no-plots", "--record"])
+                .arg(&scen)
+                .arg("--out")
+                .arg(&out),
+            SECS(300),
+        );
+        assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+        let sim_mb = peak_memory_mb(&String::from_utf8_lossy(&s.stdout), "sim");
+        let text = replay_ok(&out, SECS(300));
+        let n = secs * 1000;
+        assert!(
+            text.contains(&format!("replay: {n} samples"))
+                && text.contains(&format!("{n} commands compared, 0 differ")),
+            "{text}"
+        );
+        let mb = peak_memory_mb(&text, "replay");
+        let size = std::fs::metadata(out.join("recording.mcap")).unwrap().len() as f64 / 1e6;
+        eprintln!(
+            "{secs} s: monitor sim --record peak memory {sim_mb:.1} MB; recording {size:.1} MB; replay peak memory {mb:.1} MB"
+        );
+        (sim_mb, size, mb, out)
+    };
+    let (sim_short, size_short, replay_short, _) = record(30);
+    let (sim_long, size, replay_long, out) = record(120);
+    // A replay that held the whole recording, or a lockstep that kept its rows, would grow by
+    // the file's growth (and the rows' 90 MB): the figures must be able to tell.
     assert!(
-        text.contains("replay: 120000 samples")
-            && text.contains("120000 commands compared, 0 differ"),
-        "{text}"
+        size - size_short > 10.0,
+        "the recordings ({size_short} and {size} MB) are too close to tell"
     );
-    let mb = peak_memory_mb(&text, "replay");
-    let size = std::fs::metadata(out.join("recording.mcap")).unwrap().len() as f64 / 1e6;
-    eprintln!("120 s recording: {size:.1} MB; replay peak memory {mb:.1} MB");
-    assert!(mb < 80.0, "replay peaked at {mb} MB");
-    // A replay that held the whole recording would need more than the file: the figure must be
-    // able to tell.
     assert!(
-        size > 10.0,
-        "the recording ({size} MB) is too small to tell"
+        replay_long - replay_short < 4.0,
+        "replay peaked at {replay_short} MB for {size_short} MB and {replay_long} MB for {size} MB"
+    );
+    assert!(
+        sim_long - sim_short < 4.0,
+        "monitor sim peaked at {sim_short} MB for 30 s and {sim_long} MB for 120 s"
     );
     // A recording that is cut short is an error, not "identical".
     let bytes = std::fs::read(out.join("recording.mcap")).unwrap();

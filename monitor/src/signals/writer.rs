@@ -25,6 +25,8 @@ pub struct CsvThread {
     handle: Option<std::thread::JoinHandle<std::io::Result<u64>>>,
     batch: Vec<SignalRow>,
     batch_rows: usize,
+    /// Batches allocated so far (they are recycled, never freed before the end).
+    allocated: usize,
 }
 
 impl CsvThread {
@@ -65,6 +67,7 @@ impl CsvThread {
             handle: Some(handle),
             batch: Vec::with_capacity(batch_rows),
             batch_rows,
+            allocated: 1,
         })
     }
 
@@ -72,16 +75,22 @@ impl CsvThread {
     pub fn push(&mut self, r: SignalRow) {
         self.batch.push(r);
         if self.batch.len() >= self.batch_rows {
-            let spare = self
-                .back
-                .try_recv()
-                .unwrap_or_else(|_| Vec::with_capacity(self.batch_rows));
+            let spare = self.back.try_recv().unwrap_or_else(|_| {
+                self.allocated += 1;
+                Vec::with_capacity(self.batch_rows)
+            });
             let full = std::mem::replace(&mut self.batch, spare);
             if let Some(tx) = &self.tx {
                 // the thread only ends when the sender is dropped: a send cannot fail before
                 let _ = tx.send(full);
             }
         }
+    }
+
+    /// The heap the batches hold: they are allocated while the thread lags behind (at most
+    /// the batches in flight both ways, about twice `IN_FLIGHT`), recycled, and freed at the end.
+    pub fn batch_bytes(&self) -> usize {
+        self.allocated * self.batch_rows * std::mem::size_of::<SignalRow>()
     }
 
     /// Hands over the last rows and waits for the file: the rows written, or the first error.
