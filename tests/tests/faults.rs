@@ -371,12 +371,28 @@ fn sigterm_ends_each_process_cleanly_with_and_without_peers() {
     assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
     let k2 = wait_for_k(&dep, k1 + 200, SECS(10));
     assert!(k2 > k1);
-    // Then the plant, alone: it ends and cleans up.
+    // Then the plant, alone: it ends at its next cycle (within 500 of the k it reported just
+    // before the signal, the time to ask it included) and cleans up.
+    let k3 = wait_for_k(&dep, k2, SECS(10));
     plant.signal(libc::SIGTERM);
     let p = plant.wait();
     let err = String::from_utf8_lossy(&p.stderr);
     assert!(p.status.success(), "{err}");
-    assert!(err.contains("plant: stopped after"), "{err}");
+    let stopped: u64 = err
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("plant: stopped after ")?
+                .split(' ')
+                .next()?
+                .parse()
+                .ok()
+        })
+        .unwrap_or_else(|| panic!("no closing line: {err}"));
+    eprintln!("the plant stopped {} cycles after k = {k3}", stopped - k3);
+    assert!(
+        (k3..=k3 + 500).contains(&stopped),
+        "the plant stopped after {stopped} cycles, the signal after k = {k3}"
+    );
     let left = leftovers(&dep);
     assert!(left.is_empty(), "left behind: {left:?}");
 }
@@ -537,7 +553,19 @@ fn a_killed_plant_ends_monitor_attach_with_a_report_and_a_failure() {
     let c = ctrl.wait();
     let cerr = String::from_utf8_lossy(&c.stderr);
     assert_eq!(c.status.code(), Some(2), "{cerr}");
-    assert!(cerr.contains("the plant died"), "{cerr}");
+    // "after 100 ms of silence" (docs/realtime.md): the verdict line says how long the stream
+    // had been silent; at least the 100 ms it waits, and the test's one wall-clock bound on it,
+    // under a second (the machine stalls several ms, not hundreds).
+    let silent_ms: f64 = cerr
+        .lines()
+        .find_map(|l| l.split("the plant died (last sample k = ").nth(1))
+        .and_then(|r| r.split(", ").nth(1)?.split(' ').next()?.parse().ok())
+        .unwrap_or_else(|| panic!("no verdict line: {cerr}"));
+    eprintln!("the controller judged the plant dead after {silent_ms} ms of silence");
+    assert!(
+        (100.0..1000.0).contains(&silent_ms),
+        "{silent_ms} ms: {cerr}"
+    );
     let o = mon.wait();
     assert_eq!(
         o.status.code(),
@@ -639,13 +667,22 @@ fn sigint_to_monitor_run_stops_the_loop_at_once_and_writes_the_report() {
     let scen = plain_scenario(&dir, "r", &dep, 60.0, "");
     let out = dir.join("run");
     let mut mon = spawn_monitor_run(&scen, &out, SECS(20));
-    wait_for_k_of(&dep, 1000, SECS(20), Some(&mut mon));
+    let k_signal = wait_for_k_of(&dep, 1000, SECS(20), Some(&mut mon));
     mon.signal(libc::SIGINT);
     let o = mon.wait();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = summary(&out);
     let cycles = s["cycles"].as_u64().unwrap();
-    assert!((1000..30_000).contains(&cycles), "{cycles}");
+    // "at once" (docs/realtime.md): within 500 of the plant's cycles of the k it reported just
+    // before the signal (the time to ask it included), in a 60 s scenario.
+    eprintln!(
+        "the run ended {} cycles after k = {k_signal}",
+        cycles - k_signal
+    );
+    assert!(
+        (k_signal..=k_signal + 500).contains(&cycles),
+        "{cycles} cycles, the signal after k = {k_signal}"
+    );
     assert_eq!(signal_rows(&out).len() as u64, cycles);
     assert_eq!(plant_k(&dep), None, "the plant was stopped with the run");
     let plant_log = std::fs::read_to_string(out.join("plant.log")).unwrap();
@@ -909,8 +946,18 @@ fn a_killed_controller_fails_monitor_run_and_the_safe_torque_holds_to_the_end() 
         "the silence starts after the kill: {last:?}"
     );
     assert_eq!(last.1, cycles - 1, "and lasts to the last cycle: {last:?}");
-    // The launcher drains 50 ms after noticing: the silence is longer than the K misses.
+    // The launcher drains 50 ms after noticing: the silence is longer than the K misses, and
+    // the run ends "at once" (docs/realtime.md): within 500 of the plant's cycles of the kill.
     assert!(last.2 > K, "{last:?}");
+    eprintln!(
+        "the run ended {} cycles after the controller's last command",
+        last.2
+    );
+    assert!(
+        last.2 <= 500,
+        "the run went on for {} cycles after the kill: {last:?}",
+        last.2
+    );
     let safe = periods(&s, "safe_torque");
     assert_eq!(
         safe.last().copied(),
@@ -953,6 +1000,10 @@ fn a_monitor_run_killed_outright_takes_its_loop_down_unless_told_otherwise() {
             while (running(plant) || running(ctrl)) && std::time::Instant::now() < until {
                 std::thread::sleep(Duration::from_millis(20));
             }
+            eprintln!(
+                "the loop was gone {:?} after its launcher's kill",
+                SECS(10).saturating_sub(until.saturating_duration_since(std::time::Instant::now()))
+            );
             assert!(
                 !running(plant) && !running(ctrl),
                 "the loop outlived its killed launcher (plant {}, controller {})",
