@@ -1040,3 +1040,106 @@ fn a_monitor_run_killed_outright_takes_its_loop_down_unless_told_otherwise() {
         }
     }
 }
+
+/// One task's scheduling as the kernel reports it in /proc/PID/task/TID/stat: (policy,
+/// rt_priority), fields 41 and 40 (after the command name, which may hold spaces).
+fn task_sched(pid: i32, tid: &str) -> Option<(u32, u32)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/stat")).ok()?;
+    let f: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    Some((f.get(38)?.parse().ok()?, f.get(37)?.parse().ok()?))
+}
+
+/// A /proc/PID/status field in kB.
+fn status_kb(pid: i32, key: &str) -> u64 {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    s.lines()
+        .find_map(|l| {
+            l.strip_prefix(key)?
+                .trim()
+                .strip_suffix(" kB")?
+                .trim()
+                .parse()
+                .ok()
+        })
+        .unwrap_or_else(|| panic!("no {key} in /proc/{pid}/status"))
+}
+
+/// docs/realtime.md: plant and controller default to SCHED_FIFO 80 and 70, mlockall and at most
+/// 1 ns of timer slack, on the thread that runs the cycle; their settings threads stay at the
+/// normal priority. Read back from the kernel while a `monitor run` ticks, and compared with
+/// what each process says it applied. As root every setting must be in force; as another user
+/// the kernel refuses them, the log must say so and /proc must show none.
+#[test]
+fn the_real_time_settings_each_process_reports_are_the_kernels() {
+    let _rt = rt_exclusive();
+    let dir = tmp("rtread");
+    let dep = deployment("rtread");
+    let scen = plain_scenario(&dir, "r", &dep, 30.0, "");
+    let out = dir.join("run");
+    let mut mon = spawn_monitor_run(&scen, &out, SECS(60));
+    wait_for_k_of(&dep, 500, SECS(20), Some(&mut mon));
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    let mut seen = Vec::new();
+    for (who, prio) in [("plant", 80u32), ("controller", 70)] {
+        let pid = pid_of(&dep, who, SECS(5));
+        let tasks: Vec<String> = std::fs::read_dir(format!("/proc/{pid}/task"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+            .collect();
+        let leader = task_sched(pid, &pid.to_string()).unwrap();
+        let others: Vec<(String, (u32, u32))> = tasks
+            .iter()
+            .filter(|t| **t != pid.to_string())
+            .filter_map(|t| Some((t.clone(), task_sched(pid, t)?)))
+            .collect();
+        let slack: u64 = std::fs::read_to_string(format!("/proc/{pid}/timerslack_ns"))
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap();
+        let (locked, rss) = (status_kb(pid, "VmLck:"), status_kb(pid, "VmRSS:"));
+        eprintln!(
+            "{who}: cycle thread policy {} priority {}, {} other threads {:?}, timer slack {slack} ns, VmLck {locked} kB of VmRSS {rss} kB",
+            leader.0,
+            leader.1,
+            others.len(),
+            others.iter().map(|o| o.1).collect::<Vec<_>>()
+        );
+        assert!(!others.is_empty(), "{who}: no settings thread");
+        // no other thread of the process competes with the cycle
+        assert!(
+            others
+                .iter()
+                .all(|(_, s)| *s == (libc::SCHED_OTHER as u32, 0)),
+            "{who}: {others:?}"
+        );
+        seen.push((who, prio, leader, slack, locked, rss));
+    }
+    mon.signal(libc::SIGINT);
+    let o = mon.wait();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (who, prio, leader, slack, locked, rss) in seen {
+        let log = std::fs::read_to_string(out.join(format!("{who}.log"))).unwrap();
+        let says = |what: &str| log.contains(what);
+        if root {
+            assert_eq!(leader, (libc::SCHED_FIFO as u32, prio), "{who}: {log}");
+            // 1 ns asked; a kernel that ignores the slack of real-time tasks (6.18 here)
+            // reports 0 for a SCHED_FIFO thread
+            assert!(slack <= 1, "{who}: timer slack {slack} ns");
+            // mlockall(MCL_CURRENT | MCL_FUTURE): every page mapped is locked, so at least
+            // the resident ones
+            assert!(locked >= rss, "{who}: VmLck {locked} kB, VmRSS {rss} kB");
+            assert!(
+                says(&format!("policy=SCHED_FIFO prio={prio}"))
+                    && says("mlockall=yes")
+                    && says("slack=1ns"),
+                "{who} does not say what the kernel shows: {log}"
+            );
+            assert!(!says("refused"), "{who}: {log}");
+        } else {
+            assert_eq!(leader.0, libc::SCHED_OTHER as u32, "{who}");
+            assert!(says("real-time setting refused"), "{who}: {log}");
+        }
+    }
+}
