@@ -136,6 +136,7 @@ fn three_million_cycles_leave_the_monitors_memory_flat() {
     let mut rec = Recorder::create(&dir.join("r.mcap"), 0, Some(("s.toml", "x = 1"))).unwrap();
     let total: u64 = 3_000_000;
     let mut live_at = Vec::new();
+    let started = std::time::Instant::now();
     for k in 0..total {
         let (s, c, tel, g) = cycle(k);
         joiner.push_sample(&s);
@@ -198,5 +199,20 @@ fn three_million_cycles_leave_the_monitors_memory_flat() {
     );
     assert!(interval_bytes == last_logs && interval_bytes < 8_000_000);
     rec.finish().unwrap();
+    // Written without falling behind: the 50 minutes of cycles, recorded to a real file with
+    // the rest of what a live monitor does per cycle, at least 20 times faster than they come
+    // (about 150 times here, beside stress-ng --cpu 2 too; docs/realtime.md lists the bound).
+    let took = started.elapsed().as_secs_f64();
+    let size = std::fs::metadata(dir.join("r.mcap")).unwrap().len() as f64 / 1e6;
+    eprintln!(
+        "{total} cycles through the monitor's per-cycle work and a {size:.0} MB recording in {took:.1} s: {:.0}x real time",
+        total as f64 / 1000.0 / took
+    );
+    assert!(size > 100.0, "the recording holds {size} MB");
+    assert!(
+        took < total as f64 / 1000.0 / 20.0,
+        "{took} s for {} s of cycles: under 20x real time",
+        total / 1000
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
