@@ -48,6 +48,9 @@ pub struct ControllerLoop<const N: usize> {
     pub h_estimate: Histogram<u64>,
     pub h_cycle: Histogram<u64>,
     pub cycles: u64,
+    /// Plants driven: each first sample of a plant (the first, and each after a restart or
+    /// after the last one was judged gone) counts one.
+    pub plants: u64,
     last_recv: u64,
     settings: Option<(crate::settings::SettingsLink<N>, Arc<AtomicU64>)>,
 }
@@ -60,6 +63,7 @@ impl<const N: usize> ControllerLoop<N> {
             h_estimate: rt::latency::histogram(),
             h_cycle: rt::latency::histogram(),
             cycles: 0,
+            plants: 0,
             last_recv: 0,
             settings: None,
         }
@@ -97,17 +101,19 @@ impl<const N: usize> ControllerLoop<N> {
         while let Ok(Some(s)) = self.ports.samples.receive() {
             let s = *s;
             let t1 = rt::now_ns();
+            let first = self.session.last_k().is_none();
             let took = self
                 .session
                 .take_sample(&s)
                 .map_err(|source| BadSample { k: s.k, source })?;
             let est_ns = rt::now_ns() - t1;
             match took {
-                Took::Observed => {}
+                Took::Observed => self.plants += u64::from(first),
                 Took::Stale => continue,
                 Took::Restarted { after_k } => {
                     r.restarted = Some((s.k, after_k));
                     self.last_recv = 0;
+                    self.plants += 1;
                 }
             }
             r.newest = Some((s, t1, est_ns));

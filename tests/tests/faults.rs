@@ -756,10 +756,16 @@ fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
     let cerr = String::from_utf8_lossy(&c.stderr);
     assert!(c.status.success(), "{cerr}");
     // The switch to the second plant was seen, by its k = 0 or by the first one's silence
-    // (whichever came first: the second plant starts as soon as the first has exited).
+    // (whichever came first: the second plant starts as soon as the first has exited), and the
+    // controller started afresh on it: it drove two plants, each from its first sample.
     let switches = cerr.matches("a new plant (sample k = 0").count()
         + cerr.matches("the plant stopped").count();
     assert!(switches >= 1, "{cerr}");
+    assert_eq!(
+        cerr.matches("controller: drove 2 plants").count(),
+        1,
+        "{cerr}"
+    );
     assert_eq!(cerr.matches("the plant died").count(), 0, "{cerr}");
     // Both plants were answered: about 2 × 1500 cycles.
     let cycles: u64 = cerr

@@ -247,6 +247,9 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
         lp.wait(rtc.wait, poll_sleep_ns);
     };
     eprintln!("controller: {} cycles", lp.cycles);
+    if persist {
+        eprintln!("controller: drove {} plants", lp.plants);
+    }
     if let Some(f) = lp.session.controller().commissioned() {
         let s: Vec<String> = f.scale.iter().map(|v| format!("{v:.4}")).collect();
         let p: Vec<String> = f.peak_probe.iter().map(|v| format!("{v:.3}")).collect();
