@@ -15,7 +15,8 @@ advertised. Nothing of this project is imported.
 must drop for it, and the loop must not notice).
 
 --out writes {"advertised": [{topic, encoding, schemaName, schemaEncoding}], "counts":
-{topic: n}, "decode_errors": n, "samples": [[k, q1, ...]], "truth": [[k, q1, ...]]}.
+{topic: n}, "decode_errors": n, "samples": [[k, q1, ...]], "truth": [[k, q1, ...]],
+"commands": [[k, tau1, ...]], "telemetry": [[k, q_ref1, ...]]}.
 """
 
 import argparse
@@ -62,7 +63,15 @@ async def connect_retrying(url: str, wait: float):
 async def view(a) -> dict:
     ws = await connect_retrying(a.url, a.wait)
     channels, subs, pools = {}, {}, {}
-    out = {"advertised": [], "counts": {}, "decode_errors": 0, "samples": [], "truth": []}
+    out = {
+        "advertised": [],
+        "counts": {},
+        "decode_errors": 0,
+        "samples": [],
+        "truth": [],
+        "commands": [],
+        "telemetry": [],
+    }
     # The advertisements come first, as text.
     deadline = time.monotonic() + 10
     while len(channels) < a.channels and time.monotonic() < deadline:
@@ -109,6 +118,10 @@ async def view(a) -> dict:
             out["samples"].append([m.k, *m.q])
         elif topic == "/ramp/truth":
             out["truth"].append([m.k, *m.q])
+        elif topic == "/ramp/commands":
+            out["commands"].append([m.k, *m.tau])
+        elif topic == "/ramp/telemetry":
+            out["telemetry"].append([m.k, *m.q_ref])
     await ws.close()
     return out
 

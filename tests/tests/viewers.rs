@@ -180,9 +180,9 @@ fn a_live_foxglove_client_and_python_mcap_see_what_signals_csv_holds() {
     assert_eq!(topics, want);
     assert_eq!(j["decode_errors"].as_u64(), Some(0), "{}", j["counts"]);
 
-    // Over its 3 s, at least 90 % of the cycles it spanned, in k order, for samples and truth.
+    // Over its 3 s, at least 90 % of the cycles it spanned, in k order, on every stream.
     let rows = signal_rows(&out);
-    for stream in ["samples", "truth"] {
+    for stream in ["samples", "truth", "commands", "telemetry"] {
         let got = kq(&j[stream]);
         assert!(!got.is_empty(), "no {stream} received");
         let (first, last) = (got[0].0, got[got.len() - 1].0);
@@ -206,6 +206,43 @@ fn a_live_foxglove_client_and_python_mcap_see_what_signals_csv_holds() {
             assert!(f32_equal(*x, csv), "k = {k} q{}: live {x} csv {csv}", i + 1);
         }
     }
+
+    // Telemetry's q_ref is what signals.csv holds (f32 on the wire), and a command's torque is
+    // the one the plant applied from its k on (row k's truth; this run saturates nothing).
+    let qref = e2e::signal_col(&out, "q1_ref");
+    for (k, q) in &kq(&j["telemetry"]) {
+        for (i, x) in q.iter().enumerate() {
+            let csv: f64 = rows[*k as usize][qref + i].parse().unwrap();
+            assert!(
+                f32_equal(*x, csv),
+                "k = {k} q{}_ref: live {x} csv {csv}",
+                i + 1
+            );
+        }
+    }
+    let (tau, fl) = (
+        e2e::signal_col(&out, "tau1"),
+        e2e::signal_col(&out, "flags"),
+    );
+    let mut compared = 0;
+    for (k, t) in &kq(&j["commands"]) {
+        let row = &rows[*k as usize];
+        // a command that came late is not the one applied
+        if row[fl].parse::<u32>().unwrap() & protocol::flags::MISSED != 0 {
+            continue;
+        }
+        for (i, x) in t.iter().enumerate() {
+            let csv: f64 = row[tau + i].parse().unwrap();
+            // signals.csv prints τ to 6 decimals
+            assert!(
+                (x - csv).abs() <= 5e-7 + 1e-12 * x.abs(),
+                "command k = {k} tau{}: live {x}, applied {csv}",
+                i + 1
+            );
+        }
+        compared += 1;
+    }
+    assert!(compared > 1000, "{compared} commands compared");
 
     // The recording, read by Python's mcap + mcap-protobuf-support: one sample and one truth per
     // cycle in k order, truth's q = signals.csv, and the live samples are its samples, bit for bit.
