@@ -1,4 +1,5 @@
-//! The model-free baselines' N̄ is what their definitions say.
+//! The model-free baselines' N̄ is what their definitions say, and on a joint whose inertia is
+//! given exactly they find a constant load and track as eq. (3) with the true model does.
 
 use controller::{Controller, ControllerConfig, Observation};
 use scenario::trajectory::{Trajectory, TrajectoryConfig};
@@ -66,6 +67,7 @@ fn tdc_takes_n_from_its_own_last_command_and_the_velocity_difference() {
 
 #[test]
 fn adrc_and_the_eso_source_give_finite_torques_and_refuse_a_bad_bandwidth() {
+    // (what ADRC's N̄ must be is checked against a hand-derived case below)
     let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
     for text in [
         "scheme = \"adrc\"\ninitial_m = [6.0, 0.35]",
@@ -224,5 +226,84 @@ fn mf_takes_the_tde_n_only_after_its_delay_and_with_its_m_factor() {
             toml::from_str(&format!("{base}n_source = {{ source = \"tdc\", {bad} }}")).unwrap();
         let err = Controller::<2>::new(&cfg, &traj, 1e-3, None).unwrap_err();
         assert!(err.to_string().contains(key), "{bad}: {err}");
+    }
+}
+
+/// A decoupled double integrator M q̈ = τ − N with a constant load N, held over each 1 ms: the
+/// exact plant of a joint whose inertia is known. Returns the max |e| after 1 s and the last
+/// N̄ of the controller `cfg` driving it, or of eq. (3) with the true M and N written out here
+/// (`None`): the loop every model-free scheme should reach once its N̄ has converged.
+fn double_integrator(cfg: Option<&ControllerConfig>, m: [f64; 2], n: [f64; 2]) -> (f64, [f64; 2]) {
+    let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
+    let ts = 1e-3;
+    let (mut q, mut qd, mut applied) = ([0.0f64; 2], [0.0f64; 2], [0.0f64; 2]);
+    let mut c = cfg.map(|cfg| Controller::<2>::new(cfg, &traj, ts, None).unwrap());
+    let (ld, lp, li) = (60.0, 1200.0, 8000.0); // the default triple pole at 20 rad/s
+    let mut integral = [0.0f64; 2];
+    let (mut worst, mut n_bar) = (0.0f64, [0.0; 2]);
+    for k in 0..4000u64 {
+        let t = k as f64 * ts;
+        let r = traj.eval::<2>(t);
+        let tau = match c.as_mut() {
+            Some(c) => {
+                c.observe(&Observation {
+                    k,
+                    q,
+                    qd,
+                    tau: applied,
+                });
+                let out = c.control();
+                n_bar = [out.n_bar[0], out.n_bar[1]];
+                out.tau
+            }
+            None => std::array::from_fn(|j| {
+                let e = r.q[j] - q[j];
+                integral[j] += e * ts;
+                m[j] * (r.qdd[j] + ld * (r.qd[j] - qd[j]) + lp * e + li * integral[j]) + n[j]
+            }),
+        };
+        if t >= 1.0 {
+            worst = (0..2).map(|j| (r.q[j] - q[j]).abs()).fold(worst, f64::max);
+        }
+        for j in 0..2 {
+            let a = (tau[j] - n[j]) / m[j];
+            q[j] += qd[j] * ts + 0.5 * a * ts * ts;
+            qd[j] += a * ts;
+        }
+        applied = tau;
+    }
+    (worst, n_bar)
+}
+
+/// An expectation derived by hand, not from this code's own figures: on a joint whose inertia
+/// the scheme is given exactly, a constant load is the whole of N, so ADRC's observer, TDC's
+/// time-delay estimate must find it (to 1e-9), and the loop must track as eq. (3)
+/// with the true model does (written out in [`double_integrator`]).
+#[test]
+fn with_the_inertia_given_each_scheme_finds_a_constant_load_and_tracks_as_the_true_model() {
+    let (m, n) = ([6.0, 0.35], [5.0, -0.7]);
+    let (exact, _) = double_integrator(None, m, n);
+    eprintln!("eq. (3) with the true M and N: max |e| {exact:.2e} rad after 1 s");
+    assert!(exact < 1e-3, "the reference loop itself: {exact}");
+    for text in [
+        "scheme = \"adrc\"\ninitial_m = [6.0, 0.35]",
+        "scheme = \"tdc\"\ninitial_m = [6.0, 0.35]\ntdc_m_factor = 1.0",
+    ] {
+        let cfg: ControllerConfig = toml::from_str(text).unwrap();
+        let (e, n_bar) = double_integrator(Some(&cfg), m, n);
+        eprintln!("{text:?}: max |e| {e:.2e} rad, N̄ {n_bar:?}");
+        for j in 0..2 {
+            assert!(
+                (n_bar[j] - n[j]).abs() < 1e-9 * n[j].abs(),
+                "{text}: N̄{j} = {} for a load of {}",
+                n_bar[j],
+                n[j]
+            );
+        }
+        // the same loop once N̄ has converged: the same error to 1 % (5.46e-5 rad both here)
+        assert!(
+            (e - exact).abs() < 0.01 * exact,
+            "{text}: max |e| {e} against the true model's {exact}"
+        );
     }
 }

@@ -3,8 +3,11 @@
 //! its M̄ follows M(q) after each payload change, and it beats PID without a model on the same
 //! task. A sign error in the law or a disconnected estimator fails here.
 //!
-//! Bounds are the seed-1 figures of this code (`monitor sim scenarios/NAME.toml`) with a margin
-//! of about 1.5–2×, written beside each assertion; RESULTS.md has the 10-seed study.
+//! Most bounds are the seed-1 figures of this code (`monitor sim scenarios/NAME.toml`) with a
+//! margin of about 1.5–2×, written beside each assertion: they catch a regression, not a claim.
+//! The claims are held apart: the README's 10-seed hp30 figures at their printed precision and
+//! the paper's bounds on them ([`the_readme_hp30_means_over_ten_seeds_are_what_ten_seeds_give`]);
+//! the baselines against a hand-derived case in `controller/tests/baselines.rs`.
 
 use controller::Scheme;
 use monitor::metrics::{self, TrackingSummary};
@@ -63,8 +66,9 @@ fn noise_free_scenarios_track_well_below_pid() {
     let nominal = check("paper-nominal-noisefree", 0.005, 0.3);
     check("paper-initial-condition-noisefree", 0.006, 0.3);
     let payload = check("paper-payload-noisefree", 0.015, 0.4);
-    // Without noise the estimate is close to the truth: RMS of ‖M̄ − M‖/‖M‖.
-    assert!(nominal.m_rel_err_rms < 0.2, "{}", nominal.m_rel_err_rms);
+    // Without noise the estimate is close to the truth: RMS of ‖M̄ − M‖/‖M‖ within 10 %
+    // (0.066 at seed 1).
+    assert!(nominal.m_rel_err_rms < 0.1, "{}", nominal.m_rel_err_rms);
     // M̄11 follows each payload step (+4.1 at 2 s, −3.0 at 5 s): 50 % in 0.20 / 0.11 s and
     // 90 % in 0.35 / 0.18 s at seed 1.
     assert_eq!(payload.changes.len(), 2);
@@ -322,4 +326,76 @@ fn a_streamed_run_keeps_no_rows_and_reports_what_the_kept_rows_report() {
         format!("{:?}", EventLog::of_rows(&kept.rows))
     );
     assert_eq!(sink.judged, p.cycles);
+}
+
+/// The README's figures for the shipped hp30 scenarios ("Means over 10 seeds: hp30 a / b / c
+/// rad (worst d / e / f)", nominal / payload / initial condition), read from the README and
+/// checked at the precision printed: the lockstep over seeds 1..=10 must print them. And the
+/// paper's bounds hold for each mean (under 0.004 rad for nominal and initial condition, 0.003
+/// for the payload, README's table), with no seed over 0.006.
+#[test]
+fn the_readme_hp30_means_over_ten_seeds_are_what_ten_seeds_give() {
+    let readme = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .unwrap()
+            .join("README.md"),
+    )
+    .unwrap()
+    .split_whitespace()
+    .collect::<Vec<_>>()
+    .join(" ");
+    let claim = readme
+        .split("Means over 10 seeds: hp30 ")
+        .nth(1)
+        .expect("the README states the hp30 means");
+    let figures =
+        |s: &str| -> Vec<String> { s.split(" / ").map(|x| x.trim().to_string()).collect() };
+    let (means, rest) = claim.split_once(" rad (worst ").unwrap();
+    let worsts = rest.split([')', ';']).next().unwrap();
+    let (means, worsts) = (figures(means), figures(worsts));
+    assert_eq!((means.len(), worsts.len()), (3, 3), "{claim}");
+    let mut wrong = Vec::new();
+    for (i, name) in [
+        "paper-nominal-hp30",
+        "paper-payload-hp30",
+        "paper-initial-condition-hp30",
+    ]
+    .iter()
+    .enumerate()
+    {
+        let path = file(name);
+        let runs: Vec<f64> = (1..=10u64)
+            .map(|seed| {
+                let mut f = scenario::Scenario::load(&path).unwrap();
+                f.seed = seed;
+                let p = scenario::prepare_parsed(&path, f).unwrap();
+                let r = lockstep::run(&p);
+                let ks: Vec<u64> = r.changes.iter().map(|c| c.0).collect();
+                metrics::tracking(&r.rows, p.file.judge_after_s, &ks, 0.004)
+                    .overall
+                    .worst_max()
+            })
+            .collect();
+        let mean = runs.iter().sum::<f64>() / runs.len() as f64;
+        let worst = runs.iter().copied().fold(0.0, f64::max);
+        eprintln!("{name}: mean {mean:.5}, worst {worst:.5} over 10 seeds");
+        if format!("{mean:.4}") != means[i] || format!("{worst:.4}") != worsts[i] {
+            wrong.push(format!(
+                "{name}: {mean:.4} (worst {worst:.4}) where the README says {} (worst {})",
+                means[i], worsts[i]
+            ));
+        }
+        assert!(worst < 0.006, "{name}: {runs:?}");
+        let bound = if name.contains("payload") {
+            0.003
+        } else {
+            0.004
+        };
+        assert!(
+            mean < bound,
+            "{name}: {mean} over the paper's bound {bound}"
+        );
+    }
+    assert!(wrong.is_empty(), "{wrong:#?}");
 }
