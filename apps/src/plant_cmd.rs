@@ -186,14 +186,14 @@ fn run_sim<M: dynamics::Manipulator<N>, const N: usize>(
                 (None, true) => substeps,
                 (None, false) => 0,
             };
-            let mut sim = dynamics::mujoco::MjSim::<N>::new(p, &q0.into(), &qd0.into(), n);
+            let mut sim = dynamics::mujoco::MjSim::<N>::new(p, &q0, &qd0, n);
             if let Some(c) = dynamics::arm::chain_of(&model) {
                 sim.set_payload(&c.payload);
                 sim.set_joints(&c.links);
             }
             print!(
                 "{}",
-                plant::offline::simulate_by(q0.into(), qd0.into(), &rows, TS, |tau| sim.step(tau))
+                plant::offline::simulate_by(q0, qd0, &rows, TS, |tau| sim.step(tau))
             );
         }
     }

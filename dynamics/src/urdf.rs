@@ -203,39 +203,13 @@ impl ChainSpec {
         Self::from_robot(&robot, opts)
     }
 
+    /// The chain of a parsed URDF, reduced as `opts` say: its chain joints picked and checked,
+    /// the tree walked into one rigid body per chain joint, and what it reports of the file.
     pub fn from_robot(robot: &urdf_rs::Robot, opts: &ChainOptions) -> Result<Self, UrdfError> {
         let tree = Tree::new(robot)?;
         check_locks(robot, opts)?;
-        let free = |j: usize| {
-            let jt = tree.joint(j);
-            is_movable(&jt.joint_type) && !opts.lock.contains_key(&jt.name)
-        };
         let mut warnings = Vec::new();
-        let (tip, path) = tree.chain_path(opts, &free, &mut warnings)?;
-        let chain_joints: Vec<usize> = path.iter().copied().filter(|&j| free(j)).collect();
-        for &j in &chain_joints {
-            let jt = tree.joint(j);
-            use urdf_rs::JointType as T;
-            if !matches!(jt.joint_type, T::Revolute | T::Continuous | T::Prismatic) {
-                return Err(UrdfError::JointType {
-                    joint: jt.name.clone(),
-                    kind: type_name(&jt.joint_type).into(),
-                });
-            }
-        }
-        if chain_joints.is_empty() {
-            let why = match &opts.tip {
-                Some(t) => format!(
-                    " between the root {:?} and the tip {t:?}",
-                    robot.links[tree.root].name
-                ),
-                None => format!(" from the root {:?}", robot.links[tree.root].name),
-            };
-            return Err(UrdfError::Empty(why));
-        }
-        if chain_joints.len() > protocol::MAX_JOINTS {
-            return Err(UrdfError::TooMany(chain_joints.len(), protocol::MAX_JOINTS));
-        }
+        let (tip, chain_joints) = pick_chain(robot, &tree, opts, &mut warnings)?;
         let armature = armature_of(opts, chain_joints.len())?;
         let chain_index: HashMap<usize, usize> = chain_joints
             .iter()
@@ -243,106 +217,24 @@ impl ChainSpec {
             .map(|(i, &j)| (j, i))
             .collect();
         let lock_value = lock_values(robot, &chain_index, opts);
-        for &j in &chain_joints {
-            if tree.joint(j).mimic.is_some() {
-                warnings.push(format!(
-                    "joint {:?} mimics another in the file; in the chain it moves on its own",
-                    tree.joint(j).name
-                ));
-            }
-        }
-        // Walk the tree: each link's pose in the frame of the body that carries it, merging
-        // its inertial into that body (None: the base).
-        let n = chain_joints.len();
-        let mut links: Vec<Option<Link>> = vec![None; n];
-        // None until the body's own link is seen: its inertial is taken as is, not merged into
-        // zero (which would round its centre of mass by an ulp and change every figure after).
-        let mut bodies: Vec<Option<Inertial>> = vec![None; n];
-        let mut base = Inertial::ZERO;
-        let mut body_links: Vec<Vec<String>> = vec![Vec::new(); n + 1];
-        let mut stack: Vec<(usize, Option<usize>, Pose)> = vec![(tree.root, None, Pose::IDENTITY)];
-        while let Some((l, body, at)) = stack.pop() {
-            let link = &robot.links[l];
-            let b = inertial(link)?;
-            match body {
-                Some(i) => {
-                    let what = format!("link {:?}", link.name);
-                    b.check(&what)?;
-                    let tri = b.triangle_violation();
-                    if tri > 1e-9 {
-                        warnings.push(format!(
-                            "link {:?}: its principal moments break the triangle inequality by \
-                             {:.2} % of the largest; used as given",
-                            link.name,
-                            100.0 * tri
-                        ));
-                    }
-                    bodies[i] = Some(match bodies[i] {
-                        None => b,
-                        Some(body) => body.merged(&b, &at.rot, &at.pos),
-                    });
-                }
-                None => {
-                    if let Err(e) = b.check(&format!("link {:?}", link.name)) {
-                        warnings.push(format!("{e} (fixed to the base: it never moves)"));
-                    } else {
-                        base = base.merged(&b, &at.rot, &at.pos);
-                    }
-                }
-            }
-            body_links[body.map_or(0, |i| i + 1)].push(link.name.clone());
-            for &j in tree.children[l].iter().rev() {
-                let jt = tree.joint(j);
-                let origin = pose(&jt.origin, &format!("joint {:?} origin", jt.name))?;
-                let c = tree.child(j);
-                if let Some(&i) = chain_index.get(&j) {
-                    let axis = Vector3::from(jt.axis.xyz.0);
-                    finite(&format!("joint {:?} axis", jt.name), axis.as_slice())?;
-                    if axis.norm() < 1e-12 {
-                        return Err(UrdfError::ZeroAxis(jt.name.clone()));
-                    }
-                    let d = jt.dynamics.clone().unwrap_or_default();
-                    finite(
-                        &format!("joint {:?} dynamics", jt.name),
-                        &[d.damping, d.friction],
-                    )?;
-                    if d.damping < 0.0 || d.friction < 0.0 {
-                        return Err(UrdfError::Physics(ParamError::OutOfRange {
-                            name: format!("joint {:?} dynamics", jt.name),
-                            value: d.damping.min(d.friction),
-                            why: "damping and friction must be >= 0".into(),
-                        }));
-                    }
-                    let frame = at.then(&origin);
-                    links[i] = Some(Link {
-                        kind: match jt.joint_type {
-                            urdf_rs::JointType::Prismatic => JointKind::Prismatic,
-                            _ => JointKind::Revolute,
-                        },
-                        rot: frame.rot,
-                        pos: frame.pos,
-                        axis: axis.normalize(),
-                        body: Inertial::ZERO,
-                        damping: d.damping,
-                        friction: d.friction,
-                        armature: armature[i],
-                        effort: match jt.limit.effort {
-                            e if e.is_finite() && e > 0.0 => e,
-                            _ => f64::INFINITY,
-                        },
-                        lower: range(jt).map_or(f64::NEG_INFINITY, |r| r.0),
-                        upper: range(jt).map_or(f64::INFINITY, |r| r.1),
-                    });
-                    stack.push((c, Some(i), Pose::IDENTITY));
-                } else {
-                    let v = lock_value.get(&j).map_or(0.0, |v| v.0);
-                    stack.push((c, body, at.then(&origin).then(&motion(jt, v))));
-                }
-            }
-        }
+        let walked = walk(
+            robot,
+            &tree,
+            &chain_index,
+            &lock_value,
+            &armature,
+            &mut warnings,
+        )?;
+        let Walked {
+            links,
+            bodies,
+            base,
+            mut body_links,
+        } = walked;
         // A chain joint's parent body is the body before it: the walk gives every chain link
         // its pose in the frame of the body carrying its parent link, which is chain body i − 1
         // (or the base for the first) because the path runs through them in order.
+        let n = chain_joints.len();
         let mut out_links = Vec::with_capacity(n);
         let mut joints = Vec::with_capacity(n);
         for (i, &j) in chain_joints.iter().enumerate() {
@@ -350,29 +242,13 @@ impl ChainSpec {
             link.body = bodies[i].unwrap_or(Inertial::ZERO);
             out_links.push(link);
             let jt = tree.joint(j);
-            // The limits the dynamics use (∞ where the file gives none), as the file gave them.
-            let given = |v: f64| v.is_finite().then_some(v);
             if link.effort.is_infinite() {
                 warnings.push(format!(
                     "joint {:?}: no effort limit in the file; its torque is not saturated",
                     jt.name
                 ));
             }
-            let velocity = jt.limit.velocity;
-            joints.push(JointInfo {
-                name: jt.name.clone(),
-                urdf_type: type_name(&jt.joint_type).into(),
-                kind: link.kind,
-                axis: [link.axis[0], link.axis[1], link.axis[2]],
-                lower: given(link.lower),
-                upper: given(link.upper),
-                velocity: (velocity.is_finite() && velocity > 0.0).then_some(velocity),
-                effort: given(link.effort),
-                damping: link.damping,
-                friction: link.friction,
-                armature: link.armature,
-                child: robot.links[tree.child(j)].name.clone(),
-            });
+            joints.push(joint_info(jt, &link, &robot.links[tree.child(j)].name));
         }
         let mut locked: Vec<LockedJoint> = lock_value
             .iter()
@@ -574,5 +450,194 @@ pub mod testing {
         }
         o.push_str("</robot>\n");
         o
+    }
+}
+
+/// The chain's tip link and its free joints (movable, not locked) from the root to the tip, in
+/// order: each revolute, continuous or prismatic, at least one, at most
+/// [`protocol::MAX_JOINTS`]. A free joint that mimics another is warned of (it moves on its own).
+fn pick_chain(
+    robot: &urdf_rs::Robot,
+    tree: &Tree<'_>,
+    opts: &ChainOptions,
+    warnings: &mut Vec<String>,
+) -> Result<(usize, Vec<usize>), UrdfError> {
+    let free = |j: usize| {
+        let jt = tree.joint(j);
+        is_movable(&jt.joint_type) && !opts.lock.contains_key(&jt.name)
+    };
+    let (tip, path) = tree.chain_path(opts, &free, warnings)?;
+    let chain_joints: Vec<usize> = path.iter().copied().filter(|&j| free(j)).collect();
+    for &j in &chain_joints {
+        let jt = tree.joint(j);
+        use urdf_rs::JointType as T;
+        if !matches!(jt.joint_type, T::Revolute | T::Continuous | T::Prismatic) {
+            return Err(UrdfError::JointType {
+                joint: jt.name.clone(),
+                kind: type_name(&jt.joint_type).into(),
+            });
+        }
+    }
+    if chain_joints.is_empty() {
+        let why = match &opts.tip {
+            Some(t) => format!(
+                " between the root {:?} and the tip {t:?}",
+                robot.links[tree.root].name
+            ),
+            None => format!(" from the root {:?}", robot.links[tree.root].name),
+        };
+        return Err(UrdfError::Empty(why));
+    }
+    if chain_joints.len() > protocol::MAX_JOINTS {
+        return Err(UrdfError::TooMany(chain_joints.len(), protocol::MAX_JOINTS));
+    }
+    for &j in &chain_joints {
+        if tree.joint(j).mimic.is_some() {
+            warnings.push(format!(
+                "joint {:?} mimics another in the file; in the chain it moves on its own",
+                tree.joint(j).name
+            ));
+        }
+    }
+    Ok((tip, chain_joints))
+}
+
+/// The tree walked from the root, each link merged into the body that carries it.
+struct Walked {
+    /// Chain joint i's link, its pose in the frame of the body before it (no body yet).
+    links: Vec<Option<Link>>,
+    /// Body i's inertial: None until the body's own link is seen, so that its inertial is taken
+    /// as is, not merged into zero (which would round its centre of mass by an ulp and change
+    /// every figure after).
+    bodies: Vec<Option<Inertial>>,
+    /// What is fixed to the base.
+    base: Inertial,
+    /// The links of the base (0) and of each body (i + 1), in walk order.
+    body_links: Vec<Vec<String>>,
+}
+
+/// Walks the tree: each link's pose in the frame of the body that carries it, merging its
+/// inertial into that body (None: the base); a locked joint moves its child by its lock value.
+fn walk(
+    robot: &urdf_rs::Robot,
+    tree: &Tree<'_>,
+    chain_index: &HashMap<usize, usize>,
+    lock_value: &HashMap<usize, (f64, &'static str)>,
+    armature: &[f64],
+    warnings: &mut Vec<String>,
+) -> Result<Walked, UrdfError> {
+    let n = chain_index.len();
+    let mut w = Walked {
+        links: vec![None; n],
+        bodies: vec![None; n],
+        base: Inertial::ZERO,
+        body_links: vec![Vec::new(); n + 1],
+    };
+    let mut stack: Vec<(usize, Option<usize>, Pose)> = vec![(tree.root, None, Pose::IDENTITY)];
+    while let Some((l, body, at)) = stack.pop() {
+        let link = &robot.links[l];
+        let b = inertial(link)?;
+        match body {
+            Some(i) => {
+                let what = format!("link {:?}", link.name);
+                b.check(&what)?;
+                let tri = b.triangle_violation();
+                if tri > 1e-9 {
+                    warnings.push(format!(
+                        "link {:?}: its principal moments break the triangle inequality by \
+                         {:.2} % of the largest; used as given",
+                        link.name,
+                        100.0 * tri
+                    ));
+                }
+                w.bodies[i] = Some(match w.bodies[i] {
+                    None => b,
+                    Some(body) => body.merged(&b, &at.rot, &at.pos),
+                });
+            }
+            None => {
+                if let Err(e) = b.check(&format!("link {:?}", link.name)) {
+                    warnings.push(format!("{e} (fixed to the base: it never moves)"));
+                } else {
+                    w.base = w.base.merged(&b, &at.rot, &at.pos);
+                }
+            }
+        }
+        w.body_links[body.map_or(0, |i| i + 1)].push(link.name.clone());
+        for &j in tree.children[l].iter().rev() {
+            let jt = tree.joint(j);
+            let origin = pose(&jt.origin, &format!("joint {:?} origin", jt.name))?;
+            let c = tree.child(j);
+            if let Some(&i) = chain_index.get(&j) {
+                w.links[i] = Some(chain_link(jt, &at.then(&origin), armature[i])?);
+                stack.push((c, Some(i), Pose::IDENTITY));
+            } else {
+                let v = lock_value.get(&j).map_or(0.0, |v| v.0);
+                stack.push((c, body, at.then(&origin).then(&motion(jt, v))));
+            }
+        }
+    }
+    Ok(w)
+}
+
+/// Chain joint `jt`'s link at `frame` (no body yet): its axis (finite, non-zero), damping and
+/// friction (finite, ≥ 0), armature, effort (∞ where the file gives none) and range.
+fn chain_link(jt: &urdf_rs::Joint, frame: &Pose, armature: f64) -> Result<Link, UrdfError> {
+    let axis = Vector3::from(jt.axis.xyz.0);
+    finite(&format!("joint {:?} axis", jt.name), axis.as_slice())?;
+    if axis.norm() < 1e-12 {
+        return Err(UrdfError::ZeroAxis(jt.name.clone()));
+    }
+    let d = jt.dynamics.clone().unwrap_or_default();
+    finite(
+        &format!("joint {:?} dynamics", jt.name),
+        &[d.damping, d.friction],
+    )?;
+    if d.damping < 0.0 || d.friction < 0.0 {
+        return Err(UrdfError::Physics(ParamError::OutOfRange {
+            name: format!("joint {:?} dynamics", jt.name),
+            value: d.damping.min(d.friction),
+            why: "damping and friction must be >= 0".into(),
+        }));
+    }
+    Ok(Link {
+        kind: match jt.joint_type {
+            urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+            _ => JointKind::Revolute,
+        },
+        rot: frame.rot,
+        pos: frame.pos,
+        axis: axis.normalize(),
+        body: Inertial::ZERO,
+        damping: d.damping,
+        friction: d.friction,
+        armature,
+        effort: match jt.limit.effort {
+            e if e.is_finite() && e > 0.0 => e,
+            _ => f64::INFINITY,
+        },
+        lower: range(jt).map_or(f64::NEG_INFINITY, |r| r.0),
+        upper: range(jt).map_or(f64::INFINITY, |r| r.1),
+    })
+}
+
+/// What the chain reports of joint `jt` as the file gave it, with `link`'s limits (None where
+/// the file gives none) and the name of its child link.
+fn joint_info(jt: &urdf_rs::Joint, link: &Link, child: &str) -> JointInfo {
+    let given = |v: f64| v.is_finite().then_some(v);
+    let velocity = jt.limit.velocity;
+    JointInfo {
+        name: jt.name.clone(),
+        urdf_type: type_name(&jt.joint_type).into(),
+        kind: link.kind,
+        axis: [link.axis[0], link.axis[1], link.axis[2]],
+        lower: given(link.lower),
+        upper: given(link.upper),
+        velocity: (velocity.is_finite() && velocity > 0.0).then_some(velocity),
+        effort: given(link.effort),
+        damping: link.damping,
+        friction: link.friction,
+        armature: link.armature,
+        child: child.to_string(),
     }
 }

@@ -65,12 +65,13 @@ fn menagerie_chains_equal_mujoco_to_rounding() {
             "{f}: {n} joints, substeps {}, {}, M {em:.2e} N {en:.2e}; {:?}",
             prep.substeps, prep.integrator, prep.notes
         );
-        assert!(em < 1e-9 && en < 1e-9, "{f}: M {em:e} N {en:e}");
+        assert!(em < 1e-14 && en < 1e-14, "{f}: M {em:e} N {en:e}");
     }
 }
 
 /// The six published URDFs through MuJoCo's own URDF import, reduced to the chain the built-in
-/// engine reduces them to, with armature 0.1: M and N at 20 random states to 1e-9 relative.
+/// engine reduces them to, with armature 0.1: M and N at 20 random states below 1e-14 relative
+/// (docs/arms.md; the worst seen 2.5e-15).
 #[test]
 fn published_urdfs_in_mujoco_equal_the_built_in_chain() {
     let dir = root().join("models/published");
@@ -100,7 +101,7 @@ fn published_urdfs_in_mujoco_equal_the_built_in_chain() {
             prep.notes
         );
         assert!(
-            em < 1e-9 && en < 1e-9,
+            em < 1e-14 && en < 1e-14,
             "{}: M {em:e} N {en:e}",
             path.display()
         );
@@ -169,7 +170,7 @@ fn hot_swapped_parameters_reach_mujocos_model() {
         after[(1, 1)] > before[(1, 1)] + 0.5,
         "the armature did not reach MuJoCo"
     );
-    assert!(em < 1e-9 && en < 1e-9, "M {em:e} N {en:e}");
+    assert!(em < 1e-14 && en < 1e-14, "M {em:e} N {en:e}");
 }
 
 /// Joints without names, a welded body between two moving ones, a joint away from its body's
@@ -201,6 +202,6 @@ fn unnamed_joints_welded_bodies_and_offsets_are_read_as_mujoco_compiles_them() {
     let mut s = MjSim::<3>::new(&prep, &Vector::zeros(), &Vector::zeros(), 0);
     let (em, en) = compare::<3>(&chain, &mut s, g);
     println!("unnamed: M {em:.2e} N {en:.2e}");
-    assert!(em < 1e-9 && en < 1e-9, "M {em:e} N {en:e}");
+    assert!(em < 1e-14 && en < 1e-14, "M {em:e} N {en:e}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -275,7 +275,7 @@ fn every_command_and_flag_the_docs_show_is_in_its_help() {
             // ("the monitor process"): skipped, unless it carries flags
             let listed = subs[&b]
                 .lines()
-                .any(|l| l.trim_start().split_whitespace().next() == Some(sub.as_str()));
+                .any(|l| l.split_whitespace().next() == Some(sub.as_str()));
             if !listed {
                 if !flags.is_empty() {
                     wrong.push(format!("{file}: `{b} {sub}` is not a subcommand of {b}"));

@@ -74,7 +74,8 @@ fn simulate(model: &Path, torque: &Path, extra: &[&str]) -> Vec<Vec<f64>> {
 /// The published URDFs without dry friction (the built-in engine's Coulomb term and MuJoCo's
 /// frictionloss constraint are different models): the same torque file for 1 s through the
 /// built-in RK4 and through MuJoCo's URDF import and RK4, armature 0.1. The arms swing by
-/// several radians; q agrees to 1e-6 rad (measured: 5e-15).
+/// several radians; q agrees below 1e-11 rad (docs/arms.md; the worst seen 1.9e-13, the Panda on
+/// an AMD EPYC, 5.3e-15 on another machine: the rounding of two libraries grows over the swing).
 #[cfg(feature = "mujoco")]
 #[test]
 fn the_two_engines_agree_on_published_urdfs() {
@@ -98,7 +99,7 @@ fn the_two_engines_agree_on_published_urdfs() {
             }
         }
         println!("{name}: max |q_builtin − q_mujoco| {dq:.1e} rad over 1 s, motion {moved:.2} rad");
-        assert!(dq < 1e-6, "{name}: {dq}");
+        assert!(dq < 1e-11, "{name}: {dq}");
         assert!(moved > 0.5, "{name}: the arm hardly moved ({moved} rad)");
     }
 }
@@ -180,10 +181,10 @@ fn bad_mjcf_descriptions_are_refused_before_anything_starts() {
         ("malformed", "<mujoco><worldbody><body>".into(), &[], "could not load"),
         (
             "free",
-            format!("{}", arm("<joint name=\"j2\" axis=\"0 1 0\"/>").replace(
+            arm("<joint name=\"j2\" axis=\"0 1 0\"/>").replace(
                 "</worldbody>",
                 "<body name=\"box\" pos=\"1 0 0\"><freejoint/><geom type=\"box\" size=\"0.1 0.1 0.1\"/></body></worldbody>",
-            )),
+            ).to_string(),
             &[],
             "free joint",
         ),

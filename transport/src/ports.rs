@@ -208,15 +208,18 @@ pub struct MonitorPorts {
     pub telemetry: Sub<Telemetry>,
     pub truth: Sub<Truth>,
     pub settings_changes: Sub<SettingsChange>,
-    _services: (
-        PubSub<Sample>,
-        PubSub<Command>,
-        PubSub<Telemetry>,
-        PubSub<Truth>,
-        PubSub<SettingsChange>,
-    ),
+    _services: MonitorServices,
     _node: Node<ipc::Service>,
 }
+
+/// The services a monitor's subscribers belong to, held open while it runs.
+type MonitorServices = (
+    PubSub<Sample>,
+    PubSub<Command>,
+    PubSub<Telemetry>,
+    PubSub<Truth>,
+    PubSub<SettingsChange>,
+);
 
 impl MonitorPorts {
     /// Opens a monitor node and its subscribers in `dep`, then secures the deployment's files.

@@ -198,6 +198,30 @@ struct Observed<'a> {
 }
 
 impl Observed<'_> {
+    /// Logs a liveness verdict. None: the run goes on; Some(failure): it ends, failing when the
+    /// failure is Some (the plant died), fine when the plant ended. A gone controller is said
+    /// once (printed when `print`) and the run goes on.
+    #[allow(clippy::option_option)]
+    fn take_verdict(&mut self, v: Verdict, print: bool) -> Option<Option<String>> {
+        match v {
+            Verdict::Quiet => None,
+            Verdict::PlantEnded => Some(None),
+            Verdict::PlantDied(how) => {
+                self.events.death("plant", how);
+                let k = self.timing.last_k;
+                Some(Some(format!("the plant died (last cycle k = {k}): {how}")))
+            }
+            Verdict::ControllerGone(how) => {
+                self.events.death("controller", how);
+                if print {
+                    let k = self.timing.last_k;
+                    eprintln!("monitor: the controller is gone ({how}) after k = {k}");
+                }
+                None
+            }
+        }
+    }
+
     /// Hands one message to the recorder thread.
     fn record(&mut self, w: Wire) {
         if let Some(t) = self.tap.as_mut() {
@@ -300,19 +324,7 @@ pub fn attach(
     let dep = &a.dep;
     let ports = MonitorPorts::open(dep)?;
     // Before the loop starts: a port that cannot be served is an error, not a silent run.
-    let live = match &a.foxglove {
-        Some(addr) => {
-            let l = LiveView::start(addr)?;
-            if a.print {
-                eprintln!(
-                    "monitor: live view on ws://{} (Foxglove WebSocket protocol)",
-                    l.addr
-                );
-            }
-            Some(l)
-        }
-        None => None,
-    };
+    let live = open_live_view(a)?;
     // Subscribers exist: now the loop may start (launcher), so not one cycle goes unseen.
     if let Some(f) = on_ready {
         f()?;
@@ -326,19 +338,7 @@ pub fn attach(
         .map(|d| d.as_nanos() as i128)
         .unwrap_or(0);
     let offset_ns = wall_ns - start as i128;
-    let rec = if a.record {
-        let text = match &a.scenario_file {
-            Some(p) => Some((
-                p.display().to_string(),
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
-            )),
-            None => None,
-        };
-        let sc = text.as_ref().map(|(p, t)| (p.as_str(), t.as_str()));
-        Some(Recorder::create(&rec_path, offset_ns, sc)?)
-    } else {
-        None
-    };
+    let rec = open_recording(a, &rec_path, offset_ns)?;
     let tap = (rec.is_some() || live.is_some())
         .then(|| Tap::start(rec, live, offset_ns))
         .transpose()
@@ -358,14 +358,10 @@ pub fn attach(
         sched: Vec::new(),
         settings: Vec::new(),
     };
-    let tty = std::io::stdout().is_terminal() && std::env::var_os("RAMP_PLAIN").is_none();
-    // The panel is sized for the arm's joints, so it starts with the first joined row.
-    let mut want_dash = tty && a.print;
-    let mut dash: Option<dashboard::Dashboard> = None;
+    let mut screen = Screen::new(a, start);
     let node_state =
         |peer: Peer| -> Result<NodeState> { Ok(deployment::peer_state(dep, peer.node_name())?) };
     let mut live = Liveness::new(start);
-    let (mut last_live, mut last_plain) = (start, start);
     let mut failed: Option<String> = None;
     let mut ending = false;
     // After the end, 10 more rounds (50 ms) drain the last commands and telemetry.
@@ -383,22 +379,11 @@ pub fn attach(
         ending |= obs.take_ready(a.duration);
         // Liveness, asked only after 100 ms of silence (it lists the deployment's nodes).
         if let Some(peer) = (!ending).then(|| live.check_due(now)).flatten() {
-            match live.judge(now, peer, node_state(peer)?) {
-                Verdict::Quiet => {}
-                Verdict::PlantEnded => ending = true,
-                Verdict::PlantDied(how) => {
-                    obs.events.death("plant", how);
-                    let k = obs.timing.last_k;
-                    failed = Some(format!("the plant died (last cycle k = {k}): {how}"));
-                    ending = true;
-                }
-                Verdict::ControllerGone(how) => {
-                    obs.events.death("controller", how);
-                    if a.print && dash.is_none() {
-                        let k = obs.timing.last_k;
-                        eprintln!("monitor: the controller is gone ({how}) after k = {k}");
-                    }
-                }
+            let verdict = live.judge(now, peer, node_state(peer)?);
+            let print = a.print && screen.dash.is_none();
+            if let Some(end) = obs.take_verdict(verdict, print) {
+                failed = end.or(failed);
+                ending = true;
             }
         }
         if !ending {
@@ -409,60 +394,128 @@ pub fn attach(
             }
         }
         if !ending && live.no_plant_within(now, (a.wait_plant_s * 1e9) as u64) {
-            // In another domain (a loop on another host, through a tunnel) the likely cause is
-            // a tunnel that never connected: say where the monitor looked.
-            let hint = match deployment::domain_file() {
-                Some(f) => format!(
-                    " (in the iceoryx2 domain of {}: a loop on another host appears there only \
-                     once a tunnel between the hosts is connected and has mirrored its services; \
-                     check that the tunnel runs at both ends)",
-                    f.display()
-                ),
-                None => String::new(),
-            };
-            failed = Some(format!(
-                "no plant in deployment {dep:?} within {} s{hint}",
-                a.wait_plant_s
-            ));
+            failed = Some(no_plant(dep, a.wait_plant_s));
             ending = true;
         }
         ending |= rt::stop_requested();
         if ending {
             grace += 1;
         }
-        if now - last_live > 250_000_000 {
-            last_live = now;
-            if want_dash && dash.is_none() {
-                if let Some(r) = obs.sink.last.as_ref() {
-                    dash = dashboard::Dashboard::new(
-                        &format!("ramp monitor: {} (deployment {dep})", a.scenario),
-                        r.joints,
-                    );
-                    // A terminal that cannot be set up gets the plain lines.
-                    want_dash = dash.is_some();
-                }
-            }
-            match dash.as_mut() {
-                Some(d) => d.draw(
-                    &obs.timing,
-                    obs.sink.last.as_ref(),
-                    (now - start) as f64 * 1e-9,
-                ),
-                None if a.print && !want_dash && now - last_plain > 500_000_000 => {
-                    last_plain = now;
-                    live_line(&obs.timing, obs.sink.last.as_ref());
-                }
-                None => {}
-            }
-        }
+        screen.update(a, &obs, now);
     }
     for c in obs.joiner.flush() {
         obs.take(c);
     }
     obs.events.close();
     let floor_line = floor.finish(&mut obs.timing)?;
-    drop(dash);
+    drop(screen);
     report_attached(a, obs, failed, floor_line, &rec_path, start_wall)
+}
+
+/// The Foxglove live view, when `--foxglove` asks for one: a port that cannot be served is an
+/// error before the loop starts, not a silent run.
+fn open_live_view(a: &AttachArgs) -> Result<Option<LiveView>> {
+    let Some(addr) = &a.foxglove else {
+        return Ok(None);
+    };
+    let l = LiveView::start(addr)?;
+    if a.print {
+        eprintln!(
+            "monitor: live view on ws://{} (Foxglove WebSocket protocol)",
+            l.addr
+        );
+    }
+    Ok(Some(l))
+}
+
+/// The recording, when the attach records: `recording.mcap` with the scenario file's text as
+/// an attachment where there is one.
+fn open_recording(
+    a: &AttachArgs,
+    path: &std::path::Path,
+    offset_ns: i128,
+) -> Result<Option<Recorder>> {
+    if !a.record {
+        return Ok(None);
+    }
+    let text = match &a.scenario_file {
+        Some(p) => Some((
+            p.display().to_string(),
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+        )),
+        None => None,
+    };
+    let sc = text.as_ref().map(|(p, t)| (p.as_str(), t.as_str()));
+    Ok(Some(Recorder::create(path, offset_ns, sc)?))
+}
+
+/// Why the run fails when no plant appeared within `wait_s`. In another domain (a loop on
+/// another host, through a tunnel) the likely cause is a tunnel that never connected: it says
+/// where the monitor looked.
+fn no_plant(dep: &str, wait_s: f64) -> String {
+    let hint = match deployment::domain_file() {
+        Some(f) => format!(
+            " (in the iceoryx2 domain of {}: a loop on another host appears there only \
+             once a tunnel between the hosts is connected and has mirrored its services; \
+             check that the tunnel runs at both ends)",
+            f.display()
+        ),
+        None => String::new(),
+    };
+    format!("no plant in deployment {dep:?} within {wait_s} s{hint}")
+}
+
+/// What the terminal shows while attached: the dashboard on a terminal (sized for the arm's
+/// joints, so it starts with the first joined row; a terminal that cannot be set up gets the
+/// plain lines), otherwise a plain line every 500 ms when printing.
+struct Screen {
+    want_dash: bool,
+    dash: Option<dashboard::Dashboard>,
+    start: u64,
+    last_live: u64,
+    last_plain: u64,
+}
+
+impl Screen {
+    fn new(a: &AttachArgs, start: u64) -> Self {
+        let tty = std::io::stdout().is_terminal() && std::env::var_os("RAMP_PLAIN").is_none();
+        Self {
+            want_dash: tty && a.print,
+            dash: None,
+            start,
+            last_live: start,
+            last_plain: start,
+        }
+    }
+
+    /// Redraws at most every 250 ms.
+    fn update(&mut self, a: &AttachArgs, obs: &Observed<'_>, now: u64) {
+        if now - self.last_live <= 250_000_000 {
+            return;
+        }
+        self.last_live = now;
+        if self.want_dash && self.dash.is_none() {
+            if let Some(r) = obs.sink.last.as_ref() {
+                self.dash = dashboard::Dashboard::new(
+                    &format!("ramp monitor: {} (deployment {})", a.scenario, a.dep),
+                    r.joints,
+                );
+                self.want_dash = self.dash.is_some();
+            }
+        }
+        match self.dash.as_mut() {
+            Some(d) => d.draw(
+                &obs.timing,
+                obs.sink.last.as_ref(),
+                (now - self.start) as f64 * 1e-9,
+            ),
+            None if a.print && !self.want_dash && now - self.last_plain > 500_000_000 => {
+                self.last_plain = now;
+                live_line(&obs.timing, obs.sink.last.as_ref());
+            }
+            None => {}
+        }
+    }
 }
 
 /// The report of an attach: setup block, summary, histograms, signals.csv, plots.

@@ -62,6 +62,15 @@ impl<const N: usize> Part<N> for Hold<N> {
     }
 }
 
+impl super::Settings for HoldSettings {
+    fn build<const N: usize>(
+        &self,
+        cx: &super::Context<N>,
+    ) -> Result<Box<dyn super::Part<N>>, super::SchemeError> {
+        Ok(Box::new(Hold::new(self, cx)?))
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use crate::cycle::{Controller, Observation, Output};
@@ -135,14 +144,5 @@ pub(crate) mod tests {
         let traj = Trajectory::new(&TrajectoryConfig::default()).unwrap();
         let e = Controller::<2>::new(&bad, &traj, 1e-3, None).unwrap_err();
         assert!(e.to_string().contains("lag_s"), "{e}");
-    }
-}
-
-impl super::Settings for HoldSettings {
-    fn build<const N: usize>(
-        &self,
-        cx: &super::Context<N>,
-    ) -> Result<Box<dyn super::Part<N>>, super::SchemeError> {
-        Ok(Box::new(Hold::new(self, cx)?))
     }
 }

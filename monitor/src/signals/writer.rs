@@ -115,10 +115,12 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let rows: Vec<SignalRow> = (0..10_000u64)
             .map(|k| {
-                let mut r = SignalRow::default();
-                r.k = k;
-                r.t = k as f64 * 1e-3;
-                r.joints = 2;
+                let mut r = SignalRow {
+                    k,
+                    t: k as f64 * 1e-3,
+                    joints: 2,
+                    ..Default::default()
+                };
                 r.q[0] = (k as f64 * 0.37).sin();
                 r
             })
