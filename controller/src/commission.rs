@@ -40,6 +40,14 @@
 //! arms and the paper's, RESULTS.md's scale section); under velocity noise it averages more
 //! blocks, at most [`MAX_BLOCKS`].
 //!
+//! Without a velocity sensor the controller's q̇ comes from a differentiator whose lag, at the
+//! probes' frequencies, reads a joint many times heavier (the paper's arm 80×, and its loop then
+//! diverged): the finder then takes q's own differences, v_k = (q_k − q_{k−1})/Ts, whose
+//! difference is the mean acceleration of two periods, and fits it against the mean of the two
+//! periods' probes ([`ScaleFinder::observe_positions`]). Those differences carry q's noise
+//! times 1/Ts²: under the hp30 preset (0.033 rad high-passed) no probe within the response bound
+//! is measured, and the loop closes with each joint bounded from its probe (near zero).
+//!
 //! Pure: no clock, no allocation, no panic; non-finite inputs are skipped.
 
 use nalgebra::{SMatrix, SVector};
@@ -251,7 +259,9 @@ pub struct ScaleFinder<const N: usize> {
     done: [bool; N],
     peak: [f64; N],
     /// The last sample (k, velocity) and the probe commanded at the last command.
-    last: Option<(u64, [f64; N])>,
+    /// The last sample taken: its k, its velocity, the torque applied over the period before
+    /// it, and whether the velocity was a difference of positions.
+    last: Option<(u64, [f64; N], [f64; N], bool)>,
     last_probe: [f64; N],
     finished: Option<Found<N>>,
 }
@@ -338,6 +348,19 @@ impl<const N: usize> ScaleFinder<N> {
     /// (`applied`: the command for k − 1, or what the plant measured where it says it applied
     /// something else). Every sample, answered or not: the accelerations are per period.
     pub fn observe(&mut self, k: u64, qd: &[f64; N], applied: &[f64; N]) {
+        self.observe_velocity(k, qd, applied, false);
+    }
+
+    /// As [`ScaleFinder::observe`], with `v` the mean velocity over the period before sample k,
+    /// (q_k − q_{k−1})/Ts: what a controller without a velocity sensor has (a filtered
+    /// differentiator lags the probes, which are at hundreds of hertz: a 30 Hz one reads the
+    /// paper's arm 80× heavier). The difference of two such velocities is the mean of the two
+    /// periods' accelerations, so the probe it is fitted against is the mean of theirs too.
+    pub fn observe_positions(&mut self, k: u64, v: &[f64; N], applied: &[f64; N]) {
+        self.observe_velocity(k, v, applied, true);
+    }
+
+    fn observe_velocity(&mut self, k: u64, qd: &[f64; N], applied: &[f64; N], mean: bool) {
         if self.finished.is_some() {
             return;
         }
@@ -345,13 +368,18 @@ impl<const N: usize> ScaleFinder<N> {
         if !finite {
             return;
         }
-        if let Some((pk, prev)) = self.last {
-            if k == pk + 1 {
-                // the probes applied (the plant may have clipped them), per unit of their
-                // amplitude, so the design is the same numbers at every scale of the arm
+        if let Some((pk, prev, prev_applied, prev_mean)) = self.last {
+            if k == pk + 1 && prev_mean == mean {
+                // the probes applied (the plant may have clipped them) over the base, per unit
+                // of their amplitude, so the design is the same numbers at every scale of the
+                // arm. From positions, the torque over both periods, against the base now: a
+                // base step between them (the gravity hold, between blocks) is then in the
+                // probe's column, not half in the acceleration and in no column.
                 let d: [f64; N] = std::array::from_fn(|i| {
                     if self.last_probe[i] == 0.0 {
                         0.0
+                    } else if mean {
+                        (0.5 * (applied[i] + prev_applied[i]) - self.sent_base[i]) / self.amp[i]
                     } else {
                         (applied[i] - self.sent_base[i]) / self.amp[i]
                     }
@@ -365,7 +393,7 @@ impl<const N: usize> ScaleFinder<N> {
                 self.block_n += 1.0;
             }
         }
-        self.last = Some((k, *qd));
+        self.last = Some((k, *qd, *applied, mean));
     }
 
     /// The command for cycle k, with `demand` the acceleration the gravity hold steers toward
@@ -600,6 +628,44 @@ mod tests {
             for (j, schur) in [1.75, 0.4375].into_iter().enumerate() {
                 assert!(found.peak_probe[j] <= 4.0 * TARGET_RAD_S2 * schur * s * 1.01);
             }
+        }
+    }
+
+    #[test]
+    fn finds_the_same_inertia_from_positions_alone() {
+        // no velocity sensor: the finder takes (q_k − q_{k−1})/Ts, q integrated exactly under
+        // the held torque; fitted against the mean of two periods' probes it finds M as from
+        // the velocity (against one period's probe alone it never measures joint 1 and ends
+        // 100× off)
+        for s in [1e-4, 1.0, 300.0] {
+            let m = nalgebra::Matrix2::new(4.0, 1.5, 1.5, 1.0) * s;
+            let g = [9.81 * s, 2.0 * s];
+            let mut f = ScaleFinder::<2>::new(1e-3, &[f64::INFINITY; 2]);
+            let minv = m.try_inverse().unwrap();
+            let (mut q, mut qd, mut prev_q) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+            let mut applied = [0.0; 2];
+            let mut found = None;
+            for k in 0..2000u64 {
+                if k > 0 {
+                    let v: [f64; 2] = std::array::from_fn(|j| (q[j] - prev_q[j]) / 1e-3);
+                    f.observe_positions(k, &v, &applied);
+                }
+                let Some(tau) = f.command(k, &[0.0; 2]) else {
+                    found = f.found().copied();
+                    break;
+                };
+                let a = minv * (SVector::from(tau) - SVector::from(g));
+                prev_q = q;
+                for j in 0..2 {
+                    q[j] += qd[j] * 1e-3 + 0.5 * a[j] * 1e-6;
+                    qd[j] += a[j] * 1e-3;
+                }
+                applied = tau;
+            }
+            let found = found.expect("done within 2000 cycles");
+            assert!(((found.m - m).abs().max() / s) < 1e-6, "{s}: {found:?}");
+            assert_eq!(found.unmeasured, 0, "{s}: {found:?}");
+            assert!(found.cycles <= 8 * 5 + 1, "{s}: {found:?}");
         }
     }
 

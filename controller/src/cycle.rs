@@ -503,7 +503,15 @@ impl<const N: usize> Controller<N> {
         };
         self.applied = applied.into();
         if let Some(f) = self.finder.as_mut() {
-            f.observe(o.k, &o.qd, &self.applied);
+            match (&self.diff, &prev) {
+                // no velocity sensor: the finder takes the positions' own differences
+                (Some(_), Some(p)) if p.k + 1 == o.k => {
+                    let v: [f64; N] = std::array::from_fn(|j| (o.q[j] - p.q[j]) / self.ts);
+                    f.observe_positions(o.k, &v, &self.applied);
+                }
+                (Some(_), _) => {}
+                (None, _) => f.observe(o.k, &o.qd, &self.applied),
+            }
         }
         self.report = self.part.observe(&Step {
             obs: &o,

@@ -14,7 +14,8 @@ static GLOBAL: e2e::Counting = e2e::Counting;
 
 /// Commissioning is part of the cycle too: the published Panda (no `initial_m`) at s = 0.01
 /// and s = 100, counted from its first sample, probes, hold, the handover and the estimator
-/// after it, with a lost sample now and then.
+/// after it, with a lost sample now and then; with the measured velocity and without one (the
+/// differentiator, commissioning from the positions' differences).
 #[test]
 fn commissioning_and_the_cycle_after_it_allocate_nothing_at_any_scale() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
@@ -23,13 +24,27 @@ fn commissioning_and_the_cycle_after_it_allocate_nothing_at_any_scale() {
     let traj_cfg: scenario::trajectory::TrajectoryConfig =
         file["trajectory"].clone().try_into().unwrap();
     let traj = Trajectory::new(&traj_cfg).unwrap();
-    for s in [0.01, 100.0] {
+    let diff: toml::Value = toml::from_str::<toml::Table>(
+        "v = { source = \"differentiator\", cutoff_hz = 30, zeta = 0.8 }",
+    )
+    .unwrap()["v"]
+        .clone();
+    for (s, velocity) in [
+        (0.01, None),
+        (100.0, None),
+        (0.01, Some(&diff)),
+        (100.0, Some(&diff)),
+    ] {
         let mut pc: PlantConfig = file["plant"].clone().try_into().unwrap();
         pc.mass_scale = Some(s);
         let arm = pc.arm_spec(&dir).unwrap().build::<7>().unwrap();
         let setup = PlantSetup::new(&pc, arm, &traj, 8.0, 3).unwrap();
         let mut plant = PlantSim::new(&setup);
-        let cfg: ControllerConfig = file["controller"].clone().try_into().unwrap();
+        let mut table = file["controller"].as_table().unwrap().clone();
+        if let Some(v) = velocity {
+            table.insert("velocity".into(), v.clone());
+        }
+        let cfg: ControllerConfig = toml::Value::Table(table).try_into().unwrap();
         let mut ctrl = Controller::<7>::new(&cfg, &traj, TS, Some(setup.params.model)).unwrap();
         ALLOCS.store(0, Ordering::SeqCst);
         COUNTING.store(true, Ordering::SeqCst);
@@ -54,7 +69,7 @@ fn commissioning_and_the_cycle_after_it_allocate_nothing_at_any_scale() {
         assert_eq!(
             ALLOCS.load(Ordering::SeqCst),
             0,
-            "s = {s}: heap allocations"
+            "s = {s}, velocity {velocity:?}: heap allocations"
         );
         assert!(finite);
         assert!(

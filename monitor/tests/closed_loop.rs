@@ -66,9 +66,10 @@ fn noise_free_scenarios_track_well_below_pid() {
     let nominal = check("paper-nominal-noisefree", 0.005, 0.3);
     check("paper-initial-condition-noisefree", 0.006, 0.3);
     let payload = check("paper-payload-noisefree", 0.015, 0.4);
-    // Without noise the estimate is close to the truth: RMS of ‖M̄ − M‖/‖M‖ within 10 %
-    // (0.066 at seed 1).
-    assert!(nominal.m_rel_err_rms < 0.1, "{}", nominal.m_rel_err_rms);
+    // Without noise the estimate is close to the truth: RMS of ‖M̄ − M‖/‖M‖ within 15 %
+    // (0.110 at seed 1, the paper's form: RESULTS.md's paper-nominal none mf row; the
+    // velocity form's is 0.057).
+    assert!(nominal.m_rel_err_rms < 0.15, "{}", nominal.m_rel_err_rms);
     // M̄11 follows each payload step (+4.1 at 2 s, −3.0 at 5 s): 50 % in 0.20 / 0.11 s and
     // 90 % in 0.35 / 0.18 s at seed 1.
     assert_eq!(payload.changes.len(), 2);

@@ -1,6 +1,7 @@
 //! The documents cannot drift from the code: RESULTS.md is regenerated and compared with the
 //! committed one (every figure but the wall-clock ones), and the README's results table is
-//! checked against RESULTS.md.
+//! checked against RESULTS.md, and every decimal figure of the README and the guides is one
+//! that RESULTS.md, BENCHMARKS.md or a scenario holds.
 
 use e2e::{bin, tmp, OutputWithin};
 use std::path::Path;
@@ -333,4 +334,150 @@ fn the_command_check_reads_flags_and_stops_at_comments() {
     let c = shown_commands("every `monitor run`, and `monitor sim --record`");
     assert_eq!(c[0].2, Vec::<String>::new());
     assert_eq!(c[1].2, ["--record"]);
+}
+
+/// The decimal figures (`0.0056`, `13.5`) of a document's prose, with their line numbers: code
+/// blocks, code spans and link targets aside (those are commands, settings and paths).
+fn prose_figures(md: &str) -> Vec<(usize, String)> {
+    let mut out = Vec::new();
+    let mut in_block = false;
+    for (i, line) in md.lines().enumerate() {
+        if line.trim_start().starts_with("```") {
+            in_block = !in_block;
+            continue;
+        }
+        if in_block {
+            continue;
+        }
+        // drop `code` spans and (link targets)
+        let mut text = String::new();
+        let (mut code, mut target) = (false, 0usize);
+        let mut prev = ' ';
+        for c in line.chars() {
+            match c {
+                '`' => code = !code,
+                '(' if prev == ']' && !code => target += 1,
+                ')' if target > 0 => target -= 1,
+                _ if !code && target == 0 => text.push(c),
+                _ => {}
+            }
+            prev = c;
+        }
+        let b: Vec<char> = text.chars().collect();
+        let mut j = 0;
+        while j < b.len() {
+            let starts = b[j].is_ascii_digit()
+                && (j == 0 || !(b[j - 1].is_alphanumeric() || b[j - 1] == '.'));
+            if !starts {
+                j += 1;
+                continue;
+            }
+            let s = j;
+            while j < b.len()
+                && (b[j].is_ascii_digit()
+                    || (b[j] == '.' && j + 1 < b.len() && b[j + 1].is_ascii_digit()))
+            {
+                j += 1;
+            }
+            let tok: String = b[s..j].iter().collect();
+            let ends = j == b.len() || !b[j].is_alphanumeric();
+            if ends && tok.contains('.') {
+                out.push((i + 1, tok));
+            }
+        }
+    }
+    out
+}
+
+/// Every number of `text` (decimals and integers), for [`holds_figure`].
+fn numbers(text: &str) -> Vec<f64> {
+    let mut v: Vec<f64> = text
+        .split(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .filter_map(|t| t.trim_matches('.').parse::<f64>().ok())
+        .collect();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+/// Whether one of `held` is `fig` at the precision `fig` is printed: 0.019 stands for a
+/// 0.0193 of RESULTS.md, not for a 0.0196.
+fn holds_figure(held: &[f64], fig: &str) -> bool {
+    let Ok(x) = fig.parse::<f64>() else {
+        return false;
+    };
+    let decimals = fig.split('.').nth(1).map_or(0, str::len) as i32;
+    let half = 0.5 * 10f64.powi(-decimals) * (1.0 + 1e-9);
+    let i = held.partition_point(|v| *v < x - half);
+    held.get(i).is_some_and(|v| *v <= x + half)
+}
+
+/// Every decimal figure the README and the guides state in prose is one that RESULTS.md (what
+/// `monitor results` generates, itself checked against a fresh run above), BENCHMARKS.md (the
+/// machine-dependent figures, each with its command) or a shipped scenario holds: a figure left
+/// behind when the results move fails here. Integers (cycle counts, sizes) and code are not
+/// read.
+#[test]
+fn every_figure_the_guides_state_is_one_results_benchmarks_or_a_scenario_holds() {
+    let r = root();
+    let mut held = std::fs::read_to_string(r.join("RESULTS.md")).unwrap();
+    held.push_str(&std::fs::read_to_string(r.join("BENCHMARKS.md")).unwrap());
+    for e in std::fs::read_dir(r.join("scenarios")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            held.push_str(&std::fs::read_to_string(&p).unwrap());
+        }
+    }
+    let mut docs = vec![r.join("README.md")];
+    for e in std::fs::read_dir(r.join("docs")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "md") {
+            docs.push(p);
+        }
+    }
+    docs.sort();
+    let held = numbers(&held);
+    // Figures that are not results: what they are says why they are not generated.
+    let allowed = [
+        // the kernel the timer slack was read back on (a fact of the machine, with it)
+        ("docs/realtime.md", "6.18"),
+    ];
+    let mut missing = Vec::new();
+    let mut checked = 0;
+    for d in &docs {
+        let text = std::fs::read_to_string(d).unwrap();
+        let name = d.strip_prefix(r).unwrap().display().to_string();
+        for (line, fig) in prose_figures(&text) {
+            checked += 1;
+            if fig.matches('.').count() > 1 || allowed.contains(&(name.as_str(), fig.as_str())) {
+                continue;
+            }
+            if !holds_figure(&held, &fig) {
+                missing.push(format!(
+                    "{}:{line}: {fig}",
+                    d.strip_prefix(r).unwrap().display()
+                ));
+            }
+        }
+    }
+    assert!(checked > 100, "only {checked} figures read");
+    assert!(
+        missing.is_empty(),
+        "figures that RESULTS.md, BENCHMARKS.md and the scenarios do not hold (stale, or state \
+         where they come from): {missing:#?}"
+    );
+}
+
+#[test]
+fn the_figure_check_reads_prose_only_and_whole_numbers() {
+    let md = "Tracks within 0.0056 rad (`window_s = 0.05`), [see](docs/a1.5.md) v2.0\n\
+              ```sh\nmonitor run --amplitude 0.3\n```\n13.5 % and 1e-14.\n";
+    let figs: Vec<String> = prose_figures(md).into_iter().map(|f| f.1).collect();
+    assert_eq!(figs, ["0.0056", "13.5"]);
+    let held = numbers("| 0.00561 / 0.0100 | 10.0193 |, 7.5e2 and 0.0196.");
+    assert!(holds_figure(&held, "0.0056"));
+    assert!(holds_figure(&held, "0.010"));
+    assert!(!holds_figure(&held, "0.0193"), "10.0193 is not 0.0193");
+    assert!(holds_figure(&held, "0.020"), "0.0196 prints as 0.020");
+    assert!(!holds_figure(&held, "0.019"), "0.0196 is not 0.019");
+    assert!(!holds_figure(&held, "0.0057"));
 }
