@@ -112,11 +112,29 @@ pub fn controller_changes(
         .collect()
 }
 
+/// An entry's plant parameters as the report writes them: `ZZ1R = 8, payload.mass = 2`.
+pub fn set_text(set: &std::collections::BTreeMap<String, f64>) -> String {
+    set.iter()
+        .map(|(n, v)| format!("{n} = {v}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The line of the lockstep's report for an entry it applied at cycle k (as the launcher's
+/// [`describe`] says what a live plant acknowledged).
+pub fn describe_applied(e: &TimelineEntry, k: u64) -> String {
+    format!(
+        "t = {:.3} s: {} applied from k = {k}",
+        e.t,
+        set_text(&e.set)
+    )
+}
+
 /// The report's line for an entry's plant parameters (`A` = [`ParamResponse`]) or controller
 /// settings ([`SettingsResponse`]).
 pub fn describe<A: Acked>(e: &TimelineEntry, outcome: Sent<'_, A>, error: &str) -> String {
     let head = if A::WHO == "plant" {
-        format!("t = {:.3} s: {:?}", e.t, e.set)
+        format!("t = {:.3} s: {}", e.t, set_text(&e.set))
     } else {
         let c = e.controller.clone().unwrap_or_default();
         format!("t = {:.3} s: controller {{ {} }}", e.t, one_line(&c))
@@ -194,7 +212,16 @@ mod tests {
         };
         assert_eq!(
             describe(&e, Sent::Answered(&ok), ""),
-            "t = 2.000 s: {\"ZZ1R\": 8.0} accepted, holds from k = 2001"
+            "t = 2.000 s: ZZ1R = 8 accepted, holds from k = 2001"
+        );
+        assert_eq!(
+            describe_applied(&e, 2000),
+            "t = 2.000 s: ZZ1R = 8 applied from k = 2000"
+        );
+        let two = [("ZZ1R".to_string(), 8.5), ("payload.mass".to_string(), 2.0)];
+        assert_eq!(
+            set_text(&two.into_iter().collect()),
+            "ZZ1R = 8.5, payload.mass = 2"
         );
         let mut no = ParamResponse::default();
         write_str(&mut no.reason, "ZZ1R = -1: inertia");

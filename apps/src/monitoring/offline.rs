@@ -151,16 +151,17 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     if let Some(f) = run.m_factor {
         println!("  time-delay N̄: the law's M̄ is {f:.3} × the estimate");
     }
-    let changes: Vec<(u64, f64, String)> = run
+    // each change in the words a live report uses (the plant's epochs, as the streams show
+    // them); what each timeline entry set is listed after, as `monitor run` lists what it sent
+    let changes: Vec<(u64, f64, String)> = events
         .changes
         .iter()
-        .map(|(k, i)| {
-            (
-                *k,
-                *k as f64 * PERIOD_S,
-                format!("{:?}", p.timeline[*i].1.set),
-            )
-        })
+        .map(|c| (c.k, c.t, c.describe()))
+        .collect();
+    let applied: Vec<String> = run
+        .changes
+        .iter()
+        .map(|(k, i)| monitor::timeline::describe_applied(&p.timeline[*i].1, *k))
         .collect();
     let timing = Timing {
         seq,
@@ -182,6 +183,15 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     }
     summary.events = Some(events);
     write_reports(&out, &summary)?;
+    if !applied.is_empty() {
+        let path = out.join("report.txt");
+        let mut txt = std::fs::read_to_string(&path).context("report.txt")?;
+        txt.push_str("\ntimeline as applied by the lockstep\n");
+        for a in &applied {
+            txt.push_str(&format!("  {a}\n"));
+        }
+        std::fs::write(&path, txt).context("report.txt")?;
+    }
     if !no_plots {
         let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * PERIOD_S).collect();
         plots::signal_plots(&out, &p.name, &sink.env.rows(), &marks)
