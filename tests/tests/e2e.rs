@@ -471,16 +471,15 @@ fn monitor_results_writes_a_table_whose_numbers_come_from_the_runs() {
         .lines()
         .find(|l| l.starts_with("| paper-nominal | none | mf |"))
         .unwrap_or_else(|| panic!("{md}"));
-    let cell: f64 = row
+    let printed = row
         .split('|')
         .nth(4)
         .unwrap()
         .split('/')
         .next()
         .unwrap()
-        .trim()
-        .parse()
-        .unwrap();
+        .trim();
+    let cell: f64 = printed.parse().unwrap();
     let scen = dir.join("nominal.toml");
     let text = std::fs::read_to_string(root.join("scenarios/paper-nominal-noisefree.toml"))
         .unwrap()
@@ -508,40 +507,28 @@ fn monitor_results_writes_a_table_whose_numbers_come_from_the_runs() {
         "table {cell} vs sim {max}"
     );
     // The same figure computed here from the rows alone (q and q_ref of signals.csv, printed to
-    // 1e-9 rad), not by the monitor's tracking code: the table's cell is it to the 5 decimals it
+    // 1e-9 rad), not by the monitor's tracking code: the table's cell is it to the decimals it
     // prints.
-    let csv = std::fs::read_to_string(dir.join("sim/signals.csv")).unwrap();
-    let mut lines = csv.lines();
-    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let sim_dir = dir.join("sim");
+    let rows = e2e::signal_rows(&sim_dir);
+    let col = |name: &str| e2e::signal_col(&sim_dir, name);
     let (t, q, r) = (
         col("t"),
         [col("q1"), col("q2")],
         [col("q1_ref"), col("q2_ref")],
     );
+    let num = |x: &str| x.parse::<f64>().unwrap_or(f64::NAN);
     let mut by_hand = 0.0f64;
     let mut judged = 0;
-    for l in lines {
-        let v: Vec<f64> = l
-            .split(',')
-            .map(|x| x.parse().unwrap_or(f64::NAN))
-            .collect();
-        if v[t] >= 0.5 - 1e-9 {
+    for v in &rows {
+        if num(&v[t]) >= 0.5 - 1e-9 {
             judged += 1;
             for j in 0..2 {
-                by_hand = by_hand.max((v[q[j]] - v[r[j]]).abs());
+                by_hand = by_hand.max((num(&v[q[j]]) - num(&v[r[j]])).abs());
             }
         }
     }
     assert!(judged >= 999, "{judged} rows from 0.5 s to 1.5 s");
-    let printed = row
-        .split('|')
-        .nth(4)
-        .unwrap()
-        .split('/')
-        .next()
-        .unwrap()
-        .trim();
     let decimals = printed.split('.').nth(1).map_or(0, str::len) as i32;
     assert!(
         (cell - by_hand).abs() <= 0.5 * 10f64.powi(-decimals) + 2e-9,

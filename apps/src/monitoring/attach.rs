@@ -201,7 +201,6 @@ impl Observed<'_> {
     /// Logs a liveness verdict. None: the run goes on; Some(failure): it ends, failing when the
     /// failure is Some (the plant died), fine when the plant ended. A gone controller is said
     /// once (printed when `print`) and the run goes on.
-    #[allow(clippy::option_option)]
     fn take_verdict(&mut self, v: Verdict, print: bool) -> Option<Option<String>> {
         match v {
             Verdict::Quiet => None,

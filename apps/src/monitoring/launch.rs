@@ -315,41 +315,33 @@ fn send_entry(
     plant: Option<&transport::client::ParamClient>,
     ctrl: Option<&transport::client::SettingsClient>,
 ) -> Vec<String> {
-    use monitor::timeline::{describe, Sent};
     let mut msgs = Vec::new();
     if let (false, Some(cl)) = (e.set.is_empty(), plant) {
         let pairs: Vec<(&str, f64)> = e.set.iter().map(|(n, v)| (n.as_str(), *v)).collect();
-        msgs.push(
-            match transport::client::build(ParamOp::Set, &pairs)
-                .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)))
-            {
-                Ok(Outcome::Answered(r) | Outcome::Asked(r)) => describe(e, Sent::Answered(&r), ""),
-                Ok(Outcome::Unreachable) => {
-                    describe::<protocol::ParamResponse>(e, Sent::Unreachable, "")
-                }
-                Err(x) => {
-                    describe::<protocol::ParamResponse>(e, Sent::NotDelivered, &x.to_string())
-                }
-            },
-        );
+        let sent = transport::client::build(ParamOp::Set, &pairs)
+            .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)));
+        msgs.push(described(e, sent));
     }
     if let (Some(c), Some(cl)) = (e.controller.as_ref(), ctrl) {
         let text = toml::to_string(c).unwrap_or_default();
-        msgs.push(
-            match transport::client::settings_request(ParamOp::Set, &text)
-                .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)))
-            {
-                Ok(Outcome::Answered(r) | Outcome::Asked(r)) => describe(e, Sent::Answered(&r), ""),
-                Ok(Outcome::Unreachable) => {
-                    describe::<protocol::SettingsResponse>(e, Sent::Unreachable, "")
-                }
-                Err(x) => {
-                    describe::<protocol::SettingsResponse>(e, Sent::NotDelivered, &x.to_string())
-                }
-            },
-        );
+        let sent = transport::client::settings_request(ParamOp::Set, &text)
+            .and_then(|r| cl.request_exact(&r, Duration::from_secs(3)));
+        msgs.push(described(e, sent));
     }
     msgs
+}
+
+/// The report's line for what became of a request of entry `e`.
+fn described<A: monitor::timeline::Acked, E: std::fmt::Display>(
+    e: &::scenario::TimelineEntry,
+    sent: Result<Outcome<A>, E>,
+) -> String {
+    use monitor::timeline::{describe, Sent};
+    match sent {
+        Ok(Outcome::Answered(r) | Outcome::Asked(r)) => describe(e, Sent::Answered(&r), ""),
+        Ok(Outcome::Unreachable) => describe::<A>(e, Sent::Unreachable, ""),
+        Err(x) => describe::<A>(e, Sent::NotDelivered, &x.to_string()),
+    }
 }
 
 /// Ends the children: the plant ends at the scenario's duration and the controller when the
