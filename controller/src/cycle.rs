@@ -10,9 +10,8 @@
 
 use crate::commission::{Found, ScaleFinder, LIMIT_PER_SCALE};
 use crate::config::{ControllerConfig, VelocityConfig};
-use crate::estimator::EstimateReport;
 use crate::law::{AdaptivePid, Gains, LawInput};
-use crate::scheme::{Context, Part, Scheme, Step, Terms};
+use crate::scheme::{Context, Observed, Part, Scheme, Step, Terms};
 use crate::velocity::Differentiator;
 use dynamics::Arm;
 use nalgebra::{SMatrix, SVector};
@@ -34,7 +33,7 @@ pub struct Output<const N: usize> {
     pub qd_ref: [f64; N],
     pub qdd_ref: [f64; N],
     pub e: [f64; N],
-    /// The scheme's M̄ estimate ([`crate::scheme::Part::reported_m`]); the law's own M̄ differs
+    /// The scheme's M̄ estimate ([`crate::scheme::Observed::m_estimate`]); the law's own M̄ differs
     /// only under mf's TDE N̄ with `m_factor` < 1 (m_factor times this).
     pub m_bar: SMatrix<f64, N, N>,
     /// The N̄ the law used.
@@ -80,7 +79,8 @@ pub struct Controller<const N: usize> {
     pending_lost: u32,
     /// Samples observed since the last gap (reset by each command).
     after_gap: u32,
-    report: EstimateReport,
+    /// What the scheme's last observe returned (its estimate's report and diagnostics).
+    seen: Observed<N>,
     /// The last command (k, τ) and the terms it used.
     last_cmd: Option<(u64, [f64; N])>,
     /// The last sample said the plant did not apply the last command as sent (it clipped it to
@@ -202,7 +202,7 @@ impl<const N: usize> Controller<N> {
             pending_flags: 0,
             pending_lost: 0,
             after_gap: 0,
-            report: EstimateReport::default(),
+            seen: Observed::default(),
             last_cmd: None,
             plant_overrode: false,
             last_terms: None,
@@ -250,7 +250,7 @@ impl<const N: usize> Controller<N> {
         next.pending_flags = self.pending_flags;
         next.pending_lost = self.pending_lost;
         next.after_gap = self.after_gap;
-        next.report = self.report;
+        next.seen.report = self.seen.report;
         next.pending_flags |= flags::SETTINGS_CHANGE;
         next.applied = self.applied;
         next.effort = self.effort;
@@ -290,11 +290,12 @@ impl<const N: usize> Controller<N> {
         let handed = Terms {
             m_bar: match (named, next.scale) {
                 (true, Some(s)) => SMatrix::from_diagonal(&SVector::from(s)),
-                _ => self.part.reported_m(),
+                _ => self.m_estimate(),
             },
             n_bar: old.n_bar,
         };
         next.part.start_from(&handed, self.last.as_ref());
+        next.started_from(&handed.m_bar);
         let mut new = next.part.terms();
         let g = next.law.gains();
         let mut i = self.law.integral();
@@ -400,13 +401,28 @@ impl<const N: usize> Controller<N> {
     /// only). It sets mf's `m_factor = "auto"` ([`Controller::m_factor`]); the gains, bounds
     /// and floor still follow `initial_m` (or 1).
     pub fn found_scale(&self) -> Option<[f64; N]> {
-        self.part.found_scale()
+        self.seen.found_scale
     }
 
     /// The factor on the estimated M̄ under mf's time-delay N̄ (None for other schemes and
     /// sources, and before `m_factor = "auto"` is decided).
     pub fn m_factor(&self) -> Option<f64> {
-        self.part.m_factor()
+        self.seen.m_factor
+    }
+
+    /// The scheme's inertia estimate in force: what its last observe reported
+    /// ([`Observed::m_estimate`]), else the law's M̄.
+    fn m_estimate(&self) -> SMatrix<f64, N, N> {
+        self.seen
+            .m_estimate
+            .unwrap_or_else(|| self.part.terms().m_bar)
+    }
+
+    /// After the part was started from `m` (a switch, the end of commissioning) and until its
+    /// next observe, its estimate is `m` ([`Part::start_from`]); a scheme with fixed terms
+    /// keeps its own.
+    fn started_from(&mut self, m: &SMatrix<f64, N, N>) {
+        self.seen.m_estimate = (!self.part.fixed_terms()).then_some(*m);
     }
 
     pub fn scheme(&self) -> Scheme {
@@ -513,7 +529,7 @@ impl<const N: usize> Controller<N> {
                 (None, _) => f.observe(o.k, &o.qd, &self.applied),
             }
         }
-        self.report = self.part.observe(&Step {
+        self.seen = self.part.observe(&Step {
             obs: &o,
             prev: prev.as_ref(),
             applied,
@@ -564,7 +580,7 @@ impl<const N: usize> Controller<N> {
             },
             self.plant_overrode,
         );
-        let mut fl = self.pending_flags | self.report.flags;
+        let mut fl = self.pending_flags | self.seen.report.flags;
         let lost = self.pending_lost;
         let after_gap = self.after_gap;
         (self.pending_flags, self.pending_lost, self.after_gap) = (0, 0, 0);
@@ -586,11 +602,11 @@ impl<const N: usize> Controller<N> {
             qd_ref: r.qd,
             qdd_ref: r.qdd,
             e,
-            m_bar: self.part.reported_m(),
+            m_bar: self.m_estimate(),
             n_bar,
-            cond: self.report.cond,
-            residual: self.report.residual,
-            m_rank: self.report.m_rank,
+            cond: self.seen.report.cond,
+            residual: self.seen.report.residual,
+            m_rank: self.seen.report.m_rank,
         }
     }
 }
@@ -680,6 +696,7 @@ impl<const N: usize> Controller<N> {
                     },
                     Some(o),
                 );
+                self.started_from(&found.m);
                 self.law.set_torque_limits(&self.limits());
                 None
             }

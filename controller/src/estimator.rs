@@ -269,6 +269,8 @@ pub struct Estimator<const N: usize> {
     /// The joint scale found from the windows themselves ([`Estimator::found_scale`]): Σ ln of
     /// the raw solve's diagonal over full-rank windows, their count, and the updates so far.
     found: ([f64; N], u32, u32),
+    /// [`Estimator::found_scale`], recomputed when a window adds to `found`.
+    found_scale: Option<[f64; N]>,
 }
 
 /// Updates after the first full window over which [`Estimator::found_scale`] looks (1 s).
@@ -364,6 +366,7 @@ impl<const N: usize> Estimator<N> {
             lp,
             delay_s,
             found: ([0.0; N], 0, 0),
+            found_scale: None,
             s,
         })
     }
@@ -490,6 +493,9 @@ impl<const N: usize> Estimator<N> {
                         self.found.0[j] += x.m[(j, j)].ln();
                     }
                     self.found.1 += 1;
+                    let (sum, n, _) = &self.found;
+                    self.found_scale =
+                        (*n >= FIND_MIN_WINDOWS).then(|| sum.map(|s| (s / *n as f64).exp()));
                 }
             }
         }
@@ -553,8 +559,7 @@ impl<const N: usize> Estimator<N> {
     /// [`FIND_MIN_WINDOWS`] such windows were seen. It sets mf's `m_factor = "auto"`
     /// ([`Estimator::floor_margin`]); the gains, bounds and floor still follow `initial_m` (or 1).
     pub fn found_scale(&self) -> Option<[f64; N]> {
-        let (sum, n, _) = &self.found;
-        (*n >= FIND_MIN_WINDOWS).then(|| sum.map(|s| (s / *n as f64).exp()))
+        self.found_scale
     }
 
     /// The smallest joint's found inertia over the eigenvalue floor's bound on it: min_j F_j /

@@ -3,9 +3,9 @@
 //! bandwidth `adrc_bandwidth` on the measured q and the applied τ ([`crate::adrc`]).
 
 use super::shared::{d_bandwidth, Observer};
-use super::{Context, Part, SchemeError, Step, Terms};
+use super::{Context, Observed, Part, SchemeError, Step, Terms};
 use crate::observation::Observation;
-use crate::estimator::EstimateReport;
+
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -51,9 +51,9 @@ impl<const N: usize> Part<N> for Adrc<N> {
         self.m = SMatrix::from_diagonal(&SVector::from(*scale));
     }
 
-    fn observe(&mut self, s: &Step<N>) -> EstimateReport {
+    fn observe(&mut self, s: &Step<N>) -> Observed<N> {
         self.n = self.obs.n_bar(&self.m, s);
-        EstimateReport::default()
+        Observed::default()
     }
 
     fn terms(&self) -> Terms<N> {

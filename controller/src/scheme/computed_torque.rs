@@ -2,8 +2,8 @@
 //! upper bound of the comparison and the only scheme that reads a model, as its configured
 //! input (the scenario's `[plant]` model, following the timeline's parameter changes).
 
-use super::{bad, Context, Part, SchemeError, Step, Terms};
-use crate::estimator::EstimateReport;
+use super::{bad, Context, Observed, Part, SchemeError, Step, Terms};
+
 use dynamics::{Arm, Manipulator, Vector};
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
@@ -39,13 +39,13 @@ impl<const N: usize> ComputedTorque<N> {
 }
 
 impl<const N: usize> Part<N> for ComputedTorque<N> {
-    fn observe(&mut self, s: &Step<N>) -> EstimateReport {
+    fn observe(&mut self, s: &Step<N>) -> Observed<N> {
         let (q, qd) = (Vector::<N>::from(s.obs.q), Vector::<N>::from(s.obs.qd));
         self.terms = Terms {
             m_bar: self.model.mass(&q),
             n_bar: self.model.n_vec(&q, &qd),
         };
-        EstimateReport::default()
+        Observed::default()
     }
 
     fn terms(&self) -> Terms<N> {

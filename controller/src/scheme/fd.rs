@@ -3,10 +3,10 @@
 //! the measured q ([`crate::estimator::Estimator::update_fd`]): what modulating functions buy.
 
 use super::shared::{d_eig_floor, d_max_cond, estimator, seed};
-use super::{Context, Part, SchemeError, Step, Terms};
+use super::{Context, Observed, Part, SchemeError, Step, Terms};
 use super::shared::{Prefilter, StepBound};
 use crate::observation::Observation;
-use crate::estimator::{EstimateReport, Estimator, Regressor};
+use crate::estimator::{Estimator, Regressor};
 use crate::mf::default_bank;
 use serde::{Deserialize, Serialize};
 
@@ -55,10 +55,10 @@ impl<const N: usize> FiniteDifferences<N> {
 }
 
 impl<const N: usize> Part<N> for FiniteDifferences<N> {
-    fn observe(&mut self, s: &Step<N>) -> EstimateReport {
+    fn observe(&mut self, s: &Step<N>) -> Observed<N> {
         let o = s.obs;
         self.est.push_full(&o.q, &o.qd, &o.tau);
-        self.est.update_fd()
+        self.est.update_fd().into()
     }
 
     fn hold(&mut self, last: &Observation<N>) {

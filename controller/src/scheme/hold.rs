@@ -3,9 +3,9 @@
 //! lag of time constant `lag_s` (a crude disturbance estimate). It is one file and one variant of
 //! [`super::SchemeConfig`]; its test runs it in closed loop against the plant library.
 
-use super::{bad, Context, Part, SchemeError, Step, Terms};
+use super::{bad, Context, Observed, Part, SchemeError, Step, Terms};
 use crate::observation::Observation;
-use crate::estimator::EstimateReport;
+
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -42,12 +42,12 @@ impl<const N: usize> Hold<N> {
 }
 
 impl<const N: usize> Part<N> for Hold<N> {
-    fn observe(&mut self, s: &Step<N>) -> EstimateReport {
+    fn observe(&mut self, s: &Step<N>) -> Observed<N> {
         let next = self.n + (s.applied - self.n) * self.alpha;
         if next.iter().all(|v| v.is_finite()) {
             self.n = next;
         }
-        EstimateReport::default()
+        Observed::default()
     }
 
     fn terms(&self) -> Terms<N> {

@@ -4,10 +4,10 @@
 //! extended state observer with the estimated M̄ (`n_source`).
 
 use super::shared::{d_eig_floor, d_max_cond, estimator, seed};
-use super::{bad, Context, Part, SchemeError, Step, Terms};
+use super::{bad, Context, Observed, Part, SchemeError, Step, Terms};
 use super::shared::{Prefilter, StepBound};
 use crate::observation::Observation;
-use crate::estimator::{EstimateReport, Estimator, Regressor};
+use crate::estimator::{Estimator, Regressor};
 use crate::mf::{default_bank, BankEntry};
 use serde::{Deserialize, Serialize};
 
@@ -80,7 +80,7 @@ pub enum NSource {
         /// estimator found when the TDE takes over ([`auto_m_factor`]). Below 1 it widens
         /// TDE's stability margin (0.5: M̄ up to 4 M), the classic choice of an inertia below
         /// the arm's for time-delay control, and softens the loop by as much. The telemetry's
-        /// M̄ stays the estimate ([`Part::reported_m`]), not the law's.
+        /// M̄ stays the estimate ([`super::Observed::m_estimate`]), not the law's.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         m_factor: Option<MFactor>,
     },
@@ -306,7 +306,7 @@ impl<const N: usize> ModulatingFunctions<N> {
 }
 
 impl<const N: usize> Part<N> for ModulatingFunctions<N> {
-    fn observe(&mut self, s: &Step<N>) -> EstimateReport {
+    fn observe(&mut self, s: &Step<N>) -> Observed<N> {
         self.cycles = self.cycles.saturating_add(1);
         let o = s.obs;
         self.est.push_full(&o.q, &o.qd, &o.tau);
@@ -330,30 +330,29 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
             }
             Direct::Eso(e) => Some(e.n_bar(&m, s)),
         };
-        rep
-    }
-
-    fn hold(&mut self, last: &Observation<N>) {
-        self.est.push_full(&last.q, &last.qd, &last.tau);
-    }
-
-    fn found_scale(&self) -> Option<[f64; N]> {
-        self.est.found_scale()
-    }
-
-    fn set_scale(&mut self, scale: &[f64; N]) {
-        self.est.set_joint_scale(scale);
-    }
-
-    fn m_factor(&self) -> Option<f64> {
-        match &self.direct {
+        let m_factor = match &self.direct {
             Direct::Tdc {
                 m_factor,
                 auto: false,
                 ..
             } => Some(*m_factor),
             _ => None,
+        };
+        Observed {
+            report: rep,
+            // the estimate, which the law scales by m_factor while a time-delay N̄ is in force
+            m_estimate: Some(m),
+            found_scale: self.est.found_scale(),
+            m_factor,
         }
+    }
+
+    fn hold(&mut self, last: &Observation<N>) {
+        self.est.push_full(&last.q, &last.qd, &last.tau);
+    }
+
+    fn set_scale(&mut self, scale: &[f64; N]) {
+        self.est.set_joint_scale(scale);
     }
 
     fn terms(&self) -> Terms<N> {
@@ -365,10 +364,6 @@ impl<const N: usize> Part<N> for ModulatingFunctions<N> {
             m_bar: self.est.estimate().m * factor,
             n_bar: self.n_direct.unwrap_or_else(|| self.est.n_now()),
         }
-    }
-
-    fn reported_m(&self) -> nalgebra::SMatrix<f64, N, N> {
-        self.est.estimate().m
     }
 
     fn start_from(&mut self, t: &Terms<N>, last: Option<&Observation<N>>) {

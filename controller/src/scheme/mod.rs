@@ -50,23 +50,48 @@ pub struct Context<'a, const N: usize> {
     pub nominal: Option<&'a Arm<N>>,
 }
 
+/// What a scheme's [`Part::observe`] returns: its estimate's report, and what only some schemes
+/// know (None for the others). The cycle keeps the last one for telemetry, a switch and the
+/// report, so no scheme carries a method another has no use for.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Observed<const N: usize> {
+    /// Flags, condition, residual and rank of the window's solve (all 0 without a window).
+    pub report: EstimateReport,
+    /// The scheme's estimate of the arm's inertia, where it differs from the law's M̄ (a scheme
+    /// that applies a factor to it: mf's time-delay N̄ with `m_factor` < 1, tdc): what telemetry
+    /// reports beside M(q) and what a switch hands on. None: the law's M̄ is the estimate.
+    pub m_estimate: Option<SMatrix<f64, N, N>>,
+    /// Each joint's inertia order found from the scheme's own estimates
+    /// ([`crate::estimator::Estimator::found_scale`]), for schemes that estimate M̄.
+    pub found_scale: Option<[f64; N]>,
+    /// The factor the law applies to the estimated M̄ while a time-delay N̄ is in force (mf's
+    /// `n_source.m_factor`, once decided).
+    pub m_factor: Option<f64>,
+}
+
+impl<const N: usize> From<EstimateReport> for Observed<N> {
+    fn from(report: EstimateReport) -> Self {
+        Self {
+            report,
+            ..Self::default()
+        }
+    }
+}
+
 /// One controller scheme's state and per-cycle computation. Never allocates, locks, reads a
 /// clock or panics in [`Part::observe`], [`Part::hold`] or [`Part::terms`].
 pub trait Part<const N: usize>: dyn_clone::DynClone + std::fmt::Debug + Send {
-    /// Takes sample k and returns what its estimate did (flags, condition, residual).
-    fn observe(&mut self, s: &Step<N>) -> EstimateReport;
+    /// Takes sample k and returns what its estimate did (flags, condition, residual) with the
+    /// scheme's own diagnostics.
+    fn observe(&mut self, s: &Step<N>) -> Observed<N>;
     /// A lost sample, filled by holding `last` (the window stays evenly spaced in time).
     fn hold(&mut self, _last: &Observation<N>) {}
     /// M̄, N̄ at the last observed sample.
     fn terms(&self) -> Terms<N>;
-    /// The M̄ telemetry reports beside M(q): the scheme's estimate of the arm's inertia. The
-    /// law's M̄ ([`Part::terms`]) unless the scheme uses a scaled one (mf's TDE N̄ source with
-    /// `m_factor` < 1).
-    fn reported_m(&self) -> SMatrix<f64, N, N> {
-        self.terms().m_bar
-    }
     /// Starts from another scheme's terms at a switch (`last`: the last sample), so the switch
-    /// does not kick the arm. A scheme whose M̄ or N̄ is fixed by definition may ignore either.
+    /// does not kick the arm: `t.m_bar` is the inertia estimate in force, which becomes this
+    /// scheme's (before any factor it applies). A scheme whose M̄ or N̄ is fixed by definition
+    /// may ignore either.
     fn start_from(&mut self, _t: &Terms<N>, _last: Option<&Observation<N>>) {}
     /// Whether M̄ and N̄ are fixed by the scheme's definition (pid, computed torque): at a switch
     /// to it, the integral takes up the difference instead ([`crate::Controller::take_over`]).
@@ -77,20 +102,11 @@ pub trait Part<const N: usize>: dyn_clone::DynClone + std::fmt::Debug + Send {
     /// part was built without one: what `initial_m` would have given (the fixed M̄ of pid, tdc
     /// and adrc; the estimator's start, floor, step bounds and weights). Allocates nothing.
     fn set_scale(&mut self, _scale: &[f64; N]) {}
-    /// The model changed (a timeline's parameter change): computed torque follows it.
+    /// The model changed (a timeline's parameter change). A scheme that reads the scenario's
+    /// model ([`Settings::NEEDS_MODEL`]) follows it; the others ignore it.
     fn set_model(&mut self, _m: &Arm<N>) {}
     /// The estimation window, s, for schemes that have one.
     fn window_s(&self) -> Option<f64> {
-        None
-    }
-    /// Each joint's inertia order found from the scheme's own estimates, for schemes that
-    /// estimate M̄ ([`crate::estimator::Estimator::found_scale`]).
-    fn found_scale(&self) -> Option<[f64; N]> {
-        None
-    }
-    /// The factor the law applies to the estimated M̄ while a time-delay N̄ is in force (mf's
-    /// `n_source.m_factor`, once decided), for schemes that scale it.
-    fn m_factor(&self) -> Option<f64> {
         None
     }
 }

@@ -1,8 +1,8 @@
 //! PID: eq. (3) with a fixed M̄ and N̄ = 0, the model-free bound the adaptive schemes must beat.
 //! M̄ is diag(initial_m), or the scale commissioning found, or at a switch the M̄ in force.
 
-use super::{Context, Part, Step, Terms};
-use crate::estimator::EstimateReport;
+use super::{Context, Observed, Part, Step, Terms};
+
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -28,8 +28,8 @@ impl<const N: usize> Part<N> for Pid<N> {
         self.m = SMatrix::from_diagonal(&SVector::from(*scale));
     }
 
-    fn observe(&mut self, _s: &Step<N>) -> EstimateReport {
-        EstimateReport::default()
+    fn observe(&mut self, _s: &Step<N>) -> Observed<N> {
+        Observed::default()
     }
 
     fn terms(&self) -> Terms<N> {

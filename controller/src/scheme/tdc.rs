@@ -6,9 +6,8 @@
 //! low-passes N̄ (2nd-order Butterworth).
 
 use super::shared::Tde;
-use super::{Context, Part, SchemeError, Step, Terms};
+use super::{Context, Observed, Part, SchemeError, Step, Terms};
 use crate::observation::Observation;
-use crate::estimator::EstimateReport;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -61,14 +60,13 @@ impl<const N: usize> Part<N> for TimeDelay<N> {
         self.m = SMatrix::from_diagonal(&SVector::from(*scale)) * self.factor;
     }
 
-    fn observe(&mut self, s: &Step<N>) -> EstimateReport {
+    /// Reports the inertia estimate it was given, before its factor.
+    fn observe(&mut self, s: &Step<N>) -> Observed<N> {
         self.n = self.tde.n_bar(&self.m, s);
-        EstimateReport::default()
-    }
-
-    /// The inertia estimate it was given, before its factor.
-    fn reported_m(&self) -> SMatrix<f64, N, N> {
-        self.m / self.factor
+        Observed {
+            m_estimate: Some(self.m / self.factor),
+            ..Observed::default()
+        }
     }
 
     fn terms(&self) -> Terms<N> {
