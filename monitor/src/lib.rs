@@ -4,7 +4,8 @@
 //!
 //! Three layers, each using only those before it:
 //! - shared: one cycle ([`cycle`]), its row ([`signals`]), what a run reports ([`events`],
-//!   [`metrics`], [`timing`], [`report`], [`plots`]), the recording ([`schema`], [`recording`])
+//!   [`metrics`], [`timing`], [`report`], [`plots`]) and the one observer that feeds them
+//!   ([`observer`]), the recording ([`schema`], [`recording`])
 //!   and the scenario ([`scenario`], [`timeline`]);
 //! - [`live`]: watching a running loop (the join of its streams, peer liveness, the recorder
 //!   thread, the Foxglove view, the terminal panel, the report sink);
@@ -14,6 +15,7 @@
 pub mod cycle;
 pub mod events;
 pub mod metrics;
+pub mod observer;
 pub mod plots;
 pub mod recording;
 pub mod report;

@@ -16,6 +16,8 @@
 //! from a `Read`), so an hour-long recording costs no more memory than a second of it.
 //! Recordings of the JSON format of earlier versions are refused with a message that says so.
 
+pub mod tap;
+
 pub use crate::schema::TOPICS;
 use crate::schema::{self, pb, Encoded, Encoder, Wire, ENCODING, SCHEMAS};
 use mcap::records::Record;

@@ -74,6 +74,9 @@ pub struct Summary {
     pub events: Option<crate::events::EventLog>,
     /// Why the run failed (a peer died, a child failed), if it did.
     pub failure: Option<String>,
+    /// The timeline as the driver applied or sent it: (heading, one line per entry).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub timeline: Option<(String, Vec<String>)>,
 }
 
 /// The percentile-distribution text of HdrHistogram (`outputPercentileDistribution`), µs.
@@ -366,6 +369,18 @@ pub fn report_txt(s: &Summary) -> String {
     if let Some(tr) = &s.tracking {
         let _ = writeln!(o, "\n{}", tracking_txt(tr));
     }
+    if let Some((heading, lines)) = &s.timeline {
+        o.push_str(&timeline_txt(heading, lines));
+    }
+    o
+}
+
+/// A report's timeline section: the heading, then one line per entry.
+pub fn timeline_txt(heading: &str, lines: &[String]) -> String {
+    let mut o = format!("\n{heading}\n");
+    for l in lines {
+        let _ = writeln!(o, "  {l}");
+    }
     o
 }
 
@@ -471,6 +486,7 @@ pub fn summarize(
         tracking,
         events: None,
         failure: None,
+        timeline: None,
     }
 }
 

@@ -304,11 +304,15 @@ fn a_streamed_run_keeps_no_rows_and_reports_what_the_kept_rows_report() {
     let kept = lockstep::run(&p);
     let (mut seen, mut events) = (Vec::new(), EventLog::default());
     let mut sink = RowSink::new(p.file.judge_after_s);
-    let streamed = lockstep::run_streamed(&p, lockstep::NoisePath::Everywhere, &mut |c, r| {
-        events.see(c, r.t);
-        sink.push(r, &events);
-        seen.push(*r);
-    });
+    let streamed = lockstep::run_streamed(
+        &p,
+        lockstep::NoisePath::Everywhere,
+        &mut |c: &monitor::cycle::Cycle, r: &monitor::signals::SignalRow| {
+            events.see(c, r.t);
+            sink.push(r, &events);
+            seen.push(*r);
+        },
+    );
     events.close();
     assert!(streamed.rows.is_empty());
     assert_eq!(streamed.cycles, p.cycles);

@@ -5,20 +5,18 @@
 
 use super::beside::FloorThread;
 use super::dashboard;
-use super::offline::{setup_block, write_reports};
-use anyhow::{anyhow, Context, Result};
+use super::offline::setup_block;
+use anyhow::{Context, Result};
 use monitor::events::EventLog;
 use monitor::live::join::{Cycle, CycleJoiner};
 use monitor::live::live_view::LiveView;
 use monitor::live::liveness::{Liveness, NodeState, Peer, Verdict};
-use monitor::live::tap::Tap;
-use monitor::plots;
-use monitor::recording::{self as recording, Recorder};
+use monitor::observer::{Finish, Observer};
+use monitor::recording::tap::{Pace, Tap, Viewer};
+use monitor::recording::Recorder;
 use monitor::report;
 use monitor::schema::Wire;
-use monitor::signals::{self, SignalRow};
-use monitor::signals::{CsvThread, LIVE_CSV_BATCH};
-use monitor::sink::RowSink;
+use monitor::signals::{self, SignalRow, LIVE_CSV_BATCH};
 use monitor::timing::Timing;
 use protocol::PERIOD_S;
 use rt::{self, RtConfig};
@@ -175,26 +173,15 @@ pub struct Attached {
 /// A check the launcher runs every loop: a child that failed, as (who, how).
 pub type Watch<'a> = Box<dyn FnMut() -> Option<(String, String)> + 'a>;
 
-/// What an attach accumulates from the four streams, in constant memory: the
-/// timing histograms, the event log, the rows (streamed to signals.csv, tracking accumulated,
-/// plots as a min/max envelope), and the recording.
+/// An attach: the join of the four streams into cycles, and the observer they go to (timing
+/// histograms, event log, rows, signals.csv, recording), in constant memory.
 struct Observed<'a> {
     dep: &'a str,
-    timing: Timing,
     joiner: CycleJoiner,
-    events: EventLog,
-    sink: RowSink,
-    /// signals.csv, written on a thread of its own.
-    csv: Option<CsvThread>,
-    /// The recorder thread (recording.mcap and the live view).
-    tap: Option<Tap>,
-    /// Parameter changes handed to the tap so far.
-    changes_sent: usize,
+    o: Observer,
     first_t: Option<f64>,
     /// Scheduling of the peers as the kernel applied it, read at the first cycle.
     sched: Vec<(String, String)>,
-    /// (k, TOML) of each settings change the controller published.
-    settings: Vec<(u64, String)>,
 }
 
 impl Observed<'_> {
@@ -206,14 +193,14 @@ impl Observed<'_> {
             Verdict::Quiet => None,
             Verdict::PlantEnded => Some(None),
             Verdict::PlantDied(how) => {
-                self.events.death("plant", how);
-                let k = self.timing.last_k;
+                self.o.events.death("plant", how);
+                let k = self.o.timing.last_k;
                 Some(Some(format!("the plant died (last cycle k = {k}): {how}")))
             }
             Verdict::ControllerGone(how) => {
-                self.events.death("controller", how);
+                self.o.events.death("controller", how);
                 if print {
-                    let k = self.timing.last_k;
+                    let k = self.o.timing.last_k;
                     eprintln!("monitor: the controller is gone ({how}) after k = {k}");
                 }
                 None
@@ -221,15 +208,9 @@ impl Observed<'_> {
         }
     }
 
-    /// Hands one message to the recorder thread.
-    fn record(&mut self, w: Wire) {
-        if let Some(t) = self.tap.as_mut() {
-            t.send(w);
-        }
-    }
-
-    /// Takes everything queued on the four streams into the joiner (samples and commands
-    /// first: each precedes its cycle's truth and telemetry) and tells `live` who spoke.
+    /// Takes everything queued on the four streams into the joiner and the observer (samples
+    /// and commands first: each precedes its cycle's truth and telemetry) and tells `live` who
+    /// spoke.
     fn drain(
         &mut self,
         ports: &MonitorPorts,
@@ -238,30 +219,25 @@ impl Observed<'_> {
         current_k: Option<&AtomicU64>,
     ) {
         while let Ok(Some(s)) = ports.samples.receive() {
-            self.timing.seq[0].see(s.k);
             self.joiner.push_sample(&s);
-            self.record(Wire::Sample(*s));
+            self.o.message(Wire::Sample(*s));
         }
         while let Ok(Some(c)) = ports.commands.receive() {
-            self.timing.seq[1].see(c.k);
             self.joiner.push_command(&c);
-            self.record(Wire::Command(*c));
+            self.o.message(Wire::Command(*c));
         }
         while let Ok(Some(t)) = ports.telemetry.receive() {
-            self.timing.seq[2].see(t.k);
             self.joiner.push_telemetry(&t);
-            self.record(Wire::Telemetry(*t));
+            self.o.message(Wire::Telemetry(*t));
             live.telemetry(now);
         }
         while let Ok(Some(x)) = ports.settings_changes.receive() {
             let change = monitor::schema::pb::SettingsChange::of(&x);
-            self.settings.push((change.k, change.text.clone()));
-            self.record(Wire::SettingsChange(change));
+            self.o.message(Wire::SettingsChange(change));
         }
         while let Ok(Some(g)) = ports.truth.receive() {
-            self.timing.seq[3].see(g.k);
             self.joiner.push_truth(&g);
-            self.record(Wire::Truth(*g));
+            self.o.message(Wire::Truth(*g));
             live.truth(now, g.flags & protocol::flags::END_OF_RUN != 0);
             if let Some(ck) = current_k {
                 ck.store(g.k, Ordering::Relaxed);
@@ -269,12 +245,12 @@ impl Observed<'_> {
         }
     }
 
-    /// One joined cycle, in k order: into the histograms, the event log and the rows.
+    /// One joined cycle, in k order: into the histograms, then the observer.
     fn take(&mut self, c: Cycle) {
         let g = &c.truth;
-        self.timing
-            .add_cycle(g, c.telemetry.as_ref(), c.command.map(|x| x.send_ns));
-        let t = self.timing.t_of(g.t_k_ns, g.k);
+        let timing = &mut self.o.timing;
+        timing.add_cycle(g, c.telemetry.as_ref(), c.command.map(|x| x.send_ns));
+        let t = timing.t_of(g.t_k_ns, g.k);
         if self.first_t.is_none() {
             self.first_t = Some(t);
             // Scheduling as applied, read from the kernel while the processes run.
@@ -283,18 +259,7 @@ impl Observed<'_> {
                     .push((format!("{who} scheduling"), rt::proc_sched(pid)));
             }
         }
-        self.events.see(&c, t);
-        for ch in self.events.changes.iter().skip(self.changes_sent) {
-            if let Some(tap) = self.tap.as_mut() {
-                tap.send(Wire::ParamChange(recording::param_change_of(ch)));
-            }
-        }
-        self.changes_sent = self.events.changes.len();
-        let row = signals::row_of(&c, t);
-        self.sink.push(&row, &self.events);
-        if let Some(csv) = self.csv.as_mut() {
-            csv.push(row);
-        }
+        self.o.joined(&c, &signals::row_of(&c, t));
     }
 
     /// Takes every cycle the joiner has completed; true once `duration` s of cycles are in.
@@ -303,7 +268,7 @@ impl Observed<'_> {
         while let Some(c) = self.joiner.pop() {
             self.take(c);
             if let (Some(d), Some(f)) = (duration, self.first_t) {
-                enough |= self.timing.last_k as f64 * PERIOD_S - f >= d;
+                enough |= self.o.timing.last_k as f64 * PERIOD_S - f >= d;
             }
         }
         enough
@@ -338,24 +303,17 @@ pub fn attach(
         .unwrap_or(0);
     let offset_ns = wall_ns - start as i128;
     let rec = open_recording(a, &rec_path, offset_ns)?;
-    let tap = (rec.is_some() || live.is_some())
-        .then(|| Tap::start(rec, live, offset_ns))
+    let viewer = live.map(|l| Box::new(l) as Box<dyn Viewer>);
+    let tap = (rec.is_some() || viewer.is_some())
+        .then(|| Tap::start(rec, viewer, offset_ns, Pace::NeverWait))
         .transpose()
         .context("starting the recorder thread")?;
-    let csv =
-        CsvThread::start(&a.out.join("signals.csv"), LIVE_CSV_BATCH).context("signals.csv")?;
     let mut obs = Observed {
         dep,
-        timing: Timing::default(),
         joiner: CycleJoiner::default(),
-        events: EventLog::default(),
-        sink: RowSink::new(a.judge_after_s),
-        csv: Some(csv),
-        tap,
-        changes_sent: 0,
+        o: Observer::new(&a.out, a.judge_after_s, LIVE_CSV_BATCH, tap)?,
         first_t: None,
         sched: Vec::new(),
-        settings: Vec::new(),
     };
     let mut screen = Screen::new(a, start);
     let node_state =
@@ -367,7 +325,7 @@ pub fn attach(
     let mut grace = 0u32;
     while grace <= 10 {
         std::thread::sleep(Duration::from_millis(5));
-        floor.collect(&mut obs.timing);
+        floor.collect(&mut obs.o.timing);
         let now = rt::now_ns();
         obs.drain(&ports, &mut live, now, current_k.as_deref());
         // Once, at each peer's first message: is its node visible in this domain (not through
@@ -387,7 +345,7 @@ pub fn attach(
         }
         if !ending {
             if let Some((who, how)) = watch.as_mut().and_then(|w| w()) {
-                obs.events.death(&who, &how);
+                obs.o.events.death(&who, &how);
                 failed = Some(format!("{who} {how}"));
                 ending = true;
             }
@@ -405,10 +363,9 @@ pub fn attach(
     for c in obs.joiner.flush() {
         obs.take(c);
     }
-    obs.events.close();
-    let floor_line = floor.finish(&mut obs.timing)?;
+    let floor_line = floor.finish(&mut obs.o.timing)?;
     drop(screen);
-    report_attached(a, obs, failed, floor_line, &rec_path, start_wall)
+    report_attached(a, obs, failed, floor_line, start_wall)
 }
 
 /// The Foxglove live view, when `--foxglove` asks for one: a port that cannot be served is an
@@ -494,7 +451,7 @@ impl Screen {
         }
         self.last_live = now;
         if self.want_dash && self.dash.is_none() {
-            if let Some(r) = obs.sink.last.as_ref() {
+            if let Some(r) = obs.o.rows.last.as_ref() {
                 self.dash = dashboard::Dashboard::new(
                     &format!("ramp monitor: {} (deployment {})", a.scenario, a.dep),
                     r.joints,
@@ -504,108 +461,57 @@ impl Screen {
         }
         match self.dash.as_mut() {
             Some(d) => d.draw(
-                &obs.timing,
-                obs.sink.last.as_ref(),
+                &obs.o.timing,
+                obs.o.rows.last.as_ref(),
                 (now - self.start) as f64 * 1e-9,
             ),
             None if a.print && !self.want_dash && now - self.last_plain > 500_000_000 => {
                 self.last_plain = now;
-                live_line(&obs.timing, obs.sink.last.as_ref());
+                live_line(&obs.o.timing, obs.o.rows.last.as_ref());
             }
             None => {}
         }
     }
 }
 
-/// The report of an attach: setup block, summary, histograms, signals.csv, plots.
+/// The report of an attach: its setup block, then the observer's report.
 fn report_attached(
     a: &AttachArgs,
-    mut obs: Observed<'_>,
+    obs: Observed<'_>,
     failed: Option<String>,
     floor_line: String,
-    rec_path: &std::path::Path,
     start_wall: std::time::SystemTime,
 ) -> Result<Attached> {
+    let Observed {
+        o,
+        mut sched,
+        joiner,
+        ..
+    } = obs;
     let mut setup = setup_block(&a.extra_setup);
     if let Some(f) = deployment::domain_file() {
         setup.push(("iceoryx2 domain".into(), f.display().to_string()));
     }
-    setup.append(&mut obs.sched);
+    setup.append(&mut sched);
     setup.push(("monitor timer floor".into(), floor_line));
     setup.push(("deployment".into(), a.dep.clone()));
-    if let Some(tap) = obs.tap.take() {
-        let tail = recording::events_of(&obs.events)
-            .into_iter()
-            .map(Wire::Event);
-        let t = tap.finish(tail);
-        let dropped = if t.dropped > 0 {
-            format!(", {} NOT recorded (the writer fell behind)", t.dropped)
-        } else {
-            String::new()
-        };
-        match (&t.failed, t.recorded) {
-            (Some(e), _) => setup.push(("recording".into(), format!("FAILED, incomplete: {e}"))),
-            (None, Some(n)) => {
-                let mb = std::fs::metadata(rec_path).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
-                setup.push((
-                    "recording".into(),
-                    format!("recording.mcap: {n} messages, {mb:.1} MB{dropped}"),
-                ));
-            }
-            (None, None) => {}
-        }
-        if let Some(addr) = &a.foxglove {
-            setup.push((
-                "live view".into(),
-                format!(
-                    "Foxglove WebSocket on {addr}: {} messages logged, {} client(s) at the end{}",
-                    t.served,
-                    t.clients,
-                    if t.recorded.is_none() {
-                        dropped
-                    } else {
-                        String::new()
-                    }
-                ),
-            ));
-        }
-    }
-    setup.push(("join".into(), obs.joiner.stats.describe()));
-    let changes: Vec<(u64, f64, String)> = obs
-        .events
-        .changes
-        .iter()
-        .map(|c| (c.k, c.t, c.describe()))
-        .collect();
-    let marks: Vec<f64> = changes.iter().map(|c| c.0 as f64 * PERIOD_S).collect();
-    // Tracking is judged on the cycles with telemetry (the others have no q_ref); how many were
-    // left out is in the join line of the setup block.
-    let sink = &mut obs.sink;
-    let tracking = (sink.judged > 0).then(|| sink.acc.finish());
-    let mut summary = report::summarize(&a.scenario, setup, &obs.timing, changes, tracking);
-    summary.budget_us = a.budget_us;
-    summary.controller_changes =
-        monitor::timeline::controller_changes(&obs.events.controller_changes, &obs.settings);
-    summary.events = Some(obs.events.clone());
-    summary.failure = failed.clone();
-    write_reports(&a.out, &summary)?;
-    report::write_histograms(&a.out, &obs.timing, start_wall)?;
-    if let Some(csv) = obs.csv.take() {
-        csv.finish().context("signals.csv")?;
-    }
-    if !a.no_plots {
-        plots::signal_plots(&a.out, &a.scenario, &sink.env.rows(), &marks)
-            .map_err(|e| anyhow!("plots: {e}"))?;
-        plots::timing_plots(&a.out, &a.scenario, &obs.timing, &marks)
-            .map_err(|e| anyhow!("plots: {e}"))?;
-    }
+    setup.push(("join".into(), joiner.stats.describe()));
+    let done = o.finish(Finish {
+        scenario: &a.scenario,
+        setup,
+        timed: Some((a.budget_us, start_wall)),
+        failure: failed.clone(),
+        timeline: None,
+        plots: !a.no_plots,
+        live_view: a.foxglove.clone(),
+    })?;
     if a.print {
-        print!("{}", report::report_txt(&summary));
+        print!("{}", report::report_txt(&done.summary));
         println!("report in {}", a.out.display());
     }
     Ok(Attached {
-        timing: obs.timing,
-        events: obs.events,
+        timing: done.timing,
+        events: done.summary.events.unwrap_or_default(),
         failed,
     })
 }

@@ -387,15 +387,17 @@ fn stop_children(children: &Children, stop_now: bool, out: &Path) -> Result<Opti
     Ok(child_failure)
 }
 
-/// Appends the launcher's timeline outcomes to `report.txt`.
+/// Appends the launcher's timeline outcomes to `report.txt` (the report's own timeline section, as
+/// `monitor sim` writes it; the outcomes are complete only once the timeline thread ended, after
+/// the observer finished).
 fn append_timeline_acks(out: &Path, acks: &Mutex<Vec<String>>) -> Result<()> {
     let acks = acks.lock().map(|a| a.clone()).unwrap_or_default();
     if !acks.is_empty() {
         let mut txt = std::fs::read_to_string(out.join("report.txt")).unwrap_or_default();
-        txt.push_str("\ntimeline as sent by the launcher\n");
-        for a in &acks {
-            txt.push_str(&format!("  {a}\n"));
-        }
+        txt.push_str(&monitor::report::timeline_txt(
+            "timeline as sent by the launcher",
+            &acks,
+        ));
         std::fs::write(out.join("report.txt"), txt)?;
     }
     Ok(())

@@ -2,14 +2,12 @@
 //! and what the live commands share with them (report files, the setup block, run folders).
 
 use anyhow::{anyhow, bail, Context, Result};
+use monitor::observer::{Finish, Observer};
+use monitor::recording::tap::{Pace, Tap};
 use monitor::recording::Recorder;
-use monitor::report::{self, Summary};
-use monitor::schema::Wire;
-use monitor::signals::{self, SignalRow};
-use monitor::signals::{CsvThread, SIM_CSV_BATCH};
-use monitor::sink::RowSink;
-use monitor::timing::Timing;
-use monitor::{plots, scenario, study::lockstep};
+use monitor::report;
+use monitor::signals::{self, SIM_CSV_BATCH};
+use monitor::{scenario, study::lockstep};
 use protocol::PERIOD_S;
 use std::path::{Path, PathBuf};
 
@@ -21,12 +19,13 @@ pub fn stamp() -> String {
     format!("{}-{}", &digits[..8], &digits[8..14])
 }
 
-/// `monitor sim`: a scenario in lockstep, its report and plots.
+/// `monitor sim`: a scenario in lockstep, its report and plots. The cycles go to the observer
+/// a live monitor feeds ([`Observer`]): the same report, signals.csv and recording.
 pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> Result<()> {
     let p = scenario::prepare(path)?;
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-sim", p.name)));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let mut rec = if record {
+    let tap = if record {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         // The lockstep's clock starts at 0: shown at the wall time of the simulation.
@@ -37,105 +36,45 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
         let file = out.join("recording.mcap");
         let r = Recorder::create(&file, wall, Some((&path.display().to_string(), &text)))
             .with_context(|| format!("creating {}", file.display()))?;
-        Some(r)
+        Some(Tap::start(Some(r), None, wall, Pace::Wait).context("starting the recorder thread")?)
     } else {
         None
     };
-    let mut rec_err: Option<String> = None;
-    // signals.csv is written on the other core while the run goes on, in batches of rows; the
-    // rows also go where a live run's go (the event log, the tracking accumulator, the plots'
-    // envelope), so memory stays constant however long the scenario.
-    let csv_path = out.join("signals.csv");
-    let mut csv = CsvThread::start(&csv_path, SIM_CSV_BATCH)
-        .with_context(|| format!("creating {}", csv_path.display()))?;
-    let mut events = monitor::events::EventLog::default();
-    let mut sink = RowSink::new(p.file.judge_after_s);
-    let mut first: Option<SignalRow> = None;
-    // the streams as a live monitor counts them: every message of every cycle arrives
-    let mut seq = Timing::default().seq;
+    // signals.csv is written on the other core while the run goes on, in batches of rows
+    let mut obs = Observer::new(&out, p.file.judge_after_s, SIM_CSV_BATCH, tap)?;
     let t0 = std::time::Instant::now();
-    let run = lockstep::run_streamed(&p, lockstep::NoisePath::Everywhere, &mut |c, row| {
-        events.see(c, row.t);
-        sink.push(row, &events);
-        for (i, k) in [
-            c.sample.map(|x| x.k),
-            c.command.map(|x| x.k),
-            c.telemetry.map(|x| x.k),
-            Some(c.truth.k),
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            if let Some(k) = k {
-                seq[i].see(k);
-            }
-        }
-        if first.is_none() {
-            first = Some(*row);
-        }
-        csv.push(*row);
-        let Some(r) = rec.as_mut() else { return };
-        let mut put = |w: Wire| {
-            if rec_err.is_none() {
-                if let Err(e) = r.put(&w) {
-                    rec_err = Some(e.to_string());
-                }
-            }
-        };
-        if let Some(s) = c.sample {
-            put(Wire::Sample(s));
-        }
-        if let Some(x) = c.command {
-            put(Wire::Command(x));
-        }
-        if let Some(t) = c.telemetry {
-            put(Wire::Telemetry(t));
-        }
-        put(Wire::Truth(c.truth));
-    });
-    events.close();
+    let run = lockstep::run_streamed(&p, lockstep::NoisePath::Everywhere, &mut obs);
     let wall = t0.elapsed().as_secs_f64();
-    // each controller change as the controller process publishes it: the TOML it named
-    let published: Vec<(u64, String)> = run
-        .controller_changes
+    let tracking = obs.rows.acc.finish();
+    let first = obs.first;
+    let applied: Vec<String> = run
+        .changes
         .iter()
-        .map(|(k, i)| {
-            let c = p.timeline[*i].1.controller.clone().unwrap_or_default();
-            (*k, toml::to_string(&c).unwrap_or_default())
-        })
+        .map(|(k, i)| monitor::timeline::describe_applied(&p.timeline[*i].1, *k))
         .collect();
-    if let Some(mut r) = rec.take() {
-        for (k, text) in &published {
-            r.put(&Wire::SettingsChange(monitor::schema::pb::SettingsChange {
-                k: *k,
-                t: *k as f64 * PERIOD_S,
-                text: text.clone(),
-            }))?;
-        }
-        for (epoch, (k, _)) in (0u64..).zip(&run.changes) {
-            r.put(&Wire::ParamChange(monitor::schema::pb::ParamChange {
-                k: *k,
-                t: *k as f64 * PERIOD_S,
-                from_epoch: epoch,
-                to_epoch: epoch + 1,
-            }))?;
-        }
-        if let Some(e) = rec_err {
+    let done = obs.finish(Finish {
+        scenario: &p.name,
+        setup: setup_block(&[]),
+        timed: None,
+        failure: None,
+        timeline: (!applied.is_empty())
+            .then(|| ("timeline as applied by the lockstep".to_string(), applied)),
+        plots: !no_plots,
+        live_view: None,
+    })?;
+    if let Some(t) = done.tap {
+        if let Some(e) = t.failed {
             bail!("recording.mcap: {e}");
         }
-        let n = r.finish()?;
-        println!("recording.mcap: {n} messages");
+        println!("recording.mcap: {} messages", t.recorded.unwrap_or(0));
     }
-    csv.finish().context("writing signals.csv")?;
-    let ks: Vec<u64> = run.changes.iter().map(|c| c.0).collect();
-    let s = sink.acc.finish();
     println!(
         "scenario {} ({} cycles, lockstep {:.0}x real time)",
         p.name,
         run.cycles,
         run.cycles as f64 * PERIOD_S / wall
     );
-    print!("{}", report::tracking_txt(&s));
+    print!("{}", report::tracking_txt(&tracking));
     if let (Some(found), Some(first)) = (&run.found_scale, first) {
         let n = first.joints;
         let f: Vec<String> = found.iter().map(|v| format!("{v:.4}")).collect();
@@ -151,65 +90,21 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     if let Some(f) = run.m_factor {
         println!("  time-delay N̄: the law's M̄ is {f:.3} × the estimate");
     }
-    // each change in the words a live report uses (the plant's epochs, as the streams show
-    // them); what each timeline entry set is listed after, as `monitor run` lists what it sent
-    let changes: Vec<(u64, f64, String)> = events
-        .changes
-        .iter()
-        .map(|c| (c.k, c.t, c.describe()))
-        .collect();
-    let applied: Vec<String> = run
-        .changes
-        .iter()
-        .map(|(k, i)| monitor::timeline::describe_applied(&p.timeline[*i].1, *k))
-        .collect();
-    let timing = Timing {
-        seq,
-        ..Timing::default()
-    };
-    let mut summary = report::summarize(&p.name, setup_block(&[]), &timing, changes, Some(s));
-    summary.controller_changes =
-        monitor::timeline::controller_changes(&events.controller_changes, &published);
-    summary.cycles = run.cycles;
-    summary.duration_s = run.cycles as f64 * PERIOD_S;
-    summary.metrics.clear();
-    for (what, t) in [
-        ("torque saturated", &events.saturated),
-        ("out of range", &events.out_of_range),
-    ] {
-        if t.cycles > 0 {
-            println!("  {what}: {}", t.describe());
+    if let Some(ev) = &done.summary.events {
+        for (what, t) in [
+            ("torque saturated", &ev.saturated),
+            ("out of range", &ev.out_of_range),
+        ] {
+            if t.cycles > 0 {
+                println!("  {what}: {}", t.describe());
+            }
         }
-    }
-    summary.events = Some(events);
-    write_reports(&out, &summary)?;
-    if !applied.is_empty() {
-        let path = out.join("report.txt");
-        let mut txt = std::fs::read_to_string(&path).context("report.txt")?;
-        txt.push_str("\ntimeline as applied by the lockstep\n");
-        for a in &applied {
-            txt.push_str(&format!("  {a}\n"));
-        }
-        std::fs::write(&path, txt).context("report.txt")?;
-    }
-    if !no_plots {
-        let marks: Vec<f64> = ks.iter().map(|k| *k as f64 * PERIOD_S).collect();
-        plots::signal_plots(&out, &p.name, &sink.env.rows(), &marks)
-            .map_err(|e| anyhow!("plots: {e}"))?;
     }
     // the rows are not kept: this stays flat however long the scenario (tests/tests/viewers.rs)
     if let Some(mb) = peak_memory_mb() {
         println!("sim: peak memory {mb:.1} MB (VmHWM)");
     }
     println!("wrote {}", out.display());
-    Ok(())
-}
-
-/// `report.txt` and `summary.json` of a run.
-pub fn write_reports(out: &Path, s: &Summary) -> Result<()> {
-    std::fs::write(out.join("report.txt"), report::report_txt(s)).context("report.txt")?;
-    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(s)?)
-        .context("summary.json")?;
     Ok(())
 }
 

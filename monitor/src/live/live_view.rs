@@ -139,6 +139,18 @@ impl Drop for LiveView {
     }
 }
 
+impl crate::recording::tap::Viewer for LiveView {
+    fn log(&self, e: &Encoded<'_>) {
+        LiveView::log(self, e)
+    }
+    fn clients(&self) -> usize {
+        LiveView::clients(self)
+    }
+    fn stop(self: Box<Self>) {
+        LiveView::stop(*self)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,15 +1,35 @@
-//! The recorder thread: the monitor's loop hands every message it receives to [`Tap::send`]
-//! (a copy into a bounded queue, never a wait), and this thread encodes it once and writes it to
-//! `recording.mcap` and to the live view. So neither a zstd chunk nor a slow disk stalls the
-//! join.
+//! The recorder thread, the one way a run is recorded: the observer hands every message to
+//! [`Tap::send`], and this thread encodes it once and writes it to `recording.mcap` and to a
+//! live view. So neither a zstd chunk nor a slow disk stalls the join or the lockstep.
 //!
-//! If the queue is ever full (the writer more than [`QUEUE`] messages behind), the message is
-//! not recorded and counted; the report says how many, and replay will say the recording is
-//! incomplete. A write error ends the recording (never the run), and the live view goes on.
+//! Live ([`Pace::NeverWait`]), a send is a copy into a bounded queue, never a wait: if the queue
+//! is ever full (the writer more than [`QUEUE`] messages behind), the message is not recorded
+//! and counted; the report says how many, and replay will say the recording is incomplete. A
+//! lockstep, which has no clock to keep, waits instead ([`Pace::Wait`]) and loses nothing. A
+//! write error ends the recording (never the run), and the live view goes on.
 
-use crate::live::live_view::LiveView;
 use crate::recording::Recorder;
-use crate::schema::{Encoder, Wire};
+use crate::schema::{Encoded, Encoder, Wire};
+
+/// Where the recorder thread also shows each encoded message (the Foxglove view of
+/// [`crate::live::live_view`]).
+pub trait Viewer: Send {
+    /// Shows one message (a no-op without a client).
+    fn log(&self, e: &Encoded<'_>);
+    /// Clients connected now.
+    fn clients(&self) -> usize;
+    /// Closes the connections.
+    fn stop(self: Box<Self>);
+}
+
+/// What a send does when the writer is [`QUEUE`] messages behind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pace {
+    /// Drop the message and count it (a live monitor keeps its loop's rhythm).
+    NeverWait,
+    /// Wait for the writer (a lockstep: nothing is lost).
+    Wait,
+}
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 
 /// Messages the queue holds: 2 s of the four 1 kHz streams.
@@ -35,12 +55,13 @@ pub struct Tap {
     tx: Option<SyncSender<Wire>>,
     handle: Option<std::thread::JoinHandle<TapReport>>,
     dropped: u64,
+    pace: Pace,
 }
 
 fn work(
     rx: Receiver<Wire>,
     mut rec: Option<Recorder>,
-    live: Option<LiveView>,
+    live: Option<Box<dyn Viewer>>,
     offset_ns: i128,
 ) -> TapReport {
     let mut enc = Encoder::new(offset_ns);
@@ -76,11 +97,13 @@ fn work(
 
 impl Tap {
     /// Starts the thread with a recording, a live view, both or neither; `offset_ns` maps
-    /// CLOCK_MONOTONIC to the wall clock (wall − monotonic).
+    /// the messages' clock to the wall clock (wall − monotonic live; the wall time of k = 0 in
+    /// a lockstep).
     pub fn start(
         rec: Option<Recorder>,
-        live: Option<LiveView>,
+        live: Option<Box<dyn Viewer>>,
         offset_ns: i128,
+        pace: Pace,
     ) -> std::io::Result<Self> {
         let (tx, rx) = sync_channel(QUEUE);
         let handle = std::thread::Builder::new()
@@ -90,18 +113,28 @@ impl Tap {
             tx: Some(tx),
             handle: Some(handle),
             dropped: 0,
+            pace,
         })
     }
 
-    /// Hands one message over; never waits.
+    /// Hands one message over: never waits ([`Pace::NeverWait`]), or waits for room
+    /// ([`Pace::Wait`]).
     pub fn send(&mut self, w: Wire) {
-        if let Some(tx) = &self.tx {
-            match tx.try_send(w) {
-                Ok(()) => {}
-                Err(TrySendError::Full(_)) => self.dropped += 1,
-                // The thread is gone (it cannot panic short of a bug): stop handing over.
-                Err(TrySendError::Disconnected(_)) => self.tx = None,
-            }
+        let Some(tx) = &self.tx else { return };
+        let sent = match self.pace {
+            Pace::NeverWait => match tx.try_send(w) {
+                Ok(()) => Ok(()),
+                Err(TrySendError::Full(_)) => {
+                    self.dropped += 1;
+                    Ok(())
+                }
+                Err(TrySendError::Disconnected(_)) => Err(()),
+            },
+            Pace::Wait => tx.send(w).map_err(|_| ()),
+        };
+        // The thread is gone (it cannot panic short of a bug): stop handing over.
+        if sent.is_err() {
+            self.tx = None;
         }
     }
 
@@ -147,7 +180,13 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("tap-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("r.mcap");
-        let mut tap = Tap::start(Some(Recorder::create(&path, 0, None).unwrap()), None, 0).unwrap();
+        let mut tap = Tap::start(
+            Some(Recorder::create(&path, 0, None).unwrap()),
+            None,
+            0,
+            Pace::NeverWait,
+        )
+        .unwrap();
         for k in 0..20_000u64 {
             tap.send(Wire::Sample(Sample {
                 k,
@@ -171,6 +210,30 @@ mod tests {
     }
 
     #[test]
+    fn a_lockstep_tap_waits_for_the_writer_and_loses_nothing() {
+        let dir = std::env::temp_dir().join(format!("tap-wait-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.mcap");
+        let rec = Recorder::create(&path, 0, None).unwrap();
+        let mut tap = Tap::start(Some(rec), None, 0, Pace::Wait).unwrap();
+        // far faster than the writer, with no pause: a tap that dropped would lose most
+        let n = 3 * QUEUE as u64;
+        for k in 0..n {
+            tap.send(Wire::Sample(Sample {
+                k,
+                n: 2,
+                ..Sample::default()
+            }));
+        }
+        let rep = tap.finish([]);
+        assert_eq!((rep.failed, rep.dropped, rep.recorded), (None, 0, Some(n)));
+        let r = Recording::open(&path).unwrap();
+        assert_eq!(r.samples.len() as u64, n);
+        assert!(r.samples.iter().zip(0..).all(|(s, k)| s.k == k));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn a_full_queue_drops_and_counts_instead_of_waiting() {
         // No thread drains this queue: a sender that waited would hang the test.
         let (tx, _rx) = sync_channel::<Wire>(4);
@@ -178,6 +241,7 @@ mod tests {
             tx: Some(tx),
             handle: None,
             dropped: 0,
+            pace: Pace::NeverWait,
         };
         for k in 0..10 {
             tap.send(Wire::Sample(Sample {

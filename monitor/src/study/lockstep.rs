@@ -5,6 +5,7 @@
 //! differ.
 
 use crate::cycle::Cycle;
+use crate::observer::Observe;
 use crate::scenario::{Built, Prepared};
 use crate::signals::{row_of, SignalRow};
 use controller::wire::CycleTimes;
@@ -46,18 +47,14 @@ pub fn run(p: &Prepared) -> LockstepRun {
 
 /// [`run`] with the noise reaching the controller by `path`.
 pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
-    run_any(p, path, Rows::Keep, &mut |_, _| {})
+    run_any(p, path, Rows::Keep, &mut |_: &Cycle, _: &SignalRow| {})
 }
 
 /// [`run_noise`] keeping no rows (`LockstepRun::rows` is empty): every cycle's four messages
-/// and its row are shown to `observe` as they are made, and go no further. So a run of hours
-/// takes constant memory (`monitor sim`: the live monitor's row sink, signals.csv, `--record`);
-/// a kept row is 1 KB, 3.6 GB an hour.
-pub fn run_streamed(
-    p: &Prepared,
-    path: NoisePath,
-    observe: &mut dyn FnMut(&Cycle, &SignalRow),
-) -> LockstepRun {
+/// and its row, and every controller settings change, are shown to `observe` as they are made,
+/// and go no further. So a run of hours takes constant memory (`monitor sim`: the live
+/// monitor's [`crate::observer::Observer`]); a kept row is 1 KB, 3.6 GB an hour.
+pub fn run_streamed(p: &Prepared, path: NoisePath, observe: &mut dyn Observe) -> LockstepRun {
     run_any(p, path, Rows::Drop, observe)
 }
 
@@ -68,12 +65,7 @@ enum Rows {
     Drop,
 }
 
-fn run_any(
-    p: &Prepared,
-    path: NoisePath,
-    rows: Rows,
-    observe: &mut dyn FnMut(&Cycle, &SignalRow),
-) -> LockstepRun {
+fn run_any(p: &Prepared, path: NoisePath, rows: Rows, observe: &mut dyn Observe) -> LockstepRun {
     let empty = LockstepRun {
         rows: Vec::new(),
         changes: Vec::new(),
@@ -100,7 +92,7 @@ fn run_built<const N: usize>(
     b: Built<N>,
     path: NoisePath,
     keep: Rows,
-    observe: &mut dyn FnMut(&Cycle, &SignalRow),
+    observe: &mut dyn Observe,
 ) -> LockstepRun {
     let mut plant = plant::PlantSim::new(&b.plant);
     let mut session = b.session;
@@ -127,6 +119,7 @@ fn run_built<const N: usize>(
                 // validated by prepare() against the settings in force then
                 if let Ok(at) = session.reconfigure(c) {
                     controller_changes.push((at, next));
+                    observe.settings_change(at, &toml::to_string(c).unwrap_or_default());
                 }
             }
             next += 1;
@@ -153,7 +146,7 @@ fn run_built<const N: usize>(
             restart: false,
         };
         let row = row_of(&cycle, k as f64 * plant::TS);
-        observe(&cycle, &row);
+        observe.cycle(&cycle, &row);
         if keep == Rows::Keep {
             rows.push(row);
         }
