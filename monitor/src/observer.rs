@@ -120,7 +120,8 @@ impl Observer {
         })
     }
 
-    /// One message as the monitor received it: counted in its stream's sequence check,
+    /// One message as the monitor received it: counted in its stream's sequence check (slots in
+    /// the order of [`protocol::streams::CYCLE`]),
     /// a settings change kept for the report, and recorded.
     pub fn message(&mut self, w: Wire) {
         let seq = match &w {
@@ -296,6 +297,7 @@ impl Observe for Observer {
                 }
             }
         }
+        self.timing.add_untimed(&c.truth, c.command.is_some());
         self.joined(c, row);
     }
 

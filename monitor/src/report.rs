@@ -476,10 +476,10 @@ pub fn summarize(
         deadline_misses: t.misses,
         never_answered: t.never_answered,
         worst_sensor_to_actuator: t.worst_s2a.map(|(k, s, ns)| (k, s, ns as f64 / 1e3)),
-        sequence: ["samples", "commands", "telemetry", "truth"]
+        sequence: protocol::streams::CYCLE
             .iter()
             .zip(t.seq.iter())
-            .map(|(n, c)| (n.to_string(), *c))
+            .map(|(s, c)| (s.name.to_string(), *c))
             .collect(),
         parameter_changes: changes,
         controller_changes: Vec::new(),

@@ -10,6 +10,7 @@
 //! [`Encoder`] turns a wire message into its topic, its MCAP times and its bytes, once, for every
 //! sink: the recorder and the live view log the same bytes.
 
+use protocol::streams::{COMMANDS, SAMPLES, SETTINGS_CHANGES, TELEMETRY, TRUTH};
 use protocol::{Command, Sample, Telemetry, Truth, MAX_JOINTS};
 
 /// The generated message types (`ramp.Sample`, `ramp.Command`, ...).
@@ -23,26 +24,27 @@ pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "
 /// Schema encoding and message encoding of every channel.
 pub const ENCODING: &str = "protobuf";
 
-/// The stream topics, in channel order.
+/// The channel topics, in channel order: the wire's streams ([`protocol::streams`]) and the
+/// monitor's own two (what the event log registered: parameter changes and events).
 pub const TOPICS: [&str; 7] = [
-    "/ramp/samples",
-    "/ramp/commands",
-    "/ramp/telemetry",
-    "/ramp/truth",
+    SAMPLES.topic,
+    COMMANDS.topic,
+    TELEMETRY.topic,
+    TRUTH.topic,
     "/ramp/param_changes",
     "/ramp/events",
-    "/ramp/settings_changes",
+    SETTINGS_CHANGES.topic,
 ];
 
 /// The message type of each topic (the protobuf full name, which is the schema name).
 pub const SCHEMAS: [&str; 7] = [
-    "ramp.Sample",
-    "ramp.Command",
-    "ramp.Telemetry",
-    "ramp.Truth",
+    SAMPLES.schema,
+    COMMANDS.schema,
+    TELEMETRY.schema,
+    TRUTH.schema,
     "ramp.ParamChange",
     "ramp.Event",
-    "ramp.SettingsChange",
+    SETTINGS_CHANGES.schema,
 ];
 
 fn joints(n: u32) -> usize {

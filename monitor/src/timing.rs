@@ -223,7 +223,8 @@ impl Misses {
 pub struct Timing {
     pub metrics: Vec<Metric>,
     pub misses: Misses,
-    /// Sequence checks of samples, commands, telemetry, truth as the monitor received them.
+    /// Sequence checks of the four streams of a cycle ([`protocol::streams::CYCLE`], in its
+    /// order) as the monitor received them.
     pub seq: [SeqCheck; 4],
     /// Worst sensor-to-actuator latency: (k, t_s, ns).
     pub worst_s2a: Option<(u64, f64, u64)>,
@@ -260,6 +261,22 @@ impl Timing {
 
     /// Takes a joined cycle: the plant's truth of k, the controller's telemetry of k if it came,
     /// and the send time of command k if the monitor saw it.
+    /// A cycle without clock readings (a lockstep's): its misses and whether it was answered,
+    /// counted as [`Timing::add_cycle`] counts them; no latency.
+    pub fn add_untimed(&mut self, truth: &Truth, answered: bool) {
+        self.first_k.get_or_insert(truth.k);
+        self.last_k = truth.k;
+        self.cycles += 1;
+        self.misses.see(
+            truth.k,
+            truth.flags & flags::MISSED != 0,
+            truth.flags & flags::SAFE_TORQUE != 0,
+        );
+        if !answered {
+            self.never_answered += 1;
+        }
+    }
+
     pub fn add_cycle(&mut self, truth: &Truth, tel: Option<&Telemetry>, cmd_send_ns: Option<u64>) {
         let k = truth.k;
         if self.t0_ns.is_none() {

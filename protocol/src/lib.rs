@@ -21,6 +21,7 @@ pub const PERIOD_S: f64 = 1e-3;
 
 pub mod layout;
 pub mod liveness;
+pub mod streams;
 
 /// Largest number of joints a message can carry.
 pub const MAX_JOINTS: usize = 8;

@@ -541,7 +541,7 @@ pub fn rt_exclusive() -> std::sync::MutexGuard<'static, ()> {
 /// A report.txt without what only a live run measures: the setup lines of the processes and
 /// the monitor (scheduling, deployment, recording, join, the timer floor, the domain), the
 /// timing table's rows, the worst sensor-to-actuator line, the timer floor's overruns and the
-/// launcher's timeline section. What is left is what the cycles themselves say: the run's
+/// driver's own timeline section (as the launcher sent it, or as the lockstep applied it). What is left is what the cycles themselves say: the run's
 /// length, misses, sequence counts, changes, commissioning, events and tracking.
 pub fn report_without_timing(text: &str) -> String {
     const LIVE_ONLY: [&str; 8] = [
@@ -560,7 +560,9 @@ pub fn report_without_timing(text: &str) -> String {
         if !line.starts_with(' ') && !line.is_empty() {
             section = if line.starts_with("timing") {
                 "timing"
-            } else if line.starts_with("timeline as sent") {
+            } else if line.starts_with("timeline as ") {
+                // the driver's own account of its timeline: sent by the launcher, or applied
+                // by the lockstep
                 "timeline"
             } else {
                 "other"
@@ -593,4 +595,40 @@ pub fn report_without_timing(text: &str) -> String {
         out.pop();
     }
     out.join("\n")
+}
+
+/// `monitor sim SCENARIO --as-run LIVE --out OUT`: the lockstep following the live run in
+/// `live` (its misses, the samples its controller saw and answered, the k of its changes);
+/// panics if it fails.
+pub fn sim_as_run(scenario: &Path, live: &Path, out: &Path) {
+    let o = Command::new(bin("monitor"))
+        .args(["sim", "--no-plots"])
+        .arg(scenario)
+        .arg("--as-run")
+        .arg(live)
+        .arg("--out")
+        .arg(out)
+        .output_within(300);
+    assert!(
+        o.status.success(),
+        "monitor sim --as-run: {}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// Every row of `live`'s signals.csv is `sim`'s, to the printed digit; returns the rows and
+/// the cycles the plant missed.
+pub fn same_rows(live: &Path, sim: &Path, what: &str) -> (usize, usize) {
+    let (a, b) = (signal_rows(live), signal_rows(sim));
+    assert_eq!(a.len(), b.len(), "{what}: rows");
+    for (ra, rb) in a.iter().zip(&b) {
+        assert_eq!(ra, rb, "{what}: live and lockstep differ at t = {}", ra[0]);
+    }
+    let fc = signal_col(live, "flags");
+    let missed = a
+        .iter()
+        .filter(|r| r[fc].parse::<u32>().unwrap() & protocol::flags::MISSED != 0)
+        .count();
+    (a.len(), missed)
 }

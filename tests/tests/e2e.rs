@@ -644,12 +644,15 @@ fn monitor_bench_measures_floors_and_loop_in_one_run() {
 }
 
 #[test]
-fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
+fn a_real_time_run_is_the_lockstep_trajectory_through_its_misses() {
     let _rt = rt_exclusive();
-    // docs/design.md §1: with the timing contract the physics does not depend on scheduling luck. A
-    // live run with a miss legitimately departs from the lockstep one, so the test retries
-    // until it has a run without misses to compare (this machine stalls now and then); it
-    // fails, never passes, when it cannot get one.
+    // docs/design.md §1: with the timing contract the physics does not depend on scheduling
+    // luck. A miss changes what the plant applied, not what the code computes: the lockstep
+    // following the live run (`monitor sim --as-run`: its misses, the samples its controller
+    // saw and answered) computes every row of it, and the report, misses or not. A run without
+    // a miss is the plain lockstep's too (the scenario alone decides it); that comparison
+    // needs a run without a miss, which a loaded machine may not give: it is made when one
+    // comes, and `as_run` unit tests hold that the two lockstep runs agree without misses.
     let dir = tmp("equiv");
     let dep = format!("eq{}", std::process::id());
     let scen = dir.join("eq.toml");
@@ -661,21 +664,9 @@ fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
         .arg(dir.join("sim"))
         .output_within(300);
     assert!(sim.status.success());
-    let read = |p: &Path| -> Vec<Vec<String>> {
-        std::fs::read_to_string(p.join("signals.csv"))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| l.split(',').map(String::from).collect())
-            .collect()
-    };
-    let b = read(&dir.join("sim"));
     let sim_report = std::fs::read_to_string(dir.join("sim/report.txt")).unwrap();
-    let mut tries = Vec::new();
-    // A run without a single miss is compared whole: every row (past the window's first
-    // estimates and the switch of the default N̄ to time-delay estimation at 1 s) and the
-    // report, which the live monitor and `monitor sim` assemble from the same cycles.
-    for attempt in 0..8 {
+    let mut misses_seen = Vec::new();
+    for attempt in 0..3 {
         let live_dir = dir.join(format!("live{attempt}"));
         let live = Command::new(bin("monitor"))
             .args(["run", "--no-plots"])
@@ -692,42 +683,47 @@ fn a_real_time_run_without_misses_follows_the_lockstep_trajectory() {
             serde_json::from_str(&std::fs::read_to_string(live_dir.join("summary.json")).unwrap())
                 .unwrap();
         let misses = s["deadline_misses"]["count"].as_u64().unwrap();
-        let a = read(&live_dir);
-        assert_eq!(a.len(), b.len());
-        // A miss changes the applied torque from that cycle on: such a run is not compared.
-        let fc = e2e::signal_col(&live_dir, "flags");
-        let first_miss = a
-            .iter()
-            .position(|r| r[fc].parse::<u32>().unwrap() & 1 != 0)
-            .unwrap_or(a.len());
-        tries.push((misses, first_miss));
-        if misses > 0 || first_miss < a.len() {
+        // Same seed, same code, same commands where they arrived: every column agrees to the
+        // printed digit, the controller's (q_ref, M̄, N̄, cond, flags) as well as the plant's.
+        let followed = dir.join(format!("as-run{attempt}"));
+        e2e::sim_as_run(&scen, &live_dir, &followed);
+        let (rows, missed) = e2e::same_rows(&live_dir, &followed, "as run");
+        assert_eq!(
+            missed as u64, misses,
+            "the rows' MISSED flags and the report's count"
+        );
+        let live_report = std::fs::read_to_string(live_dir.join("report.txt")).unwrap();
+        let followed_report = std::fs::read_to_string(followed.join("report.txt")).unwrap();
+        assert_eq!(
+            e2e::report_without_timing(&live_report),
+            e2e::report_without_timing(&followed_report),
+            "the live report and the lockstep's that followed it differ beyond timing"
+        );
+        eprintln!("attempt {attempt}: all {rows} rows and the report as run, {misses} misses");
+        misses_seen.push(misses);
+        if misses > 0 {
             continue;
         }
-        // Same seed, same code, same commands: every column agrees to the printed digit, the
-        // controller's (q_ref, M̄, N̄, cond, flags) as well as the plant's.
-        for (ra, rb) in a.iter().zip(&b) {
-            assert_eq!(ra, rb, "at t = {}", ra[0]);
-        }
-        let live_report = std::fs::read_to_string(live_dir.join("report.txt")).unwrap();
+        e2e::same_rows(&live_dir, &dir.join("sim"), "plain lockstep");
         assert_eq!(
             e2e::report_without_timing(&live_report),
             e2e::report_without_timing(&sim_report),
             "the live report and monitor sim's differ beyond timing"
         );
-        eprintln!("compared all {} cycles and the report", a.len());
+        eprintln!("and without a miss, the plain lockstep's");
         return;
     }
-    panic!("no live run without a miss in 8 tries (misses, first miss): {tries:?}");
+    // every try was compared whole through its misses; the plain lockstep's identity with
+    // the followed one is held by the unit tests
+    eprintln!("no run without a miss in 3 tries ({misses_seen:?} misses): compared as run only");
 }
 
 /// The same 7-joint arm in other units runs live as three processes with the defaults, as the
 /// lockstep runs it: the published Panda at s = 0.01 (its moving mass 0.17 kg) and s = 100
 /// (1 700 kg), `[plant] mass_scale`, no controller setting but the scheme. Commissioning,
-/// estimator and law are the same code either way, so a run without a deadline miss is the
-/// lockstep's, every column of `signals.csv` to the printed digit (misses: the prefix before
-/// the first; the test retries, and fails when it cannot get 500 clean cycles: past the
-/// commissioning, the first window and 400 cycles of estimates).
+/// estimator and law are the same code either way, so the live run is the lockstep's that
+/// follows it (`monitor sim --as-run`: its misses, what its controller saw and answered), every
+/// column of `signals.csv` to the printed digit, and the same commissioning line.
 #[test]
 fn a_light_and_a_heavy_copy_of_a_seven_joint_arm_run_live_as_in_lockstep() {
     let _rt = rt_exclusive();
@@ -767,62 +763,39 @@ fn a_light_and_a_heavy_copy_of_a_seven_joint_arm_run_live_as_in_lockstep() {
             "{}",
             String::from_utf8_lossy(&sim.stderr)
         );
-        let read = |p: &Path| -> Vec<Vec<String>> {
-            std::fs::read_to_string(p.join("signals.csv"))
-                .unwrap()
-                .lines()
-                .skip(1)
-                .map(|l| l.split(',').map(String::from).collect())
-                .collect()
-        };
-        let b = read(&dir.join("sim"));
         let report = std::fs::read_to_string(dir.join("sim/report.txt")).unwrap();
         assert!(report.contains("commissioning"), "{report}");
-        let mut tries = Vec::new();
-        let mut compared = None;
-        for attempt in 0..8 {
-            let live_dir = dir.join(format!("live{attempt}"));
-            let live = Command::new(bin("monitor"))
-                .args(["run", "--no-plots"])
-                .arg(&scen)
-                .arg("--out")
-                .arg(&live_dir)
-                .output_within(120);
-            assert!(
-                live.status.success(),
-                "{}",
-                String::from_utf8_lossy(&live.stderr)
-            );
-            let a = read(&live_dir);
-            assert_eq!(a.len(), b.len());
-            let fc = e2e::signal_col(&live_dir, "flags");
-            let first_miss = a
-                .iter()
-                .position(|r| r[fc].parse::<u32>().unwrap() & 1 != 0)
-                .unwrap_or(a.len());
-            tries.push(first_miss);
-            if first_miss < 500 {
-                continue;
-            }
-            for (ra, rb) in a[..first_miss].iter().zip(&b) {
-                assert_eq!(ra, rb, "s = {s}, at t = {}", ra[0]);
-            }
-            let live_report = std::fs::read_to_string(live_dir.join("report.txt")).unwrap();
-            let line = |r: &str| {
-                r.lines()
-                    .skip_while(|l| !l.starts_with("commissioning"))
-                    .nth(1)
-                    .unwrap_or("")
-                    .to_string()
-            };
-            // the same commissioning, in the same words
+        let live_dir = dir.join("live");
+        let live = Command::new(bin("monitor"))
+            .args(["run", "--no-plots"])
+            .arg(&scen)
+            .arg("--out")
+            .arg(&live_dir)
+            .output_within(120);
+        assert!(
+            live.status.success(),
+            "{}",
+            String::from_utf8_lossy(&live.stderr)
+        );
+        let followed = dir.join("as-run");
+        e2e::sim_as_run(&scen, &live_dir, &followed);
+        let (rows, missed) = e2e::same_rows(&live_dir, &followed, &format!("s = {s}"));
+        let line = |r: &str| {
+            r.lines()
+                .skip_while(|l| !l.starts_with("commissioning"))
+                .nth(1)
+                .unwrap_or("")
+                .to_string()
+        };
+        let live_report = std::fs::read_to_string(live_dir.join("report.txt")).unwrap();
+        let followed_report = std::fs::read_to_string(followed.join("report.txt")).unwrap();
+        // the same commissioning, in the same words; without a miss, the plain lockstep's too
+        assert!(!line(&live_report).is_empty(), "s = {s}: {live_report}");
+        assert_eq!(line(&live_report), line(&followed_report), "s = {s}");
+        if missed == 0 {
             assert_eq!(line(&live_report), line(&report), "s = {s}");
-            compared = Some(first_miss);
-            break;
+            e2e::same_rows(&live_dir, &dir.join("sim"), &format!("s = {s}, plain"));
         }
-        let n = compared.unwrap_or_else(|| {
-            panic!("s = {s}: no live run with 500 cycles before its first miss: {tries:?}")
-        });
-        eprintln!("s = {s}: compared {n} of {} cycles", b.len());
+        eprintln!("s = {s}: all {rows} rows as run ({missed} missed)");
     }
 }

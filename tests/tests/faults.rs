@@ -275,6 +275,24 @@ set = {{ ZZ1R = 5.0 }}
         text.contains("NOT identical") && num(&text, " differ") > 1000,
         "{text}"
     );
+    // The plant too: the lockstep that follows the run (its misses, the samples its controller
+    // saw and answered, the changes at their k) computes every row of it, through both stalls
+    // and their safe torque, and the same report beyond timing.
+    let followed = dir.join("as-run");
+    e2e::sim_as_run(&scen, &out, &followed);
+    let (n, missed) = e2e::same_rows(&out, &followed, "the stalled run");
+    assert_eq!(n as u64, cycles);
+    assert_eq!(missed as u64, dm["count"].as_u64().unwrap());
+    let f = summary(&followed);
+    assert_eq!(
+        f["deadline_misses"], s["deadline_misses"],
+        "the followed run's misses"
+    );
+    assert_eq!(f["events"]["safe_torque"], s["events"]["safe_torque"]);
+    assert_eq!(
+        e2e::report_without_timing(&std::fs::read_to_string(out.join("report.txt")).unwrap()),
+        e2e::report_without_timing(&std::fs::read_to_string(followed.join("report.txt")).unwrap()),
+    );
 }
 
 #[test]

@@ -242,13 +242,11 @@ fn a_timeline_switches_mf_tdc_mf_live_bumplessly_and_the_report_lists_both_switc
 }
 
 /// A scenario from `scenarios/`, shortened to 2.5 s (or its own timeline and a second), on a
-/// deployment of its own, with timeline entries that switch the scheme: `(t, scheme)`. With
-/// `own_at`, the file's own entries move to those k, in order.
+/// deployment of its own, with timeline entries that switch the scheme: `(t, scheme)`.
 fn switching_scenario(
     dir: &std::path::Path,
     arm: &str,
     switches: &[(f64, &str)],
-    own_at: Option<&[u64]>,
     dep: &str,
     name: &str,
 ) -> std::path::PathBuf {
@@ -267,14 +265,6 @@ fn switching_scenario(
         .and_then(|t| t.as_array().cloned())
         .unwrap_or_default();
     let last = timeline.iter().map(t).fold(1.5, f64::max);
-    if let Some(ks) = own_at {
-        assert_eq!(ks.len(), timeline.len(), "{arm}: the file's own changes");
-        for (e, k) in timeline.iter_mut().zip(ks) {
-            e.as_table_mut()
-                .unwrap()
-                .insert("t".into(), toml::Value::Float(*k as f64 * 1e-3));
-        }
-    }
     file.insert(
         "duration_s".into(),
         toml::Value::Float(2.5f64.max(last + 1.0)),
@@ -331,8 +321,8 @@ fn switches_to_tdc_and_adrc_and_back_run_live_as_in_lockstep_on_two_arms() {
     // The contract of a switch: it starts from the M̄ in force (found by commissioning, no
     // initial_m given) and stays within 0.05 rad with at most 20 saturated cycles, in the
     // lockstep at t = 1 s and 1.5 s and live. A live switch holds from the k the controller
-    // acknowledges (a few cycles after t): the lockstep with the switches at those k must
-    // compute exactly the live rows.
+    // acknowledges (a few cycles after t): the lockstep that follows the live run must
+    // compute exactly its rows.
     let _one = one_loop();
     let dir = tmp("ctlsw");
     for arm in ["paper-payload-noisefree", "published-ur10"] {
@@ -340,7 +330,7 @@ fn switches_to_tdc_and_adrc_and_back_run_live_as_in_lockstep_on_two_arms() {
             let case = format!("{arm}-{via}");
             let dep = format!("sw{}{}", std::process::id(), &via[..1]);
             let planned = [(1.0, via), (1.5, "mf")];
-            let scen = switching_scenario(&dir, arm, &planned, None, &dep, &case);
+            let scen = switching_scenario(&dir, arm, &planned, &dep, &case);
             let s = lockstep(&scen, &dir.join(format!("{case}-sim")));
             let (max, sat) = (
                 worst_max(&s),
@@ -352,11 +342,13 @@ fn switches_to_tdc_and_adrc_and_back_run_live_as_in_lockstep_on_two_arms() {
                 "{case}: {max} rad, {sat} saturated"
             );
             assert_eq!(s["controller_changes"].as_array().unwrap().len(), 2);
-            // a live run that misses before the second switch has settled has nothing exact to
-            // compare there: retried, and failed rather than passed unchecked
+            // A live switch holds from the k the controller acknowledged: the lockstep that
+            // follows the live run (its switches and payload changes at their k, its misses)
+            // computes every row of it. The bounds are the switch's, so a run whose stall
+            // brought the safe torque is retried for them (and fails if none comes).
             let mut tries = Vec::new();
             let mut done = false;
-            for attempt in 0..6 {
+            for attempt in 0..4 {
                 let live_dir = dir.join(format!("{case}-live{attempt}"));
                 let o = spawn_monitor_run(&scen, &live_dir, SECS(120)).wait();
                 assert!(o.status.success(), "{}", text(&o));
@@ -372,34 +364,9 @@ fn switches_to_tdc_and_adrc_and_back_run_live_as_in_lockstep_on_two_arms() {
                     (996..1250).contains(&ks[0]) && (1496..1750).contains(&ks[1]),
                     "{case}: switches acknowledged at {ks:?}"
                 );
-                let got = signal_rows(&live_dir);
-                let fc = signal_col(&live_dir, "flags");
-                let first_miss = got
-                    .iter()
-                    .position(|r| r[fc].parse::<u32>().unwrap() & protocol::flags::MISSED != 0)
-                    .unwrap_or(got.len());
-                tries.push((first_miss, ks.clone()));
-                if live["deadline_misses"]["safe_torque_cycles"].as_u64() != Some(0)
-                    || first_miss < ks[1] as usize + 200
-                {
-                    continue;
-                }
-                assert!(
-                    lmax < 0.05 && lsat <= 20,
-                    "{case} live: {lmax} rad, {lsat} saturated"
-                );
-                let at_k: Vec<(f64, &str)> =
-                    vec![(ks[0] as f64 * 1e-3, via), (ks[1] as f64 * 1e-3, "mf")];
-                let own: Vec<u64> = live["parameter_changes"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|c| c[0].as_u64().unwrap())
-                    .collect();
-                let same =
-                    switching_scenario(&dir, arm, &at_k, Some(&own), &dep, &format!("{case}-at-k"));
-                let want_dir = dir.join(format!("{case}-sim-at-k"));
-                let w = lockstep(&same, &want_dir);
+                let followed = dir.join(format!("{case}-as-run{attempt}"));
+                e2e::sim_as_run(&scen, &live_dir, &followed);
+                let w = summary(&followed);
                 let wk: Vec<u64> = w["controller_changes"]
                     .as_array()
                     .unwrap()
@@ -407,26 +374,29 @@ fn switches_to_tdc_and_adrc_and_back_run_live_as_in_lockstep_on_two_arms() {
                     .map(|c| c[0].as_u64().unwrap())
                     .collect();
                 assert_eq!(wk, ks, "{case}: the lockstep's switches");
-                let want = signal_rows(&want_dir);
-                assert_eq!(got.len(), want.len(), "{case}: rows");
-                for (a, b) in got[..first_miss].iter().zip(&want) {
-                    assert_eq!(a, b, "{case}: live and lockstep differ at t = {}", a[0]);
-                }
-                if first_miss == got.len() {
-                    assert_eq!(lmax, worst_max(&w), "{case}");
-                }
+                let (rows, missed) = e2e::same_rows(&live_dir, &followed, &case);
+                assert_eq!(lmax, worst_max(&w), "{case}");
+                let safe = live["deadline_misses"]["safe_torque_cycles"]
+                    .as_u64()
+                    .unwrap();
+                tries.push((missed, safe));
                 eprintln!(
                     "{case}: live, switches at k = {ks:?}: max |e| {lmax:.5}, {lsat} saturated; \
-                     the lockstep's rows over {first_miss} of {} cycles",
-                    got.len()
+                     all {rows} rows as run ({missed} missed, {safe} with safe torque)"
+                );
+                if safe > 0 {
+                    continue;
+                }
+                assert!(
+                    lmax < 0.05 && lsat <= 20,
+                    "{case} live: {lmax} rad, {lsat} saturated"
                 );
                 done = true;
                 break;
             }
             assert!(
                 done,
-                "{case}: no live run without safe torque reached 200 cycles past its second \
-                 switch before a miss: {tries:?}"
+                "{case}: every live run had the safe torque (missed, safe-torque cycles): {tries:?}"
             );
         }
     }

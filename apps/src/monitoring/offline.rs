@@ -21,8 +21,27 @@ pub fn stamp() -> String {
 
 /// `monitor sim`: a scenario in lockstep, its report and plots. The cycles go to the observer
 /// a live monitor feeds ([`Observer`]): the same report, signals.csv and recording.
-pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> Result<()> {
+pub fn sim(
+    path: &Path,
+    out: Option<PathBuf>,
+    no_plots: bool,
+    record: bool,
+    as_run: Option<&Path>,
+) -> Result<()> {
     let p = scenario::prepare(path)?;
+    let live = match as_run {
+        Some(d) => {
+            let file = if d.is_dir() {
+                d.join("recording.mcap")
+            } else {
+                d.to_path_buf()
+            };
+            let r = monitor::study::replay::AsRun::read(&file)
+                .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+            Some(r)
+        }
+        None => None,
+    };
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-sim", p.name)));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let tap = if record {
@@ -43,7 +62,10 @@ pub fn sim(path: &Path, out: Option<PathBuf>, no_plots: bool, record: bool) -> R
     // signals.csv is written on the other core while the run goes on, in batches of rows
     let mut obs = Observer::new(&out, p.file.judge_after_s, SIM_CSV_BATCH, tap)?;
     let t0 = std::time::Instant::now();
-    let run = lockstep::run_streamed(&p, lockstep::NoisePath::Everywhere, &mut obs);
+    let run = match &live {
+        Some(l) => lockstep::run_as(&p, l, &mut obs),
+        None => lockstep::run_streamed(&p, lockstep::NoisePath::Everywhere, &mut obs),
+    };
     let wall = t0.elapsed().as_secs_f64();
     let tracking = obs.rows.acc.finish();
     let first = obs.first;

@@ -8,6 +8,7 @@ use crate::cycle::Cycle;
 use crate::observer::Observe;
 use crate::scenario::{Built, Prepared};
 use crate::signals::{row_of, SignalRow};
+use crate::study::replay::AsRun;
 use controller::wire::CycleTimes;
 
 /// What a lockstep run produced.
@@ -58,6 +59,26 @@ pub fn run_streamed(p: &Prepared, path: NoisePath, observe: &mut dyn Observe) ->
     run_any(p, path, Rows::Drop, observe)
 }
 
+/// [`run_streamed`] following a live run of the same scenario ([`AsRun`], from its recording):
+/// its controller sees and answers the samples the live controller saw and answered, the
+/// plant applies no fresh command where the live plant missed one, and the parameter and
+/// settings changes hold from the k they held from live. So a live run with misses is still
+/// this lockstep's, row for row (`monitor sim --as-run`).
+pub fn run_as(p: &Prepared, live: &AsRun, observe: &mut dyn Observe) -> LockstepRun {
+    let empty = LockstepRun {
+        rows: Vec::new(),
+        changes: Vec::new(),
+        controller_changes: Vec::new(),
+        cycles: 0,
+        found_scale: None,
+        m_factor: None,
+    };
+    protocol::with_joints!(p.joints, N => match p.build::<N>() {
+        Ok(b) => run_built(p, b, NoisePath::Everywhere, Rows::Drop, observe, Some(live)),
+        Err(_) => empty,
+    }, else empty)
+}
+
 /// Whether a run keeps its rows in [`LockstepRun::rows`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Rows {
@@ -75,7 +96,7 @@ fn run_any(p: &Prepared, path: NoisePath, rows: Rows, observe: &mut dyn Observe)
         m_factor: None,
     };
     protocol::with_joints!(p.joints, N => match p.build::<N>() {
-        Ok(b) => run_built(p, b, path, rows, observe),
+        Ok(b) => run_built(p, b, path, rows, observe, None),
         Err(_) => empty,
     }, else empty)
 }
@@ -93,6 +114,7 @@ fn run_built<const N: usize>(
     path: NoisePath,
     keep: Rows,
     observe: &mut dyn Observe,
+    live: Option<&AsRun>,
 ) -> LockstepRun {
     let mut plant = plant::PlantSim::new(&b.plant);
     let mut session = b.session;
@@ -103,9 +125,22 @@ fn run_built<const N: usize>(
     let mut changes = Vec::new();
     let mut controller_changes = Vec::new();
     let mut next = 0;
-    for k in 0..p.cycles {
-        while next < p.timeline.len() && p.timeline[next].0 <= k {
+    // following a live run: its plant changes at the k they held from, in the timeline's order
+    let mut param_ks = live.map(|l| l.param_changes.iter().copied());
+    let mut next_param_k = param_ks.as_mut().and_then(|i| i.next());
+    let cycles = live.map_or(p.cycles, |l| l.cycles.min(p.cycles));
+    for k in 0..cycles {
+        while next < p.timeline.len() {
             let entry = &p.timeline[next].1;
+            let due = match live {
+                None => p.timeline[next].0 <= k,
+                // a controller-only entry is installed from the recording's changes below
+                Some(_) if entry.set.is_empty() => true,
+                Some(_) => next_param_k.is_some_and(|pk| pk <= k),
+            };
+            if !due {
+                break;
+            }
             if !entry.set.is_empty() {
                 let pairs: Vec<(&str, f64)> =
                     entry.set.iter().map(|(n, v)| (n.as_str(), *v)).collect();
@@ -114,8 +149,9 @@ fn run_built<const N: usize>(
                     let (_, at) = plant.install(params);
                     changes.push((at, next));
                 }
+                next_param_k = param_ks.as_mut().and_then(|i| i.next());
             }
-            if let Some(c) = &entry.controller {
+            if let (Some(c), None) = (&entry.controller, live) {
                 // validated by prepare() against the settings in force then
                 if let Ok(at) = session.reconfigure(c) {
                     controller_changes.push((at, next));
@@ -124,24 +160,39 @@ fn run_built<const N: usize>(
             }
             next += 1;
         }
+        if let Some(text) = live.and_then(|l| l.settings_at(k)) {
+            if let Ok(t) = toml::from_str::<toml::Table>(text) {
+                if let Ok(at) = session.reconfigure(&t) {
+                    observe.settings_change(at, text);
+                }
+            }
+        }
         let (sample, released) =
             plant::tick::release(&mut plant, k, k * protocol::PERIOD_NS, k + 1 == p.cycles);
-        // the sample's joint count is N: take_sample cannot refuse it
-        let _ = session.take_sample(&sample);
+        let seen = live.is_none_or(|l| l.seen(k));
+        if seen {
+            // the sample's joint count is N: take_sample cannot refuse it
+            let _ = session.take_sample(&sample);
+        }
         if path == NoisePath::EstimatorOnly {
             session.set_law_q(released.truth.q.into());
         }
-        let (_, command, telemetry) = session.respond(&CycleTimes {
-            t_k_ns: sample.t_k_ns,
-            ..CycleTimes::default()
+        let answer = (seen && live.is_none_or(|l| l.answered(k))).then(|| {
+            let (_, command, telemetry) = session.respond(&CycleTimes {
+                t_k_ns: sample.t_k_ns,
+                ..CycleTimes::default()
+            });
+            (command, telemetry)
         });
-        let tau = plant::wire::command_torque::<N>(&command).ok();
+        let tau = answer
+            .filter(|_| !live.is_some_and(|l| l.missed(k)))
+            .and_then(|(c, _)| plant::wire::command_torque::<N>(&c).ok());
         let truth = plant::tick::complete(&mut plant, &released, tau.as_ref(), 0);
         let cycle = Cycle {
             truth,
             sample: Some(sample),
-            command: Some(command),
-            telemetry: Some(telemetry),
+            command: answer.map(|a| a.0),
+            telemetry: answer.map(|a| a.1),
             lost_before: 0,
             restart: false,
         };
@@ -155,7 +206,7 @@ fn run_built<const N: usize>(
         rows,
         changes,
         controller_changes,
-        cycles: p.cycles,
+        cycles,
         found_scale: session.controller().found_scale().map(|s| s.to_vec()),
         m_factor: session.controller().m_factor(),
     }

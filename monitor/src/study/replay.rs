@@ -112,6 +112,8 @@ pub enum ReplayError {
     Joints(usize),
     #[error(transparent)]
     Recording(#[from] RecordingError),
+    #[error("the recording cannot be followed from k = 0: {0}")]
+    NotFollowable(String),
 }
 
 /// Replays the recording at `path` with the scenario stored in it, or `scenario` = (path,
@@ -423,6 +425,95 @@ fn drive<const N: usize>(
         }
     }
     r
+}
+
+/// What a live run did that a lockstep must do too to follow it through its misses, read
+/// from its recording: the samples its controller never saw and the cycles it answered (as
+/// replay drives the controller), the cycles whose command did not reach the plant in time
+/// (truth's `MISSED`), and the k at which each parameter and settings change held. With it the
+/// lockstep ([`crate::study::lockstep::run_as`]) is the live run, digit for digit, misses
+/// included: a stall changes when things happened, never what the code computes.
+pub struct AsRun {
+    idx: Index,
+    /// One bit per cycle: command k did not reach the plant in time.
+    missed: Vec<u64>,
+    /// The k from which each parameter change held (truth's epoch changed), in order.
+    pub param_changes: Vec<u64>,
+    /// Cycles the recording holds (truth messages).
+    pub cycles: u64,
+}
+
+impl AsRun {
+    /// Reads the recording at `file`. A recording of more than one plant run, or with cycles
+    /// missing, is refused: it cannot be followed from k = 0.
+    pub fn read(file: &Path) -> Result<Self, ReplayError> {
+        let idx = Index::build(Reader::open(file)?)?;
+        let mut missed = Vec::new();
+        let mut param_changes = Vec::new();
+        let mut epoch = None;
+        let mut next = 0u64;
+        for m in Reader::open(file)? {
+            if let Message::Truth(t) = m? {
+                if t.k != next {
+                    return Err(ReplayError::NotFollowable(format!(
+                        "truth k = {} follows k = {} (a restart, or the monitor fell behind)",
+                        t.k,
+                        next as i64 - 1
+                    )));
+                }
+                next += 1;
+                if t.flags & protocol::flags::MISSED != 0 {
+                    set_bit(&mut missed, t.k);
+                }
+                // a parameter change holds from the first cycle of its epoch
+                if epoch.is_some_and(|e| e != t.epoch) {
+                    param_changes.push(t.k);
+                }
+                epoch = Some(t.epoch);
+            }
+        }
+        if idx.missing_settings.is_some() || idx.answered.len() > 1 {
+            return Err(ReplayError::NotFollowable(
+                "it holds more than one plant run, or a settings change it does not record".into(),
+            ));
+        }
+        Ok(Self {
+            idx,
+            missed,
+            param_changes,
+            cycles: next,
+        })
+    }
+
+    /// The controller saw sample k.
+    pub fn seen(&self, k: u64) -> bool {
+        !self.idx.unseen((0, k))
+    }
+
+    /// The controller answered sample k (it computed a command for it).
+    pub fn answered(&self, k: u64) -> bool {
+        self.idx.is_answered((0, k))
+    }
+
+    /// Command k did not reach the plant by its budget.
+    pub fn missed(&self, k: u64) -> bool {
+        self.missed
+            .get((k / 64) as usize)
+            .is_some_and(|w| w & (1 << (k % 64)) != 0)
+    }
+
+    /// The TOML of the settings change that holds from sample k, if one does.
+    pub fn settings_at(&self, k: u64) -> Option<&str> {
+        self.idx.settings.get(&(0, k)).map(String::as_str)
+    }
+}
+
+fn set_bit(bits: &mut Vec<u64>, k: u64) {
+    let w = (k / 64) as usize;
+    if bits.len() <= w {
+        bits.resize(w + 1, 0);
+    }
+    bits[w] |= 1 << (k % 64);
 }
 
 #[cfg(test)]

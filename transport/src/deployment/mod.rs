@@ -23,6 +23,7 @@
 
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
+use protocol::streams;
 use std::path::PathBuf;
 
 mod census;
@@ -60,7 +61,8 @@ pub const SETTINGS_CHANGE_BUFFER: usize = 16;
 /// The deployment's iceoryx2 config file, in its root directory.
 pub const CONFIG_FILE: &str = "iceoryx2.toml";
 
-/// The services of one deployment, by role.
+/// The services of one deployment, by role: the streams of [`protocol::streams`], the two
+/// request services and the two wake-up events.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {
     /// plant → controller, monitor: [`crate::Sample`].
@@ -86,13 +88,13 @@ pub enum Role {
 impl Role {
     pub const fn suffix(self) -> &'static str {
         match self {
-            Role::Samples => "samples",
-            Role::Commands => "commands",
-            Role::Telemetry => "telemetry",
-            Role::Truth => "truth",
+            Role::Samples => streams::SAMPLES.name,
+            Role::Commands => streams::COMMANDS.name,
+            Role::Telemetry => streams::TELEMETRY.name,
+            Role::Truth => streams::TRUTH.name,
             Role::Params => "params",
             Role::Settings => "settings",
-            Role::SettingsChanges => "settings_changes",
+            Role::SettingsChanges => streams::SETTINGS_CHANGES.name,
             Role::SampleReady => "sample_ready",
             Role::CommandReady => "command_ready",
         }

@@ -38,6 +38,12 @@ enum Cmd {
         /// replays.
         #[arg(long)]
         record: bool,
+        /// Follow a live run of this scenario (its folder or recording.mcap): the controller
+        /// sees and answers the samples it saw and answered, the plant misses the commands it
+        /// missed, and the parameter and settings changes hold from the k they held from, so
+        /// signals.csv is the live run's, misses included.
+        #[arg(long, value_name = "RUN")]
+        as_run: Option<PathBuf>,
     },
     /// Attach to a running plant and controller: live view, then a report.
     Attach(AttachCli),
@@ -146,7 +152,8 @@ fn main() {
             out,
             no_plots,
             record,
-        } => offline::sim(&scenario, out, no_plots, record).map(|_| 0),
+            as_run,
+        } => offline::sim(&scenario, out, no_plots, record, as_run.as_deref()).map(|_| 0),
         Cmd::Attach(a) => attach_cmd(a),
         Cmd::Scenario(a) => apps::monitoring::new_arm::scenario_cmd(&a).map(|_| 0),
         Cmd::Run {
