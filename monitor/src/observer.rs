@@ -37,12 +37,9 @@ impl<F: FnMut(&Cycle, &SignalRow)> Observe for F {
 /// Why a run's output could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum ObserverError {
+    /// `what`: the operation and the file (`writing signals.csv`).
     #[error("{what}: {err}")]
-    Io {
-        what: String,
-        #[source]
-        err: std::io::Error,
-    },
+    Io { what: String, err: std::io::Error },
     #[error("plots: {0}")]
     Plots(String),
     #[error("recording.mcap: {0}")]
@@ -106,7 +103,8 @@ impl Observer {
         tap: Option<Tap>,
     ) -> Result<Self, ObserverError> {
         let path = out.join("signals.csv");
-        let csv = CsvThread::start(&path, csv_batch).map_err(io(path.display().to_string()))?;
+        let csv = CsvThread::start(&path, csv_batch)
+            .map_err(io(format!("creating {}", path.display())))?;
         Ok(Self {
             timing: Timing::default(),
             events: EventLog::default(),
@@ -171,9 +169,7 @@ impl Observer {
                 .map(Wire::Event);
             t.finish(tail)
         });
-        self.csv
-            .finish()
-            .map_err(io(self.out.join("signals.csv").display().to_string()))?;
+        self.csv.finish().map_err(io("writing signals.csv"))?;
         let changes: Vec<(u64, f64, String)> = self
             .events
             .changes
@@ -204,11 +200,14 @@ impl Observer {
         s.failure = f.failure;
         s.timeline = f.timeline;
         let out = &self.out;
-        std::fs::write(out.join("report.txt"), report::report_txt(&s)).map_err(io("report.txt"))?;
-        let json = serde_json::to_string_pretty(&s).map_err(|e| io("summary.json")(e.into()))?;
-        std::fs::write(out.join("summary.json"), json).map_err(io("summary.json"))?;
+        std::fs::write(out.join("report.txt"), report::report_txt(&s))
+            .map_err(io("writing report.txt"))?;
+        let json =
+            serde_json::to_string_pretty(&s).map_err(|e| io("writing summary.json")(e.into()))?;
+        std::fs::write(out.join("summary.json"), json).map_err(io("writing summary.json"))?;
         if let Some((_, start)) = f.timed {
-            report::write_histograms(out, &self.timing, start).map_err(io("histograms"))?;
+            report::write_histograms(out, &self.timing, start)
+                .map_err(io("writing the histograms"))?;
         }
         if f.plots {
             crate::plots::signal_plots(out, f.scenario, &self.rows.env.rows(), &marks)
