@@ -263,7 +263,7 @@ fn tap_lines(t: &TapReport, rec_path: &Path, live_view: Option<&str>) -> Vec<(St
 }
 
 /// The four messages of a cycle the lockstep made, in the order a live monitor drains them.
-fn messages_of(c: &Cycle) -> impl Iterator<Item = Wire> {
+pub fn messages_of(c: &Cycle) -> impl Iterator<Item = Wire> {
     [
         c.sample.map(Wire::Sample),
         c.command.map(Wire::Command),

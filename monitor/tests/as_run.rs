@@ -39,15 +39,7 @@ fn record(p: &scenario::Prepared, path: &Path, edit: &dyn Fn(&mut Cycle)) -> Vec
         &mut |c: &Cycle, r: &SignalRow| {
             let mut c = *c;
             edit(&mut c);
-            for w in [
-                c.sample.map(Wire::Sample),
-                c.command.map(Wire::Command),
-                c.telemetry.map(Wire::Telemetry),
-                Some(Wire::Truth(c.truth)),
-            ]
-            .into_iter()
-            .flatten()
-            {
+            for w in monitor::observer::messages_of(&c) {
                 tap.send(w);
             }
             rows.push(*r);

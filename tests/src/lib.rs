@@ -597,22 +597,39 @@ pub fn report_without_timing(text: &str) -> String {
     out.join("\n")
 }
 
-/// `monitor sim SCENARIO --as-run LIVE --out OUT`: the lockstep following the live run in
-/// `live` (its misses, the samples its controller saw and answered, the k of its changes);
-/// panics if it fails.
-pub fn sim_as_run(scenario: &Path, live: &Path, out: &Path) {
-    let o = Command::new(bin("monitor"))
-        .args(["sim", "--no-plots"])
+/// `monitor sim --no-plots SCENARIO --out OUT`, and with `as_run` the lockstep following the
+/// live run in that folder (its misses, the samples its controller saw and answered, the k of
+/// its changes); panics with its output if it fails.
+pub fn monitor_sim(scenario: &Path, out: &Path, as_run: Option<&Path>) {
+    let mut c = Command::new(bin("monitor"));
+    c.args(["sim", "--no-plots"])
         .arg(scenario)
-        .arg("--as-run")
-        .arg(live)
         .arg("--out")
-        .arg(out)
-        .output_within(300);
+        .arg(out);
+    if let Some(live) = as_run {
+        c.arg("--as-run").arg(live);
+    }
+    let o = c.output_within(300);
     assert!(
         o.status.success(),
-        "monitor sim --as-run: {}{}",
+        "monitor sim: {}{}",
         String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// [`monitor_sim`] following the live run in `live`.
+pub fn sim_as_run(scenario: &Path, live: &Path, out: &Path) {
+    monitor_sim(scenario, out, Some(live));
+}
+
+/// `monitor run --no-plots SCENARIO --out OUT` to its end (2 minutes at most); panics with its
+/// stderr if it fails.
+pub fn monitor_run(scenario: &Path, out: &Path) {
+    let o = spawn_monitor_run(scenario, out, Duration::from_secs(120)).wait();
+    assert!(
+        o.status.success(),
+        "monitor run: {}",
         String::from_utf8_lossy(&o.stderr)
     );
 }

@@ -657,28 +657,12 @@ fn a_real_time_run_is_the_lockstep_trajectory_through_its_misses() {
     let dep = format!("eq{}", std::process::id());
     let scen = dir.join("eq.toml");
     std::fs::write(&scen, format!("name = \"eq\"\nduration_s = 2.0\nseed = 7\ndeployment = \"{dep}\"\n[plant]\n[plant.noise.q]\nkind = \"hp30\"\n[plant.noise.tau]\nkind = \"hp30\"\n[controller]\nwindow_s = 0.1\n")).unwrap();
-    let sim = Command::new(bin("monitor"))
-        .args(["sim", "--no-plots"])
-        .arg(&scen)
-        .arg("--out")
-        .arg(dir.join("sim"))
-        .output_within(300);
-    assert!(sim.status.success());
+    e2e::monitor_sim(&scen, &dir.join("sim"), None);
     let sim_report = std::fs::read_to_string(dir.join("sim/report.txt")).unwrap();
     let mut misses_seen = Vec::new();
     for attempt in 0..3 {
         let live_dir = dir.join(format!("live{attempt}"));
-        let live = Command::new(bin("monitor"))
-            .args(["run", "--no-plots"])
-            .arg(&scen)
-            .arg("--out")
-            .arg(&live_dir)
-            .output_within(120);
-        assert!(
-            live.status.success(),
-            "{}",
-            String::from_utf8_lossy(&live.stderr)
-        );
+        e2e::monitor_run(&scen, &live_dir);
         let s: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(live_dir.join("summary.json")).unwrap())
                 .unwrap();
@@ -752,31 +736,11 @@ fn a_light_and_a_heavy_copy_of_a_seven_joint_arm_run_live_as_in_lockstep() {
         );
         let scen = dir.join("scaled.toml");
         std::fs::write(&scen, text).unwrap();
-        let sim = Command::new(bin("monitor"))
-            .args(["sim", "--no-plots"])
-            .arg(&scen)
-            .arg("--out")
-            .arg(dir.join("sim"))
-            .output_within(300);
-        assert!(
-            sim.status.success(),
-            "{}",
-            String::from_utf8_lossy(&sim.stderr)
-        );
+        e2e::monitor_sim(&scen, &dir.join("sim"), None);
         let report = std::fs::read_to_string(dir.join("sim/report.txt")).unwrap();
         assert!(report.contains("commissioning"), "{report}");
         let live_dir = dir.join("live");
-        let live = Command::new(bin("monitor"))
-            .args(["run", "--no-plots"])
-            .arg(&scen)
-            .arg("--out")
-            .arg(&live_dir)
-            .output_within(120);
-        assert!(
-            live.status.success(),
-            "{}",
-            String::from_utf8_lossy(&live.stderr)
-        );
+        e2e::monitor_run(&scen, &live_dir);
         let followed = dir.join("as-run");
         e2e::sim_as_run(&scen, &live_dir, &followed);
         let (rows, missed) = e2e::same_rows(&live_dir, &followed, &format!("s = {s}"));

@@ -48,7 +48,13 @@ pub fn run(p: &Prepared) -> LockstepRun {
 
 /// [`run`] with the noise reaching the controller by `path`.
 pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
-    run_any(p, path, Rows::Keep, &mut |_: &Cycle, _: &SignalRow| {})
+    run_any(
+        p,
+        path,
+        Rows::Keep,
+        &mut |_: &Cycle, _: &SignalRow| {},
+        None,
+    )
 }
 
 /// [`run_noise`] keeping no rows (`LockstepRun::rows` is empty): every cycle's four messages
@@ -56,7 +62,7 @@ pub fn run_noise(p: &Prepared, path: NoisePath) -> LockstepRun {
 /// and go no further. So a run of hours takes constant memory (`monitor sim`: the live
 /// monitor's [`crate::observer::Observer`]); a kept row is 1 KB, 3.6 GB an hour.
 pub fn run_streamed(p: &Prepared, path: NoisePath, observe: &mut dyn Observe) -> LockstepRun {
-    run_any(p, path, Rows::Drop, observe)
+    run_any(p, path, Rows::Drop, observe, None)
 }
 
 /// [`run_streamed`] following a live run of the same scenario ([`AsRun`], from its recording):
@@ -65,18 +71,7 @@ pub fn run_streamed(p: &Prepared, path: NoisePath, observe: &mut dyn Observe) ->
 /// settings changes hold from the k they held from live. So a live run with misses is still
 /// this lockstep's, row for row (`monitor sim --as-run`).
 pub fn run_as(p: &Prepared, live: &AsRun, observe: &mut dyn Observe) -> LockstepRun {
-    let empty = LockstepRun {
-        rows: Vec::new(),
-        changes: Vec::new(),
-        controller_changes: Vec::new(),
-        cycles: 0,
-        found_scale: None,
-        m_factor: None,
-    };
-    protocol::with_joints!(p.joints, N => match p.build::<N>() {
-        Ok(b) => run_built(p, b, NoisePath::Everywhere, Rows::Drop, observe, Some(live)),
-        Err(_) => empty,
-    }, else empty)
+    run_any(p, NoisePath::Everywhere, Rows::Drop, observe, Some(live))
 }
 
 /// Whether a run keeps its rows in [`LockstepRun::rows`].
@@ -86,7 +81,13 @@ enum Rows {
     Drop,
 }
 
-fn run_any(p: &Prepared, path: NoisePath, rows: Rows, observe: &mut dyn Observe) -> LockstepRun {
+fn run_any(
+    p: &Prepared,
+    path: NoisePath,
+    rows: Rows,
+    observe: &mut dyn Observe,
+    live: Option<&AsRun>,
+) -> LockstepRun {
     let empty = LockstepRun {
         rows: Vec::new(),
         changes: Vec::new(),
@@ -96,7 +97,7 @@ fn run_any(p: &Prepared, path: NoisePath, rows: Rows, observe: &mut dyn Observe)
         m_factor: None,
     };
     protocol::with_joints!(p.joints, N => match p.build::<N>() {
-        Ok(b) => run_built(p, b, path, rows, observe, None),
+        Ok(b) => run_built(p, b, path, rows, observe, live),
         Err(_) => empty,
     }, else empty)
 }
