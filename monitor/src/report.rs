@@ -376,7 +376,7 @@ pub fn report_txt(s: &Summary) -> String {
 }
 
 /// A report's timeline section: the heading, then one line per entry.
-pub fn timeline_txt(heading: &str, lines: &[String]) -> String {
+fn timeline_txt(heading: &str, lines: &[String]) -> String {
     let mut o = format!("\n{heading}\n");
     for l in lines {
         let _ = writeln!(o, "  {l}");

@@ -1,7 +1,7 @@
 //! The documents cannot drift from the code: RESULTS.md is regenerated and compared with the
 //! committed one (every figure but the wall-clock ones), and the README's results table is
-//! checked against RESULTS.md, and every decimal figure of the README and the guides is one
-//! that RESULTS.md, BENCHMARKS.md or a scenario holds.
+//! checked against RESULTS.md, and every figure of the README and the guides is held where
+//! `tests/figures.toml` says it comes from.
 
 use e2e::{bin, tmp, OutputWithin};
 use std::path::Path;
@@ -336,20 +336,21 @@ fn the_command_check_reads_flags_and_stops_at_comments() {
     assert_eq!(c[1].2, ["--record"]);
 }
 
-/// The decimal figures (`0.0056`, `13.5`) of a document's prose, with their line numbers: code
-/// blocks, code spans and link targets aside (those are commands, settings and paths).
-fn prose_figures(md: &str) -> Vec<(usize, String)> {
+/// A document's prose with code blocks, code spans and link targets taken out (those are
+/// commands, settings and paths), line by line.
+fn prose_lines(md: &str) -> Vec<String> {
     let mut out = Vec::new();
     let mut in_block = false;
-    for (i, line) in md.lines().enumerate() {
+    for line in md.lines() {
         if line.trim_start().starts_with("```") {
             in_block = !in_block;
+            out.push(String::new());
             continue;
         }
         if in_block {
+            out.push(String::new());
             continue;
         }
-        // drop `code` spans and (link targets)
         let mut text = String::new();
         let (mut code, mut target) = (false, 0usize);
         let mut prev = ' ';
@@ -363,121 +364,300 @@ fn prose_figures(md: &str) -> Vec<(usize, String)> {
             }
             prev = c;
         }
-        let b: Vec<char> = text.chars().collect();
-        let mut j = 0;
-        while j < b.len() {
-            let starts = b[j].is_ascii_digit()
-                && (j == 0 || !(b[j - 1].is_alphanumeric() || b[j - 1] == '.'));
-            if !starts {
+        out.push(text);
+    }
+    out
+}
+
+/// The numbers of `text` as printed (`0.0056`, `13.5`, `1.9e-13`, `57`), with where each
+/// ends: a run of digits with at most one decimal point and an optional exponent, not inside a
+/// word, a version (`3.17.0`) or a path.
+fn number_tokens(text: &str) -> Vec<(String, usize)> {
+    let b: Vec<char> = text.chars().collect();
+    let digit = |j: usize| j < b.len() && b[j].is_ascii_digit();
+    let mut out = Vec::new();
+    let mut j = 0;
+    while j < b.len() {
+        // not inside a word, and not after a decimal point (`..` of a range is not one)
+        let decimal_point = j > 0 && b[j - 1] == '.' && j > 1 && b[j - 2].is_ascii_digit();
+        if !digit(j) || decimal_point || (j > 0 && (b[j - 1].is_alphanumeric() || b[j - 1] == '_'))
+        {
+            j += 1;
+            continue;
+        }
+        let s = j;
+        while digit(j) {
+            j += 1;
+        }
+        if j < b.len() && b[j] == '.' && digit(j + 1) {
+            j += 1;
+            while digit(j) {
                 j += 1;
-                continue;
             }
-            let s = j;
-            while j < b.len()
-                && (b[j].is_ascii_digit()
-                    || (b[j] == '.' && j + 1 < b.len() && b[j + 1].is_ascii_digit()))
-            {
+        }
+        if j < b.len() && b[j] == 'e' {
+            let k = j + 1 + usize::from(j + 1 < b.len() && (b[j + 1] == '-' || b[j + 1] == '+'));
+            if digit(k) {
+                j = k;
+                while digit(j) {
+                    j += 1;
+                }
+            }
+        }
+        let ends = j == b.len()
+            || !(b[j].is_alphanumeric() || b[j] == '_' || (b[j] == '.' && digit(j + 1)));
+        if ends {
+            out.push((b[s..j].iter().collect(), j));
+        } else {
+            while j < b.len() && (b[j].is_alphanumeric() || b[j] == '.' || b[j] == '_') {
                 j += 1;
-            }
-            let tok: String = b[s..j].iter().collect();
-            let ends = j == b.len() || !b[j].is_alphanumeric();
-            if ends && tok.contains('.') {
-                out.push((i + 1, tok));
             }
         }
     }
     out
 }
 
-/// Every number of `text` (decimals and integers), for [`holds_figure`].
-fn numbers(text: &str) -> Vec<f64> {
-    let mut v: Vec<f64> = text
-        .split(|c: char| !(c.is_ascii_digit() || c == '.'))
-        .filter_map(|t| t.trim_matches('.').parse::<f64>().ok())
-        .collect();
-    v.sort_by(f64::total_cmp);
-    v
+/// What a figure counts: a whole number is a figure when it is at least 10 and counts
+/// something measured (`57 cycles`, `443 MB`, `24–48 cycles`, `25 of 30`); smaller whole numbers
+/// and bare ones are names, orders and sizes of the setup (`2 joints`, `eq. (3)`, `§11`).
+const UNITS: [&str; 22] = [
+    "µs",
+    "ms",
+    "s",
+    "ns",
+    "MB",
+    "GB",
+    "KB",
+    "%",
+    "cycle",
+    "cycles",
+    "misses",
+    "rows",
+    "runs",
+    "allocations",
+    "passed",
+    "failed",
+    "cases",
+    "seeds",
+    "minutes",
+    "samples",
+    "×",
+    "of",
+];
+
+/// The figures of a document's prose, with their line numbers: every decimal or exponent
+/// figure, and the whole numbers of [`UNITS`].
+fn prose_figures(md: &str) -> Vec<(usize, String)> {
+    prose_figures_with_percent(md)
+        .into_iter()
+        .map(|(l, f, _)| (l, f))
+        .collect()
 }
 
-/// Whether one of `held` is `fig` at the precision `fig` is printed: 0.019 stands for a
-/// 0.0193 of RESULTS.md, not for a 0.0196.
-fn holds_figure(held: &[f64], fig: &str) -> bool {
-    let Ok(x) = fig.parse::<f64>() else {
-        return false;
-    };
-    let decimals = fig.split('.').nth(1).map_or(0, str::len) as i32;
-    let half = 0.5 * 10f64.powi(-decimals) * (1.0 + 1e-9);
-    let i = held.partition_point(|v| *v < x - half);
-    held.get(i).is_some_and(|v| *v <= x + half)
-}
-
-/// Every decimal figure the README and the guides state in prose is one that RESULTS.md (what
-/// `monitor results` generates, itself checked against a fresh run above), BENCHMARKS.md (the
-/// machine-dependent figures, each with its command) or a shipped scenario holds: a figure left
-/// behind when the results move fails here. Integers (cycle counts, sizes) and code are not
-/// read.
-#[test]
-fn every_figure_the_guides_state_is_one_results_benchmarks_or_a_scenario_holds() {
-    let r = root();
-    let mut held = std::fs::read_to_string(r.join("RESULTS.md")).unwrap();
-    held.push_str(&std::fs::read_to_string(r.join("BENCHMARKS.md")).unwrap());
-    for e in std::fs::read_dir(r.join("scenarios")).unwrap() {
-        let p = e.unwrap().path();
-        if p.extension().is_some_and(|x| x == "toml") {
-            held.push_str(&std::fs::read_to_string(&p).unwrap());
+/// [`prose_figures`], each with whether it is a percentage (`15 %`), which its source may hold
+/// as a fraction (`0.15`).
+fn prose_figures_with_percent(md: &str) -> Vec<(usize, String, bool)> {
+    let mut out = Vec::new();
+    for (i, text) in prose_lines(md).iter().enumerate() {
+        let toks = number_tokens(text);
+        let percent = |end: usize| {
+            let rest: String = text.chars().skip(end).take(2).collect();
+            rest.trim_start().starts_with('%')
+        };
+        for (k, (tok, end)) in toks.iter().enumerate() {
+            if tok.contains('.') || tok.contains('e') {
+                out.push((i + 1, tok.clone(), percent(*end)));
+                continue;
+            }
+            if tok.parse::<u64>().map_or(true, |v| v < 10) {
+                continue;
+            }
+            // the unit after this number, or after the other end of its range (`24–48 cycles`)
+            let unit_after = |end: usize| {
+                let rest: String = text.chars().skip(end).collect();
+                let rest = rest.strip_prefix(' ').unwrap_or(&rest);
+                UNITS.iter().any(|u| {
+                    rest.strip_prefix(u)
+                        .is_some_and(|r| !r.starts_with(|c: char| c.is_alphanumeric()))
+                })
+            };
+            let range_end = toks.get(k + 1).filter(|(t, e)| {
+                let between: String = text
+                    .chars()
+                    .skip(*end)
+                    .take(e - t.chars().count() - end)
+                    .collect();
+                between == "–" || between == "-"
+            });
+            if unit_after(*end) || range_end.is_some_and(|(_, e)| unit_after(*e)) {
+                out.push((i + 1, tok.clone(), percent(*end)));
+            }
         }
     }
-    let mut docs = vec![r.join("README.md")];
+    out
+}
+
+/// Half a unit of the last digit `fig` is printed to: 0.0005 for `0.019`, 5e-16 for `3.2e-15`.
+fn half_ulp(fig: &str) -> f64 {
+    let (mant, exp) = fig.split_once('e').unwrap_or((fig, "0"));
+    let decimals = mant.split('.').nth(1).map_or(0, str::len) as i32;
+    0.5 * 10f64.powi(exp.parse::<i32>().unwrap_or(0) - decimals) * (1.0 + 1e-9)
+}
+
+/// Whether `line` holds `fig` at the precision `fig` is printed: 0.019 stands for a 0.0193,
+/// not for a 0.0196 or a 10.0193.
+fn holds_figure(line: &str, fig: &str) -> bool {
+    holds_scaled(line, fig, 1.0)
+}
+
+/// [`holds_figure`] for `fig` × `scale` (a percentage as a fraction: 0.01).
+fn holds_scaled(line: &str, fig: &str, scale: f64) -> bool {
+    let Ok(x) = fig.parse::<f64>().map(|x| x * scale) else {
+        return false;
+    };
+    // a thin or plain space groups thousands in prose (`11 940`)
+    let line = line.replace(['\u{2009}', '\u{202f}'], " ");
+    let half = half_ulp(fig) * scale;
+    let mut vals: Vec<f64> = number_tokens(&line)
+        .iter()
+        .filter_map(|(t, _)| t.parse::<f64>().ok())
+        .collect();
+    let words: Vec<&str> = line.split(' ').collect();
+    for w in words.windows(2) {
+        if let (Ok(a), Ok(b)) = (
+            w[0].parse::<u64>(),
+            w[1].trim_end_matches(',').parse::<u64>(),
+        ) {
+            if w[1].len() == 3 {
+                vals.push((a * 1000 + b) as f64);
+            }
+        }
+    }
+    vals.iter().any(|v| (v - x).abs() <= half)
+}
+
+/// The README's results table is checked cell by cell against RESULTS.md by
+/// [`the_readme_table_agrees_with_results_md`]; its rows start so.
+const README_TABLE_ROWS: [&str; 3] = ["| nominal |", "| payload |", "| initial condition |"];
+
+/// Where each figure of the README and the guides comes from, as `tests/figures.toml` says: per
+/// document, a figure as printed and either `[file, piece of one line]`, the line of that file
+/// (or one of the two after it) that holds the figure at its printed precision, or
+/// `["machine", command]` for a figure measured on this machine and printed by that command, or
+/// `["paper", section]` for one quoted from the paper.
+type Sources = std::collections::BTreeMap<String, std::collections::BTreeMap<String, Vec<String>>>;
+
+fn figure_sources() -> Sources {
+    let text = std::fs::read_to_string(root().join("tests/figures.toml")).unwrap();
+    toml::from_str(&text).unwrap_or_else(|e| panic!("tests/figures.toml: {e}"))
+}
+
+/// The one line of `file` that `piece` picks (with the two after it in code), or why not.
+fn source_line(file: &str, piece: &str) -> Result<String, String> {
+    let text = std::fs::read_to_string(root().join(file)).map_err(|e| format!("{file}: {e}"))?;
+    let lines: Vec<&str> = text.lines().collect();
+    let hits: Vec<usize> = (0..lines.len())
+        .filter(|&i| lines[i].contains(piece))
+        .collect();
+    // a table row holds its own figures; a code line may hold them on the next lines
+    let span = if file.ends_with(".md") { 1 } else { 3 };
+    match hits[..] {
+        [i] => Ok(lines[i..(i + span).min(lines.len())].join("\n")),
+        [] => Err(format!("no line of {file} has {piece:?}")),
+        _ => Err(format!("{} lines of {file} have {piece:?}", hits.len())),
+    }
+}
+
+/// Every figure the README and the guides state in prose (decimals, exponents, and whole numbers
+/// that count something) is held where `tests/figures.toml` says it comes from: the line of
+/// RESULTS.md (generated, and checked against a fresh run above), of BENCHMARKS.md (the
+/// machine's figures, each with its command), of a scenario, or of the code that sets it. A
+/// figure changed in a document, or left behind when its source moves, fails here, and so
+/// does an entry whose figure the document no longer states.
+#[test]
+fn every_figure_the_guides_state_is_held_where_tests_figures_toml_says() {
+    let r = root();
+    let sources = figure_sources();
+    let mut docs = vec!["README.md".to_string()];
     for e in std::fs::read_dir(r.join("docs")).unwrap() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|x| x == "md") {
-            docs.push(p);
+            docs.push(format!("docs/{}", p.file_name().unwrap().to_string_lossy()));
         }
     }
     docs.sort();
-    let held = numbers(&held);
-    // Figures that are not results: what they are says why they are not generated.
-    let allowed = [
-        // the kernel the timer slack was read back on (a fact of the machine, with it)
-        ("docs/realtime.md", "6.18"),
-    ];
-    let mut missing = Vec::new();
+    let mut wrong = Vec::new();
     let mut checked = 0;
     for d in &docs {
-        let text = std::fs::read_to_string(d).unwrap();
-        let name = d.strip_prefix(r).unwrap().display().to_string();
-        for (line, fig) in prose_figures(&text) {
-            checked += 1;
-            if fig.matches('.').count() > 1 || allowed.contains(&(name.as_str(), fig.as_str())) {
+        let text = std::fs::read_to_string(r.join(d)).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        let empty = Default::default();
+        let entries = sources.get(d).unwrap_or(&empty);
+        let mut stated = std::collections::BTreeSet::new();
+        for (line, fig, percent) in prose_figures_with_percent(&text) {
+            if d == "README.md"
+                && README_TABLE_ROWS
+                    .iter()
+                    .any(|p| lines[line - 1].starts_with(p))
+            {
                 continue;
             }
-            if !holds_figure(&held, &fig) {
-                missing.push(format!(
-                    "{}:{line}: {fig}",
-                    d.strip_prefix(r).unwrap().display()
-                ));
+            stated.insert(fig.clone());
+            checked += 1;
+            match entries.get(&fig).map(Vec::as_slice) {
+                None => wrong.push(format!("{d}:{line}: {fig}: not in tests/figures.toml")),
+                Some([m, what]) if m == "machine" || m == "paper" => {
+                    if what.trim().is_empty() {
+                        wrong.push(format!(
+                            "{d}: {fig}: a {m} figure names its command or section"
+                        ));
+                    }
+                }
+                Some([file, piece]) => match source_line(file, piece) {
+                    Ok(l)
+                        if holds_figure(&l, &fig) || (percent && holds_scaled(&l, &fig, 0.01)) => {}
+                    Ok(l) => wrong.push(format!("{d}:{line}: {fig}: {file} now says {l:?}")),
+                    Err(e) => wrong.push(format!("{d}:{line}: {fig}: {e}")),
+                },
+                Some(v) => wrong.push(format!(
+                    "{d}: {fig}: {v:?} is not [file, line] or [\"machine\", command]"
+                )),
+            }
+        }
+        for fig in entries.keys() {
+            if !stated.contains(fig) {
+                wrong.push(format!("tests/figures.toml: {d} no longer states {fig}"));
             }
         }
     }
-    assert!(checked > 100, "only {checked} figures read");
-    assert!(
-        missing.is_empty(),
-        "figures that RESULTS.md, BENCHMARKS.md and the scenarios do not hold (stale, or state \
-         where they come from): {missing:#?}"
-    );
+    for d in sources.keys() {
+        if !docs.contains(d) {
+            wrong.push(format!("tests/figures.toml: no document {d}"));
+        }
+    }
+    assert!(checked > 150, "only {checked} figures read");
+    assert!(wrong.is_empty(), "figures without their source: {wrong:#?}");
 }
 
 #[test]
-fn the_figure_check_reads_prose_only_and_whole_numbers() {
-    let md = "Tracks within 0.0056 rad (`window_s = 0.05`), [see](docs/a1.5.md) v2.0\n\
-              ```sh\nmonitor run --amplitude 0.3\n```\n13.5 % and 1e-14.\n";
+fn the_figure_check_reads_prose_only_and_counts_only_what_is_measured() {
+    let md = "Tracks within 0.0056 rad (`window_s = 0.05`), [see](docs/a1.5.md) v2.0 3.17.0\n\
+              ```sh\nmonitor run --amplitude 0.3\n```\n13.5 % and 1e-14, 57 of 500 cycles, \
+              24–48 cycles, 2 joints, §11, 2015.\n";
     let figs: Vec<String> = prose_figures(md).into_iter().map(|f| f.1).collect();
-    assert_eq!(figs, ["0.0056", "13.5"]);
-    let held = numbers("| 0.00561 / 0.0100 | 10.0193 |, 7.5e2 and 0.0196.");
-    assert!(holds_figure(&held, "0.0056"));
-    assert!(holds_figure(&held, "0.010"));
-    assert!(!holds_figure(&held, "0.0193"), "10.0193 is not 0.0193");
-    assert!(holds_figure(&held, "0.020"), "0.0196 prints as 0.020");
-    assert!(!holds_figure(&held, "0.019"), "0.0196 is not 0.019");
-    assert!(!holds_figure(&held, "0.0057"));
+    assert_eq!(figs, ["0.0056", "13.5", "1e-14", "57", "500", "24", "48"]);
+    let line = "| 0.00561 / 0.0100 | 10.0193 |, 7.5e2, 1.9e-13, 11 940 and 0.0196.";
+    assert!(holds_figure(line, "0.0056"));
+    assert!(holds_figure(line, "0.010"));
+    assert!(!holds_figure(line, "0.0193"), "10.0193 is not 0.0193");
+    assert!(holds_figure(line, "0.020"), "0.0196 prints as 0.020");
+    assert!(!holds_figure(line, "0.019"), "0.0196 is not 0.019");
+    assert!(!holds_figure(line, "0.0057"));
+    assert!(holds_figure(line, "750"));
+    assert!(holds_figure(line, "1.9e-13"));
+    assert!(!holds_figure(line, "2.0e-13"));
+    assert!(holds_figure(line, "11940"));
+    assert!(holds_scaled(line, "0.56", 0.01), "0.56 % is 0.0056");
+    assert!(!holds_scaled(line, "0.57", 0.01));
+    assert!(prose_figures_with_percent("within 15 % of 0.5 s")[0].2);
 }

@@ -109,6 +109,18 @@ set = {{ ZZ1R = 8.0 }}
     let changes = s["parameter_changes"].as_array().unwrap();
     assert_eq!(changes.len(), 1);
     assert_eq!(changes[0][0].as_u64().unwrap(), acked);
+    // The launcher's account of its timeline is the report's own section, in summary.json too:
+    // the one entry, with the k it was acknowledged at.
+    assert_eq!(s["timeline"][0], "timeline as sent by the launcher", "{s}");
+    let lines = s["timeline"][1].as_array().unwrap();
+    assert_eq!(lines.len(), 1, "{lines:?}");
+    assert!(
+        lines[0]
+            .as_str()
+            .unwrap()
+            .ends_with(&format!("holds from k = {acked}")),
+        "{lines:?}"
+    );
     // Sent 4 cycles ahead of t = 1 s: it holds at or after k = 996, and the plant's parameter
     // thread (it looks every 2 ms) hands it to the loop within a few cycles; 250 cycles leave
     // room for a host stall, not for a change that waits for something else.
@@ -459,7 +471,9 @@ fn monitor_results_writes_a_table_whose_numbers_come_from_the_runs() {
         .arg(&out)
         .arg("--figures")
         .arg(dir.join("figs"))
-        .output_within(300);
+        // a hang guard only: beside `stress-ng --cpu 2` and another `monitor results` it took
+        // over 300 s
+        .output_within(900);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(&out).unwrap();
     assert!(

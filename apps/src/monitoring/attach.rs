@@ -122,9 +122,7 @@ pub fn attach_cmd(c: AttachCli) -> Result<i32> {
             scenario_file: scenario,
             foxglove,
         },
-        None,
-        None,
-        None,
+        Launcher::default(),
     );
     // The last one out removes the deployment's files (a no-op while a node lives).
     let _ = deployment::remove_if_idle(&dep);
@@ -172,6 +170,23 @@ pub struct Attached {
 
 /// A check the launcher runs every loop: a child that failed, as (who, how).
 pub type Watch<'a> = Box<dyn FnMut() -> Option<(String, String)> + 'a>;
+
+/// Ends the launcher's timeline and hands over (heading, one line per entry).
+pub type TimelineEnd<'a> = Box<dyn FnOnce() -> (String, Vec<String>) + 'a>;
+
+/// What `monitor run` adds to an attach; `Launcher::default()` for `monitor attach`.
+#[derive(Default)]
+pub struct Launcher<'a> {
+    /// Where the attach publishes the plant's latest k (the launcher's timeline waits on it).
+    pub current_k: Option<Arc<AtomicU64>>,
+    /// Starts the loop once the subscribers exist, so not one cycle goes unseen.
+    pub on_ready: Option<Box<dyn FnOnce() -> Result<()> + 'a>>,
+    /// Checked every round: a child that failed ends the run.
+    pub watch: Option<Watch<'a>>,
+    /// Ends the launcher's timeline and hands over what became of each entry (heading, lines),
+    /// for the report's timeline section; called once the run's cycles are all in.
+    pub timeline: Option<TimelineEnd<'a>>,
+}
 
 /// An attach: the join of the four streams into cycles, and the observer they go to (timing
 /// histograms, event log, rows, signals.csv, recording), in constant memory.
@@ -278,12 +293,13 @@ impl Observed<'_> {
 /// Joins samples, commands, telemetry and truth into cycles in k order ([`CycleJoiner`]) until
 /// the run ends; writes the report. Ends when the plant stops, dies (noticed within about
 /// 100 ms by its node), on SIGINT/SIGTERM, after `duration`, or when `watch` reports a failure.
-pub fn attach(
-    a: &AttachArgs,
-    current_k: Option<Arc<AtomicU64>>,
-    on_ready: Option<Box<dyn FnOnce() -> Result<()> + '_>>,
-    mut watch: Option<Watch<'_>>,
-) -> Result<Attached> {
+pub fn attach(a: &AttachArgs, launcher: Launcher<'_>) -> Result<Attached> {
+    let Launcher {
+        current_k,
+        on_ready,
+        mut watch,
+        timeline,
+    } = launcher;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let dep = &a.dep;
     let ports = MonitorPorts::open(dep)?;
@@ -365,7 +381,10 @@ pub fn attach(
     }
     let floor_line = floor.finish(&mut obs.o.timing)?;
     drop(screen);
-    report_attached(a, obs, failed, floor_line, start_wall)
+    let timeline = timeline
+        .map(|end| end())
+        .filter(|(_, lines)| !lines.is_empty());
+    report_attached(a, obs, failed, floor_line, start_wall, timeline)
 }
 
 /// The Foxglove live view, when `--foxglove` asks for one: a port that cannot be served is an
@@ -481,6 +500,7 @@ fn report_attached(
     failed: Option<String>,
     floor_line: String,
     start_wall: std::time::SystemTime,
+    timeline: Option<(String, Vec<String>)>,
 ) -> Result<Attached> {
     let Observed {
         o,
@@ -501,7 +521,7 @@ fn report_attached(
         setup,
         timed: Some((a.budget_us, start_wall)),
         failure: failed.clone(),
-        timeline: None,
+        timeline,
         plots: !a.no_plots,
         live_view: a.foxglove.clone(),
     })?;

@@ -8,7 +8,7 @@
 
 mod floors;
 
-use super::attach::{attach, AttachArgs};
+use super::attach::{attach, AttachArgs, Launcher};
 use anyhow::{anyhow, bail, Context, Result};
 pub use floors::peer;
 use floors::{ping_pong, timer_floor};
@@ -366,7 +366,7 @@ pub fn bench_cmd(
             scenario_file: None,
             foxglove: None,
         };
-        attach(&a, None, None, None).map(|x| x.timing)
+        attach(&a, Launcher::default()).map(|x| x.timing)
     };
     let t0 = std::time::Instant::now();
     let (md, figures) = run(cycles, scenario, &attach_fn)?;

@@ -1,7 +1,7 @@
 //! `monitor run`: validate, clean stale resources, refuse a live deployment, start plant and
 //! controller in their own process groups, attach, apply the timeline, stop, clean up.
 
-use super::attach::{attach, AttachArgs, Watch};
+use super::attach::{attach, AttachArgs, Launcher, Watch};
 use super::offline::stamp;
 use anyhow::{anyhow, bail, Context, Result};
 use monitor::scenario::{self, Prepared};
@@ -67,15 +67,28 @@ pub fn launch(
         }
         None
     });
-    let res = attach(&a, Some(current_k), Some(Box::new(start_loop)), Some(watch));
-    over.store(true, Ordering::Relaxed);
-    let _ = tl_thread.join();
+    // The timeline's outcomes go into the report as the observer finishes it: the thread is
+    // ended (an entry not yet due is not sent) and its lines handed over.
+    let end_timeline = || {
+        over.store(true, Ordering::Relaxed);
+        let _ = tl_thread.join();
+        let lines = acks.lock().map(|a| a.clone()).unwrap_or_default();
+        ("timeline as sent by the launcher".to_string(), lines)
+    };
+    let res = attach(
+        &a,
+        Launcher {
+            current_k: Some(current_k),
+            on_ready: Some(Box::new(start_loop)),
+            watch: Some(watch),
+            timeline: Some(Box::new(end_timeline)),
+        },
+    );
     let failing = res.as_ref().map(|x| x.failed.is_some()).unwrap_or(true);
     // A stop signal to the launcher stops the loop at once too (docs/design.md §2: within a period),
     // as does a failure; otherwise the children end by themselves at the scenario's end.
     let stop_now = failing || rt::stop_requested();
     let child_failure = stop_children(&children, stop_now, &out)?;
-    append_timeline_acks(&out, &acks)?;
     release_deployment(&dep);
     let attached = res?;
     if let Some(f) = child_failure.or(attached.failed) {
@@ -385,22 +398,6 @@ fn stop_children(children: &Children, stop_now: bool, out: &Path) -> Result<Opti
         }
     }
     Ok(child_failure)
-}
-
-/// Appends the launcher's timeline outcomes to `report.txt` (the report's own timeline section, as
-/// `monitor sim` writes it; the outcomes are complete only once the timeline thread ended, after
-/// the observer finished).
-fn append_timeline_acks(out: &Path, acks: &Mutex<Vec<String>>) -> Result<()> {
-    let acks = acks.lock().map(|a| a.clone()).unwrap_or_default();
-    if !acks.is_empty() {
-        let mut txt = std::fs::read_to_string(out.join("report.txt")).unwrap_or_default();
-        txt.push_str(&monitor::report::timeline_txt(
-            "timeline as sent by the launcher",
-            &acks,
-        ));
-        std::fs::write(out.join("report.txt"), txt)?;
-    }
-    Ok(())
 }
 
 /// Removes the deployment's files once its processes released their nodes (retrying for 2 s),
