@@ -683,6 +683,22 @@ fn finish(
         }
     }
     let scale = opts.mass_scale.unwrap_or(1.0);
+    scale_for_torque_control(model, opts, &js, scale)?;
+    let substeps = split_timestep(model, &mut notes);
+    chain_of(
+        path, model, keep, effort, locked, notes, &js, scale, substeps,
+    )
+}
+
+/// Scales masses, inertias, damping, friction loss and stiffness by `scale`, sets the armature
+/// the options ask for, and turns the actuators and the auto-reset off: torque control.
+fn scale_for_torque_control(
+    model: &mut Model,
+    opts: &ChainOptions,
+    js: &[usize],
+    scale: f64,
+) -> Result<(), MjError> {
+    let (n, njnt) = (js.len(), model.m().njnt as usize);
     {
         let m = model.m_mut();
         let nb = m.nbody as usize;
@@ -721,6 +737,12 @@ fn finish(
         m.opt.disableflags |= ffi::mjtDisableBit::mjDSBL_ACTUATION as i32
             | ffi::mjtDisableBit::mjDSBL_AUTORESET as i32;
     }
+    Ok(())
+}
+
+/// Splits the file's timestep to divide 1 ms, with a note where it had to; returns the steps
+/// a period.
+fn split_timestep(model: &mut Model, notes: &mut Vec<String>) -> u32 {
     let (substeps, ts) = split_period(model.m().opt.timestep, PERIOD);
     let file_ts = model.m().opt.timestep;
     model.m_mut().opt.timestep = ts;
@@ -730,6 +752,25 @@ fn finish(
             ts * 1e3
         ));
     }
+    substeps
+}
+
+/// The chain the compiled model is at its reference posture: each chain joint's frame, the
+/// inertials of the bodies it carries merged into its link, the joints' limits, damping,
+/// friction loss and armature, and what the plant steps (addresses, substeps, notes).
+#[allow(clippy::too_many_arguments)]
+fn chain_of(
+    path: &Path,
+    model: &mut Model,
+    keep: &[String],
+    effort: &[f64],
+    locked: Vec<LockedJoint>,
+    notes: Vec<String>,
+    js: &[usize],
+    scale: f64,
+    substeps: u32,
+) -> Result<(ChainSpec, Prepared), MjError> {
+    let (n, njnt) = (js.len(), model.m().njnt as usize);
     let data = Data::new(model);
     let mm = model.m();
     let d = data.d();

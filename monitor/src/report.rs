@@ -196,6 +196,29 @@ pub fn write_histograms(
 pub fn report_txt(s: &Summary) -> String {
     let mut o = String::new();
     let _ = writeln!(o, "ramp run report: {}\n", s.scenario);
+    setup_txt(&mut o, s);
+    timing_txt(&mut o, s);
+    misses_txt(&mut o, s);
+    sequence_txt(&mut o, s);
+    changes_txt(&mut o, s);
+    if let Some(ev) = &s.events {
+        commissioning_txt(&mut o, ev);
+        events_txt(&mut o, ev);
+    }
+    if let Some(f) = &s.failure {
+        let _ = writeln!(o, "\nRUN FAILED: {f}");
+    }
+    if let Some(tr) = &s.tracking {
+        let _ = writeln!(o, "\n{}", tracking_txt(tr));
+    }
+    if let Some((heading, lines)) = &s.timeline {
+        o.push_str(&timeline_txt(heading, lines));
+    }
+    o
+}
+
+/// The setup block: what ran where, and for how long.
+fn setup_txt(o: &mut String, s: &Summary) {
     let _ = writeln!(o, "setup");
     for (k, v) in &s.setup {
         let _ = writeln!(o, "  {k:<22} {v}");
@@ -205,6 +228,10 @@ pub fn report_txt(s: &Summary) -> String {
         "  {:<22} {:.3} s, {} cycles\n",
         "duration", s.duration_s, s.cycles
     );
+}
+
+/// The timing table, each metric against the command budget.
+fn timing_txt(o: &mut String, s: &Summary) {
     let _ = writeln!(
         o,
         "timing (µs; budget {} µs per cycle; every latency from the scheduled tick t_k)",
@@ -253,6 +280,11 @@ pub fn report_txt(s: &Summary) -> String {
          timestamps carried in the messages (valid wherever this monitor runs, clocks are never \
          compared across hosts); timer_floor is this monitor's own timer thread, on its host"
     );
+}
+
+/// Deadline misses against the timer floor of the same run, the worst latency, and the cycles
+/// left unanswered.
+fn misses_txt(o: &mut String, s: &Summary) {
     let floor_over = s
         .metrics
         .iter()
@@ -278,6 +310,10 @@ pub fn report_txt(s: &Summary) -> String {
             s.never_answered
         );
     }
+}
+
+/// Each stream's sequence numbers as received.
+fn sequence_txt(o: &mut String, s: &Summary) {
     let _ = writeln!(o, "\nsequence numbers as received by the monitor");
     for (name, c) in &s.sequence {
         let _ = writeln!(
@@ -286,6 +322,10 @@ pub fn report_txt(s: &Summary) -> String {
             c.received, c.lost, c.duplicated, c.reordered
         );
     }
+}
+
+/// The plant's parameter changes and the controller's settings changes, at their k.
+fn changes_txt(o: &mut String, s: &Summary) {
     if !s.parameter_changes.is_empty() {
         let _ = writeln!(o, "\nparameter changes (k as acknowledged by the plant)");
         for (k, t, what) in &s.parameter_changes {
@@ -301,78 +341,74 @@ pub fn report_txt(s: &Summary) -> String {
             let _ = writeln!(o, "  k = {k:<8} t = {t:>7.3} s  {what}");
         }
     }
-    if let Some(ev) = &s.events {
-        for c in &ev.commissioning {
-            let scale: Vec<String> = c.scale.iter().map(|v| format!("{v:.4}")).collect();
-            let _ = writeln!(
-                o,
-                "\ncommissioning (the controller finds each joint's inertia scale before it closes the loop)\n  \
-                 k = {} .. {} ({} cycles of coded torque probes and a gravity hold); closed the loop with diag M̄ = {}",
-                c.start_k,
-                c.end_k,
-                c.cycles,
-                if scale.is_empty() {
-                    "(not closed)".to_string()
-                } else {
-                    scale.join(" / ")
-                }
-            );
-        }
-        let _ = writeln!(o, "\nevents (k of the plant's cycles)");
-        for p in &ev.safe_torque {
-            let _ = writeln!(
-                o,
-                "  safe torque        k = {} .. {} ({} cycles)",
-                p.start_k, p.end_k, p.cycles
-            );
-        }
-        for p in &ev.controller_silent {
-            let _ = writeln!(
-                o,
-                "  no controller      k = {} .. {} ({} cycles without command or telemetry)",
-                p.start_k, p.end_k, p.cycles
-            );
-        }
-        for k in &ev.restarts {
-            let _ = writeln!(o, "  plant restarted    at its k = {k}");
-        }
-        for d in &ev.deaths {
-            let _ = writeln!(o, "  {} gone     after k = {}: {}", d.who, d.k, d.how);
-        }
-        if ev.saturated.cycles > 0 {
-            let _ = writeln!(
-                o,
-                "  torque saturated   {} (applied torque clipped to the effort limit)",
-                ev.saturated.describe()
-            );
-        }
-        if ev.out_of_range.cycles > 0 {
-            let _ = writeln!(
-                o,
-                "  out of range       {} (a joint outside its position range)",
-                ev.out_of_range.describe()
-            );
-        }
-        if ev.safe_torque.is_empty()
-            && ev.controller_silent.is_empty()
-            && ev.deaths.is_empty()
-            && ev.restarts.is_empty()
-            && ev.saturated.cycles == 0
-            && ev.out_of_range.cycles == 0
-        {
-            let _ = writeln!(o, "  none");
-        }
+}
+
+/// Each commissioning phase and the M̄ it closed the loop with.
+fn commissioning_txt(o: &mut String, ev: &crate::events::EventLog) {
+    for c in &ev.commissioning {
+        let scale: Vec<String> = c.scale.iter().map(|v| format!("{v:.4}")).collect();
+        let _ = writeln!(
+            o,
+            "\ncommissioning (the controller finds each joint's inertia scale before it closes the loop)\n  \
+             k = {} .. {} ({} cycles of coded torque probes and a gravity hold); closed the loop with diag M̄ = {}",
+            c.start_k,
+            c.end_k,
+            c.cycles,
+            if scale.is_empty() {
+                "(not closed)".to_string()
+            } else {
+                scale.join(" / ")
+            }
+        );
     }
-    if let Some(f) = &s.failure {
-        let _ = writeln!(o, "\nRUN FAILED: {f}");
+}
+
+/// Safe torque, silences, restarts, deaths, saturation and range, at the plant's k.
+fn events_txt(o: &mut String, ev: &crate::events::EventLog) {
+    let _ = writeln!(o, "\nevents (k of the plant's cycles)");
+    for p in &ev.safe_torque {
+        let _ = writeln!(
+            o,
+            "  safe torque        k = {} .. {} ({} cycles)",
+            p.start_k, p.end_k, p.cycles
+        );
     }
-    if let Some(tr) = &s.tracking {
-        let _ = writeln!(o, "\n{}", tracking_txt(tr));
+    for p in &ev.controller_silent {
+        let _ = writeln!(
+            o,
+            "  no controller      k = {} .. {} ({} cycles without command or telemetry)",
+            p.start_k, p.end_k, p.cycles
+        );
     }
-    if let Some((heading, lines)) = &s.timeline {
-        o.push_str(&timeline_txt(heading, lines));
+    for k in &ev.restarts {
+        let _ = writeln!(o, "  plant restarted    at its k = {k}");
     }
-    o
+    for d in &ev.deaths {
+        let _ = writeln!(o, "  {} gone     after k = {}: {}", d.who, d.k, d.how);
+    }
+    if ev.saturated.cycles > 0 {
+        let _ = writeln!(
+            o,
+            "  torque saturated   {} (applied torque clipped to the effort limit)",
+            ev.saturated.describe()
+        );
+    }
+    if ev.out_of_range.cycles > 0 {
+        let _ = writeln!(
+            o,
+            "  out of range       {} (a joint outside its position range)",
+            ev.out_of_range.describe()
+        );
+    }
+    if ev.safe_torque.is_empty()
+        && ev.controller_silent.is_empty()
+        && ev.deaths.is_empty()
+        && ev.restarts.is_empty()
+        && ev.saturated.cycles == 0
+        && ev.out_of_range.cycles == 0
+    {
+        let _ = writeln!(o, "  none");
+    }
 }
 
 /// A report's timeline section: the heading, then one line per entry.

@@ -59,6 +59,74 @@ fn invalid(key: &str, why: impl Into<String>) -> SetupError {
     }
 }
 
+/// The `[plant]` limits a setup refuses: a negative or non-finite safe damping, no misses
+/// before the safe torque, a budget outside 1 µs..0.1 s, substeps outside 1..=1000.
+fn check_limits(cfg: &PlantConfig) -> Result<(), SetupError> {
+    if let Some(d) = cfg.safety.safe_damping {
+        if !(d.is_finite() && d >= 0.0) {
+            return Err(invalid("safety.safe_damping", "must be finite and >= 0"));
+        }
+    }
+    if cfg.safety.max_misses == 0 {
+        return Err(invalid("safety.max_misses", "must be >= 1"));
+    }
+    if !(1..=100_000).contains(&cfg.safety.budget_us) {
+        return Err(invalid("safety.budget_us", "must be 1..=100000 µs"));
+    }
+    if let Some(s) = cfg.substeps {
+        if !(1..=1000).contains(&s) {
+            return Err(invalid("substeps", "must be 1..=1000"));
+        }
+    }
+    Ok(())
+}
+
+/// The RMS of the clean reference signals over `duration_s`, per signal (q, q̇, and the
+/// inverse-dynamics torque along the reference) and joint: what a noise's SNR is taken against.
+fn clean_rms<const N: usize>(model: &Arm<N>, traj: &Trajectory, duration_s: f64) -> [[f64; N]; 3] {
+    let steps = (duration_s / TS).round().max(1.0) as usize;
+    let mut acc = [[0.0f64; N]; 3];
+    for i in 0..steps {
+        let r = traj.eval::<N>(i as f64 * TS);
+        let tau = model.inverse(
+            &Vector::<N>::from(r.q),
+            &Vector::<N>::from(r.qd),
+            &Vector::<N>::from(r.qdd),
+        );
+        for j in 0..N {
+            acc[0][j] += r.q[j] * r.q[j];
+            acc[1][j] += r.qd[j] * r.qd[j];
+            acc[2][j] += tau[j] * tau[j];
+        }
+    }
+    acc.map(|a| a.map(|s| (s / steps as f64).sqrt()))
+}
+
+/// The RK4 substeps: the file's, else what the arm's stiffness needs at the start and at ten
+/// points along the reference; a note where a given count is below that.
+fn choose_substeps<const N: usize>(
+    model: &Arm<N>,
+    cfg: &PlantConfig,
+    traj: &Trajectory,
+    q0: &[f64; N],
+    duration_s: f64,
+) -> (u32, Vec<String>) {
+    let postures: Vec<Vector<N>> = std::iter::once(Vector::<N>::from(*q0))
+        .chain((0..10).map(|i| Vector::<N>::from(traj.eval::<N>(duration_s * i as f64 / 10.0).q)))
+        .collect();
+    let stable =
+        crate::integrator::stable_substeps(model, &postures, TS, crate::config::DEFAULT_SUBSTEPS);
+    let substeps = cfg.substeps.unwrap_or(stable);
+    let mut notes = Vec::new();
+    if substeps < stable {
+        notes.push(format!(
+            "substeps = {substeps} is below the {stable} this arm's damping over its inertia \
+             needs for RK4 to stay stable; the simulation may blow up (and freeze)"
+        ));
+    }
+    (substeps, notes)
+}
+
 impl<const N: usize> PlantSetup<Arm<N>, N> {
     /// Validates a `[plant]` section for `arm` (resolved from its `model`, see
     /// [`crate::config::PlantConfig::arm_spec`]). The SNR of noise is taken against the reference
@@ -83,22 +151,7 @@ impl<const N: usize> PlantSetup<Arm<N>, N> {
             noisy: [false; 3],
             safe_damping: [0.0; N],
         };
-        if let Some(d) = cfg.safety.safe_damping {
-            if !(d.is_finite() && d >= 0.0) {
-                return Err(invalid("safety.safe_damping", "must be finite and >= 0"));
-            }
-        }
-        if cfg.safety.max_misses == 0 {
-            return Err(invalid("safety.max_misses", "must be >= 1"));
-        }
-        if !(1..=100_000).contains(&cfg.safety.budget_us) {
-            return Err(invalid("safety.budget_us", "must be 1..=100000 µs"));
-        }
-        if let Some(s) = cfg.substeps {
-            if !(1..=1000).contains(&s) {
-                return Err(invalid("substeps", "must be 1..=1000"));
-            }
-        }
+        check_limits(cfg)?;
         let pairs: Vec<(&str, f64)> = cfg.params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
         let mut params = base.with(&pairs)?;
 
@@ -120,23 +173,7 @@ impl<const N: usize> PlantSetup<Arm<N>, N> {
             None => safe_damping_of(&params.model, &q0),
         };
 
-        // Clean reference signals for the SNR.
-        let steps = (duration_s / TS).round().max(1.0) as usize;
-        let mut acc = [[0.0f64; N]; 3];
-        for i in 0..steps {
-            let r = traj.eval::<N>(i as f64 * TS);
-            let tau = params.model.inverse(
-                &Vector::<N>::from(r.q),
-                &Vector::<N>::from(r.qd),
-                &Vector::<N>::from(r.qdd),
-            );
-            for j in 0..N {
-                acc[0][j] += r.q[j] * r.q[j];
-                acc[1][j] += r.qd[j] * r.qd[j];
-                acc[2][j] += tau[j] * tau[j];
-            }
-        }
-        let clean_rms = acc.map(|a| a.map(|s| (s / steps as f64).sqrt()));
+        let clean_rms = clean_rms(&params.model, traj, duration_s);
         let sections = [&cfg.noise.q, &cfg.noise.qd, &cfg.noise.tau];
         let default_sin = [173.0, 173.0, 211.0];
         let mut noise = [NoiseSpec {
@@ -152,26 +189,7 @@ impl<const N: usize> PlantSetup<Arm<N>, N> {
             params.noise_rms[s] = rms;
             params.noisy[s] = spec.kind != NoiseKind::None;
         }
-        // Postures for the stiffness: the start and ten points along the reference.
-        let postures: Vec<Vector<N>> = std::iter::once(Vector::<N>::from(q0))
-            .chain(
-                (0..10).map(|i| Vector::<N>::from(traj.eval::<N>(duration_s * i as f64 / 10.0).q)),
-            )
-            .collect();
-        let stable = crate::integrator::stable_substeps(
-            &params.model,
-            &postures,
-            TS,
-            crate::config::DEFAULT_SUBSTEPS,
-        );
-        let substeps = cfg.substeps.unwrap_or(stable);
-        let mut notes = Vec::new();
-        if substeps < stable {
-            notes.push(format!(
-                "substeps = {substeps} is below the {stable} this arm's damping over its inertia \
-                 needs for RK4 to stay stable; the simulation may blow up (and freeze)"
-            ));
-        }
+        let (substeps, notes) = choose_substeps(&params.model, cfg, traj, &q0, duration_s);
         let (lo, hi) = params.model.position_range();
         let limits = params.model.effort_limits();
         Ok(Self {

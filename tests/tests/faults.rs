@@ -249,11 +249,20 @@ set = {{ ZZ1R = 5.0 }}
         num(&text, " answered cycles"),
         "not every answered cycle was compared: {text}"
     );
-    // Everything but the two stalls' silences is compared (50 cycles of slack for the
-    // machine's own misses).
+    // Every cycle whose command the live monitor saw is compared: the stalls' silences and
+    // whatever else a loaded machine left unanswered are the live report's own count, exactly.
+    let never_answered = s["never_answered"].as_u64().unwrap();
     assert!(
-        compared + big.2 + short.2 + 50 >= cycles,
-        "{compared} of {cycles} compared (silences {} and {} cycles): {text}",
+        never_answered >= big.2 + short.2,
+        "{never_answered} unanswered, silences {} and {}",
+        big.2,
+        short.2
+    );
+    assert_eq!(
+        compared + never_answered,
+        cycles,
+        "{compared} of {cycles} compared, {never_answered} never answered (silences {} and {} \
+         cycles): {text}",
         big.2,
         short.2
     );

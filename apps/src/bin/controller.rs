@@ -198,6 +198,25 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
 
     let mut lp = ControllerLoop::new(Session::new(fresh, schedule, persist), ports)
         .with_settings(link, next_k);
+    let ended = drive(&mut lp, &dep, connect_timeout, persist, &rtc)?;
+    log_summary(&lp, persist);
+    // Release our iceoryx2 resources, then remove the deployment's files if we were the last.
+    drop(lp);
+    settings.stop();
+    deployment::remove_pid_file(&dep, "controller");
+    let _ = deployment::remove_if_idle(&dep);
+    Ok(ended)
+}
+
+/// The loop: answers each sample until the plant stops or dies (or, with `persist`, forever),
+/// judging the plant's silence after 100 ms.
+fn drive<const N: usize>(
+    lp: &mut ControllerLoop<N>,
+    dep: &str,
+    connect_timeout: f64,
+    persist: bool,
+    rtc: &rt::RtConfig,
+) -> Result<Ended> {
     let start = rt::now_ns();
     let mut watch = PlantWatch::new(start);
     let poll_sleep_ns = rtc.poll_sleep_us * 1000;
@@ -224,7 +243,7 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
         }
         if watch.due(now) {
             let silent_ms = watch.silent_ns(now) as f64 / 1e6;
-            match watch.judge(deployment::peer_state(&dep, "plant")?, lp.session.plant_ended()) {
+            match watch.judge(deployment::peer_state(dep, "plant")?, lp.session.plant_ended()) {
                 Verdict::Quiet => {}
                 Verdict::Stalled => eprintln!(
                     "controller: no sample for {silent_ms:.0} ms, the plant is alive (stopped or stalled); waiting"
@@ -246,6 +265,12 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
         }
         lp.wait(rtc.wait, poll_sleep_ns);
     };
+    Ok(ended)
+}
+
+/// What the run did, for the log: cycles, plants, commissioning or the given scale, the found
+/// scale, the TDE factor, and the controller's own latencies.
+fn log_summary<const N: usize>(lp: &ControllerLoop<N>, persist: bool) {
     eprintln!("controller: {} cycles", lp.cycles);
     if persist {
         eprintln!("controller: drove {} plants", lp.plants);
@@ -290,10 +315,4 @@ fn run_n<const N: usize>(sc: Scenario, traj: Trajectory, a: RunArgs) -> Result<E
             eprintln!("controller: {name:16} µs  {}", rt::latency::quantiles_us(h));
         }
     }
-    // Release our iceoryx2 resources, then remove the deployment's files if we were the last.
-    drop(lp);
-    settings.stop();
-    deployment::remove_pid_file(&dep, "controller");
-    let _ = deployment::remove_if_idle(&dep);
-    Ok(ended)
 }

@@ -170,6 +170,36 @@ pub fn run(
     scenario: &Path,
     attach: &dyn Fn(&str, f64) -> Result<monitor::timing::Timing>,
 ) -> Result<(String, serde_json::Value)> {
+    let m = measure(cycles, scenario, attach)?;
+    Ok((bench_md(&m, scenario), bench_json(&m, cycles)))
+}
+
+/// What one bench run measured: the floors' rows, the loop in each wait mode, the plant alone,
+/// the lockstep speed.
+struct Measured {
+    rows: Vec<Row>,
+    loops: Vec<LoopRun>,
+    alone: LoopRun,
+    lockstep_x: f64,
+}
+
+impl Measured {
+    /// The ping-pong row whose name contains `name`.
+    fn row(&self, name: &str) -> &Histogram<u64> {
+        self.rows
+            .iter()
+            .find(|r| r.name.contains(name))
+            .map(|r| &r.h)
+            .expect("row")
+    }
+}
+
+/// Runs the floors, the loop in each wait mode and the plant alone, then the lockstep.
+fn measure(
+    cycles: u64,
+    scenario: &Path,
+    attach: &dyn Fn(&str, f64) -> Result<monitor::timing::Timing>,
+) -> Result<Measured> {
     let mut rows: Vec<Row> = Vec::new();
     for mode in ["iox-poll", "iox-event", "uds"] {
         eprintln!("monitor bench: ping-pong {mode}, {cycles} cycles");
@@ -196,7 +226,23 @@ pub fn run(
     let t0 = std::time::Instant::now();
     let run = monitor::study::lockstep::run(&p);
     let lockstep_x = run.cycles as f64 * PERIOD_S / t0.elapsed().as_secs_f64();
+    Ok(Measured {
+        rows,
+        loops,
+        alone,
+        lockstep_x,
+    })
+}
 
+/// The bench's markdown: the latency table, the loop against its floors, the plant alone, the
+/// lockstep speed.
+fn bench_md(m: &Measured, scenario: &Path) -> String {
+    let Measured {
+        rows,
+        loops,
+        alone,
+        lockstep_x,
+    } = m;
     let mut md = String::new();
     use std::fmt::Write as _;
     let _ = writeln!(
@@ -221,16 +267,10 @@ pub fn run(
             h.max() as f64 / 1e3
         );
     }
-    let pp = |name: &str| {
-        rows.iter()
-            .find(|r| r.name.contains(name))
-            .map(|r| &r.h)
-            .expect("row")
-    };
-    let (ev, uds) = (pp("iox-event"), pp("uds"));
+    let (ev, uds) = (m.row("iox-event"), m.row("uds"));
     let _ = writeln!(md, "\n| loop wait mode | s2a p50 / iox-event ping-pong p50 (target ≤ 2) | s2a p99 / uds ping-pong p99 (target ≤ 1) | deadline misses | timer-floor overruns > 1 ms (same run) | CPU % of one core: plant / controller / monitor | total (target ≤ 15 %) | peak RSS MiB: plant / controller / monitor |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
-    for l in &loops {
+    for l in loops {
         let cpu = |u: f64| 100.0 * u / l.seconds;
         let total = cpu(l.plant.cpu_s) + cpu(l.controller.cpu_s);
         let _ = writeln!(
@@ -265,6 +305,17 @@ pub fn run(
         scenario.display(),
         lockstep_x
     );
+    md
+}
+
+/// The bench's JSON: the same figures, machine-readable.
+fn bench_json(m: &Measured, cycles: u64) -> serde_json::Value {
+    let Measured {
+        rows,
+        loops,
+        alone,
+        lockstep_x,
+    } = m;
     let fig = |h: &Histogram<u64>| serde_json::json!({"p50_us": us(h, 0.5), "p99_us": us(h, 0.99), "p999_us": us(h, 0.999), "max_us": h.max() as f64 / 1e3, "count": h.len()});
     let transports = [
         ("iox-poll", "iox-poll"),
@@ -274,7 +325,7 @@ pub fn run(
     let pingpong: Vec<serde_json::Value> = transports
         .iter()
         .map(|(t, key)| {
-            let mut v = fig(pp(key));
+            let mut v = fig(m.row(key));
             v["transport"] = serde_json::json!(t);
             v
         })
@@ -326,7 +377,7 @@ pub fn run(
         },
         "lockstep_x_real_time": lockstep_x,
     });
-    Ok((md, json))
+    json
 }
 
 /// `monitor bench`: the attach it runs per wait mode, around [`bench::run`].

@@ -67,34 +67,8 @@ pub fn solve_toward<const N: usize>(
         rep.flags |= flags::NON_FINITE_SOLVE;
         return (None, rep);
     }
-    let mut scale = [1.0f64; MAX_COLS];
-    for k in 0..c {
-        let n = a[k][..f].iter().map(|v| v * v).sum::<f64>().sqrt();
-        if n > 0.0 && n.is_finite() {
-            scale[k] = n;
-            a[k][..f].iter_mut().for_each(|v| *v /= n);
-        }
-    }
-    // Householder QR in place: column k below the diagonal becomes its reflector v; the
-    // diagonal of R is kept apart; R above the diagonal is left in a[k][..k].
-    let mut rdiag = [0.0f64; MAX_COLS];
-    for k in 0..c {
-        let nrm = a[k][k..f].iter().map(|v| v * v).sum::<f64>().sqrt();
-        if nrm == 0.0 {
-            continue;
-        }
-        let alpha = if a[k][k] > 0.0 { -nrm } else { nrm };
-        a[k][k] -= alpha;
-        let vtv: f64 = a[k][k..f].iter().map(|v| v * v).sum();
-        let (head, tail) = a.split_at_mut(k + 1);
-        let v = &head[k][k..f];
-        for col in tail[..c - k - 1].iter_mut().chain(b.iter_mut()) {
-            let s: f64 = v.iter().zip(&col[k..f]).map(|(x, y)| x * y).sum();
-            let g = 2.0 * s / vtv;
-            col[k..f].iter_mut().zip(v).for_each(|(y, x)| *y -= g * x);
-        }
-        rdiag[k] = alpha;
-    }
+    let scale = scale_columns(&mut a, f, c);
+    let rdiag = householder_qr(&mut a, &mut b, f, c);
     let (mut dmax, mut dmin) = (0.0f64, f64::INFINITY);
     for d in &rdiag[..c] {
         dmax = dmax.max(d.abs());
@@ -105,22 +79,7 @@ pub fn solve_toward<const N: usize>(
     } else {
         f64::INFINITY
     };
-    // The directions of M̄ the window determines: all N when the whole window is accepted,
-    // else the numerical rank, at max_cond, of the column-scaled q block of R (what the q
-    // columns hold beyond the ∫g, ∫g·s columns). Its SVD is paid only on the cycles that skip
-    // the full solve's.
-    rep.m_rank = if rep.cond <= max_cond {
-        N as u32
-    } else {
-        let mut qs = SMatrix::<f64, N, N>::zeros();
-        for l in 0..N {
-            for i in 0..l {
-                qs[(i, l)] = a[2 + l][2 + i];
-            }
-            qs[(l, l)] = rdiag[2 + l];
-        }
-        numerical_rank(&qs, max_cond).min(N as u32 - 1)
-    };
+    rep.m_rank = m_rank::<N>(&a, &rdiag, rep.cond, max_cond);
     // The N̄ block alone: its two columns' condition.
     let (n_hi, n_lo) = (
         rdiag[0].abs().max(rdiag[1].abs()),
@@ -179,20 +138,7 @@ pub fn solve_toward<const N: usize>(
         }
     };
     let red2 = (am * m - d).norm_squared();
-    let mut est = Estimate {
-        m,
-        n0: SVector::zeros(),
-        n1: SVector::zeros(),
-    };
-    for j in 0..N {
-        let (mut y0, mut y1) = (b[j][0], b[j][1]);
-        for l in 0..N {
-            y0 -= r(0, 2 + l) * m[(l, j)];
-            y1 -= r(1, 2 + l) * m[(l, j)];
-        }
-        est.n1[j] = y1 / r(1, 1);
-        est.n0[j] = (y0 - r(0, 1) * est.n1[j]) / r(0, 0);
-    }
+    let est = with_n(m, &b, &r);
     rep.residual = if b_norm2 > 0.0 {
         ((tail2 + red2) / b_norm2).sqrt()
     } else {
@@ -209,6 +155,97 @@ pub fn solve_toward<const N: usize>(
         return (None, rep);
     }
     (Some(est), rep)
+}
+
+/// Scales each of the first `c` columns of `a` (rows `..f`) to unit norm; returns the scales
+/// (1 for a zero or non-finite column).
+fn scale_columns(a: &mut [[f64; MAX_FUNCS]; MAX_COLS], f: usize, c: usize) -> [f64; MAX_COLS] {
+    let mut scale = [1.0f64; MAX_COLS];
+    for k in 0..c {
+        let n = a[k][..f].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if n > 0.0 && n.is_finite() {
+            scale[k] = n;
+            a[k][..f].iter_mut().for_each(|v| *v /= n);
+        }
+    }
+    scale
+}
+
+/// Householder QR in place, applied to the right-hand sides `b` too: column k of `a` below the
+/// diagonal becomes its reflector v, R above the diagonal is left in a[k][..k], and the
+/// diagonal of R is returned apart.
+fn householder_qr<const N: usize>(
+    a: &mut [[f64; MAX_FUNCS]; MAX_COLS],
+    b: &mut [[f64; MAX_FUNCS]; N],
+    f: usize,
+    c: usize,
+) -> [f64; MAX_COLS] {
+    let mut rdiag = [0.0f64; MAX_COLS];
+    for k in 0..c {
+        let nrm = a[k][k..f].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if nrm == 0.0 {
+            continue;
+        }
+        let alpha = if a[k][k] > 0.0 { -nrm } else { nrm };
+        a[k][k] -= alpha;
+        let vtv: f64 = a[k][k..f].iter().map(|v| v * v).sum();
+        let (head, tail) = a.split_at_mut(k + 1);
+        let v = &head[k][k..f];
+        for col in tail[..c - k - 1].iter_mut().chain(b.iter_mut()) {
+            let s: f64 = v.iter().zip(&col[k..f]).map(|(x, y)| x * y).sum();
+            let g = 2.0 * s / vtv;
+            col[k..f].iter_mut().zip(v).for_each(|(y, x)| *y -= g * x);
+        }
+        rdiag[k] = alpha;
+    }
+    rdiag
+}
+
+/// The directions of M̄ the window determines: all N when the whole window is accepted
+/// (`cond` ≤ `max_cond`), else the numerical rank, at max_cond, of the column-scaled q block
+/// of R (what the q columns hold beyond the ∫g, ∫g·s columns). Its SVD is paid only on the
+/// cycles that skip the full solve's.
+fn m_rank<const N: usize>(
+    a: &[[f64; MAX_FUNCS]; MAX_COLS],
+    rdiag: &[f64; MAX_COLS],
+    cond: f64,
+    max_cond: f64,
+) -> u32 {
+    if cond <= max_cond {
+        return N as u32;
+    }
+    let mut qs = SMatrix::<f64, N, N>::zeros();
+    for l in 0..N {
+        for i in 0..l {
+            qs[(i, l)] = a[2 + l][2 + i];
+        }
+        qs[(l, l)] = rdiag[2 + l];
+    }
+    numerical_rank(&qs, max_cond).min(N as u32 - 1)
+}
+
+/// The estimate with M̄ = `m` and the N̄0, N̄1 that the two N̄ rows of R (`r(i, k)`, the
+/// unscaled R) and the transformed right-hand sides `b` give with it, by back substitution.
+fn with_n<const N: usize>(
+    m: SMatrix<f64, N, N>,
+    b: &[[f64; MAX_FUNCS]; N],
+    r: &impl Fn(usize, usize) -> f64,
+) -> Estimate<N> {
+    let mut est = Estimate {
+        m,
+        n0: SVector::zeros(),
+        n1: SVector::zeros(),
+    };
+    for j in 0..N {
+        let (mut y0, mut y1) = (b[j][0], b[j][1]);
+        for l in 0..N {
+            y0 -= r(0, 2 + l) * m[(l, j)];
+            y1 -= r(1, 2 + l) * m[(l, j)];
+        }
+        est.n1[j] = y1 / r(1, 1);
+        est.n0[j] = (y0 - r(0, 1) * est.n1[j]) / r(0, 0);
+    }
+    est
 }
 
 /// The SVD A = U Σ Vᵀ of a square matrix by one-sided Jacobi (A V = U Σ: pairs of columns rotated

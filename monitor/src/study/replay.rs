@@ -285,6 +285,130 @@ impl Index {
 /// come: a command whose sample was lost, a torque whose command was), which bounds memory.
 const PENDING_CYCLES: u64 = 10_000;
 
+/// Replayed torques and recorded commands waiting for their partner, by (run, k).
+struct Pending<const N: usize> {
+    replayed: BTreeMap<(usize, u64), [f64; N]>,
+    recorded: BTreeMap<(usize, u64), [Option<f64>; MAX_JOINTS]>,
+}
+
+impl<const N: usize> Pending<N> {
+    fn new() -> Self {
+        Self {
+            replayed: BTreeMap::new(),
+            recorded: BTreeMap::new(),
+        }
+    }
+
+    /// A recorded command: compared with its replayed torque, or kept until that comes.
+    fn command(&mut self, r: &mut ReplayReport, key: (usize, u64), k: u64, tau: &[f64]) {
+        let mut rec = [None; MAX_JOINTS];
+        for (d, v) in rec.iter_mut().zip(tau) {
+            *d = Some(*v);
+        }
+        match self.replayed.remove(&key) {
+            Some(out) => r.compare(k, &rec, &out),
+            None => {
+                self.recorded.insert(key, rec);
+            }
+        }
+    }
+
+    /// A replayed torque: compared with its recorded command, or kept until that comes; then
+    /// what waits longer than [`PENDING_CYCLES`] behind `key`, which will never be matched, goes.
+    fn torque(&mut self, r: &mut ReplayReport, key: (usize, u64), k: u64, out: [f64; N]) {
+        match self.recorded.remove(&key) {
+            Some(rec) => r.compare(k, &rec, &out),
+            None => {
+                self.replayed.insert(key, out);
+            }
+        }
+        let old = (key.0, key.1.saturating_sub(PENDING_CYCLES));
+        while self
+            .replayed
+            .first_key_value()
+            .is_some_and(|(k, _)| *k < old)
+        {
+            self.replayed.pop_first();
+        }
+        while self
+            .recorded
+            .first_key_value()
+            .is_some_and(|(k, _)| *k < old)
+        {
+            self.recorded.pop_first();
+        }
+    }
+}
+
+impl ReplayReport {
+    /// One command compared bit for bit; the first ten differences are kept.
+    fn compare<const N: usize>(&mut self, k: u64, rec: &[Option<f64>; MAX_JOINTS], out: &[f64; N]) {
+        self.compared += 1;
+        let mut bad = false;
+        for j in 0..N {
+            if rec[j].map(f64::to_bits) != Some(out[j].to_bits()) {
+                bad = true;
+                if self.differ < 10 {
+                    self.first.push(Diff {
+                        k,
+                        joint: j,
+                        recorded: rec[j],
+                        replayed: out[j],
+                    });
+                }
+            }
+        }
+        self.differ += bad as usize;
+    }
+}
+
+/// Whether sample `k` may follow `prev`: Ok(true) where a new plant run starts at 0, Ok(false)
+/// for the next sample, Err(why) where the recording cannot be replayed from here.
+fn sample_order(prev: Option<u64>, k: u64) -> Result<bool, String> {
+    match prev {
+        None if k != 0 => Err(format!(
+            "the recording starts at k = {k}, not at the plant's first sample (k = 0): \
+             the controller's state before it is unknown"
+        )),
+        Some(p) if k <= p => {
+            if k != 0 {
+                return Err(format!("a new plant run starts at k = {k}, not 0"));
+            }
+            Ok(true)
+        }
+        Some(p) if k != p + 1 => Err(format!(
+            "samples k = {}..{} are missing from the recording (the monitor fell behind)",
+            p + 1,
+            k - 1
+        )),
+        _ => Ok(false),
+    }
+}
+
+/// Installs the settings change recorded at `key`, if any: Ok(true) when one was installed.
+fn install_settings<const N: usize>(
+    s: &mut Session<N>,
+    idx: &Index,
+    key: (usize, u64),
+    k: u64,
+) -> Result<bool, String> {
+    if idx.missing_settings == Some(key) {
+        return Err(format!(
+            "the controller's settings changed at k = {k} and the recording holds no \
+             such change (recorded before settings changes were, or by a monitor \
+             attached after it): replayed up to there"
+        ));
+    }
+    let Some(text) = idx.settings.get(&key) else {
+        return Ok(false);
+    };
+    toml::from_str::<toml::Table>(text)
+        .map_err(|e| e.to_string())
+        .and_then(|t| s.reconfigure(&t).map_err(|e| e.to_string()))
+        .map_err(|e| format!("the settings change at k = {k}: {e}"))?;
+    Ok(true)
+}
+
 /// Second pass: drives `s` with the samples, calls `control()` where the process did, and
 /// compares each replayed torque with its recorded command.
 fn drive<const N: usize>(
@@ -295,28 +419,8 @@ fn drive<const N: usize>(
     let mut r = ReplayReport::default();
     let mut sample_run = RunOf::default();
     let mut cmd_run = RunOf::default();
-    let mut replayed: BTreeMap<(usize, u64), [f64; N]> = BTreeMap::new();
-    let mut recorded: BTreeMap<(usize, u64), [Option<f64>; MAX_JOINTS]> = BTreeMap::new();
+    let mut pending = Pending::<N>::new();
     let mut prev: Option<u64> = None;
-    let compare =
-        |r: &mut ReplayReport, k: u64, rec: &[Option<f64>; MAX_JOINTS], out: &[f64; N]| {
-            r.compared += 1;
-            let mut bad = false;
-            for j in 0..N {
-                if rec[j].map(f64::to_bits) != Some(out[j].to_bits()) {
-                    bad = true;
-                    if r.differ < 10 {
-                        r.first.push(Diff {
-                            k,
-                            joint: j,
-                            recorded: rec[j],
-                            replayed: out[j],
-                        });
-                    }
-                }
-            }
-            r.differ += bad as usize;
-        };
     for m in msgs {
         let m = match m {
             Ok(m) => m,
@@ -326,67 +430,23 @@ fn drive<const N: usize>(
             }
         };
         match m {
-            Message::Command(c) => {
-                let key = cmd_run.key(c.k);
-                let mut tau = [None; MAX_JOINTS];
-                for (d, v) in tau.iter_mut().zip(&c.tau) {
-                    *d = Some(*v);
-                }
-                match replayed.remove(&key) {
-                    Some(out) => compare(&mut r, c.k, &tau, &out),
-                    None => {
-                        recorded.insert(key, tau);
-                    }
-                }
-            }
+            Message::Command(c) => pending.command(&mut r, cmd_run.key(c.k), c.k, &c.tau),
             Message::Sample(sr) => {
-                match prev {
-                    None if sr.k != 0 => {
-                        r.incomplete = Some(format!(
-                            "the recording starts at k = {}, not at the plant's first sample (k = 0): \
-                             the controller's state before it is unknown",
-                            sr.k
-                        ));
+                match sample_order(prev, sr.k) {
+                    Ok(restart) => r.restarts += restart as usize,
+                    Err(why) => {
+                        r.incomplete = Some(why);
                         break;
                     }
-                    Some(p) if sr.k <= p => {
-                        if sr.k != 0 {
-                            r.incomplete =
-                                Some(format!("a new plant run starts at k = {}, not 0", sr.k));
-                            break;
-                        }
-                        r.restarts += 1;
-                    }
-                    Some(p) if sr.k != p + 1 => {
-                        r.incomplete = Some(format!(
-                            "samples k = {}..{} are missing from the recording (the monitor fell behind)",
-                            p + 1,
-                            sr.k - 1
-                        ));
-                        break;
-                    }
-                    _ => {}
                 }
                 prev = Some(sr.k);
                 let key = sample_run.key(sr.k);
-                if idx.missing_settings == Some(key) {
-                    r.incomplete = Some(format!(
-                        "the controller's settings changed at k = {} and the recording holds no \
-                         such change (recorded before settings changes were, or by a monitor \
-                         attached after it): replayed up to there",
-                        sr.k
-                    ));
-                    break;
-                }
-                if let Some(text) = idx.settings.get(&key) {
-                    let installed = toml::from_str::<toml::Table>(text)
-                        .map_err(|e| e.to_string())
-                        .and_then(|t| s.reconfigure(&t).map_err(|e| e.to_string()));
-                    if let Err(e) = installed {
-                        r.incomplete = Some(format!("the settings change at k = {}: {e}", sr.k));
+                match install_settings(&mut s, idx, key, sr.k) {
+                    Ok(installed) => r.settings_changes += installed as usize,
+                    Err(why) => {
+                        r.incomplete = Some(why);
                         break;
                     }
-                    r.settings_changes += 1;
                 }
                 if idx.unseen(key) {
                     r.unseen += 1;
@@ -406,20 +466,7 @@ fn drive<const N: usize>(
                 }
                 let out = s.control();
                 r.controls += 1;
-                match recorded.remove(&key) {
-                    Some(tau) => compare(&mut r, sr.k, &tau, &out.tau),
-                    None => {
-                        replayed.insert(key, out.tau);
-                    }
-                }
-                // What waits longer than PENDING_CYCLES will never be matched.
-                let old = (key.0, key.1.saturating_sub(PENDING_CYCLES));
-                while replayed.first_key_value().is_some_and(|(k, _)| *k < old) {
-                    replayed.pop_first();
-                }
-                while recorded.first_key_value().is_some_and(|(k, _)| *k < old) {
-                    recorded.pop_first();
-                }
+                pending.torque(&mut r, key, sr.k, out.tau);
             }
             _ => {}
         }

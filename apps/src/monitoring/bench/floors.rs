@@ -86,136 +86,151 @@ fn socks(base: &Path) -> (PathBuf, PathBuf) {
 /// Runs one ping-pong: this process pings at 1 ms absolute ticks, records round trips.
 pub(super) fn ping_pong(mode: &str, cycles: u64) -> Result<Histogram<u64>> {
     let exe = std::env::current_exe()?;
-    let dep = format!("bench{}", std::process::id());
-    let sock = std::env::temp_dir().join(format!("ramp-bench-{}", std::process::id()));
     let mut h = hist();
     let _ = rt::apply(&RtConfig {
         fifo_priority: Some(80),
         timer_slack_ns: Some(1),
         ..Default::default()
     });
-    match mode {
-        "uds" => {
-            let (me, them) = socks(&sock);
-            let _ = std::fs::remove_file(&me);
-            let _ = std::fs::remove_file(&them);
-            let s = UnixDatagram::bind(&me)?;
-            s.set_read_timeout(Some(Duration::from_millis(500)))?;
-            let mut child = std::process::Command::new(&exe)
-                .args([
-                    "bench-peer",
-                    "--mode",
-                    mode,
-                    "--cycles",
-                    &cycles.to_string(),
-                    "--sock",
-                ])
-                .arg(&sock)
-                .spawn()?;
-            let t_wait = rt::now_ns() + 5_000_000_000;
-            while !them.exists() && rt::now_ns() < t_wait {
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            let t0 = rt::now_ns() + 5_000_000;
-            let mut buf = [0u8; 64];
-            for k in 0..cycles {
-                let t = t0 + k * PERIOD_NS;
-                rt::sleep_until_ns(t);
-                s.send_to(&[7u8; 64], &them)?;
-                if s.recv(&mut buf).is_ok() {
-                    let _ = h.record(rt::now_ns().saturating_sub(t).max(1));
-                }
-            }
-            let _ = child.wait();
-            let _ = std::fs::remove_file(&me);
-            let _ = std::fs::remove_file(&them);
-        }
-        _ => {
-            let node = deployment::node(&dep, "bench")?;
-            let ping = deployment::pubsub::<BenchPing>(&node, &dep, Role::Samples)?;
-            let pong = deployment::pubsub::<BenchPing>(&node, &dep, Role::Commands)?;
-            let ev_out = deployment::event(&node, &dep, Role::SampleReady)?;
-            let ev_in = deployment::event(&node, &dep, Role::CommandReady)?;
-            let publ = ping
-                .publisher_builder()
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            let sub = pong
-                .subscriber_builder()
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            let notifier = ev_out
-                .notifier_builder()
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            let listener = ev_in
-                .listener_builder()
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            let mut child = std::process::Command::new(&exe)
-                .args([
-                    "bench-peer",
-                    "--mode",
-                    mode,
-                    "--cycles",
-                    &cycles.to_string(),
-                    "--deployment",
-                    &dep,
-                ])
-                .spawn()?;
-            let t_wait = rt::now_ns() + 5_000_000_000;
-            while (ping.dynamic_config().number_of_subscribers() < 1
-                || pong.dynamic_config().number_of_publishers() < 1)
-                && rt::now_ns() < t_wait
-            {
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            std::thread::sleep(Duration::from_millis(50));
-            let t0 = rt::now_ns() + 5_000_000;
-            for k in 0..cycles {
-                let t = t0 + k * PERIOD_NS;
-                rt::sleep_until_ns(t);
-                let _ = publ.send_copy(BenchPing {
-                    seq: k,
-                    t_ns: t,
-                    pad: [0; 6],
-                });
-                let _ = notifier.notify();
-                let deadline = t + 500_000_000;
-                loop {
-                    if let Ok(Some(p)) = sub.receive() {
-                        if p.seq == k {
-                            let _ = h.record(rt::now_ns().saturating_sub(t).max(1));
-                            break;
-                        }
-                        continue;
-                    }
-                    let now = rt::now_ns();
-                    if now > deadline {
-                        break;
-                    }
-                    if mode == "iox-event" {
-                        // High-resolution bounded wait (never iceoryx2's tick-rounded timed_wait).
-                        // SAFETY: the listener owns the descriptor and outlives this call.
-                        let fd = unsafe { listener.file_descriptor().native_handle() };
-                        if rt::wait_readable_until(fd, deadline) == rt::Woke::Readable {
-                            let _ = listener.try_wait(|_| {});
-                        }
-                    } else {
-                        std::hint::spin_loop();
-                    }
-                }
-            }
-            let _ = child.wait();
-            drop((
-                publ, sub, notifier, listener, ping, pong, ev_in, ev_out, node,
-            ));
-            let _ = deployment::remove_if_idle(&dep);
-        }
-    }
+    let res = match mode {
+        "uds" => uds_ping_pong(&exe, cycles, &mut h),
+        _ => iox_ping_pong(&exe, mode, cycles, &mut h),
+    };
     // Back to SCHED_OTHER for the rest of the run.
     rt::back_to_sched_other();
-    Ok(h)
+    res.map(|()| h)
+}
+
+/// The Unix-datagram ping-pong with a `bench-peer` child, one round trip a period into `h`.
+fn uds_ping_pong(exe: &std::path::Path, cycles: u64, h: &mut Histogram<u64>) -> Result<()> {
+    let mode = "uds";
+    let sock = std::env::temp_dir().join(format!("ramp-bench-{}", std::process::id()));
+    let (me, them) = socks(&sock);
+    let _ = std::fs::remove_file(&me);
+    let _ = std::fs::remove_file(&them);
+    let s = UnixDatagram::bind(&me)?;
+    s.set_read_timeout(Some(Duration::from_millis(500)))?;
+    let mut child = std::process::Command::new(exe)
+        .args([
+            "bench-peer",
+            "--mode",
+            mode,
+            "--cycles",
+            &cycles.to_string(),
+            "--sock",
+        ])
+        .arg(&sock)
+        .spawn()?;
+    let t_wait = rt::now_ns() + 5_000_000_000;
+    while !them.exists() && rt::now_ns() < t_wait {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let t0 = rt::now_ns() + 5_000_000;
+    let mut buf = [0u8; 64];
+    for k in 0..cycles {
+        let t = t0 + k * PERIOD_NS;
+        rt::sleep_until_ns(t);
+        s.send_to(&[7u8; 64], &them)?;
+        if s.recv(&mut buf).is_ok() {
+            let _ = h.record(rt::now_ns().saturating_sub(t).max(1));
+        }
+    }
+    let _ = child.wait();
+    let _ = std::fs::remove_file(&me);
+    let _ = std::fs::remove_file(&them);
+    Ok(())
+}
+
+/// The iceoryx2 ping-pong with a `bench-peer` child (`iox-event`: the wait on an event;
+/// otherwise busy-polling), one round trip a period into `h`.
+fn iox_ping_pong(
+    exe: &std::path::Path,
+    mode: &str,
+    cycles: u64,
+    h: &mut Histogram<u64>,
+) -> Result<()> {
+    let dep = format!("bench{}", std::process::id());
+    let node = deployment::node(&dep, "bench")?;
+    let ping = deployment::pubsub::<BenchPing>(&node, &dep, Role::Samples)?;
+    let pong = deployment::pubsub::<BenchPing>(&node, &dep, Role::Commands)?;
+    let ev_out = deployment::event(&node, &dep, Role::SampleReady)?;
+    let ev_in = deployment::event(&node, &dep, Role::CommandReady)?;
+    let publ = ping
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let sub = pong
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let notifier = ev_out
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let listener = ev_in
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let mut child = std::process::Command::new(exe)
+        .args([
+            "bench-peer",
+            "--mode",
+            mode,
+            "--cycles",
+            &cycles.to_string(),
+            "--deployment",
+            &dep,
+        ])
+        .spawn()?;
+    let t_wait = rt::now_ns() + 5_000_000_000;
+    while (ping.dynamic_config().number_of_subscribers() < 1
+        || pong.dynamic_config().number_of_publishers() < 1)
+        && rt::now_ns() < t_wait
+    {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    let t0 = rt::now_ns() + 5_000_000;
+    for k in 0..cycles {
+        let t = t0 + k * PERIOD_NS;
+        rt::sleep_until_ns(t);
+        let _ = publ.send_copy(BenchPing {
+            seq: k,
+            t_ns: t,
+            pad: [0; 6],
+        });
+        let _ = notifier.notify();
+        let deadline = t + 500_000_000;
+        loop {
+            if let Ok(Some(p)) = sub.receive() {
+                if p.seq == k {
+                    let _ = h.record(rt::now_ns().saturating_sub(t).max(1));
+                    break;
+                }
+                continue;
+            }
+            let now = rt::now_ns();
+            if now > deadline {
+                break;
+            }
+            if mode == "iox-event" {
+                // High-resolution bounded wait (never iceoryx2's tick-rounded timed_wait).
+                // SAFETY: the listener owns the descriptor and outlives this call.
+                let fd = unsafe { listener.file_descriptor().native_handle() };
+                if rt::wait_readable_until(fd, deadline) == rt::Woke::Readable {
+                    let _ = listener.try_wait(|_| {});
+                }
+            } else {
+                std::hint::spin_loop();
+            }
+        }
+    }
+    let _ = child.wait();
+    drop((
+        publ, sub, notifier, listener, ping, pong, ev_in, ev_out, node,
+    ));
+    let _ = deployment::remove_if_idle(&dep);
+    Ok(())
 }
 
 pub(super) fn timer_floor(cycles: u64) -> Histogram<u64> {

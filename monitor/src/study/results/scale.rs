@@ -60,14 +60,29 @@ pub fn scaled_scenario(
 
 /// The scale section: every arm × scale × scheme × noise in lockstep (seed 1).
 pub fn scale_section(dir: &Path) -> Result<String, StudyError> {
-    struct Job {
-        arm: &'static str,
-        noise: Option<f64>,
-        scheme: &'static str,
-        s: f64,
-        path: std::path::PathBuf,
-        file: Scenario,
-    }
+    let jobs = scale_jobs(dir)?;
+    let out: Vec<ArmOutcome> = par_map(&jobs, |j| run_arm_case(&j.path, j.file.clone()))
+        .into_iter()
+        .collect::<Result<_, _>>()?;
+    let runs = ScaleRuns { jobs, out };
+    let mut md = scale_table(&runs);
+    md.push_str(&against_baselines(&runs));
+    md.push_str(&first_second(&runs));
+    Ok(md)
+}
+
+/// One case of the sweep: an arm, its q noise, a scheme and a scale, as a scenario.
+struct Job {
+    arm: &'static str,
+    noise: Option<f64>,
+    scheme: &'static str,
+    s: f64,
+    path: std::path::PathBuf,
+    file: Scenario,
+}
+
+/// Every case of the sweep, arm by arm, noise, scheme, then scale.
+fn scale_jobs(dir: &Path) -> Result<Vec<Job>, StudyError> {
     let mut jobs = Vec::new();
     for arm in SCALE_ARMS {
         for noise in [None, Some(SCALE_Q_NOISE_RAD)] {
@@ -86,19 +101,35 @@ pub fn scale_section(dir: &Path) -> Result<String, StudyError> {
             }
         }
     }
-    let out: Vec<ArmOutcome> = par_map(&jobs, |j| run_arm_case(&j.path, j.file.clone()))
-        .into_iter()
-        .collect::<Result<_, _>>()?;
-    let at = |arm: &str, noise: Option<f64>, scheme: &str, s: f64| {
-        jobs.iter()
-            .zip(&out)
+    Ok(jobs)
+}
+
+/// The sweep's cases and their outcomes, in the same order.
+struct ScaleRuns {
+    jobs: Vec<Job>,
+    out: Vec<ArmOutcome>,
+}
+
+impl ScaleRuns {
+    fn at(&self, arm: &str, noise: Option<f64>, scheme: &str, s: f64) -> Option<&ArmOutcome> {
+        self.jobs
+            .iter()
+            .zip(&self.out)
             .find(|(j, _)| j.arm == arm && j.noise == noise && j.scheme == scheme && j.s == s)
             .map(|(_, o)| o)
-    };
-    let noise_cell = |n: Option<f64>| match n {
+    }
+}
+
+fn noise_cell(n: Option<f64>) -> String {
+    match n {
         None => "none".to_string(),
         Some(v) => format!("{} mrad", v * 1e3),
-    };
+    }
+}
+
+/// The table (arm × noise × scheme, a column per scale) and its findings on scale invariance
+/// and divergence.
+fn scale_table(runs: &ScaleRuns) -> String {
     let mut md = String::from(
         "\n## The same arms at every scale (lockstep, seed 1)\n\n\
 Each arm with every mass, inertia, armature, damping, friction and effort rating multiplied by s (`[plant] mass_scale`, \
@@ -124,9 +155,9 @@ For mf, **bold** marks a cell over 1.5 × its s = 1 figure + 0.0005 rad. Noise: 
                     arm.trim_start_matches("published-"),
                     noise_cell(noise)
                 ));
-                let one = at(arm, noise, scheme, 1.0).map_or(f64::NAN, |o| o.max);
+                let one = runs.at(arm, noise, scheme, 1.0).map_or(f64::NAN, |o| o.max);
                 for s in SCALES {
-                    let Some(o) = at(arm, noise, scheme, s) else {
+                    let Some(o) = runs.at(arm, noise, scheme, s) else {
                         md.push_str(" - |");
                         continue;
                     };
@@ -169,20 +200,24 @@ For mf, **bold** marks a cell over 1.5 × its s = 1 figure + 0.0005 rad. Noise: 
             diverged.join("; ")
         }
     ));
-    // mf against pid and adrc on RMS e, case by case
+    md
+}
+
+/// mf against pid and adrc on RMS e, case by case.
+fn against_baselines(runs: &ScaleRuns) -> String {
     let mut lose = Vec::new();
     let mut cases = 0;
     for arm in SCALE_ARMS {
         for noise in [None, Some(SCALE_Q_NOISE_RAD)] {
             for s in SCALES {
-                let Some(mine) = at(arm, noise, "mf", s) else {
+                let Some(mine) = runs.at(arm, noise, "mf", s) else {
                     continue;
                 };
                 cases += 1;
                 let rms = |o: &ArmOutcome| if o.diverged { f64::INFINITY } else { o.rms };
                 let better: Vec<String> = ["pid", "adrc"]
                     .iter()
-                    .filter_map(|b| at(arm, noise, b, s).map(|o| (b, o)))
+                    .filter_map(|b| runs.at(arm, noise, b, s).map(|o| (b, o)))
                     .filter(|(_, o)| rms(o) < rms(mine))
                     .map(|(b, o)| format!("{b} {:.6}", o.rms))
                     .collect();
@@ -198,7 +233,7 @@ For mf, **bold** marks a cell over 1.5 × its s = 1 figure + 0.0005 rad. Noise: 
             }
         }
     }
-    md.push_str(&format!(
+    format!(
         "- Against pid and adrc with the same found scale: mf has the lowest RMS e in {} of {cases} cases{}\n",
         cases - lose.len(),
         if lose.is_empty() {
@@ -206,11 +241,16 @@ For mf, **bold** marks a cell over 1.5 × its s = 1 figure + 0.0005 rad. Noise: 
         } else {
             format!("; where it does not: {}.", lose.join("; "))
         }
-    ));
-    // the first second, where nothing is known yet
-    let mf: Vec<(&Job, &ArmOutcome)> = jobs
+    )
+}
+
+/// The first second, where nothing is known yet: mf's worst error, saturation and
+/// commissioning length over every case.
+fn first_second(runs: &ScaleRuns) -> String {
+    let mf: Vec<(&Job, &ArmOutcome)> = runs
+        .jobs
         .iter()
-        .zip(&out)
+        .zip(&runs.out)
         .filter(|(j, _)| j.scheme == "mf")
         .collect();
     let worst_first = mf
@@ -219,14 +259,14 @@ For mf, **bold** marks a cell over 1.5 × its s = 1 figure + 0.0005 rad. Noise: 
     let worst_sat = mf.iter().map(|(_, o)| o.first_saturated).max().unwrap_or(0);
     let comm = mf.iter().map(|(_, o)| o.commissioning);
     let (cmin, cmax) = comm.fold((usize::MAX, 0), |(lo, hi), c| (lo.min(c), hi.max(c)));
-    if let Some((j, o)) = worst_first {
-        md.push_str(&format!(
-            "- The first second (mf, every case): max |e| at most {:.4} rad ({} at s = {}, {}), at most {worst_sat} saturated cycles; commissioning took {cmin}–{cmax} cycles.\n",
-            o.first_max,
-            j.arm.trim_start_matches("published-"),
-            j.s,
-            noise_cell(j.noise)
-        ));
-    }
-    Ok(md)
+    let Some((j, o)) = worst_first else {
+        return String::new();
+    };
+    format!(
+        "- The first second (mf, every case): max |e| at most {:.4} rad ({} at s = {}, {}), at most {worst_sat} saturated cycles; commissioning took {cmin}–{cmax} cycles.\n",
+        o.first_max,
+        j.arm.trim_start_matches("published-"),
+        j.s,
+        noise_cell(j.noise)
+    )
 }
