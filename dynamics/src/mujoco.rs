@@ -500,14 +500,46 @@ fn build(
     opts: &ChainOptions,
     want: Option<&ChainSpec>,
 ) -> Result<(ChainSpec, Prepared), MjError> {
-    let t = tree_of(&full)?;
+    let chain_joints = chain_joints_of(&full, opts, want)?;
+    check_locks(&full, opts)?;
+    let n = chain_joints.len();
+    if n == 0 {
+        return Err(model_err("the chain has no moving joint"));
+    }
+    if n > protocol::MAX_JOINTS {
+        return Err(model_err(format!(
+            "the chain has {n} moving joints; at most {} are supported (lock some with `lock`, or pick a nearer `tip`)",
+            protocol::MAX_JOINTS
+        )));
+    }
+    let mut notes = Vec::new();
+    let effort = efforts_of(&full, &chain_joints, &mut notes);
+    let keep: Vec<String> = chain_joints
+        .iter()
+        .map(|&j| full.name(ffi::mjtObj::mjOBJ_JOINT, j))
+        .collect();
+    let locked = weld_off_chain(&mut spec, &full, &chain_joints, opts, &mut notes)?;
+    drop(full);
+    let mut model = spec.compile(path)?;
+    let (chain, prep) = finish(path, &mut model, opts, &keep, &effort, locked, notes)?;
+    Ok((chain, Prepared { model, ..prep }))
+}
+
+/// The chain's joints in the full model: by name for a URDF (the built-in reduction decided
+/// it), else by the tree rule along the path to the tip (one hinge or slide joint per body,
+/// the locked ones left out).
+fn chain_joints_of(
+    full: &Model,
+    opts: &ChainOptions,
+    want: Option<&ChainSpec>,
+) -> Result<Vec<usize>, MjError> {
+    let t = tree_of(full)?;
     let fm = full.m();
     let njnt = fm.njnt as usize;
     let jtype = arr(fm.jnt_type, njnt);
     let jname = |j: usize| full.name(ffi::mjtObj::mjOBJ_JOINT, j);
-    // The chain: by name for a URDF (the built-in reduction decided it), else by the tree rule.
-    let chain_joints: Vec<usize> = match want {
-        Some(c) => c
+    if let Some(c) = want {
+        return c
             .joint_names
             .iter()
             .map(|n| {
@@ -515,33 +547,37 @@ fn build(
                     .find(|&j| &jname(j) == n)
                     .ok_or_else(|| model_err(format!("MuJoCo's import has no joint {n:?}")))
             })
-            .collect::<Result<_, _>>()?,
-        None => {
-            let path_bodies = chain_path(&full, &t, opts.tip.as_deref())?;
-            let mut v = Vec::new();
-            for &b in &path_bodies {
-                let n = arr(fm.body_jntnum, fm.nbody as usize)[b] as usize;
-                let bname = full.name(ffi::mjtObj::mjOBJ_BODY, b);
-                if n > 1 {
-                    return Err(model_err(format!(
-                        "body {bname:?} on the chain has {n} joints: the chain takes one joint per body"
-                    )));
-                }
-                if let Some(j) = t.joint[b] {
-                    if jtype[j] == ffi::mjtJoint::mjJNT_BALL as i32 {
-                        return Err(model_err(format!(
-                            "joint {:?} of body {bname:?} on the chain is a ball joint: only hinge and slide joints can move in the chain",
-                            jname(j)
-                        )));
-                    }
-                    if !opts.lock.contains_key(&jname(j)) {
-                        v.push(j);
-                    }
-                }
-            }
-            v
+            .collect();
+    }
+    let path_bodies = chain_path(full, &t, opts.tip.as_deref())?;
+    let mut v = Vec::new();
+    for &b in &path_bodies {
+        let n = arr(fm.body_jntnum, fm.nbody as usize)[b] as usize;
+        let bname = full.name(ffi::mjtObj::mjOBJ_BODY, b);
+        if n > 1 {
+            return Err(model_err(format!(
+                "body {bname:?} on the chain has {n} joints: the chain takes one joint per body"
+            )));
         }
-    };
+        if let Some(j) = t.joint[b] {
+            if jtype[j] == ffi::mjtJoint::mjJNT_BALL as i32 {
+                return Err(model_err(format!(
+                    "joint {:?} of body {bname:?} on the chain is a ball joint: only hinge and slide joints can move in the chain",
+                    jname(j)
+                )));
+            }
+            if !opts.lock.contains_key(&jname(j)) {
+                v.push(j);
+            }
+        }
+    }
+    Ok(v)
+}
+
+/// Every `lock` names a joint of the file and locks it at its reference posture (0).
+fn check_locks(full: &Model, opts: &ChainOptions) -> Result<(), MjError> {
+    let njnt = full.m().njnt as usize;
+    let jname = |j: usize| full.name(ffi::mjtObj::mjOBJ_JOINT, j);
     for (name, &value) in &opts.lock {
         if !(0..njnt).any(|j| &jname(j) == name) {
             let known: Vec<String> = (0..njnt).map(jname).collect();
@@ -556,19 +592,15 @@ fn build(
             )));
         }
     }
-    let n = chain_joints.len();
-    if n == 0 {
-        return Err(model_err("the chain has no moving joint"));
-    }
-    if n > protocol::MAX_JOINTS {
-        return Err(model_err(format!(
-            "the chain has {n} moving joints; at most {} are supported (lock some with `lock`, or pick a nearer `tip`)",
-            protocol::MAX_JOINTS
-        )));
-    }
-    // Each chain joint's force limit and what the file's actuators were, from the full model.
-    let mut effort = vec![f64::INFINITY; n];
-    let mut notes = Vec::new();
+    Ok(())
+}
+
+/// Each chain joint's force limit (its actuatorfrcrange, else its actuator's forcerange times
+/// the gear; ∞ without either), with a note on the actuators the plant removes.
+fn efforts_of(full: &Model, chain_joints: &[usize], notes: &mut Vec<String>) -> Vec<f64> {
+    let fm = full.m();
+    let njnt = fm.njnt as usize;
+    let mut effort = vec![f64::INFINITY; chain_joints.len()];
     let limited = arr(fm.jnt_actfrclimited, njnt);
     let frc = arr(fm.jnt_actfrcrange, 2 * njnt);
     let nu = fm.nu as usize;
@@ -597,8 +629,21 @@ fn build(
             "torque control: the file's {nu} actuator(s) are removed; the command is applied as joint torque, clipped at each joint's actuatorfrcrange or its actuator's forcerange"
         ));
     }
-    // Edit: actuators, sensors and keyframes go; joints off the chain are deleted (welded).
-    let keep: Vec<String> = chain_joints.iter().map(|&j| jname(j)).collect();
+    effort
+}
+
+/// The edit: actuators, sensors and keyframes go; joints off the chain are deleted (welded at
+/// their reference posture), and with them tendons and equality constraints.
+fn weld_off_chain(
+    spec: &mut Spec,
+    full: &Model,
+    chain_joints: &[usize],
+    opts: &ChainOptions,
+    notes: &mut Vec<String>,
+) -> Result<Vec<LockedJoint>, MjError> {
+    let njnt = full.m().njnt as usize;
+    let jtype = arr(full.m().jnt_type, njnt);
+    let jname = |j: usize| full.name(ffi::mjtObj::mjOBJ_JOINT, j);
     spec.delete_all(ffi::mjtObj::mjOBJ_ACTUATOR)?;
     spec.delete_all(ffi::mjtObj::mjOBJ_SENSOR)?;
     spec.delete_all(ffi::mjtObj::mjOBJ_KEY)?;
@@ -637,10 +682,7 @@ fn build(
             }
         ));
     }
-    drop(full);
-    let mut model = spec.compile(path)?;
-    let (chain, prep) = finish(path, &mut model, opts, &keep, &effort, locked, notes)?;
-    Ok((chain, Prepared { model, ..prep }))
+    Ok(locked)
 }
 
 fn mj_type(t: i32) -> &'static str {
@@ -780,23 +822,9 @@ fn chain_of(
         ffi::mj_kinematics(model.ptr(), data.ptr());
     }
     let nb = mm.nbody as usize;
-    let v3 = |p: *mut f64, i: usize| {
-        Vector3::from_column_slice(&arr(p, 3 * nb.max(njnt))[3 * i..3 * i + 3])
-    };
     let m3 = |p: *mut f64, i: usize| Matrix3::from_row_slice(&arr(p, 9 * nb)[9 * i..9 * i + 9]);
     let jbody = arr(mm.jnt_bodyid, njnt);
     let chain_bodies: Vec<usize> = js.iter().map(|&j| jbody[j] as usize).collect();
-    let parent = arr(mm.body_parentid, nb);
-    // Each body's chain link: its nearest ancestor-or-self on the chain (None: the base).
-    let owner = |mut b: usize| -> Option<usize> {
-        while b != 0 {
-            if let Some(i) = chain_bodies.iter().position(|&c| c == b) {
-                return Some(i);
-            }
-            b = parent[b] as usize;
-        }
-        None
-    };
     let jtype = arr(mm.jnt_type, njnt);
     let (jrange, jlim) = (arr(mm.jnt_range, 2 * njnt), arr(mm.jnt_limited, njnt));
     let (qpos0, qadr, dadr) = (
@@ -810,8 +838,6 @@ fn chain_of(
         arr(mm.dof_frictionloss, n),
     );
     let stiff = arr(mm.jnt_stiffness, njnt);
-    let bmass = arr(mm.body_mass, nb);
-    let binertia = arr(mm.body_inertia, 3 * nb);
     let mut frames: Vec<(Matrix3<f64>, Vector3<f64>)> = Vec::with_capacity(n);
     for (i, &j) in js.iter().enumerate() {
         let b = chain_bodies[i];
@@ -820,37 +846,7 @@ fn chain_of(
             Vector3::from_column_slice(&arr(d.xanchor, 3 * njnt)[3 * j..3 * j + 3]),
         ));
     }
-    let mut bodies = vec![Inertial::ZERO; n];
-    let mut body_names: Vec<Vec<String>> = vec![Vec::new(); n + 1];
-    let mut base_mass = 0.0;
-    for b in 1..nb {
-        let name = model.name(ffi::mjtObj::mjOBJ_BODY, b);
-        match owner(b) {
-            None => {
-                base_mass += bmass[b];
-                body_names[0].push(name);
-            }
-            Some(i) => {
-                let (r, o) = frames[i];
-                let ri = m3(d.ximat, b);
-                let ig =
-                    ri * Matrix3::from_diagonal(&Vector3::from_column_slice(
-                        &binertia[3 * b..3 * b + 3],
-                    )) * ri.transpose();
-                let part = Inertial {
-                    mass: bmass[b],
-                    com: r.transpose() * (v3(d.xipos, b) - o),
-                    inertia: r.transpose() * ig * r,
-                };
-                bodies[i] = bodies[i].merged(&part, &Matrix3::identity(), &Vector3::zeros());
-                if b == chain_bodies[i] {
-                    body_names[i + 1].insert(0, name);
-                } else {
-                    body_names[i + 1].push(name);
-                }
-            }
-        }
-    }
+    let (bodies, mut body_names, base_mass) = link_inertials(model, d, &chain_bodies, &frames);
     let mut links = Vec::with_capacity(n);
     let mut joints = Vec::with_capacity(n);
     let mut warnings = Vec::new();
@@ -910,6 +906,87 @@ fn chain_of(
             child: body_names[i + 1].first().cloned().unwrap_or_default(),
         });
     }
+    let chain_parts = ChainParts {
+        joints,
+        links,
+        warnings,
+        locked,
+        bodies: merged_bodies(keep, &bodies, &mut body_names, base_mass),
+    };
+    let out = assemble(path, model, keep, js, chain_parts, notes, substeps);
+    drop(data);
+    Ok(out)
+}
+
+/// The inertial of each chain link at the reference posture (in its joint's frame): every body
+/// a link carries merged into it; the bodies' names per link (the base first); the base's mass.
+fn link_inertials(
+    model: &Model,
+    d: &ffi::mjData,
+    chain_bodies: &[usize],
+    frames: &[(Matrix3<f64>, Vector3<f64>)],
+) -> (Vec<Inertial>, Vec<Vec<String>>, f64) {
+    let mm = model.m();
+    let (n, nb, njnt) = (chain_bodies.len(), mm.nbody as usize, mm.njnt as usize);
+    let v3 = |p: *mut f64, i: usize| {
+        Vector3::from_column_slice(&arr(p, 3 * nb.max(njnt))[3 * i..3 * i + 3])
+    };
+    let m3 = |p: *mut f64, i: usize| Matrix3::from_row_slice(&arr(p, 9 * nb)[9 * i..9 * i + 9]);
+    let parent = arr(mm.body_parentid, nb);
+    // Each body's chain link: its nearest ancestor-or-self on the chain (None: the base).
+    let owner = |mut b: usize| -> Option<usize> {
+        while b != 0 {
+            if let Some(i) = chain_bodies.iter().position(|&c| c == b) {
+                return Some(i);
+            }
+            b = parent[b] as usize;
+        }
+        None
+    };
+    let bmass = arr(mm.body_mass, nb);
+    let binertia = arr(mm.body_inertia, 3 * nb);
+    let mut bodies = vec![Inertial::ZERO; n];
+    let mut body_names: Vec<Vec<String>> = vec![Vec::new(); n + 1];
+    let mut base_mass = 0.0;
+    for b in 1..nb {
+        let name = model.name(ffi::mjtObj::mjOBJ_BODY, b);
+        match owner(b) {
+            None => {
+                base_mass += bmass[b];
+                body_names[0].push(name);
+            }
+            Some(i) => {
+                let (r, o) = frames[i];
+                let ri = m3(d.ximat, b);
+                let ig =
+                    ri * Matrix3::from_diagonal(&Vector3::from_column_slice(
+                        &binertia[3 * b..3 * b + 3],
+                    )) * ri.transpose();
+                let part = Inertial {
+                    mass: bmass[b],
+                    com: r.transpose() * (v3(d.xipos, b) - o),
+                    inertia: r.transpose() * ig * r,
+                };
+                bodies[i] = bodies[i].merged(&part, &Matrix3::identity(), &Vector3::zeros());
+                if b == chain_bodies[i] {
+                    body_names[i + 1].insert(0, name);
+                } else {
+                    body_names[i + 1].push(name);
+                }
+            }
+        }
+    }
+    (bodies, body_names, base_mass)
+}
+
+/// The merged bodies of the chain's description: the base's, then each joint's.
+fn merged_bodies(
+    keep: &[String],
+    bodies: &[Inertial],
+    body_names: &mut [Vec<String>],
+    base_mass: f64,
+) -> Vec<MergedBody> {
+    let n = keep.len();
     let mut merged = vec![MergedBody {
         joint: None,
         links: std::mem::take(&mut body_names[0]),
@@ -922,6 +999,45 @@ fn chain_of(
             mass_kg: bodies[i].mass,
         });
     }
+    merged
+}
+
+/// What [`chain_of`] read, for [`assemble`].
+struct ChainParts {
+    joints: Vec<JointInfo>,
+    links: Vec<Link>,
+    warnings: Vec<String>,
+    locked: Vec<LockedJoint>,
+    bodies: Vec<MergedBody>,
+}
+
+/// The chain's description and what the plant steps: addresses, substeps, notes, the
+/// integrator, limits and contacts.
+fn assemble(
+    path: &Path,
+    model: &Model,
+    keep: &[String],
+    js: &[usize],
+    parts: ChainParts,
+    notes: Vec<String>,
+    substeps: u32,
+) -> (ChainSpec, Prepared) {
+    let mm = model.m();
+    let (n, njnt) = (js.len(), mm.njnt as usize);
+    let jbody = arr(mm.jnt_bodyid, njnt);
+    let chain_bodies: Vec<usize> = js.iter().map(|&j| jbody[j] as usize).collect();
+    let (qpos0, qadr, dadr) = (
+        arr(mm.qpos0, n),
+        arr(mm.jnt_qposadr, njnt),
+        arr(mm.jnt_dofadr, njnt),
+    );
+    let ChainParts {
+        joints,
+        links,
+        warnings,
+        locked,
+        bodies: merged,
+    } = parts;
     let last_body = chain_bodies[n - 1];
     let last_joint_pos =
         Vector3::from_column_slice(&arr(mm.jnt_pos, 3 * njnt)[3 * js[n - 1]..3 * js[n - 1] + 3]);
@@ -957,8 +1073,7 @@ fn chain_of(
         contacts,
         from_urdf: false,
     };
-    drop(data);
-    Ok((chain, prep))
+    (chain, prep)
 }
 
 impl Prepared {
