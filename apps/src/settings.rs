@@ -88,7 +88,7 @@ fn serve<const N: usize>(
         .server_builder()
         .create()
         .map_err(|e| DeploymentError::iox(format!("settings server of {dep:?}"), e))?;
-    let changes_svc = deployment::pubsub::<SettingsChange>(&node, dep, Role::SettingsChanges)?;
+    let changes_svc = deployment::pubsub::<SettingsChange>(&node, dep)?;
     let changes = changes_svc
         .publisher_builder()
         .create()

@@ -686,6 +686,9 @@ impl<const N: usize> Controller<N> {
                 let found = *f.found()?;
                 let n_bar = f.handover_n();
                 self.finder = None;
+                if found.unmeasured > 0 {
+                    self.pending_flags |= flags::SCALE_UNMEASURED;
+                }
                 self.commissioned = Some(found);
                 self.scale = Some(found.scale);
                 self.part.set_scale(&found.scale);

@@ -83,6 +83,8 @@ pub struct Commissioning {
     pub cycles: u64,
     /// diag M̄ of the first closed-loop cycle (empty until one is seen).
     pub scale: Vec<f64>,
+    /// That cycle said some joint never answered its probes ([`flags::SCALE_UNMEASURED`]).
+    pub unmeasured: bool,
 }
 
 /// The log of a run.
@@ -200,12 +202,16 @@ impl EventLog {
                 c.end_k = k;
                 c.cycles += 1;
             }
-            Some(c) if !on && c.scale.is_empty() => c.scale = diag(),
+            Some(c) if !on && c.scale.is_empty() => {
+                c.scale = diag();
+                c.unmeasured = fl & flags::SCALE_UNMEASURED != 0;
+            }
             _ if on => self.commissioning.push(Commissioning {
                 start_k: k,
                 end_k: k,
                 cycles: 1,
                 scale: Vec::new(),
+                unmeasured: false,
             }),
             _ => {}
         }

@@ -346,8 +346,19 @@ fn changes_txt(o: &mut String, s: &Summary) {
 /// Each commissioning phase and the M̄ it closed the loop with.
 fn commissioning_txt(o: &mut String, ev: &crate::events::EventLog) {
     for c in &ev.commissioning {
-        let scale: Vec<String> = c.scale.iter().map(|v| format!("{v:.4}")).collect();
-        let _ = writeln!(
+        // four decimals, or three figures where that would print a light joint as 0.0000
+        let scale: Vec<String> = c
+            .scale
+            .iter()
+            .map(|v| {
+                if *v == 0.0 || v.abs() >= 1e-3 || !v.is_finite() {
+                    format!("{v:.4}")
+                } else {
+                    format!("{v:.2e}")
+                }
+            })
+            .collect();
+        let _ = write!(
             o,
             "\ncommissioning (the controller finds each joint's inertia scale before it closes the loop)\n  \
              k = {} .. {} ({} cycles of coded torque probes and a gravity hold); closed the loop with diag M̄ = {}",
@@ -358,6 +369,17 @@ fn commissioning_txt(o: &mut String, ev: &crate::events::EventLog) {
                 "(not closed)".to_string()
             } else {
                 scale.join(" / ")
+            }
+        );
+        let _ = writeln!(
+            o,
+            "{}",
+            if c.unmeasured {
+                "\n  NOT MEASURED: some joint never answered a probe within the bound on its \
+                 response (sensor noise swamps it), so its scale is only the probe's lower bound \
+                 and the arm may not follow; give the scale with `initial_m`"
+            } else {
+                ""
             }
         );
     }
@@ -535,6 +557,28 @@ pub fn metric_names() -> &'static [&'static str] {
 mod tests {
     use super::*;
     use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+
+    #[test]
+    fn commissioning_says_when_a_scale_was_not_measured_and_prints_light_joints_in_figures() {
+        let mut ev = crate::events::EventLog::default();
+        ev.commissioning.push(crate::events::Commissioning {
+            start_k: 0,
+            end_k: 23,
+            cycles: 24,
+            scale: vec![3.5559, 0.00042],
+            unmeasured: false,
+        });
+        let mut o = String::new();
+        commissioning_txt(&mut o, &ev);
+        assert!(o.contains("k = 0 .. 23 (24 cycles"), "{o}");
+        assert!(o.ends_with("diag M̄ = 3.5559 / 4.20e-4\n"), "{o}");
+        assert!(!o.contains("NOT MEASURED"), "{o}");
+        ev.commissioning[0].unmeasured = true;
+        let mut o = String::new();
+        commissioning_txt(&mut o, &ev);
+        assert!(o.contains("\n  NOT MEASURED: "), "{o}");
+        assert!(o.contains("`initial_m`"), "{o}");
+    }
 
     #[test]
     fn the_tracking_text_counts_the_cycles_m_bar_was_identified_in_full() {

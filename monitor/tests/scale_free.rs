@@ -167,3 +167,64 @@ fn commissioning_closes_the_loop_with_the_arms_own_inertia() {
     // does not dwarf (the xArm7's wrist: 12 % heavier than it is, seven arms × three scales).
     assert!(worst.0 < 0.15, "{worst:?}");
 }
+
+#[test]
+fn a_scale_the_probes_cannot_measure_is_flagged_and_logged_not_taken_for_an_inertia() {
+    // The paper's payload scenario with the hp30 preset on q̇ as well: differenced, that noise
+    // is about 100 rad/s² a sample, so no probe within the finder's response bound is measured
+    // in its blocks. The same scenario with q̇ noise-free measures both joints.
+    let path = scenarios().join("paper-payload-hp30.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    for (qd_noise, want) in [(false, false), (true, true)] {
+        // the whole 8 s: the noise's RMS is set from the reference over the run's duration
+        let mut file = monitor::scenario::Scenario::parse(&text, &path).unwrap();
+        if qd_noise {
+            file.plant.noise.qd = file.plant.noise.q.clone();
+        }
+        let p = monitor::scenario::prepare_parsed(&path, file).unwrap();
+        let r = monitor::study::lockstep::run(&p);
+        let closed = r
+            .rows
+            .iter()
+            .find(|r| r.flags & protocol::flags::COMMISSIONING == 0)
+            .expect("the loop closes");
+        let flagged = closed.flags & protocol::flags::SCALE_UNMEASURED != 0;
+        assert_eq!(
+            flagged, want,
+            "q̇ noise {qd_noise}: flags {:#x}",
+            closed.flags
+        );
+        // only that cycle says so
+        let all = r
+            .rows
+            .iter()
+            .filter(|r| r.flags & protocol::flags::SCALE_UNMEASURED != 0)
+            .count();
+        assert_eq!(all, want as usize, "q̇ noise {qd_noise}");
+        let log = monitor::events::EventLog::of_rows(&r.rows);
+        assert_eq!(log.commissioning.len(), 1);
+        assert_eq!(log.commissioning[0].unmeasured, want, "q̇ noise {qd_noise}");
+        if !qd_noise {
+            continue;
+        }
+        // What the report tells the user to do works: with the scale given, the same run tracks
+        // (tdc's `initial_m`); without it the arm does not follow.
+        let max_e = |rows: &[monitor::signals::SignalRow]| {
+            rows.iter()
+                .filter(|r| r.t >= 0.5)
+                .flat_map(|r| (0..r.joints).map(move |j| (r.q[j] - r.q_ref[j]).abs()))
+                .fold(0.0_f64, f64::max)
+        };
+        let mut file = monitor::scenario::Scenario::parse(&text, &path).unwrap();
+        file.plant.noise.qd = file.plant.noise.q.clone();
+        file.controller.law.initial_m = Some(vec![3.0, 0.2]);
+        let given =
+            monitor::study::lockstep::run(&monitor::scenario::prepare_parsed(&path, file).unwrap());
+        let (unmeasured, with_scale) = (max_e(&r.rows), max_e(&given.rows));
+        eprintln!(
+            "hp30 on q̇: max |e| {unmeasured:.4} rad unmeasured, {with_scale:.4} with initial_m"
+        );
+        assert!(unmeasured > 0.5, "{unmeasured}");
+        assert!(with_scale < 0.01, "{with_scale}");
+    }
+}

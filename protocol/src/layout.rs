@@ -166,6 +166,7 @@ pub fn flag_list() -> Vec<(&'static str, u32)> {
         ("M_HELD", M_HELD),
         ("SETTINGS_CHANGE", SETTINGS_CHANGE),
         ("COMMISSIONING", COMMISSIONING),
+        ("SCALE_UNMEASURED", SCALE_UNMEASURED),
         ("NO_TELEMETRY", NO_TELEMETRY),
     ]
 }

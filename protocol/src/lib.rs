@@ -103,6 +103,10 @@ pub mod flags {
     /// Controller: commissioning, the loop not closed yet: the command is the scale finder's
     /// hold and probe (`controller::commission`), not the law's.
     pub const COMMISSIONING: u32 = 1 << 19;
+    /// Controller, on the first command after commissioning: some joint did not answer its
+    /// probes within the finder's blocks (sensor noise swamped every probe it could safely
+    /// apply), so its scale is only the lower bound the largest probe left: set `initial_m`.
+    pub const SCALE_UNMEASURED: u32 = 1 << 20;
     /// Controller: the raw solve was non-finite; previous estimate kept.
     pub const NON_FINITE_SOLVE: u32 = 1 << 11;
     /// Controller: the bounded increase step clipped at least one parameter this cycle.

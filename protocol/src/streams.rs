@@ -5,8 +5,8 @@
 //! it, the monitor its channels, schemas and sequence checks; `clients/python/ramp.py` is tested
 //! against it (and against [`crate::layout`]) field by field.
 //!
-//! Adding a stream is this declaration (and its message type in this crate), its producer
-//! and its consumer: docs/design.md §11 lists the files.
+//! Adding a stream is this declaration with its [`OnStream`] line (and its message type in this
+//! crate), its producer and its consumer: docs/design.md §11 lists the files.
 
 /// One stream of a deployment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -23,6 +23,18 @@ pub struct Stream {
     pub topic: &'static str,
     /// That channel's protobuf message (`proto/ramp.proto`), which is its schema name.
     pub schema: &'static str,
+    /// The most messages a subscriber may keep queued (the service's
+    /// `subscriber_max_buffer_size`; each subscriber picks its own depth up to it).
+    pub buffer: usize,
+}
+
+/// The subscriber buffer a cycle stream allows: a second of cycles.
+pub const CYCLE_BUFFER: usize = 1024;
+
+/// A message type that travels on one declared stream: the type names its stream, so a port
+/// is opened by type alone (`transport::deployment::pubsub::<Sample>`).
+pub trait OnStream {
+    const STREAM: Stream;
 }
 
 /// plant → controller, monitor: what the plant measured at t_k.
@@ -33,6 +45,7 @@ pub const SAMPLES: Stream = Stream {
     to: &["controller", "monitor"],
     topic: "/ramp/samples",
     schema: "ramp.Sample",
+    buffer: CYCLE_BUFFER,
 };
 
 /// controller → plant, monitor: the torque for sample k.
@@ -43,6 +56,7 @@ pub const COMMANDS: Stream = Stream {
     to: &["plant", "monitor"],
     topic: "/ramp/commands",
     schema: "ramp.Command",
+    buffer: CYCLE_BUFFER,
 };
 
 /// controller → monitor: what the controller computed for sample k.
@@ -53,6 +67,7 @@ pub const TELEMETRY: Stream = Stream {
     to: &["monitor"],
     topic: "/ramp/telemetry",
     schema: "ramp.Telemetry",
+    buffer: CYCLE_BUFFER,
 };
 
 /// plant → monitor: the simulated state and model at t_k, and when command k arrived.
@@ -63,6 +78,7 @@ pub const TRUTH: Stream = Stream {
     to: &["monitor"],
     topic: "/ramp/truth",
     schema: "ramp.Truth",
+    buffer: CYCLE_BUFFER,
 };
 
 /// controller → monitor: each settings change as installed (its k and TOML).
@@ -73,6 +89,9 @@ pub const SETTINGS_CHANGES: Stream = Stream {
     to: &["monitor"],
     topic: "/ramp/settings_changes",
     schema: "ramp.SettingsChange",
+    // a change is 4 KiB and a person or a timeline makes a few a second at most, so a monitor
+    // that looks every 5 ms never loses one
+    buffer: 16,
 };
 
 /// The four streams of every cycle, in the order of a joined cycle's slots and of the
@@ -81,6 +100,22 @@ pub const CYCLE: [Stream; 4] = [SAMPLES, COMMANDS, TELEMETRY, TRUTH];
 
 /// Every stream.
 pub const ALL: [Stream; 5] = [SAMPLES, COMMANDS, TELEMETRY, TRUTH, SETTINGS_CHANGES];
+
+impl OnStream for crate::Sample {
+    const STREAM: Stream = SAMPLES;
+}
+impl OnStream for crate::Command {
+    const STREAM: Stream = COMMANDS;
+}
+impl OnStream for crate::Telemetry {
+    const STREAM: Stream = TELEMETRY;
+}
+impl OnStream for crate::Truth {
+    const STREAM: Stream = TRUTH;
+}
+impl OnStream for crate::SettingsChange {
+    const STREAM: Stream = SETTINGS_CHANGES;
+}
 
 #[cfg(test)]
 mod tests {
@@ -96,7 +131,17 @@ mod tests {
             assert_eq!(s.topic, format!("/ramp/{}", s.name));
             assert_eq!(s.schema, format!("ramp.{}", s.message));
             assert!(ALL[..i].iter().all(|o| o.name != s.name));
+            assert!(s.buffer >= 1);
         }
+        // each message type names its own declaration
+        let typed = [
+            <crate::Sample as OnStream>::STREAM,
+            <crate::Command as OnStream>::STREAM,
+            <crate::Telemetry as OnStream>::STREAM,
+            <crate::Truth as OnStream>::STREAM,
+            <crate::SettingsChange as OnStream>::STREAM,
+        ];
+        assert_eq!(typed, ALL);
     }
 
     /// `("name", Class)` pairs and `("field", ...)` names as ramp.py writes them.

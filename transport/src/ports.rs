@@ -88,9 +88,9 @@ impl PlantPorts {
     /// files (owner-only).
     pub fn open(dep: &str) -> Result<Self, DeploymentError> {
         let node = deployment::node(dep, "plant")?;
-        let samples = deployment::pubsub::<Sample>(&node, dep, Role::Samples)?;
-        let truth = deployment::pubsub::<Truth>(&node, dep, Role::Truth)?;
-        let commands = deployment::pubsub::<Command>(&node, dep, Role::Commands)?;
+        let samples = deployment::pubsub::<Sample>(&node, dep)?;
+        let truth = deployment::pubsub::<Truth>(&node, dep)?;
+        let commands = deployment::pubsub::<Command>(&node, dep)?;
         let sample_ready = deployment::event(&node, dep, Role::SampleReady)?;
         let command_ready = deployment::event(&node, dep, Role::CommandReady)?;
         let ports = Self {
@@ -151,9 +151,9 @@ impl ControllerPorts {
     /// secures the deployment's files.
     pub fn open(dep: &str) -> Result<Self, DeploymentError> {
         let node = deployment::node(dep, "controller")?;
-        let samples = deployment::pubsub::<Sample>(&node, dep, Role::Samples)?;
-        let commands = deployment::pubsub::<Command>(&node, dep, Role::Commands)?;
-        let telemetry = deployment::pubsub::<Telemetry>(&node, dep, Role::Telemetry)?;
+        let samples = deployment::pubsub::<Sample>(&node, dep)?;
+        let commands = deployment::pubsub::<Command>(&node, dep)?;
+        let telemetry = deployment::pubsub::<Telemetry>(&node, dep)?;
         let sample_ready = deployment::event(&node, dep, Role::SampleReady)?;
         let command_ready = deployment::event(&node, dep, Role::CommandReady)?;
         let ports = Self {
@@ -225,11 +225,11 @@ impl MonitorPorts {
     /// Opens a monitor node and its subscribers in `dep`, then secures the deployment's files.
     pub fn open(dep: &str) -> Result<Self, DeploymentError> {
         let node = deployment::node(dep, "monitor")?;
-        let s = deployment::pubsub::<Sample>(&node, dep, Role::Samples)?;
-        let c = deployment::pubsub::<Command>(&node, dep, Role::Commands)?;
-        let t = deployment::pubsub::<Telemetry>(&node, dep, Role::Telemetry)?;
-        let g = deployment::pubsub::<Truth>(&node, dep, Role::Truth)?;
-        let x = deployment::pubsub::<SettingsChange>(&node, dep, Role::SettingsChanges)?;
+        let s = deployment::pubsub::<Sample>(&node, dep)?;
+        let c = deployment::pubsub::<Command>(&node, dep)?;
+        let t = deployment::pubsub::<Telemetry>(&node, dep)?;
+        let g = deployment::pubsub::<Truth>(&node, dep)?;
+        let x = deployment::pubsub::<SettingsChange>(&node, dep)?;
         fn sub_of<T: std::fmt::Debug + ZeroCopySend>(
             dep: &str,
             svc: &PubSub<T>,
@@ -250,7 +250,7 @@ impl MonitorPorts {
                 dep,
                 &x,
                 "settings change subscriber",
-                deployment::SETTINGS_CHANGE_BUFFER,
+                protocol::streams::SETTINGS_CHANGES.buffer,
             )?,
             _services: (s, c, t, g, x),
             _node: node,

@@ -23,7 +23,6 @@
 
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
-use protocol::streams;
 use std::path::PathBuf;
 
 mod census;
@@ -52,33 +51,21 @@ pub const RUNTIME_DIR_ENV: &str = "RAMP_RUNTIME_DIR";
 /// Name of the token file in a deployment directory (it stays, as the lock file
 /// [`LOCK_FILE`] does).
 pub const TOKEN_FILE: &str = "token";
-/// Subscriber buffer of every stream (a second of samples), and most subscribers per stream.
-pub const SUBSCRIBER_BUFFER: usize = 1024;
+/// Subscriber buffer of a cycle stream (a second of samples; each stream declares its own in
+/// [`protocol::streams`]), and most subscribers per stream.
+pub const SUBSCRIBER_BUFFER: usize = protocol::streams::CYCLE_BUFFER;
 pub const MAX_SUBSCRIBERS: usize = 8;
-/// Settings changes a subscriber keeps queued: a change is 4 KiB and a person or a timeline
-/// makes a few a second at most, so a monitor that looks every 5 ms never loses one.
-pub const SETTINGS_CHANGE_BUFFER: usize = 16;
 /// The deployment's iceoryx2 config file, in its root directory.
 pub const CONFIG_FILE: &str = "iceoryx2.toml";
 
-/// The services of one deployment, by role: the streams of [`protocol::streams`], the two
-/// request services and the two wake-up events.
+/// The services of one deployment that are not streams: the two request services and the two
+/// wake-up events. (A stream's service is named by its declaration in [`protocol::streams`].)
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {
-    /// plant → controller, monitor: [`crate::Sample`].
-    Samples,
-    /// controller → plant, monitor: [`crate::Command`].
-    Commands,
-    /// controller → monitor: [`crate::Telemetry`].
-    Telemetry,
-    /// plant → monitor: [`crate::Truth`].
-    Truth,
     /// CLI / launcher → plant: [`crate::ParamRequest`] / [`crate::ParamResponse`].
     Params,
     /// CLI / launcher → controller: [`crate::SettingsRequest`] / [`crate::SettingsResponse`].
     Settings,
-    /// controller → monitor: [`crate::SettingsChange`], each settings change as installed.
-    SettingsChanges,
     /// Event: the plant published a sample.
     SampleReady,
     /// Event: the controller published a command.
@@ -88,13 +75,8 @@ pub enum Role {
 impl Role {
     pub const fn suffix(self) -> &'static str {
         match self {
-            Role::Samples => streams::SAMPLES.name,
-            Role::Commands => streams::COMMANDS.name,
-            Role::Telemetry => streams::TELEMETRY.name,
-            Role::Truth => streams::TRUTH.name,
             Role::Params => "params",
             Role::Settings => "settings",
-            Role::SettingsChanges => streams::SETTINGS_CHANGES.name,
             Role::SampleReady => "sample_ready",
             Role::CommandReady => "command_ready",
         }
@@ -188,7 +170,19 @@ pub fn prefix(name: &str) -> Result<String, DeploymentError> {
 
 /// The service name of `role` in deployment `name`.
 pub fn service_name(name: &str, role: Role) -> Result<ServiceName, DeploymentError> {
-    let s = format!("ramp/{name}/{}", role.suffix());
+    named(name, role.suffix())
+}
+
+/// The service name of a stream in deployment `name`.
+pub fn stream_service_name(
+    name: &str,
+    stream: &protocol::streams::Stream,
+) -> Result<ServiceName, DeploymentError> {
+    named(name, stream.name)
+}
+
+fn named(name: &str, last: &str) -> Result<ServiceName, DeploymentError> {
+    let s = format!("ramp/{name}/{last}");
     ServiceName::new(&s).map_err(|e| DeploymentError::iox(format!("service name {s:?}"), e))
 }
 

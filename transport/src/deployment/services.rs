@@ -7,6 +7,7 @@ use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
 #[allow(unused_imports)]
 use iceoryx2::prelude::*;
+use protocol::streams::{OnStream, Stream};
 #[allow(unused_imports)]
 use std::os::unix::fs::{DirBuilderExt, MetadataExt, OpenOptionsExt, PermissionsExt};
 #[allow(unused_imports)]
@@ -18,37 +19,37 @@ pub type PubSub<T> =
 /// An event service of a deployment.
 pub type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
-/// Opens (or creates) the publish-subscribe service of `role` with the one QoS every process
-/// uses: a second of subscriber buffer, and safe overflow, so a subscriber that lags (the
-/// monitor) loses its oldest samples, not the newest. (What keeps a slow or dead subscriber from
-/// blocking the loop is iceoryx2 0.10 itself: without safe overflow a full subscriber makes
-/// `send` return `UnableToDeliver` for it, the others still get the sample; a run with safe
-/// overflow off passed the monitor-SIGKILL test with a longest miss run of 2.)
-pub fn pubsub<T: std::fmt::Debug + ZeroCopySend>(
+/// Opens (or creates) the publish-subscribe service of message type `T`'s stream (its
+/// [`OnStream`] declaration) with the one QoS every process uses: the declared subscriber
+/// buffer, and safe overflow, so a subscriber that lags (the monitor) loses its oldest samples,
+/// not the newest. (What keeps a slow or dead subscriber from blocking the loop is iceoryx2
+/// 0.10 itself: without safe overflow a full subscriber makes `send` return `UnableToDeliver`
+/// for it, the others still get the sample; a run with safe overflow off passed the
+/// monitor-SIGKILL test with a longest miss run of 2.)
+pub fn pubsub<T: std::fmt::Debug + ZeroCopySend + OnStream>(
     node: &Node<ipc::Service>,
     dep: &str,
-    role: Role,
 ) -> Result<PubSub<T>, DeploymentError> {
-    // the settings changes are 4 KiB each and rare: a second of them is never needed
-    let buffer = match role {
-        Role::SettingsChanges => SETTINGS_CHANGE_BUFFER,
-        _ => SUBSCRIBER_BUFFER,
-    };
-    let name = service_name(dep, role)?;
+    pubsub_on::<T>(node, dep, &T::STREAM)
+}
+
+/// [`pubsub`] on a stream named by its declaration, for a message type that travels on more
+/// than one (the benches' ping and pong).
+pub fn pubsub_on<T: std::fmt::Debug + ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    dep: &str,
+    stream: &Stream,
+) -> Result<PubSub<T>, DeploymentError> {
+    let name = stream_service_name(dep, stream)?;
     retry_in_creation(|| {
         node.service_builder(&name)
             .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(buffer)
+            .subscriber_max_buffer_size(stream.buffer)
             .enable_safe_overflow(true)
             .max_subscribers(MAX_SUBSCRIBERS)
             .open_or_create()
     })
-    .map_err(|e| {
-        DeploymentError::iox(
-            format!("{} service of deployment {dep:?}", role.suffix()),
-            e,
-        )
-    })
+    .map_err(|e| DeploymentError::iox(format!("{} service of deployment {dep:?}", stream.name), e))
 }
 
 /// Runs `f` (an `open_or_create`) again while iceoryx2 says another process is still creating

@@ -11,7 +11,61 @@ use rt::{self, RtConfig};
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-use transport::deployment::{self, Role};
+use transport::deployment::{self, Event, PubSub, Role};
+use transport::ports::{Pub, Sub};
+
+/// Which end of the ping-pong a process is.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Side {
+    /// Publishes pings on the samples service, hears pongs on the commands service.
+    Pinger,
+    /// Hears pings, answers pongs.
+    Peer,
+}
+
+/// One end's ports of the ping-pong, on the deployment's samples and commands services (as
+/// [`BenchPing`]s) and its two events. Fields drop in order: ports, then services, then the node.
+struct BenchPorts {
+    publ: Pub<BenchPing>,
+    sub: Sub<BenchPing>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    ping: PubSub<BenchPing>,
+    pong: PubSub<BenchPing>,
+    _events: (Event, Event),
+    _node: Node<ipc::Service>,
+}
+
+impl BenchPorts {
+    fn open(dep: &str, side: Side) -> Result<Self> {
+        use protocol::streams::{COMMANDS, SAMPLES};
+        let name = if side == Side::Peer {
+            "bench-peer"
+        } else {
+            "bench"
+        };
+        let node = deployment::node(dep, name)?;
+        let ping = deployment::pubsub_on::<BenchPing>(&node, dep, &SAMPLES)?;
+        let pong = deployment::pubsub_on::<BenchPing>(&node, dep, &COMMANDS)?;
+        let sample_ready = deployment::event(&node, dep, Role::SampleReady)?;
+        let command_ready = deployment::event(&node, dep, Role::CommandReady)?;
+        let (out, inn, ev_out, ev_in) = match side {
+            Side::Pinger => (&ping, &pong, &sample_ready, &command_ready),
+            Side::Peer => (&pong, &ping, &command_ready, &sample_ready),
+        };
+        let e = |e: &dyn std::fmt::Debug| anyhow!("{e:?}");
+        Ok(Self {
+            publ: out.publisher_builder().create().map_err(|x| e(&x))?,
+            sub: inn.subscriber_builder().create().map_err(|x| e(&x))?,
+            notifier: ev_out.notifier_builder().create().map_err(|x| e(&x))?,
+            listener: ev_in.listener_builder().create().map_err(|x| e(&x))?,
+            ping,
+            pong,
+            _events: (sample_ready, command_ready),
+            _node: node,
+        })
+    }
+}
 
 /// The peer of the ping-pong (a separate process): echoes every ping.
 pub fn peer(mode: &str, dep: &str, sock: Option<PathBuf>, cycles: u64) -> Result<()> {
@@ -33,27 +87,14 @@ pub fn peer(mode: &str, dep: &str, sock: Option<PathBuf>, cycles: u64) -> Result
             Ok(())
         }
         "iox-poll" | "iox-event" => {
-            let node = deployment::node(dep, "bench-peer")?;
-            let ping = deployment::pubsub::<BenchPing>(&node, dep, Role::Samples)?;
-            let pong = deployment::pubsub::<BenchPing>(&node, dep, Role::Commands)?;
-            let ev_in = deployment::event(&node, dep, Role::SampleReady)?;
-            let ev_out = deployment::event(&node, dep, Role::CommandReady)?;
-            let sub = ping
-                .subscriber_builder()
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            let publ = pong
-                .publisher_builder()
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            let listener = ev_in
-                .listener_builder()
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            let notifier = ev_out
-                .notifier_builder()
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
+            let ports = BenchPorts::open(dep, Side::Peer)?;
+            let BenchPorts {
+                publ,
+                sub,
+                notifier,
+                listener,
+                ..
+            } = &ports;
             let until = rt::now_ns() + cycles * PERIOD_NS + 10_000_000_000;
             let mut done = 0;
             while done < cycles && rt::now_ns() < until {
@@ -150,27 +191,14 @@ fn iox_ping_pong(
     h: &mut Histogram<u64>,
 ) -> Result<()> {
     let dep = format!("bench{}", std::process::id());
-    let node = deployment::node(&dep, "bench")?;
-    let ping = deployment::pubsub::<BenchPing>(&node, &dep, Role::Samples)?;
-    let pong = deployment::pubsub::<BenchPing>(&node, &dep, Role::Commands)?;
-    let ev_out = deployment::event(&node, &dep, Role::SampleReady)?;
-    let ev_in = deployment::event(&node, &dep, Role::CommandReady)?;
-    let publ = ping
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let sub = pong
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let notifier = ev_out
-        .notifier_builder()
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let listener = ev_in
-        .listener_builder()
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
+    let ports = BenchPorts::open(&dep, Side::Pinger)?;
+    let BenchPorts {
+        publ,
+        sub,
+        notifier,
+        listener,
+        ..
+    } = &ports;
     let mut child = std::process::Command::new(exe)
         .args([
             "bench-peer",
@@ -183,8 +211,8 @@ fn iox_ping_pong(
         ])
         .spawn()?;
     let t_wait = rt::now_ns() + 5_000_000_000;
-    while (ping.dynamic_config().number_of_subscribers() < 1
-        || pong.dynamic_config().number_of_publishers() < 1)
+    while (ports.ping.dynamic_config().number_of_subscribers() < 1
+        || ports.pong.dynamic_config().number_of_publishers() < 1)
         && rt::now_ns() < t_wait
     {
         std::thread::sleep(Duration::from_millis(5));
@@ -226,9 +254,7 @@ fn iox_ping_pong(
         }
     }
     let _ = child.wait();
-    drop((
-        publ, sub, notifier, listener, ping, pong, ev_in, ev_out, node,
-    ));
+    drop(ports);
     let _ = deployment::remove_if_idle(&dep);
     Ok(())
 }
