@@ -341,18 +341,22 @@ fn the_command_check_reads_flags_and_stops_at_comments() {
 fn prose_lines(md: &str) -> Vec<String> {
     let mut out = Vec::new();
     let mut in_block = false;
+    // A code span may run over a line break inside its paragraph (`monitor⏎sim`).
+    let mut code = false;
     for line in md.lines() {
         if line.trim_start().starts_with("```") {
             in_block = !in_block;
+            code = false;
             out.push(String::new());
             continue;
         }
-        if in_block {
+        if in_block || line.trim().is_empty() {
+            code = false;
             out.push(String::new());
             continue;
         }
         let mut text = String::new();
-        let (mut code, mut target) = (false, 0usize);
+        let mut target = 0usize;
         let mut prev = ' ';
         for c in line.chars() {
             match c {
