@@ -3,7 +3,8 @@
 //! use: the controller's `Observation` has one of its own, the schemes' shared pieces are in
 //! `scheme::shared`). A new `use crate::…` that closes a circle fails here, not in a review.
 //! Test modules (`#[cfg(test)] mod tests`, at the end of a file) are left out: a test may use
-//! anything.
+//! anything. And no function outside the tests is over 120 lines: a longer one is steps that
+//! want names.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -246,4 +247,101 @@ fn the_check_sees_a_circle_and_grouped_imports() {
     .collect();
     assert_eq!(circle(&g, "a").unwrap(), ["a", "b", "c", "a"]);
     assert!(circle(&g, "d").is_none());
+}
+
+/// The functions of `text` longer than `max` lines, as (line, name, lines): from the line of
+/// `fn` to the closing brace at its indentation (rustfmt's layout), test modules left out.
+fn long_functions(text: &str, max: usize) -> Vec<(usize, String, usize)> {
+    let text = without_test_modules(text);
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        let t = l.trim_start();
+        let sig = [
+            "pub ",
+            "pub(crate) ",
+            "pub(super) ",
+            "const ",
+            "unsafe ",
+            "async ",
+        ]
+        .iter()
+        .fold(t, |s, p| s.strip_prefix(p).unwrap_or(s));
+        let Some(name) = sig.strip_prefix("fn ") else {
+            continue;
+        };
+        let name: String = name
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect();
+        let indent = &l[..l.len() - t.len()];
+        // a declaration without a body (a trait's) ends in `;` before any `{`
+        let head_end = lines[i..]
+            .iter()
+            .position(|h| h.contains('{') || h.trim_end().ends_with(';'));
+        if head_end.is_some_and(|e| !lines[i + e].contains('{')) {
+            continue;
+        }
+        if lines[i].trim_end().ends_with('}') {
+            continue; // a one-line body
+        }
+        let close = format!("{indent}}}");
+        if let Some(e) = lines[i + 1..].iter().position(|c| c.trim_end() == close) {
+            let n = e + 2;
+            if n > max {
+                out.push((i + 1, name, n));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn no_function_outside_the_tests_is_over_120_lines() {
+    let root = e2e::repo_root();
+    let mut long = Vec::new();
+    let mut files = 0;
+    for c in CRATES {
+        let mut fs = Vec::new();
+        sources(&root.join(c).join("src"), &mut fs);
+        // a bin/ directory too: the process shells are code like any other
+        let bin = root.join(c).join("src/bin");
+        if bin.is_dir() {
+            sources(&bin, &mut fs);
+        }
+        for f in fs {
+            // a module file that is a test module of its parent (`estimator/tests.rs`)
+            if f.file_stem().is_some_and(|s| s == "tests") {
+                continue;
+            }
+            files += 1;
+            let text = std::fs::read_to_string(&f).unwrap();
+            for (line, name, n) in long_functions(&text, 120) {
+                long.push(format!("{}:{line}: fn {name}: {n} lines", f.display()));
+            }
+        }
+    }
+    assert!(files > 100, "the check read {files} files");
+    assert!(long.is_empty(), "{long:#?}");
+}
+
+#[test]
+fn the_length_check_counts_a_body_and_skips_declarations_and_tests() {
+    let body = |n: usize| "    let x = 1;\n".repeat(n);
+    let f = format!("pub fn big(a: u8) -> u8 {{\n{}}}\n", body(119));
+    assert_eq!(long_functions(&f, 120), vec![(1, "big".to_string(), 121)]);
+    let ok = format!("fn fits() {{\n{}}}\n", body(118));
+    assert!(long_functions(&ok, 120).is_empty());
+    let nested = format!(
+        "impl A {{\n    fn m(&self) {{\n    {}    }}\n}}\n",
+        body(130)
+    );
+    assert_eq!(long_functions(&nested, 120)[0].1, "m");
+    let decl = format!("trait T {{\n    fn d(&self);\n{}}}\n", body(130));
+    assert!(long_functions(&decl, 120).is_empty());
+    let test = format!(
+        "#[cfg(test)]\nmod tests {{\n    fn t() {{\n{}    }}\n}}\n",
+        body(130)
+    );
+    assert!(long_functions(&test, 120).is_empty());
 }
