@@ -126,6 +126,12 @@ fn a_switch_to_tdc_or_adrc_and_back_starts_from_the_inertia_in_force() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
+/// The first row of the closed loop: commissioning over.
+fn first_closed(rows: &[monitor::signals::SignalRow]) -> Option<&monitor::signals::SignalRow> {
+    rows.iter()
+        .find(|r| r.flags & protocol::flags::COMMISSIONING == 0)
+}
+
 #[test]
 fn commissioning_closes_the_loop_with_the_arms_own_inertia() {
     // The independent expectation: the plant's true M(q) at the cycle the loop closes.
@@ -144,10 +150,7 @@ fn commissioning_closes_the_loop_with_the_arms_own_inertia() {
             file.duration_s = 0.3;
             let p = monitor::scenario::prepare_parsed(&path, file).unwrap();
             let r = monitor::study::lockstep::run(&p);
-            let closed = r
-                .rows
-                .iter()
-                .find(|r| r.flags & protocol::flags::COMMISSIONING == 0)
+            let closed = first_closed(&r.rows)
                 .unwrap_or_else(|| panic!("{arm} s = {s}: never closed the loop"));
             let n = closed.joints;
             for j in 0..n {
@@ -183,11 +186,7 @@ fn a_scale_the_probes_cannot_measure_is_flagged_and_logged_not_taken_for_an_iner
         }
         let p = monitor::scenario::prepare_parsed(&path, file).unwrap();
         let r = monitor::study::lockstep::run(&p);
-        let closed = r
-            .rows
-            .iter()
-            .find(|r| r.flags & protocol::flags::COMMISSIONING == 0)
-            .expect("the loop closes");
+        let closed = first_closed(&r.rows).expect("the loop closes");
         let flagged = closed.flags & protocol::flags::SCALE_UNMEASURED != 0;
         assert_eq!(
             flagged, want,
