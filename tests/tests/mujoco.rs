@@ -322,11 +322,12 @@ fn the_controller_tracks_the_menagerie_arms_in_mujoco_with_its_defaults() {
 }
 
 /// The Menagerie Panda live as three processes, with a 2 kg payload sent to the running plant
-/// at 1.5 s: the plant's step time is a histogram of the report; every row before the change
-/// (and before any deadline miss) is the lockstep's, every column to the printed digit; the
-/// change is acknowledged with its k and tracked through; the replay of the recording gives
-/// every command again. A run with a deadline miss before 1000 clean rows is retried (8 tries),
-/// and the test fails when none gets them.
+/// at 1.5 s: the change is acknowledged with its k and tracked through; the plant's step time
+/// is a histogram of the report, one step for each cycle a command arrived; every row, every
+/// column to the printed digit, is the lockstep's that follows the run (`monitor sim --as-run`:
+/// its misses, the change at its k), misses or not; the replay of the recording gives every
+/// command again. A run without a miss is also the plain lockstep's up to the change, and
+/// tracks within 0.005 rad as the lockstep does, checked when one of 3 tries has none.
 #[cfg(feature = "mujoco")]
 #[test]
 fn the_menagerie_panda_runs_live_in_mujoco_as_in_lockstep() {
@@ -358,8 +359,23 @@ fn the_menagerie_panda_runs_live_in_mujoco_as_in_lockstep() {
     );
     let b = e2e::signal_rows(&dir.join("sim"));
     assert_eq!(b.len(), 3000);
-    let mut tries = Vec::new();
-    for attempt in 0..8 {
+    // tracked through the payload: the worst error after the change, in lockstep (a live run
+    // with misses applied stale torques; it is held to the figure when it has none)
+    let worst_max = |d: &std::path::Path| {
+        e2e::summary(d)["tracking"]["overall"]["max"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .fold(0.0, f64::max)
+    };
+    let lockstep_max = worst_max(&dir.join("sim"));
+    assert!(
+        lockstep_max < 0.005,
+        "max |e| {lockstep_max} through the payload"
+    );
+    let mut misses_seen = Vec::new();
+    for attempt in 0..3 {
         let live_dir = dir.join(format!("live{attempt}"));
         let live = Command::new(bin("monitor"))
             .args(["run", "--no-plots"])
@@ -372,8 +388,6 @@ fn the_menagerie_panda_runs_live_in_mujoco_as_in_lockstep() {
             "{}",
             String::from_utf8_lossy(&live.stderr)
         );
-        let a = e2e::signal_rows(&live_dir);
-        assert_eq!(a.len(), b.len());
         let report = std::fs::read_to_string(live_dir.join("report.txt")).unwrap();
         // the change, acknowledged with its k (the launcher sends it at 1.5 s by its own clock:
         // it holds a few cycles either side)
@@ -389,36 +403,27 @@ fn the_menagerie_panda_runs_live_in_mujoco_as_in_lockstep() {
             (1450..1600).contains(&ack),
             "change acknowledged at k = {ack}"
         );
-        let fc = e2e::signal_col(&live_dir, "flags");
-        let first_miss = a
-            .iter()
-            .position(|r| r[fc].parse::<u32>().unwrap() & 1 != 0)
-            .unwrap_or(a.len());
-        let clean = first_miss.min(1500).min(ack as usize);
-        tries.push(first_miss);
-        if clean < 1000 {
-            continue;
-        }
-        for (ra, rb) in a[..clean].iter().zip(&b) {
-            assert_eq!(ra, rb, "at t = {}", ra[0]);
-        }
-        // the plant's step time, measured in the run
+        // Every row, through any miss and the change at the k it was acknowledged, is the
+        // lockstep's that follows the run (MuJoCo steps the same model in both).
+        let followed = dir.join(format!("as-run{attempt}"));
+        e2e::sim_as_run(&scen, &live_dir, &followed);
+        let (rows, missed) = e2e::same_rows(&live_dir, &followed, "as run");
+        assert_eq!(rows, 3000);
+        let misses = e2e::summary(&live_dir)["deadline_misses"]["count"]
+            .as_u64()
+            .unwrap();
+        assert_eq!(
+            missed as u64, misses,
+            "the rows' MISSED flags and the report's count"
+        );
+        // the plant's step time, measured in the run: one for every cycle a command arrived
         let step = report
             .lines()
             .find(|l| l.trim_start().starts_with("plant_step"))
             .unwrap_or_else(|| panic!("no plant_step in {report}"));
         let count: u64 = step.split_whitespace().nth(1).unwrap().parse().unwrap();
-        assert!(count >= first_miss as u64, "{step}");
+        assert_eq!(count + misses, 3000, "{step}");
         println!("{step}");
-        // tracked through the payload: the worst error after the change
-        let s = e2e::summary(&live_dir);
-        let max = s["tracking"]["overall"]["max"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .fold(0.0, f64::max);
-        assert!(max < 0.005, "max |e| {max} through the payload");
         // replay: every answered command again
         let o = Command::new(bin("monitor"))
             .arg("replay")
@@ -439,8 +444,28 @@ fn the_menagerie_panda_runs_live_in_mujoco_as_in_lockstep() {
         };
         assert_eq!(num(" differ"), 0, "{out}");
         assert_eq!(num(" commands compared"), num(" answered cycles"), "{out}");
-        assert!(num(" commands compared") >= first_miss as u64, "{out}");
+        assert!(num(" commands compared") + misses >= 3000, "{out}");
+        eprintln!("attempt {attempt}: all {rows} rows as run, {misses} misses");
+        misses_seen.push(misses);
+        if misses > 0 {
+            continue;
+        }
+        // Without a miss, the rows before the change are the plain lockstep's too (it applies
+        // the change at the scenario's t, the launcher at the k it was acknowledged).
+        assert!(
+            worst_max(&live_dir) < 0.005,
+            "max |e| {} through the payload",
+            worst_max(&live_dir)
+        );
+        let a = e2e::signal_rows(&live_dir);
+        let clean = (ack as usize).min(1500);
+        for (ra, rb) in a[..clean].iter().zip(&b) {
+            assert_eq!(ra, rb, "plain lockstep: at t = {}", ra[0]);
+        }
+        eprintln!("and the first {clean} rows the plain lockstep's");
         return;
     }
-    panic!("no live run got 1000 cycles before a deadline miss: first misses at {tries:?}");
+    // every try was compared whole through its misses; the plain lockstep's identity with the
+    // followed one without misses is held by the lockstep's as_run unit tests
+    eprintln!("no run without a miss in 3 tries ({misses_seen:?} misses): compared as run only");
 }
