@@ -371,17 +371,14 @@ fn commissioning_txt(o: &mut String, ev: &crate::events::EventLog) {
                 scale.join(" / ")
             }
         );
-        let _ = writeln!(
-            o,
-            "{}",
-            if c.unmeasured {
+        if c.unmeasured {
+            o.push_str(
                 "\n  NOT MEASURED: some joint never answered a probe within the bound on its \
                  response (sensor noise swamps it), so its scale is only the probe's lower bound \
-                 and the arm may not follow; give the scale with `initial_m`"
-            } else {
-                ""
-            }
-        );
+                 and the arm may not follow; give the scale with `initial_m`",
+            );
+        }
+        o.push('\n');
     }
 }
 
