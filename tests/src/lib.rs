@@ -649,3 +649,73 @@ pub fn same_rows(live: &Path, sim: &Path, what: &str) -> (usize, usize) {
         .count();
     (a.len(), missed)
 }
+
+/// The runs of consecutive missed cycles in a report folder's signals.csv, as (first k,
+/// length), from each row's `flags` ([`protocol::flags::MISSED`]); also the rows' first and
+/// last k, and whether every k between them has its row (a monitor that lost none).
+pub fn miss_runs(dir: &Path) -> MissRuns {
+    let (kc, fc) = (signal_col(dir, "k"), signal_col(dir, "flags"));
+    let rows: Vec<(u64, u32)> = signal_rows(dir)
+        .iter()
+        .map(|r| (r[kc].parse().unwrap(), r[fc].parse().unwrap()))
+        .collect();
+    miss_runs_of(&rows)
+}
+
+/// What [`miss_runs`] finds.
+#[derive(Debug, PartialEq)]
+pub struct MissRuns {
+    pub first_k: u64,
+    pub last_k: u64,
+    pub contiguous: bool,
+    pub runs: Vec<(u64, u64)>,
+}
+
+/// [`miss_runs`] of rows (k, flags) in order.
+pub fn miss_runs_of(rows: &[(u64, u32)]) -> MissRuns {
+    let mut runs: Vec<(u64, u64)> = Vec::new();
+    let mut contiguous = true;
+    for (i, &(k, f)) in rows.iter().enumerate() {
+        if i > 0 && k != rows[i - 1].0 + 1 {
+            contiguous = false;
+        }
+        if f & protocol::flags::MISSED == 0 {
+            continue;
+        }
+        match runs.last_mut() {
+            Some((start, len)) if *start + *len == k => *len += 1,
+            _ => runs.push((k, 1)),
+        }
+    }
+    MissRuns {
+        first_k: rows.first().map_or(0, |r| r.0),
+        last_k: rows.last().map_or(0, |r| r.0),
+        contiguous,
+        runs,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn miss_runs_are_found_with_their_first_k_and_a_gap_is_seen() {
+        let m = protocol::flags::MISSED;
+        let rows = [(10, 0), (11, m), (12, m | 2), (13, 0), (14, m), (15, 4)];
+        let r = miss_runs_of(&rows);
+        assert_eq!(
+            r,
+            MissRuns {
+                first_k: 10,
+                last_k: 15,
+                contiguous: true,
+                runs: vec![(11, 2), (14, 1)]
+            }
+        );
+        // A row lost breaks both the contiguity and a run across it.
+        let r = miss_runs_of(&[(1, m), (3, m), (4, 0)]);
+        assert!(!r.contiguous);
+        assert_eq!(r.runs, vec![(1, 1), (3, 1)]);
+    }
+}

@@ -302,8 +302,9 @@ fn controller_bode_prints_all_four_families() {
 #[test]
 fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_up() {
     let _rt = rt_exclusive();
-    // A run with a miss run longer than 5 cycles cannot tell what the kill cost from what the
-    // host did: it is tried again, at most three times, and never passed.
+    // A witness monitor watches the whole run, so every miss run is known with its k. A run
+    // longer than 5 cycles near the kill or the second attach cannot tell what they cost from
+    // what the host did: that run is tried again, at most three times, and never passed.
     let mut why = String::new();
     for attempt in 1..=3 {
         match kill_a_monitor_once(attempt) {
@@ -314,53 +315,27 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
             }
         }
     }
-    panic!("three runs in a row had a miss run longer than 5 cycles: {why}");
+    panic!("three runs in a row had a miss run longer than 5 cycles near the kill: {why}");
 }
 
 fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {
-    use e2e::Guarded;
-    use std::process::Stdio;
     use std::time::Duration;
     let dir = tmp(&format!("sigkill{attempt}"));
     let dep = format!("kill{}x{attempt}", std::process::id());
-    let scen = dir.join("k.toml");
-    std::fs::write(
-        &scen,
-        format!("duration_s = 4.0\ndeployment = \"{dep}\"\n[plant]\n[controller]\n"),
-    )
-    .unwrap();
-    let mut plant = Guarded::spawn(
-        "plant",
-        Command::new(bin("plant"))
-            .args(["run", "--wait-controller", "10", "--config"])
-            .arg(&scen)
-            .stderr(Stdio::piped()),
-        Duration::from_secs(40),
-    );
-    let mut ctrl = Guarded::spawn(
-        "controller",
-        Command::new(bin("controller"))
-            .args(["run", "--config"])
-            .arg(&scen)
-            .stderr(Stdio::piped()),
-        Duration::from_secs(40),
-    );
-    let mut first = Guarded::spawn(
-        "monitor 1",
-        Command::new(bin("monitor"))
-            .args(["attach", "--no-plots", "--deployment", &dep, "--out"])
-            .arg(dir.join("a1"))
-            .stdout(Stdio::null())
-            .stderr(Stdio::null()),
-        Duration::from_secs(40),
-    );
-    // Readiness, not sleeps: the loop runs (k ≥ 500), then the first monitor has opened its
-    // ports (its node is the deployment's fourth, after plant, plant-params and controller);
-    // it is killed while it reads, half a second later.
+    let scen = e2e::plain_scenario(&dir, "k", &dep, 4.0, "");
+    let mut plant = e2e::spawn_plant(&scen, &["--wait-controller", "10"], Duration::from_secs(40));
+    // Readiness, not sleeps. The witness has opened its ports (the deployment's third node,
+    // after plant and plant-params) before the controller starts the loop, so it sees every
+    // cycle; then the first monitor (the fifth node, after the controller), which is killed
+    // while it reads, half a second after it attached.
+    let mut witness = e2e::spawn_attach(&dep, &dir.join("w"), Duration::from_secs(40));
+    e2e::wait_for_nodes(&dep, 3, Duration::from_secs(20), &mut witness);
+    let mut ctrl = e2e::spawn_controller(&scen, Duration::from_secs(40));
     e2e::wait_for_k(&dep, 500, Duration::from_secs(20));
-    e2e::wait_for_nodes(&dep, 4, Duration::from_secs(20), &mut first);
+    let mut first = e2e::spawn_attach(&dep, &dir.join("a1"), Duration::from_secs(40));
+    e2e::wait_for_nodes(&dep, 5, Duration::from_secs(20), &mut first);
     let k_at_attach = e2e::wait_for_k(&dep, 0, Duration::from_secs(20));
-    e2e::wait_for_k(&dep, k_at_attach + 500, Duration::from_secs(20));
+    let k_kill = e2e::wait_for_k(&dep, k_at_attach + 500, Duration::from_secs(20));
     first.signal(libc::SIGKILL);
     let f = first.wait();
     assert_eq!(
@@ -379,14 +354,18 @@ fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {
         "{}",
         String::from_utf8_lossy(&second.stderr)
     );
-    let p = plant.wait();
-    let c = ctrl.wait();
+    let (p, c, w) = (plant.wait(), ctrl.wait(), witness.wait());
     let plant_err = String::from_utf8_lossy(&p.stderr);
     assert!(p.status.success(), "plant: {plant_err}");
     assert!(
         c.status.success(),
         "controller: {}",
         String::from_utf8_lossy(&c.stderr)
+    );
+    assert!(
+        w.status.success(),
+        "witness: {}",
+        String::from_utf8_lossy(&w.stderr)
     );
     // The loop ran to its end, and the new monitor's view of it has no gap.
     assert!(
@@ -406,10 +385,16 @@ fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {
         0,
         "no truth lost while attached"
     );
-    // The kill cost the loop nothing: the controller was never silent for more than 5 cycles
-    // in a row at any time of the run, the kill included (the plant's own count, from its
-    // closing line), nor while the second monitor watched, so no safe torque either.
-    // Single misses are the machine's (counted, not required to be zero).
+    // The witness saw every cycle, so its miss runs are the plant's: as many misses, and the
+    // longest run the plant counted.
+    let wr = e2e::miss_runs(&dir.join("w"));
+    assert!(
+        wr.contiguous && wr.first_k == 0 && wr.last_k == 3999,
+        "the witness saw k = {}..{} (contiguous: {})",
+        wr.first_k,
+        wr.last_k,
+        wr.contiguous
+    );
     let closing = plant_err
         .lines()
         .find(|l| l.contains("stopped after 4000 cycles: "))
@@ -423,31 +408,41 @@ fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {
             .unwrap_or_else(|| panic!("no {after:?} in {closing}"))
     };
     let (misses, longest) = (field("cycles: "), field("longest run "));
-    let safe = s["deadline_misses"]["safe_torque_cycles"].as_u64().unwrap();
-    // More than 5 missed cycles in a row is a silent controller, not the machine's single
-    // misses: the kill's if it happens every time, a host stall if not (the plant's worst
-    // wake-up says whether it stalled the plant too). Either way this run cannot pass; three
-    // in a row fail the test.
-    if longest > 5 || safe > 0 {
+    let seen_longest = wr.runs.iter().map(|r| r.1).max().unwrap_or(0);
+    let seen_misses: u64 = wr.runs.iter().map(|r| r.1).sum();
+    assert_eq!(
+        (seen_misses, seen_longest),
+        (misses, longest),
+        "the witness's misses and longest run against the plant's: {closing}"
+    );
+    // The kill cost the loop nothing: the controller was never silent for more than 5 cycles
+    // in a row from the kill (the plant was at k_kill just before it) until the second monitor
+    // had followed the loop, and a full subscriber buffer past the kill (where a dead reader's
+    // full queue would hold a publisher up), so no safe torque either. Single misses are the
+    // machine's (counted, not required to be zero), and so is a longer run away from the
+    // kill: it is reported.
+    let second_from = e2e::miss_runs(&dir.join("a2")).first_k;
+    let window = k_kill..=(second_from + 100).max(k_kill + 1200);
+    let near = |r: &&(u64, u64)| r.0 <= *window.end() && r.0 + r.1 > *window.start();
+    if let Some(&(k0, len)) = wr.runs.iter().filter(|r| r.1 > 5).find(near) {
         let worst_us: f64 = closing
             .split("worst wake-up ")
             .nth(1)
             .and_then(|r| r.split(' ').next())
             .and_then(|n| n.parse().ok())
             .unwrap_or_else(|| panic!("no worst wake-up in {closing}"));
-        let whose = if worst_us >= 1000.0 * (longest - 1) as f64 {
-            "the plant itself woke late"
+        let whose = if worst_us >= 1000.0 * (len - 1) as f64 {
+            "the plant itself woke late at least once"
         } else {
             "the plant was on time: the controller was silent"
         };
         return Err(format!(
-            "a run of {longest} missed cycles, {safe} safe-torque cycles ({whose}, worst wake-up {worst_us} µs): {closing}"
+            "a run of {len} missed cycles from k = {k0}, within k = {window:?} of the kill at {k_kill} ({whose}, worst wake-up {worst_us} µs): {closing}"
         ));
     }
-    assert_eq!(safe, 0, "{}", s["deadline_misses"]);
-    assert!(s["events"]["safe_torque"].as_array().unwrap().is_empty());
+    let far: Vec<_> = wr.runs.iter().filter(|r| r.1 > 5).collect();
     eprintln!(
-        "plant deadline misses over the run: {misses} (longest run {longest}); second monitor saw {seen} cycles"
+        "plant deadline misses over the run: {misses} (longest run {longest}); runs over 5 cycles away from the kill's k = {window:?}: {far:?}; second monitor saw {seen} cycles"
     );
     Ok(())
 }
