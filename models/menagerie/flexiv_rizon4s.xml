@@ -1,6 +1,6 @@
 <!--
   Flexiv Rizon 4s from MuJoCo Menagerie (github.com/google-deepmind/mujoco_menagerie), file flexiv_rizon4s/flexiv_rizon4s.xml at commit 7edd71825626aa2f7a4619e7bf98b076d1771e4e.
-  Licence: the LICENSE file of that model's directory in MuJoCo Menagerie (it travels with this copy).
+  Licence: Apache-2.0, as that model's README in MuJoCo Menagerie states; its text is LICENSE-Apache-2.0 beside this file.
   Stripped for dynamics: every mesh geom, mesh asset, texture, material, light and camera removed,
   and the compiler's meshdir/texturedir; the force/torque sensors and their sites removed. Bodies, inertials, joints (armature, damping,
   frictionloss, ranges), primitive geoms, actuators (their force ranges are read), contacts and

@@ -1,6 +1,6 @@
 <!--
   ROBOTIS OMY 3M from MuJoCo Menagerie (github.com/google-deepmind/mujoco_menagerie), file robotis_omy_3m/omy_3m.xml at commit 163cf7d0fa233c72edfcc5cd4803c9da040c03fe.
-  Licence: the LICENSE file of that model's directory in MuJoCo Menagerie (it travels with this copy).
+  Licence: Apache-2.0, as that model's README in MuJoCo Menagerie states; its text is LICENSE-Apache-2.0 beside this file.
   Stripped for dynamics: every mesh geom, mesh asset, texture, material, light and camera removed,
   and the compiler's meshdir/texturedir. Bodies, inertials, joints (armature, damping,
   frictionloss, ranges), primitive geoms, actuators (their force ranges are read), contacts and

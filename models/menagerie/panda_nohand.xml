@@ -1,6 +1,6 @@
 <!--
   Franka Emika Panda (no hand) from MuJoCo Menagerie (github.com/google-deepmind/mujoco_menagerie), file franka_emika_panda/panda_nohand.xml at commit 9f1b308338c558aa3465c8190468524e783cfb21.
-  Licence: the LICENSE file of that model's directory in MuJoCo Menagerie (it travels with this copy).
+  Licence: Apache-2.0, as that model's README in MuJoCo Menagerie states; its text is LICENSE-Apache-2.0 beside this file.
   Stripped for dynamics: every mesh geom, mesh asset, texture, material, light and camera removed,
   and the compiler's meshdir/texturedir. Bodies, inertials, joints (armature, damping,
   frictionloss, ranges), primitive geoms, actuators (their force ranges are read), contacts and

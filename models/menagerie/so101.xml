@@ -1,6 +1,6 @@
 <!--
   RobotStudio SO-101 from MuJoCo Menagerie (github.com/google-deepmind/mujoco_menagerie), file robotstudio_so101/so101.xml at commit 280d0a7b16d86e3b6f1fff24ac674d580af13116.
-  Licence: the LICENSE file of that model's directory in MuJoCo Menagerie (it travels with this copy).
+  Licence: Apache-2.0, as that model's README in MuJoCo Menagerie states; its text is LICENSE-Apache-2.0 beside this file.
   Stripped for dynamics: every mesh geom, mesh asset, texture, material, light and camera removed,
   and the compiler's meshdir/texturedir; the camera mount's 0.012 kg mesh geom replaced by a box of that mass at the mesh's position, and the mesh collision geoms of the jaws removed (their mass is 0). Bodies, inertials, joints (armature, damping,
   frictionloss, ranges), primitive geoms, actuators (their force ranges are read), contacts and

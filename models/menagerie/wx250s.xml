@@ -1,6 +1,6 @@
 <!--
   Trossen WidowX 250 6DOF from MuJoCo Menagerie (github.com/google-deepmind/mujoco_menagerie), file trossen_wx250s/wx250s.xml at commit 3ff28577c3d5e9c63b2bf84489c45b851745b8d0.
-  Licence: the LICENSE file of that model's directory in MuJoCo Menagerie (it travels with this copy).
+  Licence: BSD-3-Clause, as that model's README in MuJoCo Menagerie states; its text is LICENSE-BSD-3-Clause-trossen (Copyright (c) 2023 Trossen Robotics) beside this file.
   Stripped for dynamics: every mesh geom, mesh asset, texture, material, light and camera removed,
   and the compiler's meshdir/texturedir. Bodies, inertials, joints (armature, damping,
   frictionloss, ranges), primitive geoms, actuators (their force ranges are read), contacts and
