@@ -439,6 +439,16 @@ fn timeline_txt(heading: &str, lines: &[String]) -> String {
     o
 }
 
+/// A tracking error in rad with `d` decimals, or in exponent form from 1e4 on (a diverged
+/// run's 1e147 would otherwise print as 150 digits).
+fn error_figure(x: f64, d: usize) -> String {
+    if x.is_finite() && x.abs() >= 1e4 {
+        format!("{x:.2e}")
+    } else {
+        format!("{x:.d$}")
+    }
+}
+
 /// The tracking block of a report.
 pub fn tracking_txt(tr: &TrackingSummary) -> String {
     let mut o = String::new();
@@ -450,7 +460,7 @@ pub fn tracking_txt(tr: &TrackingSummary) -> String {
     );
     let per = |v: &[f64], d: usize| {
         v.iter()
-            .map(|x| format!("{x:.d$}"))
+            .map(|x| error_figure(*x, d))
             .collect::<Vec<_>>()
             .join(" / ")
     };
@@ -608,6 +618,16 @@ mod tests {
         let pid: Vec<SignalRow> = (0..5).map(|k| row(k, 0, true)).collect();
         let text = tracking_txt(&crate::metrics::tracking(&pid, 0.0, &[], 0.004));
         assert!(!text.contains("identified"), "{text}");
+    }
+
+    #[test]
+    fn a_diverged_error_prints_in_exponent_form_and_a_small_one_in_decimals() {
+        assert_eq!(error_figure(9.1153e147, 5), "9.12e147");
+        assert_eq!(error_figure(12345.6, 5), "1.23e4");
+        assert_eq!(error_figure(9999.0, 5), "9999.00000");
+        assert_eq!(error_figure(0.00519, 5), "0.00519");
+        assert_eq!(error_figure(f64::INFINITY, 5), "inf");
+        assert_eq!(error_figure(f64::NAN, 6), "NaN");
     }
 
     #[test]
