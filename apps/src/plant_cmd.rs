@@ -195,6 +195,9 @@ fn run_sim<M: dynamics::Manipulator<N>, const N: usize>(
                 "{}",
                 plant::offline::simulate_by(q0, qd0, &rows, TS, |tau| sim.step(tau))
             );
+            if let Some(l) = dynamics::mujoco::warnings_line("plant simulate") {
+                eprintln!("{l}");
+            }
         }
     }
     Ok(())

@@ -31,6 +31,7 @@ use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 use std::ffi::{CStr, CString};
 use std::path::Path;
 use std::ptr::NonNull;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
 use std::sync::Arc;
 
 /// The MuJoCo version this build is linked for (the mujoco-rs binding's).
@@ -293,6 +294,67 @@ pub fn split_period(ts: f64, period: f64) -> (u32, f64) {
 }
 
 const PERIOD: f64 = protocol::PERIOD_S;
+
+/// MuJoCo's warnings (an unstable simulation: "Nan, Inf or huge value in QACC", too many
+/// contacts) are counted here instead of printed: MuJoCo's own handler prints from inside
+/// `mj_step`, that is from the plant's 1 ms cycle, and appends to `MUJOCO_LOG.TXT` in whatever
+/// folder the user ran from. The handler allocates nothing and takes no lock: it counts, and
+/// keeps the first message in a fixed buffer. [`warnings`] reads them for the closing lines.
+static WARNINGS: AtomicU64 = AtomicU64::new(0);
+static FIRST_CLAIMED: AtomicBool = AtomicBool::new(false);
+static FIRST_READY: AtomicBool = AtomicBool::new(false);
+const FIRST_LEN: usize = 160;
+static FIRST: [AtomicU8; FIRST_LEN] = [const { AtomicU8::new(0) }; FIRST_LEN];
+
+unsafe extern "C" fn count_warning(msg: *const std::os::raw::c_char) {
+    WARNINGS.fetch_add(1, Ordering::Relaxed);
+    if msg.is_null() || FIRST_CLAIMED.swap(true, Ordering::AcqRel) {
+        return;
+    }
+    // SAFETY: MuJoCo passes a NUL-terminated message; at most FIRST_LEN − 1 bytes are read.
+    for (i, slot) in FIRST.iter().enumerate().take(FIRST_LEN - 1) {
+        let b = unsafe { *msg.add(i) } as u8;
+        slot.store(b, Ordering::Relaxed);
+        if b == 0 {
+            break;
+        }
+    }
+    FIRST_READY.store(true, Ordering::Release);
+}
+
+/// Installs [`count_warning`] as MuJoCo's warning handler, once per process.
+fn count_warnings_instead_of_printing() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    // SAFETY: a process-wide function pointer MuJoCo reads when it warns; set once, before any
+    // simulation of this process steps.
+    ONCE.call_once(|| unsafe { ffi::mju_user_warning = Some(count_warning) });
+}
+
+/// How many warnings MuJoCo gave in this process, and the first one's text.
+pub fn warnings() -> (u64, Option<String>) {
+    let n = WARNINGS.load(Ordering::Relaxed);
+    let first = FIRST_READY.load(Ordering::Acquire).then(|| {
+        let bytes: Vec<u8> = FIRST
+            .iter()
+            .map(|b| b.load(Ordering::Relaxed))
+            .take_while(|b| *b != 0)
+            .collect();
+        String::from_utf8_lossy(&bytes).trim().to_string()
+    });
+    (n, first)
+}
+
+/// The closing line of a process whose MuJoCo warned, or None.
+pub fn warnings_line(who: &str) -> Option<String> {
+    match warnings() {
+        (0, _) => None,
+        (n, first) => Some(format!(
+            "{who}: MuJoCo warned {n} time{}, the first: {} (its simulation went unstable: the report's tracking says what it did to the run)",
+            if n == 1 { "" } else { "s" },
+            first.as_deref().unwrap_or("(no text)")
+        )),
+    }
+}
 
 struct Tree {
     parent: Vec<usize>,
@@ -1137,6 +1199,7 @@ impl<const N: usize> MjSim<N> {
     /// The engine at (q0, q̇0), stepping each 1 ms in `substeps` steps (0: the prepared split).
     pub fn new(prep: &Arc<Prepared>, q0: &Vector<N>, qd0: &Vector<N>, substeps: u32) -> Self {
         assert_eq!(prep.dof_adr.len(), N, "MjSim: joint count");
+        count_warnings_instead_of_printing();
         let mut model = prep.model.clone();
         let substeps = if substeps == 0 {
             prep.substeps

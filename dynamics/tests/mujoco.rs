@@ -205,3 +205,41 @@ fn unnamed_joints_welded_bodies_and_offsets_are_read_as_mujoco_compiles_them() {
     assert!(em < 1e-14 && en < 1e-14, "M {em:e} N {en:e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A simulation driven unstable (a torque of 1e200 N·m) makes MuJoCo warn: the warning is
+/// counted with its text, not printed from the step and not appended to `MUJOCO_LOG.TXT` in
+/// the working folder, as MuJoCo's own handler does.
+#[test]
+fn an_unstable_simulation_is_counted_not_printed_nor_logged_to_a_file() {
+    let log = std::env::current_dir().unwrap().join("MUJOCO_LOG.TXT");
+    let before = std::fs::metadata(&log).ok().map(|m| m.len());
+    let (chain, prep) = prepare_mjcf(
+        &root().join("models/menagerie/so101.xml"),
+        &ChainOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(chain.joints(), 6);
+    let prep = Arc::new(prep);
+    let mut s = MjSim::<6>::new(&prep, &Vector::zeros(), &Vector::zeros(), 0);
+    assert_eq!(
+        dynamics::mujoco::warnings().0,
+        0,
+        "no warning before the torque"
+    );
+    for _ in 0..3 {
+        s.step(&Vector::<6>::from_element(1e200));
+    }
+    let (n, first) = dynamics::mujoco::warnings();
+    let first = first.unwrap_or_default();
+    println!("{n} warning(s), the first: {first}");
+    assert!(n >= 1, "MuJoCo gave no warning");
+    assert!(first.contains("unstable"), "{first:?}");
+    let line = dynamics::mujoco::warnings_line("plant").unwrap();
+    assert!(line.starts_with("plant: MuJoCo warned "), "{line}");
+    assert_eq!(
+        std::fs::metadata(&log).ok().map(|m| m.len()),
+        before,
+        "{} was written",
+        log.display()
+    );
+}

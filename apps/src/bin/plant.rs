@@ -234,15 +234,25 @@ fn run_n<const N: usize>(a: RunArgs, sc: Scenario, traj: Trajectory, spec: ArmSp
         }
     }
     params.stop();
-    eprintln!(
-        "plant: stopped after {k} cycles: {} deadline misses (longest run {}), worst wake-up {:.1} µs",
-        lp.stats.misses,
-        lp.stats.longest_miss_run,
-        lp.stats.max_wake_ns as f64 / 1e3
-    );
+    closing_lines(k, &lp.stats);
     // Release our iceoryx2 resources, then remove the deployment's files if we were the last.
     drop(lp);
     deployment::remove_pid_file(&dep, "plant");
     let _ = deployment::remove_if_idle(&dep);
     Ok(())
+}
+
+/// The plant's closing lines: its cycles and deadline misses (the tests read this line), and
+/// what MuJoCo warned, if it did.
+fn closing_lines(k: u64, stats: &apps::plant_loop::LoopStats) {
+    eprintln!(
+        "plant: stopped after {k} cycles: {} deadline misses (longest run {}), worst wake-up {:.1} µs",
+        stats.misses,
+        stats.longest_miss_run,
+        stats.max_wake_ns as f64 / 1e3
+    );
+    #[cfg(feature = "mujoco")]
+    if let Some(l) = dynamics::mujoco::warnings_line("plant") {
+        eprintln!("{l}");
+    }
 }

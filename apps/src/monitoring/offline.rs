@@ -122,6 +122,10 @@ pub fn sim(
             }
         }
     }
+    #[cfg(feature = "mujoco")]
+    if let Some(l) = dynamics::mujoco::warnings_line("sim") {
+        println!("{l}");
+    }
     // the rows are not kept: this stays flat however long the scenario (tests/tests/viewers.rs)
     if let Some(mb) = peak_memory_mb() {
         println!("sim: peak memory {mb:.1} MB (VmHWM)");
