@@ -66,6 +66,11 @@ fn idle_deployments_are_pruned_and_live_ones_keep_everything() {
     );
     let old_prefix = paths_of(&old);
     paths_of(&recent);
+    // An hour-old deployment that a process takes up again now (a name used again): its node
+    // marks it in use, so the prune below keeps it, token and all. (Before, a launcher
+    // starting beside it removed its token under the process taking it up.)
+    let reused = format!("reused{tag}");
+    let reused_prefix = paths_of(&reused);
     // A shared-memory file of the old deployment, as a crashed process leaves one.
     let shm = format!("/dev/shm/{old_prefix}leftover");
     std::fs::write(&shm, b"x").unwrap();
@@ -78,6 +83,12 @@ fn idle_deployments_are_pruned_and_live_ones_keep_everything() {
     std::fs::write(home.join("notes.txt"), b"mine").unwrap();
     age(&home.join(&old));
     age(&home.join(&live));
+    age(&home.join(&reused));
+    // A client taking it up: its node marks the deployment in use (it finds no plant).
+    let o = Command::new(bin("plant"))
+        .args(["get", "ZZ1R", "--timeout", "0.2", "--deployment", &reused])
+        .output_within(20);
+    assert!(!o.status.success(), "no plant answered, yet: {o:?}");
     age(&home.join("not a deployment"));
 
     // An hour's idleness: only the old one goes (the live plant may touch its files, so it
@@ -90,18 +101,24 @@ fn idle_deployments_are_pruned_and_live_ones_keep_everything() {
         !Path::new(&shm).exists(),
         "the old deployment's shared memory is left"
     );
-    for d in [&recent, &live] {
+    for d in [&recent, &live, &reused] {
         assert!(
             home.join(d).join("token").exists(),
             "{d} lost its token: {out}"
         );
     }
+    assert_eq!(
+        paths_of(&reused),
+        reused_prefix,
+        "the reused deployment's token changed"
+    );
     assert!(home.join("not a deployment").is_dir() && home.join("notes.txt").is_file());
-    // No idleness required: the recent one goes, the live one keeps everything.
+    // No idleness required: the recent and the reused one go, the live one keeps everything.
     let out = prune(0);
     assert!(out.contains(&format!("removed {recent}\n")), "{out}");
+    assert!(out.contains(&format!("removed {reused}\n")), "{out}");
     assert!(
-        out.contains("pruned 1 deployment(s)") && out.contains("kept 1 live, 0 touched"),
+        out.contains("pruned 2 deployment(s)") && out.contains("kept 1 live, 0 touched"),
         "{out}"
     );
     assert!(!home.join(&recent).exists(), "{out}");

@@ -109,6 +109,7 @@ fn claim_deployment(dep: &str) -> Result<()> {
         Ok(_) => {}
         Err(e) => eprintln!("monitor: not pruning idle deployments: {e}"),
     }
+    deployment::mark_in_use(dep);
     let census = deployment::scan_nodes(dep, true)?;
     let members = census.loop_members();
     if !members.is_empty() {

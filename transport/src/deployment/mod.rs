@@ -251,6 +251,7 @@ pub(crate) fn write_config_file(name: &str, cfg: &Config) -> Result<(), Deployme
 
 /// Creates a node of deployment `name` with a readable node name.
 pub fn node(name: &str, node_name: &str) -> Result<Node<ipc::Service>, DeploymentError> {
+    mark_in_use(name);
     let cfg = config(name)?;
     // iceoryx2 logs "No config file was loaded" at Info unless told otherwise.
     set_log_level_from_env_or(LogLevel::Warn);

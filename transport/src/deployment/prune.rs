@@ -5,8 +5,8 @@
 //! on demand.
 
 use super::*;
-use std::os::unix::fs::MetadataExt;
-use std::path::Path;
+use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
+use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
 /// What [`prune`] did, by deployment name.
@@ -42,6 +42,27 @@ fn newest(dir: &Path) -> Option<SystemTime> {
         }
     }
     Some(t)
+}
+
+/// Marks deployment `name` as in use from now: its token's time, which [`prune`] reads again
+/// under the deployment's lock before it removes anything (its own look at a deployment writes
+/// the config and the lock file, never the token). Called by a launcher when it claims the
+/// deployment and by every process creating a node. Without it, a deployment idle for an hour
+/// that a process takes up again (a name used again, as a recycled pid makes a test's) could
+/// lose its token to another launcher's prune between that process's first look at it and its
+/// first node. Nothing when there is no token of ours yet.
+pub fn mark_in_use(name: &str) {
+    let root = PathBuf::from(root_path(name).trim_end_matches('/'));
+    if check_private_dir(&root).is_err() {
+        return;
+    }
+    if let Ok(t) = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(root.join(TOKEN_FILE))
+    {
+        let _ = t.set_modified(SystemTime::now());
+    }
 }
 
 /// Removes the empty directories of ours below `dir` (a dead node's directory left behind),
@@ -113,6 +134,16 @@ pub fn prune(idle_for: Duration) -> Result<Pruned, DeploymentError> {
             || scan_nodes(&name, false).map_or(true, |c| !c.alive.is_empty())
         {
             out.live.push(name);
+            continue;
+        }
+        // Under the deployment's lock, and only if nothing under it is newer than the idle time
+        // still: a deployment taken up since the first look ([`mark_in_use`]) keeps its token.
+        let _lock = lock(&name, true);
+        let still_idle = std::fs::symlink_metadata(dir.join(TOKEN_FILE))
+            .and_then(|m| m.modified())
+            .map_or(true, |t| now.duration_since(t).is_ok_and(|a| a >= idle_for));
+        if !still_idle {
+            out.recent.push(name);
             continue;
         }
         if let Ok(rd) = std::fs::read_dir(&dir) {
