@@ -349,7 +349,7 @@ pub fn warnings_line(who: &str) -> Option<String> {
     match warnings() {
         (0, _) => None,
         (n, first) => Some(format!(
-            "{who}: MuJoCo warned {n} time{}, the first: {} (its simulation went unstable: the report's tracking says what it did to the run)",
+            "{who}: MuJoCo warned {n} time{}, the first: {} (the report's tracking says what it did to the run)",
             if n == 1 { "" } else { "s" },
             first.as_deref().unwrap_or("(no text)")
         )),

@@ -66,9 +66,9 @@ fn idle_deployments_are_pruned_and_live_ones_keep_everything() {
     );
     let old_prefix = paths_of(&old);
     paths_of(&recent);
-    // An hour-old deployment that a process takes up again now (a name used again): its node
-    // marks it in use, so the prune below keeps it, token and all. (Before, a launcher
-    // starting beside it removed its token under the process taking it up.)
+    // An hour-old deployment that a process takes up again now (a name used again): the prune
+    // below keeps it, token and all (its node's files are fresh, and its token is marked in
+    // use, `deployment::mark_in_use`).
     let reused = format!("reused{tag}");
     let reused_prefix = paths_of(&reused);
     // A shared-memory file of the old deployment, as a crashed process leaves one.
@@ -84,7 +84,7 @@ fn idle_deployments_are_pruned_and_live_ones_keep_everything() {
     age(&home.join(&old));
     age(&home.join(&live));
     age(&home.join(&reused));
-    // A client taking it up: its node marks the deployment in use (it finds no plant).
+    // A client taking it up (it finds no plant).
     let o = Command::new(bin("plant"))
         .args(["get", "ZZ1R", "--timeout", "0.2", "--deployment", &reused])
         .output_within(20);

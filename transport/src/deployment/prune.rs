@@ -136,8 +136,8 @@ pub fn prune(idle_for: Duration) -> Result<Pruned, DeploymentError> {
             out.live.push(name);
             continue;
         }
-        // Under the deployment's lock, and only if nothing under it is newer than the idle time
-        // still: a deployment taken up since the first look ([`mark_in_use`]) keeps its token.
+        // Under the deployment's lock, and only if its token is still older than the idle time:
+        // a deployment taken up since the first look ([`mark_in_use`]) keeps its token.
         let _lock = lock(&name, true);
         let still_idle = std::fs::symlink_metadata(dir.join(TOKEN_FILE))
             .and_then(|m| m.modified())
