@@ -441,7 +441,7 @@ fn timeline_txt(heading: &str, lines: &[String]) -> String {
 
 /// A tracking error in rad with `d` decimals, or in exponent form from 1e4 on (a diverged
 /// run's 1e147 would otherwise print as 150 digits).
-fn error_figure(x: f64, d: usize) -> String {
+pub fn error_figure(x: f64, d: usize) -> String {
     if x.is_finite() && x.abs() >= 1e4 {
         format!("{x:.2e}")
     } else {

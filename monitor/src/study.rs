@@ -5,3 +5,4 @@
 pub mod lockstep;
 pub mod replay;
 pub mod results;
+pub mod starts;

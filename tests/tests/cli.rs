@@ -301,3 +301,106 @@ fn monitor_scenario_writes_a_scenario_that_runs_as_is() {
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("no --armature"));
 }
+
+/// The three figures of `monitor sim --starts N`'s line (min / median / max) and its run count.
+fn starts_spread(stdout: &str, n: usize) -> ([f64; 3], usize) {
+    let line = stdout
+        .lines()
+        .find(|l| l.contains(&format!("from {n} starts 1e-9 rad away")))
+        .unwrap_or_else(|| panic!("no --starts line: {stdout}"));
+    let figs = line.split("max |e| ").nth(1).unwrap();
+    let v: Vec<f64> = figs
+        .split(" rad")
+        .next()
+        .unwrap()
+        .split(" / ")
+        .map(|x| x.parse().unwrap())
+        .collect();
+    let runs = line.split(" of ").nth(1).unwrap();
+    let runs: usize = runs.split(' ').next().unwrap().parse().unwrap();
+    ([v[0], v[1], v[2]], runs)
+}
+
+/// The worst joint's max |e| of `monitor sim`'s overall line.
+fn overall_worst(stdout: &str) -> f64 {
+    let line = stdout
+        .lines()
+        .find(|l| l.contains("overall  max |e|"))
+        .unwrap();
+    let figs = line
+        .split("max |e| ")
+        .nth(1)
+        .unwrap()
+        .split(" rad")
+        .next()
+        .unwrap();
+    figs.split(" / ")
+        .map(|x| x.parse::<f64>().unwrap())
+        .fold(0.0, f64::max)
+}
+
+/// `monitor sim --starts N` runs the scenario from N starts 1 nrad away and prints the spread
+/// with the run as written inside it; computed torque, which estimates nothing, gives one
+/// figure from every start; with `--as-run` it is refused, not ignored.
+#[test]
+fn sim_starts_prints_the_spread_of_nudged_starts() {
+    let dir = tmp("cli-starts");
+    let sim = |scen: &std::path::Path, extra: &[&str]| {
+        run(
+            "monitor sim --starts",
+            Command::new(bin("monitor"))
+                .args(["sim", "--no-plots", "--out"])
+                .arg(dir.join("out"))
+                .args(extra)
+                .arg(scen),
+            SECS(120),
+        )
+    };
+    let text = std::fs::read_to_string(repo_root().join("scenarios/published-ur5.toml"))
+        .unwrap()
+        .replace(
+            "../models",
+            &repo_root().join("models").display().to_string(),
+        );
+    for (scheme, same) in [("mf", false), ("computed-torque", true)] {
+        let scen = scenario(
+            &dir,
+            &format!("starts-{scheme}"),
+            &text.replace("scheme = \"mf\"", &format!("scheme = \"{scheme}\"")),
+        );
+        let o = sim(&scen, &["--starts", "4"]);
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "{scheme}: {out}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let ([min, median, max], runs) = starts_spread(&out, 4);
+        let written = overall_worst(&out);
+        assert_eq!(runs, 5, "{scheme}: {out}");
+        assert!(min <= median && median <= max, "{scheme}: {out}");
+        assert!(min <= written && written <= max, "{scheme}: {out}");
+        assert!(max.is_finite() && min > 0.0, "{scheme}: {out}");
+        if same {
+            assert_eq!((min, max), (written, written), "{scheme}: {out}");
+        } else {
+            // mf on the UR5: 0.00014 to 0.00017 rad over these starts; a nudge that moved
+            // nothing would print one figure
+            assert!(max > min, "{scheme}: {out}");
+        }
+        // without --starts, no such line
+        let o = sim(&scen, &[]);
+        assert!(!String::from_utf8_lossy(&o.stdout).contains("starts 1e-9"));
+    }
+    let scen = repo_root().join("scenarios/paper-nominal-noisefree.toml");
+    let o = sim(
+        &scen,
+        &["--starts", "2", "--as-run", "/nonexistent/recording.mcap"],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("--starts runs the scenario's own timeline"),
+        "{err}"
+    );
+}

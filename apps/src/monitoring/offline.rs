@@ -26,9 +26,13 @@ pub fn sim(
     out: Option<PathBuf>,
     no_plots: bool,
     record: bool,
+    starts: usize,
     as_run: Option<&Path>,
 ) -> Result<()> {
     let p = scenario::prepare(path)?;
+    if starts > 0 && as_run.is_some() {
+        bail!("--starts runs the scenario's own timeline, not a recording's (--as-run)");
+    }
     let live = match as_run {
         Some(d) => {
             let file = if d.is_dir() {
@@ -126,12 +130,34 @@ pub fn sim(
     if let Some(l) = dynamics::mujoco::warnings_line("sim") {
         println!("{l}");
     }
+    if starts > 0 {
+        println!("{}", starts_line(&p, tracking.overall.worst_max(), starts)?);
+    }
     // the rows are not kept: this stays flat however long the scenario (tests/tests/viewers.rs)
     if let Some(mb) = peak_memory_mb() {
         println!("sim: peak memory {mb:.1} MB (VmHWM)");
     }
     println!("wrote {}", out.display());
     Ok(())
+}
+
+/// `monitor sim --starts N`: the run as written and N runs from starts 1 nrad away
+/// ([`monitor::study::starts`]).
+fn starts_line(p: &scenario::Prepared, as_written: f64, n: usize) -> Result<String> {
+    use monitor::study::starts::{nudged, worst_max_e, Spread, NUDGE_RAD};
+    let mut v = vec![as_written];
+    for i in 0..n {
+        v.push(worst_max_e(&nudged(p, i)?));
+    }
+    let s = Spread::of(&v).expect("at least the run as written");
+    Ok(format!(
+        "  from {n} starts {NUDGE_RAD:e} rad away (q0 ± that on one joint each) and as written: worst joint's max |e| {} / {} / {} rad (min / median / max of {} runs), over 1.5 × as written in {}",
+        report::error_figure(s.min, 5),
+        report::error_figure(s.median, 5),
+        report::error_figure(s.max, 5),
+        s.runs,
+        Spread::over(&v, 1.5 * as_written),
+    ))
 }
 
 /// Machine facts plus the scheduling of each process of the loop as the kernel reports it.

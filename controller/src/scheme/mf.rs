@@ -96,23 +96,33 @@ impl NSource {
     /// a factor between 0.5 and 1 chosen from the joint scale found in that second
     /// ([`auto_m_factor`]).
     ///
-    /// Why the TDE: on an arm nobody tuned anything for, the window's N̄ (the paper's) lags where
-    /// every joint turns at once, and the xArm7 and the Unitree Z1 (armature 0.1) reached 0.0052
-    /// and 0.0095 rad max |e| noise-free with it. Why 40 Hz: with the fixed factor 0.5, 50 Hz
-    /// reached 0.0051 on the Z1 at armature 0.3 and 60 Hz 0.12 rad on the Panda at 0.02; 30 Hz
-    /// is slower (RMS e up to 1.5× on the xArm7). Why the factor is chosen: a fixed 0.5 is
-    /// robust at every armature (the six published arms at 0.02, 0.1, 0.3 and 1 kg·m²,
-    /// noise-free and with 1 mrad of white noise on q: max |e| under 0.005 rad in all 48 cases)
-    /// but halves the loop's stiffness, and at armature 0.1 it lost to ADRC with the same
-    /// found scale on RMS e on the Z1 and the xArm7; a fixed 1 beats ADRC there but
-    /// limit-cycles on the Panda, the Z1 and the xArm7 at 0.02 (0.061, 0.016 and 0.035 rad
-    /// noise-free, RESULTS.md's armature sweep). `"auto"` is 1 where the found scale is well
-    /// above the eigenvalue floor and 0.5 where it is not: lockstep, seed 1, the same 48
-    /// cases reach 0.0027 rad at worst, and at
-    /// armature 0.1 the lowest RMS e against PID and ADRC with the found scale on every arm
-    /// (RESULTS.md, "Other arms"). It costs the paper's 2-joint arm under its 30 dB noise,
-    /// where the window's N̄ averages the noise better (RESULTS.md's `mf-v-tde` variant), so
-    /// the paper's scenarios name `{ source = "window" }`, the paper's own estimator.
+    /// Measured over 48 cases, lockstep, seed 1: the six published arms of `models/published/`
+    /// with their generated scenarios at armature 0.02, 0.1, 0.3 and 1 kg·m², noise-free and
+    /// with 1 mrad of white noise on q. The default tracks 44 of them within 0.005 rad max |e|
+    /// (worst 0.010 rad); the four others are the Z1 and the xArm7 at armature 0.02, where
+    /// computed torque with the true model reaches 0.020 and 0.018 rad too (RESULTS.md's
+    /// armature sweep).
+    ///
+    /// - Why the TDE: on an arm nobody tuned anything for, the window's N̄ (the paper's) lags
+    ///   where every joint turns at once: 40 of the 48 cases (worst 0.029 rad, the Z1 at 0.02),
+    ///   RMS e 2.7 × the default's (geometric mean over the cases).
+    /// - Why 40 Hz: 60 Hz limit-cycles on the Panda at armature 0.02 (0.016 rad); 50 Hz tracks
+    ///   as well as 40 (45 of 48, RMS e 0.92 ×) with less margin to that; 30 Hz is slower
+    ///   (44 of 48, RMS e 1.15 ×, the Z1 at 0.02 0.019 rad).
+    /// - Why the factor is chosen: with the joint scale commissioning measures, the floor sits
+    ///   at a quarter of each joint's inertia, and `"auto"` comes out 1 on most arms. A fixed 1
+    ///   does as well on the 48 cases (46 of 48, worst 0.0099 rad); a fixed 0.5, which halves
+    ///   the loop's stiffness, does worse (41 of 48, worst 0.020). What `"auto"` adds is the
+    ///   case of a scale given too large: with `initial_m = 20` on every joint the floor lies
+    ///   past every joint's inertia, `"auto"` takes 0.5, and the Panda and the xArm7 reach
+    ///   0.011 and 0.0033 rad against 0.013 and 0.0044 with a fixed 1 (the UR5 0.0089 either
+    ///   way).
+    /// - These figures move with small changes: the bare Kinova's 0.0052 rad (docs/arms.md)
+    ///   lies between 0.0037 and 0.0064 at filter_hz 36, 40, 44 × after_s 0.9, 1, 1.1.
+    ///
+    /// It costs the paper's 2-joint arm under its 30 dB noise, where the window's N̄ averages
+    /// the noise better (RESULTS.md's `mf-v-tde` variant), so the paper's scenarios name
+    /// `{ source = "window" }`, the paper's own estimator.
     pub const DEFAULT: NSource = NSource::Tdc {
         filter_hz: Some(40.0),
         after_s: Some(1.0),

@@ -38,6 +38,10 @@ enum Cmd {
         /// replays.
         #[arg(long)]
         record: bool,
+        /// Also run the scenario from N starts 1 nrad away (q0 ± 1e-9 rad on one joint each)
+        /// and print the spread of the worst joint's max |e|: how far the run's figure holds.
+        #[arg(long, default_value_t = 0, value_name = "N")]
+        starts: usize,
         /// Follow a live run of this scenario (its folder or recording.mcap): the controller
         /// sees and answers the samples it saw and answered, the plant misses the commands it
         /// missed, and the parameter and settings changes hold from the k they held from, so
@@ -152,8 +156,9 @@ fn main() {
             out,
             no_plots,
             record,
+            starts,
             as_run,
-        } => offline::sim(&scenario, out, no_plots, record, as_run.as_deref()).map(|_| 0),
+        } => offline::sim(&scenario, out, no_plots, record, starts, as_run.as_deref()).map(|_| 0),
         Cmd::Attach(a) => attach_cmd(a),
         Cmd::Scenario(a) => apps::monitoring::new_arm::scenario_cmd(&a).map(|_| 0),
         Cmd::Run {
