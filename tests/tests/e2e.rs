@@ -304,7 +304,8 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
     let _rt = rt_exclusive();
     // A witness monitor watches the whole run, so every miss run is known with its k. A run
     // longer than 5 cycles near the kill or the second attach cannot tell what they cost from
-    // what the host did: that run is tried again, at most three times, and never passed.
+    // what the host did, nor can a witness that began after the loop: that run is tried again,
+    // at most three times, and never passed.
     let mut why = String::new();
     for attempt in 1..=3 {
         match kill_a_monitor_once(attempt) {
@@ -315,7 +316,7 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
             }
         }
     }
-    panic!("three runs in a row had a miss run longer than 5 cycles near the kill: {why}");
+    panic!("three runs in a row could not tell the kill's cost from the host's: {why}");
 }
 
 fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {
@@ -388,6 +389,15 @@ fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {
     // The witness saw every cycle, so its miss runs are the plant's: as many misses, and the
     // longest run the plant counted.
     let wr = e2e::miss_runs(&dir.join("w"));
+    // Its node is up before the controller starts, but its subscriptions may come a few cycles
+    // later on a loaded host (round 5 of a loaded repeat: from k = 7): then it cannot account
+    // for every miss, and the run is tried again.
+    if wr.contiguous && wr.first_k > 0 && wr.last_k == 3999 {
+        return Err(format!(
+            "the witness began at k = {}, after the loop had started",
+            wr.first_k
+        ));
+    }
     assert!(
         wr.contiguous && wr.first_k == 0 && wr.last_k == 3999,
         "the witness saw k = {}..{} (contiguous: {})",
