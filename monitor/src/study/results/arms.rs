@@ -419,6 +419,12 @@ publishes it, with the wrist's bare link inertias. Each cell is the worst joint'
             format!("; not in: {}.\n", missed.join("; "))
         }
     ));
+    md.push_str(
+        "\nEach cell is one run from the reference's start, exact for that run. A start a nanoradian \
+         away can move mf's figure, most on the bare arms; computed torque's does not move. \
+         `monitor sim --starts N SCENARIO` runs a scenario from N such starts and prints the spread \
+         (docs/arms.md, \"Where the defaults track worst\").\n",
+    );
     Ok(md)
 }
 
