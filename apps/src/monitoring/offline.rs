@@ -144,11 +144,9 @@ pub fn sim(
 /// `monitor sim --starts N`: the run as written and N runs from starts 1 nrad away
 /// ([`monitor::study::starts`]).
 fn starts_line(p: &scenario::Prepared, as_written: f64, n: usize) -> Result<String> {
-    use monitor::study::starts::{nudged, worst_max_e, Spread, NUDGE_RAD};
+    use monitor::study::starts::{nudged_figures, Spread, NUDGE_RAD};
     let mut v = vec![as_written];
-    for i in 0..n {
-        v.push(worst_max_e(&nudged(p, i)?));
-    }
+    v.extend(nudged_figures(p, n)?);
     let s = Spread::of(&v).expect("at least the run as written");
     Ok(format!(
         "  from {n} starts {NUDGE_RAD:e} rad away (q0 ± that on one joint each) and as written: worst joint's max |e| {} / {} / {} rad (min / median / max of {} runs), over 1.5 × as written in {}",

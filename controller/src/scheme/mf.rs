@@ -106,14 +106,14 @@ impl NSource {
     /// - Why the TDE: on an arm nobody tuned anything for, the window's N̄ (the paper's) lags
     ///   where every joint turns at once: 40 of the 48 cases (worst 0.029 rad, the Z1 at 0.02),
     ///   RMS e 2.7 × the default's (geometric mean over the cases).
-    /// - Why 40 Hz: 60 Hz limit-cycles on the Panda at armature 0.02 (0.016 rad); 50 Hz tracks
+    /// - Why 40 Hz: 60 Hz reaches 0.015–0.016 rad on the Panda at armature 0.02; 50 Hz tracks
     ///   as well as 40 (45 of 48, RMS e 0.92 ×) with less margin to that; 30 Hz is slower
     ///   (44 of 48, RMS e 1.15 ×, the Z1 at 0.02 0.019 rad).
     /// - Why the factor is chosen: with the joint scale commissioning measures, the floor sits
-    ///   at a quarter of each joint's inertia, and `"auto"` comes out 1 on most arms. A fixed 1
-    ///   does as well on the 48 cases (46 of 48, worst 0.0099 rad); a fixed 0.5, which halves
-    ///   the loop's stiffness, does worse (41 of 48, worst 0.020). What `"auto"` adds is the
-    ///   case of a scale given too large: with `initial_m = 20` on every joint the floor lies
+    ///   at a quarter of each joint's inertia, and `"auto"` comes out 1 in 44 of the 48 cases.
+    ///   A fixed 1 does as well on them (46 of 48, worst 0.0099 rad); a fixed 0.5, which
+    ///   halves the loop's stiffness, does worse (41 of 48, worst 0.020). What `"auto"` adds
+    ///   is the case of a scale given too large: with `initial_m = 20` on every joint the floor lies
     ///   past every joint's inertia, `"auto"` takes 0.5, and the Panda and the xArm7 reach
     ///   0.011 and 0.0033 rad against 0.013 and 0.0044 with a fixed 1 (the UR5 0.0089 either
     ///   way).

@@ -52,6 +52,11 @@ pub fn worst_max_e(p: &Prepared) -> f64 {
     acc.finish().overall.worst_max()
 }
 
+/// [`worst_max_e`] of [`nudged`] starts 0..n.
+pub fn nudged_figures(p: &Prepared, n: usize) -> Result<Vec<f64>, ConfigError> {
+    (0..n).map(|i| Ok(worst_max_e(&nudged(p, i)?))).collect()
+}
+
 /// Min, median and max of some runs' figures; a figure that is not finite (a diverged run)
 /// counts as the largest.
 #[derive(Debug, Clone, Copy, PartialEq)]
