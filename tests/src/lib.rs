@@ -531,9 +531,10 @@ pub fn running(pid: i32) -> bool {
 
 static RT_EXCLUSIVE: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Held by a test that busy-polls both cores (`monitor bench`) and by the tests that count
-/// deadline misses of a real-time run in the same test binary, so cargo's two test threads
-/// never run one beside the other. (Test binaries themselves run one after another.)
+/// Held by a test that busy-polls both cores (`monitor bench`), by one whose lockstep runs
+/// take both cores (`monitor results`), and by the tests that count deadline misses of a
+/// real-time run in the same test binary, so cargo's two test threads never run one beside
+/// the other. (Test binaries themselves run one after another.)
 pub fn rt_exclusive() -> std::sync::MutexGuard<'static, ()> {
     RT_EXCLUSIVE.lock().unwrap_or_else(|p| p.into_inner())
 }

@@ -459,6 +459,8 @@ fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {
 
 #[test]
 fn monitor_results_writes_a_table_whose_numbers_come_from_the_runs() {
+    // Its lockstep runs take both cores for a minute: not beside a test that measures time.
+    let _rt = rt_exclusive();
     let dir = tmp("results");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     let out = dir.join("RESULTS.md");
@@ -617,14 +619,29 @@ fn monitor_bench_measures_floors_and_loop_in_one_run() {
         .map(|p| p["wait"].as_str().unwrap())
         .collect();
     assert_eq!(waits, ["event", "sleep-poll", "poll"]);
+    // Each loop is measured from the plant's first tick (the processes start once the attach's
+    // subscribers exist) over at least the 300 cycles asked for, and every joined cycle either
+    // has a sensor-to-actuator latency or is counted as never answered.
     for l in j["loops"].as_array().unwrap() {
-        assert!(l["s2a_p99_us"].as_f64().unwrap() > 0.0 && l["cycles"].as_u64().unwrap() > 250);
+        let n = |key: &str| l[key].as_u64().unwrap_or_else(|| panic!("no {key} in {l}"));
+        assert_eq!(l["first_k"].as_u64(), Some(0), "{l}");
+        assert!(n("joined_cycles") >= 300, "{l}");
+        assert_eq!(n("cycles") + n("never_answered"), n("joined_cycles"), "{l}");
+        assert!(l["s2a_p99_us"].as_f64().unwrap() > 0.0, "{l}");
         assert!(l["deadline_misses"].is_u64() && l["timer_floor_overruns"].is_u64());
+        let cpu = l["cpu_percent_plant"].as_f64().unwrap();
+        assert!(cpu > 0.0 && cpu.is_finite(), "{l}");
     }
     assert!(j["timer_floor"]["p99_us"].as_f64().unwrap() > 0.0);
-    // The plant alone missed every command and still woke for (nearly) every tick.
+    // The plant alone missed every command and still woke for every tick from its first.
     let alone = &j["plant_alone"];
-    assert!(alone["cycles"].as_u64().unwrap() > 250, "{alone}");
+    assert_eq!(alone["first_k"].as_u64(), Some(0), "{alone}");
+    assert!(alone["joined_cycles"].as_u64().unwrap() >= 300, "{alone}");
+    assert_eq!(
+        alone["cycles"].as_u64(),
+        alone["joined_cycles"].as_u64(),
+        "{alone}"
+    );
     assert_eq!(alone["deadline_misses"].as_u64(), alone["cycles"].as_u64());
     for row in [
         "ping-pong iox-poll",

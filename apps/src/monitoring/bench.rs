@@ -16,7 +16,12 @@ use hdrhistogram::Histogram;
 use monitor::timing::Timing;
 use protocol::PERIOD_S;
 use rt::{self, RtConfig};
+use std::cell::RefCell;
+use std::os::unix::process::CommandExt;
 use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 use transport::deployment;
 
@@ -34,25 +39,48 @@ fn us(h: &Histogram<u64>, q: f64) -> f64 {
     h.value_at_quantile(q) as f64 / 1e3
 }
 
-/// Resource use of a finished child.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Usage {
-    pub cpu_s: f64,
-    pub max_rss_kb: i64,
-}
-
-fn wait_usage(child: &mut std::process::Child) -> Usage {
+/// Peak memory of a finished child (wait4's rusage).
+fn wait_rss_kb(child: &mut std::process::Child) -> i64 {
     let mut status = 0;
     // SAFETY: rusage is plain data written by the kernel; the pid is our own child.
     let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
     let r = unsafe { libc::wait4(child.id() as i32, &mut status, 0, &mut ru) };
     if r <= 0 {
-        return Usage::default();
+        return 0;
     }
-    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    Usage {
-        cpu_s: tv(ru.ru_utime) + tv(ru.ru_stime),
-        max_rss_kb: ru.ru_maxrss,
+    ru.ru_maxrss
+}
+
+/// CPU time process `pid` (0: this one) has used so far, in seconds, from its CPU-time clock
+/// (all its threads, nanosecond resolution); `None` once it is gone.
+fn cpu_time_s(pid: u32) -> Option<f64> {
+    let mut clock: libc::clockid_t = 0;
+    // SAFETY: both calls write plain data the kernel owns the layout of.
+    if unsafe { libc::clock_getcpuclockid(pid as libc::pid_t, &mut clock) } != 0 {
+        return None;
+    }
+    let mut ts: libc::timespec = unsafe { std::mem::zeroed() };
+    if unsafe { libc::clock_gettime(clock, &mut ts) } != 0 {
+        return None;
+    }
+    Some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
+}
+
+/// CPU time of the plant, the controller and this monitor at one moment.
+#[derive(Debug, Clone, Copy, Default)]
+struct CpuMark {
+    plant: f64,
+    controller: f64,
+    monitor: f64,
+}
+
+impl CpuMark {
+    fn now(plant: u32, controller: Option<u32>) -> Self {
+        CpuMark {
+            plant: cpu_time_s(plant).unwrap_or(0.0),
+            controller: controller.and_then(cpu_time_s).unwrap_or(0.0),
+            monitor: cpu_time_s(0).unwrap_or(0.0),
+        }
     }
 }
 
@@ -65,28 +93,44 @@ pub struct LoopRun {
     pub cycle: Histogram<u64>,
     pub misses: u64,
     pub floor_overruns: u64,
-    pub plant: Usage,
-    pub controller: Usage,
+    /// Cycles the attach joined, the first one's k, and how many of them had no command.
+    pub joined: u64,
+    pub first_k: Option<u64>,
+    pub never_answered: u64,
+    /// CPU seconds each process used over the measured cycles (not its start-up).
+    pub plant_cpu_s: f64,
+    pub controller_cpu_s: f64,
     pub monitor_cpu_s: f64,
+    pub plant_rss_kb: i64,
+    pub controller_rss_kb: i64,
     pub monitor_rss_kb: i64,
+    /// Length of the measured window, s: the plant's ticks between the two CPU readings.
     pub seconds: f64,
 }
 
-fn self_usage() -> (f64, i64) {
+fn self_rss_kb() -> i64 {
     // SAFETY: rusage is plain data written by the kernel.
     let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
     unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
-    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    (tv(ru.ru_utime) + tv(ru.ru_stime), ru.ru_maxrss)
+    ru.ru_maxrss
 }
 
-/// (c): plant + controller with `mode`, attached by this process (in a thread) for `cycles`.
+/// The bench's attach: a deployment, the seconds of cycles to measure, and the launcher that
+/// starts the processes once the subscribers exist and is told the plant's latest k.
+pub type AttachFn<'f> = dyn Fn(&str, f64, Launcher<'_>) -> Result<Timing> + 'f;
+
+/// (c): plant + controller with `mode`, attached by this process for `cycles`. The processes
+/// are started from the attach's `on_ready`, once its subscribers exist, so the attach sees the
+/// loop from its first tick whatever the machine's load (started beside it, a loaded clean-clone
+/// CI run once joined 191 of 300 cycles in). CPU time is read from each process's CPU-time clock
+/// at the first cycle the attach sees and when it has its `cycles`, so start-up and the plant's
+/// half second beyond the window are not in the percentage.
 pub fn full_loop(
     scenario: &Path,
     mode: &str,
     cycles: u64,
     with_controller: bool,
-    attach: &dyn Fn(&str, f64) -> Result<monitor::timing::Timing>,
+    attach: &AttachFn<'_>,
 ) -> Result<LoopRun> {
     let bin = std::env::current_exe()?
         .parent()
@@ -95,56 +139,101 @@ pub fn full_loop(
     let dep = format!("benchloop{}", std::process::id());
     let secs = cycles as f64 * PERIOD_S;
     let cfg = scenario.to_string_lossy().to_string();
-    // The plant runs half a second longer than the measurement: the attach measures `cycles`
-    // cycles from the first it sees, so one that joins late on a loaded machine (a clean-clone
-    // CI run: 191 of 300) still measures them all.
+    // The plant runs half a second longer than the measurement, so the attach's window of
+    // `cycles` from the first it sees ends before the plant does.
     let dur = format!("{}", secs + 0.5);
-    let (cpu0, _) = self_usage();
-    let mut plant = std::process::Command::new(bin.join("plant"))
-        .args([
-            "run",
-            "--config",
-            &cfg,
-            "--deployment",
-            &dep,
-            "--wait-controller",
-            // Alone: the plant waits 0.4 s for a controller that never comes, so the
-            // attach (started 0.2 s in) sees it from its first tick.
-            if with_controller { "10" } else { "0.4" },
-            "--duration",
-            &dur,
-            "--wait",
-            mode,
-        ])
-        .stderr(std::process::Stdio::null())
-        .process_group(0)
-        .spawn()
-        .context("plant")?;
-    std::thread::sleep(Duration::from_millis(200));
-    let mut ctrl = with_controller
-        .then(|| {
-            std::process::Command::new(bin.join("controller"))
-                .args([
-                    "run",
-                    "--config",
-                    &cfg,
-                    "--deployment",
-                    &dep,
-                    "--wait",
-                    mode,
-                ])
-                .stderr(std::process::Stdio::null())
-                .process_group(0)
-                .spawn()
-                .context("controller")
-        })
-        .transpose()?;
-    let t = attach(&dep, secs);
-    let plant_u = wait_usage(&mut plant);
-    let ctrl_u = ctrl.as_mut().map(wait_usage).unwrap_or_default();
-    let (cpu1, rss) = self_usage();
+    let children: RefCell<Option<(Child, Option<Child>)>> = RefCell::new(None);
+    let spawn = || -> Result<()> {
+        let plant = Command::new(bin.join("plant"))
+            .args([
+                "run",
+                "--config",
+                &cfg,
+                "--deployment",
+                &dep,
+                "--wait-controller",
+                // Alone: the plant waits 0.4 s for a controller that never comes, then ticks.
+                if with_controller { "10" } else { "0.4" },
+                "--duration",
+                &dur,
+                "--wait",
+                mode,
+            ])
+            .stderr(Stdio::null())
+            .process_group(0)
+            .spawn()
+            .context("plant")?;
+        // The controller starts once the plant's ports exist (its pid file is written right
+        // after), as `monitor run` starts them, so neither creates the other's services.
+        let pid_file = deployment::pid_file(&dep, "plant");
+        let until = std::time::Instant::now() + Duration::from_secs(10);
+        while with_controller && !pid_file.exists() && std::time::Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let ctrl = with_controller
+            .then(|| {
+                Command::new(bin.join("controller"))
+                    .args([
+                        "run",
+                        "--config",
+                        &cfg,
+                        "--deployment",
+                        &dep,
+                        "--wait",
+                        mode,
+                    ])
+                    .stderr(Stdio::null())
+                    .process_group(0)
+                    .spawn()
+                    .context("controller")
+            })
+            .transpose()?;
+        *children.borrow_mut() = Some((plant, ctrl));
+        Ok(())
+    };
+    let current_k = Arc::new(AtomicU64::new(0));
+    let done = AtomicBool::new(false);
+    let pids = std::sync::OnceLock::<(u32, Option<u32>)>::new();
+    let (t, start, end) = std::thread::scope(|s| {
+        // The first reading: once the plant's first cycles are seen.
+        let first = s.spawn(|| {
+            while current_k.load(Ordering::Relaxed) == 0 && !done.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            let (p, c) = *pids.get()?;
+            Some((current_k.load(Ordering::Relaxed), CpuMark::now(p, c)))
+        });
+        let on_ready = || -> Result<()> {
+            spawn()?;
+            if let Some((p, c)) = children.borrow().as_ref() {
+                let _ = pids.set((p.id(), c.as_ref().map(Child::id)));
+            }
+            Ok(())
+        };
+        let launcher = Launcher {
+            current_k: Some(current_k.clone()),
+            on_ready: Some(Box::new(on_ready)),
+            ..Default::default()
+        };
+        let t = attach(&dep, secs, launcher);
+        let end = pids
+            .get()
+            .map(|&(p, c)| (current_k.load(Ordering::Relaxed), CpuMark::now(p, c)));
+        done.store(true, Ordering::Relaxed);
+        (t, first.join().ok().flatten(), end)
+    });
+    let (plant_rss_kb, controller_rss_kb) = match children.into_inner() {
+        Some((mut p, c)) => (
+            wait_rss_kb(&mut p),
+            c.map_or(0, |mut c| wait_rss_kb(&mut c)),
+        ),
+        None => (0, 0),
+    };
     let _ = deployment::remove_if_idle(&dep);
     let t = t?;
+    let ((k0, c0), (k1, c1)) = start
+        .zip(end)
+        .ok_or_else(|| anyhow!("the bench's loop (wait = {mode}) gave no cycle"))?;
     let floor = &t.metrics[monitor::timing::FLOOR].hist;
     Ok(LoopRun {
         mode: mode.to_string(),
@@ -154,21 +243,24 @@ pub fn full_loop(
         cycle: t.metrics[monitor::timing::CYCLE].hist.clone(),
         misses: t.misses.count,
         floor_overruns: floor.count_between(1_000_001, floor.high()),
-        plant: plant_u,
-        controller: ctrl_u,
-        monitor_cpu_s: cpu1 - cpu0,
-        monitor_rss_kb: rss,
-        seconds: secs,
+        joined: t.cycles,
+        first_k: t.first_k,
+        never_answered: t.never_answered,
+        plant_cpu_s: c1.plant - c0.plant,
+        controller_cpu_s: c1.controller - c0.controller,
+        monitor_cpu_s: c1.monitor - c0.monitor,
+        plant_rss_kb,
+        controller_rss_kb,
+        monitor_rss_kb: self_rss_kb(),
+        seconds: (k1.saturating_sub(k0).max(1)) as f64 * PERIOD_S,
     })
 }
-
-use std::os::unix::process::CommandExt;
 
 /// The whole benchmark; returns the markdown report and the same figures as JSON.
 pub fn run(
     cycles: u64,
     scenario: &Path,
-    attach: &dyn Fn(&str, f64) -> Result<monitor::timing::Timing>,
+    attach: &AttachFn<'_>,
 ) -> Result<(String, serde_json::Value)> {
     let m = measure(cycles, scenario, attach)?;
     Ok((bench_md(&m, scenario), bench_json(&m, cycles)))
@@ -195,11 +287,7 @@ impl Measured {
 }
 
 /// Runs the floors, the loop in each wait mode and the plant alone, then the lockstep.
-fn measure(
-    cycles: u64,
-    scenario: &Path,
-    attach: &dyn Fn(&str, f64) -> Result<monitor::timing::Timing>,
-) -> Result<Measured> {
+fn measure(cycles: u64, scenario: &Path, attach: &AttachFn<'_>) -> Result<Measured> {
     let mut rows: Vec<Row> = Vec::new();
     for mode in ["iox-poll", "iox-event", "uds"] {
         eprintln!("monitor bench: ping-pong {mode}, {cycles} cycles");
@@ -272,7 +360,7 @@ fn bench_md(m: &Measured, scenario: &Path) -> String {
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
     for l in loops {
         let cpu = |u: f64| 100.0 * u / l.seconds;
-        let total = cpu(l.plant.cpu_s) + cpu(l.controller.cpu_s);
+        let total = cpu(l.plant_cpu_s) + cpu(l.controller_cpu_s);
         let _ = writeln!(
             md,
             "| {} | {:.2} | {:.2} | {} | {} | {:.1} / {:.1} / {:.1} | {:.1} (plant + controller) | {:.1} / {:.1} / {:.1} |",
@@ -281,12 +369,12 @@ fn bench_md(m: &Measured, scenario: &Path) -> String {
             us(&l.s2a, 0.99) / us(uds, 0.99),
             l.misses,
             l.floor_overruns,
-            cpu(l.plant.cpu_s),
-            cpu(l.controller.cpu_s),
+            cpu(l.plant_cpu_s),
+            cpu(l.controller_cpu_s),
             cpu(l.monitor_cpu_s),
             total,
-            l.plant.max_rss_kb as f64 / 1024.0,
-            l.controller.max_rss_kb as f64 / 1024.0,
+            l.plant_rss_kb as f64 / 1024.0,
+            l.controller_rss_kb as f64 / 1024.0,
             l.monitor_rss_kb as f64 / 1024.0
         );
     }
@@ -349,10 +437,13 @@ fn bench_json(m: &Measured, cycles: u64) -> serde_json::Value {
                 "deadline_misses": l.misses,
                 "timer_floor_overruns": l.floor_overruns,
                 "timer_floor_p99_us": us(&l.floor, 0.99),
-                "cpu_percent": cpu(l.plant.cpu_s) + cpu(l.controller.cpu_s),
-                "cpu_percent_plant": cpu(l.plant.cpu_s),
-                "cpu_percent_controller": cpu(l.controller.cpu_s),
+                "cpu_percent": cpu(l.plant_cpu_s) + cpu(l.controller_cpu_s),
+                "cpu_percent_plant": cpu(l.plant_cpu_s),
+                "cpu_percent_controller": cpu(l.controller_cpu_s),
                 "cycles": l.s2a.len(),
+                "joined_cycles": l.joined,
+                "first_k": l.first_k,
+                "never_answered": l.never_answered,
             })
         })
         .collect();
@@ -374,6 +465,8 @@ fn bench_json(m: &Measured, cycles: u64) -> serde_json::Value {
             "deadline_misses": alone.misses,
             "timer_floor_overruns": alone.floor_overruns,
             "cycles": alone.wake.len(),
+            "joined_cycles": alone.joined,
+            "first_k": alone.first_k,
         },
         "lockstep_x_real_time": lockstep_x,
     });
@@ -396,7 +489,7 @@ pub fn bench_cmd(
         .plant
         .fifo_priority;
     let tmp = std::env::temp_dir().join(format!("ramp-bench-attach-{}", std::process::id()));
-    let attach_fn = |dep: &str, secs: f64| -> Result<Timing> {
+    let attach_fn = |dep: &str, secs: f64, launcher: Launcher<'_>| -> Result<Timing> {
         let a = AttachArgs {
             print: false,
             dep: dep.to_string(),
@@ -417,7 +510,7 @@ pub fn bench_cmd(
             scenario_file: None,
             foxglove: None,
         };
-        attach(&a, Launcher::default()).map(|x| x.timing)
+        attach(&a, launcher).map(|x| x.timing)
     };
     let t0 = std::time::Instant::now();
     let (md, figures) = run(cycles, scenario, &attach_fn)?;
