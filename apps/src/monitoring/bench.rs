@@ -115,6 +115,54 @@ fn self_rss_kb() -> i64 {
     ru.ru_maxrss
 }
 
+/// Starts the plant (and the controller once the plant's ports exist) of a bench loop.
+fn spawn_loop(
+    bin: &Path,
+    cfg: &str,
+    dep: &str,
+    dur: &str,
+    mode: &str,
+    with_controller: bool,
+) -> Result<(Child, Option<Child>)> {
+    let plant = Command::new(bin.join("plant"))
+        .args([
+            "run",
+            "--config",
+            cfg,
+            "--deployment",
+            dep,
+            "--wait-controller",
+            // Alone: the plant waits 0.4 s for a controller that never comes, then ticks.
+            if with_controller { "10" } else { "0.4" },
+            "--duration",
+            dur,
+            "--wait",
+            mode,
+        ])
+        .stderr(Stdio::null())
+        .process_group(0)
+        .spawn()
+        .context("plant")?;
+    // The controller starts once the plant's ports exist (its pid file is written right
+    // after), as `monitor run` starts them, so neither creates the other's services.
+    let pid_file = deployment::pid_file(dep, "plant");
+    let until = std::time::Instant::now() + Duration::from_secs(10);
+    while with_controller && !pid_file.exists() && std::time::Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let ctrl = with_controller
+        .then(|| {
+            Command::new(bin.join("controller"))
+                .args(["run", "--config", cfg, "--deployment", dep, "--wait", mode])
+                .stderr(Stdio::null())
+                .process_group(0)
+                .spawn()
+                .context("controller")
+        })
+        .transpose()?;
+    Ok((plant, ctrl))
+}
+
 /// The bench's attach: a deployment, the seconds of cycles to measure, and the launcher that
 /// starts the processes once the subscribers exist and is told the plant's latest k.
 pub type AttachFn<'f> = dyn Fn(&str, f64, Launcher<'_>) -> Result<Timing> + 'f;
@@ -144,51 +192,7 @@ pub fn full_loop(
     let dur = format!("{}", secs + 0.5);
     let children: RefCell<Option<(Child, Option<Child>)>> = RefCell::new(None);
     let spawn = || -> Result<()> {
-        let plant = Command::new(bin.join("plant"))
-            .args([
-                "run",
-                "--config",
-                &cfg,
-                "--deployment",
-                &dep,
-                "--wait-controller",
-                // Alone: the plant waits 0.4 s for a controller that never comes, then ticks.
-                if with_controller { "10" } else { "0.4" },
-                "--duration",
-                &dur,
-                "--wait",
-                mode,
-            ])
-            .stderr(Stdio::null())
-            .process_group(0)
-            .spawn()
-            .context("plant")?;
-        // The controller starts once the plant's ports exist (its pid file is written right
-        // after), as `monitor run` starts them, so neither creates the other's services.
-        let pid_file = deployment::pid_file(&dep, "plant");
-        let until = std::time::Instant::now() + Duration::from_secs(10);
-        while with_controller && !pid_file.exists() && std::time::Instant::now() < until {
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        let ctrl = with_controller
-            .then(|| {
-                Command::new(bin.join("controller"))
-                    .args([
-                        "run",
-                        "--config",
-                        &cfg,
-                        "--deployment",
-                        &dep,
-                        "--wait",
-                        mode,
-                    ])
-                    .stderr(Stdio::null())
-                    .process_group(0)
-                    .spawn()
-                    .context("controller")
-            })
-            .transpose()?;
-        *children.borrow_mut() = Some((plant, ctrl));
+        *children.borrow_mut() = Some(spawn_loop(&bin, &cfg, &dep, &dur, mode, with_controller)?);
         Ok(())
     };
     let current_k = Arc::new(AtomicU64::new(0));
