@@ -125,11 +125,10 @@ fn f32_equal(got: f64, csv: f64) -> bool {
     (got - csv).abs() <= csv.abs() * f32::EPSILON as f64 + 1e-9
 }
 
-#[test]
-fn a_live_foxglove_client_and_python_mcap_see_what_signals_csv_holds() {
-    let _rt = rt_exclusive();
-    let dir = tmp("fox");
-    let dep = deployment("fox");
+/// One run with a live viewer for 3 s: its directory, the run's output and the viewer's JSON.
+fn fox_try(i: usize) -> (PathBuf, PathBuf, serde_json::Value) {
+    let dir = tmp(&format!("fox{i}"));
+    let dep = deployment(&format!("fox{i}"));
     let scen = plain_scenario(&dir, "fox", &dep, 6.0, "");
     let out = dir.join("run");
     let port = free_port();
@@ -147,6 +146,48 @@ fn a_live_foxglove_client_and_python_mcap_see_what_signals_csv_holds() {
         String::from_utf8_lossy(&vo.stderr)
     );
     let j = json(&view);
+    (dir, out, j)
+}
+
+/// Why the viewer's streams fall short of 90 % of the cycles each spanned, if one does.
+fn coverage_shortfall(j: &serde_json::Value) -> Option<String> {
+    ["samples", "truth", "commands", "telemetry"]
+        .iter()
+        .find_map(|stream| {
+            let got = kq(&j[*stream]);
+            let (first, last) = (got.first()?.0, got.last()?.0);
+            let span = last.saturating_sub(first) + 1;
+            ((got.len() as f64) < 0.9 * span as f64).then(|| {
+                format!(
+                    "{stream}: {} of the {span} cycles k = {first}..{last}",
+                    got.len()
+                )
+            })
+        })
+}
+
+#[test]
+fn a_live_foxglove_client_and_python_mcap_see_what_signals_csv_holds() {
+    let _rt = rt_exclusive();
+    // A viewer that falls behind has its oldest messages dropped by the server (by design: a
+    // slow viewer costs the loop nothing), and a loaded host can slow the Python client that
+    // much (a clean-clone CI run: 2061 of 2991 commands). Such a try is inconclusive; three
+    // of them fail the test.
+    let mut tries = Vec::new();
+    let (dir, out, j) = loop {
+        let (dir, out, j) = fox_try(tries.len());
+        match coverage_shortfall(&j) {
+            None => break (dir, out, j),
+            Some(why) if tries.len() < 2 => {
+                eprintln!(
+                    "try {}: the viewer fell behind ({why}); again",
+                    tries.len() + 1
+                );
+                tries.push(why);
+            }
+            Some(why) => panic!("the viewer fell behind in three tries: {tries:?}, then {why}"),
+        }
+    };
 
     // Every channel advertised with its protobuf schema, under the recording's names.
     let mut topics: Vec<(String, String, String, String)> = j["advertised"]
@@ -180,22 +221,20 @@ fn a_live_foxglove_client_and_python_mcap_see_what_signals_csv_holds() {
     assert_eq!(topics, want);
     assert_eq!(j["decode_errors"].as_u64(), Some(0), "{}", j["counts"]);
 
-    // Over its 3 s, at least 90 % of the cycles it spanned, in k order, on every stream.
+    // Over its 3 s, in k order on every stream (and, from the loop above, at least 90 % of the
+    // cycles it spanned).
     let rows = signal_rows(&out);
     for stream in ["samples", "truth", "commands", "telemetry"] {
         let got = kq(&j[stream]);
         assert!(!got.is_empty(), "no {stream} received");
         let (first, last) = (got[0].0, got[got.len() - 1].0);
-        let span = last - first + 1;
         assert!(
             got.windows(2).all(|w| w[0].0 < w[1].0),
             "{stream} not in k order"
         );
-        assert!(span >= 1500, "{stream}: k {first}..{last} in 3 s");
         assert!(
-            got.len() as f64 >= 0.9 * span as f64,
-            "{stream}: {} of the {span} cycles k = {first}..{last}",
-            got.len()
+            last - first + 1 >= 1500,
+            "{stream}: k {first}..{last} in 3 s"
         );
     }
     // Truth's q is the true q signals.csv holds (q1.. in columns 1..), to f32.
