@@ -125,8 +125,10 @@ fn f32_equal(got: f64, csv: f64) -> bool {
     (got - csv).abs() <= csv.abs() * f32::EPSILON as f64 + 1e-9
 }
 
-/// One run with a live viewer for 3 s: its directory, the run's output and the viewer's JSON.
-fn fox_try(i: usize) -> (PathBuf, PathBuf, serde_json::Value) {
+/// One run with a live viewer for 3 s: its directory, the run's output and the viewer's JSON;
+/// Err if the port [`free_port`] found was taken before the monitor bound it (another process's
+/// bind or outgoing connection in between: a loaded repeat round once hit it).
+fn fox_try(i: usize) -> Result<(PathBuf, PathBuf, serde_json::Value), String> {
     let dir = tmp(&format!("fox{i}"));
     let dep = deployment(&format!("fox{i}"));
     let scen = plain_scenario(&dir, "fox", &dep, 6.0, "");
@@ -137,6 +139,10 @@ fn fox_try(i: usize) -> (PathBuf, PathBuf, serde_json::Value) {
     let mut v = viewer(port, 3.0, &view, false);
     let m = run_with_view(&scen, &out, port).wait();
     let err = String::from_utf8_lossy(&m.stderr);
+    if !m.status.success() && err.contains("Address already in use") {
+        drop(v);
+        return Err(format!("port {port} taken before the monitor bound it"));
+    }
     assert!(m.status.success(), "monitor run: {err}");
     let vo = v.wait();
     assert!(
@@ -146,7 +152,7 @@ fn fox_try(i: usize) -> (PathBuf, PathBuf, serde_json::Value) {
         String::from_utf8_lossy(&vo.stderr)
     );
     let j = json(&view);
-    (dir, out, j)
+    Ok((dir, out, j))
 }
 
 /// Why the viewer's streams fall short of 90 % of the cycles each spanned, if one does.
@@ -171,22 +177,22 @@ fn a_live_foxglove_client_and_python_mcap_see_what_signals_csv_holds() {
     let _rt = rt_exclusive();
     // A viewer that falls behind has its oldest messages dropped by the server (by design: a
     // slow viewer costs the loop nothing), and a loaded host can slow the Python client that
-    // much (a clean-clone CI run: 2061 of 2991 commands). Such a try is inconclusive; three
-    // of them fail the test.
+    // much (a clean-clone CI run: 2061 of 2991 commands). Such a try is inconclusive, as is one
+    // whose free port was taken before the monitor bound it; three of them fail the test.
     let mut tries = Vec::new();
     let (dir, out, j) = loop {
-        let (dir, out, j) = fox_try(tries.len());
-        match coverage_shortfall(&j) {
-            None => break (dir, out, j),
-            Some(why) if tries.len() < 2 => {
-                eprintln!(
-                    "try {}: the viewer fell behind ({why}); again",
-                    tries.len() + 1
-                );
-                tries.push(why);
-            }
-            Some(why) => panic!("the viewer fell behind in three tries: {tries:?}, then {why}"),
+        let shortfall = match fox_try(tries.len()) {
+            Ok((dir, out, j)) => match coverage_shortfall(&j) {
+                None => break (dir, out, j),
+                Some(why) => why,
+            },
+            Err(why) => why,
+        };
+        if tries.len() == 2 {
+            panic!("three tries inconclusive: {tries:?}, then {shortfall}");
         }
+        eprintln!("try {}: inconclusive ({shortfall}); again", tries.len() + 1);
+        tries.push(shortfall);
     };
 
     // Every channel advertised with its protobuf schema, under the recording's names.
@@ -412,6 +418,8 @@ fn a_viewer_that_stops_reading_costs_the_run_nothing() {
 
 #[test]
 fn a_port_already_served_is_refused_before_the_loop_starts() {
+    // Not beside the live-viewer tests: its bind of port 0 could take the port they found free.
+    let _rt = rt_exclusive();
     let dir = tmp("foxbusy");
     let dep = deployment("foxbusy");
     let scen = plain_scenario(&dir, "foxbusy", &dep, 2.0, "");
