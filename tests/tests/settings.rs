@@ -482,15 +482,33 @@ fn a_run_with_scheme_switches_and_a_gain_change_replays_bit_exact_live_and_locks
             "gains.pole = 25.0"
         ]
     );
-    let live_dir = dir.join("live");
-    let o = spawn_monitor_run(&scen, &live_dir, SECS(90)).wait();
-    assert!(o.status.success(), "{}", text(&o));
-    assert_eq!(words(&live_dir), want, "the same words live");
-    let (ok, out) = replay(&live_dir);
-    assert!(ok, "{out}");
-    assert!(out.contains("replay: identical"), "{out}");
-    assert_eq!(replay_count(&out, "settings changes"), 3, "{out}");
-    let answered = replay_count(&out, "answered cycles");
+    // A run the host stalled so that over 100 of its 3500 cycles went unanswered compares too
+    // little of it (a clean-clone CI run on a host waking 36 ms late: 3338): inconclusive, run
+    // again; three such fail the test.
+    let mut noisy = Vec::new();
+    let (live_dir, out) = loop {
+        let live_dir = dir.join(format!("live{}", noisy.len()));
+        let o = spawn_monitor_run(&scen, &live_dir, SECS(90)).wait();
+        assert!(o.status.success(), "{}", text(&o));
+        assert_eq!(words(&live_dir), want, "the same words live");
+        let (ok, out) = replay(&live_dir);
+        assert!(ok, "{out}");
+        assert!(out.contains("replay: identical"), "{out}");
+        assert_eq!(replay_count(&out, "settings changes"), 3, "{out}");
+        let answered = replay_count(&out, "answered cycles");
+        if answered >= 3400 {
+            break (live_dir, out);
+        }
+        assert!(
+            noisy.len() < 2,
+            "three runs with under 3400 answered cycles: {noisy:?}, then {answered}: {out}"
+        );
+        eprintln!(
+            "try {}: {answered} answered cycles, inconclusive; again",
+            noisy.len() + 1
+        );
+        noisy.push(answered);
+    };
     // every answered cycle whose command the monitor recorded is compared
     let rec = monitor::recording::Recording::open(&live_dir.join("recording.mcap")).unwrap();
     assert_eq!(
@@ -498,7 +516,6 @@ fn a_run_with_scheme_switches_and_a_gain_change_replays_bit_exact_live_and_locks
         rec.commands.len() as u64,
         "{out}"
     );
-    assert!(answered >= 3400, "{out}");
     assert_eq!(rec.settings_changes.len(), 3);
     let left = leftovers(&dep);
     assert!(left.is_empty(), "left behind: {left:?}");
