@@ -358,6 +358,23 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     .unwrap()
 }
 
+/// The event periods of a summary.json under `events.<key>` (`safe_torque`,
+/// `controller_silent`) as `(start_k, end_k, cycles)`.
+pub fn periods(s: &serde_json::Value, key: &str) -> Vec<(u64, u64, u64)> {
+    s["events"][key]
+        .as_array()
+        .unwrap_or_else(|| panic!("no events.{key} in the summary"))
+        .iter()
+        .map(|p| {
+            (
+                p["start_k"].as_u64().unwrap(),
+                p["end_k"].as_u64().unwrap(),
+                p["cycles"].as_u64().unwrap(),
+            )
+        })
+        .collect()
+}
+
 /// signals.csv of a report folder as rows of cells (header dropped).
 pub fn signal_rows(dir: &Path) -> Vec<Vec<String>> {
     std::fs::read_to_string(dir.join("signals.csv"))

@@ -10,25 +10,6 @@ use std::time::Duration;
 
 const SECS: fn(u64) -> Duration = Duration::from_secs;
 
-fn events(s: &serde_json::Value) -> &serde_json::Value {
-    &s["events"]
-}
-
-fn periods(s: &serde_json::Value, key: &str) -> Vec<(u64, u64, u64)> {
-    events(s)[key]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| {
-            (
-                p["start_k"].as_u64().unwrap(),
-                p["end_k"].as_u64().unwrap(),
-                p["cycles"].as_u64().unwrap(),
-            )
-        })
-        .collect()
-}
-
 /// docs/design.md §1 with K = 20: a silence of g ≥ K cycles gives g − K + 1 safe-torque cycles.
 const K: u64 = 20;
 
@@ -485,7 +466,7 @@ fn a_killed_controller_costs_exactly_its_gap_and_a_new_one_takes_over() {
     let dm = &s["deadline_misses"];
     assert!(dm["count"].as_u64().unwrap() >= gap.2);
     assert!(dm["longest_run"].as_u64().unwrap() >= gap.2);
-    let deaths = events(&s)["deaths"].as_array().unwrap();
+    let deaths = s["events"]["deaths"].as_array().unwrap();
     assert!(
         deaths.iter().any(|d| d["who"] == "controller"),
         "the report names the dead controller: {deaths:?}"
@@ -529,7 +510,7 @@ fn a_killed_plant_is_named_in_the_report_and_fails_the_run() {
     let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
     assert!(report.contains("RUN FAILED"), "{report}");
     let s = summary(&out);
-    let deaths = events(&s)["deaths"].as_array().unwrap();
+    let deaths = s["events"]["deaths"].as_array().unwrap();
     assert!(deaths.iter().any(|d| d["who"] == "plant"), "{deaths:?}");
     let cycles = s["cycles"].as_u64().unwrap();
     assert!((1000..30_000).contains(&cycles), "{cycles}");
@@ -602,7 +583,7 @@ fn a_killed_plant_ends_monitor_attach_with_a_report_and_a_failure() {
     );
     assert!(String::from_utf8_lossy(&o.stderr).contains("the plant died"));
     let s = summary(&out);
-    assert!(events(&s)["deaths"]
+    assert!(s["events"]["deaths"]
         .as_array()
         .unwrap()
         .iter()
@@ -961,7 +942,7 @@ fn a_killed_controller_fails_monitor_run_and_the_safe_torque_holds_to_the_end() 
     let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
     assert!(report.contains("RUN FAILED"), "{report}");
     let s = summary(&out);
-    let deaths = events(&s)["deaths"].as_array().unwrap();
+    let deaths = s["events"]["deaths"].as_array().unwrap();
     assert!(
         deaths.iter().any(|d| d["who"] == "controller"),
         "{deaths:?}"

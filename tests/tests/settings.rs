@@ -182,63 +182,101 @@ fn a_timeline_switches_mf_tdc_mf_live_bumplessly_and_the_report_lists_both_switc
          [[timeline]]\nt = 2.0\ncontroller = { scheme = \"tdc\" }\n\
          [[timeline]]\nt = 4.0\ncontroller = { scheme = \"mf\" }\n",
     );
-    // a run with the safe torque (20 consecutive misses) departs from the controller's
-    // command: retried, never passed unchecked. A single miss holds the last command, which
-    // does not kick the arm, so the bound is checked with such misses too.
-    let mut last = String::new();
-    for attempt in 1..=3 {
+    // A run with the safe torque (20 consecutive misses) departs from the controller's
+    // command. Where it does so within 300 cycles of a switch, the switch's own commands were
+    // not all applied and the try cannot show them bumpless: inconclusive. Elsewhere it can
+    // only add error, so the bound holding shows the switches bumpless anyway; a bound broken
+    // on such a run is inconclusive too. (A clean-clone CI run on a host stalling tens of ms:
+    // 1016, 2289 and 1185 misses, 4, 12 and 22 safe-torque cycles, max |e| 0.0024..0.0030.)
+    // A single miss holds the last command, which does not kick the arm, so the bound is
+    // checked with such misses too. Five inconclusive tries fail the test.
+    let mut tries = Vec::new();
+    for attempt in 1..=5 {
         let out = dir.join(format!("run{attempt}"));
         let o = spawn_monitor_run(&scen, &out, SECS(90)).wait();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let s = summary(&out);
-        let changes = s["controller_changes"].as_array().unwrap().clone();
-        assert_eq!(changes.len(), 2, "{}", s["controller_changes"]);
-        let (k1, k2) = (
-            changes[0][0].as_u64().unwrap(),
-            changes[1][0].as_u64().unwrap(),
+        let (k1, k2) = assert_two_switches_reported(&s, &out);
+        let misses = s["deadline_misses"]["count"].as_u64().unwrap();
+        let safe = periods(&s, "safe_torque");
+        let max = worst_max(&s);
+        let last = format!(
+            "try {attempt}: misses {misses}, safe-torque periods {safe:?}, max |e| {max}, switches at k = {k1}, {k2}"
         );
-        assert!(
-            (1990..2100).contains(&k1) && (3990..4100).contains(&k2),
-            "{k1} {k2}"
-        );
-        assert!(
-            changes[0][2].as_str().unwrap().contains("scheme = \"tdc\""),
-            "{}",
-            changes[0]
-        );
-        assert!(
-            changes[1][2].as_str().unwrap().contains("scheme = \"mf\""),
-            "{}",
-            changes[1]
-        );
-        let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
-        assert!(report.contains("controller changes"), "{report}");
-        assert!(
-            report.contains("controller { scheme = \"tdc\" } accepted"),
-            "{report}"
-        );
-        let misses = s["deadline_misses"]["count"].as_u64().unwrap_or(0);
-        let safe = s["deadline_misses"]["safe_torque_cycles"]
-            .as_u64()
-            .unwrap_or(u64::MAX);
-        let max = s["tracking"]["overall"]["max"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .fold(0.0, f64::max);
-        last =
-            format!("attempt {attempt}: misses {misses}, safe-torque cycles {safe}, max |e| {max}");
         eprintln!("{last}");
-        if safe > 0 {
-            continue;
-        }
         // mf alone tracks this to about 0.0025 rad; across both switches the error stays
         // of that order (a kick of the arm would show as tenths)
-        assert!(max < 0.01, "{last}");
-        return;
+        match judge_switch_try(&safe, &[k1, k2], max < 0.01) {
+            Some(true) => return,
+            Some(false) => panic!("{last}"),
+            None => tries.push(last),
+        }
     }
-    panic!("every attempt had safe-torque cycles: {last}");
+    panic!("five tries inconclusive: {tries:#?}");
+}
+
+/// What a live try of switches shows, given its safe-torque periods `(start_k, end_k, _)`,
+/// the k of its switches and whether its bounds held: `Some(true)` that they are bumpless,
+/// `Some(false)` that one is not, `None` nothing (inconclusive). The safe torque departs from
+/// the controller's command: within 300 cycles after a switch the switch's own commands were
+/// not all applied; elsewhere it can only add error, so bounds that hold still show the
+/// switches bumpless, and bounds broken on such a try say nothing.
+fn judge_switch_try(safe: &[(u64, u64, u64)], switches: &[u64], held: bool) -> Option<bool> {
+    let near = |k: u64| safe.iter().any(|p| p.0 <= k + 300 && p.1 >= k);
+    match (switches.iter().any(|&k| near(k)), held, safe.is_empty()) {
+        (false, true, _) => Some(true),
+        (false, false, true) => Some(false),
+        _ => None,
+    }
+}
+
+#[test]
+fn a_switch_try_is_judged_only_where_the_safe_torque_left_its_commands_alone() {
+    let far = [(100, 130, 11)];
+    assert_eq!(judge_switch_try(&[], &[1000], true), Some(true));
+    assert_eq!(judge_switch_try(&[], &[1000], false), Some(false));
+    assert_eq!(judge_switch_try(&far, &[1000], true), Some(true));
+    assert_eq!(judge_switch_try(&far, &[1000], false), None);
+    for near in [(990, 1000, 11), (1300, 1320, 21), (900, 2000, 1101)] {
+        assert_eq!(judge_switch_try(&[near], &[1000], true), None, "{near:?}");
+    }
+    assert_eq!(
+        judge_switch_try(&[(1301, 1320, 20)], &[1000], true),
+        Some(true)
+    );
+    assert_eq!(judge_switch_try(&far, &[2000, 115], true), None);
+}
+
+/// The two timeline switches of the mf → tdc → mf run as summary.json and report.txt give
+/// them, at their k: `(k1, k2)`.
+fn assert_two_switches_reported(s: &serde_json::Value, out: &std::path::Path) -> (u64, u64) {
+    let changes = s["controller_changes"].as_array().unwrap().clone();
+    assert_eq!(changes.len(), 2, "{}", s["controller_changes"]);
+    let (k1, k2) = (
+        changes[0][0].as_u64().unwrap(),
+        changes[1][0].as_u64().unwrap(),
+    );
+    assert!(
+        (1990..2100).contains(&k1) && (3990..4100).contains(&k2),
+        "{k1} {k2}"
+    );
+    assert!(
+        changes[0][2].as_str().unwrap().contains("scheme = \"tdc\""),
+        "{}",
+        changes[0]
+    );
+    assert!(
+        changes[1][2].as_str().unwrap().contains("scheme = \"mf\""),
+        "{}",
+        changes[1]
+    );
+    let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
+    assert!(report.contains("controller changes"), "{report}");
+    assert!(
+        report.contains("controller { scheme = \"tdc\" } accepted"),
+        "{report}"
+    );
+    (k1, k2)
 }
 
 /// A scenario from `scenarios/`, shortened to 2.5 s (or its own timeline and a second), on a
@@ -376,28 +414,22 @@ fn switches_to_tdc_and_adrc_and_back_run_live_as_in_lockstep_on_two_arms() {
                 assert_eq!(wk, ks, "{case}: the lockstep's switches");
                 let (rows, missed) = e2e::same_rows(&live_dir, &followed, &case);
                 assert_eq!(lmax, worst_max(&w), "{case}");
-                let safe = live["deadline_misses"]["safe_torque_cycles"]
-                    .as_u64()
-                    .unwrap();
-                tries.push((missed, safe));
-                eprintln!(
+                let safe = periods(&live, "safe_torque");
+                let last = format!(
                     "{case}: live, switches at k = {ks:?}: max |e| {lmax:.5}, {lsat} saturated; \
-                     all {rows} rows as run ({missed} missed, {safe} with safe torque)"
+                     all {rows} rows as run ({missed} missed, safe torque {safe:?})"
                 );
-                if safe > 0 {
-                    continue;
+                eprintln!("{last}");
+                match judge_switch_try(&safe, &ks, lmax < 0.05 && lsat <= 20) {
+                    Some(true) => {
+                        done = true;
+                        break;
+                    }
+                    Some(false) => panic!("{last}"),
+                    None => tries.push(last),
                 }
-                assert!(
-                    lmax < 0.05 && lsat <= 20,
-                    "{case} live: {lmax} rad, {lsat} saturated"
-                );
-                done = true;
-                break;
             }
-            assert!(
-                done,
-                "{case}: every live run had the safe torque (missed, safe-torque cycles): {tries:?}"
-            );
+            assert!(done, "{case}: every live try inconclusive: {tries:#?}");
         }
     }
 }
