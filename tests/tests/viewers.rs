@@ -178,7 +178,7 @@ fn a_live_foxglove_client_and_python_mcap_see_what_signals_csv_holds() {
     // A viewer that falls behind has its oldest messages dropped by the server (by design: a
     // slow viewer costs the loop nothing), and a loaded host can slow the Python client that
     // much (a clean-clone CI run: 2061 of 2991 commands). Such a try is inconclusive, as is one
-    // whose free port was taken before the monitor bound it; three of them fail the test.
+    // whose free port was taken before the monitor bound it; five of them fail the test.
     let mut tries = Vec::new();
     let (dir, out, j) = loop {
         let shortfall = match fox_try(tries.len()) {
@@ -188,8 +188,8 @@ fn a_live_foxglove_client_and_python_mcap_see_what_signals_csv_holds() {
             },
             Err(why) => why,
         };
-        if tries.len() == 2 {
-            panic!("three tries inconclusive: {tries:?}, then {shortfall}");
+        if tries.len() == 4 {
+            panic!("five tries inconclusive: {tries:?}, then {shortfall}");
         }
         eprintln!("try {}: inconclusive ({shortfall}); again", tries.len() + 1);
         tries.push(shortfall);
