@@ -305,11 +305,12 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
     // A witness monitor watches the whole run, so every miss run is known with its k. A run
     // longer than 5 cycles near the kill or the second attach cannot tell what they cost from
     // what the host did, nor can a witness that began after the loop: that run is tried again,
-    // at most five times, and never passed. (Five: this kind of host has spells of stalls of
+    // at most eight times, and never passed. (Eight: this kind of host has spells of stalls of
     // 10 ms and more several times a second, measured with cyclictest, and a spell can cover
-    // three 4 s runs in a row; a clean-clone CI run had 525, 1297 and 2824 misses in its three.)
+    // three 4 s runs in a row; a clean-clone CI run had 525, 1297 and 2824 misses in its three,
+    // with a miss run of over 5 cycles every 20 to 50 cycles in the third.)
     let mut why = String::new();
-    for attempt in 1..=5 {
+    for attempt in 1..=8 {
         match kill_a_monitor_once(attempt) {
             Ok(()) => return,
             Err(e) => {
@@ -318,7 +319,7 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
             }
         }
     }
-    panic!("five runs in a row could not tell the kill's cost from the host's: {why}");
+    panic!("eight runs in a row could not tell the kill's cost from the host's: {why}");
 }
 
 fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {

@@ -124,7 +124,7 @@ fn spawn_loop(
     mode: &str,
     with_controller: bool,
 ) -> Result<(Child, Option<Child>)> {
-    let plant = Command::new(bin.join("plant"))
+    let mut plant = Command::new(bin.join("plant"))
         .args([
             "run",
             "--config",
@@ -143,12 +143,9 @@ fn spawn_loop(
         .process_group(0)
         .spawn()
         .context("plant")?;
-    // The controller starts once the plant's ports exist (its pid file is written right
-    // after), as `monitor run` starts them, so neither creates the other's services.
-    let pid_file = deployment::pid_file(dep, "plant");
-    let until = std::time::Instant::now() + Duration::from_secs(10);
-    while with_controller && !pid_file.exists() && std::time::Instant::now() < until {
-        std::thread::sleep(Duration::from_millis(5));
+    // The controller starts once the plant's ports exist, as `monitor run` starts them.
+    if with_controller {
+        super::launch::wait_for_plant_ports(dep, || plant.try_wait().ok().flatten().is_some());
     }
     let ctrl = with_controller
         .then(|| {

@@ -216,23 +216,29 @@ fn start_plant_then_controller(
         ],
     )?;
     children.borrow_mut().push(("plant", plant));
-    let pid_file = deployment::pid_file(dep, "plant");
-    let until = Instant::now() + Duration::from_secs(10);
-    while !pid_file.exists() && Instant::now() < until && !rt::stop_requested() {
-        let exited = children.borrow_mut()[0]
-            .1
-            .try_wait()
-            .ok()
-            .flatten()
-            .is_some();
-        if exited {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    wait_for_plant_ports(dep, || {
+        rt::stop_requested()
+            || children.borrow_mut()[0]
+                .1
+                .try_wait()
+                .ok()
+                .flatten()
+                .is_some()
+    });
     let ctrl = spawner.spawn("controller", &["run", "--config", cfg, "--deployment", dep])?;
     children.borrow_mut().push(("controller", ctrl));
     Ok(())
+}
+
+/// Waits until the plant of `dep` has its ports (its pid file is written right after them),
+/// for at most 10 s, or until `give_up` says so (the plant exited, a stop was asked): the
+/// controller is started after it, so neither creates the other's services.
+pub(super) fn wait_for_plant_ports(dep: &str, mut give_up: impl FnMut() -> bool) {
+    let pid_file = deployment::pid_file(dep, "plant");
+    let until = Instant::now() + Duration::from_secs(10);
+    while !pid_file.exists() && Instant::now() < until && !give_up() {
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
 
 /// What `monitor run` attaches with: the scenario's name, budget and floor, a recording, the
