@@ -48,8 +48,9 @@ set = {{ ZZ1R = 5.0 }}
         unsafe { libc::kill(ctrl, libc::SIGCONT) };
     };
     // 60 ms just before the first change, then 1.5 s between the changes.
-    wait_for_k_of(&dep, 1900, SECS(20), Some(&mut mon));
+    let k60 = wait_for_k_of(&dep, 1900, SECS(20), Some(&mut mon));
     stop(60);
+    let k60_after = plant_k(&dep).expect("the plant runs on");
     // The plant's k just before the stop and just after it bracket where the stall began
     // (asking takes a while on a loaded machine, so no fixed window is assumed).
     let k_before = wait_for_k(&dep, 3000, SECS(20));
@@ -143,14 +144,20 @@ set = {{ ZZ1R = 5.0 }}
         longest - K + 1,
         "safe torque = run − K + 1"
     );
-    // The 60 ms stall: a silence of about 60 cycles after k = 1900 and before the long one
-    // (SIGSTOP lands within a few ms; a machine stall may lengthen it, not shorten it below the
-    // 60 ms the controller was stopped), with the safe torque from its K-th miss.
+    // The 60 ms stall: a silence of about 60 cycles that began between the plant's k just
+    // before the stop and just after it, before the long one (SIGSTOP lands within a few ms; a
+    // machine stall may lengthen it, not shorten it below the 60 ms the controller was
+    // stopped), with the safe torque from its K-th miss. (A host stall of over 50 ms elsewhere
+    // is a silence of its own: this host has had spells with wake-ups 66 ms late.)
     let short: Vec<_> = silent
         .iter()
-        .filter(|p| p.0 >= 1900 && p.1 < big.0 && p.2 >= 50)
+        .filter(|p| (k60..=k60_after).contains(&p.0) && p.1 < big.0 && p.2 >= 50)
         .collect();
-    assert_eq!(short.len(), 1, "the 60 ms stall: {silent:?}");
+    assert_eq!(
+        short.len(),
+        1,
+        "the 60 ms stall, begun in k = {k60}..={k60_after}: {silent:?}"
+    );
     let short = short[0];
     assert!(short.2 <= 400, "the 60 ms stall silenced {short:?}");
     let safe_in_short: Vec<_> = safe
