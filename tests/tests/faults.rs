@@ -736,8 +736,61 @@ fn an_observer_alive_before_monitor_run_does_not_make_it_refuse() {
 fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
     // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
     let _rt = rt_exclusive();
-    let dir = tmp("persist");
-    let dep = deployment("persist");
+    let mut tries = Vec::new();
+    for attempt in 1..=3 {
+        match persist_once(attempt) {
+            Ok(()) => return,
+            Err(why) => {
+                eprintln!("try {attempt} inconclusive: {why}");
+                tries.push(why);
+            }
+        }
+    }
+    panic!("three tries inconclusive: {tries:#?}");
+}
+
+/// Whether a plant's misses say its controller did not drive it: `Ok` when fewer than half of
+/// its `cycles` were missed; `Err(None)` when more were and the plant itself woke under 5 ms
+/// late at worst, so the controller left them unanswered (the failure this test is for); and
+/// `Err(Some(why))` when the plant woke 5 ms late or more, a host spell that can miss as many
+/// by itself (a clean-clone CI run's spell: 2824 of 4000): inconclusive.
+fn driven(closing: &str, cycles: u64) -> Result<u64, Option<String>> {
+    let after = |key: &str| -> f64 {
+        closing
+            .split(key)
+            .nth(1)
+            .and_then(|r| r.split([' ', '(']).next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("no {key:?} in {closing:?}"))
+    };
+    let misses = after(&format!("after {cycles} cycles: ")) as u64;
+    let worst_us = after("worst wake-up ");
+    if misses * 2 < cycles {
+        Ok(misses)
+    } else if worst_us < 5000.0 {
+        Err(None)
+    } else {
+        Err(Some(format!(
+            "{misses} misses of {cycles} with the plant's worst wake-up {worst_us} µs late: {closing}"
+        )))
+    }
+}
+
+#[test]
+fn a_plants_misses_judge_its_controller_only_where_the_plant_itself_was_on_time() {
+    let line = |m: u64, w: f64| {
+        format!("plant: stopped after 1500 cycles: {m} deadline misses (longest run 9), worst wake-up {w} µs")
+    };
+    assert_eq!(driven(&line(3, 1355.1), 1500), Ok(3));
+    assert_eq!(driven(&line(749, 30000.0), 1500), Ok(749));
+    assert_eq!(driven(&line(750, 4999.9), 1500), Err(None));
+    assert_eq!(driven(&line(1499, 800.0), 1500), Err(None));
+    assert!(matches!(driven(&line(1100, 36700.0), 1500), Err(Some(_))));
+}
+
+fn persist_once(attempt: u32) -> Result<(), String> {
+    let dir = tmp(&format!("persist{attempt}"));
+    let dep = deployment(&format!("persist{attempt}"));
     let scen = plain_scenario(&dir, "p", &dep, 1.5, "");
     let mut ctrl = Guarded::spawn(
         "controller --persist",
@@ -753,17 +806,20 @@ fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
         let p = spawn_plant(&scen, &["--wait-controller", "10"], SECS(30)).wait();
         let err = String::from_utf8_lossy(&p.stderr);
         assert!(p.status.success(), "{err}");
-        let misses: u64 = err
+        let closing = err
             .lines()
-            .find_map(|l| l.split("1500 cycles: ").nth(1))
-            .and_then(|r| r.split(' ').next())
-            .and_then(|n| n.parse().ok())
+            .find(|l| l.contains("stopped after 1500 cycles: "))
             .unwrap_or_else(|| panic!("{err}"));
         // Driven, not left to the safe torque: far fewer misses than cycles.
-        assert!(
-            misses < 750,
-            "plant {i}: {misses} misses of 1500: the controller did not drive it"
-        );
+        let misses = match driven(closing, 1500) {
+            Ok(m) => m,
+            Err(None) => panic!("plant {i}: the controller did not drive it: {closing}"),
+            Err(Some(why)) => {
+                ctrl.signal(libc::SIGTERM);
+                let _ = ctrl.wait();
+                return Err(format!("plant {i}: {why}"));
+            }
+        };
         answered_in_time += 1500 - misses;
     }
     ctrl.signal(libc::SIGTERM);
@@ -798,6 +854,7 @@ fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
         (answered_in_time..=3000).contains(&cycles),
         "{cycles} cycles, the plants took {answered_in_time} commands in time: {cerr}"
     );
+    Ok(())
 }
 
 /// The 7-joint URDF arm through the same three binaries: a payload hot-swap mid-run, 7 joints
@@ -806,8 +863,22 @@ fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
 fn a_seven_joint_urdf_arm_runs_live_with_a_payload_change() {
     // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
     let _rt = rt_exclusive();
-    let dir = tmp("panda");
-    let dep = deployment("panda");
+    let mut tries = Vec::new();
+    for attempt in 1..=3 {
+        match seven_joint_once(attempt) {
+            Ok(()) => return,
+            Err(why) => {
+                eprintln!("try {attempt} inconclusive: {why}");
+                tries.push(why);
+            }
+        }
+    }
+    panic!("three tries inconclusive: {tries:#?}");
+}
+
+fn seven_joint_once(attempt: u32) -> Result<(), String> {
+    let dir = tmp(&format!("panda{attempt}"));
+    let dep = deployment(&format!("panda{attempt}"));
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .unwrap()
@@ -854,18 +925,28 @@ fn a_seven_joint_urdf_arm_runs_live_with_a_payload_change() {
     assert_eq!(signal_rows(&out).len(), 3000);
     // Driven, not left to the safe torque: a host stall can cost a few cycles (a repeat run
     // had a 24-cycle miss run, 5 of them at the safe torque), a controller that does not drive
-    // the 7-joint samples costs all of them.
+    // the 7-joint samples costs all of them ([`driven`]: a plant that woke 5 ms late or more
+    // may have missed half by itself, and the try is then inconclusive).
     let dm = &s["deadline_misses"];
-    let (misses, safe) = (
-        dm["count"].as_u64().unwrap(),
-        dm["safe_torque_cycles"].as_u64().unwrap(),
-    );
-    assert!(safe <= misses && misses < 750, "{dm}");
+    let safe = dm["safe_torque_cycles"].as_u64().unwrap();
+    let plant_log = std::fs::read_to_string(out.join("plant.log")).unwrap();
+    let closing = plant_log
+        .lines()
+        .find(|l| l.contains("stopped after 3000 cycles: "))
+        .unwrap_or_else(|| panic!("{plant_log}"));
+    let misses = match driven(closing, 3000) {
+        Ok(m) => m,
+        Err(None) => panic!("the controller did not drive the 7-joint arm: {closing}"),
+        Err(Some(why)) => return Err(why),
+    };
+    assert_eq!(misses, dm["count"].as_u64().unwrap(), "{closing} {dm}");
+    assert!(safe <= misses, "{dm}");
     assert!(
         !s["tracking"]["diverged"].as_bool().unwrap_or(true),
         "{}",
         s["tracking"]
     );
+    Ok(())
 }
 
 #[test]
