@@ -358,6 +358,24 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     .unwrap()
 }
 
+/// Runs `once(attempt)` for attempt 1, 2, … until it returns `Ok` (the check was made and
+/// held; a failed check panics inside it) or `tries` of them returned `Err(why)`: runs a host
+/// spell left unable to judge. Then it fails, naming every try's reason; it never passes one
+/// it could not judge.
+pub fn until_conclusive(tries: u32, mut once: impl FnMut(u32) -> Result<(), String>) {
+    let mut why = Vec::new();
+    for attempt in 1..=tries {
+        match once(attempt) {
+            Ok(()) => return,
+            Err(e) => {
+                eprintln!("try {attempt} inconclusive: {e}");
+                why.push(e);
+            }
+        }
+    }
+    panic!("{tries} tries in a row inconclusive: {why:#?}");
+}
+
 /// The event periods of a summary.json under `events.<key>` (`safe_torque`,
 /// `controller_silent`) as `(start_k, end_k, cycles)`.
 pub fn periods(s: &serde_json::Value, key: &str) -> Vec<(u64, u64, u64)> {

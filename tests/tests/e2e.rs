@@ -309,17 +309,7 @@ fn a_monitor_killed_with_sigkill_costs_the_loop_nothing_and_a_new_one_picks_it_u
     // 10 ms and more several times a second, measured with cyclictest, and a spell can cover
     // three 4 s runs in a row; a clean-clone CI run had 525, 1297 and 2824 misses in its three,
     // with a miss run of over 5 cycles every 20 to 50 cycles in the third.)
-    let mut why = String::new();
-    for attempt in 1..=8 {
-        match kill_a_monitor_once(attempt) {
-            Ok(()) => return,
-            Err(e) => {
-                eprintln!("attempt {attempt} inconclusive: {e}");
-                why = e;
-            }
-        }
-    }
-    panic!("eight runs in a row could not tell the kill's cost from the host's: {why}");
+    e2e::until_conclusive(8, kill_a_monitor_once);
 }
 
 fn kill_a_monitor_once(attempt: u32) -> Result<(), String> {

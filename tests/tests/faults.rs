@@ -736,17 +736,7 @@ fn an_observer_alive_before_monitor_run_does_not_make_it_refuse() {
 fn a_persistent_controller_drives_the_next_plant_after_one_ends() {
     // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
     let _rt = rt_exclusive();
-    let mut tries = Vec::new();
-    for attempt in 1..=3 {
-        match persist_once(attempt) {
-            Ok(()) => return,
-            Err(why) => {
-                eprintln!("try {attempt} inconclusive: {why}");
-                tries.push(why);
-            }
-        }
-    }
-    panic!("three tries inconclusive: {tries:#?}");
+    until_conclusive(3, persist_once);
 }
 
 /// Whether a plant's misses say its controller did not drive it: `Ok` when fewer than half of
@@ -863,17 +853,7 @@ fn persist_once(attempt: u32) -> Result<(), String> {
 fn a_seven_joint_urdf_arm_runs_live_with_a_payload_change() {
     // a live loop: one at a time, so two SCHED_FIFO loops never share the two cores
     let _rt = rt_exclusive();
-    let mut tries = Vec::new();
-    for attempt in 1..=3 {
-        match seven_joint_once(attempt) {
-            Ok(()) => return,
-            Err(why) => {
-                eprintln!("try {attempt} inconclusive: {why}");
-                tries.push(why);
-            }
-        }
-    }
-    panic!("three tries inconclusive: {tries:#?}");
+    until_conclusive(3, seven_joint_once);
 }
 
 fn seven_joint_once(attempt: u32) -> Result<(), String> {
