@@ -44,8 +44,16 @@ fn watcher(dep: &str, secs: f64, dump: &Path) -> Guarded {
 
 #[test]
 fn the_python_client_sees_every_cycle_of_a_launched_run_as_the_report_does() {
-    let dir = tmp("py");
-    let dep = deployment("py");
+    // The watcher opens the deployment's services once the controller has created its own,
+    // which starts the loop: it joins a running loop, and Python's start-up on a loaded host
+    // can make that late (a loaded repeat round: from k = 1882, 2118 samples). A try whose
+    // watcher began after k = 1000 cannot show that it sees every cycle: inconclusive.
+    until_conclusive(3, python_watch_once);
+}
+
+fn python_watch_once(attempt: u32) -> Result<(), String> {
+    let dir = tmp(&format!("py{attempt}"));
+    let dep = deployment(&format!("py{attempt}"));
     let scen = plain_scenario(&dir, "py", &dep, 4.0, "");
     let out = dir.join("run");
     let dump = dir.join("dump.jsonl");
@@ -69,6 +77,9 @@ fn the_python_client_sees_every_cycle_of_a_launched_run_as_the_report_does() {
     );
     let j: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
     let n = |k: &str| j[k].as_u64().unwrap_or_else(|| panic!("{k} in {j}"));
+    if n("first_k") > 1000 {
+        return Err(format!("the watcher began at k = {}: {j}", n("first_k")));
+    }
     // 4 s at 1 kHz: the watcher joins while the services are being created, so it may miss the
     // first cycles, never the middle ones.
     assert!(n("samples") >= 2500, "{j}");
@@ -98,6 +109,7 @@ fn the_python_client_sees_every_cycle_of_a_launched_run_as_the_report_does() {
         compared += 1;
     }
     assert!(compared >= 4900, "{compared} messages compared");
+    Ok(())
 }
 
 #[test]
