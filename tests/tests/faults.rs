@@ -766,6 +766,14 @@ fn driven(closing: &str, cycles: u64) -> Result<u64, Option<String>> {
     }
 }
 
+/// The plant's closing line ("stopped after `cycles` cycles: …") in its log `log`.
+fn closing_line(log: &str, cycles: u64) -> &str {
+    let key = format!("stopped after {cycles} cycles: ");
+    log.lines()
+        .find(|l| l.contains(&key))
+        .unwrap_or_else(|| panic!("no {key:?} in {log}"))
+}
+
 #[test]
 fn a_plants_misses_judge_its_controller_only_where_the_plant_itself_was_on_time() {
     let line = |m: u64, w: f64| {
@@ -796,10 +804,7 @@ fn persist_once(attempt: u32) -> Result<(), String> {
         let p = spawn_plant(&scen, &["--wait-controller", "10"], SECS(30)).wait();
         let err = String::from_utf8_lossy(&p.stderr);
         assert!(p.status.success(), "{err}");
-        let closing = err
-            .lines()
-            .find(|l| l.contains("stopped after 1500 cycles: "))
-            .unwrap_or_else(|| panic!("{err}"));
+        let closing = closing_line(&err, 1500);
         // Driven, not left to the safe torque: far fewer misses than cycles.
         let misses = match driven(closing, 1500) {
             Ok(m) => m,
@@ -910,10 +915,7 @@ fn seven_joint_once(attempt: u32) -> Result<(), String> {
     let dm = &s["deadline_misses"];
     let safe = dm["safe_torque_cycles"].as_u64().unwrap();
     let plant_log = std::fs::read_to_string(out.join("plant.log")).unwrap();
-    let closing = plant_log
-        .lines()
-        .find(|l| l.contains("stopped after 3000 cycles: "))
-        .unwrap_or_else(|| panic!("{plant_log}"));
+    let closing = closing_line(&plant_log, 3000);
     let misses = match driven(closing, 3000) {
         Ok(m) => m,
         Err(None) => panic!("the controller did not drive the 7-joint arm: {closing}"),
