@@ -94,12 +94,22 @@ impl<const N: usize> ControllerLoop<N> {
         }
     }
 
-    /// Takes every queued sample into the window, in order; only the newest gets a command.
+    /// Takes every queued sample into the window, in order; only the newest gets a command,
+    /// and so does the newest before a second gap ([`Session::opens_second_gap`]: samples lost
+    /// twice between two commands, as in the burst after a 100 ms host stall, where 1882–1884
+    /// and 1889 never reached the controller), so that each command's telemetry places its one
+    /// gap and the run replays digit for digit.
     pub fn receive(&mut self) -> Result<Received, BadSample> {
         self.take_settings();
         let mut r = Received::default();
         while let Ok(Some(s)) = self.ports.samples.receive() {
             let s = *s;
+            if let Some((prev, recv, est_ns)) = r.newest {
+                if self.session.opens_second_gap(s.k) {
+                    self.respond(&prev, recv, est_ns);
+                    r.newest = None;
+                }
+            }
             let t1 = rt::now_ns();
             let first = self.session.last_k().is_none();
             let took = self

@@ -397,6 +397,12 @@ impl<const N: usize> Controller<N> {
         )
     }
 
+    /// Samples were lost since the last command (the next command's telemetry reports them as
+    /// `lost`).
+    pub fn gap_pending(&self) -> bool {
+        self.pending_lost > 0
+    }
+
     /// Each joint's inertia order as the scheme's own first second of estimates finds it (mf
     /// only). It sets mf's `m_factor = "auto"` ([`Controller::m_factor`]); the gains, bounds
     /// and floor still follow `initial_m` (or 1).

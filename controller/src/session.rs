@@ -189,6 +189,17 @@ impl<const N: usize> Session<N> {
         self.last_k
     }
 
+    /// Sample k would open a second gap since the last command: samples before it were lost
+    /// (k skips past the last k + 1), and samples were lost earlier since that command too. A
+    /// command's telemetry places one gap (`lost`, and `after_gap`: the samples taken since
+    /// it), so the process answers its newest sample before it takes such a sample: a replay
+    /// then knows which samples the controller never saw, and follows it digit for digit.
+    pub fn opens_second_gap(&self, k: u64) -> bool {
+        !self.plant_ended
+            && self.last_k.is_some_and(|lk| k > lk.saturating_add(1))
+            && self.ctrl.gap_pending()
+    }
+
     /// Whether the plant's last sample (END_OF_RUN) has been seen.
     pub fn plant_ended(&self) -> bool {
         self.plant_ended
@@ -268,6 +279,27 @@ mod tests {
             qd: [0.0; 2],
             tau: [0.1; 2],
         }
+    }
+
+    #[test]
+    fn a_second_gap_before_the_next_command_is_seen_before_it_is_taken() {
+        let mut s = session(true);
+        for k in 0..5 {
+            s.take(&obs(k), 0);
+        }
+        // k = 5 and 6 lost: a first gap is not a second one
+        assert!(!s.opens_second_gap(7));
+        s.take(&obs(7), 0);
+        // the next one in order is no gap; k = 9 after 7 is the second
+        assert!(!s.opens_second_gap(8));
+        assert!(s.opens_second_gap(9));
+        // answered: the gap is reported, and the next gap is a first one again
+        assert_eq!(s.control().lost, 2);
+        assert!(!s.opens_second_gap(9));
+        s.take(&obs(9), 0);
+        assert!(s.opens_second_gap(11));
+        // a new plant (k not after the last) is no gap
+        assert!(!s.opens_second_gap(0));
     }
 
     #[test]

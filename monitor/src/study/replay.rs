@@ -18,7 +18,9 @@
 //! oldest are dropped) are skipped: the telemetry of the next answered cycle says how many were
 //! lost (`lost`) and how many it received after that gap (`after_gap`), which places the gap.
 //! (It is not always at the start of the span: a controller stopped between observing a sample
-//! and answering it saw that sample, then the gap.)
+//! and answering it saw that sample, then the gap.) A span holds one gap: before it takes a
+//! sample that opens a second, the process answers its newest one
+//! ([`controller::Session::opens_second_gap`]).
 
 use crate::recording::{Message, Reader, RecordingError};
 use controller::session::{self, ControllerScenario};
@@ -684,6 +686,50 @@ mod tests {
         let r = replay_with(&rec, "window_s = 0.05");
         assert!(r.ok(), "{}", r.text());
         assert_eq!((r.unseen, r.compared), (435, 300 + 1 + 400));
+    }
+
+    #[test]
+    fn two_gaps_before_one_command_replay_identically_as_the_process_answers_between_them() {
+        // After a stall, one batch of samples 300..=320 of which 301–303 and 308 never reached
+        // the controller (a 100 ms host stall left such a pattern live).
+        let lost = |k: u64| (301..=303).contains(&k) || k == 308;
+        // velocity from the positions: the differentiator steps through each held sample
+        const CFG: &str =
+            "window_s = 0.05\nvelocity = { source = \"differentiator\", cutoff_hz = 30, zeta = 0.8 }";
+        let record = |split: bool| {
+            let mut s = session(CFG);
+            let mut rec = Vec::new();
+            for k in 0..600u64 {
+                rec.push(Message::Sample(pb::Sample::of(&sample(k))));
+                if lost(k) {
+                    continue;
+                }
+                if split && s.opens_second_gap(k) {
+                    answer(&mut s, &mut rec, true);
+                }
+                s.take(&wire::observation::<2>(&sample(k)).unwrap(), 0);
+                if !(300..320).contains(&k) {
+                    answer(&mut s, &mut rec, true);
+                }
+            }
+            rec
+        };
+        let answered = |rec: &[Message]| {
+            rec.iter()
+                .filter(|m| matches!(m, Message::Telemetry(_)))
+                .count()
+        };
+        let rec = record(true);
+        // 0..300, 307 (before 309 opened the second gap), 320, 321..600
+        assert_eq!(answered(&rec), 300 + 1 + 1 + 279);
+        let r = replay_with(&rec, CFG);
+        assert!(r.ok(), "{}", r.text());
+        assert_eq!((r.unseen, r.compared, r.differ), (4, 581, 0));
+        // answered only at 320, the telemetry's (lost 4, after_gap 12) places all four at
+        // 305–308: the replay takes samples the controller never saw, and differs
+        let r = replay_with(&record(false), CFG);
+        assert_eq!(r.unseen, 4);
+        assert!(!r.ok() && r.differ > 0, "{}", r.text());
     }
 
     #[test]
