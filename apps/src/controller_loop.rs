@@ -96,9 +96,8 @@ impl<const N: usize> ControllerLoop<N> {
 
     /// Takes every queued sample into the window, in order; only the newest gets a command,
     /// and so does the newest before a second gap ([`Session::opens_second_gap`]: samples lost
-    /// twice between two commands, as in the burst after a 100 ms host stall, where 1882–1884
-    /// and 1889 never reached the controller), so that each command's telemetry places its one
-    /// gap and the run replays digit for digit.
+    /// twice between two commands, as the catch-up burst after a host stall can do), so that
+    /// each command's telemetry places its one gap and the run replays digit for digit.
     pub fn receive(&mut self) -> Result<Received, BadSample> {
         self.take_settings();
         let mut r = Received::default();
